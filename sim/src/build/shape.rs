@@ -1,0 +1,22 @@
+//! "Fixing" a structure in its current shape.
+
+use crate::{Error, Scalar, StructureId, World};
+
+impl<S: Scalar> World<S> {
+    /// Makes the current shape of a structure its rest shape: every spring's rest length
+    /// becomes its current length (a spring whose ends coincide keeps its old rest length).
+    pub fn fix_shape(&mut self, structure: StructureId) -> Result<(), Error> {
+        self.structure_slot(structure)?;
+        let n = &self.nodes;
+        for (&[a, b], rest) in self.springs.ends.iter().zip(self.springs.rest.iter_mut()) {
+            let (a, b) = (a as usize, b as usize);
+            if n.structure[a] == structure {
+                let len = (n.pos[b] - n.pos[a]).length();
+                if len > S::ZERO {
+                    *rest = len;
+                }
+            }
+        }
+        Ok(())
+    }
+}

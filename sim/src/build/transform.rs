@@ -1,0 +1,94 @@
+//! Moving, rotating and setting in motion a chosen set of nodes.
+
+use crate::error::{Error, check};
+use crate::{NodeId, Scalar, Vec3, World};
+
+/// A rotation as a 3×3 matrix, built from an axis and an angle with deterministic trig.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rotation<S> {
+    rows: [Vec3<S>; 3],
+}
+
+impl<S: Scalar> Rotation<S> {
+    /// The rotation by `angle` radians about `axis` (any length but zero), right-handed.
+    pub fn axis_angle(axis: Vec3<S>, angle: S) -> Result<Self, Error> {
+        let len = axis.length();
+        check(len > S::ZERO, "rotation axis", format!("{axis:?}"), "must not be zero")?;
+        let k = axis.normalized();
+        let (s, c) = angle.sin_cos();
+        let t = S::ONE - c;
+        // Rodrigues: R = c I + s [k]x + t k kᵀ.
+        let rows = [
+            Vec3::new(c + t * k.x * k.x, t * k.x * k.y - s * k.z, t * k.x * k.z + s * k.y),
+            Vec3::new(t * k.x * k.y + s * k.z, c + t * k.y * k.y, t * k.y * k.z - s * k.x),
+            Vec3::new(t * k.x * k.z - s * k.y, t * k.y * k.z + s * k.x, c + t * k.z * k.z),
+        ];
+        Ok(Self { rows })
+    }
+
+    /// `v` rotated.
+    pub fn apply(&self, v: Vec3<S>) -> Vec3<S> {
+        Vec3::new(self.rows[0].dot(v), self.rows[1].dot(v), self.rows[2].dot(v))
+    }
+}
+
+impl<S: Scalar> World<S> {
+    /// The storage slots of `nodes`, or the first gone id.
+    fn slots_of(&self, nodes: &[NodeId]) -> Result<Vec<usize>, Error> {
+        nodes.iter().map(|&id| self.node_slot(id)).collect()
+    }
+
+    /// Moves `nodes` by `offset`.
+    pub fn translate(&mut self, nodes: &[NodeId], offset: Vec3<S>) -> Result<(), Error> {
+        for slot in self.slots_of(nodes)? {
+            self.nodes.pos[slot] += offset;
+        }
+        Ok(())
+    }
+
+    /// Rotates `nodes` by `angle` about the line through `pivot` along `axis`; their
+    /// velocities turn with them.
+    pub fn rotate(
+        &mut self,
+        nodes: &[NodeId],
+        pivot: Vec3<S>,
+        axis: Vec3<S>,
+        angle: S,
+    ) -> Result<(), Error> {
+        let slots = self.slots_of(nodes)?;
+        let r = Rotation::axis_angle(axis, angle)?;
+        for slot in slots {
+            self.nodes.pos[slot] = pivot + r.apply(self.nodes.pos[slot] - pivot);
+            self.nodes.vel[slot] = r.apply(self.nodes.vel[slot]);
+        }
+        Ok(())
+    }
+
+    /// Adds `dv` to the velocity of `nodes`.
+    pub fn add_velocity(&mut self, nodes: &[NodeId], dv: Vec3<S>) -> Result<(), Error> {
+        for slot in self.slots_of(nodes)? {
+            self.nodes.vel[slot] += dv;
+        }
+        Ok(())
+    }
+
+    /// Sets `nodes` spinning with angular velocity `omega` (radians per unit time, along the
+    /// axis) about `pivot`, on top of their current velocity: `v += omega × (x - pivot)`.
+    pub fn add_spin(&mut self, nodes: &[NodeId], pivot: Vec3<S>, omega: Vec3<S>) -> Result<(), Error> {
+        for slot in self.slots_of(nodes)? {
+            self.nodes.vel[slot] += omega.cross(self.nodes.pos[slot] - pivot);
+        }
+        Ok(())
+    }
+
+    /// The centre of mass of `nodes`; zero for none.
+    pub fn center_of_mass(&self, nodes: &[NodeId]) -> Result<Vec3<S>, Error> {
+        let mut weighted = Vec3::ZERO;
+        let mut total = S::ZERO;
+        for slot in self.slots_of(nodes)? {
+            weighted += self.nodes.pos[slot] * self.nodes.mass[slot];
+            total += self.nodes.mass[slot];
+        }
+        Ok(Vec3::new(weighted.x.div(total), weighted.y.div(total), weighted.z.div(total)))
+    }
+}

@@ -1,0 +1,206 @@
+//! Typed data that effects attach to nodes or structures (the seed's per-module storage).
+//!
+//! A column is one value per node (or structure), stored by slot beside the built-in arrays
+//! and moved with them on every removal and reordering, so it never falls out of line. Its
+//! values are part of the state: they enter the state hash and snapshots, through a fixed
+//! little-endian bincode encoding.
+
+use crate::Error;
+use crate::hash::StateHasher;
+use crate::nodes::permute;
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+use std::any::Any;
+use std::marker::PhantomData;
+
+/// What a column can hold: plain data with a platform-independent encoding.
+pub trait ColumnValue: Clone + Send + Sync + Serialize + DeserializeOwned + 'static {}
+impl<T: Clone + Send + Sync + Serialize + DeserializeOwned + 'static> ColumnValue for T {}
+
+/// The typed key of a column, returned when it is attached; cheap to copy into an effect.
+pub struct Column<T> {
+    index: usize,
+    _type: PhantomData<fn() -> T>,
+}
+
+impl<T> Clone for Column<T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for Column<T> {}
+impl<T> std::fmt::Debug for Column<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Column({})", self.index)
+    }
+}
+
+/// The fixed encoding of column values, snapshots and hash input.
+pub(crate) fn encoding()
+-> bincode::config::Configuration<bincode::config::LittleEndian, bincode::config::Fixint> {
+    bincode::config::standard().with_little_endian().with_fixed_int_encoding()
+}
+
+/// A column with its type erased, so the world can move rows without knowing what they hold.
+trait AnyColumn: Send + Sync {
+    fn name(&self) -> &str;
+    fn push_default(&mut self);
+    fn swap_remove(&mut self, slot: usize);
+    fn permute(&mut self, order: &[usize]);
+    fn hash_row(&self, slot: usize, h: &mut StateHasher);
+    fn encode(&self) -> Vec<u8>;
+    fn decode(&mut self, bytes: &[u8], rows: usize) -> Result<(), String>;
+    fn clone_box(&self) -> Box<dyn AnyColumn>;
+    fn as_any(&self) -> &dyn Any;
+    fn as_any_mut(&mut self) -> &mut dyn Any;
+}
+
+#[derive(Clone)]
+struct Typed<T> {
+    name: String,
+    default: T,
+    values: Vec<T>,
+}
+
+impl<T: ColumnValue> AnyColumn for Typed<T> {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn push_default(&mut self) {
+        self.values.push(self.default.clone());
+    }
+    fn swap_remove(&mut self, slot: usize) {
+        self.values.swap_remove(slot);
+    }
+    fn permute(&mut self, order: &[usize]) {
+        permute(&mut self.values, order);
+    }
+    fn hash_row(&self, slot: usize, h: &mut StateHasher) {
+        // Encoding plain data into memory cannot fail; a value whose Serialize impl reports
+        // an error contributes nothing rather than aborting the hash.
+        let _ = bincode::serde::encode_into_std_write(&self.values[slot], h, encoding());
+    }
+    fn encode(&self) -> Vec<u8> {
+        bincode::serde::encode_to_vec(&self.values, encoding()).unwrap_or_default()
+    }
+    fn decode(&mut self, bytes: &[u8], rows: usize) -> Result<(), String> {
+        let (values, used): (Vec<T>, usize) =
+            bincode::serde::decode_from_slice(bytes, encoding().with_limit::<{ 1 << 30 }>())
+                .map_err(|e| e.to_string())?;
+        if used != bytes.len() || values.len() != rows {
+            return Err(format!("{} values for {rows} rows", values.len()));
+        }
+        self.values = values;
+        Ok(())
+    }
+    fn clone_box(&self) -> Box<dyn AnyColumn> {
+        Box::new(self.clone())
+    }
+    fn as_any(&self) -> &dyn Any {
+        self
+    }
+    fn as_any_mut(&mut self) -> &mut dyn Any {
+        self
+    }
+}
+
+/// The columns attached to one kind of row (nodes or structures).
+#[derive(Default)]
+pub(crate) struct Columns {
+    list: Vec<Box<dyn AnyColumn>>,
+}
+
+impl Clone for Columns {
+    fn clone(&self) -> Self {
+        Self { list: self.list.iter().map(|c| c.clone_box()).collect() }
+    }
+}
+
+impl std::fmt::Debug for Columns {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_list().entries(self.list.iter().map(|c| c.name())).finish()
+    }
+}
+
+impl Columns {
+    /// Attaches a column with `rows` default values; its name must be new.
+    pub(crate) fn attach<T: ColumnValue>(
+        &mut self,
+        kind: &'static str,
+        name: &str,
+        default: T,
+        rows: usize,
+    ) -> Result<Column<T>, Error> {
+        if self.list.iter().any(|c| c.name() == name) {
+            return Err(Error::ColumnExists { kind, name: name.to_owned() });
+        }
+        let values = vec![default.clone(); rows];
+        self.list.push(Box::new(Typed { name: name.to_owned(), default, values }));
+        Ok(Column { index: self.list.len() - 1, _type: PhantomData })
+    }
+
+    /// The column `name` if it is attached with type `T`.
+    pub(crate) fn find<T: ColumnValue>(&self, name: &str) -> Option<Column<T>> {
+        let index = self.list.iter().position(|c| c.name() == name)?;
+        self.list[index].as_any().is::<Typed<T>>().then_some(Column { index, _type: PhantomData })
+    }
+
+    pub(crate) fn get<T: ColumnValue>(&self, key: Column<T>) -> Result<&[T], Error> {
+        self.list
+            .get(key.index)
+            .and_then(|c| c.as_any().downcast_ref::<Typed<T>>())
+            .map(|t| t.values.as_slice())
+            .ok_or_else(|| Error::ForeignColumn(format!("#{}", key.index)))
+    }
+
+    pub(crate) fn get_mut<T: ColumnValue>(&mut self, key: Column<T>) -> Result<&mut [T], Error> {
+        self.list
+            .get_mut(key.index)
+            .and_then(|c| c.as_any_mut().downcast_mut::<Typed<T>>())
+            .map(|t| t.values.as_mut_slice())
+            .ok_or_else(|| Error::ForeignColumn(format!("#{}", key.index)))
+    }
+
+    pub(crate) fn push_default(&mut self) {
+        self.list.iter_mut().for_each(|c| c.push_default());
+    }
+    pub(crate) fn swap_remove(&mut self, slot: usize) {
+        self.list.iter_mut().for_each(|c| c.swap_remove(slot));
+    }
+    pub(crate) fn permute(&mut self, order: &[usize]) {
+        self.list.iter_mut().for_each(|c| c.permute(order));
+    }
+    pub(crate) fn hash_row(&self, slot: usize, h: &mut StateHasher) {
+        self.list.iter().for_each(|c| c.hash_row(slot, h));
+    }
+
+    /// Every column as `(name, encoded values in slot order)`.
+    pub(crate) fn encode(&self) -> Vec<(String, Vec<u8>)> {
+        self.list.iter().map(|c| (c.name().to_owned(), c.encode())).collect()
+    }
+
+    /// Replaces every column's values from `encoded`, which must name exactly these columns.
+    pub(crate) fn decode(&mut self, encoded: &[(String, Vec<u8>)], rows: usize) -> Result<(), Error> {
+        if encoded.len() != self.list.len() {
+            return Err(Error::Snapshot(format!(
+                "{} columns in the snapshot, {} attached",
+                encoded.len(),
+                self.list.len()
+            )));
+        }
+        for (i, (name, bytes)) in encoded.iter().enumerate() {
+            if encoded[..i].iter().any(|(other, _)| other == name) {
+                return Err(Error::Snapshot(format!("column `{name}` appears twice")));
+            }
+            let column = self
+                .list
+                .iter_mut()
+                .find(|c| c.name() == name)
+                .ok_or_else(|| Error::Snapshot(format!("column `{name}` is not attached")))?;
+            column
+                .decode(bytes, rows)
+                .map_err(|e| Error::Snapshot(format!("column `{name}`: {e}")))?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,62 @@
+//! springlock-sim: a deterministic mass-spring engine for soft, breakable bodies.
+//!
+//! The world is point masses (nodes) joined by springs, grouped into structures (bodies), as
+//! in the modular engine this design comes from. A [`Simulation`] steps a [`World`] through
+//! a [`Pipeline`] of [`Effect`]s: springs, gravity, external forces, an integrator, and any
+//! effect of your own. On the [`Fixed`] scalar every step is integer arithmetic, so every
+//! peer computes the same bits on every platform and in any node order, and
+//! [`World::state_hash`] tells in 64 bits whether two peers agree.
+//!
+//! ```
+//! use springlock_sim::{Fixed, Lattice, Scalar, Simulation, SpringParams, Vec3, World};
+//!
+//! let mut world = World::new(Fixed::from_ratio(1, 60))?;
+//! let springs = SpringParams::new(Fixed::from_int(500), Fixed::from_int(2));
+//! let cube = world.add_lattice(&Lattice::new([3, 3, 3], Fixed::ONE, Fixed::ONE, springs))?;
+//! let mut sim = Simulation::standard(world, Vec3::from_int(0, -10, 0))?;
+//! let corner = cube.at(2, 2, 2).unwrap();
+//! sim.world_mut().apply_force(corner, Vec3::from_int(50, 0, 0))?;
+//! sim.run(60);
+//! assert_eq!(sim.world().tick(), 60);
+//! println!("hash after one second: {:016x}", sim.state_hash());
+//! # Ok::<(), springlock_sim::Error>(())
+//! ```
+
+mod build;
+mod columns;
+mod diagnostics;
+mod edit;
+mod error;
+mod hash;
+mod ids;
+mod nodes;
+mod scalar;
+mod simulation;
+mod snapshot;
+mod springs;
+mod step;
+mod structures;
+mod vec3;
+mod world;
+
+pub use build::{Bracing, Lattice, LatticeNodes, Rotation};
+pub use columns::{Column, ColumnValue};
+pub use error::Error;
+pub use ids::{NodeId, SpringId, StructureId};
+pub use nodes::{Kinematics, Nodes};
+pub use scalar::{Fixed, Scalar};
+pub use simulation::Simulation;
+pub use snapshot::{MAX_SNAPSHOT_BYTES, SNAPSHOT_FORMAT, Snapshot};
+pub use springs::{SpringParams, Springs};
+pub use step::{
+    Effect, ExplicitEuler, ExternalForces, Gravity, Pipeline, SpringForces, Stage,
+    SymplecticEuler, pair_force,
+};
+pub use structures::Structures;
+pub use vec3::Vec3;
+pub use world::{Node, World};
+
+/// The exact integer roots behind [`Fixed`]'s `sqrt`, `hypot3` and `recip`, for testing.
+pub mod exact {
+    pub use crate::scalar::{isqrt_u128, recip_bits};
+}

@@ -1,0 +1,187 @@
+//! Node storage: one column per attribute (struct of arrays), indexed by storage slot.
+
+use crate::ids::IdTable;
+use crate::{NodeId, Scalar, StructureId, Vec3};
+
+/// All nodes of a world, one array per attribute; slot `i` of every array is one node.
+///
+/// Slots change when nodes are removed or reordered; [`NodeId`]s do not. Effects loop over
+/// slots; everything the user keeps refers to ids. Read access is free; write access is given
+/// to the kinematic state only, so no effect can break the alignment of the arrays.
+#[derive(Clone, Debug, Default)]
+pub struct Nodes<S> {
+    pub(crate) id: Vec<NodeId>,
+    pub(crate) pos: Vec<Vec3<S>>,
+    pub(crate) vel: Vec<Vec3<S>>,
+    /// Accumulated force of the current step; cleared when a step begins.
+    pub(crate) force: Vec<Vec3<S>>,
+    pub(crate) mass: Vec<S>,
+    /// Kept beside `mass` so integrators multiply instead of divide.
+    pub(crate) inv_mass: Vec<S>,
+    pub(crate) radius: Vec<S>,
+    /// Anchored nodes ignore gravity (the seed anchors whole structures; a joined body may be
+    /// part anchored, like a cube resting on an anchored plate).
+    pub(crate) anchored: Vec<bool>,
+    pub(crate) structure: Vec<StructureId>,
+    pub(crate) ids: IdTable,
+}
+
+/// The kinematic arrays an integrator writes, borrowed together.
+pub struct Kinematics<'a, S> {
+    /// Positions, written.
+    pub pos: &'a mut [Vec3<S>],
+    /// Velocities, written.
+    pub vel: &'a mut [Vec3<S>],
+    /// This step's accumulated forces.
+    pub force: &'a [Vec3<S>],
+    /// Inverse masses.
+    pub inv_mass: &'a [S],
+}
+
+impl<S: Scalar> Nodes<S> {
+    /// Number of live nodes.
+    pub fn len(&self) -> usize {
+        self.id.len()
+    }
+    /// Whether there are no nodes.
+    pub fn is_empty(&self) -> bool {
+        self.id.is_empty()
+    }
+    /// The storage slot of a node, or `None` if it is gone.
+    #[inline]
+    pub fn slot(&self, id: NodeId) -> Option<usize> {
+        self.ids.slot(id)
+    }
+    /// Node ids, by slot.
+    pub fn ids(&self) -> &[NodeId] {
+        &self.id
+    }
+    /// Positions, by slot.
+    pub fn positions(&self) -> &[Vec3<S>] {
+        &self.pos
+    }
+    /// Velocities, by slot.
+    pub fn velocities(&self) -> &[Vec3<S>] {
+        &self.vel
+    }
+    /// Forces accumulated so far in the current (or last) step, by slot.
+    pub fn forces(&self) -> &[Vec3<S>] {
+        &self.force
+    }
+    /// Masses, by slot.
+    pub fn masses(&self) -> &[S] {
+        &self.mass
+    }
+    /// Inverse masses, by slot.
+    pub fn inverse_masses(&self) -> &[S] {
+        &self.inv_mass
+    }
+    /// Collision radii, by slot.
+    pub fn radii(&self) -> &[S] {
+        &self.radius
+    }
+    /// Whether each node ignores gravity, by slot.
+    pub fn anchored(&self) -> &[bool] {
+        &self.anchored
+    }
+    /// The structure each node belongs to, by slot.
+    pub fn structures(&self) -> &[StructureId] {
+        &self.structure
+    }
+    /// Positions, writable.
+    pub fn positions_mut(&mut self) -> &mut [Vec3<S>] {
+        &mut self.pos
+    }
+    /// Velocities, writable.
+    pub fn velocities_mut(&mut self) -> &mut [Vec3<S>] {
+        &mut self.vel
+    }
+    /// Forces, writable: force effects add to them.
+    pub fn forces_mut(&mut self) -> &mut [Vec3<S>] {
+        &mut self.force
+    }
+    /// Positions and velocities writable, forces and inverse masses readable, at once.
+    pub fn kinematics_mut(&mut self) -> Kinematics<'_, S> {
+        Kinematics {
+            pos: &mut self.pos,
+            vel: &mut self.vel,
+            force: &self.force,
+            inv_mass: &self.inv_mass,
+        }
+    }
+
+    pub(crate) fn push(&mut self, id: NodeId, row: NodeRow<S>) {
+        self.id.push(id);
+        self.pos.push(row.pos);
+        self.vel.push(row.vel);
+        self.force.push(Vec3::ZERO);
+        self.mass.push(row.mass);
+        self.inv_mass.push(row.mass.recip());
+        self.radius.push(row.radius);
+        self.anchored.push(row.anchored);
+        self.structure.push(row.structure);
+    }
+
+    /// Removes the node at `slot`, moving the last node into it.
+    pub(crate) fn swap_remove(&mut self, slot: usize) {
+        let gone = self.id.swap_remove(slot);
+        self.ids.retire(gone);
+        self.pos.swap_remove(slot);
+        self.vel.swap_remove(slot);
+        self.force.swap_remove(slot);
+        self.mass.swap_remove(slot);
+        self.inv_mass.swap_remove(slot);
+        self.radius.swap_remove(slot);
+        self.anchored.swap_remove(slot);
+        self.structure.swap_remove(slot);
+        if let Some(&moved) = self.id.get(slot) {
+            self.ids.moved(moved, slot);
+        }
+    }
+
+    /// Reorders storage so that new slot `i` holds the node at old slot `order[i]`.
+    pub(crate) fn permute(&mut self, order: &[usize]) {
+        permute(&mut self.id, order);
+        permute(&mut self.pos, order);
+        permute(&mut self.vel, order);
+        permute(&mut self.force, order);
+        permute(&mut self.mass, order);
+        permute(&mut self.inv_mass, order);
+        permute(&mut self.radius, order);
+        permute(&mut self.anchored, order);
+        permute(&mut self.structure, order);
+        for (slot, &id) in self.id.iter().enumerate() {
+            self.ids.moved(id, slot);
+        }
+    }
+}
+
+/// One node's stored attributes, as snapshots carry them.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(bound = "S: Scalar")]
+pub(crate) struct NodeRow<S> {
+    pub(crate) pos: Vec3<S>,
+    pub(crate) vel: Vec3<S>,
+    pub(crate) mass: S,
+    pub(crate) radius: S,
+    pub(crate) anchored: bool,
+    pub(crate) structure: StructureId,
+}
+
+impl<S: Scalar> Nodes<S> {
+    pub(crate) fn row(&self, slot: usize) -> NodeRow<S> {
+        NodeRow {
+            pos: self.pos[slot],
+            vel: self.vel[slot],
+            mass: self.mass[slot],
+            radius: self.radius[slot],
+            anchored: self.anchored[slot],
+            structure: self.structure[slot],
+        }
+    }
+}
+
+/// `v` reordered so that new index `i` holds old element `order[i]`.
+pub(crate) fn permute<T: Clone>(v: &mut Vec<T>, order: &[usize]) {
+    *v = order.iter().map(|&i| v[i].clone()).collect();
+}

@@ -1,0 +1,239 @@
+//! Q32.32 fixed point on the `fixed` crate, with exact integer square root and reciprocal.
+
+use super::{Scalar, trig};
+use ::fixed::types::I32F32;
+use core::fmt;
+use core::ops::{Add, AddAssign, Mul, Neg, Sub, SubAssign};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+/// A Q32.32 fixed-point number: 32 integer bits, 32 fraction bits, in an `i64`.
+///
+/// Resolution 2⁻³² ≈ 2.3e-10 (a quarter of a nanometre, if the unit is the metre), range
+/// ±2.1e9. Every operation has one result, bit for bit, on every platform:
+/// - `+`, `-`, unary `-` and `*` wrap on overflow, in debug and release alike;
+/// - `*` rounds toward negative infinity (as `fixed` does), so `-(a * b)` and `(-a) * b` may
+///   differ by one ulp: compute a pair force once and apply it as `+f` and `-f`;
+/// - [`Scalar::sqrt`], [`Scalar::hypot3`] and [`Scalar::recip`] return the floor of the exact
+///   real result, computed in integers (see [`isqrt_u128`] and [`recip_bits`]).
+///
+/// It serialises as its raw `i64` bits, so a snapshot restores it exactly.
+#[derive(Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[repr(transparent)]
+pub struct Fixed(I32F32);
+
+impl Fixed {
+    /// The smallest positive value, 2⁻³².
+    pub const ULP: Self = Self::from_bits(1);
+    /// The largest value.
+    pub const MAX: Self = Self::from_bits(i64::MAX);
+    /// The smallest (most negative) value.
+    pub const MIN: Self = Self::from_bits(i64::MIN);
+
+    /// The number whose raw Q32.32 representation is `bits`.
+    pub const fn from_bits(bits: i64) -> Self {
+        Self(I32F32::from_bits(bits))
+    }
+
+    /// The raw Q32.32 representation: what crosses the wire and enters the hash.
+    pub const fn to_bits(self) -> i64 {
+        self.0.to_bits()
+    }
+
+    /// The underlying `fixed` value.
+    pub const fn to_fixed(self) -> I32F32 {
+        self.0
+    }
+
+    /// Wraps a `fixed` value.
+    pub const fn from_fixed(value: I32F32) -> Self {
+        Self(value)
+    }
+}
+
+impl fmt::Debug for Fixed {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.0)
+    }
+}
+
+impl fmt::Display for Fixed {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        fmt::Display::fmt(&self.0, f)
+    }
+}
+
+impl Serialize for Fixed {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_i64(self.to_bits())
+    }
+}
+
+impl<'de> Deserialize<'de> for Fixed {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        i64::deserialize(deserializer).map(Self::from_bits)
+    }
+}
+
+impl Add for Fixed {
+    type Output = Self;
+    #[inline(always)]
+    fn add(self, rhs: Self) -> Self {
+        Self(self.0.wrapping_add(rhs.0))
+    }
+}
+
+impl Sub for Fixed {
+    type Output = Self;
+    #[inline(always)]
+    fn sub(self, rhs: Self) -> Self {
+        Self(self.0.wrapping_sub(rhs.0))
+    }
+}
+
+impl Mul for Fixed {
+    type Output = Self;
+    #[inline(always)]
+    fn mul(self, rhs: Self) -> Self {
+        Self(self.0.wrapping_mul(rhs.0))
+    }
+}
+
+impl Neg for Fixed {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        Self(self.0.wrapping_neg())
+    }
+}
+
+impl AddAssign for Fixed {
+    #[inline(always)]
+    fn add_assign(&mut self, rhs: Self) {
+        *self = *self + rhs;
+    }
+}
+
+impl SubAssign for Fixed {
+    #[inline(always)]
+    fn sub_assign(&mut self, rhs: Self) {
+        *self = *self - rhs;
+    }
+}
+
+/// Saturates a non-negative integer result into the positive `i64` range.
+fn saturate(bits: u128) -> i64 {
+    i64::try_from(bits).unwrap_or(i64::MAX)
+}
+
+impl Scalar for Fixed {
+    const ZERO: Self = Self::from_bits(0);
+    const ONE: Self = Self::from_bits(1 << 32);
+    const NAME: &'static str = "fixed";
+
+    fn from_int(n: i32) -> Self {
+        Self::from_bits(i64::from(n) << 32)
+    }
+
+    fn from_ratio(num: i64, den: i64) -> Self {
+        if den == 0 {
+            return Self::ZERO;
+        }
+        let q = (i128::from(num) << 32) / i128::from(den);
+        Self::from_bits(q.clamp(i128::from(i64::MIN), i128::from(i64::MAX)) as i64)
+    }
+
+    fn from_f64(x: f64) -> Self {
+        Self(I32F32::saturating_from_num(x))
+    }
+
+    fn to_f64(self) -> f64 {
+        self.0.to_num::<f64>()
+    }
+
+    fn to_hash_bits(self) -> u64 {
+        self.to_bits() as u64
+    }
+
+    fn div(self, rhs: Self) -> Self {
+        Self::from_ratio(self.to_bits(), rhs.to_bits())
+    }
+
+    #[inline]
+    fn recip(self) -> Self {
+        let bits = self.to_bits();
+        let magnitude = saturate(recip_bits(bits.unsigned_abs()));
+        Self::from_bits(if bits < 0 { -magnitude } else { magnitude })
+    }
+
+    fn sqrt(self) -> Self {
+        let bits = self.to_bits();
+        if bits <= 0 {
+            return Self::ZERO;
+        }
+        // sqrt(b / 2^32) * 2^32 = sqrt(b * 2^32).
+        Self::from_bits(saturate(isqrt_u128((bits as u128) << 32)))
+    }
+
+    #[inline]
+    fn hypot3(x: Self, y: Self, z: Self) -> Self {
+        let square = |v: Self| {
+            let m = u128::from(v.to_bits().unsigned_abs());
+            m * m
+        };
+        // Each square is below 2^126, so the sum of three cannot overflow a u128; its root in
+        // Q64.64 is the length in Q32.32.
+        Self::from_bits(saturate(isqrt_u128(square(x) + square(y) + square(z))))
+    }
+
+    fn sin_cos(self) -> (Self, Self) {
+        let (s, c) = trig::sin_cos_q32(self.to_bits());
+        (Self::from_bits(s), Self::from_bits(c))
+    }
+}
+
+/// `floor(sqrt(n))`, exact for every `n`.
+///
+/// Fast path: an `f64` first guess, corrected with exact integer comparisons. The loops stop
+/// only at the unique `g` with `g² <= n < (g+1)²`, so the result is the integer square root
+/// whatever the guess was: the float only decides how many correction steps run (zero to two
+/// on IEEE-754 hardware, whose `sqrt` is correctly rounded). Above 2^104 the guess may be far
+/// off in ulps, so those roots are found digit by digit instead.
+#[inline]
+pub fn isqrt_u128(n: u128) -> u128 {
+    if n >= 1 << 104 {
+        return n.isqrt();
+    }
+    let mut g = (n as f64).sqrt() as u128;
+    while g * g > n {
+        g -= 1;
+    }
+    while (g + 1) * (g + 1) <= n {
+        g += 1;
+    }
+    g
+}
+
+/// `floor(2^64 / d)`: the Q32.32 bits of `1 / x` where `d` are the bits of `x`; 0 for `d = 0`.
+///
+/// Same method as [`isqrt_u128`]: an `f64` quotient as first guess, then exact integer
+/// correction, so the result does not depend on the guess. Below 2^11 the quotient exceeds
+/// the `f64` mantissa and exact division is used.
+#[inline]
+pub fn recip_bits(d: u64) -> u128 {
+    const ONE: u128 = 1 << 64;
+    if d == 0 {
+        return 0;
+    }
+    let d = u128::from(d);
+    if d < 1 << 11 {
+        return ONE / d;
+    }
+    let mut g = (18_446_744_073_709_551_616.0_f64 / d as f64) as u128;
+    while g * d > ONE {
+        g -= 1;
+    }
+    while (g + 1) * d <= ONE {
+        g += 1;
+    }
+    g
+}

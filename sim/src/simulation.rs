@@ -1,0 +1,84 @@
+//! A world and the pipeline that steps it.
+
+use crate::{Error, Pipeline, Scalar, Snapshot, Vec3, World};
+
+/// A [`World`] together with the [`Pipeline`] of effects that advances it one tick at a time.
+///
+/// The user decides when a step runs; a step is never interrupted and cannot fail.
+pub struct Simulation<S: Scalar> {
+    world: World<S>,
+    pipeline: Pipeline<S>,
+}
+
+impl<S: Scalar> Simulation<S> {
+    /// Pairs a world with a pipeline, letting each effect attach its columns to the world.
+    pub fn new(mut world: World<S>, mut pipeline: Pipeline<S>) -> Result<Self, Error> {
+        for effect in pipeline.effects_mut() {
+            effect.attach(&mut world)?;
+        }
+        Ok(Self { world, pipeline })
+    }
+
+    /// A world stepped by [`Pipeline::standard`] with gravity `g`.
+    pub fn standard(world: World<S>, g: Vec3<S>) -> Result<Self, Error> {
+        Self::new(world, Pipeline::standard(g))
+    }
+
+    /// The world.
+    pub fn world(&self) -> &World<S> {
+        &self.world
+    }
+    /// The world, to edit between steps.
+    pub fn world_mut(&mut self) -> &mut World<S> {
+        &mut self.world
+    }
+    /// The pipeline.
+    pub fn pipeline(&self) -> &Pipeline<S> {
+        &self.pipeline
+    }
+
+    /// Advances the world by one tick.
+    pub fn step(&mut self) {
+        for f in &mut self.world.nodes.force {
+            *f = Vec3::ZERO;
+        }
+        for effect in self.pipeline.effects_mut() {
+            effect.apply(&mut self.world);
+        }
+        self.world.external.clear();
+        self.world.tick += 1;
+    }
+
+    /// Advances the world by `ticks` ticks.
+    pub fn run(&mut self, ticks: u64) {
+        for _ in 0..ticks {
+            self.step();
+        }
+    }
+
+    /// The world's state hash: see [`World::state_hash`].
+    pub fn state_hash(&self) -> u64 {
+        self.world.state_hash()
+    }
+
+    /// A snapshot of the world.
+    pub fn snapshot(&self) -> Snapshot<S> {
+        self.world.snapshot()
+    }
+
+    /// Replaces the world's state with a snapshot's; on error nothing changes.
+    pub fn restore(&mut self, snapshot: &Snapshot<S>) -> Result<(), Error> {
+        self.world.restore(snapshot)
+    }
+}
+
+impl<S: Scalar> std::fmt::Debug for Simulation<S> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Simulation")
+            .field("tick", &self.world.tick)
+            .field("nodes", &self.world.nodes.len())
+            .field("springs", &self.world.springs.len())
+            .field("pipeline", &self.pipeline)
+            .finish()
+    }
+}

@@ -1,0 +1,156 @@
+//! Snapshots: the whole state of a world as serde data, restored bit for bit.
+//!
+//! A snapshot keeps storage order, so a restored world is identical to the original down to
+//! slot order (which matters for the float scalars) and has the same hash and the same
+//! future. Restoring validates everything, as a snapshot may come from an untrusted peer.
+
+use crate::columns::encoding;
+use crate::ids::IdTable;
+use crate::nodes::NodeRow;
+use crate::{Error, NodeId, Scalar, SpringId, SpringParams, StructureId, Vec3, World};
+use serde::{Deserialize, Serialize};
+
+/// The version of the snapshot layout; bumped on every change to it.
+pub const SNAPSHOT_FORMAT: u32 = 1;
+
+/// The largest encoded snapshot [`Snapshot::from_bytes`] accepts.
+pub const MAX_SNAPSHOT_BYTES: usize = 1 << 28;
+
+/// A world's complete state. Serialise it with any serde format, or use
+/// [`Snapshot::to_bytes`] for the engine's own fixed little-endian encoding.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "S: Scalar")]
+pub struct Snapshot<S> {
+    format: u32,
+    scalar: String,
+    dt: S,
+    tick: u64,
+    ids_issued: [u32; 3],
+    nodes: Vec<(NodeId, NodeRow<S>)>,
+    springs: Vec<SpringRow<S>>,
+    structures: Vec<StructureId>,
+    node_columns: Vec<(String, Vec<u8>)>,
+    structure_columns: Vec<(String, Vec<u8>)>,
+    external: Vec<(NodeId, Vec3<S>)>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "S: Scalar")]
+struct SpringRow<S> {
+    id: SpringId,
+    ends: [NodeId; 2],
+    rest: S,
+    params: SpringParams<S>,
+}
+
+impl<S: Scalar> Snapshot<S> {
+    /// The tick the snapshot was taken at.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// The snapshot in the engine's encoding (bincode, little-endian, fixed-width integers).
+    pub fn to_bytes(&self) -> Vec<u8> {
+        bincode::serde::encode_to_vec(self, encoding()).unwrap_or_default()
+    }
+
+    /// Reads [`Snapshot::to_bytes`] output; refuses oversized, truncated or trailing input.
+    /// The content is checked when it is restored.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, Error> {
+        let bad = |e: String| Error::Snapshot(e);
+        if bytes.len() > MAX_SNAPSHOT_BYTES {
+            return Err(bad(format!("{} bytes exceed the {MAX_SNAPSHOT_BYTES}-byte limit", bytes.len())));
+        }
+        let config = encoding().with_limit::<MAX_SNAPSHOT_BYTES>();
+        let (snap, used): (Self, usize) =
+            bincode::serde::decode_from_slice(bytes, config).map_err(|e| bad(e.to_string()))?;
+        if used != bytes.len() {
+            return Err(bad(format!("{} trailing bytes", bytes.len() - used)));
+        }
+        Ok(snap)
+    }
+}
+
+impl<S: Scalar> World<S> {
+    /// The world's complete state.
+    pub fn snapshot(&self) -> Snapshot<S> {
+        let n = &self.nodes;
+        let s = &self.springs;
+        Snapshot {
+            format: SNAPSHOT_FORMAT,
+            scalar: S::NAME.to_owned(),
+            dt: self.dt,
+            tick: self.tick,
+            ids_issued: [n.ids.issued(), s.ids.issued(), self.structures.ids.issued()],
+            nodes: (0..n.len()).map(|i| (n.id[i], n.row(i))).collect(),
+            springs: (0..s.len())
+                .map(|i| SpringRow {
+                    id: s.id[i],
+                    ends: s.ends[i].map(|e| n.id[e as usize]),
+                    rest: s.rest[i],
+                    params: s.params[i],
+                })
+                .collect(),
+            structures: self.structures.id.clone(),
+            node_columns: self.node_columns.encode(),
+            structure_columns: self.structure_columns.encode(),
+            external: self.external.clone(),
+        }
+    }
+
+    /// Replaces this world's state with the snapshot's. The snapshot must have been taken of a
+    /// world with the same columns attached. On error, nothing changes.
+    pub fn restore(&mut self, snap: &Snapshot<S>) -> Result<(), Error> {
+        let bad = |e: String| Error::Snapshot(e);
+        if snap.format != SNAPSHOT_FORMAT {
+            return Err(bad(format!("format {} (this build reads {SNAPSHOT_FORMAT})", snap.format)));
+        }
+        if snap.scalar != S::NAME {
+            return Err(bad(format!("taken with scalar {}, restoring into {}", snap.scalar, S::NAME)));
+        }
+        let mut w = World::new(snap.dt)?;
+        w.tick = snap.tick;
+        let [node_ids, spring_ids, structure_ids] = snap.ids_issued;
+        let duplicate = |what: &str| bad(format!("{what} ids repeat or exceed the issued count"));
+
+        w.structures.id = snap.structures.clone();
+        w.structures.ids = IdTable::rebuild(&w.structures.id, structure_ids)
+            .ok_or_else(|| duplicate("structure"))?;
+
+        for &(id, row) in &snap.nodes {
+            w.structure_slot(row.structure)?;
+            crate::error::check(row.mass > S::ZERO, "mass", row.mass, "must be greater than 0")?;
+            crate::error::check(row.radius >= S::ZERO, "radius", row.radius, "must be at least 0")?;
+            w.nodes.push(id, row);
+        }
+        w.nodes.ids = IdTable::rebuild(&w.nodes.id, node_ids).ok_or_else(|| duplicate("node"))?;
+
+        for row in &snap.springs {
+            let [a, b] = row.ends;
+            let (sa, sb) = (w.node_slot(a)?, w.node_slot(b)?);
+            if a == b {
+                return Err(Error::SelfSpring(a));
+            }
+            if w.nodes.structure[sa] != w.nodes.structure[sb] {
+                return Err(Error::CrossStructureSpring { a, b });
+            }
+            crate::error::check(row.rest > S::ZERO, "rest length", row.rest, "must be greater than 0")?;
+            row.params.validate()?;
+            w.springs.push(row.id, [sa as u32, sb as u32], row.rest, row.params);
+        }
+        w.springs.ids =
+            IdTable::rebuild(&w.springs.id, spring_ids).ok_or_else(|| duplicate("spring"))?;
+
+        for &(id, _) in &snap.external {
+            w.node_slot(id)?;
+        }
+        w.external = snap.external.clone();
+
+        w.node_columns = self.node_columns.clone();
+        w.node_columns.decode(&snap.node_columns, w.nodes.len())?;
+        w.structure_columns = self.structure_columns.clone();
+        w.structure_columns.decode(&snap.structure_columns, w.structures.len())?;
+        *self = w;
+        Ok(())
+    }
+}

@@ -1,0 +1,117 @@
+//! Spring storage (struct of arrays) and the parameters a spring is made with.
+
+use crate::error::{Error, check};
+use crate::ids::IdTable;
+use crate::nodes::permute;
+use crate::{Scalar, SpringId};
+use serde::{Deserialize, Serialize};
+
+/// How a spring behaves: the seed's `k` and `s`, and when it breaks.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "S: Scalar")]
+pub struct SpringParams<S> {
+    /// Stiffness `k` (force per unit of stretch), at least zero.
+    pub stiffness: S,
+    /// Damping `s` (force per unit of stretching speed), at least zero.
+    pub damping: S,
+    /// The spring breaks when stretched past `break_ratio` times its rest length (greater than
+    /// one); `None` never breaks. Read by the destruction effect.
+    pub break_ratio: Option<S>,
+}
+
+impl<S: Scalar> SpringParams<S> {
+    /// An unbreakable spring.
+    pub fn new(stiffness: S, damping: S) -> Self {
+        Self { stiffness, damping, break_ratio: None }
+    }
+
+    /// The same spring, breaking past `ratio` times its rest length.
+    pub fn breaking_at(self, ratio: S) -> Self {
+        Self { break_ratio: Some(ratio), ..self }
+    }
+
+    pub(crate) fn validate(&self) -> Result<(), Error> {
+        check(self.stiffness >= S::ZERO, "stiffness", self.stiffness, "must be at least 0")?;
+        check(self.damping >= S::ZERO, "damping", self.damping, "must be at least 0")?;
+        if let Some(r) = self.break_ratio {
+            check(r > S::ONE, "break ratio", r, "must be greater than 1")?;
+        }
+        Ok(())
+    }
+}
+
+/// All springs of a world, one array per attribute, indexed by storage slot.
+#[derive(Clone, Debug, Default)]
+pub struct Springs<S> {
+    pub(crate) id: Vec<SpringId>,
+    /// The storage slots of the two nodes; kept in step with node moves, for the hot loop.
+    pub(crate) ends: Vec<[u32; 2]>,
+    pub(crate) rest: Vec<S>,
+    pub(crate) params: Vec<SpringParams<S>>,
+    pub(crate) ids: IdTable,
+}
+
+impl<S: Scalar> Springs<S> {
+    /// Number of live springs.
+    pub fn len(&self) -> usize {
+        self.id.len()
+    }
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.id.is_empty()
+    }
+    /// The storage slot of a spring, or `None` if it is gone.
+    pub fn slot(&self, id: SpringId) -> Option<usize> {
+        self.ids.slot(id)
+    }
+    /// Spring ids, by slot.
+    pub fn ids(&self) -> &[SpringId] {
+        &self.id
+    }
+    /// The node slots each spring joins, by slot.
+    pub fn ends(&self) -> &[[u32; 2]] {
+        &self.ends
+    }
+    /// Rest lengths, by slot.
+    pub fn rest_lengths(&self) -> &[S] {
+        &self.rest
+    }
+    /// Parameters, by slot.
+    pub fn params(&self) -> &[SpringParams<S>] {
+        &self.params
+    }
+
+    pub(crate) fn push(&mut self, id: SpringId, ends: [u32; 2], rest: S, params: SpringParams<S>) {
+        self.id.push(id);
+        self.ends.push(ends);
+        self.rest.push(rest);
+        self.params.push(params);
+    }
+
+    /// Removes the springs at the slots for which `keep` is false, keeping the rest in order.
+    pub(crate) fn retain(&mut self, mut keep: impl FnMut(usize) -> bool) {
+        let mut order = Vec::with_capacity(self.len());
+        for slot in 0..self.len() {
+            if keep(slot) {
+                order.push(slot);
+            } else {
+                self.ids.retire(self.id[slot]);
+            }
+        }
+        if order.len() != self.len() {
+            self.permute(&order);
+        }
+    }
+
+    /// Reorders storage so that new slot `i` holds the spring at old slot `order[i]`; springs
+    /// whose slot is not in `order` must already be retired.
+    pub(crate) fn permute(&mut self, order: &[usize]) {
+        permute(&mut self.id, order);
+        permute(&mut self.ends, order);
+        permute(&mut self.rest, order);
+        permute(&mut self.params, order);
+        for (slot, &id) in self.id.iter().enumerate() {
+            self.ids.moved(id, slot);
+        }
+    }
+}

@@ -1,0 +1,289 @@
+//! The world: every node, spring and structure, and the operations that add and read them.
+
+use crate::columns::{Column, ColumnValue, Columns};
+use crate::error::{Error, check};
+use crate::nodes::NodeRow;
+use crate::{NodeId, Nodes, Scalar, SpringId, SpringParams, Springs, StructureId, Structures, Vec3};
+
+/// A node to add: where it is, how it moves, how heavy and how big it is.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Node<S> {
+    /// Position.
+    pub pos: Vec3<S>,
+    /// Velocity.
+    pub vel: Vec3<S>,
+    /// Mass, greater than zero.
+    pub mass: S,
+    /// Collision radius, at least zero.
+    pub radius: S,
+    /// Whether the node ignores gravity.
+    pub anchored: bool,
+}
+
+impl<S: Scalar> Node<S> {
+    /// A node at rest at `pos` with mass `mass`, radius zero, not anchored.
+    pub fn new(pos: Vec3<S>, mass: S) -> Self {
+        Self { pos, vel: Vec3::ZERO, mass, radius: S::ZERO, anchored: false }
+    }
+}
+
+/// The state of a simulation: nodes, springs, structures, their attached columns, the clock.
+///
+/// A world holds no behaviour; a [`crate::Simulation`] pairs it with the pipeline of effects
+/// that steps it. Everything here is addressed by stable id. Storage order is an internal
+/// matter: [`World::reorder_nodes`] and friends may change it, and nothing observable through
+/// ids, the hash or (for [`crate::Fixed`]) the future of the world depends on it.
+#[derive(Clone, Debug)]
+pub struct World<S: Scalar> {
+    pub(crate) dt: S,
+    pub(crate) tick: u64,
+    pub(crate) nodes: Nodes<S>,
+    pub(crate) springs: Springs<S>,
+    pub(crate) structures: Structures,
+    pub(crate) node_columns: Columns,
+    pub(crate) structure_columns: Columns,
+    /// Forces to apply in the next step only (player inputs), by node.
+    pub(crate) external: Vec<(NodeId, Vec3<S>)>,
+}
+
+impl<S: Scalar> World<S> {
+    /// An empty world stepping `dt` per tick; `dt` must be positive.
+    pub fn new(dt: S) -> Result<Self, Error> {
+        check(dt > S::ZERO, "time step", dt, "must be greater than 0")?;
+        Ok(Self {
+            dt,
+            tick: 0,
+            nodes: Nodes::default(),
+            springs: Springs::default(),
+            structures: Structures::default(),
+            node_columns: Columns::default(),
+            structure_columns: Columns::default(),
+            external: Vec::new(),
+        })
+    }
+
+    /// The time step.
+    pub fn dt(&self) -> S {
+        self.dt
+    }
+    /// How many steps have run.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+    /// All nodes, by storage slot.
+    pub fn nodes(&self) -> &Nodes<S> {
+        &self.nodes
+    }
+    /// All nodes, with their kinematic state writable.
+    pub fn nodes_mut(&mut self) -> &mut Nodes<S> {
+        &mut self.nodes
+    }
+    /// All springs, by storage slot.
+    pub fn springs(&self) -> &Springs<S> {
+        &self.springs
+    }
+    /// All structures, by storage slot.
+    pub fn structures(&self) -> &Structures {
+        &self.structures
+    }
+
+    /// A new, empty structure.
+    pub fn add_structure(&mut self) -> Result<StructureId, Error> {
+        let slot = self.structures.len();
+        let id = self.structures.ids.issue(slot).ok_or(Error::IdsExhausted("structure"))?;
+        self.structures.id.push(id);
+        self.structure_columns.push_default();
+        Ok(id)
+    }
+
+    /// Adds a node to `structure`.
+    pub fn add_node(&mut self, structure: StructureId, node: Node<S>) -> Result<NodeId, Error> {
+        self.structure_slot(structure)?;
+        check(node.mass > S::ZERO, "mass", node.mass, "must be greater than 0")?;
+        check(node.radius >= S::ZERO, "radius", node.radius, "must be at least 0")?;
+        let slot = self.nodes.len();
+        let id = self.nodes.ids.issue(slot).ok_or(Error::IdsExhausted("node"))?;
+        let row = NodeRow {
+            pos: node.pos,
+            vel: node.vel,
+            mass: node.mass,
+            radius: node.radius,
+            anchored: node.anchored,
+            structure,
+        };
+        self.nodes.push(id, row);
+        self.node_columns.push_default();
+        Ok(id)
+    }
+
+    /// A spring between two nodes of one structure, at rest in their current positions.
+    pub fn add_spring(
+        &mut self,
+        a: NodeId,
+        b: NodeId,
+        params: SpringParams<S>,
+    ) -> Result<SpringId, Error> {
+        let rest = self.distance(a, b)?;
+        self.add_spring_with_rest(a, b, rest, params)
+    }
+
+    /// A spring between two nodes of one structure with the given rest length.
+    pub fn add_spring_with_rest(
+        &mut self,
+        a: NodeId,
+        b: NodeId,
+        rest: S,
+        params: SpringParams<S>,
+    ) -> Result<SpringId, Error> {
+        let (sa, sb) = (self.node_slot(a)?, self.node_slot(b)?);
+        if a == b {
+            return Err(Error::SelfSpring(a));
+        }
+        if self.nodes.structure[sa] != self.nodes.structure[sb] {
+            return Err(Error::CrossStructureSpring { a, b });
+        }
+        check(rest > S::ZERO, "rest length", rest, "must be greater than 0")?;
+        params.validate()?;
+        let slot = self.springs.len();
+        let id = self.springs.ids.issue(slot).ok_or(Error::IdsExhausted("spring"))?;
+        self.springs.push(id, [sa as u32, sb as u32], rest, params);
+        Ok(id)
+    }
+
+    /// The distance between two nodes.
+    pub fn distance(&self, a: NodeId, b: NodeId) -> Result<S, Error> {
+        Ok((self.position(b)? - self.position(a)?).length())
+    }
+
+    /// A node's position.
+    pub fn position(&self, id: NodeId) -> Result<Vec3<S>, Error> {
+        Ok(self.nodes.pos[self.node_slot(id)?])
+    }
+    /// A node's velocity.
+    pub fn velocity(&self, id: NodeId) -> Result<Vec3<S>, Error> {
+        Ok(self.nodes.vel[self.node_slot(id)?])
+    }
+    /// Moves a node.
+    pub fn set_position(&mut self, id: NodeId, pos: Vec3<S>) -> Result<(), Error> {
+        let slot = self.node_slot(id)?;
+        self.nodes.pos[slot] = pos;
+        Ok(())
+    }
+    /// Sets a node's velocity.
+    pub fn set_velocity(&mut self, id: NodeId, vel: Vec3<S>) -> Result<(), Error> {
+        let slot = self.node_slot(id)?;
+        self.nodes.vel[slot] = vel;
+        Ok(())
+    }
+    /// The structure a node belongs to.
+    pub fn structure_of(&self, id: NodeId) -> Result<StructureId, Error> {
+        Ok(self.nodes.structure[self.node_slot(id)?])
+    }
+    /// Whether the node still exists.
+    pub fn contains_node(&self, id: NodeId) -> bool {
+        self.nodes.slot(id).is_some()
+    }
+
+    /// The nodes of a structure, in id order.
+    pub fn nodes_of(&self, structure: StructureId) -> Result<Vec<NodeId>, Error> {
+        self.structure_slot(structure)?;
+        Ok(self
+            .nodes
+            .ids
+            .live_slots()
+            .filter(|&s| self.nodes.structure[s] == structure)
+            .map(|s| self.nodes.id[s])
+            .collect())
+    }
+
+    /// Anchors (exempts from gravity) or frees every node of a structure.
+    pub fn set_anchored(&mut self, structure: StructureId, anchored: bool) -> Result<(), Error> {
+        self.structure_slot(structure)?;
+        for (flag, &s) in self.nodes.anchored.iter_mut().zip(&self.nodes.structure) {
+            if s == structure {
+                *flag = anchored;
+            }
+        }
+        Ok(())
+    }
+
+    /// Pushes on a node with `force` during the next step only: what a player input becomes.
+    /// Several pushes on one node add up. Applied by the external-forces effect.
+    pub fn apply_force(&mut self, id: NodeId, force: Vec3<S>) -> Result<(), Error> {
+        self.node_slot(id)?;
+        self.external.push((id, force));
+        Ok(())
+    }
+
+    /// The forces waiting for the next step.
+    pub fn pending_forces(&self) -> &[(NodeId, Vec3<S>)] {
+        &self.external
+    }
+
+    /// Attaches a per-node column named `name`, every node starting at `default`.
+    pub fn attach_node_column<T: ColumnValue>(
+        &mut self,
+        name: &str,
+        default: T,
+    ) -> Result<Column<T>, Error> {
+        self.node_columns.attach("node", name, default, self.nodes.len())
+    }
+    /// The per-node column `name`, if attached with type `T`: an effect re-finds its data here.
+    pub fn find_node_column<T: ColumnValue>(&self, name: &str) -> Option<Column<T>> {
+        self.node_columns.find(name)
+    }
+    /// A node column's values, by node slot.
+    pub fn node_column<T: ColumnValue>(&self, key: Column<T>) -> Result<&[T], Error> {
+        self.node_columns.get(key)
+    }
+    /// A node column's values writable, with the nodes beside them, for an effect's loop.
+    pub fn node_column_mut<T: ColumnValue>(
+        &mut self,
+        key: Column<T>,
+    ) -> Result<(&mut [T], &mut Nodes<S>), Error> {
+        Ok((self.node_columns.get_mut(key)?, &mut self.nodes))
+    }
+    /// One node's value in a node column.
+    pub fn node_value<T: ColumnValue>(&self, key: Column<T>, id: NodeId) -> Result<&T, Error> {
+        Ok(&self.node_columns.get(key)?[self.node_slot(id)?])
+    }
+
+    /// Attaches a per-structure column named `name`, every structure starting at `default`.
+    pub fn attach_structure_column<T: ColumnValue>(
+        &mut self,
+        name: &str,
+        default: T,
+    ) -> Result<Column<T>, Error> {
+        self.structure_columns.attach("structure", name, default, self.structures.len())
+    }
+    /// The per-structure column `name`, if attached with type `T`.
+    pub fn find_structure_column<T: ColumnValue>(&self, name: &str) -> Option<Column<T>> {
+        self.structure_columns.find(name)
+    }
+    /// A structure column's values, by structure slot.
+    pub fn structure_column<T: ColumnValue>(&self, key: Column<T>) -> Result<&[T], Error> {
+        self.structure_columns.get(key)
+    }
+    /// A structure column's values writable, with the nodes beside them.
+    pub fn structure_column_mut<T: ColumnValue>(
+        &mut self,
+        key: Column<T>,
+    ) -> Result<(&mut [T], &Structures, &mut Nodes<S>), Error> {
+        Ok((self.structure_columns.get_mut(key)?, &self.structures, &mut self.nodes))
+    }
+    /// One structure's value in a structure column.
+    pub fn structure_value<T: ColumnValue>(
+        &self,
+        key: Column<T>,
+        id: StructureId,
+    ) -> Result<&T, Error> {
+        Ok(&self.structure_columns.get(key)?[self.structure_slot(id)?])
+    }
+
+    pub(crate) fn node_slot(&self, id: NodeId) -> Result<usize, Error> {
+        self.nodes.slot(id).ok_or(Error::NodeGone(id))
+    }
+    pub(crate) fn structure_slot(&self, id: StructureId) -> Result<usize, Error> {
+        self.structures.slot(id).ok_or(Error::StructureGone(id))
+    }
+}
