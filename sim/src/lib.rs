@@ -31,6 +31,7 @@ mod hash;
 mod ids;
 mod nodes;
 mod scalar;
+pub mod scenarios;
 mod simulation;
 mod snapshot;
 mod springs;
