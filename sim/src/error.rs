@@ -43,8 +43,8 @@ pub enum Error {
         /// What is wrong with it.
         detail: String,
     },
-    /// Every id of a kind has been issued; ids are never reused.
-    #[error("all 2^32 - 1 {0} ids have been issued")]
+    /// Every id of a kind has been issued ([`crate::MAX_IDS`]); ids are never reused.
+    #[error("all {max} {0} ids have been issued; ids are never reused", max = crate::MAX_IDS)]
     IdsExhausted(&'static str),
     /// An effect was placed before one of an earlier stage.
     #[error("effect `{effect}` ({stage:?}) cannot follow `{after}` ({after_stage:?})")]

@@ -62,6 +62,10 @@ pub(crate) trait StableId: Copy + Ord {
 
 const GONE: u32 = u32::MAX;
 
+/// The most ids of one kind a world issues over its life (2^28), which also bounds the
+/// memory a snapshot from an untrusted peer can make a restore allocate.
+pub const MAX_IDS: u32 = 1 << 28;
+
 /// Maps ids to storage slots; ids are the table's indices, so lookup is one array read.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct IdTable {
@@ -69,9 +73,9 @@ pub(crate) struct IdTable {
 }
 
 impl IdTable {
-    /// Issues the next id, stored at `slot`; `None` once 2³² - 1 ids have been issued.
+    /// Issues the next id, stored at `slot`; `None` once [`MAX_IDS`] have been issued.
     pub(crate) fn issue<I: StableId>(&mut self, slot: usize) -> Option<I> {
-        let index = u32::try_from(self.slots.len()).ok().filter(|&i| i != GONE)?;
+        let index = u32::try_from(self.slots.len()).ok().filter(|&i| i < MAX_IDS)?;
         self.slots.push(slot as u32);
         Some(I::from_index(index))
     }
@@ -106,8 +110,11 @@ impl IdTable {
     }
 
     /// Rebuilds the table from the ids stored at each slot, with `issued` ids handed out so far.
-    /// `None` if an id repeats or is not below `issued`.
+    /// `None` if an id repeats or is not below `issued`, or `issued` exceeds [`MAX_IDS`].
     pub(crate) fn rebuild<I: StableId>(ids: &[I], issued: u32) -> Option<Self> {
+        if issued > MAX_IDS {
+            return None;
+        }
         let mut slots = vec![GONE; issued as usize];
         for (slot, id) in ids.iter().enumerate() {
             let entry = slots.get_mut(id.index())?;

@@ -43,7 +43,7 @@ mod world;
 pub use build::{Bracing, Lattice, LatticeNodes, Rotation};
 pub use columns::{Column, ColumnValue};
 pub use error::Error;
-pub use ids::{NodeId, SpringId, StructureId};
+pub use ids::{MAX_IDS, NodeId, SpringId, StructureId};
 pub use nodes::{Kinematics, Nodes};
 pub use scalar::{Fixed, Scalar};
 pub use simulation::Simulation;

@@ -143,7 +143,7 @@ impl Scalar for Fixed {
     }
 
     fn from_f64(x: f64) -> Self {
-        Self(I32F32::saturating_from_num(x))
+        if x.is_nan() { Self::ZERO } else { Self(I32F32::saturating_from_num(x)) }
     }
 
     fn to_f64(self) -> f64 {

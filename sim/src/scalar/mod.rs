@@ -51,7 +51,7 @@ pub trait Scalar:
     fn from_int(n: i32) -> Self;
     /// `num / den`, rounded toward zero for [`Fixed`]; zero when `den` is zero.
     fn from_ratio(num: i64, den: i64) -> Self;
-    /// The nearest value to `x` (saturating for [`Fixed`]). Meant for setting scenes up and for
+    /// The nearest value to `x` (saturating for [`Fixed`], NaN giving zero). Meant for setting scenes up and for
     /// tests: the conversion is exact and platform independent, but keep it out of the step.
     fn from_f64(x: f64) -> Self;
     /// The value as an `f64`, for rendering and reports; never fed back into the simulation.

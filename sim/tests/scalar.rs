@@ -1,0 +1,107 @@
+//! The fixed-point scalar: exact roots, total (never panicking) arithmetic, and conversions.
+
+use proptest::prelude::*;
+use springlock_sim::exact::{isqrt_u128, recip_bits};
+use springlock_sim::{Fixed, Scalar};
+
+fn fx(bits: i64) -> Fixed {
+    Fixed::from_bits(bits)
+}
+
+proptest! {
+    #[test]
+    fn isqrt_is_the_exact_floor_root(n in any::<u128>()) {
+        prop_assert_eq!(isqrt_u128(n), n.isqrt());
+    }
+
+    #[test]
+    fn isqrt_is_exact_on_the_float_guided_range(n in 0u128..(1 << 104)) {
+        prop_assert_eq!(isqrt_u128(n), n.isqrt());
+    }
+
+    #[test]
+    fn isqrt_is_exact_near_perfect_squares(r in 0u64.., delta in -2i64..=2) {
+        let n = (u128::from(r) * u128::from(r)).saturating_add_signed(i128::from(delta));
+        prop_assert_eq!(isqrt_u128(n), n.isqrt());
+    }
+
+    #[test]
+    fn recip_is_the_exact_floor_quotient(d in 1u64..) {
+        prop_assert_eq!(recip_bits(d), (1u128 << 64) / u128::from(d));
+    }
+
+    #[test]
+    fn recip_is_exact_for_short_and_typical_lengths(d in 1u64..(1 << 40)) {
+        prop_assert_eq!(recip_bits(d), (1u128 << 64) / u128::from(d));
+    }
+
+    #[test]
+    fn hypot3_is_the_exact_floor_length(x in any::<i64>(), y in any::<i64>(), z in any::<i32>()) {
+        let sq = |v: i64| u128::from(v.unsigned_abs()).pow(2);
+        let want = (sq(x) + sq(y) + sq(i64::from(z))).isqrt().min(i64::MAX as u128) as i64;
+        prop_assert_eq!(Fixed::hypot3(fx(x), fx(y), fx(i64::from(z))).to_bits(), want);
+    }
+
+    #[test]
+    fn arithmetic_wraps_instead_of_panicking(a in any::<i64>(), b in any::<i64>()) {
+        let (x, y) = (fx(a), fx(b));
+        prop_assert_eq!((x + y).to_bits(), a.wrapping_add(b));
+        prop_assert_eq!((x - y).to_bits(), a.wrapping_sub(b));
+        prop_assert_eq!((-x).to_bits(), a.wrapping_neg());
+        let product = (i128::from(a) * i128::from(b)) >> 32;
+        prop_assert_eq!((x * y).to_bits(), product as i64);
+        // Division, reciprocal and roots are total too.
+        let _ = (x.div(y), x.recip(), x.sqrt(), x.sin_cos());
+    }
+
+    #[test]
+    fn addition_is_associative_so_force_sums_ignore_order(a in any::<i64>(), b in any::<i64>(), c in any::<i64>()) {
+        prop_assert_eq!((fx(a) + fx(b)) + fx(c), fx(a) + (fx(b) + fx(c)));
+    }
+}
+
+#[test]
+fn roots_and_reciprocals_of_simple_values() {
+    assert_eq!(Fixed::from_int(9).sqrt(), Fixed::from_int(3));
+    assert_eq!(Fixed::from_int(4).recip(), Fixed::from_ratio(1, 4));
+    assert_eq!(Fixed::from_int(-4).recip(), Fixed::from_ratio(-1, 4));
+    assert_eq!(Fixed::hypot3(Fixed::from_int(2), Fixed::from_int(3), Fixed::from_int(6)), Fixed::from_int(7));
+    assert_eq!(Fixed::ZERO.recip(), Fixed::ZERO);
+    assert_eq!(Fixed::from_int(-1).sqrt(), Fixed::ZERO);
+    assert_eq!(Fixed::ULP.recip(), Fixed::MAX, "1/ulp saturates");
+    assert_eq!(Fixed::ONE.div(Fixed::ZERO), Fixed::ZERO);
+}
+
+#[test]
+fn ratios_round_toward_zero() {
+    assert_eq!(Fixed::from_ratio(1, 3).to_bits(), (1i64 << 32) / 3);
+    assert_eq!(Fixed::from_ratio(-1, 3).to_bits(), -((1i64 << 32) / 3));
+    assert_eq!(Fixed::from_ratio(5, 0), Fixed::ZERO);
+    assert_eq!(Fixed::from_ratio(i64::MAX, 1), Fixed::MAX, "saturates");
+}
+
+#[test]
+fn multiplication_rounds_toward_negative_infinity() {
+    // 1.5 ulp is not representable: -(a*b) and (-a)*b differ by one ulp.
+    let (a, b) = (Fixed::from_bits(3), Fixed::from_ratio(1, 2));
+    assert_eq!((a * b).to_bits(), 1);
+    assert_eq!(((-a) * b).to_bits(), -2);
+}
+
+#[test]
+fn float_conversions_are_exact_where_representable() {
+    assert_eq!(Fixed::from_f64(0.25), Fixed::from_ratio(1, 4));
+    assert_eq!(Fixed::from_f64(-3.5).to_f64(), -3.5);
+    assert_eq!(Fixed::from_f64(f64::NAN), Fixed::ZERO);
+    assert_eq!(Fixed::from_f64(1e300), Fixed::MAX);
+}
+
+#[test]
+fn serialises_as_raw_bits() {
+    let x = Fixed::from_bits(-123_456_789_012);
+    let config = bincode::config::standard().with_fixed_int_encoding().with_little_endian();
+    let bytes = bincode::serde::encode_to_vec(x, config).unwrap();
+    assert_eq!(bytes, (-123_456_789_012i64).to_le_bytes());
+    let (back, _): (Fixed, usize) = bincode::serde::decode_from_slice(&bytes, config).unwrap();
+    assert_eq!(back, x);
+}

@@ -1,0 +1,122 @@
+//! Snapshots restore a world bit-exactly, and refuse malformed or hostile input.
+
+mod common;
+
+use proptest::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use springlock_sim::scenarios::{cube_on_plate, spinning_bar};
+use springlock_sim::{Error, Fixed, Pipeline, Snapshot};
+
+#[test]
+fn restored_at_a_random_tick_continues_identically_for_500_steps() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    for _ in 0..3 {
+        let at = rng.random_range(1..400);
+        let mut original = spinning_bar::<Fixed>(Pipeline::standard).unwrap();
+        original.run_to(at);
+        let bytes = original.sim.snapshot().to_bytes();
+
+        let mut restored = spinning_bar::<Fixed>(Pipeline::standard).unwrap();
+        restored.sim.restore(&Snapshot::from_bytes(&bytes).unwrap()).unwrap();
+        assert_eq!(restored.sim.world().tick(), at);
+        assert_eq!(restored.sim.state_hash(), original.sim.state_hash());
+        for _ in 0..500 {
+            original.step();
+            restored.step();
+            assert_eq!(restored.sim.state_hash(), original.sim.state_hash(), "after tick {at}");
+        }
+    }
+}
+
+#[test]
+fn keeps_storage_order_so_float_worlds_restore_exactly_too() {
+    let mut original = cube_on_plate::<f64>(Pipeline::standard).unwrap();
+    common::shuffle_storage(original.sim.world_mut(), 3);
+    original.run_to(100);
+    let mut restored = cube_on_plate::<f64>(Pipeline::standard).unwrap();
+    restored.sim.restore(&original.sim.snapshot()).unwrap();
+    original.run_to(400);
+    restored.run_to(400);
+    assert_eq!(restored.sim.state_hash(), original.sim.state_hash());
+    assert_eq!(restored.sim.world().nodes().positions(), original.sim.world().nodes().positions());
+}
+
+#[test]
+fn pending_inputs_are_part_of_the_snapshot() {
+    let mut original = spinning_bar::<Fixed>(Pipeline::standard).unwrap();
+    let node = original.sim.world().nodes().ids()[5];
+    original.sim.world_mut().apply_force(node, springlock_sim::Vec3::from_int(3, 0, 0)).unwrap();
+    let mut restored = spinning_bar::<Fixed>(Pipeline::standard).unwrap();
+    restored.sim.restore(&original.sim.snapshot()).unwrap();
+    assert_eq!(restored.sim.state_hash(), original.sim.state_hash());
+    original.sim.step();
+    restored.sim.step();
+    assert_eq!(restored.sim.state_hash(), original.sim.state_hash());
+}
+
+fn snapshot_bytes() -> Vec<u8> {
+    let mut scene = cube_on_plate::<Fixed>(Pipeline::standard).unwrap();
+    scene.run_to(10);
+    scene.sim.snapshot().to_bytes()
+}
+
+#[test]
+fn truncated_or_padded_bytes_are_refused() {
+    let bytes = snapshot_bytes();
+    for cut in [0, 1, 8, bytes.len() / 2, bytes.len() - 1] {
+        assert!(matches!(Snapshot::<Fixed>::from_bytes(&bytes[..cut]), Err(Error::Snapshot(_))));
+    }
+    let mut padded = bytes.clone();
+    padded.push(0);
+    assert!(matches!(Snapshot::<Fixed>::from_bytes(&padded), Err(Error::Snapshot(_))));
+}
+
+#[test]
+fn oversized_input_is_refused_before_decoding() {
+    let huge = vec![0u8; springlock_sim::MAX_SNAPSHOT_BYTES + 1];
+    assert!(matches!(Snapshot::<Fixed>::from_bytes(&huge), Err(Error::Snapshot(_))));
+}
+
+#[test]
+fn a_hostile_length_prefix_does_not_allocate_or_panic() {
+    // format 1, scalar name claiming 2^60 bytes.
+    let mut bytes = 1u32.to_le_bytes().to_vec();
+    bytes.extend((1u64 << 60).to_le_bytes());
+    assert!(Snapshot::<Fixed>::from_bytes(&bytes).is_err());
+}
+
+#[test]
+fn a_snapshot_of_another_scalar_is_refused() {
+    let floats = cube_on_plate::<f64>(Pipeline::standard).unwrap().sim.snapshot().to_bytes();
+    let err = match Snapshot::<Fixed>::from_bytes(&floats) {
+        Ok(snap) => cube_on_plate::<Fixed>(Pipeline::standard).unwrap().sim.restore(&snap),
+        Err(e) => Err(e),
+    };
+    assert!(matches!(err, Err(Error::Snapshot(_))), "{err:?}");
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+
+    /// Any byte flipped or garbled: an error or a valid restore, never a panic, and a failed
+    /// restore leaves the world as it was.
+    #[test]
+    fn corrupted_bytes_never_panic(index in any::<prop::sample::Index>(), byte in any::<u8>()) {
+        let mut bytes = snapshot_bytes();
+        let i = index.index(bytes.len());
+        bytes[i] = byte;
+        let mut scene = spinning_bar::<Fixed>(Pipeline::standard).unwrap();
+        let before = scene.sim.state_hash();
+        if let Ok(snap) = Snapshot::<Fixed>::from_bytes(&bytes) {
+            if scene.sim.restore(&snap).is_err() {
+                prop_assert_eq!(scene.sim.state_hash(), before);
+            }
+        }
+    }
+
+    #[test]
+    fn random_bytes_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..512)) {
+        let _ = Snapshot::<Fixed>::from_bytes(&bytes);
+    }
+}
