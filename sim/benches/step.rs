@@ -1,1 +1,93 @@
-fn main() {}
+//! Step throughput: spring updates per second for each scalar, the price of determinism
+//! (fixed / f64), and what hashing every tick costs relative to a step.
+//!
+//! `cargo bench -p springlock-sim --bench step` (add `-- --quick` for a shorter run). Each
+//! lattice is fully braced (13 springs per inner node), stepped by spring forces with damping
+//! and symplectic Euler, on one thread. Figures are the median of several timed batches.
+
+use springlock_sim::{
+    Bracing, Fixed, Lattice, Pipeline, Scalar, Simulation, SpringForces, SpringParams,
+    SymplecticEuler, Vec3, World,
+};
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+struct Figures {
+    springs: usize,
+    step: Duration,
+    hash: Duration,
+}
+
+fn lattice_sim<S: Scalar>(n: u32) -> Simulation<S> {
+    let mut world = World::new(S::from_ratio(1, 60)).unwrap();
+    let springs = SpringParams::new(S::from_int(500), S::from_int(2));
+    let lattice = Lattice::new([n; 3], S::ONE, S::ONE, springs).braced(Bracing::Both);
+    let nodes = world.add_lattice(&lattice).unwrap();
+    // Set it wobbling so the loop sees real, changing forces.
+    for (i, &id) in nodes.nodes().iter().enumerate() {
+        let wobble = S::from_ratio((i % 7) as i64 - 3, 100);
+        world
+            .set_velocity(id, Vec3::new(wobble, -wobble, wobble))
+            .unwrap();
+    }
+    let pipeline =
+        Pipeline::from_effects(vec![Box::new(SpringForces), Box::new(SymplecticEuler)]).unwrap();
+    Simulation::new(world, pipeline).unwrap()
+}
+
+/// The median time of `f` over `batches` batches of `reps` calls.
+fn median(batches: usize, reps: u32, mut f: impl FnMut()) -> Duration {
+    let mut times: Vec<Duration> = (0..batches)
+        .map(|_| {
+            let start = Instant::now();
+            for _ in 0..reps {
+                f();
+            }
+            start.elapsed() / reps
+        })
+        .collect();
+    times.sort();
+    times[times.len() / 2]
+}
+
+fn measure<S: Scalar>(n: u32, quick: bool) -> Figures {
+    let mut sim = lattice_sim::<S>(n);
+    let springs = sim.world().springs().len();
+    let reps = (4_000_000 / springs as u32).clamp(1, 1000);
+    let batches = if quick { 3 } else { 9 };
+    sim.run(3);
+    let step = median(batches, reps, || sim.step());
+    let hash = median(batches, reps, || {
+        black_box(sim.state_hash());
+    });
+    Figures {
+        springs,
+        step,
+        hash,
+    }
+}
+
+fn main() {
+    let quick = std::env::args().any(|a| a == "--quick");
+    println!("scalar  lattice   springs   step (ms)   M spring updates/s   hash (ms)   hash/step");
+    for n in [10, 32] {
+        let mut rates = Vec::new();
+        for (name, f) in [
+            ("fixed", measure::<Fixed>(n, quick)),
+            ("f64", measure::<f64>(n, quick)),
+            ("f32", measure::<f32>(n, quick)),
+        ] {
+            let rate = f.springs as f64 / f.step.as_secs_f64() / 1e6;
+            rates.push(rate);
+            println!(
+                "{name:<7} {n:>2}^3 {:>12} {:>11.3} {:>20.1} {:>11.3} {:>10.1}%",
+                f.springs,
+                f.step.as_secs_f64() * 1e3,
+                rate,
+                f.hash.as_secs_f64() * 1e3,
+                100.0 * f.hash.as_secs_f64() / f.step.as_secs_f64(),
+            );
+        }
+        println!("fixed/f64 throughput at {n}^3: {:.2}", rates[0] / rates[1]);
+    }
+}

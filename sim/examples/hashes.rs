@@ -26,9 +26,25 @@ fn report<S: Scalar>(name: &str, mut scene: Scenario<S>, ticks: &[u64]) {
 
 fn main() -> Result<(), Error> {
     let ticks = [0, 60, 300, 600, 1200];
-    report("cube-on-plate", cube_on_plate::<Fixed>(Pipeline::standard)?, &ticks);
-    report("cube-on-plate", cube_on_plate::<f64>(Pipeline::standard)?, &ticks);
-    report("spinning-bar", spinning_bar::<Fixed>(Pipeline::standard)?, &ticks);
-    report("spinning-bar", spinning_bar::<f64>(Pipeline::standard)?, &ticks);
+    report(
+        "cube-on-plate",
+        cube_on_plate::<Fixed>(Pipeline::standard)?,
+        &ticks,
+    );
+    report(
+        "cube-on-plate",
+        cube_on_plate::<f64>(Pipeline::standard)?,
+        &ticks,
+    );
+    report(
+        "spinning-bar",
+        spinning_bar::<Fixed>(Pipeline::standard)?,
+        &ticks,
+    );
+    report(
+        "spinning-bar",
+        spinning_bar::<f64>(Pipeline::standard)?,
+        &ticks,
+    );
     Ok(())
 }

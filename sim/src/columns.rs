@@ -38,7 +38,9 @@ impl<T> std::fmt::Debug for Column<T> {
 /// The fixed encoding of column values, snapshots and hash input.
 pub(crate) fn encoding()
 -> bincode::config::Configuration<bincode::config::LittleEndian, bincode::config::Fixint> {
-    bincode::config::standard().with_little_endian().with_fixed_int_encoding()
+    bincode::config::standard()
+        .with_little_endian()
+        .with_fixed_int_encoding()
 }
 
 /// A column with its type erased, so the world can move rows without knowing what they hold.
@@ -112,13 +114,17 @@ pub(crate) struct Columns {
 
 impl Clone for Columns {
     fn clone(&self) -> Self {
-        Self { list: self.list.iter().map(|c| c.clone_box()).collect() }
+        Self {
+            list: self.list.iter().map(|c| c.clone_box()).collect(),
+        }
     }
 }
 
 impl std::fmt::Debug for Columns {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_list().entries(self.list.iter().map(|c| c.name())).finish()
+        f.debug_list()
+            .entries(self.list.iter().map(|c| c.name()))
+            .finish()
     }
 }
 
@@ -132,17 +138,33 @@ impl Columns {
         rows: usize,
     ) -> Result<Column<T>, Error> {
         if self.list.iter().any(|c| c.name() == name) {
-            return Err(Error::ColumnExists { kind, name: name.to_owned() });
+            return Err(Error::ColumnExists {
+                kind,
+                name: name.to_owned(),
+            });
         }
         let values = vec![default.clone(); rows];
-        self.list.push(Box::new(Typed { name: name.to_owned(), default, values }));
-        Ok(Column { index: self.list.len() - 1, _type: PhantomData })
+        self.list.push(Box::new(Typed {
+            name: name.to_owned(),
+            default,
+            values,
+        }));
+        Ok(Column {
+            index: self.list.len() - 1,
+            _type: PhantomData,
+        })
     }
 
     /// The column `name` if it is attached with type `T`.
     pub(crate) fn find<T: ColumnValue>(&self, name: &str) -> Option<Column<T>> {
         let index = self.list.iter().position(|c| c.name() == name)?;
-        self.list[index].as_any().is::<Typed<T>>().then_some(Column { index, _type: PhantomData })
+        self.list[index]
+            .as_any()
+            .is::<Typed<T>>()
+            .then_some(Column {
+                index,
+                _type: PhantomData,
+            })
     }
 
     pub(crate) fn get<T: ColumnValue>(&self, key: Column<T>) -> Result<&[T], Error> {
@@ -176,11 +198,18 @@ impl Columns {
 
     /// Every column as `(name, encoded values in slot order)`.
     pub(crate) fn encode(&self) -> Vec<(String, Vec<u8>)> {
-        self.list.iter().map(|c| (c.name().to_owned(), c.encode())).collect()
+        self.list
+            .iter()
+            .map(|c| (c.name().to_owned(), c.encode()))
+            .collect()
     }
 
     /// Replaces every column's values from `encoded`, which must name exactly these columns.
-    pub(crate) fn decode(&mut self, encoded: &[(String, Vec<u8>)], rows: usize) -> Result<(), Error> {
+    pub(crate) fn decode(
+        &mut self,
+        encoded: &[(String, Vec<u8>)],
+        rows: usize,
+    ) -> Result<(), Error> {
         if encoded.len() != self.list.len() {
             return Err(Error::Snapshot(format!(
                 "{} columns in the snapshot, {} attached",

@@ -20,30 +20,43 @@ impl<S: Scalar> World<S> {
 
     fn mean_strain(&self, f: impl Fn(S) -> S) -> S {
         let (n, s) = (&self.nodes, &self.springs);
-        let total = s.ends.iter().zip(&s.rest).fold(S::ZERO, |sum, (&[a, b], &rest)| {
-            let len = (n.pos[b as usize] - n.pos[a as usize]).length();
-            sum + f((len - rest).div(rest))
-        });
+        let total = s
+            .ends
+            .iter()
+            .zip(&s.rest)
+            .fold(S::ZERO, |sum, (&[a, b], &rest)| {
+                let len = (n.pos[b as usize] - n.pos[a as usize]).length();
+                sum + f((len - rest).div(rest))
+            });
         total.div(S::from_ratio(s.len() as i64, 1))
     }
 
     /// Total kinetic energy `Σ ½ m v²`.
     pub fn kinetic_energy(&self) -> S {
         let n = &self.nodes;
-        let twice = n.vel.iter().zip(&n.mass).fold(S::ZERO, |e, (&v, &m)| e + m * v.dot(v));
+        let twice = n
+            .vel
+            .iter()
+            .zip(&n.mass)
+            .fold(S::ZERO, |e, (&v, &m)| e + m * v.dot(v));
         twice * S::from_ratio(1, 2)
     }
 
     /// Total momentum `Σ m v`.
     pub fn momentum(&self) -> Vec3<S> {
         let n = &self.nodes;
-        n.vel.iter().zip(&n.mass).fold(Vec3::ZERO, |p, (&v, &m)| p + v * m)
+        n.vel
+            .iter()
+            .zip(&n.mass)
+            .fold(Vec3::ZERO, |p, (&v, &m)| p + v * m)
     }
 
     /// Total angular momentum about `point`: `Σ (x - point) × m v`.
     pub fn angular_momentum(&self, point: Vec3<S>) -> Vec3<S> {
         let n = &self.nodes;
-        (0..n.len()).fold(Vec3::ZERO, |l, i| l + (n.pos[i] - point).cross(n.vel[i] * n.mass[i]))
+        (0..n.len()).fold(Vec3::ZERO, |l, i| {
+            l + (n.pos[i] - point).cross(n.vel[i] * n.mass[i])
+        })
     }
 
     /// The sum of the force accumulator over all nodes: exactly zero after internal forces

@@ -62,7 +62,9 @@ impl<S: Scalar> World<S> {
 
     /// Rearranges spring storage into the order given, which must list every live spring once.
     pub fn reorder_springs(&mut self, order: &[SpringId]) -> Result<(), Error> {
-        let slots = permutation("springs", order, self.springs.len(), |id| self.springs.slot(id))?;
+        let slots = permutation("springs", order, self.springs.len(), |id| {
+            self.springs.slot(id)
+        })?;
         self.springs.permute(&slots);
         Ok(())
     }
@@ -70,8 +72,9 @@ impl<S: Scalar> World<S> {
     /// Rearranges structure storage into the order given, which must list every live
     /// structure once.
     pub fn reorder_structures(&mut self, order: &[StructureId]) -> Result<(), Error> {
-        let slots =
-            permutation("structures", order, self.structures.len(), |id| self.structures.slot(id))?;
+        let slots = permutation("structures", order, self.structures.len(), |id| {
+            self.structures.slot(id)
+        })?;
         self.structures.permute(&slots);
         self.structure_columns.permute(&slots);
         Ok(())
@@ -92,7 +95,11 @@ impl<S: Scalar> World<S> {
     /// Each spring's end nodes by id, to survive node slots moving.
     fn spring_end_ids(&self) -> Vec<[NodeId; 2]> {
         let id = &self.nodes.id;
-        self.springs.ends.iter().map(|&[a, b]| [id[a as usize], id[b as usize]]).collect()
+        self.springs
+            .ends
+            .iter()
+            .map(|&[a, b]| [id[a as usize], id[b as usize]])
+            .collect()
     }
 
     /// Points every spring at the current slots of its end nodes, which must all be live.

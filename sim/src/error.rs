@@ -87,6 +87,10 @@ pub(crate) fn check(
     if ok {
         Ok(())
     } else {
-        Err(Error::InvalidParameter { name, value: value.to_string(), rule })
+        Err(Error::InvalidParameter {
+            name,
+            value: value.to_string(),
+            rule,
+        })
     }
 }

@@ -5,7 +5,7 @@
 //! history of removals do not enter it, so two worlds hash alike exactly when they hold the
 //! same state. The bytes are fed to XXH3-64, a specified hash with the same output everywhere.
 
-use crate::{Scalar, Vec3, World};
+use crate::{Nodes, Scalar, Springs, Vec3, World};
 use xxhash_rust::xxh3::Xxh3;
 
 /// Feeds values to XXH3 as little-endian bytes, batched so small writes stay cheap.
@@ -17,7 +17,11 @@ pub(crate) struct StateHasher {
 
 impl StateHasher {
     pub(crate) fn new() -> Self {
-        Self { inner: Xxh3::new(), buf: [0; 1024], len: 0 }
+        Self {
+            inner: Xxh3::new(),
+            buf: [0; 1024],
+            len: 0,
+        }
     }
 
     #[inline]
@@ -88,29 +92,15 @@ impl<S: Scalar> World<S> {
         h.u32(n.ids.issued());
         h.u64(n.len() as u64);
         for slot in n.ids.live_slots() {
-            h.u32(n.id[slot].0);
-            h.vec3(n.pos[slot]);
-            h.vec3(n.vel[slot]);
-            h.scalar(n.mass[slot]);
-            h.scalar(n.radius[slot]);
-            h.bytes(&[u8::from(n.anchored[slot])]);
-            h.u32(n.structure[slot].0);
+            h.bytes(&node_record(n, slot));
             self.node_columns.hash_row(slot, &mut h);
         }
-        let s = &self.springs;
-        h.u32(s.ids.issued());
-        h.u64(s.len() as u64);
-        for slot in s.ids.live_slots() {
-            let [a, b] = s.ends[slot];
-            let p = &s.params[slot];
-            h.u32(s.id[slot].0);
-            h.u32(n.id[a as usize].0);
-            h.u32(n.id[b as usize].0);
-            h.scalar(s.rest[slot]);
-            h.scalar(p.stiffness);
-            h.scalar(p.damping);
-            h.scalar(p.break_ratio.unwrap_or(S::ZERO));
-        }
+        h.u64(
+            *self
+                .springs
+                .digest
+                .get_or_init(|| spring_digest(n, &self.springs)),
+        );
         let b = &self.structures;
         h.u32(b.ids.issued());
         h.u64(b.len() as u64);
@@ -120,7 +110,12 @@ impl<S: Scalar> World<S> {
         }
         let mut pending = self.external.clone();
         pending.sort_by_key(|&(id, f)| {
-            (id, f.x.to_hash_bits(), f.y.to_hash_bits(), f.z.to_hash_bits())
+            (
+                id,
+                f.x.to_hash_bits(),
+                f.y.to_hash_bits(),
+                f.z.to_hash_bits(),
+            )
         });
         h.u64(pending.len() as u64);
         for (id, f) in pending {
@@ -129,4 +124,46 @@ impl<S: Scalar> World<S> {
         }
         h.finish()
     }
+}
+
+/// One node as bytes: id, position, velocity, mass, radius, structure, anchoring.
+fn node_record<S: Scalar>(n: &Nodes<S>, slot: usize) -> [u8; 77] {
+    let mut r = [0; 77];
+    let words = [
+        n.pos[slot].x,
+        n.pos[slot].y,
+        n.pos[slot].z,
+        n.vel[slot].x,
+        n.vel[slot].y,
+        n.vel[slot].z,
+        n.mass[slot],
+        n.radius[slot],
+    ];
+    r[..4].copy_from_slice(&n.id[slot].0.to_le_bytes());
+    for (chunk, w) in r[4..68].chunks_exact_mut(8).zip(words) {
+        chunk.copy_from_slice(&w.to_hash_bits().to_le_bytes());
+    }
+    r[68..72].copy_from_slice(&n.structure[slot].0.to_le_bytes());
+    r[72] = u8::from(n.anchored[slot]);
+    r[73..].copy_from_slice(b"node");
+    r
+}
+
+/// The springs' share of the hash: every spring in id order.
+fn spring_digest<S: Scalar>(n: &Nodes<S>, s: &Springs<S>) -> u64 {
+    let mut h = StateHasher::new();
+    h.u32(s.ids.issued());
+    h.u64(s.len() as u64);
+    for slot in s.ids.live_slots() {
+        let [a, b] = s.ends[slot];
+        let p = &s.params[slot];
+        h.u32(s.id[slot].0);
+        h.u32(n.id[a as usize].0);
+        h.u32(n.id[b as usize].0);
+        h.scalar(s.rest[slot]);
+        h.scalar(p.stiffness);
+        h.scalar(p.damping);
+        h.scalar(p.break_ratio.unwrap_or(S::ZERO));
+    }
+    h.finish()
 }

@@ -75,7 +75,9 @@ pub(crate) struct IdTable {
 impl IdTable {
     /// Issues the next id, stored at `slot`; `None` once [`MAX_IDS`] have been issued.
     pub(crate) fn issue<I: StableId>(&mut self, slot: usize) -> Option<I> {
-        let index = u32::try_from(self.slots.len()).ok().filter(|&i| i < MAX_IDS)?;
+        let index = u32::try_from(self.slots.len())
+            .ok()
+            .filter(|&i| i < MAX_IDS)?;
         self.slots.push(slot as u32);
         Some(I::from_index(index))
     }
@@ -106,7 +108,10 @@ impl IdTable {
 
     /// The slots of live ids, in id order: the canonical order.
     pub(crate) fn live_slots(&self) -> impl Iterator<Item = usize> + '_ {
-        self.slots.iter().filter(|&&s| s != GONE).map(|&s| s as usize)
+        self.slots
+            .iter()
+            .filter(|&&s| s != GONE)
+            .map(|&s| s as usize)
     }
 
     /// Rebuilds the table from the ids stored at each slot, with `issued` ids handed out so far.

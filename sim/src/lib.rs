@@ -50,8 +50,8 @@ pub use simulation::Simulation;
 pub use snapshot::{MAX_SNAPSHOT_BYTES, SNAPSHOT_FORMAT, Snapshot};
 pub use springs::{SpringParams, Springs};
 pub use step::{
-    Effect, ExplicitEuler, ExternalForces, Gravity, Pipeline, SpringForces, Stage,
-    SymplecticEuler, pair_force,
+    Effect, ExplicitEuler, ExternalForces, Gravity, Pipeline, SpringForces, Stage, SymplecticEuler,
+    pair_force,
 };
 pub use structures::Structures;
 pub use vec3::Vec3;

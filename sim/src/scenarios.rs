@@ -59,7 +59,10 @@ pub fn cube_on_plate<S: Scalar>(pipeline: PipelineFor<S>) -> Result<Scenario<S>,
         Vec3::from_int(0, 1, 0),
         S::from_ratio(1, 10),
     )?;
-    Ok(Scenario { sim: Simulation::new(world, pipeline(g))?, inputs: Vec::new() })
+    Ok(Scenario {
+        sim: Simulation::new(world, pipeline(g))?,
+        inputs: Vec::new(),
+    })
 }
 
 /// A 3×3×10 bar spun about its long axis by tangential pushes, then pushed sideways at both
@@ -67,9 +70,8 @@ pub fn cube_on_plate<S: Scalar>(pipeline: PipelineFor<S>) -> Result<Scenario<S>,
 pub fn spinning_bar<S: Scalar>(pipeline: PipelineFor<S>) -> Result<Scenario<S>, Error> {
     let mut world = World::new(S::from_ratio(1, 100))?;
     let springs = SpringParams::new(S::from_int(1000), S::from_int(2));
-    let bar = world.add_lattice(
-        &Lattice::new([3, 3, 10], S::ONE, S::ONE, springs).braced(Bracing::Both),
-    )?;
+    let bar = world
+        .add_lattice(&Lattice::new([3, 3, 10], S::ONE, S::ONE, springs).braced(Bracing::Both))?;
     let mut inputs = Vec::new();
     for z in 0..10 {
         for (x, y) in [(0, 0), (2, 0), (2, 2), (0, 2)] {
@@ -85,5 +87,8 @@ pub fn spinning_bar<S: Scalar>(pipeline: PipelineFor<S>) -> Result<Scenario<S>, 
             inputs.push((60, 70, bar.at(x, y, 9).expect("inside the bar"), -push));
         }
     }
-    Ok(Scenario { sim: Simulation::new(world, pipeline(Vec3::ZERO))?, inputs })
+    Ok(Scenario {
+        sim: Simulation::new(world, pipeline(Vec3::ZERO))?,
+        inputs,
+    })
 }

@@ -59,7 +59,10 @@ impl<S: Scalar> Snapshot<S> {
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, Error> {
         let bad = |e: String| Error::Snapshot(e);
         if bytes.len() > MAX_SNAPSHOT_BYTES {
-            return Err(bad(format!("{} bytes exceed the {MAX_SNAPSHOT_BYTES}-byte limit", bytes.len())));
+            return Err(bad(format!(
+                "{} bytes exceed the {MAX_SNAPSHOT_BYTES}-byte limit",
+                bytes.len()
+            )));
         }
         let config = encoding().with_limit::<MAX_SNAPSHOT_BYTES>();
         let (snap, used): (Self, usize) =
@@ -103,10 +106,17 @@ impl<S: Scalar> World<S> {
     pub fn restore(&mut self, snap: &Snapshot<S>) -> Result<(), Error> {
         let bad = |e: String| Error::Snapshot(e);
         if snap.format != SNAPSHOT_FORMAT {
-            return Err(bad(format!("format {} (this build reads {SNAPSHOT_FORMAT})", snap.format)));
+            return Err(bad(format!(
+                "format {} (this build reads {SNAPSHOT_FORMAT})",
+                snap.format
+            )));
         }
         if snap.scalar != S::NAME {
-            return Err(bad(format!("taken with scalar {}, restoring into {}", snap.scalar, S::NAME)));
+            return Err(bad(format!(
+                "taken with scalar {}, restoring into {}",
+                snap.scalar,
+                S::NAME
+            )));
         }
         let mut w = World::new(snap.dt)?;
         w.tick = snap.tick;
@@ -119,8 +129,18 @@ impl<S: Scalar> World<S> {
 
         for &(id, row) in &snap.nodes {
             w.structure_slot(row.structure)?;
-            crate::error::check(row.mass > S::ZERO, "mass", row.mass, "must be greater than 0")?;
-            crate::error::check(row.radius >= S::ZERO, "radius", row.radius, "must be at least 0")?;
+            crate::error::check(
+                row.mass > S::ZERO,
+                "mass",
+                row.mass,
+                "must be greater than 0",
+            )?;
+            crate::error::check(
+                row.radius >= S::ZERO,
+                "radius",
+                row.radius,
+                "must be at least 0",
+            )?;
             w.nodes.push(id, row);
         }
         w.nodes.ids = IdTable::rebuild(&w.nodes.id, node_ids).ok_or_else(|| duplicate("node"))?;
@@ -134,9 +154,15 @@ impl<S: Scalar> World<S> {
             if w.nodes.structure[sa] != w.nodes.structure[sb] {
                 return Err(Error::CrossStructureSpring { a, b });
             }
-            crate::error::check(row.rest > S::ZERO, "rest length", row.rest, "must be greater than 0")?;
+            crate::error::check(
+                row.rest > S::ZERO,
+                "rest length",
+                row.rest,
+                "must be greater than 0",
+            )?;
             row.params.validate()?;
-            w.springs.push(row.id, [sa as u32, sb as u32], row.rest, row.params);
+            w.springs
+                .push(row.id, [sa as u32, sb as u32], row.rest, row.params);
         }
         w.springs.ids =
             IdTable::rebuild(&w.springs.id, spring_ids).ok_or_else(|| duplicate("spring"))?;
@@ -149,7 +175,8 @@ impl<S: Scalar> World<S> {
         w.node_columns = self.node_columns.clone();
         w.node_columns.decode(&snap.node_columns, w.nodes.len())?;
         w.structure_columns = self.structure_columns.clone();
-        w.structure_columns.decode(&snap.structure_columns, w.structures.len())?;
+        w.structure_columns
+            .decode(&snap.structure_columns, w.structures.len())?;
         *self = w;
         Ok(())
     }

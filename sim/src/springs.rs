@@ -22,17 +22,34 @@ pub struct SpringParams<S> {
 impl<S: Scalar> SpringParams<S> {
     /// An unbreakable spring.
     pub fn new(stiffness: S, damping: S) -> Self {
-        Self { stiffness, damping, break_ratio: None }
+        Self {
+            stiffness,
+            damping,
+            break_ratio: None,
+        }
     }
 
     /// The same spring, breaking past `ratio` times its rest length.
     pub fn breaking_at(self, ratio: S) -> Self {
-        Self { break_ratio: Some(ratio), ..self }
+        Self {
+            break_ratio: Some(ratio),
+            ..self
+        }
     }
 
     pub(crate) fn validate(&self) -> Result<(), Error> {
-        check(self.stiffness >= S::ZERO, "stiffness", self.stiffness, "must be at least 0")?;
-        check(self.damping >= S::ZERO, "damping", self.damping, "must be at least 0")?;
+        check(
+            self.stiffness >= S::ZERO,
+            "stiffness",
+            self.stiffness,
+            "must be at least 0",
+        )?;
+        check(
+            self.damping >= S::ZERO,
+            "damping",
+            self.damping,
+            "must be at least 0",
+        )?;
         if let Some(r) = self.break_ratio {
             check(r > S::ONE, "break ratio", r, "must be greater than 1")?;
         }
@@ -49,6 +66,10 @@ pub struct Springs<S> {
     pub(crate) rest: Vec<S>,
     pub(crate) params: Vec<SpringParams<S>>,
     pub(crate) ids: IdTable,
+    /// The springs' part of the state hash, kept between edits: springs change only when
+    /// edited, and hashing them is most of the cost of hashing a world. Every edit of ids,
+    /// ends (other than slot moves), rest lengths or parameters must clear it.
+    pub(crate) digest: std::sync::OnceLock<u64>,
 }
 
 impl<S: Scalar> Springs<S> {
@@ -82,6 +103,7 @@ impl<S: Scalar> Springs<S> {
     }
 
     pub(crate) fn push(&mut self, id: SpringId, ends: [u32; 2], rest: S, params: SpringParams<S>) {
+        self.digest.take();
         self.id.push(id);
         self.ends.push(ends);
         self.rest.push(rest);
@@ -90,6 +112,7 @@ impl<S: Scalar> Springs<S> {
 
     /// Removes the springs at the slots for which `keep` is false, keeping the rest in order.
     pub(crate) fn retain(&mut self, mut keep: impl FnMut(usize) -> bool) {
+        self.digest.take();
         let mut order = Vec::with_capacity(self.len());
         for slot in 0..self.len() {
             if keep(slot) {
@@ -101,6 +124,12 @@ impl<S: Scalar> Springs<S> {
         if order.len() != self.len() {
             self.permute(&order);
         }
+    }
+
+    /// Rest lengths, writable.
+    pub(crate) fn rest_mut(&mut self) -> &mut [S] {
+        self.digest.take();
+        &mut self.rest
     }
 
     /// Reorders storage so that new slot `i` holds the spring at old slot `order[i]`; springs

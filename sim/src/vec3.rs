@@ -20,7 +20,11 @@ pub struct Vec3<S> {
 
 impl<S: Scalar> Vec3<S> {
     /// The zero vector.
-    pub const ZERO: Self = Self { x: S::ZERO, y: S::ZERO, z: S::ZERO };
+    pub const ZERO: Self = Self {
+        x: S::ZERO,
+        y: S::ZERO,
+        z: S::ZERO,
+    };
 
     /// A vector from components.
     pub const fn new(x: S, y: S, z: S) -> Self {

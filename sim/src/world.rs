@@ -3,7 +3,9 @@
 use crate::columns::{Column, ColumnValue, Columns};
 use crate::error::{Error, check};
 use crate::nodes::NodeRow;
-use crate::{NodeId, Nodes, Scalar, SpringId, SpringParams, Springs, StructureId, Structures, Vec3};
+use crate::{
+    NodeId, Nodes, Scalar, SpringId, SpringParams, Springs, StructureId, Structures, Vec3,
+};
 
 /// A node to add: where it is, how it moves, how heavy and how big it is.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -23,7 +25,13 @@ pub struct Node<S> {
 impl<S: Scalar> Node<S> {
     /// A node at rest at `pos` with mass `mass`, radius zero, not anchored.
     pub fn new(pos: Vec3<S>, mass: S) -> Self {
-        Self { pos, vel: Vec3::ZERO, mass, radius: S::ZERO, anchored: false }
+        Self {
+            pos,
+            vel: Vec3::ZERO,
+            mass,
+            radius: S::ZERO,
+            anchored: false,
+        }
     }
 }
 
@@ -90,7 +98,11 @@ impl<S: Scalar> World<S> {
     /// A new, empty structure.
     pub fn add_structure(&mut self) -> Result<StructureId, Error> {
         let slot = self.structures.len();
-        let id = self.structures.ids.issue(slot).ok_or(Error::IdsExhausted("structure"))?;
+        let id = self
+            .structures
+            .ids
+            .issue(slot)
+            .ok_or(Error::IdsExhausted("structure"))?;
         self.structures.id.push(id);
         self.structure_columns.push_default();
         Ok(id)
@@ -99,10 +111,24 @@ impl<S: Scalar> World<S> {
     /// Adds a node to `structure`.
     pub fn add_node(&mut self, structure: StructureId, node: Node<S>) -> Result<NodeId, Error> {
         self.structure_slot(structure)?;
-        check(node.mass > S::ZERO, "mass", node.mass, "must be greater than 0")?;
-        check(node.radius >= S::ZERO, "radius", node.radius, "must be at least 0")?;
+        check(
+            node.mass > S::ZERO,
+            "mass",
+            node.mass,
+            "must be greater than 0",
+        )?;
+        check(
+            node.radius >= S::ZERO,
+            "radius",
+            node.radius,
+            "must be at least 0",
+        )?;
         let slot = self.nodes.len();
-        let id = self.nodes.ids.issue(slot).ok_or(Error::IdsExhausted("node"))?;
+        let id = self
+            .nodes
+            .ids
+            .issue(slot)
+            .ok_or(Error::IdsExhausted("node"))?;
         let row = NodeRow {
             pos: node.pos,
             vel: node.vel,
@@ -142,10 +168,19 @@ impl<S: Scalar> World<S> {
         if self.nodes.structure[sa] != self.nodes.structure[sb] {
             return Err(Error::CrossStructureSpring { a, b });
         }
-        check(rest > S::ZERO, "rest length", rest, "must be greater than 0")?;
+        check(
+            rest > S::ZERO,
+            "rest length",
+            rest,
+            "must be greater than 0",
+        )?;
         params.validate()?;
         let slot = self.springs.len();
-        let id = self.springs.ids.issue(slot).ok_or(Error::IdsExhausted("spring"))?;
+        let id = self
+            .springs
+            .ids
+            .issue(slot)
+            .ok_or(Error::IdsExhausted("spring"))?;
         self.springs.push(id, [sa as u32, sb as u32], rest, params);
         Ok(id)
     }
@@ -226,7 +261,8 @@ impl<S: Scalar> World<S> {
         name: &str,
         default: T,
     ) -> Result<Column<T>, Error> {
-        self.node_columns.attach("node", name, default, self.nodes.len())
+        self.node_columns
+            .attach("node", name, default, self.nodes.len())
     }
     /// The per-node column `name`, if attached with type `T`: an effect re-finds its data here.
     pub fn find_node_column<T: ColumnValue>(&self, name: &str) -> Option<Column<T>> {
@@ -254,7 +290,8 @@ impl<S: Scalar> World<S> {
         name: &str,
         default: T,
     ) -> Result<Column<T>, Error> {
-        self.structure_columns.attach("structure", name, default, self.structures.len())
+        self.structure_columns
+            .attach("structure", name, default, self.structures.len())
     }
     /// The per-structure column `name`, if attached with type `T`.
     pub fn find_structure_column<T: ColumnValue>(&self, name: &str) -> Option<Column<T>> {
@@ -269,7 +306,11 @@ impl<S: Scalar> World<S> {
         &mut self,
         key: Column<T>,
     ) -> Result<(&mut [T], &Structures, &mut Nodes<S>), Error> {
-        Ok((self.structure_columns.get_mut(key)?, &self.structures, &mut self.nodes))
+        Ok((
+            self.structure_columns.get_mut(key)?,
+            &self.structures,
+            &mut self.nodes,
+        ))
     }
     /// One structure's value in a structure column.
     pub fn structure_value<T: ColumnValue>(

@@ -26,7 +26,12 @@ fn hashes_at(
 fn cube_settling_on_an_anchored_plate() {
     assert_eq!(
         hashes_at(cube_on_plate, Pipeline::standard, &[0, 60, 300, 600]),
-        ["0:5ef5e3e0b00f7906", "60:4d2bd604835ece33", "300:26ca5329bf54f153", "600:28cee980e9cbbf5e"]
+        [
+            "0:f38d4d361eac083a",
+            "60:8c04cd44be49430e",
+            "300:5875cafad801e3d3",
+            "600:f4cc256a3893885c"
+        ]
     );
 }
 
@@ -34,11 +39,19 @@ fn cube_settling_on_an_anchored_plate() {
 fn spinning_bar_pushed_by_external_forces() {
     assert_eq!(
         hashes_at(spinning_bar, Pipeline::standard, &[0, 60, 300, 600]),
-        ["0:4b9abfc2897748a1", "60:fc3655041c3b15b6", "300:5e0842b7a13996ab", "600:8bcbc504409bbb0d"]
+        [
+            "0:aa69cb885b0f08c0",
+            "60:e17f07d006affea4",
+            "300:1724df00937fb0db",
+            "600:821d5b6f28048b3e"
+        ]
     );
 }
 
 #[test]
 fn spinning_bar_under_the_seeds_explicit_euler() {
-    assert_eq!(hashes_at(spinning_bar, Pipeline::seed, &[100]), ["100:d92a1c7fd288fdb3"]);
+    assert_eq!(
+        hashes_at(spinning_bar, Pipeline::seed, &[100]),
+        ["100:44b58c92ba7f5bba"]
+    );
 }

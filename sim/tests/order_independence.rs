@@ -18,7 +18,11 @@ fn permuted_cube_on_plate_hashes_alike_after_300_steps() {
         let mut scene = cube_on_plate::<Fixed>(Pipeline::standard).unwrap();
         let before = scene.sim.state_hash();
         shuffle_storage(scene.sim.world_mut(), mask);
-        assert_eq!(scene.sim.state_hash(), before, "mask {mask}: reordering alone changed the hash");
+        assert_eq!(
+            scene.sim.state_hash(),
+            before,
+            "mask {mask}: reordering alone changed the hash"
+        );
         scene.run_to(300);
         assert_eq!(scene.sim.state_hash(), want, "mask {mask}");
     }
@@ -38,7 +42,11 @@ fn permuted_spinning_bar_with_inputs_hashes_alike_every_step() {
         reference.step();
         for (mask, scene) in scenes.iter_mut().enumerate() {
             scene.step();
-            assert_eq!(scene.sim.state_hash(), reference.sim.state_hash(), "mask {mask}, tick {tick}");
+            assert_eq!(
+                scene.sim.state_hash(),
+                reference.sim.state_hash(),
+                "mask {mask}, tick {tick}"
+            );
         }
     }
 }

@@ -20,15 +20,20 @@ fn shaken_lattice<S: Scalar>(
     let mut rng = ChaCha8Rng::seed_from_u64(dims.iter().map(|&d| u64::from(d)).product());
     let mut world = World::new(S::from_f64(dt)).unwrap();
     let springs = SpringParams::new(S::from_f64(k), S::from_f64(s));
-    let lattice =
-        world.add_lattice(&Lattice::new(dims, S::ONE, S::ONE, springs).braced(bracing)).unwrap();
+    let lattice = world
+        .add_lattice(&Lattice::new(dims, S::ONE, S::ONE, springs).braced(bracing))
+        .unwrap();
     for &n in lattice.nodes() {
         let mut r = || rng.random_range(-0.1..0.1);
         let offset = Vec3::from_f64(r(), r(), r());
         if nudge {
-            world.set_position(n, world.position(n).unwrap() + offset).unwrap();
+            world
+                .set_position(n, world.position(n).unwrap() + offset)
+                .unwrap();
         }
-        world.set_velocity(n, Vec3::from_f64(r(), r(), r())).unwrap();
+        world
+            .set_velocity(n, Vec3::from_f64(r(), r(), r()))
+            .unwrap();
     }
     (world, lattice)
 }
@@ -55,7 +60,10 @@ fn internal_spring_forces_sum_to_exactly_zero() {
         let mut sim = Simulation::new(world, pipeline).unwrap();
         sim.step();
         let n = sim.world().nodes();
-        assert!(n.forces().iter().any(|f| *f != Vec3::ZERO), "the test needs real forces");
+        assert!(
+            n.forces().iter().any(|f| *f != Vec3::ZERO),
+            "the test needs real forces"
+        );
         assert_eq!(sim.world().total_force(), Vec3::ZERO, "{dims:?}");
     }
 }
@@ -73,7 +81,11 @@ fn a_free_lattice_keeps_its_momentum_to_the_rounding_of_its_nodes() {
         // Forces cancel exactly; what remains is one floor rounding of F·dt/m per node and
         // component (masses are 1, so each is below one ulp).
         for (a, b) in [(p.x, next.x), (p.y, next.y), (p.z, next.z)] {
-            assert!((b - a).abs().to_bits() <= nodes, "momentum moved {} ulps", (b - a).to_bits());
+            assert!(
+                (b - a).abs().to_bits() <= nodes,
+                "momentum moved {} ulps",
+                (b - a).to_bits()
+            );
         }
         p = next;
     }
@@ -83,17 +95,24 @@ fn a_free_lattice_keeps_its_momentum_to_the_rounding_of_its_nodes() {
 fn a_compressed_lattice_returns_to_its_rest_shape() {
     let mut world = World::<Fixed>::new(Fixed::from_ratio(1, 60)).unwrap();
     let springs = SpringParams::new(Fixed::from_int(500), Fixed::from_int(5));
-    let lattice = world.add_lattice(&Lattice::new([4, 4, 4], Fixed::ONE, Fixed::ONE, springs)).unwrap();
+    let lattice = world
+        .add_lattice(&Lattice::new([4, 4, 4], Fixed::ONE, Fixed::ONE, springs))
+        .unwrap();
     for &n in lattice.nodes() {
         let p = world.position(n).unwrap();
-        world.set_position(n, Vec3::new(p.x, p.y * Fixed::from_ratio(7, 10), p.z)).unwrap();
+        world
+            .set_position(n, Vec3::new(p.x, p.y * Fixed::from_ratio(7, 10), p.z))
+            .unwrap();
     }
     let squeezed = world.mean_abs_strain().to_f64();
     assert!(squeezed > 0.05, "compressed by 30%: strain {squeezed}");
     let mut sim = Simulation::standard(world, Vec3::ZERO).unwrap();
     sim.run(900);
     let relaxed = sim.world().mean_abs_strain().to_f64();
-    assert!(relaxed < 1e-3, "strain {squeezed} relaxed only to {relaxed}");
+    assert!(
+        relaxed < 1e-3,
+        "strain {squeezed} relaxed only to {relaxed}"
+    );
     assert!(sim.world().deformation().to_f64().abs() < 1e-3);
 }
 
@@ -119,8 +138,14 @@ fn explicit_euler_blows_up_where_symplectic_euler_holds() {
     for bracing in [Bracing::FaceDiagonals, Bracing::Both] {
         let symplectic = energy_growth(bracing, 0.4, Pipeline::standard);
         let explicit = energy_growth(bracing, 0.4, Pipeline::seed);
-        assert!(symplectic < 1.2, "{bracing:?}: symplectic energy grew {symplectic}x");
-        assert!(explicit > 1e6, "{bracing:?}: explicit energy grew only {explicit}x");
+        assert!(
+            symplectic < 1.2,
+            "{bracing:?}: symplectic energy grew {symplectic}x"
+        );
+        assert!(
+            explicit > 1e6,
+            "{bracing:?}: explicit energy grew only {explicit}x"
+        );
     }
 }
 
@@ -137,8 +162,15 @@ fn gravity_spares_anchored_nodes() {
     let mut world = World::<Fixed>::new(Fixed::from_ratio(1, 4)).unwrap();
     let free = world.add_structure().unwrap();
     let held = world.add_structure().unwrap();
-    let a = world.add_node(free, springlock_sim::Node::new(Vec3::ZERO, Fixed::from_int(2))).unwrap();
-    let b = world.add_node(held, springlock_sim::Node::new(Vec3::ZERO, Fixed::ONE)).unwrap();
+    let a = world
+        .add_node(
+            free,
+            springlock_sim::Node::new(Vec3::ZERO, Fixed::from_int(2)),
+        )
+        .unwrap();
+    let b = world
+        .add_node(held, springlock_sim::Node::new(Vec3::ZERO, Fixed::ONE))
+        .unwrap();
     world.set_anchored(held, true).unwrap();
     let mut sim = Simulation::standard(world, Vec3::from_int(0, 0, -8)).unwrap();
     sim.step();
@@ -155,10 +187,21 @@ fn explicit_euler_moves_with_the_old_velocity_symplectic_with_the_new() {
         node.vel = Vec3::from_int(1, 0, 0);
         let n = world.add_node(s, node).unwrap();
         let mut sim = Simulation::new(world, pipeline).unwrap();
-        sim.world_mut().apply_force(n, Vec3::from_int(2, 0, 0)).unwrap();
+        sim.world_mut()
+            .apply_force(n, Vec3::from_int(2, 0, 0))
+            .unwrap();
         sim.step();
-        (sim.world().position(n).unwrap().x, sim.world().velocity(n).unwrap().x)
+        (
+            sim.world().position(n).unwrap().x,
+            sim.world().velocity(n).unwrap().x,
+        )
     };
-    assert_eq!(run(Pipeline::seed(Vec3::ZERO)), (Fixed::from_int(1), Fixed::from_int(3)));
-    assert_eq!(run(Pipeline::standard(Vec3::ZERO)), (Fixed::from_int(3), Fixed::from_int(3)));
+    assert_eq!(
+        run(Pipeline::seed(Vec3::ZERO)),
+        (Fixed::from_int(1), Fixed::from_int(3))
+    );
+    assert_eq!(
+        run(Pipeline::standard(Vec3::ZERO)),
+        (Fixed::from_int(3), Fixed::from_int(3))
+    );
 }

@@ -55,6 +55,12 @@ proptest! {
     }
 
     #[test]
+    fn multiplication_is_the_fixed_crates_wrapping_mul(a in any::<i64>(), b in any::<i64>()) {
+        let want = fixed::types::I32F32::from_bits(a).wrapping_mul(fixed::types::I32F32::from_bits(b));
+        prop_assert_eq!((fx(a) * fx(b)).to_fixed(), want);
+    }
+
+    #[test]
     fn addition_is_associative_so_force_sums_ignore_order(a in any::<i64>(), b in any::<i64>(), c in any::<i64>()) {
         prop_assert_eq!((fx(a) + fx(b)) + fx(c), fx(a) + (fx(b) + fx(c)));
     }
@@ -65,7 +71,10 @@ fn roots_and_reciprocals_of_simple_values() {
     assert_eq!(Fixed::from_int(9).sqrt(), Fixed::from_int(3));
     assert_eq!(Fixed::from_int(4).recip(), Fixed::from_ratio(1, 4));
     assert_eq!(Fixed::from_int(-4).recip(), Fixed::from_ratio(-1, 4));
-    assert_eq!(Fixed::hypot3(Fixed::from_int(2), Fixed::from_int(3), Fixed::from_int(6)), Fixed::from_int(7));
+    assert_eq!(
+        Fixed::hypot3(Fixed::from_int(2), Fixed::from_int(3), Fixed::from_int(6)),
+        Fixed::from_int(7)
+    );
     assert_eq!(Fixed::ZERO.recip(), Fixed::ZERO);
     assert_eq!(Fixed::from_int(-1).sqrt(), Fixed::ZERO);
     assert_eq!(Fixed::ULP.recip(), Fixed::MAX, "1/ulp saturates");
@@ -99,7 +108,9 @@ fn float_conversions_are_exact_where_representable() {
 #[test]
 fn serialises_as_raw_bits() {
     let x = Fixed::from_bits(-123_456_789_012);
-    let config = bincode::config::standard().with_fixed_int_encoding().with_little_endian();
+    let config = bincode::config::standard()
+        .with_fixed_int_encoding()
+        .with_little_endian();
     let bytes = bincode::serde::encode_to_vec(x, config).unwrap();
     assert_eq!(bytes, (-123_456_789_012i64).to_le_bytes());
     let (back, _): (Fixed, usize) = bincode::serde::decode_from_slice(&bytes, config).unwrap();

@@ -18,13 +18,20 @@ fn restored_at_a_random_tick_continues_identically_for_500_steps() {
         let bytes = original.sim.snapshot().to_bytes();
 
         let mut restored = spinning_bar::<Fixed>(Pipeline::standard).unwrap();
-        restored.sim.restore(&Snapshot::from_bytes(&bytes).unwrap()).unwrap();
+        restored
+            .sim
+            .restore(&Snapshot::from_bytes(&bytes).unwrap())
+            .unwrap();
         assert_eq!(restored.sim.world().tick(), at);
         assert_eq!(restored.sim.state_hash(), original.sim.state_hash());
         for _ in 0..500 {
             original.step();
             restored.step();
-            assert_eq!(restored.sim.state_hash(), original.sim.state_hash(), "after tick {at}");
+            assert_eq!(
+                restored.sim.state_hash(),
+                original.sim.state_hash(),
+                "after tick {at}"
+            );
         }
     }
 }
@@ -39,14 +46,21 @@ fn keeps_storage_order_so_float_worlds_restore_exactly_too() {
     original.run_to(400);
     restored.run_to(400);
     assert_eq!(restored.sim.state_hash(), original.sim.state_hash());
-    assert_eq!(restored.sim.world().nodes().positions(), original.sim.world().nodes().positions());
+    assert_eq!(
+        restored.sim.world().nodes().positions(),
+        original.sim.world().nodes().positions()
+    );
 }
 
 #[test]
 fn pending_inputs_are_part_of_the_snapshot() {
     let mut original = spinning_bar::<Fixed>(Pipeline::standard).unwrap();
     let node = original.sim.world().nodes().ids()[5];
-    original.sim.world_mut().apply_force(node, springlock_sim::Vec3::from_int(3, 0, 0)).unwrap();
+    original
+        .sim
+        .world_mut()
+        .apply_force(node, springlock_sim::Vec3::from_int(3, 0, 0))
+        .unwrap();
     let mut restored = spinning_bar::<Fixed>(Pipeline::standard).unwrap();
     restored.sim.restore(&original.sim.snapshot()).unwrap();
     assert_eq!(restored.sim.state_hash(), original.sim.state_hash());
@@ -65,17 +79,26 @@ fn snapshot_bytes() -> Vec<u8> {
 fn truncated_or_padded_bytes_are_refused() {
     let bytes = snapshot_bytes();
     for cut in [0, 1, 8, bytes.len() / 2, bytes.len() - 1] {
-        assert!(matches!(Snapshot::<Fixed>::from_bytes(&bytes[..cut]), Err(Error::Snapshot(_))));
+        assert!(matches!(
+            Snapshot::<Fixed>::from_bytes(&bytes[..cut]),
+            Err(Error::Snapshot(_))
+        ));
     }
     let mut padded = bytes.clone();
     padded.push(0);
-    assert!(matches!(Snapshot::<Fixed>::from_bytes(&padded), Err(Error::Snapshot(_))));
+    assert!(matches!(
+        Snapshot::<Fixed>::from_bytes(&padded),
+        Err(Error::Snapshot(_))
+    ));
 }
 
 #[test]
 fn oversized_input_is_refused_before_decoding() {
     let huge = vec![0u8; springlock_sim::MAX_SNAPSHOT_BYTES + 1];
-    assert!(matches!(Snapshot::<Fixed>::from_bytes(&huge), Err(Error::Snapshot(_))));
+    assert!(matches!(
+        Snapshot::<Fixed>::from_bytes(&huge),
+        Err(Error::Snapshot(_))
+    ));
 }
 
 #[test]
@@ -88,9 +111,16 @@ fn a_hostile_length_prefix_does_not_allocate_or_panic() {
 
 #[test]
 fn a_snapshot_of_another_scalar_is_refused() {
-    let floats = cube_on_plate::<f64>(Pipeline::standard).unwrap().sim.snapshot().to_bytes();
+    let floats = cube_on_plate::<f64>(Pipeline::standard)
+        .unwrap()
+        .sim
+        .snapshot()
+        .to_bytes();
     let err = match Snapshot::<Fixed>::from_bytes(&floats) {
-        Ok(snap) => cube_on_plate::<Fixed>(Pipeline::standard).unwrap().sim.restore(&snap),
+        Ok(snap) => cube_on_plate::<Fixed>(Pipeline::standard)
+            .unwrap()
+            .sim
+            .restore(&snap),
         Err(e) => Err(e),
     };
     assert!(matches!(err, Err(Error::Snapshot(_))), "{err:?}");

@@ -60,12 +60,18 @@ impl Effect<Fixed> for Heating {
 fn heated_world() -> (Simulation<Fixed>, Vec<NodeId>, Vec<NodeId>) {
     let mut world = World::new(Fixed::from_ratio(1, 60)).unwrap();
     let springs = SpringParams::new(Fixed::from_int(300), Fixed::from_int(1));
-    let a = world.add_lattice(&Lattice::new([3, 2, 2], Fixed::ONE, Fixed::ONE, springs)).unwrap();
+    let a = world
+        .add_lattice(&Lattice::new([3, 2, 2], Fixed::ONE, Fixed::ONE, springs))
+        .unwrap();
     let b = world
-        .add_lattice(&Lattice::new([2, 2, 2], Fixed::ONE, Fixed::ONE, springs).at(Vec3::from_int(5, 0, 0)))
+        .add_lattice(
+            &Lattice::new([2, 2, 2], Fixed::ONE, Fixed::ONE, springs).at(Vec3::from_int(5, 0, 0)),
+        )
         .unwrap();
     let mut pipeline = Pipeline::standard(Vec3::from_int(0, -10, 0));
-    pipeline.insert_before("symplectic-euler", Box::new(Heating::default())).unwrap();
+    pipeline
+        .insert_before("symplectic-euler", Box::new(Heating::default()))
+        .unwrap();
     let sim = Simulation::new(world, pipeline).unwrap();
     (sim, a.nodes().to_vec(), b.nodes().to_vec())
 }
@@ -78,7 +84,9 @@ fn heat_of(w: &World<Fixed>, n: NodeId) -> Fixed {
 #[test]
 fn column_values_follow_their_nodes_through_removal_and_reordering() {
     let (mut sim, a, b) = heated_world();
-    sim.world_mut().apply_force(a[4], Vec3::from_int(40, 0, 0)).unwrap();
+    sim.world_mut()
+        .apply_force(a[4], Vec3::from_int(40, 0, 0))
+        .unwrap();
     sim.run(30);
     let all: Vec<NodeId> = a.iter().chain(&b).copied().collect();
     let before: Vec<Fixed> = all.iter().map(|&n| heat_of(sim.world(), n)).collect();
@@ -90,7 +98,11 @@ fn column_values_follow_their_nodes_through_removal_and_reordering() {
     common::shuffle_storage(world, 9);
     for (i, &n) in all.iter().enumerate() {
         if n == a[0] || n == a[7] {
-            assert!(world.node_value(world.find_node_column::<Heat>("heat").unwrap(), n).is_err());
+            assert!(
+                world
+                    .node_value(world.find_node_column::<Heat>("heat").unwrap(), n)
+                    .is_err()
+            );
         } else {
             assert_eq!(heat_of(world, n), before[i], "node {n}");
         }
@@ -100,18 +112,40 @@ fn column_values_follow_their_nodes_through_removal_and_reordering() {
 #[test]
 fn structure_values_survive_a_join_on_the_surviving_side() {
     let (mut sim, a, b) = heated_world();
-    let key = sim.world().find_structure_column::<Furnace>("furnace").unwrap();
-    let (sa, sb) = (sim.world().structure_of(a[0]).unwrap(), sim.world().structure_of(b[0]).unwrap());
+    let key = sim
+        .world()
+        .find_structure_column::<Furnace>("furnace")
+        .unwrap();
+    let (sa, sb) = (
+        sim.world().structure_of(a[0]).unwrap(),
+        sim.world().structure_of(b[0]).unwrap(),
+    );
     let (furnaces, structures, _) = sim.world_mut().structure_column_mut(key).unwrap();
     let slot = structures.slot(sa).unwrap();
     furnaces[slot].label = "kept".into();
     sim.run(5);
     let world = sim.world_mut();
     world.translate(&b, Vec3::from_int(-3, 0, 0)).unwrap();
-    world.join(sa, sb, Fixed::from_ratio(11, 10), SpringParams::new(Fixed::from_int(100), Fixed::ZERO)).unwrap();
+    world
+        .join(
+            sa,
+            sb,
+            Fixed::from_ratio(11, 10),
+            SpringParams::new(Fixed::from_int(100), Fixed::ZERO),
+        )
+        .unwrap();
     assert_eq!(world.structures().len(), 1);
-    assert_eq!(world.structure_value(key, sa).unwrap(), &Furnace { steps: 5, label: "kept".into() });
-    assert!(matches!(world.structure_value(key, sb), Err(Error::StructureGone(_))));
+    assert_eq!(
+        world.structure_value(key, sa).unwrap(),
+        &Furnace {
+            steps: 5,
+            label: "kept".into()
+        }
+    );
+    assert!(matches!(
+        world.structure_value(key, sb),
+        Err(Error::StructureGone(_))
+    ));
 }
 
 #[test]
@@ -130,7 +164,10 @@ fn columns_enter_the_hash_and_the_snapshot() {
     let (mut restored, _, _) = heated_world();
     restored.restore(&snap).unwrap();
     assert_eq!(restored.state_hash(), hash);
-    assert_eq!(heat_of(restored.world(), a[2]) + Fixed::ULP, heat_of(sim.world(), a[2]));
+    assert_eq!(
+        heat_of(restored.world(), a[2]) + Fixed::ULP,
+        heat_of(sim.world(), a[2])
+    );
 }
 
 #[test]
@@ -141,7 +178,11 @@ fn a_snapshot_needs_the_same_columns() {
     let mut plain = springlock_sim::scenarios::cube_on_plate::<Fixed>(Pipeline::standard).unwrap();
     let before = plain.sim.state_hash();
     assert!(matches!(plain.sim.restore(&snap), Err(Error::Snapshot(_))));
-    assert_eq!(plain.sim.state_hash(), before, "a failed restore changes nothing");
+    assert_eq!(
+        plain.sim.state_hash(),
+        before,
+        "a failed restore changes nothing"
+    );
 }
 
 #[test]
@@ -149,16 +190,29 @@ fn a_column_name_is_taken_once() {
     let (mut sim, _, _) = heated_world();
     let err = sim.world_mut().attach_node_column("heat", 0u8).unwrap_err();
     assert!(matches!(err, Error::ColumnExists { .. }), "{err}");
-    assert!(sim.world().find_node_column::<u8>("heat").is_none(), "wrong type is not found");
+    assert!(
+        sim.world().find_node_column::<u8>("heat").is_none(),
+        "wrong type is not found"
+    );
 }
 
 #[test]
 fn an_effect_out_of_stage_order_is_refused() {
     let mut pipeline = Pipeline::<Fixed>::standard(Vec3::ZERO);
-    let err = pipeline.insert_before("springs", Box::new(Heating::default())).unwrap_err();
+    let err = pipeline
+        .insert_before("springs", Box::new(Heating::default()))
+        .unwrap_err();
     assert!(matches!(err, Error::EffectOrder { .. }), "{err}");
-    let err = pipeline.push(Box::new(springlock_sim::SpringForces)).unwrap_err();
-    assert!(matches!(err, Error::InvalidParameter { .. } | Error::EffectOrder { .. }), "{err}");
+    let err = pipeline
+        .push(Box::new(springlock_sim::SpringForces))
+        .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            Error::InvalidParameter { .. } | Error::EffectOrder { .. }
+        ),
+        "{err}"
+    );
     assert_eq!(
         pipeline.names().collect::<Vec<_>>(),
         ["springs", "gravity", "external-forces", "symplectic-euler"]

@@ -19,8 +19,18 @@ impl<S: Scalar> World<S> {
         params: SpringParams<S>,
     ) -> Result<Vec<SpringId>, Error> {
         let (a, b) = (self.nodes_of(into)?, self.nodes_of(from)?);
-        check(into != from, "structures to join", from, "must be two different structures")?;
-        check(max_distance > S::ZERO, "join distance", max_distance, "must be greater than 0")?;
+        check(
+            into != from,
+            "structures to join",
+            from,
+            "must be two different structures",
+        )?;
+        check(
+            max_distance > S::ZERO,
+            "join distance",
+            max_distance,
+            "must be greater than 0",
+        )?;
         params.validate()?;
         let mut pairs = Vec::new();
         for &na in &a {
@@ -31,7 +41,12 @@ impl<S: Scalar> World<S> {
                 }
             }
         }
-        check(!pairs.is_empty(), "join distance", max_distance, "no node pairs are that close")?;
+        check(
+            !pairs.is_empty(),
+            "join distance",
+            max_distance,
+            "no node pairs are that close",
+        )?;
         self.merge_structures(into, from);
         pairs
             .into_iter()

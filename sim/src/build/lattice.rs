@@ -62,11 +62,17 @@ impl<S: Scalar> Lattice<S> {
     }
     /// The same lattice with node radius `radius`.
     pub fn radius(self, node_radius: S) -> Self {
-        Self { node_radius, ..self }
+        Self {
+            node_radius,
+            ..self
+        }
     }
     /// The same lattice, anchored.
     pub fn anchored(self) -> Self {
-        Self { anchored: true, ..self }
+        Self {
+            anchored: true,
+            ..self
+        }
     }
 }
 
@@ -83,8 +89,7 @@ impl LatticeNodes {
     /// The node at grid coordinate `(x, y, z)`, if inside the lattice.
     pub fn at(&self, x: u32, y: u32, z: u32) -> Option<NodeId> {
         let [nx, ny, nz] = self.dims;
-        (x < nx && y < ny && z < nz)
-            .then(|| self.nodes[(x + nx * (y + ny * z)) as usize])
+        (x < nx && y < ny && z < nz).then(|| self.nodes[(x + nx * (y + ny * z)) as usize])
     }
     /// Every node, x fastest, then y, then z.
     pub fn nodes(&self) -> &[NodeId] {
@@ -111,8 +116,11 @@ impl Bracing {
     }
 }
 
-const EDGES: [Offsets; 3] =
-    [([0, 0, 0], [1, 0, 0]), ([0, 0, 0], [0, 1, 0]), ([0, 0, 0], [0, 0, 1])];
+const EDGES: [Offsets; 3] = [
+    ([0, 0, 0], [1, 0, 0]),
+    ([0, 0, 0], [0, 1, 0]),
+    ([0, 0, 0], [0, 0, 1]),
+];
 const FACE_DIAGONALS: [Offsets; 6] = [
     ([0, 0, 0], [1, 1, 0]),
     ([1, 0, 0], [0, 1, 0]),
@@ -134,11 +142,36 @@ impl<S: Scalar> World<S> {
         let [nx, ny, nz] = lattice.dims;
         let dims_text = format!("{nx}x{ny}x{nz}");
         let count = u64::from(nx) * u64::from(ny) * u64::from(nz);
-        check(nx > 0 && ny > 0 && nz > 0, "lattice size", &dims_text, "each side at least 1")?;
-        check(count <= 1 << 26, "lattice size", &dims_text, "at most 2^26 nodes")?;
-        check(lattice.spacing > S::ZERO, "spacing", lattice.spacing, "must be greater than 0")?;
-        check(lattice.node_mass > S::ZERO, "mass", lattice.node_mass, "must be greater than 0")?;
-        check(lattice.node_radius >= S::ZERO, "radius", lattice.node_radius, "must be at least 0")?;
+        check(
+            nx > 0 && ny > 0 && nz > 0,
+            "lattice size",
+            &dims_text,
+            "each side at least 1",
+        )?;
+        check(
+            count <= 1 << 26,
+            "lattice size",
+            &dims_text,
+            "at most 2^26 nodes",
+        )?;
+        check(
+            lattice.spacing > S::ZERO,
+            "spacing",
+            lattice.spacing,
+            "must be greater than 0",
+        )?;
+        check(
+            lattice.node_mass > S::ZERO,
+            "mass",
+            lattice.node_mass,
+            "must be greater than 0",
+        )?;
+        check(
+            lattice.node_radius >= S::ZERO,
+            "radius",
+            lattice.node_radius,
+            "must be at least 0",
+        )?;
         lattice.springs.validate()?;
 
         let structure = self.add_structure()?;
@@ -156,7 +189,11 @@ impl<S: Scalar> World<S> {
                 }
             }
         }
-        let built = LatticeNodes { structure, dims: lattice.dims, nodes };
+        let built = LatticeNodes {
+            structure,
+            dims: lattice.dims,
+            nodes,
+        };
         for z in 0..nz {
             for y in 0..ny {
                 for x in 0..nx {

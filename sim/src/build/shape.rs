@@ -8,7 +8,9 @@ impl<S: Scalar> World<S> {
     pub fn fix_shape(&mut self, structure: StructureId) -> Result<(), Error> {
         self.structure_slot(structure)?;
         let n = &self.nodes;
-        for (&[a, b], rest) in self.springs.ends.iter().zip(self.springs.rest.iter_mut()) {
+        let springs = &mut self.springs;
+        let ends = springs.ends.clone();
+        for (&[a, b], rest) in ends.iter().zip(springs.rest_mut()) {
             let (a, b) = (a as usize, b as usize);
             if n.structure[a] == structure {
                 let len = (n.pos[b] - n.pos[a]).length();

@@ -13,22 +13,43 @@ impl<S: Scalar> Rotation<S> {
     /// The rotation by `angle` radians about `axis` (any length but zero), right-handed.
     pub fn axis_angle(axis: Vec3<S>, angle: S) -> Result<Self, Error> {
         let len = axis.length();
-        check(len > S::ZERO, "rotation axis", format!("{axis:?}"), "must not be zero")?;
+        check(
+            len > S::ZERO,
+            "rotation axis",
+            format!("{axis:?}"),
+            "must not be zero",
+        )?;
         let k = axis.normalized();
         let (s, c) = angle.sin_cos();
         let t = S::ONE - c;
         // Rodrigues: R = c I + s [k]x + t k kᵀ.
         let rows = [
-            Vec3::new(c + t * k.x * k.x, t * k.x * k.y - s * k.z, t * k.x * k.z + s * k.y),
-            Vec3::new(t * k.x * k.y + s * k.z, c + t * k.y * k.y, t * k.y * k.z - s * k.x),
-            Vec3::new(t * k.x * k.z - s * k.y, t * k.y * k.z + s * k.x, c + t * k.z * k.z),
+            Vec3::new(
+                c + t * k.x * k.x,
+                t * k.x * k.y - s * k.z,
+                t * k.x * k.z + s * k.y,
+            ),
+            Vec3::new(
+                t * k.x * k.y + s * k.z,
+                c + t * k.y * k.y,
+                t * k.y * k.z - s * k.x,
+            ),
+            Vec3::new(
+                t * k.x * k.z - s * k.y,
+                t * k.y * k.z + s * k.x,
+                c + t * k.z * k.z,
+            ),
         ];
         Ok(Self { rows })
     }
 
     /// `v` rotated.
     pub fn apply(&self, v: Vec3<S>) -> Vec3<S> {
-        Vec3::new(self.rows[0].dot(v), self.rows[1].dot(v), self.rows[2].dot(v))
+        Vec3::new(
+            self.rows[0].dot(v),
+            self.rows[1].dot(v),
+            self.rows[2].dot(v),
+        )
     }
 }
 
@@ -74,7 +95,12 @@ impl<S: Scalar> World<S> {
 
     /// Sets `nodes` spinning with angular velocity `omega` (radians per unit time, along the
     /// axis) about `pivot`, on top of their current velocity: `v += omega × (x - pivot)`.
-    pub fn add_spin(&mut self, nodes: &[NodeId], pivot: Vec3<S>, omega: Vec3<S>) -> Result<(), Error> {
+    pub fn add_spin(
+        &mut self,
+        nodes: &[NodeId],
+        pivot: Vec3<S>,
+        omega: Vec3<S>,
+    ) -> Result<(), Error> {
         for slot in self.slots_of(nodes)? {
             self.nodes.vel[slot] += omega.cross(self.nodes.pos[slot] - pivot);
         }
@@ -89,6 +115,10 @@ impl<S: Scalar> World<S> {
             weighted += self.nodes.pos[slot] * self.nodes.mass[slot];
             total += self.nodes.mass[slot];
         }
-        Ok(Vec3::new(weighted.x.div(total), weighted.y.div(total), weighted.z.div(total)))
+        Ok(Vec3::new(
+            weighted.x.div(total),
+            weighted.y.div(total),
+            weighted.z.div(total),
+        ))
     }
 }

@@ -92,9 +92,11 @@ impl Sub for Fixed {
 
 impl Mul for Fixed {
     type Output = Self;
+    /// Bit for bit `I32F32::wrapping_mul`, as one 64×64→128 multiply and a shift (the `fixed`
+    /// crate widens one operand first and pays for a 128×128 multiply).
     #[inline(always)]
     fn mul(self, rhs: Self) -> Self {
-        Self(self.0.wrapping_mul(rhs.0))
+        Self::from_bits(((i128::from(self.to_bits()) * i128::from(rhs.to_bits())) >> 32) as i64)
     }
 }
 
@@ -143,7 +145,11 @@ impl Scalar for Fixed {
     }
 
     fn from_f64(x: f64) -> Self {
-        if x.is_nan() { Self::ZERO } else { Self(I32F32::saturating_from_num(x)) }
+        if x.is_nan() {
+            Self::ZERO
+        } else {
+            Self(I32F32::saturating_from_num(x))
+        }
     }
 
     fn to_f64(self) -> f64 {
@@ -203,37 +209,40 @@ pub fn isqrt_u128(n: u128) -> u128 {
     if n >= 1 << 104 {
         return n.isqrt();
     }
-    let mut g = (n as f64).sqrt() as u128;
-    while g * g > n {
+    // The guess comes from the top 61-62 bits, scaled back by an exact power of two. Signed
+    // i64 <-> f64 conversions are single instructions; unsigned and 128-bit ones are not.
+    // The guess is within a relative 2^-52 of the root, which is below 2^52: off by two at most.
+    let shift = ((128 - n.leading_zeros()).saturating_sub(62) + 1) & !1;
+    let top = (n >> shift) as i64;
+    let scale = f64::from_bits(u64::from(1023 + shift / 2) << 52);
+    let mut g = ((top as f64).sqrt() * scale) as i64 as u64;
+    while u128::from(g) * u128::from(g) > n {
         g -= 1;
     }
-    while (g + 1) * (g + 1) <= n {
+    while u128::from(g + 1) * u128::from(g + 1) <= n {
         g += 1;
     }
-    g
+    u128::from(g)
 }
 
 /// `floor(2^64 / d)`: the Q32.32 bits of `1 / x` where `d` are the bits of `x`; 0 for `d = 0`.
 ///
 /// Same method as [`isqrt_u128`]: an `f64` quotient as first guess, then exact integer
 /// correction, so the result does not depend on the guess. Below 2^11 the quotient exceeds
-/// the `f64` mantissa and exact division is used.
+/// the `f64` mantissa, and above 2^63 the signed conversion does not apply: those few are
+/// divided exactly.
 #[inline]
 pub fn recip_bits(d: u64) -> u128 {
     const ONE: u128 = 1 << 64;
-    if d == 0 {
-        return 0;
+    if !(1 << 11..=i64::MAX as u64).contains(&d) {
+        return ONE.checked_div(u128::from(d)).unwrap_or(0);
     }
-    let d = u128::from(d);
-    if d < 1 << 11 {
-        return ONE / d;
-    }
-    let mut g = (18_446_744_073_709_551_616.0_f64 / d as f64) as u128;
-    while g * d > ONE {
+    let mut g = (18_446_744_073_709_551_616.0_f64 / d as i64 as f64) as i64 as u64;
+    while u128::from(g) * u128::from(d) > ONE {
         g -= 1;
     }
-    while (g + 1) * d <= ONE {
+    while u128::from(g + 1) * u128::from(d) <= ONE {
         g += 1;
     }
-    g
+    u128::from(g)
 }

@@ -13,7 +13,11 @@ macro_rules! float_scalar {
                 n as $t
             }
             fn from_ratio(num: i64, den: i64) -> Self {
-                if den == 0 { 0.0 } else { (num as f64 / den as f64) as $t }
+                if den == 0 {
+                    0.0
+                } else {
+                    (num as f64 / den as f64) as $t
+                }
             }
             fn from_f64(x: f64) -> Self {
                 x as $t

@@ -27,7 +27,13 @@ impl<S: Scalar> Effect<S> for ExplicitEuler {
     fn apply(&mut self, world: &mut World<S>) {
         let dt = world.dt;
         let k = world.nodes.kinematics_mut();
-        for (((x, v), &f), &w) in k.pos.iter_mut().zip(k.vel.iter_mut()).zip(k.force).zip(k.inv_mass) {
+        for (((x, v), &f), &w) in k
+            .pos
+            .iter_mut()
+            .zip(k.vel.iter_mut())
+            .zip(k.force)
+            .zip(k.inv_mass)
+        {
             *x += *v * dt;
             *v += f * w * dt;
         }
@@ -44,7 +50,13 @@ impl<S: Scalar> Effect<S> for SymplecticEuler {
     fn apply(&mut self, world: &mut World<S>) {
         let dt = world.dt;
         let k = world.nodes.kinematics_mut();
-        for (((x, v), &f), &w) in k.pos.iter_mut().zip(k.vel.iter_mut()).zip(k.force).zip(k.inv_mass) {
+        for (((x, v), &f), &w) in k
+            .pos
+            .iter_mut()
+            .zip(k.vel.iter_mut())
+            .zip(k.force)
+            .zip(k.inv_mass)
+        {
             *v += f * w * dt;
             *x += *v * dt;
         }

@@ -55,7 +55,9 @@ pub struct Pipeline<S: Scalar> {
 
 impl<S: Scalar> Default for Pipeline<S> {
     fn default() -> Self {
-        Self { effects: Vec::new() }
+        Self {
+            effects: Vec::new(),
+        }
     }
 }
 

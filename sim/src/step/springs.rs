@@ -17,22 +17,38 @@ impl<S: Scalar> Effect<S> for SpringForces {
     fn apply(&mut self, world: &mut World<S>) {
         let springs = &world.springs;
         let nodes = &mut world.nodes;
-        for ((&[a, b], &rest), p) in springs.ends.iter().zip(&springs.rest).zip(&springs.params) {
-            let (a, b) = (a as usize, b as usize);
-            let f = pair_force(
-                nodes.pos[a],
-                nodes.pos[b],
-                nodes.vel[a],
-                nodes.vel[b],
-                rest,
-                p.stiffness,
-                p.damping,
-            );
-            nodes.force[a] += f;
-            nodes.force[b] -= f;
+        let mut deltas = [Vec3::ZERO; CHUNK];
+        let mut lengths = [S::ZERO; CHUNK];
+        let mut inverses = [S::ZERO; CHUNK];
+        for (start, ends) in (0..).step_by(CHUNK).zip(springs.ends.chunks(CHUNK)) {
+            // Lengths and their reciprocals first, for a whole chunk: each is a long chain of
+            // dependent instructions, and laying them side by side lets the CPU overlap them.
+            for (i, &[a, b]) in ends.iter().enumerate() {
+                deltas[i] = nodes.pos[b as usize] - nodes.pos[a as usize];
+                lengths[i] = deltas[i].length();
+                inverses[i] = lengths[i].recip();
+            }
+            for (i, &[a, b]) in ends.iter().enumerate() {
+                let (a, b) = (a as usize, b as usize);
+                let p = &springs.params[start + i];
+                let relative_velocity = nodes.vel[b] - nodes.vel[a];
+                let f = spring_force(
+                    deltas[i],
+                    (lengths[i], inverses[i]),
+                    relative_velocity,
+                    springs.rest[start + i],
+                    p.stiffness,
+                    p.damping,
+                );
+                nodes.force[a] += f;
+                nodes.force[b] -= f;
+            }
         }
     }
 }
+
+/// Springs per batch of the force loop.
+const CHUNK: usize = 16;
 
 /// The force on node `a` of a spring-damper between `a` and `b`; `b` gets its negation.
 ///
@@ -51,10 +67,24 @@ pub fn pair_force<S: Scalar>(
 ) -> Vec3<S> {
     let delta = xb - xa;
     let len = delta.length();
+    spring_force(delta, (len, len.recip()), vb - va, rest, stiffness, damping)
+}
+
+/// [`pair_force`] from the separation `delta = xb - xa`, its length and reciprocal, and
+/// `vb - va`.
+#[inline(always)]
+fn spring_force<S: Scalar>(
+    delta: Vec3<S>,
+    (len, inv_len): (S, S),
+    relative_velocity: Vec3<S>,
+    rest: S,
+    stiffness: S,
+    damping: S,
+) -> Vec3<S> {
     if len == S::ZERO {
         return Vec3::ZERO;
     }
-    let dir = delta * len.recip();
-    let stretching_speed = (vb - va).dot(dir);
+    let dir = delta * inv_len;
+    let stretching_speed = relative_velocity.dot(dir);
     dir * (stiffness * (len - rest) + damping * stretching_speed)
 }
