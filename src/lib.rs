@@ -1,7 +1,6 @@
-//! springlock: deterministic lockstep multiplayer for soft-body, destructible physics.
-//!
-//! This facade re-exports the workspace's crates so a game needs one dependency:
-//! [`sim`] is the fixed-point mass-spring engine, [`net`] the wire protocol and client.
+#![doc = include_str!("../README.md")]
 
+/// The wire protocol and client session.
 pub use springlock_net as net;
+/// The deterministic fixed-point mass-spring engine.
 pub use springlock_sim as sim;

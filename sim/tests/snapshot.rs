@@ -138,10 +138,10 @@ proptest! {
         bytes[i] = byte;
         let mut scene = spinning_bar::<Fixed>(Pipeline::standard).unwrap();
         let before = scene.sim.state_hash();
-        if let Ok(snap) = Snapshot::<Fixed>::from_bytes(&bytes) {
-            if scene.sim.restore(&snap).is_err() {
-                prop_assert_eq!(scene.sim.state_hash(), before);
-            }
+        if let Ok(snap) = Snapshot::<Fixed>::from_bytes(&bytes)
+            && scene.sim.restore(&snap).is_err()
+        {
+            prop_assert_eq!(scene.sim.state_hash(), before);
         }
     }
 

@@ -170,15 +170,15 @@ impl<S: Scalar> Pipeline<S> {
                 rule: "must be unique in the pipeline",
             });
         }
-        if let Some(prev) = before.checked_sub(1).map(|i| &self.effects[i]) {
-            if prev.stage() > effect.stage() {
-                return Err(clash(prev.as_ref(), effect));
-            }
+        if let Some(prev) = before.checked_sub(1).map(|i| &self.effects[i])
+            && prev.stage() > effect.stage()
+        {
+            return Err(clash(prev.as_ref(), effect));
         }
-        if let Some(next) = self.effects.get(after) {
-            if effect.stage() > next.stage() {
-                return Err(clash(effect, next.as_ref()));
-            }
+        if let Some(next) = self.effects.get(after)
+            && effect.stage() > next.stage()
+        {
+            return Err(clash(effect, next.as_ref()));
         }
         Ok(())
     }
