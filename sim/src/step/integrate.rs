@@ -25,18 +25,7 @@ impl<S: Scalar> Effect<S> for ExplicitEuler {
         Stage::Integrate
     }
     fn apply(&mut self, world: &mut World<S>) {
-        let dt = world.dt;
-        let k = world.nodes.kinematics_mut();
-        for (((x, v), &f), &w) in k
-            .pos
-            .iter_mut()
-            .zip(k.vel.iter_mut())
-            .zip(k.force)
-            .zip(k.inv_mass)
-        {
-            *x += *v * dt;
-            *v += f * w * dt;
-        }
+        euler(world, Order::PositionFirst);
     }
 }
 
@@ -48,16 +37,33 @@ impl<S: Scalar> Effect<S> for SymplecticEuler {
         Stage::Integrate
     }
     fn apply(&mut self, world: &mut World<S>) {
-        let dt = world.dt;
-        let k = world.nodes.kinematics_mut();
-        for (((x, v), &f), &w) in k
-            .pos
-            .iter_mut()
-            .zip(k.vel.iter_mut())
-            .zip(k.force)
-            .zip(k.inv_mass)
-        {
-            *v += f * w * dt;
+        euler(world, Order::VelocityFirst);
+    }
+}
+
+/// Which of the two Euler updates comes first: the only difference between the variants.
+#[derive(Clone, Copy, PartialEq)]
+enum Order {
+    PositionFirst,
+    VelocityFirst,
+}
+
+fn euler<S: Scalar>(world: &mut World<S>, order: Order) {
+    let dt = world.dt;
+    let k = world.nodes.kinematics_mut();
+    let nodes = k
+        .pos
+        .iter_mut()
+        .zip(k.vel.iter_mut())
+        .zip(k.force)
+        .zip(k.inv_mass);
+    for (((x, v), &f), &w) in nodes {
+        let dv = f * w * dt;
+        if order == Order::PositionFirst {
+            *x += *v * dt;
+            *v += dv;
+        } else {
+            *v += dv;
             *x += *v * dt;
         }
     }
