@@ -47,6 +47,7 @@ pub(crate) fn encoding()
 trait AnyColumn: Send + Sync {
     fn name(&self) -> &str;
     fn push_default(&mut self);
+    fn push_copy_of(&mut self, slot: usize);
     fn swap_remove(&mut self, slot: usize);
     fn permute(&mut self, order: &[usize]);
     fn hash_row(&self, slot: usize, h: &mut StateHasher);
@@ -70,6 +71,9 @@ impl<T: ColumnValue> AnyColumn for Typed<T> {
     }
     fn push_default(&mut self) {
         self.values.push(self.default.clone());
+    }
+    fn push_copy_of(&mut self, slot: usize) {
+        self.values.push(self.values[slot].clone());
     }
     fn swap_remove(&mut self, slot: usize) {
         self.values.swap_remove(slot);
@@ -185,6 +189,10 @@ impl Columns {
 
     pub(crate) fn push_default(&mut self) {
         self.list.iter_mut().for_each(|c| c.push_default());
+    }
+    /// Appends a row copying row `slot`: a structure's pieces inherit its values.
+    pub(crate) fn push_copy_of(&mut self, slot: usize) {
+        self.list.iter_mut().for_each(|c| c.push_copy_of(slot));
     }
     pub(crate) fn swap_remove(&mut self, slot: usize) {
         self.list.iter_mut().for_each(|c| c.swap_remove(slot));

@@ -4,9 +4,9 @@ use crate::{Error, NodeId, Scalar, SpringId, StructureId, World};
 use std::collections::BTreeSet;
 
 impl<S: Scalar> World<S> {
-    /// Removes nodes and every spring attached to them; a structure left with no nodes is
-    /// removed too. Nothing changes unless every id is live. Removal does not split a body
-    /// that it disconnects; the split effect does that.
+    /// Removes nodes and every spring attached to them. A structure left with no nodes is
+    /// removed; one left in several pieces splits (see [`World::events`]). Nothing changes
+    /// unless every id is live.
     pub fn remove_nodes(&mut self, ids: &[NodeId]) -> Result<(), Error> {
         for &id in ids {
             self.node_slot(id)?;
@@ -28,24 +28,37 @@ impl<S: Scalar> World<S> {
         }
         self.set_spring_ends(&ends);
         self.external.retain(|(id, _)| !doomed.contains(id));
-        for structure in touched {
+        for &structure in &touched {
             if !self.nodes.structure.contains(&structure) {
                 let slot = self.structure_slot(structure)?;
                 self.structures.swap_remove(slot);
                 self.structure_columns.swap_remove(slot);
             }
         }
+        touched.retain(|&s| self.structures.slot(s).is_some());
+        self.split_disconnected(&touched);
         Ok(())
     }
 
-    /// Removes springs. Nothing changes unless every id is live.
+    /// Removes springs; a structure they held together splits into its pieces (see
+    /// [`World::events`]). Nothing changes unless every id is live.
     pub fn remove_springs(&mut self, ids: &[SpringId]) -> Result<(), Error> {
         let mut doomed = vec![false; self.springs.len()];
         for &id in ids {
             doomed[self.springs.slot(id).ok_or(Error::SpringGone(id))?] = true;
         }
-        self.springs.retain(|s| !doomed[s]);
+        self.remove_spring_slots(&doomed);
         Ok(())
+    }
+
+    /// Removes the springs whose slot is marked, then splits what they held together.
+    pub(crate) fn remove_spring_slots(&mut self, doomed: &[bool]) {
+        let touched: BTreeSet<StructureId> = (0..doomed.len())
+            .filter(|&s| doomed[s])
+            .map(|s| self.nodes.structure[self.springs.ends[s][0] as usize])
+            .collect();
+        self.springs.retain(|s| !doomed[s]);
+        self.split_disconnected(&touched);
     }
 
     /// Rearranges node storage into the order given, which must list every live node once.

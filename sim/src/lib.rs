@@ -25,6 +25,8 @@
 mod build;
 mod columns;
 mod diagnostics;
+mod events;
+pub mod broad_phase;
 mod edit;
 mod error;
 mod hash;
@@ -34,6 +36,7 @@ mod scalar;
 pub mod scenarios;
 mod simulation;
 mod snapshot;
+mod split;
 mod springs;
 mod step;
 mod structures;
@@ -43,6 +46,7 @@ mod world;
 pub use build::{Bracing, Lattice, LatticeNodes, Rotation};
 pub use columns::{Column, ColumnValue};
 pub use error::Error;
+pub use events::{Break, Contact, Events, Split};
 pub use ids::{MAX_IDS, NodeId, SpringId, StructureId};
 pub use nodes::{Kinematics, Nodes};
 pub use scalar::{Fixed, Scalar};
@@ -50,7 +54,7 @@ pub use simulation::Simulation;
 pub use snapshot::{MAX_SNAPSHOT_BYTES, SNAPSHOT_FORMAT, Snapshot};
 pub use springs::{SpringParams, Springs};
 pub use step::{
-    Effect, ExplicitEuler, ExternalForces, Gravity, Pipeline, SpringForces, Stage, SymplecticEuler,
+    Collisions, Destruction, Effect, ExplicitEuler, ExternalForces, Gravity, Pipeline, SpringForces, Stage, SymplecticEuler,
     pair_force,
 };
 pub use structures::Structures;

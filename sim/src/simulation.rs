@@ -39,6 +39,7 @@ impl<S: Scalar> Simulation<S> {
 
     /// Advances the world by one tick.
     pub fn step(&mut self) {
+        self.world.events.clear();
         for f in &mut self.world.nodes.force {
             *f = Vec3::ZERO;
         }

@@ -3,7 +3,7 @@
 use crate::error::{Error, check};
 use crate::ids::IdTable;
 use crate::nodes::permute;
-use crate::{Scalar, SpringId};
+use crate::{NodeId, Scalar, SpringId};
 use serde::{Deserialize, Serialize};
 
 /// How a spring behaves: the seed's `k` and `s`, and when it breaks.
@@ -68,8 +68,10 @@ pub struct Springs<S> {
     pub(crate) ids: IdTable,
     /// The springs' part of the state hash, kept between edits: springs change only when
     /// edited, and hashing them is most of the cost of hashing a world. Every edit of ids,
-    /// ends (other than slot moves), rest lengths or parameters must clear it.
+    /// ends (other than slot moves), rest lengths or parameters must call `changed`.
     pub(crate) digest: std::sync::OnceLock<u64>,
+    /// Every spring's end ids `(smaller, larger)`, sorted: which node pairs may not collide.
+    pub(crate) joined: std::sync::OnceLock<Vec<(NodeId, NodeId)>>,
 }
 
 impl<S: Scalar> Springs<S> {
@@ -103,7 +105,7 @@ impl<S: Scalar> Springs<S> {
     }
 
     pub(crate) fn push(&mut self, id: SpringId, ends: [u32; 2], rest: S, params: SpringParams<S>) {
-        self.digest.take();
+        self.changed();
         self.id.push(id);
         self.ends.push(ends);
         self.rest.push(rest);
@@ -112,7 +114,7 @@ impl<S: Scalar> Springs<S> {
 
     /// Removes the springs at the slots for which `keep` is false, keeping the rest in order.
     pub(crate) fn retain(&mut self, mut keep: impl FnMut(usize) -> bool) {
-        self.digest.take();
+        self.changed();
         let mut order = Vec::with_capacity(self.len());
         for slot in 0..self.len() {
             if keep(slot) {
@@ -126,9 +128,32 @@ impl<S: Scalar> Springs<S> {
         }
     }
 
+    /// Drops what is cached about the springs, after an edit.
+    pub(crate) fn changed(&mut self) {
+        self.digest.take();
+        self.joined.take();
+    }
+
+    /// Whether a spring joins the nodes `a` and `b`, given `id` mapping slots to ids.
+    pub(crate) fn joins(&self, id: &[NodeId], a: NodeId, b: NodeId) -> bool {
+        let joined = self.joined.get_or_init(|| {
+            let mut pairs: Vec<(NodeId, NodeId)> = self
+                .ends
+                .iter()
+                .map(|&[x, y]| {
+                    let (x, y) = (id[x as usize], id[y as usize]);
+                    (x.min(y), x.max(y))
+                })
+                .collect();
+            pairs.sort_unstable();
+            pairs
+        });
+        joined.binary_search(&(a.min(b), a.max(b))).is_ok()
+    }
+
     /// Rest lengths, writable.
     pub(crate) fn rest_mut(&mut self) -> &mut [S] {
-        self.digest.take();
+        self.changed();
         &mut self.rest
     }
 

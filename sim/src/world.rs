@@ -2,6 +2,7 @@
 
 use crate::columns::{Column, ColumnValue, Columns};
 use crate::error::{Error, check};
+use crate::events::Events;
 use crate::nodes::NodeRow;
 use crate::{
     NodeId, Nodes, Scalar, SpringId, SpringParams, Springs, StructureId, Structures, Vec3,
@@ -52,6 +53,8 @@ pub struct World<S: Scalar> {
     pub(crate) structure_columns: Columns,
     /// Forces to apply in the next step only (player inputs), by node.
     pub(crate) external: Vec<(NodeId, Vec3<S>)>,
+    /// What happened in the last step and the edits since; derived, so not part of the state.
+    pub(crate) events: Events,
 }
 
 impl<S: Scalar> World<S> {
@@ -67,6 +70,7 @@ impl<S: Scalar> World<S> {
             node_columns: Columns::default(),
             structure_columns: Columns::default(),
             external: Vec::new(),
+            events: Events::default(),
         })
     }
 
@@ -93,6 +97,10 @@ impl<S: Scalar> World<S> {
     /// All structures, by storage slot.
     pub fn structures(&self) -> &Structures {
         &self.structures
+    }
+    /// Contacts, breaks and splits of the last step (and of edits made since).
+    pub fn events(&self) -> &Events {
+        &self.events
     }
 
     /// A new, empty structure.

@@ -43,6 +43,32 @@ proptest! {
     }
 
     #[test]
+    fn distance_comparison_is_exact(x in any::<i64>(), y in any::<i64>(), z in any::<i32>(), limit in any::<i64>()) {
+        let sq = |v: i64| u128::from(v.unsigned_abs()).pow(2);
+        let n = sq(x) + sq(y) + sq(i64::from(z));
+        let want = if limit < 0 { std::cmp::Ordering::Greater } else { n.cmp(&sq(limit)) };
+        prop_assert_eq!(Fixed::cmp_hypot3(fx(x), fx(y), fx(i64::from(z)), fx(limit)), want);
+        // And agrees with the exact length wherever the limit is a whole number of ulps.
+        let len = Fixed::hypot3(fx(x), fx(y), fx(i64::from(z)));
+        if limit >= 0 && len < Fixed::MAX {
+            prop_assert_eq!(len < fx(limit), want.is_lt());
+        }
+    }
+
+    #[test]
+    fn grid_cells_are_exact_floors(bits in any::<i64>(), e in -31i32..40) {
+        let want = if e + 32 >= 64 { bits >> 63 } else { bits.div_euclid(1i64 << (e + 32)) };
+        prop_assert_eq!(fx(bits).floor_div_pow2(e), want);
+    }
+
+    #[test]
+    fn cell_sizes_are_the_next_power_of_two(bits in 1i64..) {
+        let e = fx(bits).ceil_log2();
+        prop_assert!(i128::from(bits) <= 1i128 << (e + 32));
+        prop_assert!(e == -32 || i128::from(bits) > 1i128 << (e + 31));
+    }
+
+    #[test]
     fn arithmetic_wraps_instead_of_panicking(a in any::<i64>(), b in any::<i64>()) {
         let (x, y) = (fx(a), fx(b));
         prop_assert_eq!((x + y).to_bits(), a.wrapping_add(b));

@@ -191,6 +191,31 @@ impl Scalar for Fixed {
         Self::from_bits(saturate(isqrt_u128(square(x) + square(y) + square(z))))
     }
 
+    #[inline]
+    fn cmp_hypot3(x: Self, y: Self, z: Self, limit: Self) -> core::cmp::Ordering {
+        if limit < Self::ZERO {
+            return core::cmp::Ordering::Greater;
+        }
+        let square = |v: i64| u128::from(v.unsigned_abs()).pow(2);
+        let n = square(x.to_bits()) + square(y.to_bits()) + square(z.to_bits());
+        n.cmp(&square(limit.to_bits()))
+    }
+
+    fn ceil_log2(self) -> i32 {
+        let bits = self.to_bits().max(1) as u64;
+        64 - (bits - 1).leading_zeros() as i32 - 32
+    }
+
+    #[inline]
+    fn floor_div_pow2(self, e: i32) -> i64 {
+        let shift = e + 32;
+        if shift <= 0 {
+            self.to_bits().checked_shl((-shift) as u32).unwrap_or(i64::MAX)
+        } else {
+            self.to_bits() >> shift.min(63)
+        }
+    }
+
     fn sin_cos(self) -> (Self, Self) {
         let (s, c) = trig::sin_cos_q32(self.to_bits());
         (Self::from_bits(s), Self::from_bits(c))

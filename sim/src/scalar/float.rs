@@ -40,6 +40,24 @@ macro_rules! float_scalar {
             fn hypot3(x: Self, y: Self, z: Self) -> Self {
                 (x * x + y * y + z * z).sqrt()
             }
+            fn cmp_hypot3(x: Self, y: Self, z: Self, limit: Self) -> core::cmp::Ordering {
+                let n = x * x + y * y + z * z;
+                if limit < 0.0 {
+                    core::cmp::Ordering::Greater
+                } else {
+                    n.partial_cmp(&(limit * limit)).unwrap_or(core::cmp::Ordering::Greater)
+                }
+            }
+            fn ceil_log2(self) -> i32 {
+                let mut e = self.log2().ceil() as i32;
+                while (2.0 as $t).powi(e) < self {
+                    e += 1;
+                }
+                e
+            }
+            fn floor_div_pow2(self, e: i32) -> i64 {
+                (self / (2.0 as $t).powi(e)).floor() as i64
+            }
             fn sin_cos(self) -> (Self, Self) {
                 <$t>::sin_cos(self)
             }

@@ -68,6 +68,13 @@ pub trait Scalar:
     /// `sqrt(x² + y² + z²)` without intermediate overflow or precision loss, the length of a
     /// spring or vector.
     fn hypot3(x: Self, y: Self, z: Self) -> Self;
+    /// How `sqrt(x² + y² + z²)` compares with `limit`, exactly for [`Fixed`] (no root taken):
+    /// the contact and breaking tests.
+    fn cmp_hypot3(x: Self, y: Self, z: Self, limit: Self) -> core::cmp::Ordering;
+    /// The smallest `e` with `2^e >= self`, for a positive value: sizes grid cells.
+    fn ceil_log2(self) -> i32;
+    /// `floor(self / 2^e)`, saturating: the index of the grid cell of size `2^e` holding `self`.
+    fn floor_div_pow2(self, e: i32) -> i64;
     /// Sine and cosine of an angle in radians.
     fn sin_cos(self) -> (Self, Self);
     /// The absolute value.
@@ -77,5 +84,9 @@ pub trait Scalar:
     /// The larger of two values.
     fn max(self, other: Self) -> Self {
         if other > self { other } else { self }
+    }
+    /// The smaller of two values.
+    fn min(self, other: Self) -> Self {
+        if other < self { other } else { self }
     }
 }

@@ -4,11 +4,15 @@
 //! integrator, post-step effects), then the clock advances and pending external forces are
 //! dropped. Every effect is a [`Effect`] behind a trait object, built-in or the user's own.
 
+mod collide;
+mod destruction;
 mod external;
 mod gravity;
 mod integrate;
 mod springs;
 
+pub use collide::Collisions;
+pub use destruction::Destruction;
 pub use external::ExternalForces;
 pub use gravity::Gravity;
 pub use integrate::{ExplicitEuler, SymplecticEuler};

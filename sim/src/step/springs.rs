@@ -84,7 +84,23 @@ fn spring_force<S: Scalar>(
     if len == S::ZERO {
         return Vec3::ZERO;
     }
+    let (dir, magnitude) =
+        spring_magnitude(delta, (len, inv_len), relative_velocity, rest, stiffness, damping);
+    dir * magnitude
+}
+
+/// The unit direction from `a` to `b` and the signed force along it (positive pulls the
+/// nodes together); `len` must not be zero.
+#[inline(always)]
+pub(crate) fn spring_magnitude<S: Scalar>(
+    delta: Vec3<S>,
+    (len, inv_len): (S, S),
+    relative_velocity: Vec3<S>,
+    rest: S,
+    stiffness: S,
+    damping: S,
+) -> (Vec3<S>, S) {
     let dir = delta * inv_len;
     let stretching_speed = relative_velocity.dot(dir);
-    dir * (stiffness * (len - rest) + damping * stretching_speed)
+    (dir, stiffness * (len - rest) + damping * stretching_speed)
 }

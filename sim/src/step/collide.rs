@@ -1,0 +1,74 @@
+//! Collisions: nodes whose spheres overlap push each other apart (the seed's
+//! `EffectGlobalCollision` reporting pairs to `EffectNodeSpringCollision`).
+
+use super::springs::spring_magnitude;
+use super::{Effect, Stage};
+use crate::broad_phase::{BroadPhase, UniformGrid, overlapping_pairs};
+use crate::events::Contact;
+use crate::{Scalar, Vec3, World};
+
+/// Finds overlapping nodes with a [`BroadPhase`] and joins each such pair, for this step only,
+/// by a repulsive spring-damper whose rest length is the sum of their radii.
+///
+/// Springs are ignored as obstacles; nodes joined by a spring do not collide with each
+/// other, but other nodes of the same structure do, so a body cannot fold through itself. The
+/// force only ever pushes apart: a damper that would pull separating nodes together is cut to
+/// zero. Contacts are reported in [`crate::Events::contacts`].
+pub struct Collisions<S: Scalar> {
+    /// Stiffness of the contact spring; a few times the structural springs' is typical.
+    pub stiffness: S,
+    /// Damping of the contact spring.
+    pub damping: S,
+    broad_phase: Box<dyn BroadPhase<S>>,
+    pairs: Vec<(u32, u32)>,
+}
+
+impl<S: Scalar> Collisions<S> {
+    /// Collisions with the given contact stiffness and damping, found by a [`UniformGrid`].
+    pub fn new(stiffness: S, damping: S) -> Self {
+        Self { stiffness, damping, broad_phase: Box::new(UniformGrid::default()), pairs: Vec::new() }
+    }
+
+    /// The same, finding pairs with another broad phase.
+    pub fn with_broad_phase(self, broad_phase: Box<dyn BroadPhase<S>>) -> Self {
+        Self { broad_phase, ..self }
+    }
+}
+
+impl<S: Scalar> Effect<S> for Collisions<S> {
+    fn name(&self) -> &str {
+        "collisions"
+    }
+    fn stage(&self) -> Stage {
+        Stage::Forces
+    }
+    fn apply(&mut self, world: &mut World<S>) {
+        let n = &mut world.nodes;
+        overlapping_pairs(self.broad_phase.as_mut(), &n.pos, &n.radius, &mut self.pairs);
+        let contacts = &mut world.events.contacts;
+        for &(i, j) in &self.pairs {
+            let (i, j) = (i as usize, j as usize);
+            let (a, b) = if n.id[i] < n.id[j] { (i, j) } else { (j, i) };
+            if world.springs.joins(&n.id, n.id[a], n.id[b]) {
+                continue;
+            }
+            let delta = n.pos[b] - n.pos[a];
+            let len = delta.length();
+            // Coincident nodes have no direction; part them along x, lower id first.
+            let (delta, len) = if len == S::ZERO { (Vec3::new(S::ONE, S::ZERO, S::ZERO), S::ONE) } else { (delta, len) };
+            let (dir, magnitude) = spring_magnitude(
+                delta,
+                (len, len.recip()),
+                n.vel[b] - n.vel[a],
+                n.radius[a] + n.radius[b],
+                self.stiffness,
+                self.damping,
+            );
+            let f = dir * magnitude.min(S::ZERO);
+            n.force[a] += f;
+            n.force[b] -= f;
+            contacts.push(Contact { a: n.id[a], b: n.id[b], structures: [n.structure[a], n.structure[b]] });
+        }
+        contacts.sort_unstable();
+    }
+}
