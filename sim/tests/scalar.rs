@@ -57,7 +57,7 @@ proptest! {
 
     #[test]
     fn grid_cells_are_exact_floors(bits in any::<i64>(), e in -31i32..40) {
-        let want = if e + 32 >= 64 { bits >> 63 } else { bits.div_euclid(1i64 << (e + 32)) };
+        let want = i128::from(bits).div_euclid(1i128 << (e + 32)) as i64;
         prop_assert_eq!(fx(bits).floor_div_pow2(e), want);
     }
 
