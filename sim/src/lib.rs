@@ -22,13 +22,13 @@
 //! # Ok::<(), springlock_sim::Error>(())
 //! ```
 
+pub mod broad_phase;
 mod build;
 mod columns;
 mod diagnostics;
-mod events;
-pub mod broad_phase;
 mod edit;
 mod error;
+mod events;
 mod hash;
 mod ids;
 mod nodes;
@@ -54,8 +54,8 @@ pub use simulation::Simulation;
 pub use snapshot::{MAX_SNAPSHOT_BYTES, SNAPSHOT_FORMAT, Snapshot};
 pub use springs::{SpringParams, Springs};
 pub use step::{
-    Collisions, Destruction, Effect, ExplicitEuler, ExternalForces, Gravity, Pipeline, SpringForces, Stage, SymplecticEuler,
-    pair_force,
+    Collisions, Destruction, Effect, ExplicitEuler, ExternalForces, Gravity, Pipeline,
+    SpringForces, Stage, SymplecticEuler, pair_force,
 };
 pub use structures::Structures;
 pub use vec3::Vec3;

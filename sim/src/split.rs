@@ -20,11 +20,18 @@ impl<S: Scalar> World<S> {
             if groups.len() < 2 {
                 continue;
             }
-            let Some(parent) = self.structures.slot(from) else { continue };
-            let mut split = Split { from, pieces: vec![from] };
+            let Some(parent) = self.structures.slot(from) else {
+                continue;
+            };
+            let mut split = Split {
+                from,
+                pieces: vec![from],
+            };
             for group in &groups[1..] {
                 let slot = self.structures.len();
-                let Some(id) = self.structures.ids.issue(slot) else { break };
+                let Some(id) = self.structures.ids.issue(slot) else {
+                    break;
+                };
                 self.structures.id.push(id);
                 self.structure_columns.push_copy_of(parent);
                 for &node in group {
@@ -39,7 +46,10 @@ impl<S: Scalar> World<S> {
 
     /// For each structure, its connected pieces as node ids, each piece and the list of
     /// pieces in id order.
-    fn pieces(&self, structures: &BTreeSet<StructureId>) -> BTreeMap<StructureId, Vec<Vec<NodeId>>> {
+    fn pieces(
+        &self,
+        structures: &BTreeSet<StructureId>,
+    ) -> BTreeMap<StructureId, Vec<Vec<NodeId>>> {
         let n = &self.nodes;
         let mut roots = UnionFind::new(n.len());
         for &[a, b] in &self.springs.ends {
@@ -72,7 +82,9 @@ struct UnionFind {
 
 impl UnionFind {
     fn new(n: usize) -> Self {
-        Self { parent: (0..n).collect() }
+        Self {
+            parent: (0..n).collect(),
+        }
     }
     fn find(&mut self, mut x: usize) -> usize {
         while self.parent[x] != x {

@@ -40,7 +40,8 @@ impl<S: Scalar> BroadPhase<S> for UniformGrid {
             return;
         }
         self.keys.clear();
-        self.keys.extend(self.cells.iter().zip(0..).map(|(&c, slot)| (c, slot)));
+        self.keys
+            .extend(self.cells.iter().zip(0..).map(|(&c, slot)| (c, slot)));
         self.keys.sort_unstable();
         self.runs.clear();
         let mut start = 0;
@@ -57,8 +58,12 @@ impl<S: Scalar> BroadPhase<S> for UniformGrid {
                 out.extend(here[k + 1..].iter().map(|&(_, b)| pair(a, b)));
             }
             for offset in FORWARD {
-                let Some(other) = add(cell, offset) else { continue };
-                let Ok(r) = self.runs.binary_search_by(|run| run.0.cmp(&other)) else { continue };
+                let Some(other) = add(cell, offset) else {
+                    continue;
+                };
+                let Ok(r) = self.runs.binary_search_by(|run| run.0.cmp(&other)) else {
+                    continue;
+                };
                 let there = &self.keys[self.runs[r].1..self.runs[r].2];
                 for &(_, a) in here {
                     out.extend(there.iter().map(|&(_, b)| pair(a, b)));
@@ -69,5 +74,9 @@ impl<S: Scalar> BroadPhase<S> for UniformGrid {
 }
 
 fn add(a: [i64; 3], d: [i64; 3]) -> Option<[i64; 3]> {
-    Some([a[0].checked_add(d[0])?, a[1].checked_add(d[1])?, a[2].checked_add(d[2])?])
+    Some([
+        a[0].checked_add(d[0])?,
+        a[1].checked_add(d[1])?,
+        a[2].checked_add(d[2])?,
+    ])
 }

@@ -49,14 +49,21 @@ pub(crate) fn overlaps<S: Scalar>(pos: &[Vec3<S>], radius: &[S], i: usize, j: us
 
 /// Every node's grid cell, for cells just large enough that overlapping nodes are neighbours;
 /// `None` when no radius is positive (nothing can overlap).
-pub(crate) fn cells<S: Scalar>(pos: &[Vec3<S>], radius: &[S], out: &mut Vec<[i64; 3]>) -> Option<()> {
+pub(crate) fn cells<S: Scalar>(
+    pos: &[Vec3<S>],
+    radius: &[S],
+    out: &mut Vec<[i64; 3]>,
+) -> Option<()> {
     let r_max = radius.iter().copied().fold(S::ZERO, S::max);
     if r_max <= S::ZERO {
         return None;
     }
     let e = (r_max + r_max).ceil_log2();
     out.clear();
-    out.extend(pos.iter().map(|p| [p.x, p.y, p.z].map(|c| c.floor_div_pow2(e))));
+    out.extend(
+        pos.iter()
+            .map(|p| [p.x, p.y, p.z].map(|c| c.floor_div_pow2(e))),
+    );
     Some(())
 }
 

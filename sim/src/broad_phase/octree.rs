@@ -34,7 +34,12 @@ impl Default for Octree {
 impl Octree {
     /// An octree whose leaves hold up to `leaf_size` nodes (at least 1).
     pub fn new(leaf_size: usize) -> Self {
-        Self { leaf_size: leaf_size.max(1), cells: Vec::new(), order: Vec::new(), nodes: Vec::new() }
+        Self {
+            leaf_size: leaf_size.max(1),
+            cells: Vec::new(),
+            order: Vec::new(),
+            nodes: Vec::new(),
+        }
     }
 
     fn build(&mut self) {
@@ -48,7 +53,13 @@ impl Octree {
                 hi[k] = hi[k].max(c[k]);
             }
         }
-        self.nodes.push(TreeNode { lo, hi, start: 0, end: self.order.len(), children: 0 });
+        self.nodes.push(TreeNode {
+            lo,
+            hi,
+            start: 0,
+            end: self.order.len(),
+            children: 0,
+        });
         let mut next = 0;
         while next < self.nodes.len() {
             self.split(next);
@@ -58,7 +69,9 @@ impl Octree {
 
     /// Splits tree node `i` into eight if it holds too many nodes in more than one cell.
     fn split(&mut self, i: usize) {
-        let TreeNode { lo, hi, start, end, .. } = self.nodes[i];
+        let TreeNode {
+            lo, hi, start, end, ..
+        } = self.nodes[i];
         if end - start <= self.leaf_size || lo == hi {
             return;
         }
@@ -73,11 +86,20 @@ impl Octree {
         let first = self.nodes.len();
         let mut at = start;
         for o in 0..8 {
-            let len = self.order[at..end].iter().take_while(|s| octant(s) == o).count();
+            let len = self.order[at..end]
+                .iter()
+                .take_while(|s| octant(s) == o)
+                .count();
             let pick = |k: usize, low: i64, high: i64| if o >> k & 1 == 0 { low } else { high };
             let child_lo = std::array::from_fn(|k| pick(k, lo[k], mid[k].saturating_add(1)));
             let child_hi = std::array::from_fn(|k| pick(k, mid[k], hi[k]));
-            self.nodes.push(TreeNode { lo: child_lo, hi: child_hi, start: at, end: at + len, children: 0 });
+            self.nodes.push(TreeNode {
+                lo: child_lo,
+                hi: child_hi,
+                start: at,
+                end: at + len,
+                children: 0,
+            });
             at += len;
         }
         self.nodes[i].children = first;

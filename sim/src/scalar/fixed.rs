@@ -210,7 +210,9 @@ impl Scalar for Fixed {
     fn floor_div_pow2(self, e: i32) -> i64 {
         let shift = e + 32;
         if shift <= 0 {
-            self.to_bits().checked_shl((-shift) as u32).unwrap_or(i64::MAX)
+            self.to_bits()
+                .checked_shl((-shift) as u32)
+                .unwrap_or(i64::MAX)
         } else {
             self.to_bits() >> shift.min(63)
         }

@@ -45,7 +45,8 @@ macro_rules! float_scalar {
                 if limit < 0.0 {
                     core::cmp::Ordering::Greater
                 } else {
-                    n.partial_cmp(&(limit * limit)).unwrap_or(core::cmp::Ordering::Greater)
+                    n.partial_cmp(&(limit * limit))
+                        .unwrap_or(core::cmp::Ordering::Greater)
                 }
             }
             fn ceil_log2(self) -> i32 {

@@ -26,12 +26,20 @@ pub struct Collisions<S: Scalar> {
 impl<S: Scalar> Collisions<S> {
     /// Collisions with the given contact stiffness and damping, found by a [`UniformGrid`].
     pub fn new(stiffness: S, damping: S) -> Self {
-        Self { stiffness, damping, broad_phase: Box::new(UniformGrid::default()), pairs: Vec::new() }
+        Self {
+            stiffness,
+            damping,
+            broad_phase: Box::new(UniformGrid::default()),
+            pairs: Vec::new(),
+        }
     }
 
     /// The same, finding pairs with another broad phase.
     pub fn with_broad_phase(self, broad_phase: Box<dyn BroadPhase<S>>) -> Self {
-        Self { broad_phase, ..self }
+        Self {
+            broad_phase,
+            ..self
+        }
     }
 }
 
@@ -44,7 +52,12 @@ impl<S: Scalar> Effect<S> for Collisions<S> {
     }
     fn apply(&mut self, world: &mut World<S>) {
         let n = &mut world.nodes;
-        overlapping_pairs(self.broad_phase.as_mut(), &n.pos, &n.radius, &mut self.pairs);
+        overlapping_pairs(
+            self.broad_phase.as_mut(),
+            &n.pos,
+            &n.radius,
+            &mut self.pairs,
+        );
         let contacts = &mut world.events.contacts;
         for &(i, j) in &self.pairs {
             let (i, j) = (i as usize, j as usize);
@@ -55,7 +68,11 @@ impl<S: Scalar> Effect<S> for Collisions<S> {
             let delta = n.pos[b] - n.pos[a];
             let len = delta.length();
             // Coincident nodes have no direction; part them along x, lower id first.
-            let (delta, len) = if len == S::ZERO { (Vec3::new(S::ONE, S::ZERO, S::ZERO), S::ONE) } else { (delta, len) };
+            let (delta, len) = if len == S::ZERO {
+                (Vec3::new(S::ONE, S::ZERO, S::ZERO), S::ONE)
+            } else {
+                (delta, len)
+            };
             let (dir, magnitude) = spring_magnitude(
                 delta,
                 (len, len.recip()),
@@ -67,7 +84,11 @@ impl<S: Scalar> Effect<S> for Collisions<S> {
             let f = dir * magnitude.min(S::ZERO);
             n.force[a] += f;
             n.force[b] -= f;
-            contacts.push(Contact { a: n.id[a], b: n.id[b], structures: [n.structure[a], n.structure[b]] });
+            contacts.push(Contact {
+                a: n.id[a],
+                b: n.id[b],
+                structures: [n.structure[a], n.structure[b]],
+            });
         }
         contacts.sort_unstable();
     }

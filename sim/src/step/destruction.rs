@@ -26,7 +26,10 @@ impl<S: Scalar> Effect<S> for Destruction {
             let d = n.pos[b as usize] - n.pos[a as usize];
             if S::cmp_hypot3(d.x, d.y, d.z, ratio * s.rest[slot]).is_gt() {
                 doomed[slot] = true;
-                breaks.push(Break { spring: s.id[slot], nodes: [n.id[a as usize], n.id[b as usize]] });
+                breaks.push(Break {
+                    spring: s.id[slot],
+                    nodes: [n.id[a as usize], n.id[b as usize]],
+                });
             }
         }
         if breaks.is_empty() {

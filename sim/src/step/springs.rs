@@ -84,8 +84,14 @@ fn spring_force<S: Scalar>(
     if len == S::ZERO {
         return Vec3::ZERO;
     }
-    let (dir, magnitude) =
-        spring_magnitude(delta, (len, inv_len), relative_velocity, rest, stiffness, damping);
+    let (dir, magnitude) = spring_magnitude(
+        delta,
+        (len, inv_len),
+        relative_velocity,
+        rest,
+        stiffness,
+        damping,
+    );
     dir * magnitude
 }
 
