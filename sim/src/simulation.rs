@@ -1,6 +1,6 @@
 //! A world and the pipeline that steps it.
 
-use crate::{Error, Pipeline, Scalar, Snapshot, Vec3, World};
+use crate::{Effect, Error, Pipeline, Scalar, Snapshot, Vec3, World};
 
 /// A [`World`] together with the [`Pipeline`] of effects that advances it one tick at a time.
 ///
@@ -35,6 +35,18 @@ impl<S: Scalar> Simulation<S> {
     /// The pipeline.
     pub fn pipeline(&self) -> &Pipeline<S> {
         &self.pipeline
+    }
+
+    /// Replaces the effect named `name` (attaching the new one to the world), returning the
+    /// old one; on error nothing changes.
+    pub fn replace_effect(
+        &mut self,
+        name: &str,
+        mut effect: Box<dyn Effect<S>>,
+    ) -> Result<Box<dyn Effect<S>>, Error> {
+        self.pipeline.check_replace(name, effect.as_ref())?;
+        effect.attach(&mut self.world)?;
+        self.pipeline.replace(name, effect)
     }
 
     /// Advances the world by one tick.

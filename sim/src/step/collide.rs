@@ -68,14 +68,14 @@ impl<S: Scalar> Effect<S> for Collisions<S> {
             let delta = n.pos[b] - n.pos[a];
             let len = delta.length();
             // Coincident nodes have no direction; part them along x, lower id first.
-            let (delta, len) = if len == S::ZERO {
+            let (delta, inv_len) = if len == S::ZERO {
                 (Vec3::new(S::ONE, S::ZERO, S::ZERO), S::ONE)
             } else {
-                (delta, len)
+                (delta, len.recip())
             };
             let (dir, magnitude) = spring_magnitude(
                 delta,
-                (len, len.recip()),
+                (len, inv_len),
                 n.vel[b] - n.vel[a],
                 n.radius[a] + n.radius[b],
                 self.stiffness,

@@ -131,9 +131,15 @@ impl<S: Scalar> Pipeline<S> {
         name: &str,
         effect: Box<dyn Effect<S>>,
     ) -> Result<Box<dyn Effect<S>>, Error> {
-        let index = self.index_of(name)?;
-        self.check_fits(index, index + 1, effect.as_ref())?;
+        let index = self.check_replace(name, effect.as_ref())?;
         Ok(std::mem::replace(&mut self.effects[index], effect))
+    }
+
+    /// Where `effect` would replace the effect named `name`, if it may.
+    pub(crate) fn check_replace(&self, name: &str, effect: &dyn Effect<S>) -> Result<usize, Error> {
+        let index = self.index_of(name)?;
+        self.check_fits(index, index + 1, effect)?;
+        Ok(index)
     }
 
     /// Removes the effect named `name`.
