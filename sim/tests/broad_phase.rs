@@ -58,7 +58,7 @@ proptest! {
         let (mut pos, radius) = c;
         for (i, p) in pos.iter_mut().enumerate() {
             let centre = centres[i % centres.len()];
-            *p = *p + Vec3::from_int(centre[0] as i32, centre[1] as i32, centre[2] as i32);
+            *p += Vec3::from_int(centre[0] as i32, centre[1] as i32, centre[2] as i32);
         }
         agree(&(pos, radius))?;
     }

@@ -4,7 +4,9 @@
 //! A change to the engine that alters them must say why in its commit message, and update
 //! them here in the same commit.
 
-use springlock_sim::scenarios::{PipelineFor, Scenario, cube_on_plate, spinning_bar};
+use springlock_sim::scenarios::{
+    PipelineFor, Scenario, cube_on_plate, cube_on_plate_collision, satellite, spinning_bar,
+};
 use springlock_sim::{Error, Fixed, Pipeline};
 
 fn hashes_at(
@@ -53,5 +55,22 @@ fn spinning_bar_under_the_seeds_explicit_euler() {
     assert_eq!(
         hashes_at(spinning_bar, Pipeline::seed, &[100]),
         ["100:44b58c92ba7f5bba"]
+    );
+}
+
+#[test]
+fn cube_dropped_onto_a_plate() {
+    let drop = |p| cube_on_plate_collision(p).map(|(scene, _)| scene);
+    assert_eq!(
+        hashes_at(drop, Pipeline::standard, &[240, 720]),
+        ["240:5bbcaa231b669faa", "720:2ed1e9e5423bda3e"]
+    );
+}
+
+#[test]
+fn satellite_cut_by_a_flying_blade() {
+    assert_eq!(
+        hashes_at(satellite, Pipeline::standard, &[60, 240]),
+        ["60:248eaca7662aef8c", "240:7a4b943531fa7c21"]
     );
 }

@@ -4,7 +4,7 @@
 mod common;
 
 use common::shuffle_storage;
-use springlock_sim::scenarios::{cube_on_plate, spinning_bar};
+use springlock_sim::scenarios::{cube_on_plate, satellite, spinning_bar};
 use springlock_sim::{Fixed, Pipeline};
 
 const MASKS: u64 = 32;
@@ -73,4 +73,38 @@ fn the_hash_sees_a_one_ulp_change() {
     let world = scene.sim.world_mut();
     world.nodes_mut().velocities_mut()[17].z += Fixed::ULP;
     assert_ne!(world.state_hash(), before);
+}
+
+#[test]
+fn permuted_satellites_collide_break_and_split_alike() {
+    let mut reference = satellite::<Fixed>(Pipeline::standard).unwrap();
+    let mut scenes: Vec<_> = (0..30)
+        .map(|mask| {
+            let mut scene = satellite::<Fixed>(Pipeline::standard).unwrap();
+            shuffle_storage(scene.sim.world_mut(), 5000 + mask);
+            scene
+        })
+        .collect();
+    let mut splits = 0;
+    for tick in 1..=160 {
+        reference.step();
+        let (want, events) = (
+            reference.sim.state_hash(),
+            reference.sim.world().events().clone(),
+        );
+        splits += events.splits.len();
+        for (mask, scene) in scenes.iter_mut().enumerate() {
+            scene.step();
+            assert_eq!(scene.sim.state_hash(), want, "mask {mask}, tick {tick}");
+            assert_eq!(
+                scene.sim.world().events(),
+                &events,
+                "mask {mask}, tick {tick}"
+            );
+        }
+    }
+    assert!(
+        splits >= 2,
+        "the run must split the satellite ({splits} splits)"
+    );
 }

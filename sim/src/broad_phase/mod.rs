@@ -54,7 +54,7 @@ pub(crate) fn cells<S: Scalar>(
     radius: &[S],
     out: &mut Vec<[i64; 3]>,
 ) -> Option<()> {
-    let r_max = radius.iter().copied().fold(S::ZERO, S::max);
+    let r_max = radius.iter().copied().fold(S::ZERO, S::at_least);
     if r_max <= S::ZERO {
         return None;
     }

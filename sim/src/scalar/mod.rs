@@ -81,12 +81,12 @@ pub trait Scalar:
     fn abs(self) -> Self {
         if self < Self::ZERO { -self } else { self }
     }
-    /// The larger of two values.
-    fn max(self, other: Self) -> Self {
-        if other > self { other } else { self }
+    /// `self`, raised to `floor` if below it (named apart from `Ord::max`, which [`Fixed`] has).
+    fn at_least(self, floor: Self) -> Self {
+        if floor > self { floor } else { self }
     }
-    /// The smaller of two values.
-    fn min(self, other: Self) -> Self {
-        if other < self { other } else { self }
+    /// `self`, lowered to `ceiling` if above it.
+    fn at_most(self, ceiling: Self) -> Self {
+        if ceiling < self { ceiling } else { self }
     }
 }

@@ -81,7 +81,7 @@ impl<S: Scalar> Effect<S> for Collisions<S> {
                 self.stiffness,
                 self.damping,
             );
-            let f = dir * magnitude.min(S::ZERO);
+            let f = dir * magnitude.at_most(S::ZERO);
             n.force[a] += f;
             n.force[b] -= f;
             contacts.push(Contact {
