@@ -9,8 +9,11 @@ use springlock_sim::{
     Bracing, Fixed, Lattice, Pipeline, Scalar, Simulation, SpringForces, SpringParams,
     SymplecticEuler, Vec3, World,
 };
+mod common;
+
+use common::median;
 use std::hint::black_box;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 struct Figures {
     springs: usize,
@@ -35,21 +38,6 @@ fn lattice_sim<S: Scalar>(n: u32) -> Simulation<S> {
     Simulation::new(world, pipeline).unwrap()
 }
 
-/// The median time of `f` over `batches` batches of `reps` calls.
-fn median(batches: usize, reps: u32, mut f: impl FnMut()) -> Duration {
-    let mut times: Vec<Duration> = (0..batches)
-        .map(|_| {
-            let start = Instant::now();
-            for _ in 0..reps {
-                f();
-            }
-            start.elapsed() / reps
-        })
-        .collect();
-    times.sort();
-    times[times.len() / 2]
-}
-
 fn measure<S: Scalar>(n: u32, quick: bool) -> Figures {
     let mut sim = lattice_sim::<S>(n);
     let springs = sim.world().springs().len();
@@ -68,7 +56,7 @@ fn measure<S: Scalar>(n: u32, quick: bool) -> Figures {
 }
 
 fn main() {
-    let quick = std::env::args().any(|a| a == "--quick");
+    let quick = common::quick();
     println!("scalar  lattice   springs   step (ms)   M spring updates/s   hash (ms)   hash/step");
     for n in [10, 32] {
         let mut rates = Vec::new();

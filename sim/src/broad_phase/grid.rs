@@ -4,8 +4,8 @@ use super::{BroadPhase, cells};
 use crate::{Scalar, Vec3};
 
 /// Sorts nodes by grid cell, then pairs each cell with itself and its 13 "forward"
-/// neighbours, so every neighbouring pair of cells is visited once. O(n log n) for the sort;
-/// no hashing, so the order of work is a function of the positions alone.
+/// neighbours, so every neighbouring pair of cells is visited once. O(n log n) for the sort,
+/// linear after it; no hashing, so the order of work is a function of the positions alone.
 #[derive(Clone, Debug, Default)]
 pub struct UniformGrid {
     cells: Vec<[i64; 3]>,
@@ -52,21 +52,31 @@ impl<S: Scalar> BroadPhase<S> for UniformGrid {
             }
         }
         let pair = |a: u32, b: u32| (a.min(b), a.max(b));
-        for &(cell, start, end) in &self.runs {
+        for &(_, start, end) in &self.runs {
             let here = &self.keys[start..end];
             for (k, &(_, a)) in here.iter().enumerate() {
                 out.extend(here[k + 1..].iter().map(|&(_, b)| pair(a, b)));
             }
-            for offset in FORWARD {
-                let Some(other) = add(cell, offset) else {
+        }
+        // Adding one offset to every cell keeps the cells in lexicographic order, so for each
+        // offset one forward walk through the runs finds every neighbour: linear, no searching.
+        for offset in FORWARD {
+            let mut j = 0;
+            for &(cell, start, end) in &self.runs {
+                let Some(target) = add(cell, offset) else {
                     continue;
                 };
-                let Ok(r) = self.runs.binary_search_by(|run| run.0.cmp(&other)) else {
-                    continue;
-                };
-                let there = &self.keys[self.runs[r].1..self.runs[r].2];
-                for &(_, a) in here {
-                    out.extend(there.iter().map(|&(_, b)| pair(a, b)));
+                while j < self.runs.len() && self.runs[j].0 < target {
+                    j += 1;
+                }
+                if j == self.runs.len() {
+                    break;
+                }
+                if self.runs[j].0 == target {
+                    let there = &self.keys[self.runs[j].1..self.runs[j].2];
+                    for &(_, a) in &self.keys[start..end] {
+                        out.extend(there.iter().map(|&(_, b)| pair(a, b)));
+                    }
                 }
             }
         }
