@@ -32,7 +32,7 @@ impl<S: Scalar> Effect<S> for SpringForces {
                 let (a, b) = (a as usize, b as usize);
                 let p = &springs.params[start + i];
                 let relative_velocity = nodes.vel[b] - nodes.vel[a];
-                let f = spring_force(
+                let (dir, magnitude) = spring_magnitude(
                     deltas[i],
                     (lengths[i], inverses[i]),
                     relative_velocity,
@@ -40,6 +40,7 @@ impl<S: Scalar> Effect<S> for SpringForces {
                     p.stiffness,
                     p.damping,
                 );
+                let f = dir * magnitude;
                 nodes.force[a] += f;
                 nodes.force[b] -= f;
             }
@@ -67,36 +68,14 @@ pub fn pair_force<S: Scalar>(
 ) -> Vec3<S> {
     let delta = xb - xa;
     let len = delta.length();
-    spring_force(delta, (len, len.recip()), vb - va, rest, stiffness, damping)
-}
-
-/// [`pair_force`] from the separation `delta = xb - xa`, its length and reciprocal, and
-/// `vb - va`.
-#[inline(always)]
-fn spring_force<S: Scalar>(
-    delta: Vec3<S>,
-    (len, inv_len): (S, S),
-    relative_velocity: Vec3<S>,
-    rest: S,
-    stiffness: S,
-    damping: S,
-) -> Vec3<S> {
-    if len == S::ZERO {
-        return Vec3::ZERO;
-    }
-    let (dir, magnitude) = spring_magnitude(
-        delta,
-        (len, inv_len),
-        relative_velocity,
-        rest,
-        stiffness,
-        damping,
-    );
+    let (dir, magnitude) =
+        spring_magnitude(delta, (len, len.recip()), vb - va, rest, stiffness, damping);
     dir * magnitude
 }
 
 /// The unit direction from `a` to `b` and the signed force along it (positive pulls the
-/// nodes together); `len` must not be zero.
+/// nodes together). A zero length has a zero reciprocal, so the direction, and the force, are
+/// zero.
 #[inline(always)]
 pub(crate) fn spring_magnitude<S: Scalar>(
     delta: Vec3<S>,
