@@ -34,6 +34,14 @@ impl<S: Scalar> Collisions<S> {
         }
     }
 
+    /// Contacts four times as stiff and as damped as the structural springs `springs`: a
+    /// sensible default. (There is no implicit default read from the world: every peer must
+    /// configure the same stiffness, whatever its world holds when the pipeline is built.)
+    pub fn stiffer_than(springs: crate::SpringParams<S>) -> Self {
+        let four = S::from_int(4);
+        Self::new(springs.stiffness * four, springs.damping * four)
+    }
+
     /// The same, finding pairs with another broad phase.
     pub fn with_broad_phase(self, broad_phase: Box<dyn BroadPhase<S>>) -> Self {
         Self {
