@@ -196,5 +196,8 @@ fn coincident_nodes_are_parted_deterministically() {
 #[test]
 fn the_suggested_contact_is_four_times_the_structure() {
     let c = Collisions::stiffer_than(SpringParams::new(Fixed::from_int(250), Fixed::from_int(3)));
-    assert_eq!((c.stiffness, c.damping), (Fixed::from_int(1000), Fixed::from_int(12)));
+    assert_eq!(
+        (c.stiffness, c.damping),
+        (Fixed::from_int(1000), Fixed::from_int(12))
+    );
 }
