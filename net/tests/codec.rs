@@ -1,0 +1,212 @@
+//! The codec round-trips every message, in any split of the byte stream, and refuses
+//! oversized, malformed and hostile input without panicking or over-allocating.
+
+use bytes::BytesMut;
+use proptest::prelude::*;
+use springlock_net::{
+    ClientCodec, ClientMsg, Codec, Error, Force, NodeId, PlayerId, ServerCodec, ServerMsg, Tick,
+    Token, encoded_len,
+};
+use tokio_util::codec::{Decoder, Encoder};
+
+fn force() -> impl Strategy<Value = Force> {
+    (any::<u32>(), any::<[i64; 3]>()).prop_map(|(n, bits)| Force {
+        node: NodeId(n),
+        bits,
+    })
+}
+
+fn client_msg() -> impl Strategy<Value = ClientMsg> {
+    prop_oneof![
+        (
+            any::<u32>(),
+            ".{0,40}",
+            any::<[u8; 32]>(),
+            ".{0,20}",
+            prop::collection::vec(any::<u8>(), 0..64),
+            any::<Option<u8>>()
+        )
+            .prop_map(|(protocol, match_id, token, name, settings, rejoin)| {
+                ClientMsg::Hello {
+                    protocol,
+                    match_id,
+                    token: Token(token),
+                    name,
+                    settings,
+                    rejoin: rejoin.map(PlayerId),
+                }
+            }),
+        (
+            any::<u32>(),
+            prop::collection::vec(force(), 0..8),
+            any::<Option<(u32, u64)>>()
+        )
+            .prop_map(|(tick, forces, hash)| ClientMsg::Input {
+                tick: Tick(tick),
+                forces,
+                hash: hash.map(|(t, h)| (Tick(t), h))
+            }),
+        Just(ClientMsg::Start),
+        Just(ClientMsg::Leave),
+        any::<u64>().prop_map(|nonce| ClientMsg::Ping { nonce }),
+        (any::<u32>(), prop::collection::vec(any::<u8>(), 0..300)).prop_map(|(t, bytes)| {
+            ClientMsg::Dump {
+                tick: Tick(t),
+                bytes,
+            }
+        }),
+    ]
+}
+
+fn server_msg() -> impl Strategy<Value = ServerMsg> {
+    prop_oneof![
+        (
+            any::<u32>(),
+            prop::collection::vec((any::<u8>(), prop::collection::vec(force(), 0..4)), 0..8)
+        )
+            .prop_map(|(t, inputs)| ServerMsg::Frame {
+                tick: Tick(t),
+                inputs: inputs.into_iter().map(|(p, f)| (PlayerId(p), f)).collect(),
+            }),
+        (any::<u32>(), prop::collection::vec(any::<u8>(), 0..8)).prop_map(|(t, ps)| {
+            ServerMsg::Desync {
+                tick: Tick(t),
+                disagreeing: ps.into_iter().map(PlayerId).collect(),
+            }
+        }),
+        ".{0,30}".prop_map(ServerMsg::Error),
+        any::<u64>().prop_map(|nonce| ServerMsg::Pong { nonce }),
+    ]
+}
+
+proptest! {
+    #[test]
+    fn client_messages_round_trip_in_any_split(msgs in prop::collection::vec(client_msg(), 1..6), cut in any::<prop::sample::Index>()) {
+        let mut codec = ClientCodec::default();
+        let mut wire = BytesMut::new();
+        for m in &msgs {
+            codec.encode(m.clone(), &mut wire).unwrap();
+        }
+        let mut server = ServerCodec::default();
+        let cut = cut.index(wire.len() + 1);
+        let mut stream = BytesMut::from(&wire[..cut]);
+        let mut got = Vec::new();
+        while let Some(m) = server.decode(&mut stream).unwrap() {
+            got.push(m);
+        }
+        stream.extend_from_slice(&wire[cut..]);
+        while let Some(m) = server.decode(&mut stream).unwrap() {
+            got.push(m);
+        }
+        prop_assert_eq!(got, msgs);
+        prop_assert!(stream.is_empty());
+    }
+
+    #[test]
+    fn server_messages_round_trip(m in server_msg()) {
+        let mut wire = BytesMut::new();
+        ServerCodec::default().encode(m.clone(), &mut wire).unwrap();
+        prop_assert_eq!(wire.len(), encoded_len(&m));
+        prop_assert_eq!(ClientCodec::default().decode(&mut wire).unwrap(), Some(m));
+    }
+
+    #[test]
+    fn random_bytes_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..256)) {
+        let mut stream = BytesMut::from(&bytes[..]);
+        let mut codec = ServerCodec::default();
+        while let Ok(Some(_)) = codec.decode(&mut stream) {}
+    }
+}
+
+#[test]
+fn a_frame_over_the_limit_is_refused_before_it_arrives() {
+    let mut codec: Codec<ClientMsg, ServerMsg> = Codec::new(1000);
+    // Claims 2^27 bytes; only the prefix has arrived.
+    let mut stream = BytesMut::from(&[0x80, 0x80, 0x80, 0x40][..]);
+    match codec.decode(&mut stream) {
+        Err(Error::FrameTooLarge { len, max: 1000 }) => assert_eq!(len, 1 << 27),
+        other => panic!("{other:?}"),
+    }
+    assert!(
+        stream.capacity() < 1 << 20,
+        "nothing reserved for the claimed frame"
+    );
+}
+
+#[test]
+fn a_length_prefix_past_four_bytes_is_refused() {
+    let mut stream = BytesMut::from(&[0xff, 0xff, 0xff, 0xff, 0x01][..]);
+    assert!(matches!(
+        ServerCodec::default().decode(&mut stream),
+        Err(Error::BadLength)
+    ));
+}
+
+#[test]
+fn garbage_and_trailing_bytes_inside_a_frame_are_malformed() {
+    let mut stream = BytesMut::from(&[3, 0xee, 0xee, 0xee][..]);
+    assert!(matches!(
+        ServerCodec::default().decode(&mut stream),
+        Err(Error::Malformed(_))
+    ));
+    let mut wire = BytesMut::new();
+    ClientCodec::default()
+        .encode(ClientMsg::Start, &mut wire)
+        .unwrap();
+    let mut padded = BytesMut::from(&[wire[0] + 1][..]);
+    padded.extend_from_slice(&wire[1..]);
+    padded.extend_from_slice(&[0]);
+    assert!(matches!(
+        ServerCodec::default().decode(&mut padded),
+        Err(Error::Malformed(_))
+    ));
+}
+
+#[test]
+fn a_hostile_vector_length_inside_a_frame_does_not_allocate() {
+    // An Input claiming 2^60 forces, in a 12-byte frame.
+    let mut body = vec![1u8, 5]; // variant Input, tick 5
+    body.extend([0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0x0f].map(|b| b as u8)); // u64 varint marker follows
+    let mut stream = BytesMut::from(&[body.len() as u8][..]);
+    stream.extend_from_slice(&body);
+    assert!(ServerCodec::default().decode(&mut stream).is_err());
+}
+
+#[test]
+fn the_common_messages_are_tiny() {
+    let idle = ClientMsg::Input {
+        tick: Tick(1234),
+        forces: vec![],
+        hash: Some((Tick(1230), u64::MAX)),
+    };
+    // 1 length + 1 variant + 3 tick + 1 no forces + 1 some + 3 tick + 9 hash.
+    assert_eq!(
+        encoded_len(&idle),
+        19,
+        "an idle tick: input for a tick plus the hash of an earlier one"
+    );
+    let empty = ServerMsg::Frame {
+        tick: Tick(1234),
+        inputs: vec![],
+    };
+    assert_eq!(
+        encoded_len(&empty),
+        6,
+        "1 length + 1 variant + 3 tick + 1 no inputs"
+    );
+    let one = ServerMsg::Frame {
+        tick: Tick(1234),
+        inputs: vec![(
+            PlayerId(2),
+            vec![Force {
+                node: NodeId(40),
+                bits: [1 << 34, 0, -(1 << 33)],
+            }],
+        )],
+    };
+    assert_eq!(
+        encoded_len(&one),
+        28,
+        "one player pushing one node: 22 bytes more"
+    );
+}
