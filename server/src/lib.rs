@@ -1,6 +1,8 @@
 //! springlock-server: the relay that forwards each tick's inputs and compares state hashes.
 //!
-//! The server never runs the simulation. The relay itself is being built; the binary
-//! refuses to start until it exists rather than pretend to serve.
+//! The server never runs the simulation. [`room`] is one match as a plain state machine;
+//! the tokio layer around it is being built.
+
+pub mod room;
 
 pub use springlock_net as net;
