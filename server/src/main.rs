@@ -1,6 +1,139 @@
-//! `springlock-server`: refuses to start until the relay exists.
+//! `springlock-server`: run the relay, or mint a join token.
 
-fn main() -> std::process::ExitCode {
-    eprintln!("springlock-server: the relay is not built yet; see the README for what runs today");
-    std::process::ExitCode::from(2)
+use anyhow::Context;
+use clap::{Args, Parser, Subcommand};
+use springlock_server::{ServerConfig, auth, room::RoomConfig};
+use std::path::PathBuf;
+use std::time::Duration;
+use tracing_subscriber::EnvFilter;
+
+/// The springlock relay: forwards each tick's player inputs and compares state hashes.
+#[derive(Parser)]
+#[command(version, args_conflicts_with_subcommands = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    #[command(flatten)]
+    serve: Serve,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Print the join token of a match, as the game's backend would mint it.
+    Token {
+        /// The server's secret.
+        #[arg(long, env = "SPRINGLOCK_SECRET")]
+        secret: String,
+        /// The match id.
+        #[arg(long = "match")]
+        match_id: String,
+    },
+}
+
+#[derive(Args)]
+struct Serve {
+    /// Address to listen on.
+    #[arg(long, default_value = "127.0.0.1:7777")]
+    bind: String,
+    /// Secret that join tokens are minted from (or set SPRINGLOCK_SECRET).
+    #[arg(long, env = "SPRINGLOCK_SECRET")]
+    secret: Option<String>,
+    /// Ticks per second.
+    #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u16).range(1..=1000))]
+    tick_rate: u16,
+    /// Ticks between now and the tick new inputs are for.
+    #[arg(long, default_value_t = 3)]
+    input_delay: u16,
+    /// Slots per match.
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u8).range(1..))]
+    max_players: u8,
+    /// Players whose joining starts a match (default: 2, at most --max-players).
+    #[arg(long, default_value_t = 2)]
+    start_players: u8,
+    /// Largest force component accepted (newtons, whole units).
+    #[arg(long, default_value_t = 1_000_000, value_parser = clap::value_parser!(u32).range(1..=2_000_000_000))]
+    max_force: u32,
+    /// End matches at this tick.
+    #[arg(long)]
+    tick_limit: Option<u32>,
+    /// Seconds a dropped player may take to rejoin its slot.
+    #[arg(long, default_value_t = 30)]
+    rejoin_grace: u32,
+    /// Directory for replay files (one per match).
+    #[arg(long)]
+    replay_dir: Option<PathBuf>,
+    /// Connections held at once.
+    #[arg(long, default_value_t = 10_000)]
+    max_connections: usize,
+    /// Seconds between statistics lines (0: never).
+    #[arg(long, default_value_t = 10)]
+    stats_every: u64,
+}
+
+fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")),
+        )
+        .init();
+    let cli = Cli::parse();
+    if let Some(Command::Token { secret, match_id }) = cli.command {
+        println!(
+            "{}",
+            auth::to_hex(&auth::mint(secret.as_bytes(), &match_id))
+        );
+        return Ok(());
+    }
+    let s = cli.serve;
+    let secret = s
+        .secret
+        .context("--secret (or SPRINGLOCK_SECRET) is required to serve")?;
+    anyhow::ensure!(!secret.is_empty(), "the secret must not be empty");
+    anyhow::ensure!(
+        s.start_players >= 1 && s.start_players <= s.max_players,
+        "--start-players must be 1 to --max-players"
+    );
+    if let Some(dir) = &s.replay_dir {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let mut config = ServerConfig::new(secret);
+    config.room = RoomConfig {
+        tick_rate: s.tick_rate,
+        input_delay: s.input_delay,
+        max_players: s.max_players,
+        start_players: s.start_players,
+        max_force_bits: i64::from(s.max_force) << 32,
+        tick_limit: s.tick_limit,
+        rejoin_grace: s.rejoin_grace.saturating_mul(u32::from(s.tick_rate)),
+        ..RoomConfig::default()
+    };
+    config.replay_dir = s.replay_dir;
+    config.max_connections = s.max_connections;
+    config.stats_every = (s.stats_every > 0).then(|| Duration::from_secs(s.stats_every));
+    let runtime = tokio::runtime::Runtime::new()?;
+    runtime.block_on(async {
+        let listener = tokio::net::TcpListener::bind(&s.bind)
+            .await
+            .with_context(|| format!("binding {}", s.bind))?;
+        springlock_server::run(listener, config, shutdown_signal()).await;
+        Ok(())
+    })
+}
+
+/// Ctrl-C or SIGTERM.
+async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        let mut term =
+            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+                Ok(term) => term,
+                Err(_) => return std::future::pending().await,
+            };
+        tokio::select! {
+            _ = tokio::signal::ctrl_c() => {}
+            _ = term.recv() => {}
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = tokio::signal::ctrl_c().await;
 }

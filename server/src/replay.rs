@@ -1,0 +1,157 @@
+//! Replay files: everything needed to re-simulate a match and check its hashes.
+//!
+//! Layout (format 1): the 16 bytes `SPRINGLOCK-RPLY\n`, a little-endian `u32` format number,
+//! then records, each framed like a wire message (varint length, bincode body). The first
+//! record is the [`Header`]; then [`Record`]s in the order they happened. The writer flushes
+//! after every frame, so a crash loses at most the records of the tick in progress, and a
+//! reader stops cleanly at a record cut short.
+
+use crate::room::Record;
+use bytes::BytesMut;
+use serde::{Deserialize, Serialize};
+use springlock_net::{Codec, Error as WireError};
+use std::io::{Read, Write};
+use std::path::Path;
+use tokio_util::codec::{Decoder, Encoder};
+
+/// The file's first bytes.
+pub const MAGIC: &[u8; 16] = b"SPRINGLOCK-RPLY\n";
+/// The layout version this build writes and reads.
+pub const FORMAT: u32 = 1;
+/// The largest record accepted when reading.
+const MAX_RECORD: usize = 16 << 20;
+
+/// What a replay starts with.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Header {
+    /// The wire protocol version of the match.
+    pub protocol: u32,
+    /// The match id.
+    pub match_id: String,
+    /// The match settings (the game's scenario and seed).
+    pub settings: Vec<u8>,
+    /// Ticks per second.
+    pub tick_rate: u16,
+    /// Input delay, in ticks.
+    pub input_delay: u16,
+}
+
+/// One replay item, as framed in the file.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+enum Item {
+    Header(Header),
+    Record(Record),
+}
+
+/// Why a replay could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// Not a replay, or of another format.
+    #[error("not a springlock replay of format {FORMAT}: {0}")]
+    NotAReplay(String),
+    /// The bytes are corrupt (not merely cut short).
+    #[error("corrupt replay: {0}")]
+    Corrupt(#[from] WireError),
+    /// Reading failed.
+    #[error("reading the replay: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// Appends a match's records to a file.
+pub struct ReplayWriter {
+    file: std::io::BufWriter<std::fs::File>,
+    codec: Codec<Item, Item>,
+    buf: BytesMut,
+}
+
+impl ReplayWriter {
+    /// Creates (or truncates) `path` and writes the header.
+    pub fn create(path: &Path, header: Header) -> std::io::Result<Self> {
+        let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
+        file.write_all(MAGIC)?;
+        file.write_all(&FORMAT.to_le_bytes())?;
+        let mut w = Self {
+            file,
+            codec: Codec::new(MAX_RECORD),
+            buf: BytesMut::new(),
+        };
+        w.item(Item::Header(header))?;
+        w.file.flush()?;
+        Ok(w)
+    }
+
+    /// Appends a record; frames are flushed to the file at once.
+    pub fn record(&mut self, record: Record) -> std::io::Result<()> {
+        let flush = matches!(record, Record::Frame(..));
+        self.item(Item::Record(record))?;
+        if flush {
+            self.file.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Flushes everything written.
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        self.file.flush()
+    }
+
+    fn item(&mut self, item: Item) -> std::io::Result<()> {
+        self.buf.clear();
+        self.codec
+            .encode(item, &mut self.buf)
+            .map_err(std::io::Error::other)?;
+        self.file.write_all(&self.buf)
+    }
+}
+
+/// A replay as read back.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Replay {
+    /// The header.
+    pub header: Header,
+    /// The records, in order.
+    pub records: Vec<Record>,
+    /// Whether the file ended inside a record (a crash mid-write).
+    pub truncated: bool,
+}
+
+impl Replay {
+    /// Reads a replay file.
+    pub fn read(path: &Path) -> Result<Self, ReplayError> {
+        let mut bytes = Vec::new();
+        std::fs::File::open(path)?.read_to_end(&mut bytes)?;
+        Self::parse(&bytes)
+    }
+
+    /// Parses replay bytes.
+    pub fn parse(bytes: &[u8]) -> Result<Self, ReplayError> {
+        let bad = |why: &str| ReplayError::NotAReplay(why.to_owned());
+        let rest = bytes
+            .strip_prefix(MAGIC.as_slice())
+            .ok_or_else(|| bad("no magic"))?;
+        let (format, rest) = rest
+            .split_first_chunk::<4>()
+            .ok_or_else(|| bad("no format"))?;
+        if u32::from_le_bytes(*format) != FORMAT {
+            return Err(bad(&format!("format {}", u32::from_le_bytes(*format))));
+        }
+        let mut codec: Codec<Item, Item> = Codec::new(MAX_RECORD);
+        let mut buf = BytesMut::from(rest);
+        let header = match codec.decode(&mut buf)? {
+            Some(Item::Header(h)) => h,
+            _ => return Err(bad("no header")),
+        };
+        let mut records = Vec::new();
+        while let Some(item) = codec.decode(&mut buf)? {
+            match item {
+                Item::Record(r) => records.push(r),
+                Item::Header(_) => return Err(bad("a second header")),
+            }
+        }
+        Ok(Self {
+            header,
+            records,
+            truncated: !buf.is_empty(),
+        })
+    }
+}
