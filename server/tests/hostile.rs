@@ -1,0 +1,275 @@
+//! Hostile clients against a running server: each gets an error or a closed connection, and
+//! a well-behaved match on the same server keeps ticking.
+
+mod support;
+
+use futures_util::SinkExt;
+use springlock_net::{ClientMsg, Force, NodeId, Refusal, ServerMsg, Tick};
+use std::time::{Duration, Instant};
+use support::*;
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+
+/// Reads until the server closes the connection; fails after two seconds.
+async fn closed(wire: &mut Wire) {
+    loop {
+        match tokio::time::timeout(Duration::from_secs(2), futures_util::StreamExt::next(wire))
+            .await
+        {
+            Ok(None) | Ok(Some(Err(_))) => return,
+            Ok(Some(Ok(_))) => {}
+            Err(_) => panic!("the connection stayed open"),
+        }
+    }
+}
+
+/// The first error message, skipping frames.
+async fn error(wire: &mut Wire) -> String {
+    loop {
+        match next(wire).await {
+            Some(ServerMsg::Error(e)) => return e,
+            Some(_) => {}
+            None => panic!("closed without an error"),
+        }
+    }
+}
+
+#[tokio::test]
+async fn an_oversized_frame_closes_only_that_connection() {
+    let server = start(config()).await;
+    let mut bystander = Bystander::new(server.addr).await;
+    let (mut wire, _) = join(server.addr, "big", "a").await;
+    // A length prefix claiming 128 MiB.
+    wire.get_mut()
+        .write_all(&[0x80, 0x80, 0x80, 0x40])
+        .await
+        .unwrap();
+    closed(&mut wire).await;
+    bystander.still_ticking().await;
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn garbled_bytes_close_only_that_connection() {
+    let server = start(config()).await;
+    let mut bystander = Bystander::new(server.addr).await;
+    let (mut wire, _) = join(server.addr, "garbled", "a").await;
+    wire.get_mut()
+        .write_all(&[4, 0xee, 0xee, 0xee, 0xee])
+        .await
+        .unwrap();
+    closed(&mut wire).await;
+    // Raw garbage instead of a hello.
+    let mut raw = tokio::net::TcpStream::connect(server.addr).await.unwrap();
+    raw.write_all(&[0x13; 64]).await.unwrap();
+    let mut sink = Vec::new();
+    let _ = tokio::time::timeout(Duration::from_secs(2), raw.read_to_end(&mut sink))
+        .await
+        .expect("closed");
+    bystander.still_ticking().await;
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn a_handshake_that_never_finishes_is_cut_off() {
+    let server = start(config()).await;
+    let mut bystander = Bystander::new(server.addr).await;
+    let started = Instant::now();
+    let mut silent = connect(server.addr).await;
+    match next(&mut silent).await {
+        Some(ServerMsg::Refused(Refusal::BadHello(_))) => {}
+        other => panic!("{other:?}"),
+    }
+    assert!(
+        started.elapsed() >= Duration::from_millis(250),
+        "after the handshake timeout"
+    );
+    closed(&mut silent).await;
+    bystander.still_ticking().await;
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn a_first_message_that_is_not_a_hello_is_refused() {
+    let server = start(config()).await;
+    let mut wire = connect(server.addr).await;
+    wire.send(ClientMsg::Start).await.unwrap();
+    assert!(matches!(
+        next(&mut wire).await,
+        Some(ServerMsg::Refused(Refusal::BadHello(_)))
+    ));
+    let mut wire = connect(server.addr).await;
+    wire.send(hello(&"x".repeat(65), "long", None))
+        .await
+        .unwrap();
+    assert!(matches!(
+        next(&mut wire).await,
+        Some(ServerMsg::Refused(Refusal::BadHello(_)))
+    ));
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn bad_inputs_get_errors_and_the_match_goes_on() {
+    let server = start(config()).await;
+    let mut bystander = Bystander::new(server.addr).await;
+    let (mut a, wa) = join(server.addr, "inputs", "a").await;
+    let (_b, _) = join(server.addr, "inputs", "b").await;
+    let huge = Force {
+        node: NodeId(1),
+        bits: [i64::MAX, 0, 0],
+    };
+    a.send(ClientMsg::Input {
+        tick: Tick(40),
+        forces: vec![huge],
+        hash: None,
+    })
+    .await
+    .unwrap();
+    assert!(error(&mut a).await.contains("exceeds the bound"));
+    let many = vec![
+        Force {
+            node: NodeId(1),
+            bits: [1, 0, 0]
+        };
+        65
+    ];
+    a.send(ClientMsg::Input {
+        tick: Tick(40),
+        forces: many,
+        hash: None,
+    })
+    .await
+    .unwrap();
+    assert!(error(&mut a).await.contains("more than 64 forces"));
+    let fine = Force {
+        node: NodeId(2),
+        bits: [5, 0, 0],
+    };
+    a.send(ClientMsg::Input {
+        tick: Tick(4_000_000),
+        forces: vec![fine],
+        hash: None,
+    })
+    .await
+    .unwrap();
+    assert!(error(&mut a).await.contains("beyond the window"));
+    a.send(ClientMsg::Input {
+        tick: Tick(40),
+        forces: vec![fine],
+        hash: None,
+    })
+    .await
+    .unwrap();
+    assert_eq!(
+        frame_at_least(&mut a, 40).await,
+        (Tick(40), vec![(wa.player, vec![fine])]),
+        "only the valid input"
+    );
+    bystander.still_ticking().await;
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn a_flood_beyond_the_rate_closes_the_flooder() {
+    let mut cfg = config();
+    cfg.max_messages_per_second = 50;
+    let server = start(cfg).await;
+    let mut bystander = Bystander::new(server.addr).await;
+    let (mut a, _) = join(server.addr, "flood", "a").await;
+    for nonce in 0..200 {
+        if a.send(ClientMsg::Ping { nonce }).await.is_err() {
+            break;
+        }
+    }
+    assert!(error(&mut a).await.contains("rate exceeded"));
+    closed(&mut a).await;
+    bystander.still_ticking().await;
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn a_client_that_stops_reading_is_dropped_and_the_others_go_on() {
+    let mut cfg = config();
+    cfg.outbox = 16;
+    let server = start(cfg).await;
+    let (mut a, wa) = join(server.addr, "stalled", "a").await;
+    // The stalled client has a tiny receive buffer and never reads after its welcome.
+    let socket = tokio::net::TcpSocket::new_v4().unwrap();
+    socket.set_recv_buffer_size(4096).unwrap();
+    let stream = socket.connect(server.addr).await.unwrap();
+    let mut stalled =
+        tokio_util::codec::Framed::new(stream, springlock_net::ClientCodec::default());
+    stalled.send(hello("stalled", "s", None)).await.unwrap();
+    let Some(ServerMsg::Welcome(ws)) = next(&mut stalled).await else {
+        panic!("no welcome")
+    };
+    // Heavy frames: `a` pushes 64 nodes every tick.
+    let forces: Vec<Force> = (0..64)
+        .map(|n| Force {
+            node: NodeId(n),
+            bits: [i64::MAX >> 20; 3],
+        })
+        .collect();
+    let mut tick = 0;
+    let dropped = loop {
+        match next(&mut a).await {
+            Some(ServerMsg::PlayerLeft(p)) if p == ws.player => break true,
+            Some(ServerMsg::Frame { tick: t, .. }) if t.0 > 3000 => break false,
+            Some(ServerMsg::Frame { tick: t, .. }) => {
+                while tick <= t.0 + 2 {
+                    tick += 1;
+                    let input = ClientMsg::Input {
+                        tick: Tick(tick),
+                        forces: forces.clone(),
+                        hash: None,
+                    };
+                    a.send(input).await.unwrap();
+                }
+            }
+            Some(_) => {}
+            None => panic!("the healthy player was closed"),
+        }
+    };
+    assert!(dropped, "the stalled client was never dropped");
+    let (t, inputs) = frame_at_least(&mut a, 0).await;
+    assert!(inputs.iter().all(|(p, _)| *p == wa.player));
+    frame_at_least(&mut a, t.0 + 5).await;
+    drop(stalled);
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn connections_beyond_the_limit_are_refused() {
+    let mut cfg = config();
+    cfg.max_connections = 2;
+    let server = start(cfg).await;
+    let _one = connect(server.addr).await;
+    let _two = connect(server.addr).await;
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    let mut three = connect(server.addr).await;
+    assert_eq!(
+        next(&mut three).await,
+        Some(ServerMsg::Refused(Refusal::Unavailable))
+    );
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn shutdown_ends_matches_with_a_message() {
+    let server = start(config()).await;
+    let (mut a, _) = join(server.addr, "bye", "a").await;
+    let (_b, _) = join(server.addr, "bye", "b").await;
+    frame_at_least(&mut a, 2).await;
+    let stats = server.shutdown().await;
+    loop {
+        match next(&mut a).await {
+            Some(ServerMsg::MatchEnded(why)) => {
+                assert!(why.contains("shutting down"));
+                break;
+            }
+            Some(_) => {}
+            None => panic!("closed without saying why"),
+        }
+    }
+    assert!(springlock_server::Stats::get(&stats.frames) >= 2);
+}

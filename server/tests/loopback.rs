@@ -1,0 +1,278 @@
+//! A real server on loopback: matches, authentication, late inputs, desyncs, rejoins,
+//! replays, isolation.
+
+mod support;
+
+use futures_util::SinkExt;
+use springlock_net::{ClientMsg, Force, NodeId, PROTOCOL_VERSION, Refusal, ServerMsg, Tick, Token};
+use springlock_server::replay::Replay;
+use springlock_server::room::Record;
+use support::*;
+
+fn push(node: u32) -> Force {
+    Force {
+        node: NodeId(node),
+        bits: [1 << 32, 0, 0],
+    }
+}
+
+#[tokio::test]
+async fn two_players_get_every_frame_with_their_inputs() {
+    let server = start(config()).await;
+    let (mut a, wa) = join(server.addr, "m1", "alice").await;
+    let (mut b, wb) = join(server.addr, "m1", "bob").await;
+    assert_ne!(wa.player, wb.player);
+    assert_eq!(wb.roster.len(), 2);
+    assert_eq!(wb.settings, b"settings");
+    a.send(ClientMsg::Input {
+        tick: Tick(20),
+        forces: vec![push(1)],
+        hash: None,
+    })
+    .await
+    .unwrap();
+    b.send(ClientMsg::Input {
+        tick: Tick(20),
+        forces: vec![push(2)],
+        hash: None,
+    })
+    .await
+    .unwrap();
+    for wire in [&mut a, &mut b] {
+        let (tick, inputs) = frame_at_least(wire, 20).await;
+        assert_eq!(tick, Tick(20));
+        assert_eq!(
+            inputs,
+            vec![(wa.player, vec![push(1)]), (wb.player, vec![push(2)])]
+        );
+    }
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn a_wrong_token_or_version_is_refused_with_a_reason() {
+    let server = start(config()).await;
+    let mut bystander = Bystander::new(server.addr).await;
+    let mut wire = connect(server.addr).await;
+    let mut bad = hello("m2", "eve", None);
+    if let ClientMsg::Hello { token, .. } = &mut bad {
+        *token = Token([7; 32]);
+    }
+    wire.send(bad).await.unwrap();
+    assert_eq!(
+        next(&mut wire).await,
+        Some(ServerMsg::Refused(Refusal::BadToken))
+    );
+    assert_eq!(next(&mut wire).await, None, "closed after the refusal");
+
+    let mut wire = connect(server.addr).await;
+    let mut old = hello("m2", "old", None);
+    if let ClientMsg::Hello { protocol, .. } = &mut old {
+        *protocol = 0;
+    }
+    wire.send(old).await.unwrap();
+    let want = Refusal::Version {
+        client: 0,
+        server: PROTOCOL_VERSION,
+    };
+    assert_eq!(next(&mut wire).await, Some(ServerMsg::Refused(want)));
+
+    // A token for another match does not open this one.
+    let mut wire = connect(server.addr).await;
+    let mut other = hello("m2", "mallory", None);
+    if let ClientMsg::Hello { token, .. } = &mut other {
+        *token = springlock_server::auth::mint(SECRET, "m3");
+    }
+    wire.send(other).await.unwrap();
+    assert_eq!(
+        next(&mut wire).await,
+        Some(ServerMsg::Refused(Refusal::BadToken))
+    );
+    bystander.still_ticking().await;
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn a_late_input_is_moved_to_the_next_open_tick() {
+    let server = start(config()).await;
+    let (mut a, wa) = join(server.addr, "late", "a").await;
+    let (_b, _) = join(server.addr, "late", "b").await;
+    frame_at_least(&mut a, 10).await;
+    a.send(ClientMsg::Input {
+        tick: Tick(2),
+        forces: vec![push(9)],
+        hash: None,
+    })
+    .await
+    .unwrap();
+    let scheduled = loop {
+        match next(&mut a).await {
+            Some(ServerMsg::InputMoved {
+                requested,
+                scheduled,
+            }) => {
+                assert_eq!(requested, Tick(2));
+                break scheduled;
+            }
+            Some(_) => {}
+            None => panic!("closed"),
+        }
+    };
+    assert!(scheduled.0 > 10);
+    let (tick, inputs) = frame_at_least(&mut a, scheduled.0).await;
+    assert_eq!(
+        (tick, inputs),
+        (scheduled, vec![(wa.player, vec![push(9)])])
+    );
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn three_players_and_one_disagrees_names_it() {
+    let server = start(config()).await;
+    let mut wires = Vec::new();
+    let mut ids = Vec::new();
+    for name in ["a", "b", "c"] {
+        let (w, welcome) = join(server.addr, "desync", name).await;
+        wires.push(w);
+        ids.push(welcome.player);
+    }
+    for w in &mut wires {
+        frame_at_least(w, 5).await;
+    }
+    for (i, w) in wires.iter_mut().enumerate() {
+        let hash = if i == 2 { 13 } else { 42 };
+        w.send(ClientMsg::Input {
+            tick: Tick(30),
+            forces: vec![],
+            hash: Some((Tick(3), hash)),
+        })
+        .await
+        .unwrap();
+    }
+    for w in &mut wires {
+        loop {
+            match next(w).await {
+                Some(ServerMsg::Desync { tick, disagreeing }) => {
+                    assert_eq!((tick, disagreeing), (Tick(3), vec![ids[2]]));
+                    break;
+                }
+                Some(_) => {}
+                None => panic!("closed"),
+            }
+        }
+    }
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn a_dropped_player_rejoins_and_catches_up() {
+    let server = start(config()).await;
+    let (mut a, _) = join(server.addr, "rejoin", "a").await;
+    let (b, wb) = join(server.addr, "rejoin", "b").await;
+    frame_at_least(&mut a, 3).await;
+    drop(b);
+    loop {
+        if next(&mut a).await == Some(ServerMsg::PlayerLeft(wb.player)) {
+            break;
+        }
+    }
+    let (now, _) = frame_at_least(&mut a, 10).await;
+    let mut b = connect(server.addr).await;
+    b.send(hello("rejoin", "b", Some(wb.player))).await.unwrap();
+    let Some(ServerMsg::Welcome(w)) = next(&mut b).await else {
+        panic!("no welcome")
+    };
+    assert_eq!(w.player, wb.player);
+    assert!(w.next_tick.0 >= now.0);
+    let (first, _) = frame_at_least(&mut b, 0).await;
+    assert_eq!(
+        first,
+        Tick(0),
+        "every frame since tick 0 follows the welcome"
+    );
+    loop {
+        if next(&mut a).await == Some(ServerMsg::PlayerRejoined(wb.player)) {
+            break;
+        }
+    }
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn two_matches_do_not_see_each_other() {
+    let server = start(config()).await;
+    let (mut a1, w1) = join(server.addr, "iso-1", "a").await;
+    let (_a2, _) = join(server.addr, "iso-1", "b").await;
+    let (mut b1, _) = join(server.addr, "iso-2", "c").await;
+    let (_b2, _) = join(server.addr, "iso-2", "d").await;
+    a1.send(ClientMsg::Input {
+        tick: Tick(15),
+        forces: vec![push(5)],
+        hash: None,
+    })
+    .await
+    .unwrap();
+    assert_eq!(
+        frame_at_least(&mut a1, 15).await,
+        (Tick(15), vec![(w1.player, vec![push(5)])])
+    );
+    assert_eq!(
+        frame_at_least(&mut b1, 15).await,
+        (Tick(15), vec![]),
+        "match 2 saw nothing"
+    );
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn the_replay_holds_frames_and_hashes_and_reads_while_being_written() {
+    let dir = std::env::temp_dir().join(format!("springlock-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut cfg = config();
+    cfg.replay_dir = Some(dir.clone());
+    let server = start(cfg).await;
+    let (mut a, wa) = join(server.addr, "recorded", "a").await;
+    let (_b, _) = join(server.addr, "recorded", "b").await;
+    a.send(ClientMsg::Input {
+        tick: Tick(8),
+        forces: vec![push(3)],
+        hash: None,
+    })
+    .await
+    .unwrap();
+    frame_at_least(&mut a, 12).await;
+    a.send(ClientMsg::Input {
+        tick: Tick(30),
+        forces: vec![],
+        hash: Some((Tick(5), 77)),
+    })
+    .await
+    .unwrap();
+    frame_at_least(&mut a, 20).await;
+    // Read the file while the match is still writing it: what was flushed is readable.
+    let path = dir.join(springlock_server::replay_file_name("recorded"));
+    let replay = Replay::read(&path).unwrap();
+    assert_eq!(replay.header.match_id, "recorded");
+    assert_eq!(replay.header.settings, b"settings");
+    let frames: Vec<&Record> = replay
+        .records
+        .iter()
+        .filter(|r| matches!(r, Record::Frame(..)))
+        .collect();
+    assert!(frames.len() >= 20, "{} frames", frames.len());
+    assert!(
+        replay
+            .records
+            .contains(&Record::Frame(Tick(8), vec![(wa.player, vec![push(3)])]))
+    );
+    assert!(
+        replay
+            .records
+            .contains(&Record::Hash(Tick(5), wa.player, 77))
+    );
+    server.shutdown().await;
+    let after = Replay::read(&path).unwrap();
+    assert!(!after.truncated && after.records.len() >= replay.records.len());
+    let _ = std::fs::remove_dir_all(dir);
+}

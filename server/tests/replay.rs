@@ -1,0 +1,110 @@
+//! Replay files read back exactly, and a file cut anywhere (a crash mid-write) reads up to
+//! its last whole record.
+
+use springlock_net::{Force, NodeId, PlayerId, Tick};
+use springlock_server::replay::{FORMAT, Header, MAGIC, Replay, ReplayError, ReplayWriter};
+use springlock_server::room::Record;
+
+fn header() -> Header {
+    Header {
+        protocol: 1,
+        match_id: "m".into(),
+        settings: vec![1, 2, 3],
+        tick_rate: 30,
+        input_delay: 3,
+    }
+}
+
+fn records() -> Vec<Record> {
+    let push = Force {
+        node: NodeId(4),
+        bits: [1 << 32, -5, 0],
+    };
+    vec![
+        Record::Joined(PlayerId(0), "a".into()),
+        Record::Frame(Tick(0), vec![]),
+        Record::Frame(Tick(1), vec![(PlayerId(0), vec![push])]),
+        Record::Hash(Tick(0), PlayerId(0), 0xfeed),
+        Record::Desync(Tick(0), vec![PlayerId(1)]),
+        Record::Left(PlayerId(0)),
+    ]
+}
+
+fn written() -> Vec<u8> {
+    let path = std::env::temp_dir().join(format!("springlock-replay-test-{}", std::process::id()));
+    let mut w = ReplayWriter::create(&path, header()).unwrap();
+    for r in records() {
+        w.record(r).unwrap();
+    }
+    w.flush().unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let _ = std::fs::remove_file(path);
+    bytes
+}
+
+#[test]
+fn a_replay_reads_back_exactly() {
+    let bytes = written();
+    assert!(bytes.starts_with(MAGIC));
+    assert_eq!(bytes[16..20], FORMAT.to_le_bytes());
+    let replay = Replay::parse(&bytes).unwrap();
+    assert_eq!(
+        (replay.header, replay.records, replay.truncated),
+        (header(), records(), false)
+    );
+}
+
+#[test]
+fn a_file_cut_anywhere_reads_up_to_its_last_whole_record() {
+    let bytes = written();
+    let all = records();
+    let mut seen_partial = false;
+    for cut in 0..bytes.len() {
+        match Replay::parse(&bytes[..cut]) {
+            Ok(replay) => {
+                assert_eq!(
+                    replay.records[..],
+                    all[..replay.records.len()],
+                    "cut at {cut}"
+                );
+                seen_partial |= replay.truncated;
+            }
+            Err(ReplayError::NotAReplay(_)) => assert!(cut < 40, "cut at {cut} lost the header"),
+            Err(e) => panic!("cut at {cut}: {e}"),
+        }
+    }
+    assert!(seen_partial);
+}
+
+#[test]
+fn other_files_are_not_replays() {
+    assert!(matches!(
+        Replay::parse(b"hello"),
+        Err(ReplayError::NotAReplay(_))
+    ));
+    let mut wrong = written();
+    wrong[16] = 9;
+    assert!(matches!(
+        Replay::parse(&wrong),
+        Err(ReplayError::NotAReplay(_))
+    ));
+    let mut garbled = written();
+    let last = garbled.len() - 3;
+    garbled[last] = 0xff;
+    garbled[last - 1] = 0xff;
+    assert!(
+        Replay::parse(&garbled).is_err() || Replay::parse(&garbled).unwrap().records != records()
+    );
+}
+
+#[test]
+fn tokens_round_trip_as_hex_and_are_bound_to_their_match() {
+    use springlock_server::auth::{from_hex, mint, to_hex, verify};
+    let t = mint(b"secret", "match-1");
+    assert_eq!(from_hex(&to_hex(&t)), Some(t));
+    assert!(verify(b"secret", "match-1", &t));
+    assert!(!verify(b"secret", "match-2", &t));
+    assert!(!verify(b"other", "match-1", &t));
+    assert_eq!(from_hex("zz"), None);
+    assert_eq!(from_hex(&"g".repeat(64)), None);
+}

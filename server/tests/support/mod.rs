@@ -1,0 +1,133 @@
+//! A server on a loopback port, and clients that talk to it.
+#![allow(dead_code)]
+
+use futures_util::{SinkExt, StreamExt};
+use springlock_net::{
+    ClientCodec, ClientMsg, PROTOCOL_VERSION, PlayerId, ServerMsg, Tick, Welcome,
+};
+use springlock_server::room::RoomConfig;
+use springlock_server::{ServerConfig, Stats, auth};
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::net::TcpStream;
+use tokio::sync::oneshot;
+use tokio::task::JoinHandle;
+use tokio_util::codec::Framed;
+
+pub const SECRET: &[u8] = b"test secret";
+
+/// A running server; dropping `stop` (or sending on it) shuts it down.
+pub struct TestServer {
+    pub addr: SocketAddr,
+    pub stop: Option<oneshot::Sender<()>>,
+    pub task: JoinHandle<Arc<Stats>>,
+}
+
+impl TestServer {
+    pub async fn shutdown(mut self) -> Arc<Stats> {
+        let _ = self.stop.take().map(|s| s.send(()));
+        self.task.await.unwrap()
+    }
+}
+
+/// A fast-ticking configuration (100 Hz) for tests.
+pub fn config() -> ServerConfig {
+    let mut c = ServerConfig::new(SECRET);
+    c.room = RoomConfig {
+        tick_rate: 100,
+        start_players: 2,
+        rejoin_grace: 300,
+        ..RoomConfig::default()
+    };
+    c.handshake_timeout = Duration::from_millis(300);
+    c.write_timeout = Duration::from_millis(500);
+    c.stats_every = None;
+    c
+}
+
+pub async fn start(config: ServerConfig) -> TestServer {
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let (stop, stopped) = oneshot::channel::<()>();
+    let task = tokio::spawn(springlock_server::run(listener, config, async {
+        let _ = stopped.await;
+    }));
+    TestServer {
+        addr,
+        stop: Some(stop),
+        task,
+    }
+}
+
+pub type Wire = Framed<TcpStream, ClientCodec>;
+
+pub fn hello(match_id: &str, name: &str, rejoin: Option<PlayerId>) -> ClientMsg {
+    ClientMsg::Hello {
+        protocol: PROTOCOL_VERSION,
+        match_id: match_id.into(),
+        token: auth::mint(SECRET, match_id),
+        name: name.into(),
+        settings: b"settings".to_vec(),
+        rejoin,
+    }
+}
+
+pub async fn connect(addr: SocketAddr) -> Wire {
+    Framed::new(
+        TcpStream::connect(addr).await.unwrap(),
+        ClientCodec::default(),
+    )
+}
+
+/// The next message, failing the test after two seconds.
+pub async fn next(wire: &mut Wire) -> Option<ServerMsg> {
+    tokio::time::timeout(Duration::from_secs(2), wire.next())
+        .await
+        .expect("no message within 2 s")
+        .map(|r| r.expect("a readable stream"))
+}
+
+/// Joins and returns the welcome.
+pub async fn join(addr: SocketAddr, match_id: &str, name: &str) -> (Wire, Welcome) {
+    let mut wire = connect(addr).await;
+    wire.send(hello(match_id, name, None)).await.unwrap();
+    match next(&mut wire).await {
+        Some(ServerMsg::Welcome(w)) => (wire, w),
+        other => panic!("expected a welcome, got {other:?}"),
+    }
+}
+
+/// Reads until a frame of tick `tick` or later arrives; returns it.
+pub async fn frame_at_least(
+    wire: &mut Wire,
+    tick: u32,
+) -> (Tick, Vec<(PlayerId, Vec<springlock_net::Force>)>) {
+    loop {
+        match next(wire).await {
+            Some(ServerMsg::Frame { tick: t, inputs }) if t.0 >= tick => return (t, inputs),
+            Some(_) => {}
+            None => panic!("closed before tick {tick}"),
+        }
+    }
+}
+
+/// A one-player match, started explicitly, that keeps ticking: proof the server goes on.
+pub struct Bystander {
+    wire: Wire,
+}
+
+impl Bystander {
+    pub async fn new(addr: SocketAddr) -> Self {
+        let (mut wire, _) = join(addr, "bystanders", "watcher").await;
+        wire.send(ClientMsg::Start).await.unwrap();
+        frame_at_least(&mut wire, 0).await;
+        Self { wire }
+    }
+
+    /// Asserts that frames still arrive: at least 5 more ticks.
+    pub async fn still_ticking(&mut self) {
+        let (now, _) = frame_at_least(&mut self.wire, 0).await;
+        frame_at_least(&mut self.wire, now.0 + 5).await;
+    }
+}
