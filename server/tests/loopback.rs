@@ -276,3 +276,57 @@ async fn the_replay_holds_frames_and_hashes_and_reads_while_being_written() {
     assert!(!after.truncated && after.records.len() >= replay.records.len());
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// The server's runtime is dropped mid-match: no shutdown, no final flush. The replay must
+/// still read back up to the last flushed tick.
+#[test]
+fn the_replay_survives_the_server_being_killed_mid_match() {
+    let dir = std::env::temp_dir().join(format!("springlock-crash-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut cfg = config();
+    cfg.replay_dir = Some(dir.clone());
+    let server_rt = tokio::runtime::Runtime::new().unwrap();
+    let server = server_rt.block_on(start(cfg));
+    let client_rt = tokio::runtime::Runtime::new().unwrap();
+    let (seen, player) = client_rt.block_on(async {
+        let (mut a, wa) = join(server.addr, "crash", "a").await;
+        let (_b, _) = join(server.addr, "crash", "b").await;
+        a.send(ClientMsg::Input {
+            tick: Tick(6),
+            forces: vec![push(1)],
+            hash: None,
+        })
+        .await
+        .unwrap();
+        let (seen, _) = frame_at_least(&mut a, 25).await;
+        (seen, wa.player)
+    });
+    drop(server_rt);
+    let replay = Replay::read(&dir.join(springlock_server::replay_file_name("crash"))).unwrap();
+    let ticks: Vec<Tick> = replay
+        .records
+        .iter()
+        .filter_map(|r| {
+            if let Record::Frame(t, _) = r {
+                Some(*t)
+            } else {
+                None
+            }
+        })
+        .collect();
+    assert!(
+        ticks.len() > seen.0 as usize,
+        "every frame a client saw was flushed first"
+    );
+    assert!(
+        ticks.iter().enumerate().all(|(i, t)| t.0 == i as u32),
+        "no gaps"
+    );
+    assert!(
+        replay
+            .records
+            .contains(&Record::Frame(Tick(6), vec![(player, vec![push(1)])]))
+    );
+    drop(client_rt);
+    let _ = std::fs::remove_dir_all(dir);
+}
