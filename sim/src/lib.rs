@@ -26,6 +26,7 @@ pub mod broad_phase;
 mod build;
 mod columns;
 mod diagnostics;
+mod diff;
 mod edit;
 mod error;
 mod events;
@@ -45,6 +46,7 @@ mod world;
 
 pub use build::{Bracing, Lattice, LatticeNodes, Rotation};
 pub use columns::{Column, ColumnValue};
+pub use diff::Difference;
 pub use error::Error;
 pub use events::{Break, Contact, Events, Split};
 pub use ids::{MAX_IDS, NodeId, SpringId, StructureId};

@@ -24,11 +24,11 @@ pub struct Snapshot<S> {
     format: u32,
     scalar: String,
     dt: S,
-    tick: u64,
+    pub(crate) tick: u64,
     ids_issued: [u32; 3],
-    nodes: Vec<(NodeId, NodeRow<S>)>,
-    springs: Vec<SpringRow<S>>,
-    structures: Vec<StructureId>,
+    pub(crate) nodes: Vec<(NodeId, NodeRow<S>)>,
+    pub(crate) springs: Vec<SpringRow<S>>,
+    pub(crate) structures: Vec<StructureId>,
     node_columns: Vec<(String, Vec<u8>)>,
     structure_columns: Vec<(String, Vec<u8>)>,
     external: Vec<(NodeId, Vec3<S>)>,
@@ -36,8 +36,8 @@ pub struct Snapshot<S> {
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(bound = "S: Scalar")]
-struct SpringRow<S> {
-    id: SpringId,
+pub(crate) struct SpringRow<S> {
+    pub(crate) id: SpringId,
     ends: [NodeId; 2],
     rest: S,
     params: SpringParams<S>,

@@ -150,3 +150,20 @@ proptest! {
         let _ = Snapshot::<Fixed>::from_bytes(&bytes);
     }
 }
+
+#[test]
+fn the_diff_names_the_first_differing_node_and_field() {
+    let mut scene = spinning_bar::<Fixed>(Pipeline::standard).unwrap();
+    scene.run_to(40);
+    let a = scene.sim.snapshot();
+    assert_eq!(a.first_difference(&a.clone()), None);
+    let world = scene.sim.world_mut();
+    let victim = world.nodes().ids()[23];
+    let mut v = world.velocity(victim).unwrap();
+    v.y += Fixed::ULP;
+    world.set_velocity(victim, v).unwrap();
+    common::shuffle_storage(world, 1);
+    let d = a.first_difference(&scene.sim.snapshot()).expect("a difference");
+    assert_eq!((d.node, d.field), (Some(victim), "vel.y"));
+    assert!(d.to_string().starts_with(&format!("node {victim} vel.y: ")), "{d}");
+}
