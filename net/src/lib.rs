@@ -1,12 +1,20 @@
 //! springlock-net: the wire protocol between peers and the relay.
 //!
 //! Only the players' force inputs and state hashes cross the wire; every peer runs
-//! [`springlock_sim`] itself. [`message`] defines what is said, [`codec`] how it is framed.
-//! The client session comes next.
+//! [`springlock_sim`] itself. [`message`] defines what is said, [`codec`] how it is framed,
+//! [`transport`] how it travels; [`Session`] is what a game embeds, and [`Lockstep`] runs the
+//! simulation in step with it.
 
 pub mod codec;
 mod error;
+pub mod lockstep;
 pub mod message;
+pub mod session;
+pub mod transport;
+
+pub use lockstep::{Lockstep, diff_dumps, force};
+pub use session::{Event, JoinRequest, Session, SessionError};
+pub use transport::{MemoryRelay, MemoryTransport, TcpTransport, Transport};
 
 pub use codec::{Codec, DEFAULT_MAX_FRAME, encoded_len};
 pub use error::Error;

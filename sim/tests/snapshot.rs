@@ -163,7 +163,12 @@ fn the_diff_names_the_first_differing_node_and_field() {
     v.y += Fixed::ULP;
     world.set_velocity(victim, v).unwrap();
     common::shuffle_storage(world, 1);
-    let d = a.first_difference(&scene.sim.snapshot()).expect("a difference");
+    let d = a
+        .first_difference(&scene.sim.snapshot())
+        .expect("a difference");
     assert_eq!((d.node, d.field), (Some(victim), "vel.y"));
-    assert!(d.to_string().starts_with(&format!("node {victim} vel.y: ")), "{d}");
+    assert!(
+        d.to_string().starts_with(&format!("node {victim} vel.y: ")),
+        "{d}"
+    );
 }

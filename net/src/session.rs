@@ -1,0 +1,263 @@
+//! The client session a game embeds: engine-agnostic and poll-based.
+//!
+//! The game calls [`Session::poll`] from its own loop and reads [`Event`]s; it sends its
+//! inputs with [`Session::send_input`] and its state hashes with [`Session::report_hash`]
+//! (which rides along with the next input, so an idle tick is one small message).
+
+use crate::transport::Transport;
+use crate::{
+    ClientMsg, Error, Force, PROTOCOL_VERSION, PlayerId, Refusal, ServerMsg, Tick, Token, Welcome,
+};
+use std::time::{Duration, Instant};
+
+/// How to join a match.
+#[derive(Clone, Debug)]
+pub struct JoinRequest {
+    /// The match id.
+    pub match_id: String,
+    /// The join token from the game's backend.
+    pub token: Token,
+    /// Display name.
+    pub name: String,
+    /// The match settings, for the match's first join.
+    pub settings: Vec<u8>,
+    /// The slot to take back, after a drop.
+    pub rejoin: Option<PlayerId>,
+}
+
+/// Why a session could not start or went on no longer.
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    /// The relay refused the join.
+    #[error("refused: {0:?}")]
+    Refused(Refusal),
+    /// No welcome in time.
+    #[error("no answer from the relay within {0:?}")]
+    Timeout(Duration),
+    /// The transport failed.
+    #[error(transparent)]
+    Transport(#[from] Error),
+    /// The relay said something out of place.
+    #[error("unexpected message during the handshake: {0:?}")]
+    Unexpected(Box<ServerMsg>),
+}
+
+/// What happened, as the game sees it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Event {
+    /// Every player's input for a tick: apply, then step.
+    Frame(Tick, Vec<(PlayerId, Vec<Force>)>),
+    /// A player joined.
+    PlayerJoined(PlayerId, String),
+    /// A player left or dropped.
+    PlayerLeft(PlayerId),
+    /// A player came back.
+    PlayerRejoined(PlayerId),
+    /// Our input for `requested` will apply at `scheduled`.
+    InputMoved {
+        /// Sent for.
+        requested: Tick,
+        /// Applied at.
+        scheduled: Tick,
+    },
+    /// Hashes disagreed at `tick`; `players` differ from the majority.
+    Desync {
+        /// The first tick that differed.
+        tick: Tick,
+        /// The players in the minority.
+        players: Vec<PlayerId>,
+    },
+    /// The relay asks for our state dump of `tick`.
+    DumpRequested(Tick),
+    /// A player's dump of a tick.
+    Dump(PlayerId, Tick, Vec<u8>),
+    /// The relay rejected a message of ours.
+    Error(String),
+    /// The match is over.
+    Ended(String),
+    /// The connection is gone.
+    Disconnected(String),
+}
+
+/// A joined match.
+pub struct Session {
+    transport: Box<dyn Transport>,
+    welcome: Welcome,
+    hash: Option<(Tick, u64)>,
+    sent_this_poll: bool,
+    closed: bool,
+    /// Why the transport failed, until reported by `poll`.
+    broken: Option<String>,
+    /// Bytes sent and received, for reports.
+    pub bytes: (u64, u64),
+}
+
+impl Session {
+    /// Says hello and waits (up to `timeout`) for the welcome.
+    pub fn join(
+        mut transport: Box<dyn Transport>,
+        request: JoinRequest,
+        timeout: Duration,
+    ) -> Result<Self, SessionError> {
+        let hello = ClientMsg::Hello {
+            protocol: PROTOCOL_VERSION,
+            match_id: request.match_id,
+            token: request.token,
+            name: request.name,
+            settings: request.settings,
+            rejoin: request.rejoin,
+        };
+        let sent = crate::encoded_len(&hello) as u64;
+        transport.send(hello)?;
+        let deadline = Instant::now() + timeout;
+        loop {
+            match transport.try_recv()? {
+                Some(ServerMsg::Welcome(welcome)) => {
+                    let received = crate::encoded_len(&ServerMsg::Welcome(welcome.clone())) as u64;
+                    return Ok(Self {
+                        transport,
+                        welcome,
+                        hash: None,
+                        sent_this_poll: false,
+                        closed: false,
+                        broken: None,
+                        bytes: (sent, received),
+                    });
+                }
+                Some(ServerMsg::Refused(r)) => return Err(SessionError::Refused(r)),
+                Some(other) => return Err(SessionError::Unexpected(Box::new(other))),
+                None if Instant::now() >= deadline => return Err(SessionError::Timeout(timeout)),
+                None => std::thread::sleep(Duration::from_millis(1)),
+            }
+        }
+    }
+
+    /// Our slot.
+    pub fn player(&self) -> PlayerId {
+        self.welcome.player
+    }
+    /// The welcome: tick rate, input delay, settings, roster, where the match stood.
+    pub fn welcome(&self) -> &Welcome {
+        &self.welcome
+    }
+    /// Whether the connection is gone.
+    pub fn is_closed(&self) -> bool {
+        self.closed
+    }
+
+    /// Sends our input for `tick`, with the latest reported hash.
+    pub fn send_input(&mut self, tick: Tick, forces: Vec<Force>) {
+        let msg = ClientMsg::Input {
+            tick,
+            forces,
+            hash: self.hash.take(),
+        };
+        self.send(msg);
+        self.sent_this_poll = true;
+    }
+
+    /// Reports our state hash after applying the frame of `tick`; sent with the next input,
+    /// or by the next [`Session::poll`] if no input goes out first.
+    pub fn report_hash(&mut self, tick: Tick, hash: u64) {
+        if let Some(older) = self.hash.replace((tick, hash)) {
+            // Two hashes before an input: send the older now rather than lose it.
+            let msg = ClientMsg::Input {
+                tick: older.0,
+                forces: Vec::new(),
+                hash: Some(older),
+            };
+            self.send(msg);
+        }
+    }
+
+    /// Uploads our state dump of `tick`.
+    pub fn upload_dump(&mut self, tick: Tick, bytes: Vec<u8>) {
+        self.send(ClientMsg::Dump { tick, bytes });
+    }
+
+    /// Asks for the dumps the relay holds of `tick`.
+    pub fn fetch_dumps(&mut self, tick: Tick) {
+        self.send(ClientMsg::FetchDumps { tick });
+    }
+
+    /// Leaves the match for good.
+    pub fn leave(&mut self) {
+        self.send(ClientMsg::Leave);
+        self.closed = true;
+    }
+
+    /// Everything that has arrived, as events; flushes a pending hash.
+    pub fn poll(&mut self) -> Vec<Event> {
+        if !self.sent_this_poll
+            && let Some((tick, hash)) = self.hash.take()
+        {
+            self.send(ClientMsg::Input {
+                tick,
+                forces: Vec::new(),
+                hash: Some((tick, hash)),
+            });
+        }
+        self.sent_this_poll = false;
+        let mut events = Vec::new();
+        if let Some(why) = self.broken.take() {
+            events.push(Event::Disconnected(why));
+        }
+        while !self.closed {
+            let msg = match self.transport.try_recv() {
+                Ok(Some(msg)) => msg,
+                Ok(None) => break,
+                Err(e) => {
+                    self.closed = true;
+                    events.push(Event::Disconnected(e.to_string()));
+                    break;
+                }
+            };
+            self.bytes.1 += crate::encoded_len(&msg) as u64;
+            events.extend(match msg {
+                ServerMsg::Frame { tick, inputs } => Some(Event::Frame(tick, inputs)),
+                ServerMsg::PlayerJoined(p, name) => Some(Event::PlayerJoined(p, name)),
+                ServerMsg::PlayerLeft(p) => Some(Event::PlayerLeft(p)),
+                ServerMsg::PlayerRejoined(p) => Some(Event::PlayerRejoined(p)),
+                ServerMsg::InputMoved {
+                    requested,
+                    scheduled,
+                } => Some(Event::InputMoved {
+                    requested,
+                    scheduled,
+                }),
+                ServerMsg::Desync { tick, disagreeing } => Some(Event::Desync {
+                    tick,
+                    players: disagreeing,
+                }),
+                ServerMsg::DumpRequest { tick } => Some(Event::DumpRequested(tick)),
+                ServerMsg::Dump {
+                    player,
+                    tick,
+                    bytes,
+                } => Some(Event::Dump(player, tick, bytes)),
+                ServerMsg::Error(e) => Some(Event::Error(e)),
+                ServerMsg::MatchEnded(why) => {
+                    self.closed = true;
+                    Some(Event::Ended(why))
+                }
+                ServerMsg::Refused(r) => {
+                    self.closed = true;
+                    Some(Event::Disconnected(format!("refused: {r:?}")))
+                }
+                ServerMsg::Pong { .. } | ServerMsg::Welcome(_) => None,
+            });
+        }
+        events
+    }
+
+    fn send(&mut self, msg: ClientMsg) {
+        if self.closed {
+            return;
+        }
+        self.bytes.0 += crate::encoded_len(&msg) as u64;
+        if let Err(e) = self.transport.send(msg) {
+            self.closed = true;
+            self.broken = Some(e.to_string());
+        }
+    }
+}
