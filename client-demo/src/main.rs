@@ -1,9 +1,336 @@
-//! `client-demo`: refuses to start until the demo game exists.
+//! `client-demo`: a local match of bots (the default), or one peer against a real relay,
+//! or checking a replay, or comparing two state dumps.
 
-fn main() -> std::process::ExitCode {
-    eprintln!(
-        "client-demo: the demo game is not built yet; try \
-         `cargo run --release -p springlock-sim --example hashes`"
-    );
-    std::process::ExitCode::from(2)
+use clap::{Parser, Subcommand};
+use client_demo::arena::{self, Settings};
+use client_demo::bots::BotKind;
+use client_demo::local::{self, LocalOptions};
+use client_demo::peer::{self, PeerOptions};
+use springlock_net::{PlayerId, Tick, Vec3Bits};
+use springlock_server::replay::Replay;
+use springlock_server::room::Record;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// Bots flying lattice ships in lockstep over the springlock relay.
+#[derive(Parser)]
+#[command(version, args_conflicts_with_subcommands = true)]
+struct Cli {
+    #[command(subcommand)]
+    mode: Option<Mode>,
+    #[command(flatten)]
+    local: Local,
+    /// Print one JSON object at the end.
+    #[arg(long, global = true)]
+    json: bool,
+}
+
+#[derive(clap::Args)]
+struct Local {
+    /// Bot peers in the local match.
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u8).range(1..=8))]
+    peers: u8,
+    /// Ticks to play.
+    #[arg(long, default_value_t = 2000)]
+    ticks: u32,
+    /// Ticks per second.
+    #[arg(long, default_value_t = 60, value_parser = clap::value_parser!(u16).range(1..=1000))]
+    tick_rate: u16,
+    /// The arena's seed.
+    #[arg(long, default_value_t = 7)]
+    seed: u64,
+    /// Where the relay writes the match's replay.
+    #[arg(long)]
+    replay_dir: Option<PathBuf>,
+    /// Corrupt peer P at tick T (one node nudged by one ulp): `P:T`.
+    #[arg(long, value_parser = peer_tick)]
+    corrupt: Option<(u8, u32)>,
+}
+
+#[derive(Subcommand)]
+enum Mode {
+    /// Join a real relay as one peer.
+    Play {
+        /// The relay's address.
+        #[arg(long)]
+        server: String,
+        /// The match id.
+        #[arg(long = "match")]
+        match_id: String,
+        /// The join token (64 hex digits).
+        #[arg(long)]
+        token: String,
+        /// Display name.
+        #[arg(long, default_value = "player")]
+        name: String,
+        /// How the bot flies.
+        #[arg(long, value_enum, default_value = "chaser")]
+        bot: BotKind,
+        /// Ticks to play.
+        #[arg(long, default_value_t = 2000)]
+        ticks: u32,
+        /// Ships and seed if this join creates the match.
+        #[arg(long, default_value_t = 4)]
+        ships: u8,
+        /// The arena's seed if this join creates the match.
+        #[arg(long, default_value_t = 7)]
+        seed: u64,
+    },
+    /// Re-simulate a replay and verify every recorded hash.
+    Replay {
+        /// The replay file.
+        file: PathBuf,
+    },
+    /// Compare two state dumps.
+    Diff {
+        /// The first dump.
+        a: PathBuf,
+        /// The second dump.
+        b: PathBuf,
+    },
+}
+
+fn peer_tick(s: &str) -> Result<(u8, u32), String> {
+    let (p, t) = s.split_once(':').ok_or("expected PEER:TICK")?;
+    Ok((
+        p.parse().map_err(|e| format!("{e}"))?,
+        t.parse().map_err(|e| format!("{e}"))?,
+    ))
+}
+
+fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    match cli.mode {
+        None => run_local(cli.local, cli.json),
+        Some(Mode::Play {
+            server,
+            match_id,
+            token,
+            name,
+            bot,
+            ticks,
+            ships,
+            seed,
+        }) => {
+            let token = springlock_server::auth::from_hex(&token)
+                .ok_or_else(|| anyhow::anyhow!("--token must be 64 hex digits"))?;
+            let stop = Arc::new(AtomicBool::new(false));
+            let flag = stop.clone();
+            ctrlc_flag(flag);
+            let options = PeerOptions {
+                server,
+                match_id,
+                token,
+                name,
+                bot,
+                ticks,
+                settings: Settings {
+                    seed,
+                    ships,
+                    tick_rate: 60,
+                },
+                corrupt_at: None,
+                drop_at: None,
+            };
+            let report = peer::run(options, None, stop)?;
+            if cli.json {
+                println!("{}", serde_json::json!({"mode": "play", "report": report}));
+            } else {
+                println!(
+                    "player {} played {} ticks, final hash {}, desyncs {:?}",
+                    report.player, report.final_tick, report.final_hash, report.desyncs
+                );
+            }
+            Ok(())
+        }
+        Some(Mode::Replay { file }) => verify_replay(&file, cli.json),
+        Some(Mode::Diff { a, b }) => {
+            let d = springlock_net::diff_dumps(&std::fs::read(&a)?, &std::fs::read(&b)?)?;
+            match (&d, cli.json) {
+                (_, true) => println!(
+                    "{}",
+                    serde_json::json!({"mode": "diff", "difference": d.as_ref().map(|d| d.to_string()), "node": d.as_ref().and_then(|d| d.node).map(|n| n.0)})
+                ),
+                (Some(d), false) => println!("first difference: {d}"),
+                (None, false) => println!("the dumps are identical"),
+            }
+            Ok(())
+        }
+    }
+}
+
+/// Sets `flag` on Ctrl-C, so a peer leaves its match cleanly.
+fn ctrlc_flag(flag: Arc<AtomicBool>) {
+    std::thread::spawn(move || {
+        if let Ok(rt) = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+        {
+            rt.block_on(async {
+                let _ = tokio::signal::ctrl_c().await;
+            });
+            flag.store(true, Ordering::Relaxed);
+        }
+    });
+}
+
+fn run_local(l: Local, json: bool) -> anyhow::Result<()> {
+    let options = LocalOptions {
+        peers: l.peers,
+        ticks: l.ticks,
+        tick_rate: l.tick_rate,
+        seed: l.seed,
+        replay_dir: l.replay_dir,
+        corrupt: l.corrupt,
+        drop: None,
+        late: None,
+    };
+    if !json {
+        println!(
+            "springlock local match: embedded relay on loopback, {} bot peers, {} ticks at {} Hz",
+            l.peers, l.ticks, l.tick_rate
+        );
+    }
+    let started = Instant::now();
+    let mut last = Instant::now();
+    let reports = local::run(&options, |status| {
+        if json || last.elapsed().as_millis() < 1000 {
+            return;
+        }
+        last = Instant::now();
+        let ticks: Vec<u32> = status.peers.values().map(|p| p.0).collect();
+        let agree = match local::agreement(status) {
+            Some((tick, true)) => format!("all hashes agree at tick {tick}"),
+            Some((tick, false)) => format!("HASHES DIFFER at tick {tick}"),
+            None => "waiting for peers".into(),
+        };
+        println!(
+            "  tick {:>5}  peers {}  {agree}  ship integrity {:?}",
+            ticks.iter().max().unwrap_or(&0),
+            ticks.len(),
+            status.integrity
+        );
+    })?;
+    let hashes: Vec<&str> = reports.iter().map(|r| r.final_hash.as_str()).collect();
+    let all_equal = hashes.windows(2).all(|w| w[0] == w[1]);
+    if json {
+        let ticks = reports
+            .iter()
+            .map(|r| r.final_tick)
+            .max()
+            .unwrap_or(0)
+            .max(1);
+        println!(
+            "{}",
+            serde_json::json!({
+                "mode": "local",
+                "players": reports.iter().map(|r| r.player).collect::<Vec<_>>(),
+                "final_tick": reports.iter().map(|r| r.final_tick).min(),
+                "final_hash": reports.iter().map(|r| (r.player.to_string(), r.final_hash.clone())).collect::<std::collections::BTreeMap<_, _>>(),
+                "all_hashes_equal": all_equal,
+                "desyncs": reports.iter().flat_map(|r| r.desyncs.clone()).collect::<std::collections::BTreeSet<_>>(),
+                "diff": reports.iter().find_map(|r| r.diff.clone()),
+                "bytes_per_tick": reports.iter().map(|r| (r.player.to_string(), (r.bytes.0 as f64 / f64::from(ticks), r.bytes.1 as f64 / f64::from(ticks)))).collect::<std::collections::BTreeMap<_, _>>(),
+                "peers": reports,
+            })
+        );
+    } else {
+        println!("done in {:.1} s", started.elapsed().as_secs_f64());
+        for r in &reports {
+            println!(
+                "  player {}: {} ticks, final hash {}, {:.1} B/tick sent, {:.1} B/tick received, desyncs {:?}",
+                r.player,
+                r.final_tick,
+                r.final_hash,
+                r.bytes.0 as f64 / f64::from(r.final_tick.max(1)),
+                r.bytes.1 as f64 / f64::from(r.final_tick.max(1)),
+                r.desyncs
+            );
+        }
+        if let Some(d) = reports.iter().find_map(|r| r.diff.clone()) {
+            println!("  dump diff: {d}");
+        }
+        println!(
+            "  ship integrity (nodes still in each hull): {:?}",
+            reports
+                .first()
+                .map(|r| r.integrity.clone())
+                .unwrap_or_default()
+        );
+        println!(
+            "{}",
+            if all_equal {
+                "every peer ended with the same hash"
+            } else {
+                "PEERS DISAGREE"
+            }
+        );
+    }
+    Ok(())
+}
+
+/// Re-simulates a replay from its settings, applying every frame and checking every hash.
+fn verify_replay(path: &PathBuf, json: bool) -> anyhow::Result<()> {
+    let replay = Replay::read(path)?;
+    let settings = Settings::from_bytes(&replay.header.settings)?;
+    let mut sim = arena::build(&settings)?.sim;
+    let mut hashes_of: std::collections::BTreeMap<u32, Vec<(PlayerId, u64)>> = Default::default();
+    for r in &replay.records {
+        if let Record::Hash(t, p, h) = r {
+            hashes_of.entry(t.0).or_default().push((*p, *h));
+        }
+    }
+    let (mut checked, mut first_mismatch) = (0u64, None);
+    for r in &replay.records {
+        let Record::Frame(tick, inputs) = r else {
+            continue;
+        };
+        for (_, forces) in inputs {
+            for f in forces {
+                let _ = sim.world_mut().apply_force(f.node, f.bits.to_vec3());
+            }
+        }
+        sim.step();
+        let hash = sim.state_hash();
+        for &(player, recorded) in hashes_of.get(&tick.0).into_iter().flatten() {
+            checked += 1;
+            if recorded != hash && first_mismatch.is_none() {
+                first_mismatch = Some((*tick, player, recorded, hash));
+            }
+        }
+    }
+    let frames = sim.world().tick();
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({"mode": "replay", "frames": frames, "hashes_checked": checked, "truncated": replay.truncated,
+                "first_mismatch": first_mismatch.map(|(t, p, r, h): (Tick, PlayerId, u64, u64)| serde_json::json!({"tick": t.0, "player": p.0, "recorded": format!("{r:016x}"), "computed": format!("{h:016x}")}))})
+        );
+    } else {
+        println!(
+            "{frames} frames re-simulated, {checked} recorded hashes checked{}",
+            if replay.truncated {
+                " (file cut short)"
+            } else {
+                ""
+            }
+        );
+        match first_mismatch {
+            None => println!("every recorded hash matches"),
+            Some((t, p, r, h)) => println!(
+                "first mismatch: tick {}, player {}: recorded {r:016x}, re-simulated {h:016x}",
+                t.0, p.0
+            ),
+        }
+    }
+    anyhow::ensure!(first_mismatch.is_none(), "the replay does not verify");
+    Ok(())
 }

@@ -20,7 +20,7 @@ pub use codec::{Codec, DEFAULT_MAX_FRAME, encoded_len};
 pub use error::Error;
 pub use message::{
     ClientMsg, Force, MAX_NAME_LEN, NodeId, PROTOCOL_VERSION, PlayerId, Refusal, ServerMsg, Tick,
-    Token, Welcome,
+    Token, Vec3Bits, Welcome,
 };
 pub use springlock_sim as sim;
 

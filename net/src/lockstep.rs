@@ -6,7 +6,7 @@
 //! dump requests, and passes every other event on.
 
 use crate::session::{Event, Session};
-use crate::{Force, PlayerId, Tick};
+use crate::{Force, PlayerId, Tick, Vec3Bits};
 use springlock_sim::{Difference, Fixed, NodeId, Simulation, Snapshot, Vec3};
 use std::collections::{BTreeMap, VecDeque};
 
@@ -111,13 +111,8 @@ impl Lockstep {
         let world = self.sim.world_mut();
         for (_, forces) in inputs {
             for f in forces {
-                let force = Vec3::new(
-                    Fixed::from_bits(f.bits[0]),
-                    Fixed::from_bits(f.bits[1]),
-                    Fixed::from_bits(f.bits[2]),
-                );
                 // A push on a node that broke off and was removed is void on every peer alike.
-                let _ = world.apply_force(f.node, force);
+                let _ = world.apply_force(f.node, f.bits.to_vec3());
             }
         }
         self.sim.step();

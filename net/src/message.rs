@@ -50,6 +50,19 @@ pub struct Force {
     pub bits: [i64; 3],
 }
 
+/// Turns a force's wire bits back into a vector.
+pub trait Vec3Bits {
+    /// The force as fixed-point values.
+    fn to_vec3(&self) -> springlock_sim::Vec3<springlock_sim::Fixed>;
+}
+
+impl Vec3Bits for [i64; 3] {
+    fn to_vec3(&self) -> springlock_sim::Vec3<springlock_sim::Fixed> {
+        let f = springlock_sim::Fixed::from_bits;
+        springlock_sim::Vec3::new(f(self[0]), f(self[1]), f(self[2]))
+    }
+}
+
 /// What a client sends.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum ClientMsg {

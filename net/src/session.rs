@@ -180,6 +180,13 @@ impl Session {
         self.send(ClientMsg::FetchDumps { tick });
     }
 
+    /// Drops the connection without a goodbye, as a network failure would; the relay keeps
+    /// the slot for a rejoin.
+    pub fn drop_connection(&mut self) {
+        self.transport = Box::new(Gone);
+        self.closed = true;
+    }
+
     /// Leaves the match for good.
     pub fn leave(&mut self) {
         self.send(ClientMsg::Leave);
@@ -259,5 +266,17 @@ impl Session {
             self.closed = true;
             self.broken = Some(e.to_string());
         }
+    }
+}
+
+/// What a dropped session's transport becomes.
+struct Gone;
+
+impl Transport for Gone {
+    fn send(&mut self, _: ClientMsg) -> Result<(), Error> {
+        Err(Error::Io(std::io::ErrorKind::NotConnected.into()))
+    }
+    fn try_recv(&mut self) -> Result<Option<ServerMsg>, Error> {
+        Err(Error::Io(std::io::ErrorKind::NotConnected.into()))
     }
 }

@@ -49,6 +49,13 @@ impl<S: Scalar> Simulation<S> {
         self.pipeline.replace(name, effect)
     }
 
+    /// Appends an effect to the pipeline (attaching it to the world); on error nothing changes.
+    pub fn push_effect(&mut self, mut effect: Box<dyn Effect<S>>) -> Result<(), Error> {
+        self.pipeline.check_push(effect.as_ref())?;
+        effect.attach(&mut self.world)?;
+        self.pipeline.push(effect)
+    }
+
     /// Advances the world by one tick.
     pub fn step(&mut self) {
         self.world.events.clear();

@@ -135,6 +135,11 @@ impl<S: Scalar> Pipeline<S> {
         Ok(std::mem::replace(&mut self.effects[index], effect))
     }
 
+    /// Whether `effect` may be appended.
+    pub(crate) fn check_push(&self, effect: &dyn Effect<S>) -> Result<(), Error> {
+        self.check_fits(self.effects.len(), self.effects.len(), effect)
+    }
+
     /// Where `effect` would replace the effect named `name`, if it may.
     pub(crate) fn check_replace(&self, name: &str, effect: &dyn Effect<S>) -> Result<usize, Error> {
         let index = self.index_of(name)?;

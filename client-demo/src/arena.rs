@@ -1,0 +1,168 @@
+//! The arena: lattice ships in zero gravity among heavy rocks, built from the match settings.
+//!
+//! Every peer builds the same world from the same settings blob (the seed and the number of
+//! ships), so the settings are all the server has to carry.
+
+use serde::{Deserialize, Serialize};
+use springlock_sim::{
+    Bracing, Collisions, Destruction, Fixed, Lattice, NodeId, Pipeline, Scalar, Simulation,
+    SpringParams, StructureId, Vec3, World,
+};
+
+/// What a match is played on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Settings {
+    /// Places the rocks.
+    pub seed: u64,
+    /// Ships, one per player slot.
+    pub ships: u8,
+    /// Ticks per second (the world's time step is its inverse).
+    pub tick_rate: u16,
+}
+
+impl Settings {
+    /// The settings blob that crosses the wire.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        bincode::serde::encode_to_vec(self, bincode::config::standard()).unwrap_or_default()
+    }
+    /// Reads a settings blob.
+    pub fn from_bytes(bytes: &[u8]) -> anyhow::Result<Self> {
+        let (s, _): (Self, usize) =
+            bincode::serde::decode_from_slice(bytes, bincode::config::standard())?;
+        anyhow::ensure!(
+            s.ships > 0 && s.ships <= 16 && s.tick_rate > 0,
+            "settings out of range: {s:?}"
+        );
+        Ok(s)
+    }
+}
+
+/// One player's ship.
+#[derive(Clone, Debug)]
+pub struct Ship {
+    /// The hull's structure id (the part that keeps it, should the ship break).
+    pub structure: StructureId,
+    /// Every node it was built with.
+    pub nodes: Vec<NodeId>,
+    /// The nodes its thrusters push on: the hull's rear face.
+    pub thrusters: Vec<NodeId>,
+}
+
+/// The built arena.
+pub struct Arena {
+    /// The simulation, at tick 0.
+    pub sim: Simulation<Fixed>,
+    /// The ships, by player slot.
+    pub ships: Vec<Ship>,
+}
+
+/// SplitMix64: a specified generator, so every peer places the rocks alike.
+pub struct SplitMix64(pub u64);
+
+impl SplitMix64 {
+    /// The next number.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+    /// A number in `lo..hi`.
+    pub fn range(&mut self, lo: i32, hi: i32) -> i32 {
+        lo + (self.next_u64() % (hi - lo) as u64) as i32
+    }
+}
+
+fn fx(n: i32) -> Fixed {
+    Fixed::from_int(n)
+}
+
+/// Builds the arena of `settings`.
+pub fn build(settings: &Settings) -> anyhow::Result<Arena> {
+    let mut world = World::new(Fixed::from_ratio(1, i64::from(settings.tick_rate)))?;
+    let half = Fixed::from_ratio(1, 2);
+    let quarter = Fixed::from_ratio(1, 4);
+    let hull_springs = SpringParams::new(fx(60), fx(1)).breaking_at(Fixed::from_ratio(7, 5));
+    let mut ships = Vec::new();
+    for i in 0..i32::from(settings.ships) {
+        // Ships start on a ring of slots around the centre, noses inward.
+        let (x, z) = [
+            (-12, 0),
+            (12, 0),
+            (0, -12),
+            (0, 12),
+            (-9, -9),
+            (9, 9),
+            (-9, 9),
+            (9, -9),
+        ][(i % 8) as usize];
+        let lift = fx(3 * (i / 8));
+        let at = Vec3::new(fx(x), lift, fx(z));
+        let hull = world.add_lattice(
+            &Lattice::new([4, 2, 2], half, Fixed::ONE, hull_springs)
+                .at(at)
+                .radius(quarter)
+                .braced(Bracing::FaceDiagonals),
+        )?;
+        let wing_at = at + Vec3::new(half, Fixed::ONE, Fixed::ZERO - Fixed::ONE);
+        let wing = world.add_lattice(
+            &Lattice::new([2, 1, 5], half, Fixed::ONE, hull_springs)
+                .at(wing_at)
+                .radius(quarter),
+        )?;
+        world.join(
+            hull.structure,
+            wing.structure,
+            Fixed::from_ratio(3, 4),
+            hull_springs,
+        )?;
+        let thrusters: Vec<NodeId> = (0..2)
+            .flat_map(|y| (0..2).map(move |z| (y, z)))
+            .filter_map(|(y, z)| hull.at(0, y, z))
+            .collect();
+        let nodes = world.nodes_of(hull.structure)?;
+        ships.push(Ship {
+            structure: hull.structure,
+            nodes,
+            thrusters,
+        });
+    }
+    let mut rng = SplitMix64(settings.seed);
+    let rock_springs = SpringParams::new(fx(400), fx(4));
+    for _ in 0..5 {
+        let at = Vec3::new(
+            fx(rng.range(-5, 5)),
+            fx(rng.range(-2, 2)),
+            fx(rng.range(-5, 5)),
+        );
+        world.add_lattice(
+            &Lattice::new([2, 2, 2], Fixed::ONE, fx(20), rock_springs)
+                .at(at)
+                .radius(half),
+        )?;
+    }
+    let mut pipeline = Pipeline::standard(Vec3::ZERO);
+    pipeline.insert_before(
+        "external-forces",
+        Box::new(Collisions::stiffer_than(hull_springs)),
+    )?;
+    pipeline.push(Box::new(Destruction))?;
+    Ok(Arena {
+        sim: Simulation::new(world, pipeline)?,
+        ships,
+    })
+}
+
+/// How much of each ship is still in one piece: nodes still in its hull's structure.
+pub fn integrity(world: &World<Fixed>, ships: &[Ship]) -> Vec<usize> {
+    ships
+        .iter()
+        .map(|s| {
+            s.nodes
+                .iter()
+                .filter(|&&n| world.structure_of(n).ok() == Some(s.structure))
+                .count()
+        })
+        .collect()
+}

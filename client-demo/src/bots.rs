@@ -1,0 +1,93 @@
+//! Bots: they look at the world as a player would and fire their ship's thrusters.
+//!
+//! What a bot decides may use floats: decisions are inputs, and inputs cross the wire, so
+//! every peer applies the same pushes whatever each bot computed. A bot is seeded, so a run
+//! sends the same inputs every time.
+
+use crate::arena::{Ship, SplitMix64};
+use springlock_net::{Force, force};
+use springlock_sim::{Fixed, Vec3, World};
+
+/// How a bot flies.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+pub enum BotKind {
+    /// Rams the nearest other ship.
+    Chaser,
+    /// Wanders between random points.
+    Drifter,
+}
+
+/// One bot flying one ship.
+pub struct Bot {
+    kind: BotKind,
+    rng: SplitMix64,
+    goal: [f64; 3],
+}
+
+impl Bot {
+    /// A bot of `kind` for player slot `player`, seeded by the match seed.
+    pub fn new(kind: BotKind, seed: u64, player: u8) -> Self {
+        Self {
+            kind,
+            rng: SplitMix64(seed ^ (u64::from(player) << 32) ^ 0x5eed),
+            goal: [0.0; 3],
+        }
+    }
+
+    /// This tick's pushes for `me`, from the world as it stands.
+    pub fn decide(&mut self, world: &World<Fixed>, me: usize, ships: &[Ship]) -> Vec<Force> {
+        let alive: Vec<_> = ships[me]
+            .thrusters
+            .iter()
+            .copied()
+            .filter(|&n| world.contains_node(n))
+            .collect();
+        let Some(here) = centre(world, &ships[me].nodes) else {
+            return Vec::new();
+        };
+        if world.tick() % 30 == 0 || self.goal == [0.0; 3] {
+            self.goal = match self.kind {
+                BotKind::Chaser => ships
+                    .iter()
+                    .enumerate()
+                    .filter(|&(i, _)| i != me)
+                    .filter_map(|(_, s)| centre(world, &s.nodes))
+                    .min_by(|a, b| dist(*a, here).total_cmp(&dist(*b, here)))
+                    .unwrap_or([0.0; 3]),
+                BotKind::Drifter => [0; 3].map(|_| f64::from(self.rng.range(-10, 10))),
+            };
+        }
+        let d = [
+            self.goal[0] - here[0],
+            self.goal[1] - here[1],
+            self.goal[2] - here[2],
+        ];
+        let len = dist(self.goal, here).max(1e-6);
+        let wobble = f64::from(self.rng.range(-10, 10)) / 40.0;
+        let push = Vec3::<Fixed>::from_f64(
+            2.0 * d[0] / len + wobble,
+            2.0 * d[1] / len,
+            2.0 * d[2] / len - wobble,
+        );
+        alive.into_iter().map(|n| force(n, push)).collect()
+    }
+}
+
+fn centre(world: &World<Fixed>, nodes: &[springlock_sim::NodeId]) -> Option<[f64; 3]> {
+    let live: Vec<_> = nodes
+        .iter()
+        .filter_map(|&n| world.position(n).ok())
+        .collect();
+    if live.is_empty() {
+        return None;
+    }
+    let sum = live.iter().fold([0.0; 3], |s, p| {
+        let p = p.to_f64();
+        [s[0] + p[0], s[1] + p[1], s[2] + p[2]]
+    });
+    Some(sum.map(|c| c / live.len() as f64))
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}

@@ -1,0 +1,129 @@
+//! The local match: an embedded relay on a loopback port and several bot peers, each a
+//! separate session on its own thread, as separate machines would be.
+
+use crate::arena::Settings;
+use crate::bots::BotKind;
+use crate::peer::{self, PeerOptions, PeerReport, Status};
+use springlock_server::room::RoomConfig;
+use springlock_server::{ServerConfig, auth};
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+/// How the local match runs.
+#[derive(Clone, Debug)]
+pub struct LocalOptions {
+    /// Bot peers.
+    pub peers: u8,
+    /// Ticks to play.
+    pub ticks: u32,
+    /// Ticks per second.
+    pub tick_rate: u16,
+    /// The arena's seed.
+    pub seed: u64,
+    /// Where the relay writes the match's replay.
+    pub replay_dir: Option<PathBuf>,
+    /// Peer (slot order of start) to corrupt at a tick, for the desync demonstration.
+    pub corrupt: Option<(u8, u32)>,
+    /// Peer that drops and rejoins at a tick.
+    pub drop: Option<(u8, u32)>,
+    /// Peer that joins only once the match has reached this tick.
+    pub late: Option<(u8, u32)>,
+}
+
+/// The match id of the local match.
+pub const MATCH_ID: &str = "local";
+
+/// Runs the match; `progress` is called about once a second with the live status.
+pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Result<Vec<PeerReport>> {
+    let secret = b"local demo secret".to_vec();
+    let mut config = ServerConfig::new(secret.clone());
+    let starters = o.peers - u8::from(o.late.is_some());
+    config.room = RoomConfig {
+        tick_rate: o.tick_rate,
+        start_players: starters.max(1),
+        tick_limit: Some(o.ticks + 5 * u32::from(o.tick_rate)),
+        rejoin_grace: 10 * u32::from(o.tick_rate),
+        ..RoomConfig::default()
+    };
+    config.replay_dir = o.replay_dir.clone();
+    config.stats_every = None;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .thread_name("relay")
+        .enable_all()
+        .build()?;
+    let listener = runtime.block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))?;
+    let addr = listener.local_addr()?;
+    let (stop_server, stopped) = tokio::sync::oneshot::channel::<()>();
+    let server = runtime.spawn(springlock_server::run(listener, config, async {
+        let _ = stopped.await;
+    }));
+
+    let settings = Settings {
+        seed: o.seed,
+        ships: o.peers,
+        tick_rate: o.tick_rate,
+    };
+    let status = Arc::new(Mutex::new(Status::default()));
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut peers = Vec::new();
+    for i in 0..o.peers {
+        let options = PeerOptions {
+            server: addr.to_string(),
+            match_id: MATCH_ID.into(),
+            token: auth::mint(&secret, MATCH_ID),
+            name: format!("bot-{i}"),
+            bot: if i % 2 == 0 {
+                BotKind::Chaser
+            } else {
+                BotKind::Drifter
+            },
+            ticks: o.ticks,
+            settings,
+            corrupt_at: o.corrupt.filter(|c| c.0 == i).map(|c| c.1),
+            drop_at: o.drop.filter(|d| d.0 == i).map(|d| d.1),
+        };
+        let late = o.late.filter(|l| l.0 == i).map(|l| l.1);
+        let (status, stop) = (status.clone(), stop.clone());
+        let probe = status.clone();
+        peers.push(std::thread::spawn(move || {
+            if let Some(tick) = late {
+                while probe
+                    .lock()
+                    .map(|s| s.peers.values().map(|p| p.0).max().unwrap_or(0))
+                    .unwrap_or(0)
+                    < tick
+                {
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+            }
+            peer::run(options, Some(status), stop)
+        }));
+    }
+    let mut reports = Vec::new();
+    while peers.iter().any(|p| !p.is_finished()) {
+        std::thread::sleep(Duration::from_millis(100));
+        if let Ok(s) = status.lock() {
+            progress(&s);
+        }
+    }
+    for p in peers {
+        reports.push(p.join().map_err(|_| anyhow::anyhow!("a peer panicked"))??);
+    }
+    let _ = stop_server.send(());
+    runtime.block_on(server)?;
+    reports.sort_by_key(|r| r.player);
+    Ok(reports)
+}
+
+/// Whether every peer's hash agrees at the latest tick all of them have reached.
+pub fn agreement(status: &Status) -> Option<(u32, bool)> {
+    let common = status.peers.values().map(|p| p.0).min()?.checked_sub(1)?;
+    let hashes: Vec<Option<&u64>> = status.peers.values().map(|p| p.1.get(&common)).collect();
+    Some((
+        common,
+        hashes.windows(2).all(|w| w[0].is_some() && w[0] == w[1]),
+    ))
+}
