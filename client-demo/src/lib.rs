@@ -6,3 +6,4 @@ pub mod arena;
 pub mod bots;
 pub mod local;
 pub mod peer;
+pub mod replay;

@@ -30,6 +30,8 @@ pub struct LocalOptions {
     pub drop: Option<(u8, u32)>,
     /// Peer that joins only once the match has reached this tick.
     pub late: Option<(u8, u32)>,
+    /// Set to make every peer leave (Ctrl-C).
+    pub stop: Arc<AtomicBool>,
 }
 
 /// The match id of the local match.
@@ -67,7 +69,7 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
         tick_rate: o.tick_rate,
     };
     let status = Arc::new(Mutex::new(Status::default()));
-    let stop = Arc::new(AtomicBool::new(false));
+    let stop = o.stop.clone();
     let mut peers = Vec::new();
     for i in 0..o.peers {
         let options = PeerOptions {

@@ -2,13 +2,10 @@
 //! or checking a replay, or comparing two state dumps.
 
 use clap::{Parser, Subcommand};
-use client_demo::arena::{self, Settings};
+use client_demo::arena::Settings;
 use client_demo::bots::BotKind;
 use client_demo::local::{self, LocalOptions};
 use client_demo::peer::{self, PeerOptions};
-use springlock_net::{PlayerId, Tick, Vec3Bits};
-use springlock_server::replay::Replay;
-use springlock_server::room::Record;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -192,7 +189,9 @@ fn run_local(l: Local, json: bool) -> anyhow::Result<()> {
         corrupt: l.corrupt,
         drop: None,
         late: None,
+        stop: Arc::new(AtomicBool::new(false)),
     };
+    ctrlc_flag(options.stop.clone());
     if !json {
         println!(
             "springlock local match: embedded relay on loopback, {} bot peers, {} ticks at {} Hz",
@@ -277,60 +276,25 @@ fn run_local(l: Local, json: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Re-simulates a replay from its settings, applying every frame and checking every hash.
-fn verify_replay(path: &PathBuf, json: bool) -> anyhow::Result<()> {
-    let replay = Replay::read(path)?;
-    let settings = Settings::from_bytes(&replay.header.settings)?;
-    let mut sim = arena::build(&settings)?.sim;
-    let mut hashes_of: std::collections::BTreeMap<u32, Vec<(PlayerId, u64)>> = Default::default();
-    for r in &replay.records {
-        if let Record::Hash(t, p, h) = r {
-            hashes_of.entry(t.0).or_default().push((*p, *h));
-        }
-    }
-    let (mut checked, mut first_mismatch) = (0u64, None);
-    for r in &replay.records {
-        let Record::Frame(tick, inputs) = r else {
-            continue;
-        };
-        for (_, forces) in inputs {
-            for f in forces {
-                let _ = sim.world_mut().apply_force(f.node, f.bits.to_vec3());
-            }
-        }
-        sim.step();
-        let hash = sim.state_hash();
-        for &(player, recorded) in hashes_of.get(&tick.0).into_iter().flatten() {
-            checked += 1;
-            if recorded != hash && first_mismatch.is_none() {
-                first_mismatch = Some((*tick, player, recorded, hash));
-            }
-        }
-    }
-    let frames = sim.world().tick();
+/// Re-simulates a replay and reports the first mismatching hash.
+fn verify_replay(path: &std::path::Path, json: bool) -> anyhow::Result<()> {
+    let v = client_demo::replay::verify(path)?;
     if json {
-        println!(
-            "{}",
-            serde_json::json!({"mode": "replay", "frames": frames, "hashes_checked": checked, "truncated": replay.truncated,
-                "first_mismatch": first_mismatch.map(|(t, p, r, h): (Tick, PlayerId, u64, u64)| serde_json::json!({"tick": t.0, "player": p.0, "recorded": format!("{r:016x}"), "computed": format!("{h:016x}")}))})
-        );
+        println!("{}", serde_json::json!({"mode": "replay", "report": v}));
     } else {
+        let cut = if v.truncated { " (file cut short)" } else { "" };
         println!(
-            "{frames} frames re-simulated, {checked} recorded hashes checked{}",
-            if replay.truncated {
-                " (file cut short)"
-            } else {
-                ""
-            }
+            "{} frames re-simulated, {} recorded hashes checked{cut}",
+            v.frames, v.hashes_checked
         );
-        match first_mismatch {
+        match &v.first_mismatch {
             None => println!("every recorded hash matches"),
-            Some((t, p, r, h)) => println!(
-                "first mismatch: tick {}, player {}: recorded {r:016x}, re-simulated {h:016x}",
-                t.0, p.0
+            Some(m) => println!(
+                "first mismatch: tick {}, player {}: recorded {}, re-simulated {}",
+                m.tick, m.player, m.recorded, m.computed
             ),
         }
     }
-    anyhow::ensure!(first_mismatch.is_none(), "the replay does not verify");
+    anyhow::ensure!(v.first_mismatch.is_none(), "the replay does not verify");
     Ok(())
 }

@@ -55,6 +55,10 @@ pub struct PeerReport {
     pub bytes: (u64, u64),
     /// Ticks re-simulated while catching up, and the seconds it took.
     pub catch_up: (u32, f64),
+    /// The tick this peer was deliberately corrupted at, if it was.
+    pub corrupted_at: Option<u32>,
+    /// The node it nudged.
+    pub corrupted_node: Option<u32>,
     /// Times the connection was re-established.
     pub reconnects: u32,
     /// Ship integrity at the end (nodes still in each hull).
@@ -132,10 +136,10 @@ pub fn run(
     let settings = Settings::from_bytes(&session.welcome().settings)?;
     let mut arena = arena::build(&settings)?;
     if let Some(tick) = o.corrupt_at {
-        // The step of tick T leaves the world at tick T + 1.
+        // During the step applying frame T, the world's tick is still T.
         let node = arena.ships[0].nodes[3];
         arena.sim.push_effect(Box::new(Nudge {
-            tick: u64::from(tick) + 1,
+            tick: u64::from(tick),
             node,
         }))?;
     }
@@ -143,6 +147,8 @@ pub fn run(
     let mut lockstep = Lockstep::new(session, arena.sim);
     let mut report = PeerReport {
         player: player.0,
+        corrupted_at: o.corrupt_at,
+        corrupted_node: o.corrupt_at.map(|_| arena.ships[0].nodes[3].0),
         ..PeerReport::default()
     };
     let mut dumps: BTreeMap<Tick, Vec<(PlayerId, Vec<u8>)>> = BTreeMap::new();

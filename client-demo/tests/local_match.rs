@@ -1,0 +1,146 @@
+//! Whole matches over loopback TCP: peers agree tick after tick, a dropped peer and a late
+//! joiner catch up, the server's replay verifies, and a corrupted peer is caught on the tick.
+
+use client_demo::local::{self, LocalOptions};
+use client_demo::peer::PeerReport;
+
+fn options(ticks: u32) -> LocalOptions {
+    LocalOptions {
+        peers: 4,
+        ticks,
+        tick_rate: 200,
+        seed: 3,
+        replay_dir: None,
+        corrupt: None,
+        drop: None,
+        late: None,
+        stop: Default::default(),
+    }
+}
+
+fn all_agree(reports: &[PeerReport], ticks: u32) {
+    assert_eq!(reports.len(), 4);
+    for r in reports {
+        assert_eq!(r.final_tick, ticks, "player {}", r.player);
+        assert!(
+            r.desyncs.is_empty(),
+            "player {} saw {:?}",
+            r.player,
+            r.desyncs
+        );
+        assert_eq!(r.final_hash, reports[0].final_hash, "player {}", r.player);
+    }
+}
+
+#[test]
+fn four_peers_run_1000_ticks_with_every_hash_equal() {
+    let mut agreements = 0;
+    let reports = local::run(&options(1000), |s| {
+        if let Some((_, agree)) = local::agreement(s) {
+            assert!(agree, "a tick where hashes differed");
+            agreements += 1;
+        }
+    })
+    .unwrap();
+    all_agree(&reports, 1000);
+    assert!(agreements > 0, "progress saw the peers");
+}
+
+#[test]
+fn a_peer_that_drops_rejoins_catches_up_and_agrees() {
+    let reports = local::run(
+        &LocalOptions {
+            drop: Some((1, 300)),
+            ..options(800)
+        },
+        |_| {},
+    )
+    .unwrap();
+    all_agree(&reports, 800);
+    assert_eq!(reports.iter().map(|r| r.reconnects).sum::<u32>(), 1);
+}
+
+#[test]
+fn a_late_joiner_catches_up_and_agrees() {
+    let reports = local::run(
+        &LocalOptions {
+            late: Some((3, 300)),
+            ..options(800)
+        },
+        |_| {},
+    )
+    .unwrap();
+    all_agree(&reports, 800);
+    let late = reports.iter().map(|r| r.catch_up.0).max().unwrap();
+    assert!(
+        late >= 300,
+        "the late joiner re-simulated the ticks it missed ({late})"
+    );
+}
+
+#[test]
+fn the_servers_replay_verifies() {
+    let dir = std::env::temp_dir().join(format!("client-demo-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let reports = local::run(
+        &LocalOptions {
+            replay_dir: Some(dir.clone()),
+            ..options(400)
+        },
+        |_| {},
+    )
+    .unwrap();
+    all_agree(&reports, 400);
+    let file = std::fs::read_dir(&dir)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let v = client_demo::replay::verify(&file).unwrap();
+    assert!(v.frames >= 400, "{v:?}");
+    assert!(v.hashes_checked >= 4 * 390, "{v:?}");
+    assert_eq!(v.first_mismatch, None);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_corrupted_peer_is_caught_on_the_tick_and_the_diff_names_the_node() {
+    let dir = std::env::temp_dir().join(format!("client-demo-corrupt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let run = LocalOptions {
+        corrupt: Some((2, 150)),
+        replay_dir: Some(dir.clone()),
+        ..options(400)
+    };
+    let reports = local::run(&run, |_| {}).unwrap();
+    let bad = reports.iter().find(|r| r.corrupted_at.is_some()).unwrap();
+    for r in &reports {
+        assert_eq!(
+            r.desyncs,
+            vec![(150, vec![bad.player])],
+            "player {}",
+            r.player
+        );
+    }
+    let diff_node = reports
+        .iter()
+        .find_map(|r| r.diff_node)
+        .expect("a peer diffed the dumps");
+    assert_eq!(Some(diff_node), bad.corrupted_node);
+    let diff = reports.iter().find_map(|r| r.diff.clone()).unwrap();
+    assert!(diff.contains("vel.x"), "{diff}");
+    // The replay holds the corrupted peer's hashes: verification points at the same tick.
+    let file = std::fs::read_dir(&dir)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let mismatch = client_demo::replay::verify(&file)
+        .unwrap()
+        .first_mismatch
+        .unwrap();
+    assert_eq!((mismatch.tick, mismatch.player), (150, bad.player));
+    let _ = std::fs::remove_dir_all(dir);
+}
