@@ -1,0 +1,105 @@
+//! Catch-up speed of the demo arena (ticks re-simulated per second against real time) and the
+//! per-tick client overhead (session, hash, dump history) as a fraction of a step.
+//!
+//! `cargo bench -p client-demo --bench catch_up`. Frames come from four bots flying a local
+//! copy of the arena, then are fed through an in-memory transport to a fresh [`Lockstep`].
+
+use client_demo::arena::{self, Settings};
+use client_demo::bots::{Bot, BotKind};
+use springlock_net::{
+    JoinRequest, Lockstep, MemoryTransport, PlayerId, ServerMsg, Session, Tick, Token, Vec3Bits,
+    Welcome,
+};
+use std::time::{Duration, Instant};
+
+const TICKS: u32 = 3000;
+
+fn main() {
+    let settings = Settings {
+        seed: 7,
+        ships: 4,
+        tick_rate: 60,
+    };
+    // Record a match: bots decide on a local world, exactly as peers would.
+    let mut a = arena::build(&settings).unwrap();
+    let mut bots: Vec<Bot> = (0..4)
+        .map(|p| Bot::new(BotKind::Chaser, settings.seed, p))
+        .collect();
+    let mut frames = Vec::new();
+    let (mut step_time, mut hash_time, mut snap_time) =
+        (Duration::ZERO, Duration::ZERO, Duration::ZERO);
+    for t in 0..TICKS {
+        let inputs: Vec<(PlayerId, Vec<springlock_net::Force>)> = (0..4)
+            .map(|p| {
+                (
+                    PlayerId(p as u8),
+                    bots[p].decide(a.sim.world(), p, &a.ships),
+                )
+            })
+            .collect();
+        for f in inputs.iter().flat_map(|(_, f)| f) {
+            let _ = a.sim.world_mut().apply_force(f.node, f.bits.to_vec3());
+        }
+        let s = Instant::now();
+        a.sim.step();
+        step_time += s.elapsed();
+        let s = Instant::now();
+        std::hint::black_box(a.sim.state_hash());
+        hash_time += s.elapsed();
+        let s = Instant::now();
+        std::hint::black_box(a.sim.snapshot());
+        snap_time += s.elapsed();
+        frames.push(ServerMsg::Frame {
+            tick: Tick(t),
+            inputs,
+        });
+    }
+    let per = |d: Duration| d.as_secs_f64() * 1e6 / f64::from(TICKS);
+    let nodes = a.sim.world().nodes().len();
+
+    // Catch up: a fresh peer receives every frame at once.
+    let (transport, relay) = MemoryTransport::pair();
+    let welcome = Welcome {
+        player: PlayerId(4),
+        tick_rate: 60,
+        input_delay: 3,
+        settings: settings.to_bytes(),
+        roster: vec![],
+        next_tick: Tick(TICKS),
+    };
+    relay.to_client.send(ServerMsg::Welcome(welcome)).unwrap();
+    for f in frames {
+        relay.to_client.send(f).unwrap();
+    }
+    let request = JoinRequest {
+        match_id: "bench".into(),
+        token: Token([0; 32]),
+        name: "late".into(),
+        settings: vec![],
+        rejoin: None,
+    };
+    let session = Session::join(Box::new(transport), request, Duration::from_secs(1)).unwrap();
+    let mut lockstep = Lockstep::new(session, arena::build(&settings).unwrap().sim);
+    let start = Instant::now();
+    while lockstep.next_tick().0 < TICKS {
+        lockstep.update(usize::MAX);
+        relay.drain();
+    }
+    let catch_up = start.elapsed().as_secs_f64();
+    let rate = f64::from(TICKS) / catch_up;
+    println!("demo arena: {nodes} nodes, 4 ships, bots pushing every tick");
+    println!(
+        "step {:.1} us, hash {:.1} us, snapshot for the dump history {:.1} us per tick",
+        per(step_time),
+        per(hash_time),
+        per(snap_time)
+    );
+    println!(
+        "client overhead per tick (hash + dump history) = {:.1}% of a step",
+        100.0 * (hash_time + snap_time).as_secs_f64() / step_time.as_secs_f64()
+    );
+    println!(
+        "catch-up through Lockstep: {TICKS} ticks in {catch_up:.3} s = {rate:.0} ticks/s = {:.0}x real time at 60 Hz",
+        rate / 60.0
+    );
+}
