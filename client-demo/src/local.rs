@@ -120,12 +120,14 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
     Ok(reports)
 }
 
-/// Whether every peer's hash agrees at the latest tick all of them have reached.
+/// Whether every peer's hash agrees at the latest tick that all of them have recorded.
 pub fn agreement(status: &Status) -> Option<(u32, bool)> {
-    let common = status.peers.values().map(|p| p.0).min()?.checked_sub(1)?;
-    let hashes: Vec<Option<&u64>> = status.peers.values().map(|p| p.1.get(&common)).collect();
-    Some((
-        common,
-        hashes.windows(2).all(|w| w[0].is_some() && w[0] == w[1]),
-    ))
+    let mut peers = status.peers.values();
+    let first = &peers.next()?.1;
+    let rest: Vec<_> = peers.map(|p| &p.1).collect();
+    let (&tick, &hash) = first
+        .iter()
+        .rev()
+        .find(|(t, _)| rest.iter().all(|r| r.contains_key(t)))?;
+    Some((tick, rest.iter().all(|r| r[&tick] == hash)))
 }
