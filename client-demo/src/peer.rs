@@ -158,7 +158,9 @@ pub fn run(
     let mut last_input: Option<Tick> = None;
     while !stop.load(Ordering::Relaxed) {
         let before = lockstep.next_tick();
-        let events = lockstep.update(10_000);
+        // Never step past the last tick, even when several frames arrive at once.
+        let budget = o.ticks.saturating_sub(before.0).min(10_000) as usize;
+        let events = lockstep.update(budget);
         let now = lockstep.next_tick();
         if !caught_up && !lockstep.catching_up() {
             caught_up = true;
