@@ -6,4 +6,5 @@ pub mod arena;
 pub mod bots;
 pub mod local;
 pub mod peer;
+pub mod render;
 pub mod replay;

@@ -30,6 +30,8 @@ pub struct LocalOptions {
     pub drop: Option<(u8, u32)>,
     /// Peer that joins only once the match has reached this tick.
     pub late: Option<(u8, u32)>,
+    /// Where the first peer writes PNG frames, and how many ticks apart.
+    pub render: Option<(PathBuf, u32)>,
     /// Set to make every peer leave (Ctrl-C).
     pub stop: Arc<AtomicBool>,
 }
@@ -86,6 +88,7 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
             settings,
             corrupt_at: o.corrupt.filter(|c| c.0 == i).map(|c| c.1),
             drop_at: o.drop.filter(|d| d.0 == i).map(|d| d.1),
+            render: o.render.clone().filter(|_| i == 0),
         };
         let late = o.late.filter(|l| l.0 == i).map(|l| l.1);
         let (status, stop) = (status.clone(), stop.clone());

@@ -41,6 +41,12 @@ struct Local {
     /// Where the relay writes the match's replay.
     #[arg(long)]
     replay_dir: Option<PathBuf>,
+    /// Write PNG frames of the arena (top view, a colour per structure) into this folder.
+    #[arg(long)]
+    render: Option<PathBuf>,
+    /// Ticks between rendered frames.
+    #[arg(long, default_value_t = 20)]
+    render_every: u32,
     /// Corrupt peer P at tick T (one node nudged by one ulp): `P:T`.
     #[arg(long, value_parser = peer_tick)]
     corrupt: Option<(u8, u32)>,
@@ -136,6 +142,7 @@ fn main() -> anyhow::Result<()> {
                 },
                 corrupt_at: None,
                 drop_at: None,
+                render: None,
             };
             let report = peer::run(options, None, stop)?;
             if cli.json {
@@ -189,6 +196,7 @@ fn run_local(l: Local, json: bool) -> anyhow::Result<()> {
         corrupt: l.corrupt,
         drop: None,
         late: None,
+        render: l.render.map(|dir| (dir, l.render_every)),
         stop: Arc::new(AtomicBool::new(false)),
     };
     ctrlc_flag(options.stop.clone());

@@ -34,6 +34,8 @@ pub struct PeerOptions {
     pub corrupt_at: Option<u32>,
     /// Drop the connection once at this tick, then rejoin.
     pub drop_at: Option<u32>,
+    /// Write a PNG of the arena into this folder every this many ticks.
+    pub render: Option<(std::path::PathBuf, u32)>,
 }
 
 /// What a peer saw, for the summary and `--json`.
@@ -208,6 +210,12 @@ pub fn run(
             lockstep.replace_session(session);
             report.reconnects += 1;
             continue;
+        }
+        if let Some((dir, every)) = &o.render
+            && now > before
+            && (before.0..now.0).any(|t| (t + 1) % every.max(&1) == 0)
+        {
+            crate::render::write_frame(lockstep.sim().world(), dir)?;
         }
         if now > before && !lockstep.catching_up() && last_input != Some(now) {
             last_input = Some(now);

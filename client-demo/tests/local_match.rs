@@ -14,6 +14,7 @@ fn options(ticks: u32) -> LocalOptions {
         corrupt: None,
         drop: None,
         late: None,
+        render: None,
         stop: Default::default(),
     }
 }
