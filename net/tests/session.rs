@@ -1,0 +1,159 @@
+//! The client session over an in-memory transport: handshake outcomes, events, and hashes
+//! riding along with inputs.
+
+use springlock_net::{
+    ClientMsg, Event, JoinRequest, MemoryTransport, PlayerId, Refusal, ServerMsg, Session,
+    SessionError, Tick, Token, Welcome,
+};
+use std::time::Duration;
+
+fn request() -> JoinRequest {
+    JoinRequest {
+        match_id: "m".into(),
+        token: Token([1; 32]),
+        name: "n".into(),
+        settings: vec![9],
+        rejoin: None,
+    }
+}
+
+fn welcome() -> ServerMsg {
+    ServerMsg::Welcome(Welcome {
+        player: PlayerId(2),
+        tick_rate: 30,
+        input_delay: 3,
+        settings: vec![9],
+        roster: vec![(PlayerId(2), "n".into())],
+        next_tick: Tick(0),
+    })
+}
+
+fn joined() -> (Session, springlock_net::MemoryRelay) {
+    let (t, relay) = MemoryTransport::pair();
+    relay.to_client.send(welcome()).unwrap();
+    let s = Session::join(Box::new(t), request(), Duration::from_secs(1)).unwrap();
+    assert!(matches!(
+        relay.drain().front(),
+        Some(ClientMsg::Hello { .. })
+    ));
+    (s, relay)
+}
+
+#[test]
+fn a_refusal_a_silence_and_a_stray_message_end_the_handshake() {
+    let (t, relay) = MemoryTransport::pair();
+    relay
+        .to_client
+        .send(ServerMsg::Refused(Refusal::BadToken))
+        .unwrap();
+    assert!(matches!(
+        Session::join(Box::new(t), request(), Duration::from_secs(1)),
+        Err(SessionError::Refused(Refusal::BadToken))
+    ));
+    let (t, _relay) = MemoryTransport::pair();
+    assert!(matches!(
+        Session::join(Box::new(t), request(), Duration::from_millis(20)),
+        Err(SessionError::Timeout(_))
+    ));
+    let (t, relay) = MemoryTransport::pair();
+    relay
+        .to_client
+        .send(ServerMsg::Frame {
+            tick: Tick(0),
+            inputs: vec![],
+        })
+        .unwrap();
+    assert!(matches!(
+        Session::join(Box::new(t), request(), Duration::from_secs(1)),
+        Err(SessionError::Unexpected(_))
+    ));
+    let (t, relay) = MemoryTransport::pair();
+    drop(relay);
+    assert!(matches!(
+        Session::join(Box::new(t), request(), Duration::from_secs(1)),
+        Err(SessionError::Transport(_))
+    ));
+}
+
+#[test]
+fn relay_messages_become_events_and_the_end_closes_the_session() {
+    let (mut s, relay) = joined();
+    assert_eq!(s.player(), PlayerId(2));
+    for m in [
+        ServerMsg::Frame {
+            tick: Tick(0),
+            inputs: vec![],
+        },
+        ServerMsg::PlayerJoined(PlayerId(3), "x".into()),
+        ServerMsg::Desync {
+            tick: Tick(7),
+            disagreeing: vec![PlayerId(3)],
+        },
+        ServerMsg::DumpRequest { tick: Tick(7) },
+        ServerMsg::Pong { nonce: 1 },
+        ServerMsg::MatchEnded("over".into()),
+        ServerMsg::Frame {
+            tick: Tick(1),
+            inputs: vec![],
+        },
+    ] {
+        relay.to_client.send(m).unwrap();
+    }
+    assert_eq!(
+        s.poll(),
+        [
+            Event::Frame(Tick(0), vec![]),
+            Event::PlayerJoined(PlayerId(3), "x".into()),
+            Event::Desync {
+                tick: Tick(7),
+                players: vec![PlayerId(3)]
+            },
+            Event::DumpRequested(Tick(7)),
+            Event::Ended("over".into()),
+        ],
+        "nothing after the end"
+    );
+    assert!(s.is_closed());
+}
+
+#[test]
+fn a_hash_rides_with_the_next_input_or_goes_alone_at_the_next_poll() {
+    let (mut s, relay) = joined();
+    s.report_hash(Tick(4), 44);
+    s.send_input(Tick(8), vec![]);
+    assert_eq!(
+        relay.drain(),
+        [ClientMsg::Input {
+            tick: Tick(8),
+            forces: vec![],
+            hash: Some((Tick(4), 44))
+        }]
+    );
+    s.poll();
+    s.report_hash(Tick(5), 55);
+    s.poll();
+    assert_eq!(
+        relay.drain(),
+        [ClientMsg::Input {
+            tick: Tick(5),
+            forces: vec![],
+            hash: Some((Tick(5), 55))
+        }]
+    );
+    s.report_hash(Tick(6), 66);
+    s.report_hash(Tick(7), 77);
+    assert_eq!(
+        relay.drain().len(),
+        1,
+        "two hashes before an input: the older goes at once"
+    );
+}
+
+#[test]
+fn a_vanished_relay_is_reported_once() {
+    let (mut s, relay) = joined();
+    drop(relay);
+    assert!(matches!(&s.poll()[..], [Event::Disconnected(_)]));
+    assert!(s.is_closed());
+    assert!(s.poll().is_empty());
+}
