@@ -1,5 +1,7 @@
 #![doc = include_str!("../README.md")]
 
+pub mod harness;
+
 /// The wire protocol and client session.
 pub use springlock_net as net;
 /// The deterministic fixed-point mass-spring engine.

@@ -1,0 +1,461 @@
+//! Many peers and the relay in one process, over a simulated network: a deterministic test
+//! harness for desync hunting.
+//!
+//! The harness drives the relay's real match logic ([`springlock_server::room::Room`]) and
+//! each peer's real client code ([`Session`] and [`Lockstep`] over in-memory transports) on a
+//! virtual clock, one millisecond at a time, in one thread. Links add latency and jitter (in
+//! order, as TCP delivers) and can be partitioned; peers can crash and rejoin, join late, or be
+//! perturbed. The same seed gives the same schedule, the same messages and the same hashes.
+//!
+//! ```
+//! use springlock::harness::{Harness, Link, Options};
+//! use springlock::sim::{Fixed, Lattice, Scalar, Simulation, SpringParams, Vec3, World};
+//!
+//! // Every peer builds the same world from the match settings.
+//! fn build(_settings: &[u8]) -> Simulation<Fixed> {
+//!     let mut world = World::new(Fixed::from_ratio(1, 50)).unwrap();
+//!     let springs = SpringParams::new(Fixed::from_int(100), Fixed::ONE);
+//!     world.add_lattice(&Lattice::new([3, 3, 3], Fixed::ONE, Fixed::ONE, springs)).unwrap();
+//!     Simulation::standard(world, Vec3::ZERO).unwrap()
+//! }
+//!
+//! let mut h = Harness::new(Options { seed: 1, players: 3, ..Options::default() }, vec![], build);
+//! for _ in 0..3 {
+//!     // Each peer pushes node 0 a little every tick: its input, decided from its own world.
+//!     h.add_peer(Box::new(|_world, _player, tick| {
+//!         vec![springlock::net::force(springlock::sim::NodeId(0), Vec3::from_int(0, (tick % 3) as i32, 0))]
+//!     }));
+//! }
+//! h.set_link(1, Link { latency_ms: 40, jitter_ms: 25 });
+//! h.run_until_tick(200);
+//! assert!(h.desyncs().is_empty());
+//! assert!(h.all_agree());
+//! ```
+
+use springlock_net::{
+    ClientMsg, Event, Force, JoinRequest, Lockstep, MemoryRelay, MemoryTransport, PlayerId,
+    ServerMsg, Session, Tick, Token,
+};
+use springlock_server::room::{Out, Record, Room, RoomConfig, To};
+use springlock_sim::{Difference, Effect, Fixed, NodeId, Simulation, Stage, World};
+use std::collections::{BTreeMap, VecDeque};
+use std::time::Duration;
+
+/// A peer's link to the relay: every message takes `latency_ms` plus up to `jitter_ms` more,
+/// without overtaking earlier ones.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Link {
+    /// One-way delay, milliseconds.
+    pub latency_ms: u32,
+    /// Extra random delay, up to this many milliseconds.
+    pub jitter_ms: u32,
+}
+
+impl Default for Link {
+    fn default() -> Self {
+        Self {
+            latency_ms: 5,
+            jitter_ms: 0,
+        }
+    }
+}
+
+/// How the simulated match runs.
+#[derive(Clone, Debug)]
+pub struct Options {
+    /// Seeds the network's jitter.
+    pub seed: u64,
+    /// Ticks per second.
+    pub tick_rate: u16,
+    /// Input delay, in ticks.
+    pub input_delay: u16,
+    /// Players whose joining starts the match.
+    pub players: u8,
+    /// The link every new peer gets.
+    pub link: Link,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            tick_rate: 50,
+            input_delay: 3,
+            players: 2,
+            link: Link::default(),
+        }
+    }
+}
+
+/// Decides a peer's input for a tick from its own world, as a player would.
+pub type InputFn = Box<dyn FnMut(&World<Fixed>, PlayerId, u32) -> Vec<Force>>;
+/// Builds a peer's simulation from the match settings.
+pub type BuildFn = fn(&[u8]) -> Simulation<Fixed>;
+
+struct Peer {
+    name: String,
+    player: PlayerId,
+    build: BuildFn,
+    input: InputFn,
+    /// `None` while crashed.
+    live: Option<(Lockstep, MemoryRelay)>,
+    link: Link,
+    partitioned_until: u64,
+    /// Messages on their way, with their arrival time: to the peer, and to the relay.
+    inbound: VecDeque<(u64, ServerMsg)>,
+    outbound: VecDeque<(u64, ClientMsg)>,
+    /// `(tick, hash)` this peer computed, every tick.
+    hashes: BTreeMap<u32, u64>,
+    events: Vec<Event>,
+}
+
+/// The relay, the peers and the network between them.
+pub struct Harness {
+    options: Options,
+    build: BuildFn,
+    settings: Vec<u8>,
+    room: Room,
+    peers: Vec<Peer>,
+    now_ms: u64,
+    ticks_emitted: u64,
+    rng: u64,
+    records: Vec<Record>,
+}
+
+impl Harness {
+    /// A harness whose match carries `settings`; peers build their worlds with `build`.
+    pub fn new(options: Options, settings: Vec<u8>, build: BuildFn) -> Self {
+        let config = RoomConfig {
+            tick_rate: options.tick_rate,
+            input_delay: options.input_delay,
+            start_players: options.players,
+            rejoin_grace: u32::MAX / 2,
+            ..RoomConfig::default()
+        };
+        Self {
+            build,
+            room: Room::new(config, settings.clone()),
+            settings,
+            rng: options.seed ^ 0x9e37_79b9_7f4a_7c15,
+            options,
+            peers: Vec::new(),
+            now_ms: 0,
+            ticks_emitted: 0,
+            records: Vec::new(),
+        }
+    }
+
+    /// Adds a peer that builds its world with the harness's settings and decides with `input`;
+    /// returns its index.
+    pub fn add_peer(&mut self, input: InputFn) -> usize {
+        self.add_peer_with(input, None)
+    }
+
+    /// Adds a peer with its own way of building the world (a different build, say).
+    pub fn add_peer_with(&mut self, input: InputFn, build: Option<BuildFn>) -> usize {
+        let index = self.peers.len();
+        let build = build.unwrap_or(self.build);
+        let peer = Peer {
+            name: format!("peer-{index}"),
+            player: PlayerId(u8::MAX),
+            build,
+            input,
+            live: None,
+            link: self.options.link,
+            partitioned_until: 0,
+            inbound: VecDeque::new(),
+            outbound: VecDeque::new(),
+            hashes: BTreeMap::new(),
+            events: Vec::new(),
+        };
+        self.peers.push(peer);
+        self.connect(index, None);
+        index
+    }
+
+    /// Sets a peer's link.
+    pub fn set_link(&mut self, peer: usize, link: Link) {
+        self.peers[peer].link = link;
+    }
+
+    /// Cuts a peer off for `ms` milliseconds: messages both ways wait until it heals.
+    pub fn partition(&mut self, peer: usize, ms: u64) {
+        self.peers[peer].partitioned_until = self.now_ms + ms;
+    }
+
+    /// The peer's process dies: its state is lost and the relay sees the connection drop.
+    pub fn crash(&mut self, peer: usize) {
+        let p = &mut self.peers[peer];
+        p.live = None;
+        p.inbound.clear();
+        p.outbound.clear();
+        let out = self.room.disconnect(p.player, false);
+        self.route(out);
+    }
+
+    /// The crashed peer starts again and rejoins its slot, catching up from tick 0.
+    pub fn rejoin(&mut self, peer: usize) {
+        let player = self.peers[peer].player;
+        self.connect(peer, Some(player));
+    }
+
+    /// Nudges `node`'s velocity by one ulp at the end of the step of frame `tick` on `peer`.
+    pub fn perturb(&mut self, peer: usize, tick: u32, node: NodeId) {
+        if let Some((lockstep, _)) = &mut self.peers[peer].live {
+            let nudge = Nudge {
+                tick: u64::from(tick),
+                node,
+            };
+            lockstep
+                .sim_mut()
+                .push_effect(Box::new(nudge))
+                .expect("a PostStep effect fits last");
+        }
+    }
+
+    /// Advances the virtual clock by `ms` milliseconds.
+    pub fn run_ms(&mut self, ms: u64) {
+        for _ in 0..ms {
+            self.step_ms();
+        }
+    }
+
+    /// Runs until every live peer has applied `tick` frames (or the clock passes a bound).
+    pub fn run_until_tick(&mut self, tick: u32) {
+        let limit = self.now_ms
+            + 1000 * u64::from(tick) / u64::from(self.options.tick_rate.max(1)) * 4
+            + 60_000;
+        while self.now_ms < limit
+            && self
+                .peers
+                .iter()
+                .any(|p| p.live.as_ref().is_some_and(|(l, _)| l.next_tick().0 < tick))
+        {
+            self.step_ms();
+        }
+    }
+
+    /// The virtual time, in milliseconds.
+    pub fn now_ms(&self) -> u64 {
+        self.now_ms
+    }
+    /// The relay's verdicts: `(tick, players differing from the majority)`.
+    pub fn desyncs(&self) -> Vec<(Tick, Vec<PlayerId>)> {
+        self.records
+            .iter()
+            .filter_map(|r| {
+                if let Record::Desync(t, p) = r {
+                    Some((*t, p.clone()))
+                } else {
+                    None
+                }
+            })
+            .collect()
+    }
+    /// A peer's player id.
+    pub fn player(&self, peer: usize) -> PlayerId {
+        self.peers[peer].player
+    }
+    /// Ticks a peer has applied (0 while crashed).
+    pub fn tick_of(&self, peer: usize) -> u32 {
+        self.peers[peer]
+            .live
+            .as_ref()
+            .map_or(0, |(l, _)| l.next_tick().0)
+    }
+    /// Every event a peer's session produced.
+    pub fn events(&self, peer: usize) -> &[Event] {
+        &self.peers[peer].events
+    }
+    /// Whether every pair of peers agrees on every tick both computed.
+    pub fn all_agree(&self) -> bool {
+        let first = &self.peers[0].hashes;
+        self.peers.iter().all(|p| {
+            p.hashes
+                .iter()
+                .all(|(t, h)| first.get(t).is_none_or(|x| x == h))
+        }) && self.peers.iter().all(|p| !p.hashes.is_empty())
+    }
+    /// The first difference between the two dumps the relay holds for a desynced `tick`.
+    pub fn dump_diff(&self, tick: Tick) -> Option<Difference> {
+        let dumps: Vec<Vec<u8>> = self
+            .room
+            .fetch_dumps(PlayerId(0), tick)
+            .into_iter()
+            .filter_map(|o| {
+                if let Out::Send(_, ServerMsg::Dump { bytes, .. }) = o {
+                    Some(bytes)
+                } else {
+                    None
+                }
+            })
+            .collect();
+        match &dumps[..] {
+            [a, b, ..] => springlock_net::diff_dumps(a, b).ok().flatten(),
+            _ => None,
+        }
+    }
+
+    fn connect(&mut self, index: usize, rejoin: Option<PlayerId>) {
+        let name = self.peers[index].name.clone();
+        let Ok((player, out)) = self.room.join(name.clone(), rejoin) else {
+            return;
+        };
+        let (transport, relay) = MemoryTransport::pair();
+        // The welcome and the catch-up frames arrive at once; what follows travels the link.
+        for o in &out {
+            if let Out::Send(To::One(p), msg) = o
+                && *p == player
+            {
+                let _ = relay.to_client.send(msg.clone());
+            }
+        }
+        let request = JoinRequest {
+            match_id: "harness".into(),
+            token: Token([0; 32]),
+            name,
+            settings: self.settings.clone(),
+            rejoin,
+        };
+        let session = Session::join(Box::new(transport), request, Duration::from_secs(1))
+            .expect("the welcome is queued");
+        relay.drain();
+        let p = &mut self.peers[index];
+        p.player = player;
+        let sim = (p.build)(&self.settings);
+        p.live = Some((Lockstep::new(session, sim), relay));
+        let others: Vec<Out> = out
+            .into_iter()
+            .filter(|o| !matches!(o, Out::Send(To::One(q), _) if *q == player))
+            .collect();
+        self.route(others);
+    }
+
+    fn jitter(&mut self, max: u32) -> u64 {
+        self.rng = self.rng.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.rng;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        (z ^ (z >> 31)) % (u64::from(max) + 1)
+    }
+
+    /// When a message sent now on `peer`'s link arrives: after latency and jitter, after the
+    /// partition heals, and never before the message sent before it.
+    fn arrival(&mut self, peer: usize, last: Option<u64>) -> u64 {
+        let link = self.peers[peer].link;
+        let jitter = self.jitter(link.jitter_ms);
+        let p = &self.peers[peer];
+        let at = self.now_ms.max(p.partitioned_until) + u64::from(link.latency_ms) + jitter;
+        at.max(last.unwrap_or(0))
+    }
+
+    fn route(&mut self, out: Vec<Out>) {
+        for o in out {
+            match o {
+                Out::Send(to, msg) => {
+                    for i in 0..self.peers.len() {
+                        let p = &self.peers[i];
+                        let wanted = match to {
+                            To::One(x) => x == p.player,
+                            To::All => true,
+                            To::AllBut(x) => x != p.player,
+                        };
+                        if wanted && p.live.is_some() {
+                            let last = p.inbound.back().map(|m| m.0);
+                            let at = self.arrival(i, last);
+                            self.peers[i].inbound.push_back((at, msg.clone()));
+                        }
+                    }
+                }
+                Out::Record(r) => self.records.push(r),
+                Out::Close(_) => {}
+            }
+        }
+    }
+
+    fn step_ms(&mut self) {
+        self.now_ms += 1;
+        let due = self.now_ms * u64::from(self.options.tick_rate) / 1000;
+        while self.ticks_emitted < due {
+            self.ticks_emitted += 1;
+            let out = self.room.tick();
+            self.route(out);
+        }
+        for i in 0..self.peers.len() {
+            // Deliver what reached the relay.
+            while self.peers[i]
+                .outbound
+                .front()
+                .is_some_and(|m| m.0 <= self.now_ms)
+            {
+                let (_, msg) = self.peers[i].outbound.pop_front().expect("just seen");
+                let player = self.peers[i].player;
+                let out = match msg {
+                    ClientMsg::Input { tick, forces, hash } => {
+                        self.room.input(player, tick, forces, hash)
+                    }
+                    ClientMsg::Dump { tick, bytes } => self.room.dump(player, tick, bytes),
+                    ClientMsg::Start => {
+                        self.room.start();
+                        Vec::new()
+                    }
+                    ClientMsg::Leave => self.room.disconnect(player, true),
+                    _ => Vec::new(),
+                };
+                self.route(out);
+            }
+            // Deliver what reached the peer, and let it run.
+            let now = self.now_ms;
+            let p = &mut self.peers[i];
+            let Some((lockstep, relay)) = &mut p.live else {
+                continue;
+            };
+            while p.inbound.front().is_some_and(|m| m.0 <= now) {
+                let (_, msg) = p.inbound.pop_front().expect("just seen");
+                let _ = relay.to_client.send(msg);
+            }
+            let before = lockstep.next_tick();
+            let events = lockstep.update(10_000);
+            let after = lockstep.next_tick();
+            if let Some((t, h)) = lockstep.last_hash()
+                && after > before
+            {
+                p.hashes.insert(t.0, h);
+            }
+            if after > before && !lockstep.catching_up() {
+                let forces = (p.input)(lockstep.sim().world(), p.player, after.0);
+                lockstep.push_input(forces);
+            }
+            p.events.extend(events);
+            let sent: Vec<ClientMsg> = relay.drain().into_iter().collect();
+            for msg in sent {
+                let last = self.peers[i].outbound.back().map(|m| m.0);
+                let at = self.arrival(i, last);
+                self.peers[i].outbound.push_back((at, msg));
+            }
+        }
+    }
+}
+
+/// Nudges one node's velocity by one ulp during one step: a deliberately broken peer.
+struct Nudge {
+    tick: u64,
+    node: NodeId,
+}
+
+impl Effect<Fixed> for Nudge {
+    fn name(&self) -> &str {
+        "harness-nudge"
+    }
+    fn stage(&self) -> Stage {
+        Stage::PostStep
+    }
+    fn apply(&mut self, world: &mut World<Fixed>) {
+        if world.tick() == self.tick
+            && let Ok(mut v) = world.velocity(self.node)
+        {
+            v.x += Fixed::ULP;
+            let _ = world.set_velocity(self.node, v);
+        }
+    }
+}
