@@ -69,7 +69,7 @@ pub struct Options {
     pub tick_rate: u16,
     /// Input delay, in ticks.
     pub input_delay: u16,
-    /// Players whose joining starts the match.
+    /// Players whose joining starts the match (the match has at least this many slots).
     pub players: u8,
     /// The link every new peer gets.
     pub link: Link,
@@ -129,6 +129,7 @@ impl Harness {
             tick_rate: options.tick_rate,
             input_delay: options.input_delay,
             start_players: options.players,
+            max_players: options.players.max(8),
             rejoin_grace: u32::MAX / 2,
             ..RoomConfig::default()
         };
@@ -146,7 +147,7 @@ impl Harness {
     }
 
     /// Adds a peer that builds its world with the harness's settings and decides with `input`;
-    /// returns its index.
+    /// returns its index. Panics if the relay refuses it (more peers than slots).
     pub fn add_peer(&mut self, input: InputFn) -> usize {
         self.add_peer_with(input, None)
     }

@@ -1,0 +1,193 @@
+//! Many peers over a simulated network: they agree through jitter, partitions, crashes and
+//! late joins, and a perturbed or differently built peer is caught at once.
+
+use springlock::harness::{BuildFn, Harness, InputFn, Link, Options};
+use springlock::net::{Tick, force};
+use springlock::sim::{
+    Collisions, Destruction, ExplicitEuler, Fixed, Lattice, NodeId, Pipeline, Scalar, Simulation,
+    SpringParams, Vec3, World,
+};
+
+fn world() -> World<Fixed> {
+    let mut world = World::new(Fixed::from_ratio(1, 50)).unwrap();
+    let springs =
+        SpringParams::new(Fixed::from_int(150), Fixed::ONE).breaking_at(Fixed::from_ratio(3, 2));
+    let radius = Fixed::from_ratio(1, 4);
+    let half = Fixed::from_ratio(1, 2);
+    world
+        .add_lattice(&Lattice::new([3, 3, 3], half, Fixed::ONE, springs).radius(radius))
+        .unwrap();
+    let at = Vec3::new(Fixed::from_int(3), Fixed::ZERO, Fixed::ZERO);
+    world
+        .add_lattice(
+            &Lattice::new([3, 3, 3], half, Fixed::ONE, springs)
+                .radius(radius)
+                .at(at),
+        )
+        .unwrap();
+    world
+}
+
+fn pipeline(mut p: Pipeline<Fixed>) -> Pipeline<Fixed> {
+    let contact = Collisions::new(Fixed::from_int(600), Fixed::from_int(4));
+    p.insert_before("external-forces", Box::new(contact))
+        .unwrap();
+    p.push(Box::new(Destruction)).unwrap();
+    p
+}
+
+fn build(_: &[u8]) -> Simulation<Fixed> {
+    Simulation::new(world(), pipeline(Pipeline::standard(Vec3::ZERO))).unwrap()
+}
+
+fn build_explicit_euler(_: &[u8]) -> Simulation<Fixed> {
+    let mut p = pipeline(Pipeline::standard(Vec3::ZERO));
+    p.replace("symplectic-euler", Box::new(ExplicitEuler))
+        .unwrap();
+    Simulation::new(world(), p).unwrap()
+}
+
+/// Random pushes on random nodes, seeded per peer: what a jittery human might send.
+fn random_input(seed: u64) -> InputFn {
+    let mut state = seed;
+    Box::new(move |_world, _player, _tick| {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        if state >> 61 == 0 {
+            return Vec::new();
+        }
+        let node = NodeId(((state >> 33) % 54) as u32);
+        let push = Vec3::from_int(
+            ((state >> 20) % 7) as i32 - 3,
+            ((state >> 10) % 7) as i32 - 3,
+            0,
+        );
+        vec![force(node, push)]
+    })
+}
+
+fn harness(peers: usize, seed: u64) -> Harness {
+    let mut h = Harness::new(
+        Options {
+            seed,
+            players: peers as u8,
+            ..Options::default()
+        },
+        vec![],
+        build as BuildFn,
+    );
+    for i in 0..peers {
+        h.add_peer(random_input(seed * 100 + i as u64));
+        h.set_link(
+            i,
+            Link {
+                latency_ms: 10 + 7 * i as u32,
+                jitter_ms: 30,
+            },
+        );
+    }
+    h
+}
+
+#[test]
+fn two_four_and_sixteen_peers_agree_for_thousands_of_ticks_on_jittery_links() {
+    for (peers, ticks) in [(2, 3000), (4, 2000), (16, 1000)] {
+        let mut h = harness(peers, peers as u64);
+        h.run_until_tick(ticks);
+        assert!(h.desyncs().is_empty(), "{peers} peers: {:?}", h.desyncs());
+        assert!(h.all_agree(), "{peers} peers");
+        assert!(
+            (0..peers).all(|p| h.tick_of(p) >= ticks),
+            "{peers} peers all reached {ticks}"
+        );
+    }
+}
+
+#[test]
+fn the_same_seed_gives_the_same_run() {
+    let run = || {
+        let mut h = harness(4, 9);
+        h.run_until_tick(300);
+        (
+            h.now_ms(),
+            (0..4).map(|p| h.tick_of(p)).collect::<Vec<_>>(),
+            h.events(2).len(),
+        )
+    };
+    assert_eq!(run(), run());
+}
+
+#[test]
+fn a_partitioned_peer_catches_up_after_the_heal_and_agrees() {
+    let mut h = harness(4, 3);
+    h.run_until_tick(200);
+    h.partition(2, 4000);
+    h.run_ms(2000);
+    let behind = h.tick_of(2);
+    assert!(
+        h.tick_of(0) > behind + 50,
+        "cut off: {} vs {behind}",
+        h.tick_of(0)
+    );
+    h.run_ms(3000);
+    h.run_until_tick(h.tick_of(0) + 50);
+    assert!(h.tick_of(2) + 10 >= h.tick_of(0), "caught up");
+    assert!(h.desyncs().is_empty() && h.all_agree());
+}
+
+#[test]
+fn a_crashed_peer_rejoins_and_agrees() {
+    let mut h = harness(4, 4);
+    h.run_until_tick(300);
+    h.crash(1);
+    h.run_ms(1500);
+    h.rejoin(1);
+    h.run_until_tick(h.tick_of(0) + 100);
+    assert!(h.tick_of(1) >= 300);
+    assert!(h.desyncs().is_empty() && h.all_agree());
+}
+
+#[test]
+fn a_late_joiner_catches_up_and_agrees() {
+    let mut h = harness(3, 5);
+    h.run_until_tick(400);
+    let late = h.add_peer(random_input(77));
+    h.run_until_tick(h.tick_of(0) + 100);
+    assert!(h.tick_of(late) >= 400);
+    assert!(h.desyncs().is_empty() && h.all_agree());
+}
+
+#[test]
+fn a_perturbed_peer_is_reported_at_that_tick_and_the_dump_diff_names_the_node() {
+    let mut h = harness(4, 6);
+    h.run_until_tick(100);
+    let victim = NodeId(13);
+    h.perturb(3, 250, victim);
+    h.run_until_tick(300);
+    let desyncs = h.desyncs();
+    assert_eq!(desyncs, vec![(Tick(250), vec![h.player(3)])]);
+    let diff = h.dump_diff(Tick(250)).expect("both dumps arrived");
+    assert_eq!((diff.node, diff.field), (Some(victim), "vel.x"), "{diff}");
+}
+
+#[test]
+fn a_peer_built_with_explicit_euler_is_caught_at_once() {
+    let mut h = Harness::new(
+        Options {
+            seed: 8,
+            players: 3,
+            ..Options::default()
+        },
+        vec![],
+        build as BuildFn,
+    );
+    h.add_peer(random_input(1));
+    h.add_peer(random_input(2));
+    let odd = h.add_peer_with(random_input(3), Some(build_explicit_euler as BuildFn));
+    h.run_until_tick(60);
+    let desyncs = h.desyncs();
+    assert_eq!(desyncs.len(), 1, "{desyncs:?}");
+    assert!(desyncs[0].0 <= Tick(5), "caught at tick {:?}", desyncs[0].0);
+    assert_eq!(desyncs[0].1, vec![h.player(odd)]);
+}
