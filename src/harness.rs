@@ -26,7 +26,7 @@
 //!         vec![springlock::net::force(springlock::sim::NodeId(0), Vec3::from_int(0, (tick % 3) as i32, 0))]
 //!     }));
 //! }
-//! h.set_link(1, Link { latency_ms: 40, jitter_ms: 25 });
+//! h.set_link(1, Link { latency_ms: 40, jitter_ms: 25, bytes_per_ms: Some(2) });
 //! h.run_until_tick(200);
 //! assert!(h.desyncs().is_empty());
 //! assert!(h.all_agree());
@@ -42,13 +42,16 @@ use std::collections::{BTreeMap, VecDeque};
 use std::time::Duration;
 
 /// A peer's link to the relay: every message takes `latency_ms` plus up to `jitter_ms` more,
-/// without overtaking earlier ones.
+/// without overtaking earlier ones; with a bandwidth, messages also queue to be transmitted.
+/// (Loss and reordering are TCP's to hide: the link delivers everything, in order.)
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Link {
     /// One-way delay, milliseconds.
     pub latency_ms: u32,
     /// Extra random delay, up to this many milliseconds.
     pub jitter_ms: u32,
+    /// Bytes per millisecond each way (as encoded on the wire); unlimited if `None`.
+    pub bytes_per_ms: Option<u32>,
 }
 
 impl Default for Link {
@@ -56,6 +59,7 @@ impl Default for Link {
         Self {
             latency_ms: 5,
             jitter_ms: 0,
+            bytes_per_ms: None,
         }
     }
 }
@@ -104,6 +108,9 @@ struct Peer {
     /// Messages on their way, with their arrival time: to the peer, and to the relay.
     inbound: VecDeque<(u64, ServerMsg)>,
     outbound: VecDeque<(u64, ClientMsg)>,
+    /// When each direction's transmitter is next free (bandwidth-limited links).
+    free_in: u64,
+    free_out: u64,
     /// `(tick, hash)` this peer computed, every tick.
     hashes: BTreeMap<u32, u64>,
     events: Vec<Event>,
@@ -166,6 +173,8 @@ impl Harness {
             partitioned_until: 0,
             inbound: VecDeque::new(),
             outbound: VecDeque::new(),
+            free_in: 0,
+            free_out: 0,
             hashes: BTreeMap::new(),
             events: Vec::new(),
         };
@@ -340,14 +349,28 @@ impl Harness {
         (z ^ (z >> 31)) % (u64::from(max) + 1)
     }
 
-    /// When a message sent now on `peer`'s link arrives: after latency and jitter, after the
-    /// partition heals, and never before the message sent before it.
-    fn arrival(&mut self, peer: usize, last: Option<u64>) -> u64 {
+    /// When a message of `len` bytes sent now on `peer`'s link arrives: after the partition
+    /// heals, after its transmission (behind earlier ones on a limited link), latency and
+    /// jitter, and never before the message sent before it.
+    fn arrival(&mut self, peer: usize, len: usize, inbound: bool, last: Option<u64>) -> u64 {
         let link = self.peers[peer].link;
         let jitter = self.jitter(link.jitter_ms);
-        let p = &self.peers[peer];
-        let at = self.now_ms.max(p.partitioned_until) + u64::from(link.latency_ms) + jitter;
-        at.max(last.unwrap_or(0))
+        let p = &mut self.peers[peer];
+        let start = self.now_ms.max(p.partitioned_until);
+        let free = if inbound {
+            &mut p.free_in
+        } else {
+            &mut p.free_out
+        };
+        let sent = match link.bytes_per_ms {
+            Some(rate) => {
+                let done = start.max(*free) + (len as u64).div_ceil(u64::from(rate.max(1)));
+                *free = done;
+                done
+            }
+            None => start,
+        };
+        (sent + u64::from(link.latency_ms) + jitter).max(last.unwrap_or(0))
     }
 
     fn route(&mut self, out: Vec<Out>) {
@@ -363,7 +386,7 @@ impl Harness {
                         };
                         if wanted && p.live.is_some() {
                             let last = p.inbound.back().map(|m| m.0);
-                            let at = self.arrival(i, last);
+                            let at = self.arrival(i, springlock_net::encoded_len(&msg), true, last);
                             self.peers[i].inbound.push_back((at, msg.clone()));
                         }
                     }
@@ -431,7 +454,7 @@ impl Harness {
             let sent: Vec<ClientMsg> = relay.drain().into_iter().collect();
             for msg in sent {
                 let last = self.peers[i].outbound.back().map(|m| m.0);
-                let at = self.arrival(i, last);
+                let at = self.arrival(i, springlock_net::encoded_len(&msg), false, last);
                 self.peers[i].outbound.push_back((at, msg));
             }
         }

@@ -84,6 +84,7 @@ fn harness(peers: usize, seed: u64) -> Harness {
             Link {
                 latency_ms: 10 + 7 * i as u32,
                 jitter_ms: 30,
+                bytes_per_ms: None,
             },
         );
     }
@@ -190,4 +191,26 @@ fn a_peer_built_with_explicit_euler_is_caught_at_once() {
     assert_eq!(desyncs.len(), 1, "{desyncs:?}");
     assert!(desyncs[0].0 <= Tick(5), "caught at tick {:?}", desyncs[0].0);
     assert_eq!(desyncs[0].1, vec![h.player(odd)]);
+}
+
+#[test]
+fn a_peer_on_a_narrow_link_lags_but_agrees() {
+    let mut h = harness(3, 10);
+    // 1 byte per millisecond each way: about 20 bytes a tick at 50 Hz, less than a busy frame.
+    h.set_link(
+        2,
+        Link {
+            latency_ms: 20,
+            jitter_ms: 10,
+            bytes_per_ms: Some(1),
+        },
+    );
+    h.run_ms(6000);
+    assert!(
+        h.tick_of(2) + 5 < h.tick_of(0),
+        "the narrow link holds it back: {} vs {}",
+        h.tick_of(2),
+        h.tick_of(0)
+    );
+    assert!(h.desyncs().is_empty() && h.all_agree());
 }
