@@ -30,6 +30,7 @@ mod diff;
 mod edit;
 mod error;
 mod events;
+pub mod experiments;
 mod hash;
 mod ids;
 mod nodes;
