@@ -115,11 +115,12 @@ pub fn conservation<S: Scalar>(
     Ok(rows)
 }
 
+/// A time and the centres of the bar's two end faces.
+pub type EndCentres = (f64, [f64; 3], [f64; 3]);
+
 /// Experiment 3: a 3×3×10 bar spun about its long axis, pushed perpendicularly at its ends
-/// after 1 s (20 steps); the centres of its end faces over time, `(t, end0, end1)`.
-pub fn rotation<S: Scalar>(
-    integrator: Integrator,
-) -> Result<Vec<(f64, [f64; 3], [f64; 3])>, Error> {
+/// after 1 s (20 steps); the centres of its end faces over time.
+pub fn rotation<S: Scalar>(integrator: Integrator) -> Result<Vec<EndCentres>, Error> {
     let mut world = World::new(fx::<S>(0.05))?;
     let springs = SpringParams::new(fx(100.0), fx(1.0));
     let bar = world
