@@ -122,7 +122,9 @@ pub type EndCentres = (f64, [f64; 3], [f64; 3]);
 /// after 1 s (20 steps); the centres of its end faces over time.
 pub fn rotation<S: Scalar>(integrator: Integrator) -> Result<Vec<EndCentres>, Error> {
     let mut world = World::new(fx::<S>(0.05))?;
-    let springs = SpringParams::new(fx(100.0), fx(1.0));
+    // Undamped: with internal damping, spin about the long (least-inertia) axis decays into a
+    // tumble end over end, the Explorer 1 effect; the seed's run shows the gyroscope instead.
+    let springs = SpringParams::new(fx(100.0), S::ZERO);
     let bar = world
         .add_lattice(&Lattice::new([3, 3, 10], S::ONE, S::ONE, springs).braced(Bracing::Both))?;
     world.add_spin(
