@@ -37,7 +37,7 @@ use springlock_net::{
     ServerMsg, Session, Tick, Token,
 };
 use springlock_server::room::{Out, Record, Room, RoomConfig, To};
-use springlock_sim::{Difference, Effect, Fixed, NodeId, Simulation, Stage, World};
+use springlock_sim::{Difference, Fixed, NodeId, Simulation, World};
 use std::collections::{BTreeMap, VecDeque};
 use std::time::Duration;
 
@@ -212,7 +212,7 @@ impl Harness {
     /// Nudges `node`'s velocity by one ulp at the end of the step of frame `tick` on `peer`.
     pub fn perturb(&mut self, peer: usize, tick: u32, node: NodeId) {
         if let Some((lockstep, _)) = &mut self.peers[peer].live {
-            let nudge = Nudge {
+            let nudge = springlock_sim::Perturb {
                 tick: u64::from(tick),
                 node,
             };
@@ -457,29 +457,6 @@ impl Harness {
                 let at = self.arrival(i, springlock_net::encoded_len(&msg), false, last);
                 self.peers[i].outbound.push_back((at, msg));
             }
-        }
-    }
-}
-
-/// Nudges one node's velocity by one ulp during one step: a deliberately broken peer.
-struct Nudge {
-    tick: u64,
-    node: NodeId,
-}
-
-impl Effect<Fixed> for Nudge {
-    fn name(&self) -> &str {
-        "harness-nudge"
-    }
-    fn stage(&self) -> Stage {
-        Stage::PostStep
-    }
-    fn apply(&mut self, world: &mut World<Fixed>) {
-        if world.tick() == self.tick
-            && let Ok(mut v) = world.velocity(self.node)
-        {
-            v.x += Fixed::ULP;
-            let _ = world.set_velocity(self.node, v);
         }
     }
 }

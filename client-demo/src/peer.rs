@@ -7,7 +7,6 @@ use serde::Serialize;
 use springlock_net::{
     Event, JoinRequest, Lockstep, PlayerId, Session, TcpTransport, Tick, Token, diff_dumps,
 };
-use springlock_sim::{Effect, Fixed, NodeId, Stage, World};
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -76,29 +75,6 @@ pub struct Status {
     pub integrity: Vec<usize>,
 }
 
-/// The broken build of the corruption test: nudges a node's velocity by one ulp.
-struct Nudge {
-    tick: u64,
-    node: NodeId,
-}
-
-impl Effect<Fixed> for Nudge {
-    fn name(&self) -> &str {
-        "nudge"
-    }
-    fn stage(&self) -> Stage {
-        Stage::PostStep
-    }
-    fn apply(&mut self, world: &mut World<Fixed>) {
-        if world.tick() == self.tick
-            && let Ok(mut v) = world.velocity(self.node)
-        {
-            v.x += Fixed::ULP;
-            let _ = world.set_velocity(self.node, v);
-        }
-    }
-}
-
 fn join(o: &PeerOptions, rejoin: Option<PlayerId>) -> anyhow::Result<Session> {
     let transport = Box::new(TcpTransport::connect(&o.server)?);
     let request = JoinRequest {
@@ -140,7 +116,7 @@ pub fn run(
     if let Some(tick) = o.corrupt_at {
         // During the step applying frame T, the world's tick is still T.
         let node = arena.ships[0].nodes[3];
-        arena.sim.push_effect(Box::new(Nudge {
+        arena.sim.push_effect(Box::new(springlock_sim::Perturb {
             tick: u64::from(tick),
             node,
         }))?;

@@ -57,7 +57,7 @@ pub use simulation::Simulation;
 pub use snapshot::{MAX_SNAPSHOT_BYTES, SNAPSHOT_FORMAT, Snapshot};
 pub use springs::{SpringParams, Springs};
 pub use step::{
-    Collisions, Destruction, Effect, ExplicitEuler, ExternalForces, Gravity, Pipeline,
+    Collisions, Destruction, Effect, ExplicitEuler, ExternalForces, Gravity, Perturb, Pipeline,
     SpringForces, Stage, SymplecticEuler, pair_force,
 };
 pub use structures::Structures;

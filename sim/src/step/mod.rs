@@ -9,6 +9,7 @@ mod destruction;
 mod external;
 mod gravity;
 mod integrate;
+mod perturb;
 mod springs;
 
 pub use collide::Collisions;
@@ -16,6 +17,7 @@ pub use destruction::Destruction;
 pub use external::ExternalForces;
 pub use gravity::Gravity;
 pub use integrate::{ExplicitEuler, SymplecticEuler};
+pub use perturb::Perturb;
 pub use springs::{SpringForces, pair_force};
 
 use crate::{Error, Scalar, Vec3, World};
