@@ -31,7 +31,11 @@ fn records() -> Vec<Record> {
 }
 
 fn written() -> Vec<u8> {
-    let path = std::env::temp_dir().join(format!("springlock-replay-test-{}", std::process::id()));
+    // Tests run in parallel: each call writes its own file.
+    static CALLS: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+    let n = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let path =
+        std::env::temp_dir().join(format!("springlock-replay-test-{}-{n}", std::process::id()));
     let mut w = ReplayWriter::create(&path, header()).unwrap();
     for r in records() {
         w.record(r).unwrap();
