@@ -188,7 +188,9 @@ pub fn satellite<S: Scalar>(pipeline: PipelineFor<S>) -> Result<Scenario<S>, Err
 pub fn cube_rain<S: Scalar>(pipeline: PipelineFor<S>, count: u32) -> Result<Scenario<S>, Error> {
     let mut world = World::new(S::from_ratio(1, 240))?;
     let plate_springs = SpringParams::new(S::from_int(100_000), S::from_int(500));
-    let side = 2 + 2 * (count as f64).sqrt().ceil() as u32;
+    // Cubes stand in rows of ceil(sqrt(count)).
+    let row = count.isqrt() + u32::from(count.isqrt().pow(2) < count);
+    let side = 2 + 2 * row;
     world.add_lattice(
         &block(
             [side * 2, 1, side * 2],
@@ -199,7 +201,6 @@ pub fn cube_rain<S: Scalar>(pipeline: PipelineFor<S>, count: u32) -> Result<Scen
         .anchored(),
     )?;
     let springs = SpringParams::new(S::from_int(1000), S::from_int(5));
-    let row = (count as f64).sqrt().ceil() as u32;
     for i in 0..count {
         let (x, z, level) = (i % row, (i / row) % row, i / (row * row));
         let at = Vec3::new(
