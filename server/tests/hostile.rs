@@ -24,12 +24,9 @@ async fn closed(wire: &mut Wire) {
 
 /// The first error message, skipping frames.
 async fn error(wire: &mut Wire) -> String {
-    loop {
-        match next(wire).await {
-            Some(ServerMsg::Error(e)) => return e,
-            Some(_) => {}
-            None => panic!("closed without an error"),
-        }
+    match until(wire, "an error", |m| matches!(m, ServerMsg::Error(_))).await {
+        ServerMsg::Error(e) => e,
+        _ => unreachable!("until returns what it picked"),
     }
 }
 
@@ -261,15 +258,13 @@ async fn shutdown_ends_matches_with_a_message() {
     let (_b, _) = join(server.addr, "bye", "b").await;
     frame_at_least(&mut a, 2).await;
     let stats = server.shutdown().await;
-    loop {
-        match next(&mut a).await {
-            Some(ServerMsg::MatchEnded(why)) => {
-                assert!(why.contains("shutting down"));
-                break;
-            }
-            Some(_) => {}
-            None => panic!("closed without saying why"),
-        }
-    }
+    let ended = until(&mut a, "the match ended", |m| {
+        matches!(m, ServerMsg::MatchEnded(_))
+    })
+    .await;
+    assert!(
+        matches!(&ended, ServerMsg::MatchEnded(why) if why.contains("shutting down")),
+        "{ended:?}"
+    );
     assert!(springlock_server::Stats::get(&stats.frames) >= 2);
 }

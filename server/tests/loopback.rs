@@ -105,19 +105,18 @@ async fn a_late_input_is_moved_to_the_next_open_tick() {
     })
     .await
     .unwrap();
-    let scheduled = loop {
-        match next(&mut a).await {
-            Some(ServerMsg::InputMoved {
-                requested,
-                scheduled,
-            }) => {
-                assert_eq!(requested, Tick(2));
-                break scheduled;
-            }
-            Some(_) => {}
-            None => panic!("closed"),
-        }
+    let moved = until(&mut a, "the input moved", |m| {
+        matches!(m, ServerMsg::InputMoved { .. })
+    })
+    .await;
+    let ServerMsg::InputMoved {
+        requested,
+        scheduled,
+    } = moved
+    else {
+        unreachable!()
     };
+    assert_eq!(requested, Tick(2));
     assert!(scheduled.0 > 10);
     let (tick, inputs) = frame_at_least(&mut a, scheduled.0).await;
     assert_eq!(
@@ -151,16 +150,14 @@ async fn three_players_and_one_disagrees_names_it() {
         .unwrap();
     }
     for w in &mut wires {
-        loop {
-            match next(w).await {
-                Some(ServerMsg::Desync { tick, disagreeing }) => {
-                    assert_eq!((tick, disagreeing), (Tick(3), vec![ids[2]]));
-                    break;
-                }
-                Some(_) => {}
-                None => panic!("closed"),
+        let desync = until(w, "the desync", |m| matches!(m, ServerMsg::Desync { .. })).await;
+        assert_eq!(
+            desync,
+            ServerMsg::Desync {
+                tick: Tick(3),
+                disagreeing: vec![ids[2]]
             }
-        }
+        );
     }
     server.shutdown().await;
 }
@@ -172,11 +169,8 @@ async fn a_dropped_player_rejoins_and_catches_up() {
     let (b, wb) = join(server.addr, "rejoin", "b").await;
     frame_at_least(&mut a, 3).await;
     drop(b);
-    loop {
-        if next(&mut a).await == Some(ServerMsg::PlayerLeft(wb.player)) {
-            break;
-        }
-    }
+    let left = ServerMsg::PlayerLeft(wb.player);
+    until(&mut a, "b left", |m| *m == left).await;
     let (now, _) = frame_at_least(&mut a, 10).await;
     let mut b = connect(server.addr).await;
     b.send(hello("rejoin", "b", Some(wb.player))).await.unwrap();
@@ -191,11 +185,8 @@ async fn a_dropped_player_rejoins_and_catches_up() {
         Tick(0),
         "every frame since tick 0 follows the welcome"
     );
-    loop {
-        if next(&mut a).await == Some(ServerMsg::PlayerRejoined(wb.player)) {
-            break;
-        }
-    }
+    let back = ServerMsg::PlayerRejoined(wb.player);
+    until(&mut a, "b rejoined", |m| *m == back).await;
     server.shutdown().await;
 }
 

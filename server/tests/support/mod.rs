@@ -98,17 +98,32 @@ pub async fn join(addr: SocketAddr, match_id: &str, name: &str) -> (Wire, Welcom
     }
 }
 
+/// Reads until a message `pick` accepts arrives, skipping others; fails if the server closes
+/// the connection first (or nothing arrives for two seconds).
+pub async fn until(wire: &mut Wire, what: &str, pick: impl Fn(&ServerMsg) -> bool) -> ServerMsg {
+    loop {
+        match next(wire).await {
+            Some(m) if pick(&m) => return m,
+            Some(_) => {}
+            None => panic!("closed before {what}"),
+        }
+    }
+}
+
 /// Reads until a frame of tick `tick` or later arrives; returns it.
 pub async fn frame_at_least(
     wire: &mut Wire,
     tick: u32,
 ) -> (Tick, Vec<(PlayerId, Vec<springlock_net::Force>)>) {
-    loop {
-        match next(wire).await {
-            Some(ServerMsg::Frame { tick: t, inputs }) if t.0 >= tick => return (t, inputs),
-            Some(_) => {}
-            None => panic!("closed before tick {tick}"),
-        }
+    match until(
+        wire,
+        &format!("tick {tick}"),
+        |m| matches!(m, ServerMsg::Frame { tick: t, .. } if t.0 >= tick),
+    )
+    .await
+    {
+        ServerMsg::Frame { tick, inputs } => (tick, inputs),
+        _ => unreachable!("until returns what it picked"),
     }
 }
 
