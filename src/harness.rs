@@ -1,7 +1,7 @@
 //! Many peers and the relay in one process, over a simulated network: a deterministic test
 //! harness for desync hunting.
 //!
-//! The harness drives the relay's real match logic ([`springlock_server::room::Room`]) and
+//! The harness drives the relay's real match logic ([`springlock_server::Match`]) and
 //! each peer's real client code ([`Session`] and [`Lockstep`] over in-memory transports) on a
 //! virtual clock, one millisecond at a time, in one thread. Links add latency and jitter (in
 //! order, as TCP delivers) and can be partitioned; peers can crash and rejoin, join late, or be
@@ -23,7 +23,7 @@
 //! for _ in 0..3 {
 //!     // Each peer pushes node 0 a little every tick: its input, decided from its own world.
 //!     h.add_peer(Box::new(|_world, _player, tick| {
-//!         vec![springlock::net::force(springlock::sim::NodeId(0), Vec3::from_int(0, (tick % 3) as i32, 0))]
+//!         vec![springlock::net::Force::new(springlock::sim::NodeId(0), Vec3::from_int(0, (tick % 3) as i32, 0))]
 //!     }));
 //! }
 //! h.set_link(1, Link { latency_ms: 40, jitter_ms: 25, bytes_per_ms: Some(2) });
@@ -32,11 +32,13 @@
 //! assert!(h.all_agree());
 //! ```
 
+use rand_xoshiro::SplitMix64;
+use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 use springlock_net::{
     ClientMsg, Event, Force, JoinRequest, Lockstep, MemoryRelay, MemoryTransport, PlayerId,
     ServerMsg, Session, Tick, Token,
 };
-use springlock_server::room::{Out, Record, Room, RoomConfig, To};
+use springlock_server::{Match, MatchConfig, Out, Record, To};
 use springlock_sim::{Difference, Fixed, NodeId, Simulation, World};
 use std::collections::{BTreeMap, VecDeque};
 use std::time::Duration;
@@ -121,30 +123,32 @@ pub struct Harness {
     options: Options,
     build: BuildFn,
     settings: Vec<u8>,
-    room: Room,
+    /// The relay's state of the one match.
+    game: Match,
     peers: Vec<Peer>,
     now_ms: u64,
     ticks_emitted: u64,
-    rng: u64,
+    /// The network's jitter.
+    rng: SplitMix64,
     records: Vec<Record>,
 }
 
 impl Harness {
     /// A harness whose match carries `settings`; peers build their worlds with `build`.
     pub fn new(options: Options, settings: Vec<u8>, build: BuildFn) -> Self {
-        let config = RoomConfig {
+        let config = MatchConfig {
             tick_rate: options.tick_rate,
             input_delay: options.input_delay,
             start_players: options.players,
             max_players: options.players.max(8),
             rejoin_grace: u32::MAX / 2,
-            ..RoomConfig::default()
+            ..MatchConfig::default()
         };
         Self {
             build,
-            room: Room::new(config, settings.clone()),
+            game: Match::new(config, settings.clone()),
             settings,
-            rng: options.seed ^ 0x9e37_79b9_7f4a_7c15,
+            rng: SplitMix64::seed_from_u64(options.seed ^ 0x9e37_79b9_7f4a_7c15),
             options,
             peers: Vec::new(),
             now_ms: 0,
@@ -199,7 +203,7 @@ impl Harness {
         p.live = None;
         p.inbound.clear();
         p.outbound.clear();
-        let out = self.room.disconnect(p.player, false);
+        let out = self.game.drop_player(p.player);
         self.route(out);
     }
 
@@ -288,18 +292,7 @@ impl Harness {
     }
     /// The first difference between the two dumps the relay holds for a desynced `tick`.
     pub fn dump_diff(&self, tick: Tick) -> Option<Difference> {
-        let dumps: Vec<Vec<u8>> = self
-            .room
-            .fetch_dumps(PlayerId(0), tick)
-            .into_iter()
-            .filter_map(|o| {
-                if let Out::Send(_, ServerMsg::Dump { bytes, .. }) = o {
-                    Some(bytes)
-                } else {
-                    None
-                }
-            })
-            .collect();
+        let dumps: Vec<&[u8]> = self.game.dumps(tick).map(|(_, bytes)| bytes).collect();
         match &dumps[..] {
             [a, b, ..] => springlock_net::diff_dumps(a, b).ok().flatten(),
             _ => None,
@@ -308,7 +301,7 @@ impl Harness {
 
     fn connect(&mut self, index: usize, rejoin: Option<PlayerId>) {
         let name = self.peers[index].name.clone();
-        let Ok((player, out)) = self.room.join(name.clone(), rejoin) else {
+        let Ok((player, out)) = self.game.join(name.clone(), rejoin) else {
             return;
         };
         let (transport, relay) = MemoryTransport::pair();
@@ -342,11 +335,7 @@ impl Harness {
     }
 
     fn jitter(&mut self, max: u32) -> u64 {
-        self.rng = self.rng.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.rng;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        (z ^ (z >> 31)) % (u64::from(max) + 1)
+        self.rng.next_u64() % (u64::from(max) + 1)
     }
 
     /// When a message of `len` bytes sent now on `peer`'s link arrives: after the partition
@@ -379,12 +368,7 @@ impl Harness {
                 Out::Send(to, msg) => {
                     for i in 0..self.peers.len() {
                         let p = &self.peers[i];
-                        let wanted = match to {
-                            To::One(x) => x == p.player,
-                            To::All => true,
-                            To::AllBut(x) => x != p.player,
-                        };
-                        if wanted && p.live.is_some() {
+                        if to.includes(p.player) && p.live.is_some() {
                             let last = p.inbound.back().map(|m| m.0);
                             let at = self.arrival(i, springlock_net::encoded_len(&msg), true, last);
                             self.peers[i].inbound.push_back((at, msg.clone()));
@@ -402,7 +386,7 @@ impl Harness {
         let due = self.now_ms * u64::from(self.options.tick_rate) / 1000;
         while self.ticks_emitted < due {
             self.ticks_emitted += 1;
-            let out = self.room.tick();
+            let out = self.game.tick();
             self.route(out);
         }
         for i in 0..self.peers.len() {
@@ -413,19 +397,7 @@ impl Harness {
                 .is_some_and(|m| m.0 <= self.now_ms)
             {
                 let (_, msg) = self.peers[i].outbound.pop_front().expect("just seen");
-                let player = self.peers[i].player;
-                let out = match msg {
-                    ClientMsg::Input { tick, forces, hash } => {
-                        self.room.input(player, tick, forces, hash)
-                    }
-                    ClientMsg::Dump { tick, bytes } => self.room.dump(player, tick, bytes),
-                    ClientMsg::Start => {
-                        self.room.start();
-                        Vec::new()
-                    }
-                    ClientMsg::Leave => self.room.disconnect(player, true),
-                    _ => Vec::new(),
-                };
+                let out = self.game.handle(self.peers[i].player, msg);
                 self.route(out);
             }
             // Deliver what reached the peer, and let it run.

@@ -1,5 +1,6 @@
 #![doc = include_str!("../README.md")]
 
+#[cfg(feature = "harness")]
 pub mod harness;
 
 /// The wire protocol and client session.

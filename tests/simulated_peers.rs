@@ -2,7 +2,7 @@
 //! late joins, and a perturbed or differently built peer is caught at once.
 
 use springlock::harness::{BuildFn, Harness, InputFn, Link, Options};
-use springlock::net::{Tick, force};
+use springlock::net::{Force, Tick};
 use springlock::sim::{
     Collisions, Destruction, ExplicitEuler, Fixed, Lattice, NodeId, Pipeline, Scalar, Simulation,
     SpringParams, Vec3, World,
@@ -63,7 +63,7 @@ fn random_input(seed: u64) -> InputFn {
             ((state >> 10) % 7) as i32 - 3,
             0,
         );
-        vec![force(node, push)]
+        vec![Force::new(node, push)]
     })
 }
 

@@ -7,8 +7,7 @@
 use client_demo::arena::{self, Settings};
 use client_demo::bots::{Bot, BotKind};
 use springlock_net::{
-    JoinRequest, Lockstep, MemoryTransport, PlayerId, ServerMsg, Session, Tick, Token, Vec3Bits,
-    Welcome,
+    JoinRequest, Lockstep, MemoryTransport, PlayerId, ServerMsg, Session, Tick, Token, Welcome,
 };
 use std::time::{Duration, Instant};
 
@@ -38,7 +37,7 @@ fn main() {
             })
             .collect();
         for f in inputs.iter().flat_map(|(_, f)| f) {
-            let _ = a.sim.world_mut().apply_force(f.node, f.bits.to_vec3());
+            let _ = a.sim.world_mut().apply_force(f.node, f.vector());
         }
         let s = Instant::now();
         a.sim.step();

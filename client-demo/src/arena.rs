@@ -3,6 +3,8 @@
 //! Every peer builds the same world from the same settings blob (the seed and the number of
 //! ships), so the settings are all the server has to carry.
 
+use rand_xoshiro::SplitMix64;
+use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 use serde::{Deserialize, Serialize};
 use springlock_sim::{
     Bracing, Collisions, Destruction, Fixed, Lattice, NodeId, Pipeline, Scalar, Simulation,
@@ -56,22 +58,10 @@ pub struct Arena {
     pub ships: Vec<Ship>,
 }
 
-/// SplitMix64: a specified generator, so every peer places the rocks alike.
-pub struct SplitMix64(pub u64);
-
-impl SplitMix64 {
-    /// The next number.
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-    /// A number in `lo..hi`.
-    pub fn range(&mut self, lo: i32, hi: i32) -> i32 {
-        lo + (self.next_u64() % (hi - lo) as u64) as i32
-    }
+/// A number in `lo..hi` from a specified generator (SplitMix64) and a specified reduction,
+/// so that every peer, on every platform, draws the same arena.
+pub fn draw(rng: &mut SplitMix64, lo: i32, hi: i32) -> i32 {
+    lo + (rng.next_u64() % (hi - lo) as u64) as i32
 }
 
 fn fx(n: i32) -> Fixed {
@@ -128,13 +118,13 @@ pub fn build(settings: &Settings) -> anyhow::Result<Arena> {
             thrusters,
         });
     }
-    let mut rng = SplitMix64(settings.seed);
+    let mut rng = SplitMix64::seed_from_u64(settings.seed);
     let rock_springs = SpringParams::new(fx(400), fx(4));
     for _ in 0..5 {
         let at = Vec3::new(
-            fx(rng.range(-5, 5)),
-            fx(rng.range(-2, 2)),
-            fx(rng.range(-5, 5)),
+            fx(draw(&mut rng, -5, 5)),
+            fx(draw(&mut rng, -2, 2)),
+            fx(draw(&mut rng, -5, 5)),
         );
         world.add_lattice(
             &Lattice::new([2, 2, 2], Fixed::ONE, fx(20), rock_springs)

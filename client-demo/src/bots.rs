@@ -4,8 +4,10 @@
 //! every peer applies the same pushes whatever each bot computed. A bot is seeded, so a run
 //! sends the same inputs every time.
 
-use crate::arena::{Ship, SplitMix64};
-use springlock_net::{Force, force};
+use crate::arena::{Ship, draw};
+use rand_xoshiro::SplitMix64;
+use rand_xoshiro::rand_core::SeedableRng;
+use springlock_net::Force;
 use springlock_sim::{Fixed, Vec3, World};
 
 /// How a bot flies.
@@ -29,7 +31,7 @@ impl Bot {
     pub fn new(kind: BotKind, seed: u64, player: u8) -> Self {
         Self {
             kind,
-            rng: SplitMix64(seed ^ (u64::from(player) << 32) ^ 0x5eed),
+            rng: SplitMix64::seed_from_u64(seed ^ (u64::from(player) << 32) ^ 0x5eed),
             goal: [0.0; 3],
         }
     }
@@ -54,7 +56,7 @@ impl Bot {
                     .filter_map(|(_, s)| centre(world, &s.nodes))
                     .min_by(|a, b| dist(*a, here).total_cmp(&dist(*b, here)))
                     .unwrap_or([0.0; 3]),
-                BotKind::Drifter => [0; 3].map(|_| f64::from(self.rng.range(-10, 10))),
+                BotKind::Drifter => [0; 3].map(|_| f64::from(draw(&mut self.rng, -10, 10))),
             };
         }
         let d = [
@@ -63,13 +65,13 @@ impl Bot {
             self.goal[2] - here[2],
         ];
         let len = dist(self.goal, here).max(1e-6);
-        let wobble = f64::from(self.rng.range(-10, 10)) / 40.0;
+        let wobble = f64::from(draw(&mut self.rng, -10, 10)) / 40.0;
         let push = Vec3::<Fixed>::from_f64(
             2.0 * d[0] / len + wobble,
             2.0 * d[1] / len,
             2.0 * d[2] / len - wobble,
         );
-        alive.into_iter().map(|n| force(n, push)).collect()
+        alive.into_iter().map(|n| Force::new(n, push)).collect()
     }
 }
 

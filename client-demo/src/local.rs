@@ -4,8 +4,8 @@
 use crate::arena::Settings;
 use crate::bots::BotKind;
 use crate::peer::{self, PeerOptions, PeerReport, Status};
-use springlock_server::room::RoomConfig;
-use springlock_server::{ServerConfig, auth};
+use springlock_net::Token;
+use springlock_server::{MatchConfig, ServerConfig};
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
@@ -30,7 +30,7 @@ pub struct LocalOptions {
     pub drop: Option<(u8, u32)>,
     /// Peer that joins only once the match has reached this tick.
     pub late: Option<(u8, u32)>,
-    /// Where the first peer writes PNG frames, and how many ticks apart.
+    /// Where the first peer writes PNG images, and how many ticks apart.
     pub render: Option<(PathBuf, u32)>,
     /// Set to make every peer leave (Ctrl-C).
     pub stop: Arc<AtomicBool>,
@@ -44,12 +44,12 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
     let secret = b"local demo secret".to_vec();
     let mut config = ServerConfig::new(secret.clone());
     let starters = o.peers - u8::from(o.late.is_some());
-    config.room = RoomConfig {
+    config.matches = MatchConfig {
         tick_rate: o.tick_rate,
         start_players: starters.max(1),
         tick_limit: Some(o.ticks + 5 * u32::from(o.tick_rate)),
         rejoin_grace: 10 * u32::from(o.tick_rate),
-        ..RoomConfig::default()
+        ..MatchConfig::default()
     };
     config.replay_dir = o.replay_dir.clone();
     config.stats_every = None;
@@ -77,7 +77,7 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
         let options = PeerOptions {
             server: addr.to_string(),
             match_id: MATCH_ID.into(),
-            token: auth::mint(&secret, MATCH_ID),
+            token: Token::mint(&secret, MATCH_ID),
             name: format!("bot-{i}"),
             bot: if i % 2 == 0 {
                 BotKind::Chaser

@@ -41,7 +41,7 @@ struct Local {
     /// Where the relay writes the match's replay.
     #[arg(long)]
     replay_dir: Option<PathBuf>,
-    /// Write PNG frames of the arena (top view, a colour per structure) into this folder.
+    /// Write PNG images of the arena (top view, a colour per structure) into this folder.
     #[arg(long)]
     render: Option<PathBuf>,
     /// Ticks between rendered frames.
@@ -123,11 +123,10 @@ fn main() -> anyhow::Result<()> {
             ships,
             seed,
         }) => {
-            let token = springlock_server::auth::from_hex(&token)
-                .ok_or_else(|| anyhow::anyhow!("--token must be 64 hex digits"))?;
+            let token: springlock_net::Token = token.parse()?;
             let stop = Arc::new(AtomicBool::new(false));
             let flag = stop.clone();
-            ctrlc_flag(flag);
+            ctrlc_flag(flag)?;
             let options = PeerOptions {
                 server,
                 match_id,
@@ -172,18 +171,9 @@ fn main() -> anyhow::Result<()> {
 }
 
 /// Sets `flag` on Ctrl-C, so a peer leaves its match cleanly.
-fn ctrlc_flag(flag: Arc<AtomicBool>) {
-    std::thread::spawn(move || {
-        if let Ok(rt) = tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build()
-        {
-            rt.block_on(async {
-                let _ = tokio::signal::ctrl_c().await;
-            });
-            flag.store(true, Ordering::Relaxed);
-        }
-    });
+fn ctrlc_flag(flag: Arc<AtomicBool>) -> anyhow::Result<()> {
+    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))?;
+    Ok(())
 }
 
 fn run_local(l: Local, json: bool) -> anyhow::Result<()> {
@@ -199,7 +189,7 @@ fn run_local(l: Local, json: bool) -> anyhow::Result<()> {
         render: l.render.map(|dir| (dir, l.render_every)),
         stop: Arc::new(AtomicBool::new(false)),
     };
-    ctrlc_flag(options.stop.clone());
+    ctrlc_flag(options.stop.clone())?;
     if !json {
         println!(
             "springlock local match: embedded relay on loopback, {} bot peers, {} ticks at {} Hz",

@@ -166,8 +166,8 @@ pub fn run(
                     }
                 }
                 Event::Ended(_) => ended = true,
-                Event::Disconnected(why) => {
-                    tracing::info!(player = player.0, %why, "disconnected; rejoining");
+                Event::Disconnected(_) | Event::Refused(_) => {
+                    tracing::info!(player = player.0, ?event, "disconnected; rejoining");
                     let session = rejoin(&o, player, Duration::from_secs(10))?;
                     lockstep.replace_session(session);
                     report.reconnects += 1;
@@ -191,7 +191,7 @@ pub fn run(
             && now > before
             && (before.0..now.0).any(|t| (t + 1) % every.max(&1) == 0)
         {
-            crate::render::write_frame(lockstep.sim().world(), dir)?;
+            crate::render::write_image(lockstep.sim().world(), dir)?;
         }
         if now > before && !lockstep.catching_up() && last_input != Some(now) {
             last_input = Some(now);
@@ -225,7 +225,8 @@ pub fn run(
     report.final_hash = lockstep
         .last_hash()
         .map_or(String::new(), |(_, h)| format!("{h:016x}"));
-    report.bytes = lockstep.session().bytes;
+    let traffic = lockstep.session().traffic();
+    report.bytes = (traffic.sent, traffic.received);
     report.integrity = arena::integrity(lockstep.sim().world(), &arena.ships);
     Ok(report)
 }

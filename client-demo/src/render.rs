@@ -1,4 +1,4 @@
-//! Frames of the arena as PNG pictures: a top-down orthographic view (x right, z down), each
+//! Pictures of the arena as PNG images: a top-down orthographic view (x right, z down), each
 //! structure in its own colour, so a person can see ships bend and break.
 
 use springlock_sim::{Fixed, World};
@@ -9,7 +9,7 @@ const SIZE: usize = 512;
 /// World units from the centre to the picture's edge.
 const HALF_WIDTH: f64 = 18.0;
 
-/// A colour for a structure id, the same on every frame.
+/// A colour for a structure id, the same in every image.
 fn colour(id: u32) -> [u8; 3] {
     const PALETTE: [[u8; 3]; 8] = [
         [230, 80, 60],
@@ -24,8 +24,8 @@ fn colour(id: u32) -> [u8; 3] {
     PALETTE[(id as usize).wrapping_mul(2_654_435_761) % PALETTE.len()]
 }
 
-/// Writes the world as `dir/frame-TICK.png`.
-pub fn write_frame(world: &World<Fixed>, dir: &Path) -> anyhow::Result<()> {
+/// Writes the world as `dir/arena-TICK.png`.
+pub fn write_image(world: &World<Fixed>, dir: &Path) -> anyhow::Result<()> {
     let mut pixels = vec![16u8; SIZE * SIZE * 3];
     let n = world.nodes();
     for (p, s) in n.positions().iter().zip(n.structures()) {
@@ -43,7 +43,7 @@ pub fn write_frame(world: &World<Fixed>, dir: &Path) -> anyhow::Result<()> {
         }
     }
     std::fs::create_dir_all(dir)?;
-    let file = std::fs::File::create(dir.join(format!("frame-{:06}.png", world.tick())))?;
+    let file = std::fs::File::create(dir.join(format!("arena-{:06}.png", world.tick())))?;
     let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), SIZE as u32, SIZE as u32);
     encoder.set_color(png::ColorType::Rgb);
     encoder.set_depth(png::BitDepth::Eight);

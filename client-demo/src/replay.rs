@@ -3,9 +3,8 @@
 
 use crate::arena::{self, Settings};
 use serde::Serialize;
-use springlock_net::Vec3Bits;
-use springlock_server::replay::Replay;
-use springlock_server::room::Record;
+use springlock_server::Record;
+use springlock_server::Replay;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -57,7 +56,7 @@ pub fn verify(path: &Path) -> anyhow::Result<Verification> {
             continue;
         };
         for f in inputs.iter().flat_map(|(_, forces)| forces) {
-            let _ = sim.world_mut().apply_force(f.node, f.bits.to_vec3());
+            let _ = sim.world_mut().apply_force(f.node, f.vector());
         }
         sim.step();
         v.frames += 1;

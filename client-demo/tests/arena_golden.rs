@@ -1,7 +1,9 @@
 //! A long run of the demo arena, offline, with a scripted input schedule: its hash is pinned,
 //! and CI checks it on every platform it runs the cross-target tests on.
 
-use client_demo::arena::{self, Settings, SplitMix64};
+use client_demo::arena::{self, Settings, draw};
+use rand_xoshiro::SplitMix64;
+use rand_xoshiro::rand_core::SeedableRng;
 use springlock_sim::{Fixed, Scalar, Vec3};
 
 /// Steps the arena `ticks` times, pushing thruster nodes as a seeded schedule says.
@@ -12,11 +14,14 @@ fn run(ticks: u64) -> (u64, usize) {
         tick_rate: 60,
     };
     let mut a = arena::build(&settings).unwrap();
-    let mut rng = SplitMix64(99);
+    let mut rng = SplitMix64::seed_from_u64(99);
     for _ in 0..ticks {
         // Every ship flies at the centre (they start on a ring at x or z = ±12), jittered.
         for (ship, (cx, cz)) in a.ships.iter().zip([(-12, 0), (12, 0), (0, -12), (0, 12)]) {
-            let (x, z) = (-cx / 2 + rng.range(-4, 5), -cz / 2 + rng.range(-4, 5));
+            let (x, z) = (
+                -cx / 2 + draw(&mut rng, -4, 5),
+                -cz / 2 + draw(&mut rng, -4, 5),
+            );
             for &n in &ship.thrusters {
                 let _ = a.sim.world_mut().apply_force(
                     n,

@@ -1,7 +1,9 @@
 //! Framing: a varint length, then the message in bincode, with a hard limit on the length.
 //!
-//! The codec never touches I/O (tokio-util's `Decoder`/`Encoder`), checks a frame's length
-//! before reserving memory for it, and treats anything malformed as a corrupt stream.
+//! The codec never touches I/O, checks a message's length before reserving memory for it,
+//! treats anything malformed as a corrupt stream, and counts the bytes it encoded and
+//! decoded, so nobody serialises a message a second time to learn its size. With the
+//! `tokio-codec` feature it is also a tokio-util `Decoder`/`Encoder`.
 
 use crate::Error;
 use bytes::{Buf, BufMut, BytesMut};
@@ -9,40 +11,56 @@ use serde::Serialize;
 use serde::de::DeserializeOwned;
 use std::marker::PhantomData;
 
-/// The default largest frame: 1 MiB, enough for state dumps of demo-sized worlds.
-pub const DEFAULT_MAX_FRAME: usize = 1 << 20;
+/// The default largest message: 1 MiB, enough for state dumps of demo-sized worlds.
+pub const DEFAULT_MAX_MESSAGE: usize = 1 << 20;
 
 /// The one bincode configuration of the protocol: little-endian, varint integers.
 fn config() -> bincode::config::Configuration {
     bincode::config::standard()
 }
 
+/// Bytes that crossed a codec or a transport each way, length prefixes included.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Traffic {
+    /// Bytes sent (encoded).
+    pub sent: u64,
+    /// Bytes received (decoded).
+    pub received: u64,
+}
+
 /// Encodes `Out` messages and decodes `In` messages, each as `varint length | bincode body`.
 #[derive(Debug)]
 pub struct Codec<In, Out> {
-    max_frame: usize,
+    max_message: usize,
+    traffic: Traffic,
     _types: PhantomData<fn(Out) -> In>,
 }
 
 impl<In, Out> Default for Codec<In, Out> {
     fn default() -> Self {
-        Self::new(DEFAULT_MAX_FRAME)
+        Self::new(DEFAULT_MAX_MESSAGE)
     }
 }
 
 impl<In, Out> Clone for Codec<In, Out> {
     fn clone(&self) -> Self {
-        Self::new(self.max_frame)
+        Self::new(self.max_message)
     }
 }
 
 impl<In, Out> Codec<In, Out> {
-    /// A codec refusing frames longer than `max_frame` bytes (at most 2^28).
-    pub fn new(max_frame: usize) -> Self {
+    /// A codec refusing messages longer than `max_message` bytes (at most 2^28).
+    pub fn new(max_message: usize) -> Self {
         Self {
-            max_frame: max_frame.min(1 << 28),
+            max_message: max_message.min(1 << 28),
+            traffic: Traffic::default(),
             _types: PhantomData,
         }
+    }
+
+    /// Bytes encoded and decoded so far.
+    pub fn traffic(&self) -> Traffic {
+        self.traffic
     }
 }
 
@@ -62,18 +80,25 @@ fn read_length(src: &[u8]) -> Result<Option<(usize, usize)>, Error> {
     }
 }
 
-impl<In: DeserializeOwned, Out> tokio_util::codec::Decoder for Codec<In, Out> {
-    type Item = In;
-    type Error = Error;
+/// Bytes of the LEB128 prefix of a body of `len` bytes.
+fn prefix_len(len: usize) -> usize {
+    let mut prefix = 1;
+    while len >> (7 * prefix) > 0 {
+        prefix += 1;
+    }
+    prefix
+}
 
-    fn decode(&mut self, src: &mut BytesMut) -> Result<Option<In>, Error> {
+impl<In: DeserializeOwned, Out> Codec<In, Out> {
+    /// The next message in `src`, consuming its bytes; `Ok(None)` if it is not complete yet.
+    pub fn decode(&mut self, src: &mut BytesMut) -> Result<Option<In>, Error> {
         let Some((len, prefix)) = read_length(src)? else {
             return Ok(None);
         };
-        if len > self.max_frame {
-            return Err(Error::FrameTooLarge {
+        if len > self.max_message {
+            return Err(Error::MessageTooLarge {
                 len,
-                max: self.max_frame,
+                max: self.max_message,
             });
         }
         if src.len() < prefix + len {
@@ -90,20 +115,20 @@ impl<In: DeserializeOwned, Out> tokio_util::codec::Decoder for Codec<In, Out> {
                 len - used
             )));
         }
+        self.traffic.received += (prefix + len) as u64;
         Ok(Some(msg))
     }
 }
 
-impl<In, Out: Serialize> tokio_util::codec::Encoder<Out> for Codec<In, Out> {
-    type Error = Error;
-
-    fn encode(&mut self, msg: Out, dst: &mut BytesMut) -> Result<(), Error> {
+impl<In, Out: Serialize> Codec<In, Out> {
+    /// Appends `msg`, framed, to `dst`.
+    pub fn encode(&mut self, msg: Out, dst: &mut BytesMut) -> Result<(), Error> {
         let body = bincode::serde::encode_to_vec(&msg, config())
             .map_err(|e| Error::Malformed(e.to_string()))?;
-        if body.len() > self.max_frame {
-            return Err(Error::FrameTooLarge {
+        if body.len() > self.max_message {
+            return Err(Error::MessageTooLarge {
                 len: body.len(),
-                max: self.max_frame,
+                max: self.max_message,
             });
         }
         let mut len = body.len();
@@ -118,16 +143,35 @@ impl<In, Out: Serialize> tokio_util::codec::Encoder<Out> for Codec<In, Out> {
             dst.put_u8(byte | 0x80);
         }
         dst.extend_from_slice(&body);
+        self.traffic.sent += (prefix_len(body.len()) + body.len()) as u64;
         Ok(())
     }
 }
 
-/// The encoded size of a message, length prefix included: for budgets and reports.
-pub fn encoded_len<M: Serialize>(msg: &M) -> usize {
-    let body = bincode::serde::encode_to_vec(msg, config()).map_or(0, |b| b.len());
-    let mut prefix = 1;
-    while body >> (7 * prefix) > 0 {
-        prefix += 1;
+#[cfg(feature = "tokio-codec")]
+impl<In: DeserializeOwned, Out> tokio_util::codec::Decoder for Codec<In, Out> {
+    type Item = In;
+    type Error = Error;
+
+    fn decode(&mut self, src: &mut BytesMut) -> Result<Option<In>, Error> {
+        Codec::decode(self, src)
     }
-    prefix + body
+}
+
+#[cfg(feature = "tokio-codec")]
+impl<In, Out: Serialize> tokio_util::codec::Encoder<Out> for Codec<In, Out> {
+    type Error = Error;
+
+    fn encode(&mut self, msg: Out, dst: &mut BytesMut) -> Result<(), Error> {
+        Codec::encode(self, msg, dst)
+    }
+}
+
+/// The encoded size of a message, length prefix included, measured without allocating: for
+/// budgets and simulated links, where no codec carries the message.
+pub fn encoded_len<M: Serialize>(msg: &M) -> usize {
+    let mut size = bincode::enc::write::SizeWriter::default();
+    let body = bincode::serde::encode_into_writer(msg, &mut size, config())
+        .map_or(0, |()| size.bytes_written);
+    prefix_len(body) + body
 }

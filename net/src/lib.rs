@@ -1,30 +1,38 @@
-//! springlock-net: the wire protocol between peers and the relay.
+//! springlock-net: the wire protocol between peers and the relay, and the client a game
+//! embeds.
 //!
 //! Only the players' force inputs and state hashes cross the wire; every peer runs
-//! [`springlock_sim`] itself. [`message`] defines what is said, [`codec`] how it is framed,
-//! [`transport`] how it travels; [`Session`] is what a game embeds, and [`Lockstep`] runs the
-//! simulation in step with it.
+//! [`springlock_sim`] itself. [`ClientMsg`] and [`ServerMsg`] are what is said, [`Codec`] how
+//! it is framed, a [`Transport`] how it travels; [`Session`] is the poll-based client, and
+//! [`Lockstep`] runs the simulation in step with it. [`Token`]s are minted by a game's backend
+//! and checked by the relay, both with this crate.
+//!
+//! Features: `tokio-codec` makes [`Codec`] a tokio-util `Decoder`/`Encoder` (the relay uses
+//! it); a game needs none.
 
-pub mod codec;
+mod codec;
 mod error;
-pub mod lockstep;
-pub mod message;
-pub mod session;
-pub mod transport;
+mod force;
+mod ids;
+mod lockstep;
+mod message;
+mod session;
+mod token;
+mod transport;
 
-pub use lockstep::{Lockstep, diff_dumps, force};
+pub use codec::{Codec, DEFAULT_MAX_MESSAGE, Traffic, encoded_len};
+pub use error::Error;
+pub use force::Force;
+pub use ids::{NodeId, PlayerId, Tick};
+pub use lockstep::{DEFAULT_HISTORY, Lockstep, diff_dumps};
+pub use message::{
+    ClientMsg, EndReason, MAX_NAME_LEN, PROTOCOL_VERSION, Refusal, Rejection, ServerMsg, Welcome,
+};
 pub use session::{Event, JoinRequest, Session, SessionError};
+pub use token::{BadTokenText, Token};
 pub use transport::{MemoryRelay, MemoryTransport, TcpTransport, Transport};
 
-pub use codec::{Codec, DEFAULT_MAX_FRAME, encoded_len};
-pub use error::Error;
-pub use message::{
-    ClientMsg, Force, MAX_NAME_LEN, NodeId, PROTOCOL_VERSION, PlayerId, Refusal, ServerMsg, Tick,
-    Token, Vec3Bits, Welcome,
-};
-pub use springlock_sim as sim;
-
-/// The server side's codec: reads client messages, writes server messages.
+/// The relay's codec: reads client messages, writes server messages.
 pub type ServerCodec = Codec<ClientMsg, ServerMsg>;
-/// The client side's codec.
+/// The client's codec.
 pub type ClientCodec = Codec<ServerMsg, ClientMsg>;

@@ -5,9 +5,8 @@
 //! speed after a late join or a rejoin), keeps recent snapshots so it can answer the relay's
 //! dump requests, and passes every other event on.
 
-use crate::session::{Event, Session};
-use crate::{Force, PlayerId, Tick, Vec3Bits};
-use springlock_sim::{Difference, Fixed, NodeId, Simulation, Snapshot, Vec3};
+use crate::{Event, Force, PlayerId, Session, Tick};
+use springlock_sim::{Difference, Fixed, Simulation, Snapshot};
 use std::collections::{BTreeMap, VecDeque};
 
 /// How many past ticks' snapshots are kept for dump requests.
@@ -112,7 +111,7 @@ impl Lockstep {
         for (_, forces) in inputs {
             for f in forces {
                 // A push on a node that broke off and was removed is void on every peer alike.
-                let _ = world.apply_force(f.node, f.bits.to_vec3());
+                let _ = world.apply_force(f.node, f.vector());
             }
         }
         self.sim.step();
@@ -123,14 +122,6 @@ impl Lockstep {
         while self.history.len() > self.history_len {
             self.history.pop_front();
         }
-    }
-}
-
-/// A force on a node, as it travels.
-pub fn force(node: NodeId, f: Vec3<Fixed>) -> Force {
-    Force {
-        node,
-        bits: [f.x.to_bits(), f.y.to_bits(), f.z.to_bits()],
     }
 }
 

@@ -4,64 +4,15 @@
 //! are varint-encoded by the codec, so the common message, an empty input with a hash, is a
 //! handful of bytes.
 
+use crate::{Force, NodeId, PlayerId, Tick, Token};
 use serde::{Deserialize, Serialize};
-pub use springlock_sim::NodeId;
 
 /// The protocol version; a peer of another version is refused with both versions named.
-pub const PROTOCOL_VERSION: u32 = 1;
+/// (2: rejections, refusals and the end of a match are typed.)
+pub const PROTOCOL_VERSION: u32 = 2;
 
-/// Longest match id, player name and error text accepted, in bytes.
+/// Longest match id and player name accepted, in bytes.
 pub const MAX_NAME_LEN: usize = 64;
-
-/// A simulation tick number.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(transparent)]
-pub struct Tick(pub u32);
-
-impl Tick {
-    /// The tick `n` later, saturating.
-    pub fn plus(self, n: u32) -> Tick {
-        Tick(self.0.saturating_add(n))
-    }
-}
-
-/// A player's slot in a match, assigned by the server.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(transparent)]
-pub struct PlayerId(pub u8);
-
-/// A join token: an HMAC of the match id under the server's secret, minted by the game's
-/// backend (or `springlock-server token`).
-#[derive(Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub struct Token(pub [u8; 32]);
-
-impl std::fmt::Debug for Token {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("Token(..)")
-    }
-}
-
-/// One push on one node for one tick: the node's stable id and the force's raw Q32.32 bits.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Force {
-    /// The node pushed.
-    pub node: NodeId,
-    /// The force, as [`springlock_sim::Fixed`] bits per axis.
-    pub bits: [i64; 3],
-}
-
-/// Turns a force's wire bits back into a vector.
-pub trait Vec3Bits {
-    /// The force as fixed-point values.
-    fn to_vec3(&self) -> springlock_sim::Vec3<springlock_sim::Fixed>;
-}
-
-impl Vec3Bits for [i64; 3] {
-    fn to_vec3(&self) -> springlock_sim::Vec3<springlock_sim::Fixed> {
-        let f = springlock_sim::Fixed::from_bits;
-        springlock_sim::Vec3::new(f(self[0]), f(self[1]), f(self[2]))
-    }
-}
 
 /// What a client sends.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -131,10 +82,11 @@ pub struct Welcome {
     pub next_tick: Tick,
 }
 
-/// Why a connection was refused or closed.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// Why a connection was refused, or closed by the relay. The connection closes after it.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, thiserror::Error)]
 pub enum Refusal {
     /// Protocol versions differ.
+    #[error("protocol version {client} is not the server's {server}")]
     Version {
         /// The client's.
         client: u32,
@@ -142,17 +94,98 @@ pub enum Refusal {
         server: u32,
     },
     /// The token is not valid for this match.
+    #[error("the token does not admit to this match")]
     BadToken,
     /// Every slot is taken.
+    #[error("every slot of the match is taken")]
     MatchFull,
     /// The match has ended.
+    #[error("the match is over")]
     MatchOver,
     /// A rejoin named a slot that is not free to rejoin.
+    #[error("that slot is not free to rejoin")]
     NoSuchSlot,
-    /// The first message was not a hello, or a name or id was malformed or too long.
-    BadHello(String),
+    /// The first message was not a hello.
+    #[error("the first message must be a hello")]
+    NotHello,
+    /// The hello did not arrive in time.
+    #[error("no hello in time")]
+    HelloTimeout,
+    /// The match id is empty or too long, or the name too long.
+    #[error("match id and name must be 1 to {max_len} bytes")]
+    BadName {
+        /// The longest accepted, in bytes ([`MAX_NAME_LEN`]).
+        max_len: usize,
+    },
+    /// The bytes received are not messages (oversized, garbled); `reason` is for people.
+    #[error("unreadable stream: {reason}")]
+    Unreadable {
+        /// What was wrong.
+        reason: String,
+    },
+    /// The client sent more messages than it may.
+    #[error("more than {max_per_second} messages a second")]
+    MessageRate {
+        /// The limit.
+        max_per_second: u32,
+    },
     /// The server is at its connection limit or shutting down.
+    #[error("the server is unavailable")]
     Unavailable,
+}
+
+/// Why the relay rejected one message; the connection goes on.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, thiserror::Error)]
+pub enum Rejection {
+    /// A force component exceeds the match's bound; the whole input was dropped.
+    #[error("force on {node} exceeds the bound of {max_bits} bits")]
+    ForceTooLarge {
+        /// The node pushed.
+        node: NodeId,
+        /// The largest component accepted, in Q32.32 bits.
+        max_bits: i64,
+    },
+    /// An input for a tick too far ahead; it was dropped.
+    #[error("input for {tick} is beyond the window of {window} ticks after {next_tick}")]
+    BeyondWindow {
+        /// The tick it was for.
+        tick: Tick,
+        /// The tick of the relay's next frame.
+        next_tick: Tick,
+        /// How far ahead an input may be.
+        window: u32,
+    },
+    /// More forces for one tick than a player may send; the input was dropped.
+    #[error("more than {max} forces for {tick}")]
+    TooManyForces {
+        /// The tick the forces were for.
+        tick: Tick,
+        /// The most forces a player may send for one tick.
+        max: u32,
+    },
+    /// A dump nobody asked for.
+    #[error("no dump was asked for {tick}")]
+    NoDumpRequested {
+        /// The tick of the dump.
+        tick: Tick,
+    },
+    /// A hello on a connection that has joined.
+    #[error("already joined")]
+    AlreadyJoined,
+}
+
+/// Why a match ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, thiserror::Error)]
+pub enum EndReason {
+    /// Every player left or dropped for good.
+    #[error("every player left")]
+    EveryoneLeft,
+    /// The match reached the server's tick limit.
+    #[error("the tick limit was reached")]
+    TickLimit,
+    /// The server is shutting down.
+    #[error("the server is shutting down")]
+    ServerShutdown,
 }
 
 /// What the server sends.
@@ -203,13 +236,13 @@ pub enum ServerMsg {
         /// The snapshot bytes.
         bytes: Vec<u8>,
     },
-    /// A message was rejected, but the connection goes on.
-    Error(String),
+    /// A message of this player's was rejected; the connection goes on.
+    Rejected(Rejection),
     /// Answer to a ping.
     Pong {
         /// The ping's nonce.
         nonce: u64,
     },
     /// The match is over; the connection closes after this.
-    MatchEnded(String),
+    MatchEnded(EndReason),
 }

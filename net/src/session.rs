@@ -4,9 +4,9 @@
 //! inputs with [`Session::send_input`] and its state hashes with [`Session::report_hash`]
 //! (which rides along with the next input, so an idle tick is one small message).
 
-use crate::transport::Transport;
 use crate::{
-    ClientMsg, Error, Force, PROTOCOL_VERSION, PlayerId, Refusal, ServerMsg, Tick, Token, Welcome,
+    ClientMsg, EndReason, Error, Force, PROTOCOL_VERSION, PlayerId, Refusal, Rejection, ServerMsg,
+    Tick, Token, Traffic, Transport, Welcome,
 };
 use std::time::{Duration, Instant};
 
@@ -71,11 +71,13 @@ pub enum Event {
     DumpRequested(Tick),
     /// A player's dump of a tick.
     Dump(PlayerId, Tick, Vec<u8>),
-    /// The relay rejected a message of ours.
-    Error(String),
+    /// The relay rejected a message of ours; the session goes on.
+    Rejected(Rejection),
     /// The match is over.
-    Ended(String),
-    /// The connection is gone.
+    Ended(EndReason),
+    /// The relay closed the connection, saying why.
+    Refused(Refusal),
+    /// The connection is gone (the transport's error, for people).
     Disconnected(String),
 }
 
@@ -88,8 +90,6 @@ pub struct Session {
     closed: bool,
     /// Why the transport failed, until reported by `poll`.
     broken: Option<String>,
-    /// Bytes sent and received, for reports.
-    pub bytes: (u64, u64),
 }
 
 impl Session {
@@ -107,13 +107,11 @@ impl Session {
             settings: request.settings,
             rejoin: request.rejoin,
         };
-        let sent = crate::encoded_len(&hello) as u64;
         transport.send(hello)?;
         let deadline = Instant::now() + timeout;
         loop {
             match transport.try_recv()? {
                 Some(ServerMsg::Welcome(welcome)) => {
-                    let received = crate::encoded_len(&ServerMsg::Welcome(welcome.clone())) as u64;
                     return Ok(Self {
                         transport,
                         welcome,
@@ -121,7 +119,6 @@ impl Session {
                         sent_this_poll: false,
                         closed: false,
                         broken: None,
-                        bytes: (sent, received),
                     });
                 }
                 Some(ServerMsg::Refused(r)) => return Err(SessionError::Refused(r)),
@@ -143,6 +140,10 @@ impl Session {
     /// Whether the connection is gone.
     pub fn is_closed(&self) -> bool {
         self.closed
+    }
+    /// Bytes sent and received over this session's connection.
+    pub fn traffic(&self) -> Traffic {
+        self.transport.traffic()
     }
 
     /// Sends our input for `tick`, with the latest reported hash.
@@ -183,7 +184,7 @@ impl Session {
     /// Drops the connection without a goodbye, as a network failure would; the relay keeps
     /// the slot for a rejoin.
     pub fn drop_connection(&mut self) {
-        self.transport = Box::new(Gone);
+        self.transport = Box::new(Gone(self.transport.traffic()));
         self.closed = true;
     }
 
@@ -219,7 +220,6 @@ impl Session {
                     break;
                 }
             };
-            self.bytes.1 += crate::encoded_len(&msg) as u64;
             events.extend(match msg {
                 ServerMsg::Frame { tick, inputs } => Some(Event::Frame(tick, inputs)),
                 ServerMsg::PlayerJoined(p, name) => Some(Event::PlayerJoined(p, name)),
@@ -242,14 +242,14 @@ impl Session {
                     tick,
                     bytes,
                 } => Some(Event::Dump(player, tick, bytes)),
-                ServerMsg::Error(e) => Some(Event::Error(e)),
+                ServerMsg::Rejected(r) => Some(Event::Rejected(r)),
                 ServerMsg::MatchEnded(why) => {
                     self.closed = true;
                     Some(Event::Ended(why))
                 }
                 ServerMsg::Refused(r) => {
                     self.closed = true;
-                    Some(Event::Disconnected(format!("refused: {r:?}")))
+                    Some(Event::Refused(r))
                 }
                 ServerMsg::Pong { .. } | ServerMsg::Welcome(_) => None,
             });
@@ -261,7 +261,6 @@ impl Session {
         if self.closed {
             return;
         }
-        self.bytes.0 += crate::encoded_len(&msg) as u64;
         if let Err(e) = self.transport.send(msg) {
             self.closed = true;
             self.broken = Some(e.to_string());
@@ -269,8 +268,8 @@ impl Session {
     }
 }
 
-/// What a dropped session's transport becomes.
-struct Gone;
+/// What a dropped session's transport becomes: it keeps the old one's traffic.
+struct Gone(Traffic);
 
 impl Transport for Gone {
     fn send(&mut self, _: ClientMsg) -> Result<(), Error> {
@@ -278,5 +277,8 @@ impl Transport for Gone {
     }
     fn try_recv(&mut self) -> Result<Option<ServerMsg>, Error> {
         Err(Error::Io(std::io::ErrorKind::NotConnected.into()))
+    }
+    fn traffic(&self) -> Traffic {
+        self.0
     }
 }

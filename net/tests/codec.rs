@@ -4,10 +4,9 @@
 use bytes::BytesMut;
 use proptest::prelude::*;
 use springlock_net::{
-    ClientCodec, ClientMsg, Codec, Error, Force, NodeId, PlayerId, ServerCodec, ServerMsg, Tick,
-    Token, encoded_len,
+    ClientCodec, ClientMsg, Codec, EndReason, Error, Force, NodeId, PlayerId, Refusal, Rejection,
+    ServerCodec, ServerMsg, Tick, Token, encoded_len,
 };
-use tokio_util::codec::{Decoder, Encoder};
 
 fn force() -> impl Strategy<Value = Force> {
     (any::<u32>(), any::<[i64; 3]>()).prop_map(|(n, bits)| Force {
@@ -74,7 +73,15 @@ fn server_msg() -> impl Strategy<Value = ServerMsg> {
                 disagreeing: ps.into_iter().map(PlayerId).collect(),
             }
         }),
-        ".{0,30}".prop_map(ServerMsg::Error),
+        (any::<u32>(), any::<u32>(), any::<u32>()).prop_map(|(t, n, window)| {
+            ServerMsg::Rejected(Rejection::BeyondWindow {
+                tick: Tick(t),
+                next_tick: Tick(n),
+                window,
+            })
+        }),
+        ".{0,30}".prop_map(|reason| ServerMsg::Refused(Refusal::Unreadable { reason })),
+        Just(ServerMsg::MatchEnded(EndReason::TickLimit)),
         any::<u64>().prop_map(|nonce| ServerMsg::Pong { nonce }),
     ]
 }
@@ -124,7 +131,7 @@ fn a_frame_over_the_limit_is_refused_before_it_arrives() {
     // Claims 2^27 bytes; only the prefix has arrived.
     let mut stream = BytesMut::from(&[0x80, 0x80, 0x80, 0x40][..]);
     match codec.decode(&mut stream) {
-        Err(Error::FrameTooLarge { len, max: 1000 }) => assert_eq!(len, 1 << 27),
+        Err(Error::MessageTooLarge { len, max: 1000 }) => assert_eq!(len, 1 << 27),
         other => panic!("{other:?}"),
     }
     assert!(
@@ -209,4 +216,51 @@ fn the_common_messages_are_tiny() {
         28,
         "one player pushing one node: 22 bytes more"
     );
+}
+
+#[test]
+fn the_codec_counts_the_bytes_it_moves_and_encoded_len_agrees() {
+    let mut client = ClientCodec::default();
+    let mut server = ServerCodec::default();
+    let msgs = [
+        ClientMsg::Start,
+        ClientMsg::Dump {
+            tick: Tick(9),
+            bytes: vec![7; 300],
+        },
+        ClientMsg::Input {
+            tick: Tick(70_000),
+            forces: vec![Force::new(
+                NodeId(5),
+                springlock_sim::Vec3::from_int(1, -2, 3),
+            )],
+            hash: Some((Tick(69_997), u64::MAX)),
+        },
+    ];
+    let mut wire = BytesMut::new();
+    let mut expected = 0;
+    for m in msgs.clone() {
+        expected += encoded_len(&m) as u64;
+        client.encode(m, &mut wire).unwrap();
+        assert_eq!(client.traffic().sent, expected);
+        assert_eq!(
+            wire.len() as u64,
+            expected,
+            "encoded_len is the bytes on the wire"
+        );
+    }
+    for m in msgs {
+        assert_eq!(server.decode(&mut wire).unwrap(), Some(m));
+    }
+    assert_eq!(server.traffic().received, expected);
+    assert_eq!(server.traffic().sent, 0);
+}
+
+#[test]
+fn a_force_keeps_its_exact_bits_on_the_wire() {
+    use springlock_sim::{Fixed, Scalar, Vec3};
+    let v = Vec3::new(Fixed::from_ratio(-1, 3), Fixed::ULP, Fixed::MIN);
+    let f = Force::new(NodeId(42), v);
+    assert_eq!(f.vector(), v);
+    assert_eq!(f.max_component_bits(), i64::MIN.unsigned_abs());
 }

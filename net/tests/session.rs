@@ -2,8 +2,8 @@
 //! riding along with inputs.
 
 use springlock_net::{
-    ClientMsg, Event, JoinRequest, MemoryTransport, PlayerId, Refusal, ServerMsg, Session,
-    SessionError, Tick, Token, Welcome,
+    ClientMsg, EndReason, Event, JoinRequest, MemoryTransport, PlayerId, Refusal, Rejection,
+    ServerMsg, Session, SessionError, Tick, Token, Welcome,
 };
 use std::time::Duration;
 
@@ -91,7 +91,8 @@ fn relay_messages_become_events_and_the_end_closes_the_session() {
         },
         ServerMsg::DumpRequest { tick: Tick(7) },
         ServerMsg::Pong { nonce: 1 },
-        ServerMsg::MatchEnded("over".into()),
+        ServerMsg::Rejected(Rejection::AlreadyJoined),
+        ServerMsg::MatchEnded(EndReason::TickLimit),
         ServerMsg::Frame {
             tick: Tick(1),
             inputs: vec![],
@@ -109,7 +110,8 @@ fn relay_messages_become_events_and_the_end_closes_the_session() {
                 players: vec![PlayerId(3)]
             },
             Event::DumpRequested(Tick(7)),
-            Event::Ended("over".into()),
+            Event::Rejected(Rejection::AlreadyJoined),
+            Event::Ended(EndReason::TickLimit),
         ],
         "nothing after the end"
     );

@@ -1,68 +1,76 @@
-//! One client connection: the handshake, then relaying between its socket and its match.
+//! One client connection: the handshake (time limit, version, name, token), then relaying
+//! between its socket and its match under a message-rate limit. What a joined player's
+//! messages mean is the match's business ([`crate::Match::handle`]); this file only moves
+//! them.
 
-use crate::auth;
-use crate::config::{ServerConfig, Stats};
-use crate::room_task::Event;
-use crate::server::Registry;
+use crate::match_task::ToMatch;
+use crate::registry::Registry;
+use crate::{ServerConfig, Stats};
 use futures_util::{SinkExt, StreamExt};
 use springlock_net::{
-    ClientMsg, MAX_NAME_LEN, PROTOCOL_VERSION, PlayerId, Refusal, ServerCodec, ServerMsg,
-    encoded_len,
+    ClientMsg, MAX_NAME_LEN, PROTOCOL_VERSION, PlayerId, Refusal, ServerCodec, ServerMsg, Traffic,
 };
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio::io::{AsyncRead, AsyncWrite};
 use tokio::sync::{mpsc, oneshot};
 use tokio_util::codec::Framed;
-use tokio_util::sync::CancellationToken;
 use tracing::{debug, info};
+
+/// A connection's number, unique within a server's run: tells a player's current connection
+/// from one it has replaced by rejoining.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub(crate) struct ConnectionId(pub(crate) u64);
 
 type Wire<T> = Framed<T, ServerCodec>;
 
 /// Serves one connection until it closes, the match ends or the server shuts down.
 pub(crate) async fn serve<T: AsyncRead + AsyncWrite + Unpin>(
     stream: T,
-    conn: u64,
-    registry: Arc<Registry>,
-    config: Arc<ServerConfig>,
-    stats: Arc<Stats>,
-    shutdown: CancellationToken,
+    conn: ConnectionId,
+    registry: &Registry,
 ) {
-    let mut wire = Framed::new(stream, ServerCodec::new(config.max_frame));
+    let config = &registry.config;
+    let mut wire = Framed::new(stream, ServerCodec::new(config.max_message));
     let hello = tokio::select! {
         hello = tokio::time::timeout(config.handshake_timeout, wire.next()) => hello,
-        _ = shutdown.cancelled() => return,
+        _ = registry.shutdown.cancelled() => return,
     };
     let joined = match hello {
-        Ok(Some(Ok(hello))) => admit(hello, conn, &registry, &config).await,
-        Ok(Some(Err(e))) => Err(Refusal::BadHello(e.to_string())),
+        Ok(Some(Ok(hello))) => admit(hello, conn, registry).await,
+        Ok(Some(Err(e))) => Err(Refusal::Unreadable {
+            reason: e.to_string(),
+        }),
         Ok(None) => return,
-        Err(_) => Err(Refusal::BadHello("no hello in time".into())),
+        Err(_) => Err(Refusal::HelloTimeout),
     };
-    let (player, events, outbox) = match joined {
+    let mut link = Link {
+        wire,
+        config,
+        stats: &registry.stats,
+        counted: Traffic::default(),
+    };
+    link.count();
+    let (player, queue, outbox) = match joined {
         Ok(joined) => joined,
         Err(refusal) => {
-            debug!(conn, ?refusal, "refused");
-            Stats::add(&stats.rejected, 1);
-            let _ =
-                tokio::time::timeout(config.write_timeout, wire.send(ServerMsg::Refused(refusal)))
-                    .await;
+            debug!(conn = conn.0, ?refusal, "refused");
+            Stats::add(&registry.stats.rejected, 1);
+            link.send(ServerMsg::Refused(refusal)).await;
             return;
         }
     };
-    info!(conn, player = player.0, "joined");
+    info!(conn = conn.0, player = player.0, "joined");
     // From here the match ends the connection, on shutdown too: it says so, then closes.
-    let left = relay(&mut wire, player, &events, outbox, &config, &stats).await;
-    let _ = events.send(Event::Gone { player, conn, left }).await;
+    link.relay(player, conn, &queue, outbox).await;
+    let _ = queue.send(ToMatch::Gone { player, conn }).await;
 }
 
 /// Checks the hello and joins the match (creating it on its first valid join).
 async fn admit(
     hello: ClientMsg,
-    conn: u64,
+    conn: ConnectionId,
     registry: &Registry,
-    config: &ServerConfig,
-) -> Result<(PlayerId, mpsc::Sender<Event>, mpsc::Receiver<ServerMsg>), Refusal> {
+) -> Result<(PlayerId, mpsc::Sender<ToMatch>, mpsc::Receiver<ServerMsg>), Refusal> {
     let ClientMsg::Hello {
         protocol,
         match_id,
@@ -72,40 +80,39 @@ async fn admit(
         rejoin,
     } = hello
     else {
-        return Err(Refusal::BadHello(
-            "the first message must be a hello".into(),
-        ));
+        return Err(Refusal::NotHello);
     };
     if protocol != PROTOCOL_VERSION {
+        let server = PROTOCOL_VERSION;
         return Err(Refusal::Version {
             client: protocol,
-            server: PROTOCOL_VERSION,
+            server,
         });
     }
     if match_id.is_empty() || match_id.len() > MAX_NAME_LEN || name.len() > MAX_NAME_LEN {
-        return Err(Refusal::BadHello(format!(
-            "match id and name must be 1 to {MAX_NAME_LEN} bytes"
-        )));
+        let max_len = MAX_NAME_LEN;
+        return Err(Refusal::BadName { max_len });
     }
-    if !auth::verify(&config.secret, &match_id, &token) {
+    if !token.admits(&registry.config.secret, &match_id) {
         return Err(Refusal::BadToken);
     }
     // A match task that just ended may still be registered: then make a fresh one.
     for _ in 0..2 {
-        let events = registry.find_or_create(&match_id, &settings);
+        let queue = registry.find_or_create(&match_id, &settings);
         let (reply, answer) = oneshot::channel();
-        let join = Event::Join {
-            name: name.clone(),
+        let name = name.clone();
+        let join = ToMatch::Join {
+            name,
             rejoin,
             conn,
             reply,
         };
-        if events.send(join).await.is_err() {
-            registry.forget(&match_id, &events);
+        if queue.send(join).await.is_err() {
+            registry.forget(&match_id, &queue);
             continue;
         }
         return match answer.await {
-            Ok(Ok((player, outbox))) => Ok((player, events, outbox)),
+            Ok(Ok((player, outbox))) => Ok((player, queue, outbox)),
             Ok(Err(refusal)) => Err(refusal),
             Err(_) => Err(Refusal::MatchOver),
         };
@@ -113,86 +120,85 @@ async fn admit(
     Err(Refusal::Unavailable)
 }
 
-/// Relays until the connection ends; returns whether the player left for good.
-async fn relay<T: AsyncRead + AsyncWrite + Unpin>(
-    wire: &mut Wire<T>,
-    player: PlayerId,
-    events: &mpsc::Sender<Event>,
-    mut outbox: mpsc::Receiver<ServerMsg>,
-    config: &ServerConfig,
-    stats: &Stats,
-) -> bool {
-    let mut window = (Instant::now(), 0u32);
-    loop {
-        tokio::select! {
-            incoming = wire.next() => {
-                let msg = match incoming {
-                    Some(Ok(msg)) => msg,
-                    Some(Err(e)) => {
-                        debug!(player = player.0, cause = %e, "unreadable stream");
-                        Stats::add(&stats.rejected, 1);
-                        let _ = send(wire, ServerMsg::Error(format!("closing: {e}")), config, stats).await;
-                        return false;
-                    }
-                    None => return false,
-                };
-                Stats::add(&stats.bytes_in, encoded_len(&msg) as u64);
-                if window.0.elapsed() >= Duration::from_secs(1) {
-                    window = (Instant::now(), 0);
-                }
-                window.1 += 1;
-                if window.1 > config.max_messages_per_second {
-                    Stats::add(&stats.rejected, 1);
-                    let _ = send(wire, ServerMsg::Error("message rate exceeded; closing".into()), config, stats).await;
-                    return false;
-                }
-                let event = match msg {
-                    ClientMsg::Input { tick, forces, hash } => Event::Input { player, tick, forces, hash },
-                    ClientMsg::Start => Event::Start,
-                    ClientMsg::Dump { tick, bytes } => Event::Dump { player, tick, bytes },
-                    ClientMsg::FetchDumps { tick } => Event::FetchDumps { player, tick },
-                    ClientMsg::Ping { nonce } => {
-                        if !send(wire, ServerMsg::Pong { nonce }, config, stats).await {
-                            return false;
-                        }
-                        continue;
-                    }
-                    ClientMsg::Leave => return true,
-                    ClientMsg::Hello { .. } => {
-                        let _ = send(wire, ServerMsg::Error("already joined".into()), config, stats).await;
-                        continue;
-                    }
-                };
-                if events.send(event).await.is_err() {
-                    return false;
-                }
-            }
-            out = outbox.recv() => match out {
-                Some(msg) => {
-                    let last = matches!(msg, ServerMsg::MatchEnded(_) | ServerMsg::Refused(_));
-                    if !send(wire, msg, config, stats).await || last {
-                        return last;
-                    }
-                }
-                None => return false,
-            },
-        }
-    }
+/// A connection's framed stream, with what it needs to enforce limits and count bytes.
+struct Link<'a, T> {
+    wire: Wire<T>,
+    config: &'a ServerConfig,
+    stats: &'a Stats,
+    /// The codec's traffic already added to the server's counters.
+    counted: Traffic,
 }
 
-/// Writes a message, giving up (false) if the client does not take it in time.
-async fn send<T: AsyncRead + AsyncWrite + Unpin>(
-    wire: &mut Wire<T>,
-    msg: ServerMsg,
-    config: &ServerConfig,
-    stats: &Stats,
-) -> bool {
-    let len = encoded_len(&msg) as u64;
-    match tokio::time::timeout(config.write_timeout, wire.send(msg)).await {
-        Ok(Ok(())) => {
-            Stats::add(&stats.bytes_out, len);
-            true
+impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
+    /// Relays until the connection ends: the client's messages to the match, the match's
+    /// messages to the client.
+    async fn relay(
+        &mut self,
+        player: PlayerId,
+        conn: ConnectionId,
+        queue: &mpsc::Sender<ToMatch>,
+        mut outbox: mpsc::Receiver<ServerMsg>,
+    ) {
+        let mut window = (Instant::now(), 0u32);
+        let max_per_second = self.config.max_messages_per_second;
+        loop {
+            tokio::select! {
+                incoming = self.wire.next() => {
+                    self.count();
+                    let msg = match incoming {
+                        Some(Ok(msg)) => msg,
+                        Some(Err(e)) => {
+                            debug!(player = player.0, cause = %e, "unreadable stream");
+                            let reason = e.to_string();
+                            self.refuse(Refusal::Unreadable { reason }).await;
+                            return;
+                        }
+                        None => return,
+                    };
+                    if window.0.elapsed() >= Duration::from_secs(1) {
+                        window = (Instant::now(), 0);
+                    }
+                    window.1 += 1;
+                    if window.1 > max_per_second {
+                        self.refuse(Refusal::MessageRate { max_per_second }).await;
+                        return;
+                    }
+                    if queue.send(ToMatch::Message { player, conn, msg }).await.is_err() {
+                        return;
+                    }
+                }
+                out = outbox.recv() => match out {
+                    Some(msg) => {
+                        let last = matches!(msg, ServerMsg::MatchEnded(_) | ServerMsg::Refused(_));
+                        if !self.send(msg).await || last {
+                            return;
+                        }
+                    }
+                    None => return,
+                },
+            }
         }
-        _ => false,
+    }
+
+    /// Closes the connection for misbehaving, saying why.
+    async fn refuse(&mut self, refusal: Refusal) {
+        Stats::add(&self.stats.rejected, 1);
+        self.send(ServerMsg::Refused(refusal)).await;
+    }
+
+    /// Writes a message, giving up (false) if the client does not take it in time.
+    async fn send(&mut self, msg: ServerMsg) -> bool {
+        let timeout = self.config.write_timeout;
+        let sent = tokio::time::timeout(timeout, self.wire.send(msg)).await;
+        self.count();
+        matches!(sent, Ok(Ok(())))
+    }
+
+    /// Adds the bytes the codec moved since the last count to the server's counters.
+    fn count(&mut self) {
+        let now = self.wire.codec().traffic();
+        Stats::add(&self.stats.bytes_in, now.received - self.counted.received);
+        Stats::add(&self.stats.bytes_out, now.sent - self.counted.sent);
+        self.counted = now;
     }
 }

@@ -1,20 +1,26 @@
 //! springlock-server: the relay that forwards each tick's inputs and compares state hashes.
 //!
-//! The server never runs the simulation. [`room`] is one match as a plain state machine; a
-//! task per match owns one and runs its clock; a task per connection does the handshake and
-//! relays between the socket and the match; [`run`] accepts connections under a limit and
-//! shuts everything down cleanly. [`auth`] mints and checks join tokens, [`replay`] writes
-//! and reads replay files.
+//! The server never runs the simulation. A [`Match`] is one match as a plain state machine
+//! (joins, the players' messages, the clock in; messages and replay [`Record`]s out); a task
+//! per match owns one and runs its clock; a task per connection does the handshake and relays
+//! between the socket and the match; [`run`] accepts connections under a limit and shuts
+//! everything down cleanly. [`ReplayWriter`] and [`Replay`] write and read replay files.
 
-pub mod auth;
 mod config;
 mod connection;
-pub mod replay;
-pub mod room;
-mod room_task;
+mod hashes;
+mod match_state;
+mod match_task;
+mod registry;
+mod replay;
 mod server;
+mod stats;
 
-pub use config::{ServerConfig, Stats};
-pub use room_task::replay_file_name;
+pub use config::ServerConfig;
+pub use match_state::{Match, MatchConfig, Out, Phase, To};
+pub use replay::{
+    Header, REPLAY_FORMAT, REPLAY_MAGIC, Record, Replay, ReplayError, ReplayWriter,
+    replay_file_name,
+};
 pub use server::run;
-pub use springlock_net as net;
+pub use stats::Stats;

@@ -2,7 +2,8 @@
 
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
-use springlock_server::{ServerConfig, auth, room::RoomConfig};
+use springlock_net::Token;
+use springlock_server::{MatchConfig, ServerConfig};
 use std::path::PathBuf;
 use std::time::Duration;
 use tracing_subscriber::EnvFilter;
@@ -78,10 +79,7 @@ fn main() -> anyhow::Result<()> {
         .init();
     let cli = Cli::parse();
     if let Some(Command::Token { secret, match_id }) = cli.command {
-        println!(
-            "{}",
-            auth::to_hex(&auth::mint(secret.as_bytes(), &match_id))
-        );
+        println!("{}", Token::mint(secret.as_bytes(), &match_id).to_hex());
         return Ok(());
     }
     let s = cli.serve;
@@ -97,7 +95,7 @@ fn main() -> anyhow::Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     let mut config = ServerConfig::new(secret);
-    config.room = RoomConfig {
+    config.matches = MatchConfig {
         tick_rate: s.tick_rate,
         input_delay: s.input_delay,
         max_players: s.max_players,
@@ -105,7 +103,7 @@ fn main() -> anyhow::Result<()> {
         max_force_bits: i64::from(s.max_force) << 32,
         tick_limit: s.tick_limit,
         rejoin_grace: s.rejoin_grace.saturating_mul(u32::from(s.tick_rate)),
-        ..RoomConfig::default()
+        ..MatchConfig::default()
     };
     config.replay_dir = s.replay_dir;
     config.max_connections = s.max_connections;

@@ -6,20 +6,52 @@
 //! after every frame, so a crash loses at most the records of the tick in progress, and a
 //! reader stops cleanly at a record cut short.
 
-use crate::room::Record;
 use bytes::BytesMut;
 use serde::{Deserialize, Serialize};
-use springlock_net::{Codec, Error as WireError};
+use sha2::Digest;
+use springlock_net::{Codec, Error as WireError, Force, PlayerId, Tick};
 use std::io::{Read, Write};
 use std::path::Path;
-use tokio_util::codec::{Decoder, Encoder};
 
 /// The file's first bytes.
-pub const MAGIC: &[u8; 16] = b"SPRINGLOCK-RPLY\n";
+pub const REPLAY_MAGIC: &[u8; 16] = b"SPRINGLOCK-RPLY\n";
 /// The layout version this build writes and reads.
-pub const FORMAT: u32 = 1;
+pub const REPLAY_FORMAT: u32 = 1;
 /// The largest record accepted when reading.
 const MAX_RECORD: usize = 16 << 20;
+
+/// What a replay keeps: everything needed to re-simulate the match and check its hashes.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Record {
+    /// A player took a slot (or took it back).
+    Joined(PlayerId, String),
+    /// A player left or dropped.
+    Left(PlayerId),
+    /// The frame of a tick, as sent.
+    Frame(Tick, Vec<(PlayerId, Vec<Force>)>),
+    /// A player's state hash of a tick.
+    Hash(Tick, PlayerId, u64),
+    /// Hashes of this tick disagreed; these players differed from the majority.
+    Desync(Tick, Vec<PlayerId>),
+}
+
+/// A file name for a match's replay that any match id maps to safely: the id's safe
+/// characters, then a digest of the whole id, so that ids differing only in unsafe
+/// characters do not share a file.
+pub fn replay_file_name(match_id: &str) -> String {
+    let safe: String = match_id
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let digest = sha2::Sha256::digest(match_id.as_bytes());
+    format!("{safe}-{}.replay", hex::encode(&digest[..4]))
+}
 
 /// What a replay starts with.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -47,7 +79,7 @@ enum Item {
 #[derive(Debug, thiserror::Error)]
 pub enum ReplayError {
     /// Not a replay, or of another format.
-    #[error("not a springlock replay of format {FORMAT}: {0}")]
+    #[error("not a springlock replay of format {REPLAY_FORMAT}: {0}")]
     NotAReplay(String),
     /// The bytes are corrupt (not merely cut short).
     #[error("corrupt replay: {0}")]
@@ -68,8 +100,8 @@ impl ReplayWriter {
     /// Creates (or truncates) `path` and writes the header.
     pub fn create(path: &Path, header: Header) -> std::io::Result<Self> {
         let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
-        file.write_all(MAGIC)?;
-        file.write_all(&FORMAT.to_le_bytes())?;
+        file.write_all(REPLAY_MAGIC)?;
+        file.write_all(&REPLAY_FORMAT.to_le_bytes())?;
         let mut w = Self {
             file,
             codec: Codec::new(MAX_RECORD),
@@ -127,12 +159,12 @@ impl Replay {
     pub fn parse(bytes: &[u8]) -> Result<Self, ReplayError> {
         let bad = |why: &str| ReplayError::NotAReplay(why.to_owned());
         let rest = bytes
-            .strip_prefix(MAGIC.as_slice())
+            .strip_prefix(REPLAY_MAGIC.as_slice())
             .ok_or_else(|| bad("no magic"))?;
         let (format, rest) = rest
             .split_first_chunk::<4>()
             .ok_or_else(|| bad("no format"))?;
-        if u32::from_le_bytes(*format) != FORMAT {
+        if u32::from_le_bytes(*format) != REPLAY_FORMAT {
             return Err(bad(&format!("format {}", u32::from_le_bytes(*format))));
         }
         let mut codec: Codec<Item, Item> = Codec::new(MAX_RECORD);

@@ -1,57 +1,18 @@
-//! The listener: accepts connections under a limit, hands each to its own task, keeps the
-//! registry of matches, and shuts everything down cleanly.
+//! The listener: accepts connections under a limit, hands each to its own task, and shuts
+//! everything down cleanly.
 
-use crate::config::{ServerConfig, Stats};
-use crate::connection;
-use crate::room_task::{Event, RoomTask};
+use crate::connection::{self, ConnectionId};
+use crate::registry::Registry;
+use crate::{ServerConfig, Stats};
 use springlock_net::{Refusal, ServerCodec, ServerMsg};
-use std::collections::BTreeMap;
 use std::future::Future;
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::Duration;
 use tokio::net::TcpListener;
-use tokio::sync::{Semaphore, mpsc};
+use tokio::sync::Semaphore;
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
 use tracing::{info, warn};
-
-/// The matches by id. The lock guards only lookup and creation; each match's state belongs
-/// to its own task.
-pub(crate) struct Registry {
-    matches: Mutex<BTreeMap<String, mpsc::Sender<Event>>>,
-    config: Arc<ServerConfig>,
-    stats: Arc<Stats>,
-    tracker: TaskTracker,
-    shutdown: CancellationToken,
-}
-
-impl Registry {
-    /// The match's event channel, starting the match if it does not exist.
-    pub(crate) fn find_or_create(&self, id: &str, settings: &[u8]) -> mpsc::Sender<Event> {
-        let mut matches = self.matches.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some(tx) = matches.get(id).filter(|tx| !tx.is_closed()) {
-            return tx.clone();
-        }
-        let (tx, rx) = mpsc::channel(1024);
-        let task = RoomTask::new(
-            id.to_owned(),
-            settings.to_vec(),
-            self.config.clone(),
-            self.stats.clone(),
-        );
-        self.tracker.spawn(task.run(rx, self.shutdown.clone()));
-        matches.insert(id.to_owned(), tx.clone());
-        tx
-    }
-
-    /// Drops a match whose task has ended.
-    pub(crate) fn forget(&self, id: &str, events: &mpsc::Sender<Event>) {
-        let mut matches = self.matches.lock().unwrap_or_else(|e| e.into_inner());
-        if matches.get(id).is_some_and(|tx| tx.same_channel(events)) {
-            matches.remove(id);
-        }
-    }
-}
 
 /// Serves on `listener` until `shutdown` completes, then ends every match (flushing its
 /// replay) and waits for all tasks. Returns the counters, for reports and tests.
@@ -60,21 +21,14 @@ pub async fn run(
     config: ServerConfig,
     shutdown: impl Future<Output = ()>,
 ) -> Arc<Stats> {
-    let config = Arc::new(config);
-    let stats = Arc::new(Stats::default());
-    let token = CancellationToken::new();
     let tracker = TaskTracker::new();
-    let registry = Arc::new(Registry {
-        matches: Mutex::new(BTreeMap::new()),
-        config: config.clone(),
-        stats: stats.clone(),
-        tracker: tracker.clone(),
-        shutdown: token.clone(),
-    });
-    if let Some(every) = config.stats_every {
-        tracker.spawn(log_stats(stats.clone(), every, token.clone()));
+    let registry = Arc::new(Registry::new(config, tracker.clone()));
+    let stats = registry.stats.clone();
+    if let Some(every) = registry.config.stats_every {
+        let token = registry.shutdown.clone();
+        tracker.spawn(log_stats(stats.clone(), every, token));
     }
-    let permits = Arc::new(Semaphore::new(config.max_connections));
+    let permits = Arc::new(Semaphore::new(registry.config.max_connections));
     let mut next_conn = 0u64;
     tokio::pin!(shutdown);
     info!(addr = ?listener.local_addr().ok(), "serving");
@@ -97,21 +51,16 @@ pub async fn run(
             tracker.spawn(refuse(stream, Refusal::Unavailable));
             continue;
         };
-        let (registry, config, stats, token) = (
-            registry.clone(),
-            config.clone(),
-            stats.clone(),
-            token.clone(),
-        );
-        let conn = next_conn;
+        let registry = registry.clone();
+        let conn = ConnectionId(next_conn);
         tracker.spawn(async move {
-            tracing::debug!(conn, %peer, "connected");
-            connection::serve(stream, conn, registry, config, stats, token).await;
+            tracing::debug!(conn = conn.0, %peer, "connected");
+            connection::serve(stream, conn, &registry).await;
             drop(permit);
         });
     }
     info!("shutting down");
-    token.cancel();
+    registry.shutdown.cancel();
     tracker.close();
     tracker.wait().await;
     stats
@@ -120,11 +69,8 @@ pub async fn run(
 async fn refuse(stream: tokio::net::TcpStream, refusal: Refusal) {
     use futures_util::SinkExt;
     let mut wire = tokio_util::codec::Framed::new(stream, ServerCodec::default());
-    let _ = tokio::time::timeout(
-        Duration::from_secs(1),
-        wire.send(ServerMsg::Refused(refusal)),
-    )
-    .await;
+    let msg = ServerMsg::Refused(refusal);
+    let _ = tokio::time::timeout(Duration::from_secs(1), wire.send(msg)).await;
 }
 
 async fn log_stats(stats: Arc<Stats>, every: Duration, shutdown: CancellationToken) {

@@ -4,7 +4,7 @@
 mod support;
 
 use futures_util::SinkExt;
-use springlock_net::{ClientMsg, Force, NodeId, Refusal, ServerMsg, Tick};
+use springlock_net::{ClientMsg, EndReason, Force, NodeId, Refusal, Rejection, ServerMsg, Tick};
 use std::time::{Duration, Instant};
 use support::*;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
@@ -22,10 +22,18 @@ async fn closed(wire: &mut Wire) {
     }
 }
 
-/// The first error message, skipping frames.
-async fn error(wire: &mut Wire) -> String {
-    match until(wire, "an error", |m| matches!(m, ServerMsg::Error(_))).await {
-        ServerMsg::Error(e) => e,
+/// The first rejection, skipping frames.
+async fn rejection(wire: &mut Wire) -> Rejection {
+    match until(wire, "a rejection", |m| matches!(m, ServerMsg::Rejected(_))).await {
+        ServerMsg::Rejected(r) => r,
+        _ => unreachable!("until returns what it picked"),
+    }
+}
+
+/// The refusal that closes the connection, skipping frames.
+async fn refusal(wire: &mut Wire) -> Refusal {
+    match until(wire, "a refusal", |m| matches!(m, ServerMsg::Refused(_))).await {
+        ServerMsg::Refused(r) => r,
         _ => unreachable!("until returns what it picked"),
     }
 }
@@ -40,6 +48,9 @@ async fn an_oversized_frame_closes_only_that_connection() {
         .write_all(&[0x80, 0x80, 0x80, 0x40])
         .await
         .unwrap();
+    assert!(
+        matches!(refusal(&mut wire).await, Refusal::Unreadable { reason } if reason.contains("exceeds"))
+    );
     closed(&mut wire).await;
     bystander.still_ticking().await;
     server.shutdown().await;
@@ -54,6 +65,10 @@ async fn garbled_bytes_close_only_that_connection() {
         .write_all(&[4, 0xee, 0xee, 0xee, 0xee])
         .await
         .unwrap();
+    assert!(matches!(
+        refusal(&mut wire).await,
+        Refusal::Unreadable { .. }
+    ));
     closed(&mut wire).await;
     // Raw garbage instead of a hello.
     let mut raw = tokio::net::TcpStream::connect(server.addr).await.unwrap();
@@ -72,10 +87,10 @@ async fn a_handshake_that_never_finishes_is_cut_off() {
     let mut bystander = Bystander::new(server.addr).await;
     let started = Instant::now();
     let mut silent = connect(server.addr).await;
-    match next(&mut silent).await {
-        Some(ServerMsg::Refused(Refusal::BadHello(_))) => {}
-        other => panic!("{other:?}"),
-    }
+    assert_eq!(
+        next(&mut silent).await,
+        Some(ServerMsg::Refused(Refusal::HelloTimeout))
+    );
     assert!(
         started.elapsed() >= Duration::from_millis(250),
         "after the handshake timeout"
@@ -90,18 +105,18 @@ async fn a_first_message_that_is_not_a_hello_is_refused() {
     let server = start(config()).await;
     let mut wire = connect(server.addr).await;
     wire.send(ClientMsg::Start).await.unwrap();
-    assert!(matches!(
+    assert_eq!(
         next(&mut wire).await,
-        Some(ServerMsg::Refused(Refusal::BadHello(_)))
-    ));
+        Some(ServerMsg::Refused(Refusal::NotHello))
+    );
     let mut wire = connect(server.addr).await;
     wire.send(hello(&"x".repeat(65), "long", None))
         .await
         .unwrap();
-    assert!(matches!(
+    assert_eq!(
         next(&mut wire).await,
-        Some(ServerMsg::Refused(Refusal::BadHello(_)))
-    ));
+        Some(ServerMsg::Refused(Refusal::BadName { max_len: 64 }))
+    );
     server.shutdown().await;
 }
 
@@ -122,7 +137,13 @@ async fn bad_inputs_get_errors_and_the_match_goes_on() {
     })
     .await
     .unwrap();
-    assert!(error(&mut a).await.contains("exceeds the bound"));
+    assert!(matches!(
+        rejection(&mut a).await,
+        Rejection::ForceTooLarge {
+            node: NodeId(1),
+            ..
+        }
+    ));
     let many = vec![
         Force {
             node: NodeId(1),
@@ -137,7 +158,13 @@ async fn bad_inputs_get_errors_and_the_match_goes_on() {
     })
     .await
     .unwrap();
-    assert!(error(&mut a).await.contains("more than 64 forces"));
+    assert_eq!(
+        rejection(&mut a).await,
+        Rejection::TooManyForces {
+            tick: Tick(40),
+            max: 64
+        }
+    );
     let fine = Force {
         node: NodeId(2),
         bits: [5, 0, 0],
@@ -149,7 +176,14 @@ async fn bad_inputs_get_errors_and_the_match_goes_on() {
     })
     .await
     .unwrap();
-    assert!(error(&mut a).await.contains("beyond the window"));
+    assert!(matches!(
+        rejection(&mut a).await,
+        Rejection::BeyondWindow {
+            tick: Tick(4_000_000),
+            window: 300,
+            ..
+        }
+    ));
     a.send(ClientMsg::Input {
         tick: Tick(40),
         forces: vec![fine],
@@ -178,7 +212,10 @@ async fn a_flood_beyond_the_rate_closes_the_flooder() {
             break;
         }
     }
-    assert!(error(&mut a).await.contains("rate exceeded"));
+    assert_eq!(
+        refusal(&mut a).await,
+        Refusal::MessageRate { max_per_second: 50 }
+    );
     closed(&mut a).await;
     bystander.still_ticking().await;
     server.shutdown().await;
@@ -262,9 +299,6 @@ async fn shutdown_ends_matches_with_a_message() {
         matches!(m, ServerMsg::MatchEnded(_))
     })
     .await;
-    assert!(
-        matches!(&ended, ServerMsg::MatchEnded(why) if why.contains("shutting down")),
-        "{ended:?}"
-    );
+    assert_eq!(ended, ServerMsg::MatchEnded(EndReason::ServerShutdown));
     assert!(springlock_server::Stats::get(&stats.frames) >= 2);
 }

@@ -5,8 +5,7 @@ mod support;
 
 use futures_util::SinkExt;
 use springlock_net::{ClientMsg, Force, NodeId, PROTOCOL_VERSION, Refusal, ServerMsg, Tick, Token};
-use springlock_server::replay::Replay;
-use springlock_server::room::Record;
+use springlock_server::{Record, Replay};
 use support::*;
 
 fn push(node: u32) -> Force {
@@ -81,7 +80,7 @@ async fn a_wrong_token_or_version_is_refused_with_a_reason() {
     let mut wire = connect(server.addr).await;
     let mut other = hello("m2", "mallory", None);
     if let ClientMsg::Hello { token, .. } = &mut other {
-        *token = springlock_server::auth::mint(SECRET, "m3");
+        *token = Token::mint(SECRET, "m3");
     }
     wire.send(other).await.unwrap();
     assert_eq!(

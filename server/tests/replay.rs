@@ -2,8 +2,10 @@
 //! its last whole record.
 
 use springlock_net::{Force, NodeId, PlayerId, Tick};
-use springlock_server::replay::{FORMAT, Header, MAGIC, Replay, ReplayError, ReplayWriter};
-use springlock_server::room::Record;
+use springlock_server::{
+    Header, REPLAY_FORMAT, REPLAY_MAGIC, Record, Replay, ReplayError, ReplayWriter,
+    replay_file_name,
+};
 
 fn header() -> Header {
     Header {
@@ -49,8 +51,8 @@ fn written() -> Vec<u8> {
 #[test]
 fn a_replay_reads_back_exactly() {
     let bytes = written();
-    assert!(bytes.starts_with(MAGIC));
-    assert_eq!(bytes[16..20], FORMAT.to_le_bytes());
+    assert!(bytes.starts_with(REPLAY_MAGIC));
+    assert_eq!(bytes[16..20], REPLAY_FORMAT.to_le_bytes());
     let replay = Replay::parse(&bytes).unwrap();
     assert_eq!(
         (replay.header, replay.records, replay.truncated),
@@ -102,13 +104,13 @@ fn other_files_are_not_replays() {
 }
 
 #[test]
-fn tokens_round_trip_as_hex_and_are_bound_to_their_match() {
-    use springlock_server::auth::{from_hex, mint, to_hex, verify};
-    let t = mint(b"secret", "match-1");
-    assert_eq!(from_hex(&to_hex(&t)), Some(t));
-    assert!(verify(b"secret", "match-1", &t));
-    assert!(!verify(b"secret", "match-2", &t));
-    assert!(!verify(b"other", "match-1", &t));
-    assert_eq!(from_hex("zz"), None);
-    assert_eq!(from_hex(&"g".repeat(64)), None);
+fn replay_file_names_are_safe_and_tell_ids_apart() {
+    let a = replay_file_name("../../etc/passwd");
+    assert!(
+        a.ends_with(".replay") && !a.contains('/') && !a.contains(".."),
+        "{a}"
+    );
+    assert!(a.starts_with("______etc_passwd-"), "{a}");
+    assert_ne!(replay_file_name("a/b"), replay_file_name("a_b"));
+    assert_eq!(replay_file_name("arena-42"), replay_file_name("arena-42"));
 }

@@ -1,4 +1,4 @@
-//! The seed's five experiments: CSV, SVG plots and (with `--json`) a summary on stdout.
+//! The thesis's five experiments: CSV, SVG plots and (with `--json`) a summary on stdout.
 //!
 //! `cargo run --release -p springlock-sim --example experiments -- <basic|conservation|
 //! rotation|determinism|destruction|all> [--out DIR] [--integrator symplectic|explicit] [--json]`
@@ -33,7 +33,7 @@ struct Args {
     /// Where the CSV and SVG files go.
     #[arg(long, default_value = "out/experiments")]
     out: PathBuf,
-    /// The integrator: ours (symplectic Euler) or the seed's (explicit Euler).
+    /// The integrator: ours (symplectic Euler) or the thesis's (explicit Euler).
     #[arg(long, value_enum, default_value = "symplectic")]
     integrator: Method,
     /// Print a JSON summary on stdout.

@@ -1,13 +1,13 @@
-//! Typed data that effects attach to nodes or structures (the seed's per-module storage).
+//! Typed data that effects attach to nodes or structures (the thesis's per-module storage).
 //!
 //! A column is one value per node (or structure), stored by slot beside the built-in arrays
 //! and moved with them on every removal and reordering, so it never falls out of line. Its
 //! values are part of the state: they enter the state hash and snapshots, through a fixed
 //! little-endian bincode encoding.
 
-use crate::Error;
 use crate::hash::StateHasher;
 use crate::nodes::permute;
+use crate::{Error, SnapshotError};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 use std::any::Any;
@@ -52,7 +52,13 @@ trait AnyColumn: Send + Sync {
     fn permute(&mut self, order: &[usize]);
     fn hash_row(&self, slot: usize, h: &mut StateHasher);
     fn encode(&self) -> Vec<u8>;
-    fn decode(&mut self, bytes: &[u8], rows: usize) -> Result<(), String>;
+    /// Replaces the values from `bytes`, which must hold exactly `rows` of them.
+    fn decode(
+        &mut self,
+        kind: &'static str,
+        bytes: &[u8],
+        rows: usize,
+    ) -> Result<(), SnapshotError>;
     fn clone_box(&self) -> Box<dyn AnyColumn>;
     fn as_any(&self) -> &dyn Any;
     fn as_any_mut(&mut self) -> &mut dyn Any;
@@ -89,12 +95,34 @@ impl<T: ColumnValue> AnyColumn for Typed<T> {
     fn encode(&self) -> Vec<u8> {
         bincode::serde::encode_to_vec(&self.values, encoding()).unwrap_or_default()
     }
-    fn decode(&mut self, bytes: &[u8], rows: usize) -> Result<(), String> {
+    fn decode(
+        &mut self,
+        kind: &'static str,
+        bytes: &[u8],
+        rows: usize,
+    ) -> Result<(), SnapshotError> {
+        let name = || self.name.clone();
         let (values, used): (Vec<T>, usize) =
             bincode::serde::decode_from_slice(bytes, encoding().with_limit::<{ 1 << 30 }>())
-                .map_err(|e| e.to_string())?;
-        if used != bytes.len() || values.len() != rows {
-            return Err(format!("{} values for {rows} rows", values.len()));
+                .map_err(|e| SnapshotError::UndecodableColumn {
+                    kind,
+                    name: name(),
+                    reason: e.to_string(),
+                })?;
+        if values.len() != rows {
+            return Err(SnapshotError::ColumnLength {
+                kind,
+                name: name(),
+                values: values.len(),
+                rows,
+            });
+        }
+        if used != bytes.len() {
+            return Err(SnapshotError::ColumnTrailingBytes {
+                kind,
+                name: name(),
+                count: bytes.len() - used,
+            });
         }
         self.values = values;
         Ok(())
@@ -212,31 +240,37 @@ impl Columns {
             .collect()
     }
 
-    /// Replaces every column's values from `encoded`, which must name exactly these columns.
+    /// Replaces every column's values from `encoded`, which must name exactly these columns;
+    /// `kind` (`"node"` or `"structure"`) is for the errors.
     pub(crate) fn decode(
         &mut self,
+        kind: &'static str,
         encoded: &[(String, Vec<u8>)],
         rows: usize,
-    ) -> Result<(), Error> {
+    ) -> Result<(), SnapshotError> {
         if encoded.len() != self.list.len() {
-            return Err(Error::Snapshot(format!(
-                "{} columns in the snapshot, {} attached",
-                encoded.len(),
-                self.list.len()
-            )));
+            return Err(SnapshotError::ColumnCount {
+                kind,
+                found: encoded.len(),
+                attached: self.list.len(),
+            });
         }
         for (i, (name, bytes)) in encoded.iter().enumerate() {
             if encoded[..i].iter().any(|(other, _)| other == name) {
-                return Err(Error::Snapshot(format!("column `{name}` appears twice")));
+                return Err(SnapshotError::DuplicateColumn {
+                    kind,
+                    name: name.clone(),
+                });
             }
             let column = self
                 .list
                 .iter_mut()
                 .find(|c| c.name() == name)
-                .ok_or_else(|| Error::Snapshot(format!("column `{name}` is not attached")))?;
-            column
-                .decode(bytes, rows)
-                .map_err(|e| Error::Snapshot(format!("column `{name}`: {e}")))?;
+                .ok_or_else(|| SnapshotError::UnknownColumn {
+                    kind,
+                    name: name.clone(),
+                })?;
+            column.decode(kind, bytes, rows)?;
         }
         Ok(())
     }

@@ -1,12 +1,12 @@
-//! The seed's measurements (section 3.2): deformation, energy, momentum, angular momentum.
+//! The thesis's measurements (section 3.2): deformation, energy, momentum, angular momentum.
 //!
-//! They are computed in the world's own scalar, as the seed computed them in float and
+//! They are computed in the world's own scalar, as the thesis computed them in float and
 //! double, and read the state without changing it. Float sums follow storage order.
 
 use crate::{Scalar, Vec3, World};
 
 impl<S: Scalar> World<S> {
-    /// The seed's deformation `d`: the mean over springs of `(|x_a - x_b| - l) / l`, signed, so
+    /// The thesis's deformation `d`: the mean over springs of `(|x_a - x_b| - l) / l`, signed, so
     /// stretched and compressed springs can cancel. Zero for no springs.
     pub fn deformation(&self) -> S {
         self.mean_strain(|strain| strain)

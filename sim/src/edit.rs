@@ -63,7 +63,7 @@ impl<S: Scalar> World<S> {
 
     /// Rearranges node storage into the order given, which must list every live node once.
     /// Ids, the hash and (for fixed point) every future state are unchanged: this is how the
-    /// seed's "mask" test permutes a world.
+    /// thesis's "mask" test permutes a world.
     pub fn reorder_nodes(&mut self, order: &[NodeId]) -> Result<(), Error> {
         let slots = permutation("nodes", order, self.nodes.len(), |id| self.nodes.slot(id))?;
         let ends = self.spring_end_ids();

@@ -1,4 +1,4 @@
-//! What happened during a step, readable after it (the seed's listeners), in canonical order.
+//! What happened during a step, readable after it (the thesis's listeners), in canonical order.
 
 use crate::{NodeId, SpringId, StructureId};
 
@@ -34,7 +34,7 @@ pub struct Split {
 /// The events of the last step, plus those of edits made since it; cleared when a step begins.
 /// Each list is in a canonical order (by id), the same on every peer.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
-pub struct Events {
+pub struct StepEvents {
     /// Node pairs in contact, by `(a, b)`.
     pub contacts: Vec<Contact>,
     /// Springs broken, by spring id.
@@ -43,7 +43,7 @@ pub struct Events {
     pub splits: Vec<Split>,
 }
 
-impl Events {
+impl StepEvents {
     pub(crate) fn clear(&mut self) {
         self.contacts.clear();
         self.breaks.clear();

@@ -1,4 +1,4 @@
-//! The seed's five experiments (its section 3.2), as functions returning their measurements,
+//! The thesis's five experiments (its section 3.2), as functions returning their measurements,
 //! so the `experiments` example can plot them and tests can assert their outcomes.
 
 use crate::scenarios::{PipelineFor, satellite};
@@ -7,10 +7,10 @@ use crate::{
     World,
 };
 
-/// Which integrator an experiment runs with: the seed's, or ours.
+/// Which integrator an experiment runs with: the thesis's, or ours.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Integrator {
-    /// The seed's explicit Euler.
+    /// The thesis's explicit Euler.
     Explicit,
     /// Symplectic Euler, the default.
     Symplectic,
@@ -20,7 +20,7 @@ impl Integrator {
     /// The pipeline builder for this integrator.
     pub fn pipeline<S: Scalar>(self) -> PipelineFor<S> {
         match self {
-            Integrator::Explicit => Pipeline::seed,
+            Integrator::Explicit => Pipeline::thesis,
             Integrator::Symplectic => Pipeline::standard,
         }
     }
@@ -74,14 +74,14 @@ pub struct ConservationRow {
     pub l: [f64; 3],
 }
 
-/// The times of the seed's Table 3.1.
+/// The times of the thesis's Table 3.1.
 pub const TABLE_TIMES: [f64; 21] = [
     0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5,
     20.0, 40.0, 60.0,
 ];
 
 /// Experiment 2: an 18-node body (a 3×3 face, two layers, face diagonals) whose two opposite
-/// edges start with opposite velocities (E = 200, p = 0); steps of 0.05 s as in the seed.
+/// edges start with opposite velocities (E = 200, p = 0); steps of 0.05 s as in the thesis.
 /// Returns a row every step up to 60 s.
 pub fn conservation<S: Scalar>(
     integrator: Integrator,
@@ -123,7 +123,7 @@ pub type EndCentres = (f64, [f64; 3], [f64; 3]);
 pub fn rotation<S: Scalar>(integrator: Integrator) -> Result<Vec<EndCentres>, Error> {
     let mut world = World::new(fx::<S>(0.05))?;
     // Undamped: with internal damping, spin about the long (least-inertia) axis decays into a
-    // tumble end over end, the Explorer 1 effect; the seed's run shows the gyroscope instead.
+    // tumble end over end, the Explorer 1 effect; the thesis's run shows the gyroscope instead.
     let springs = SpringParams::new(fx(100.0), S::ZERO);
     let bar = world
         .add_lattice(&Lattice::new([3, 3, 10], S::ONE, S::ONE, springs).braced(Bracing::Both))?;
@@ -178,7 +178,7 @@ pub struct MaskResult {
 
 /// Experiment 4: a cube falling onto the edge of a massive anchored plate, its storage order
 /// permuted by each mask (a specified shuffle of nodes and structures); after 180 steps of
-/// 0.01 s (the seed's 0.05 s lets a falling node pass a contact in one step), the same node's
+/// 0.01 s (the thesis's 0.05 s lets a falling node pass a contact in one step), the same node's
 /// position and velocity, and the hash.
 pub fn determinism<S: Scalar>(
     integrator: Integrator,

@@ -1,7 +1,7 @@
 //! Stable ids for nodes, springs and structures, and the table that finds their storage slot.
 //!
 //! Ids are handed out in increasing order and never reused, so a handle to a removed node
-//! answers "gone" forever instead of silently pointing at a newcomer (the seed's views).
+//! answers "gone" forever instead of silently pointing at a newcomer (the thesis's views).
 //! Ids, not storage slots, define the canonical order the hash and snapshots use.
 
 use serde::{Deserialize, Serialize};

@@ -21,6 +21,19 @@
 //! println!("hash after one second: {:016x}", sim.state_hash());
 //! # Ok::<(), springlock_sim::Error>(())
 //! ```
+//!
+//! # Features
+//!
+//! Both are off by default; a game needs neither.
+//!
+//! - `fixtures`: test kit for tests, benches and tooling. The reference scenes
+//!   (`scenarios`, whose hashes the golden tests pin), `Perturb` (an effect that makes one
+//!   peer deliberately desync by one ulp, to test that desyncs are caught and traced) and
+//!   `exact` (the exact integer roots behind [`Fixed`]).
+//! - `experiments`: the thesis's five experiments (`experiments`), as functions returning
+//!   their measurements. Enables `fixtures`.
+
+#![cfg_attr(docsrs, feature(doc_cfg))]
 
 pub mod broad_phase;
 mod build;
@@ -30,11 +43,15 @@ mod diff;
 mod edit;
 mod error;
 mod events;
+#[cfg(feature = "experiments")]
+#[cfg_attr(docsrs, doc(cfg(feature = "experiments")))]
 pub mod experiments;
 mod hash;
 mod ids;
 mod nodes;
 mod scalar;
+#[cfg(feature = "fixtures")]
+#[cfg_attr(docsrs, doc(cfg(feature = "fixtures")))]
 pub mod scenarios;
 mod simulation;
 mod snapshot;
@@ -48,16 +65,19 @@ mod world;
 pub use build::{Bracing, Lattice, LatticeNodes, Rotation};
 pub use columns::{Column, ColumnValue};
 pub use diff::Difference;
-pub use error::Error;
-pub use events::{Break, Contact, Events, Split};
+pub use error::{Error, SnapshotError};
+pub use events::{Break, Contact, Split, StepEvents};
 pub use ids::{MAX_IDS, NodeId, SpringId, StructureId};
 pub use nodes::{Kinematics, Nodes};
 pub use scalar::{Fixed, Scalar};
 pub use simulation::Simulation;
 pub use snapshot::{MAX_SNAPSHOT_BYTES, SNAPSHOT_FORMAT, Snapshot};
 pub use springs::{SpringParams, Springs};
+#[cfg(feature = "fixtures")]
+#[cfg_attr(docsrs, doc(cfg(feature = "fixtures")))]
+pub use step::Perturb;
 pub use step::{
-    Collisions, Destruction, Effect, ExplicitEuler, ExternalForces, Gravity, Perturb, Pipeline,
+    Collisions, Destruction, Effect, ExplicitEuler, ExternalForces, Gravity, Pipeline,
     SpringForces, Stage, SymplecticEuler, pair_force,
 };
 pub use structures::Structures;
@@ -65,6 +85,8 @@ pub use vec3::Vec3;
 pub use world::{Node, World};
 
 /// The exact integer roots behind [`Fixed`]'s `sqrt`, `hypot3` and `recip`, for testing.
+#[cfg(feature = "fixtures")]
+#[cfg_attr(docsrs, doc(cfg(feature = "fixtures")))]
 pub mod exact {
     pub use crate::scalar::{isqrt_u128, recip_bits};
 }

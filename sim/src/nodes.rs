@@ -19,7 +19,7 @@ pub struct Nodes<S> {
     /// Kept beside `mass` so integrators multiply instead of divide.
     pub(crate) inv_mass: Vec<S>,
     pub(crate) radius: Vec<S>,
-    /// Anchored nodes ignore gravity (the seed anchors whole structures; a joined body may be
+    /// Anchored nodes ignore gravity (the thesis anchors whole structures; a joined body may be
     /// part anchored, like a cube resting on an anchored plate).
     pub(crate) anchored: Vec<bool>,
     pub(crate) structure: Vec<StructureId>,

@@ -36,7 +36,7 @@ impl<S: Scalar> Scenario<S> {
     }
 }
 
-/// Builds a scene's pipeline from its gravity: [`Pipeline::standard`] or [`Pipeline::seed`].
+/// Builds a scene's pipeline from its gravity: [`Pipeline::standard`] or [`Pipeline::thesis`].
 pub type PipelineFor<S> = fn(Vec3<S>) -> Pipeline<S>;
 
 /// A 3×3×3 cube settling under gravity (9.81 down y) on a heavy anchored 6×1×6 plate it is
@@ -67,7 +67,7 @@ pub fn cube_on_plate<S: Scalar>(pipeline: PipelineFor<S>) -> Result<Scenario<S>,
 }
 
 /// A 3×3×10 bar spun about its long axis by tangential pushes, then pushed sideways at both
-/// ends, in zero gravity (the seed's rotation experiment, scripted with external forces).
+/// ends, in zero gravity (the thesis's rotation experiment, scripted with external forces).
 pub fn spinning_bar<S: Scalar>(pipeline: PipelineFor<S>) -> Result<Scenario<S>, Error> {
     let mut world = World::new(S::from_ratio(1, 100))?;
     let springs = SpringParams::new(S::from_int(1000), S::from_int(2));
@@ -159,7 +159,7 @@ pub fn cube_on_plate_collision<S: Scalar>(
     ))
 }
 
-/// The seed's destruction experiment: a "satellite" of three boxes joined by the tools (a
+/// The thesis's destruction experiment: a "satellite" of three boxes joined by the tools (a
 /// 4×4×4 body between two 5×1×4 panels, breakable springs), and a much stiffer, heavier
 /// blade flying down at its centre (240 ticks per second, no gravity).
 pub fn satellite<S: Scalar>(pipeline: PipelineFor<S>) -> Result<Scenario<S>, Error> {

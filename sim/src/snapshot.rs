@@ -7,7 +7,10 @@
 use crate::columns::encoding;
 use crate::ids::IdTable;
 use crate::nodes::NodeRow;
-use crate::{Error, NodeId, Scalar, SpringId, SpringParams, StructureId, Vec3, World};
+use crate::{
+    Error, NodeId, Scalar, SnapshotError, SpringId, SpringParams, StructureId, Vec3, World,
+};
+use bincode::error::DecodeError;
 use serde::{Deserialize, Serialize};
 
 /// The version of the snapshot layout; bumped on every change to it.
@@ -57,18 +60,26 @@ impl<S: Scalar> Snapshot<S> {
     /// Reads [`Snapshot::to_bytes`] output; refuses oversized, truncated or trailing input.
     /// The content is checked when it is restored.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, Error> {
-        let bad = |e: String| Error::Snapshot(e);
         if bytes.len() > MAX_SNAPSHOT_BYTES {
-            return Err(bad(format!(
-                "{} bytes exceed the {MAX_SNAPSHOT_BYTES}-byte limit",
-                bytes.len()
-            )));
+            return Err(SnapshotError::TooLarge {
+                len: bytes.len(),
+                max: MAX_SNAPSHOT_BYTES,
+            }
+            .into());
         }
         let config = encoding().with_limit::<MAX_SNAPSHOT_BYTES>();
-        let (snap, used): (Self, usize) =
-            bincode::serde::decode_from_slice(bytes, config).map_err(|e| bad(e.to_string()))?;
+        let (snap, used): (Self, usize) = bincode::serde::decode_from_slice(bytes, config)
+            .map_err(|e| match e {
+                DecodeError::UnexpectedEnd { .. } => SnapshotError::Truncated,
+                e => SnapshotError::Undecodable {
+                    reason: e.to_string(),
+                },
+            })?;
         if used != bytes.len() {
-            return Err(bad(format!("{} trailing bytes", bytes.len() - used)));
+            return Err(SnapshotError::TrailingBytes {
+                count: bytes.len() - used,
+            }
+            .into());
         }
         Ok(snap)
     }
@@ -102,81 +113,73 @@ impl<S: Scalar> World<S> {
     }
 
     /// Replaces this world's state with the snapshot's. The snapshot must have been taken of a
-    /// world with the same columns attached. On error, nothing changes.
+    /// world with the same columns attached. Every node and spring passes the checks adding
+    /// it would; a failure is an [`Error::Snapshot`] naming the item. On error, nothing
+    /// changes.
     pub fn restore(&mut self, snap: &Snapshot<S>) -> Result<(), Error> {
-        let bad = |e: String| Error::Snapshot(e);
         if snap.format != SNAPSHOT_FORMAT {
-            return Err(bad(format!(
-                "format {} (this build reads {SNAPSHOT_FORMAT})",
-                snap.format
-            )));
+            return Err(SnapshotError::UnsupportedFormat {
+                found: snap.format,
+                supported: SNAPSHOT_FORMAT,
+            }
+            .into());
         }
         if snap.scalar != S::NAME {
-            return Err(bad(format!(
-                "taken with scalar {}, restoring into {}",
-                snap.scalar,
-                S::NAME
-            )));
+            return Err(SnapshotError::ScalarMismatch {
+                found: snap.scalar.clone(),
+                expected: S::NAME,
+            }
+            .into());
         }
-        let mut w = World::new(snap.dt)?;
+        // Built aside and swapped in at the end, so that on error nothing changes. Every item
+        // passes the same checks as when it was added (`check_node`, `check_spring`).
+        let mut w = World::new(snap.dt)
+            .map_err(|e| SnapshotError::InvalidTimeStep { cause: Box::new(e) })?;
         w.tick = snap.tick;
         let [node_ids, spring_ids, structure_ids] = snap.ids_issued;
-        let duplicate = |what: &str| bad(format!("{what} ids repeat or exceed the issued count"));
+        let inconsistent = |kind| SnapshotError::InconsistentIds { kind };
 
         w.structures.id = snap.structures.clone();
         w.structures.ids = IdTable::rebuild(&w.structures.id, structure_ids)
-            .ok_or_else(|| duplicate("structure"))?;
+            .ok_or_else(|| inconsistent("structure"))?;
 
         for &(id, row) in &snap.nodes {
-            w.structure_slot(row.structure)?;
-            crate::error::check(
-                row.mass > S::ZERO,
-                "mass",
-                row.mass,
-                "must be greater than 0",
-            )?;
-            crate::error::check(
-                row.radius >= S::ZERO,
-                "radius",
-                row.radius,
-                "must be at least 0",
-            )?;
+            w.check_node(&row).map_err(|e| SnapshotError::InvalidNode {
+                id,
+                cause: Box::new(e),
+            })?;
             w.nodes.push(id, row);
         }
-        w.nodes.ids = IdTable::rebuild(&w.nodes.id, node_ids).ok_or_else(|| duplicate("node"))?;
+        w.nodes.ids =
+            IdTable::rebuild(&w.nodes.id, node_ids).ok_or_else(|| inconsistent("node"))?;
 
         for row in &snap.springs {
-            let [a, b] = row.ends;
-            let (sa, sb) = (w.node_slot(a)?, w.node_slot(b)?);
-            if a == b {
-                return Err(Error::SelfSpring(a));
-            }
-            if w.nodes.structure[sa] != w.nodes.structure[sb] {
-                return Err(Error::CrossStructureSpring { a, b });
-            }
-            crate::error::check(
-                row.rest > S::ZERO,
-                "rest length",
-                row.rest,
-                "must be greater than 0",
-            )?;
-            row.params.validate()?;
+            let [sa, sb] = w
+                .check_spring(row.ends, row.rest, &row.params)
+                .map_err(|e| SnapshotError::InvalidSpring {
+                    id: row.id,
+                    cause: Box::new(e),
+                })?;
             w.springs
                 .push(row.id, [sa as u32, sb as u32], row.rest, row.params);
         }
         w.springs.ids =
-            IdTable::rebuild(&w.springs.id, spring_ids).ok_or_else(|| duplicate("spring"))?;
+            IdTable::rebuild(&w.springs.id, spring_ids).ok_or_else(|| inconsistent("spring"))?;
 
-        for &(id, _) in &snap.external {
-            w.node_slot(id)?;
+        for &(node, _) in &snap.external {
+            w.node_slot(node).map_err(|e| SnapshotError::InvalidForce {
+                node,
+                cause: Box::new(e),
+            })?;
         }
         w.external = snap.external.clone();
 
         w.node_columns = self.node_columns.clone();
-        w.node_columns.decode(&snap.node_columns, w.nodes.len())?;
+        w.node_columns
+            .decode("node", &snap.node_columns, w.nodes.len())?;
         w.structure_columns = self.structure_columns.clone();
         w.structure_columns
-            .decode(&snap.structure_columns, w.structures.len())?;
+            .decode("structure", &snap.structure_columns, w.structures.len())?;
         *self = w;
         Ok(())
     }

@@ -6,7 +6,7 @@ use crate::nodes::permute;
 use crate::{NodeId, Scalar, SpringId};
 use serde::{Deserialize, Serialize};
 
-/// How a spring behaves: the seed's `k` and `s`, and when it breaks.
+/// How a spring behaves: the thesis's `k` and `s`, and when it breaks.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(bound = "S: Scalar")]
 pub struct SpringParams<S> {

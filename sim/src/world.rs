@@ -2,7 +2,7 @@
 
 use crate::columns::{Column, ColumnValue, Columns};
 use crate::error::{Error, check};
-use crate::events::Events;
+use crate::events::StepEvents;
 use crate::nodes::NodeRow;
 use crate::{
     NodeId, Nodes, Scalar, SpringId, SpringParams, Springs, StructureId, Structures, Vec3,
@@ -54,7 +54,7 @@ pub struct World<S: Scalar> {
     /// Forces to apply in the next step only (player inputs), by node.
     pub(crate) external: Vec<(NodeId, Vec3<S>)>,
     /// What happened in the last step and the edits since; derived, so not part of the state.
-    pub(crate) events: Events,
+    pub(crate) events: StepEvents,
 }
 
 impl<S: Scalar> World<S> {
@@ -70,7 +70,7 @@ impl<S: Scalar> World<S> {
             node_columns: Columns::default(),
             structure_columns: Columns::default(),
             external: Vec::new(),
-            events: Events::default(),
+            events: StepEvents::default(),
         })
     }
 
@@ -99,7 +99,7 @@ impl<S: Scalar> World<S> {
         &self.structures
     }
     /// Contacts, breaks and splits of the last step (and of edits made since).
-    pub fn events(&self) -> &Events {
+    pub fn events(&self) -> &StepEvents {
         &self.events
     }
 
@@ -118,25 +118,6 @@ impl<S: Scalar> World<S> {
 
     /// Adds a node to `structure`.
     pub fn add_node(&mut self, structure: StructureId, node: Node<S>) -> Result<NodeId, Error> {
-        self.structure_slot(structure)?;
-        check(
-            node.mass > S::ZERO,
-            "mass",
-            node.mass,
-            "must be greater than 0",
-        )?;
-        check(
-            node.radius >= S::ZERO,
-            "radius",
-            node.radius,
-            "must be at least 0",
-        )?;
-        let slot = self.nodes.len();
-        let id = self
-            .nodes
-            .ids
-            .issue(slot)
-            .ok_or(Error::IdsExhausted("node"))?;
         let row = NodeRow {
             pos: node.pos,
             vel: node.vel,
@@ -145,6 +126,13 @@ impl<S: Scalar> World<S> {
             anchored: node.anchored,
             structure,
         };
+        self.check_node(&row)?;
+        let slot = self.nodes.len();
+        let id = self
+            .nodes
+            .ids
+            .issue(slot)
+            .ok_or(Error::IdsExhausted("node"))?;
         self.nodes.push(id, row);
         self.node_columns.push_default();
         Ok(id)
@@ -169,20 +157,7 @@ impl<S: Scalar> World<S> {
         rest: S,
         params: SpringParams<S>,
     ) -> Result<SpringId, Error> {
-        let (sa, sb) = (self.node_slot(a)?, self.node_slot(b)?);
-        if a == b {
-            return Err(Error::SelfSpring(a));
-        }
-        if self.nodes.structure[sa] != self.nodes.structure[sb] {
-            return Err(Error::CrossStructureSpring { a, b });
-        }
-        check(
-            rest > S::ZERO,
-            "rest length",
-            rest,
-            "must be greater than 0",
-        )?;
-        params.validate()?;
+        let [sa, sb] = self.check_spring([a, b], rest, &params)?;
         let slot = self.springs.len();
         let id = self
             .springs
@@ -329,10 +304,50 @@ impl<S: Scalar> World<S> {
         Ok(&self.structure_columns.get(key)?[self.structure_slot(id)?])
     }
 
+    /// The checks every node passes to enter the world, added or restored: its structure
+    /// exists, and its mass and radius are valid (see [`check_node_attributes`]).
+    pub(crate) fn check_node(&self, row: &NodeRow<S>) -> Result<(), Error> {
+        self.structure_slot(row.structure)?;
+        check_node_attributes(row.mass, row.radius)
+    }
+
+    /// The checks every spring passes to enter the world, added or restored: its ends exist,
+    /// are two nodes of one structure, and its rest length and parameters are valid. Returns
+    /// the ends' storage slots.
+    pub(crate) fn check_spring(
+        &self,
+        [a, b]: [NodeId; 2],
+        rest: S,
+        params: &SpringParams<S>,
+    ) -> Result<[usize; 2], Error> {
+        let (sa, sb) = (self.node_slot(a)?, self.node_slot(b)?);
+        if a == b {
+            return Err(Error::SelfSpring(a));
+        }
+        if self.nodes.structure[sa] != self.nodes.structure[sb] {
+            return Err(Error::CrossStructureSpring { a, b });
+        }
+        check(
+            rest > S::ZERO,
+            "rest length",
+            rest,
+            "must be greater than 0",
+        )?;
+        params.validate()?;
+        Ok([sa, sb])
+    }
+
     pub(crate) fn node_slot(&self, id: NodeId) -> Result<usize, Error> {
         self.nodes.slot(id).ok_or(Error::NodeGone(id))
     }
     pub(crate) fn structure_slot(&self, id: StructureId) -> Result<usize, Error> {
         self.structures.slot(id).ok_or(Error::StructureGone(id))
     }
+}
+
+/// A node's own attributes: mass greater than zero, radius at least zero. Part of
+/// [`World::check_node`]; on its own for builders that check before adding anything.
+pub(crate) fn check_node_attributes<S: Scalar>(mass: S, radius: S) -> Result<(), Error> {
+    check(mass > S::ZERO, "mass", mass, "must be greater than 0")?;
+    check(radius >= S::ZERO, "radius", radius, "must be at least 0")
 }

@@ -1,8 +1,8 @@
 //! Invalid parameters and stale handles give clear errors, never panics, and change nothing.
 
 use springlock_sim::{
-    Error, Fixed, Lattice, Node, NodeId, Rotation, Scalar, SpringId, SpringParams, StructureId,
-    Vec3, World,
+    Error, Fixed, Lattice, Node, NodeId, Rotation, Scalar, SnapshotError, SpringId, SpringParams,
+    StructureId, Vec3, World,
 };
 
 fn fx(n: i32) -> Fixed {
@@ -199,13 +199,17 @@ fn joins_need_two_structures_and_a_close_pair() {
     let b = w
         .add_lattice(&Lattice::new([2, 2, 2], fx(1), fx(1), springs()).at(Vec3::from_int(10, 0, 0)))
         .unwrap();
-    invalid(
+    assert_eq!(
         w.join(a.structure, a.structure, fx(1), springs()),
-        "structures to join",
+        Err(Error::SelfJoin(a.structure))
     );
-    invalid(
+    assert_eq!(
         w.join(a.structure, b.structure, fx(1), springs()),
-        "join distance",
+        Err(Error::NothingToJoin {
+            into: a.structure,
+            from: b.structure,
+            max_distance: "1".into(),
+        })
     );
     invalid(
         w.join(a.structure, b.structure, fx(0), springs()),
@@ -233,5 +237,13 @@ fn errors_read_well() {
     let s = w.add_structure().unwrap();
     let e = w.add_node(s, Node::new(Vec3::ZERO, fx(-3))).unwrap_err();
     assert_eq!(e.to_string(), "invalid mass: -3 (must be greater than 0)");
+    let e = Error::Snapshot(SnapshotError::InvalidNode {
+        id: NodeId(3),
+        cause: Box::new(e),
+    });
+    assert_eq!(
+        e.to_string(),
+        "snapshot: node n3: invalid mass: -3 (must be greater than 0)"
+    );
     assert_eq!(Fixed::NAME, "fixed");
 }

@@ -1,4 +1,4 @@
-//! The seed's experiments reach the outcomes the seed expected (and ours improves on).
+//! The thesis's experiments reach the outcomes the thesis expected (and ours improves on).
 
 use springlock_sim::Fixed;
 use springlock_sim::experiments::{self, Integrator};
@@ -55,7 +55,7 @@ fn symplectic_euler_keeps_energy_in_a_band_and_momentum_at_zero() {
 }
 
 #[test]
-fn explicit_euler_at_the_seeds_step_gains_energy() {
+fn explicit_euler_at_the_thesis_step_gains_energy() {
     let rows = experiments::conservation::<Fixed>(Integrator::Explicit, 0.0).unwrap();
     assert!(rows[9].e > 1000.0, "E at 0.5 s: {}", rows[9].e);
 }
@@ -91,7 +91,7 @@ fn the_falling_cube_stops_on_the_edge_and_fixed_point_masks_agree_to_the_bit() {
     let floats = experiments::determinism::<f32>(Integrator::Symplectic, &masks).unwrap();
     assert!(
         floats.windows(2).any(|w| w[0].position != w[1].position),
-        "f32 drifts with the mask, as the seed found"
+        "f32 drifts with the mask, as the thesis found"
     );
     let close = floats
         .iter()

@@ -51,9 +51,9 @@ fn spinning_bar_pushed_by_external_forces() {
 }
 
 #[test]
-fn spinning_bar_under_the_seeds_explicit_euler() {
+fn spinning_bar_under_the_thesis_explicit_euler() {
     assert_eq!(
-        hashes_at(spinning_bar, Pipeline::seed, &[100]),
+        hashes_at(spinning_bar, Pipeline::thesis, &[100]),
         ["100:44b58c92ba7f5bba"]
     );
 }

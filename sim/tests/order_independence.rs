@@ -1,4 +1,4 @@
-//! The seed's "mask" test: permuting the storage order of nodes, springs and structures must
+//! The thesis's "mask" test: permuting the storage order of nodes, springs and structures must
 //! not change a fixed-point world's hash, now or after any number of steps.
 
 mod common;
@@ -53,8 +53,8 @@ fn permuted_spinning_bar_with_inputs_hashes_alike_every_step() {
 
 #[test]
 fn reshuffling_mid_run_keeps_the_future() {
-    let mut reference = cube_on_plate::<Fixed>(Pipeline::seed).unwrap();
-    let mut scene = cube_on_plate::<Fixed>(Pipeline::seed).unwrap();
+    let mut reference = cube_on_plate::<Fixed>(Pipeline::thesis).unwrap();
+    let mut scene = cube_on_plate::<Fixed>(Pipeline::thesis).unwrap();
     for tick in 0..300u64 {
         if tick % 50 == 7 {
             shuffle_storage(scene.sim.world_mut(), tick);

@@ -1,5 +1,5 @@
 //! Physics sanity: pair forces cancel, momentum holds, deformation relaxes, and the
-//! integrators' stability matches what the seed's weakness and our fix predict.
+//! integrators' stability matches what the thesis's weakness and our fix predict.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -137,7 +137,7 @@ fn energy_growth(bracing: Bracing, x: f64, pipeline: fn(Vec3<Fixed>) -> Pipeline
 fn explicit_euler_blows_up_where_symplectic_euler_holds() {
     for bracing in [Bracing::FaceDiagonals, Bracing::Both] {
         let symplectic = energy_growth(bracing, 0.4, Pipeline::standard);
-        let explicit = energy_growth(bracing, 0.4, Pipeline::seed);
+        let explicit = energy_growth(bracing, 0.4, Pipeline::thesis);
         assert!(
             symplectic < 1.2,
             "{bracing:?}: symplectic energy grew {symplectic}x"
@@ -197,7 +197,7 @@ fn explicit_euler_moves_with_the_old_velocity_symplectic_with_the_new() {
         )
     };
     assert_eq!(
-        run(Pipeline::seed(Vec3::ZERO)),
+        run(Pipeline::thesis(Vec3::ZERO)),
         (Fixed::from_int(1), Fixed::from_int(3))
     );
     assert_eq!(

@@ -6,7 +6,7 @@ use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use springlock_sim::scenarios::{cube_on_plate, spinning_bar};
-use springlock_sim::{Error, Fixed, Pipeline, Snapshot};
+use springlock_sim::{Error, Fixed, NodeId, Pipeline, Scalar, Snapshot, SnapshotError};
 
 #[test]
 fn restored_at_a_random_tick_continues_identically_for_500_steps() {
@@ -79,26 +79,30 @@ fn snapshot_bytes() -> Vec<u8> {
 fn truncated_or_padded_bytes_are_refused() {
     let bytes = snapshot_bytes();
     for cut in [0, 1, 8, bytes.len() / 2, bytes.len() - 1] {
-        assert!(matches!(
+        assert_eq!(
             Snapshot::<Fixed>::from_bytes(&bytes[..cut]),
-            Err(Error::Snapshot(_))
-        ));
+            Err(Error::Snapshot(SnapshotError::Truncated)),
+            "cut at {cut}"
+        );
     }
     let mut padded = bytes.clone();
     padded.push(0);
-    assert!(matches!(
+    assert_eq!(
         Snapshot::<Fixed>::from_bytes(&padded),
-        Err(Error::Snapshot(_))
-    ));
+        Err(Error::Snapshot(SnapshotError::TrailingBytes { count: 1 }))
+    );
 }
 
 #[test]
 fn oversized_input_is_refused_before_decoding() {
     let huge = vec![0u8; springlock_sim::MAX_SNAPSHOT_BYTES + 1];
-    assert!(matches!(
+    assert_eq!(
         Snapshot::<Fixed>::from_bytes(&huge),
-        Err(Error::Snapshot(_))
-    ));
+        Err(Error::Snapshot(SnapshotError::TooLarge {
+            len: huge.len(),
+            max: springlock_sim::MAX_SNAPSHOT_BYTES
+        }))
+    );
 }
 
 #[test]
@@ -106,7 +110,14 @@ fn a_hostile_length_prefix_does_not_allocate_or_panic() {
     // format 1, scalar name claiming 2^60 bytes.
     let mut bytes = 1u32.to_le_bytes().to_vec();
     bytes.extend((1u64 << 60).to_le_bytes());
-    assert!(Snapshot::<Fixed>::from_bytes(&bytes).is_err());
+    assert!(
+        matches!(
+            Snapshot::<Fixed>::from_bytes(&bytes),
+            Err(Error::Snapshot(SnapshotError::Undecodable { .. }))
+        ),
+        "{:?}",
+        Snapshot::<Fixed>::from_bytes(&bytes)
+    );
 }
 
 #[test]
@@ -116,14 +127,97 @@ fn a_snapshot_of_another_scalar_is_refused() {
         .sim
         .snapshot()
         .to_bytes();
-    let err = match Snapshot::<Fixed>::from_bytes(&floats) {
-        Ok(snap) => cube_on_plate::<Fixed>(Pipeline::standard)
-            .unwrap()
-            .sim
-            .restore(&snap),
-        Err(e) => Err(e),
+    // The layouts match (both scalars are eight bytes), so the bytes read; the restore refuses.
+    let snap = Snapshot::<Fixed>::from_bytes(&floats).unwrap();
+    let err = cube_on_plate::<Fixed>(Pipeline::standard)
+        .unwrap()
+        .sim
+        .restore(&snap);
+    assert_eq!(
+        err,
+        Err(Error::Snapshot(SnapshotError::ScalarMismatch {
+            found: f64::NAME.into(),
+            expected: Fixed::NAME
+        }))
+    );
+}
+
+/// A snapshot whose content was edited through serde (as a hostile peer could), to `edit`.
+fn edited_snapshot(edit: impl FnOnce(&mut serde_json::Value)) -> Snapshot<Fixed> {
+    let mut scene = cube_on_plate::<Fixed>(Pipeline::standard).unwrap();
+    scene.run_to(10);
+    let mut json = serde_json::to_value(scene.sim.snapshot()).unwrap();
+    edit(&mut json);
+    serde_json::from_value(json).unwrap()
+}
+
+#[test]
+fn an_invalid_item_is_refused_by_the_checks_adding_it_makes() {
+    let mut scene = spinning_bar::<Fixed>(Pipeline::standard).unwrap();
+    let before = scene.sim.state_hash();
+    let mut refused = |snap: Snapshot<Fixed>| {
+        let err = scene.sim.restore(&snap).unwrap_err();
+        assert_eq!(
+            scene.sim.state_hash(),
+            before,
+            "a failed restore changes nothing"
+        );
+        match err {
+            Error::Snapshot(e) => e,
+            other => panic!("not a snapshot error: {other:?}"),
+        }
     };
-    assert!(matches!(err, Err(Error::Snapshot(_))), "{err:?}");
+
+    let mut node = NodeId(u32::MAX);
+    let bad_mass = edited_snapshot(|j| {
+        node = serde_json::from_value(j["nodes"][3][0].clone()).unwrap();
+        j["nodes"][3][1]["mass"] = 0.into();
+    });
+    match refused(bad_mass) {
+        SnapshotError::InvalidNode { id, cause } => {
+            assert_eq!(id, node);
+            assert!(
+                matches!(*cause, Error::InvalidParameter { name: "mass", .. }),
+                "{cause}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+
+    let self_spring = edited_snapshot(|j| {
+        let a = j["springs"][0]["ends"][0].clone();
+        j["springs"][0]["ends"][1] = a;
+    });
+    match refused(self_spring) {
+        SnapshotError::InvalidSpring { cause, .. } => {
+            assert!(matches!(*cause, Error::SelfSpring(_)), "{cause}");
+        }
+        other => panic!("{other:?}"),
+    }
+
+    let bad_stiffness = edited_snapshot(|j| j["springs"][2]["params"]["stiffness"] = (-1).into());
+    match refused(bad_stiffness) {
+        SnapshotError::InvalidSpring { cause, .. } => assert!(
+            matches!(
+                *cause,
+                Error::InvalidParameter {
+                    name: "stiffness",
+                    ..
+                }
+            ),
+            "{cause}"
+        ),
+        other => panic!("{other:?}"),
+    }
+
+    let bad_format = edited_snapshot(|j| j["format"] = 99.into());
+    assert_eq!(
+        refused(bad_format),
+        SnapshotError::UnsupportedFormat {
+            found: 99,
+            supported: springlock_sim::SNAPSHOT_FORMAT
+        }
+    );
 }
 
 proptest! {

@@ -30,7 +30,7 @@ fn expected_springs([a, b, c]: [usize; 3], bracing: Bracing) -> usize {
 }
 
 #[test]
-fn lattices_have_the_seeds_springs() {
+fn lattices_have_the_thesis_springs() {
     for dims in [[1, 1, 1], [2, 1, 1], [3, 3, 3], [3, 3, 2], [4, 2, 5]] {
         for bracing in [
             Bracing::None,

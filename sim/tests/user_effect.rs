@@ -1,12 +1,12 @@
 //! A user's own effect, written outside the crate, with its own per-node and per-structure
-//! data: the seed's promise that modules bring their storage.
+//! data: the thesis's promise that modules bring their storage.
 
 mod common;
 
 use serde::{Deserialize, Serialize};
 use springlock_sim::{
-    Column, Effect, Error, Fixed, Lattice, NodeId, Pipeline, Scalar, Simulation, SpringParams,
-    Stage, Vec3, World,
+    Column, Effect, Error, Fixed, Lattice, NodeId, Pipeline, Scalar, Simulation, SnapshotError,
+    SpringParams, Stage, Vec3, World,
 };
 
 /// Heat each node has absorbed: the sum of |force| it felt, one value per node.
@@ -177,7 +177,14 @@ fn a_snapshot_needs_the_same_columns() {
     let snap = sim.snapshot();
     let mut plain = springlock_sim::scenarios::cube_on_plate::<Fixed>(Pipeline::standard).unwrap();
     let before = plain.sim.state_hash();
-    assert!(matches!(plain.sim.restore(&snap), Err(Error::Snapshot(_))));
+    assert_eq!(
+        plain.sim.restore(&snap),
+        Err(Error::Snapshot(SnapshotError::ColumnCount {
+            kind: "node",
+            found: 1,
+            attached: 0
+        }))
+    );
     assert_eq!(
         plain.sim.state_hash(),
         before,
@@ -206,12 +213,11 @@ fn an_effect_out_of_stage_order_is_refused() {
     let err = pipeline
         .push(Box::new(springlock_sim::SpringForces))
         .unwrap_err();
-    assert!(
-        matches!(
-            err,
-            Error::InvalidParameter { .. } | Error::EffectOrder { .. }
-        ),
-        "{err}"
+    assert_eq!(
+        err,
+        Error::EffectExists {
+            name: "springs".into()
+        }
     );
     assert_eq!(
         pipeline.names().collect::<Vec<_>>(),

@@ -3,7 +3,7 @@
 //! Prints the matches and clients held, messages per second, bytes per player per tick, the
 //! delay from a tick's scheduled time to its frame's arrival (p50, p99, max), frames lost,
 //! and the server's CPU use. The server runs on its own runtime threads (named
-//! `relay-worker`), so its CPU time is read apart from the clients' from /proc.
+//! `relay-worker`), so its CPU time is read apart from the clients' (Linux only).
 //!
 //! A tick's scheduled time is estimated per client as the earliest arrival minus its ticks'
 //! periods: the delay reported is how much later than the best case a frame arrived.
@@ -11,9 +11,11 @@
 use anyhow::Context;
 use clap::Parser;
 use futures_util::{SinkExt, StreamExt};
-use springlock_net::{ClientCodec, ClientMsg, PROTOCOL_VERSION, ServerMsg, Tick, encoded_len};
-use springlock_server::room::RoomConfig;
-use springlock_server::{ServerConfig, Stats, auth};
+use hdrhistogram::Histogram;
+use springlock_net::{
+    ClientCodec, ClientMsg, PROTOCOL_VERSION, ServerMsg, Tick, Token, encoded_len,
+};
+use springlock_server::{MatchConfig, ServerConfig, Stats};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
@@ -65,10 +67,10 @@ fn main() -> anyhow::Result<()> {
         .enable_all()
         .build()?;
     let mut config = ServerConfig::new(SECRET);
-    config.room = RoomConfig {
+    config.matches = MatchConfig {
         tick_rate: args.rate,
         start_players: args.players,
-        ..RoomConfig::default()
+        ..MatchConfig::default()
     };
     config.stats_every = None;
     config.max_connections = args.matches * usize::from(args.players) + 16;
@@ -118,7 +120,8 @@ fn main() -> anyhow::Result<()> {
     let stats: Arc<Stats> = server_rt.block_on(server)?;
 
     let period = Duration::from_secs_f64(1.0 / f64::from(args.rate));
-    let mut delays = Vec::new();
+    // Delays in microseconds, up to a minute, to three significant digits.
+    let mut delays = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3)?;
     let (mut frames, mut lost) = (0u64, 0u64);
     for c in clients {
         let seen = client_rt.block_on(c)?.context("a client failed")?;
@@ -126,20 +129,13 @@ fn main() -> anyhow::Result<()> {
         frames += seen.arrivals.len() as u64;
         let base = seen.arrivals.iter().map(|&(t, at)| at - period * t).min();
         if let Some(base) = base {
-            delays.extend(
-                seen.arrivals
-                    .iter()
-                    .map(|&(t, at)| at.duration_since(base + period * t)),
-            );
+            for &(t, at) in &seen.arrivals {
+                let delay = at.duration_since(base + period * t).as_micros() as u64;
+                delays.saturating_record(delay.max(1));
+            }
         }
     }
-    delays.sort();
-    let pct = |p: f64| {
-        delays
-            .get(((delays.len() as f64 * p) as usize).min(delays.len().saturating_sub(1)))
-            .copied()
-            .unwrap_or_default()
-    };
+    let ms = |us: u64| us as f64 / 1e3;
     let idle_up = encoded_len(&ClientMsg::Input {
         tick: Tick(1000),
         forces: vec![],
@@ -161,9 +157,9 @@ fn main() -> anyhow::Result<()> {
     );
     println!(
         "frame delay after its scheduled time: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms over {} frames; lost frames: {lost}",
-        pct(0.50).as_secs_f64() * 1e3,
-        pct(0.99).as_secs_f64() * 1e3,
-        delays.last().copied().unwrap_or_default().as_secs_f64() * 1e3,
+        ms(delays.value_at_quantile(0.50)),
+        ms(delays.value_at_quantile(0.99)),
+        ms(delays.max()),
         delays.len(),
     );
     println!(
@@ -189,7 +185,7 @@ async fn client(
     let mut wire = Framed::new(stream, ClientCodec::default());
     let hello = ClientMsg::Hello {
         protocol: PROTOCOL_VERSION,
-        token: auth::mint(SECRET, &match_id),
+        token: Token::mint(SECRET, &match_id),
         match_id,
         name: format!("bot-{p}"),
         settings: Vec::new(),
@@ -229,26 +225,21 @@ async fn client(
 }
 
 /// CPU seconds used so far by the server's worker threads.
+#[cfg(target_os = "linux")]
 fn server_cpu() -> anyhow::Result<f64> {
-    let ticks_per_second = 100.0; // USER_HZ on Linux
+    let ticks_per_second = procfs::ticks_per_second() as f64;
     let mut total = 0.0;
-    for task in std::fs::read_dir("/proc/self/task")? {
-        let dir = task?.path();
-        let comm = std::fs::read_to_string(dir.join("comm")).unwrap_or_default();
-        if !comm.starts_with("relay-worker") {
-            continue;
+    for task in procfs::process::Process::myself()?.tasks()? {
+        let stat = task?.stat()?;
+        if stat.comm.starts_with("relay-worker") {
+            total += (stat.utime + stat.stime) as f64 / ticks_per_second;
         }
-        let stat = std::fs::read_to_string(dir.join("stat"))?;
-        let after_name = stat
-            .rsplit_once(')')
-            .map(|(_, rest)| rest)
-            .unwrap_or_default();
-        let fields: Vec<&str> = after_name.split_whitespace().collect();
-        let (utime, stime): (f64, f64) = (
-            fields.get(11).unwrap_or(&"0").parse()?,
-            fields.get(12).unwrap_or(&"0").parse()?,
-        );
-        total += (utime + stime) / ticks_per_second;
     }
     Ok(total)
+}
+
+/// Per-thread CPU time is read from Linux's /proc only.
+#[cfg(not(target_os = "linux"))]
+fn server_cpu() -> anyhow::Result<f64> {
+    anyhow::bail!("the server's CPU time is measured on Linux only")
 }

@@ -3,10 +3,9 @@
 
 use futures_util::{SinkExt, StreamExt};
 use springlock_net::{
-    ClientCodec, ClientMsg, PROTOCOL_VERSION, PlayerId, ServerMsg, Tick, Welcome,
+    ClientCodec, ClientMsg, PROTOCOL_VERSION, PlayerId, ServerMsg, Tick, Token, Welcome,
 };
-use springlock_server::room::RoomConfig;
-use springlock_server::{ServerConfig, Stats, auth};
+use springlock_server::{MatchConfig, ServerConfig, Stats};
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
@@ -34,11 +33,11 @@ impl TestServer {
 /// A fast-ticking configuration (100 Hz) for tests.
 pub fn config() -> ServerConfig {
     let mut c = ServerConfig::new(SECRET);
-    c.room = RoomConfig {
+    c.matches = MatchConfig {
         tick_rate: 100,
         start_players: 2,
         rejoin_grace: 300,
-        ..RoomConfig::default()
+        ..MatchConfig::default()
     };
     c.handshake_timeout = Duration::from_millis(300);
     c.write_timeout = Duration::from_millis(500);
@@ -66,7 +65,7 @@ pub fn hello(match_id: &str, name: &str, rejoin: Option<PlayerId>) -> ClientMsg 
     ClientMsg::Hello {
         protocol: PROTOCOL_VERSION,
         match_id: match_id.into(),
-        token: auth::mint(SECRET, match_id),
+        token: Token::mint(SECRET, match_id),
         name: name.into(),
         settings: b"settings".to_vec(),
         rejoin,

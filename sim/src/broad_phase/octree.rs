@@ -1,4 +1,4 @@
-//! The seed's octree, over grid cells: space is split in eight until a box holds few nodes.
+//! The thesis's octree, over grid cells: space is split in eight until a box holds few nodes.
 
 use super::{BroadPhase, cells, neighbours};
 use crate::{Scalar, Vec3};

@@ -8,7 +8,7 @@ impl<S: Scalar> World<S> {
     /// every pair of their nodes at most `max_distance` apart. `into` keeps its id and its
     /// structure-column values; `from` is gone afterwards. Pairs are visited in id order, so
     /// the new spring ids do not depend on storage order. Fails, changing nothing, if no pair
-    /// is close enough: the result would not be one connected body.
+    /// is close enough ([`Error::NothingToJoin`]): the result would not be one connected body.
     ///
     /// Compares every pair (n·m work): a modelling tool, not for the step.
     pub fn join(
@@ -19,12 +19,9 @@ impl<S: Scalar> World<S> {
         params: SpringParams<S>,
     ) -> Result<Vec<SpringId>, Error> {
         let (a, b) = (self.nodes_of(into)?, self.nodes_of(from)?);
-        check(
-            into != from,
-            "structures to join",
-            from,
-            "must be two different structures",
-        )?;
+        if into == from {
+            return Err(Error::SelfJoin(into));
+        }
         check(
             max_distance > S::ZERO,
             "join distance",
@@ -41,12 +38,13 @@ impl<S: Scalar> World<S> {
                 }
             }
         }
-        check(
-            !pairs.is_empty(),
-            "join distance",
-            max_distance,
-            "no node pairs are that close",
-        )?;
+        if pairs.is_empty() {
+            return Err(Error::NothingToJoin {
+                into,
+                from,
+                max_distance: max_distance.to_string(),
+            });
+        }
         self.merge_structures(into, from);
         pairs
             .into_iter()

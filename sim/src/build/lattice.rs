@@ -3,7 +3,7 @@
 use crate::error::{Error, check};
 use crate::{Node, NodeId, Scalar, SpringParams, StructureId, Vec3, World};
 
-/// Which structural springs brace each cube of a lattice, besides its edges (the seed offers
+/// Which structural springs brace each cube of a lattice, besides its edges (the thesis offers
 /// face or body diagonals; both together give 13 springs per inner node).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Bracing {
@@ -160,18 +160,7 @@ impl<S: Scalar> World<S> {
             lattice.spacing,
             "must be greater than 0",
         )?;
-        check(
-            lattice.node_mass > S::ZERO,
-            "mass",
-            lattice.node_mass,
-            "must be greater than 0",
-        )?;
-        check(
-            lattice.node_radius >= S::ZERO,
-            "radius",
-            lattice.node_radius,
-            "must be at least 0",
-        )?;
+        crate::world::check_node_attributes(lattice.node_mass, lattice.node_radius)?;
         lattice.springs.validate()?;
 
         let structure = self.add_structure()?;

@@ -1,4 +1,4 @@
-//! Modelling tools (the seed's `StructureHelper` and `NodeHelper`): generate lattices, move
+//! Modelling tools (the thesis's `StructureHelper` and `NodeHelper`): generate lattices, move
 //! and rotate nodes, join structures, fix a deformed shape as the new rest shape.
 //!
 //! Every tool visits nodes in id order, so what it creates (and the ids it issues) does not

@@ -14,7 +14,8 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 /// - `*` rounds toward negative infinity (as `fixed` does), so `-(a * b)` and `(-a) * b` may
 ///   differ by one ulp: compute a pair force once and apply it as `+f` and `-f`;
 /// - [`Scalar::sqrt`], [`Scalar::hypot3`] and [`Scalar::recip`] return the floor of the exact
-///   real result, computed in integers (see [`isqrt_u128`] and [`recip_bits`]).
+///   real result, computed in integers (by `isqrt_u128` and `recip_bits`, exposed for tests in
+///   `exact` with the `fixtures` feature).
 ///
 /// It serialises as its raw `i64` bits, so a snapshot restores it exactly.
 #[derive(Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]

@@ -1,4 +1,4 @@
-//! `f32` and `f64` as scalars: the seed's own number types, not deterministic across orders.
+//! `f32` and `f64` as scalars: the thesis's own number types, not deterministic across orders.
 
 use super::Scalar;
 

@@ -1,15 +1,17 @@
 //! The number type a world is built on.
 //!
-//! The engine is written once, generic over [`Scalar`], as the seed's engine was templated over
+//! The engine is written once, generic over [`Scalar`], as the thesis's engine was templated over
 //! `float` and `double`. Only [`Fixed`] is deterministic: its arithmetic is integer arithmetic
-//! with one defined result on every platform. `f32` and `f64` exist to reproduce the seed's
+//! with one defined result on every platform. `f32` and `f64` exist to reproduce the thesis's
 //! measurements and to price determinism.
 
 mod fixed;
 mod float;
 mod trig;
 
-pub use self::fixed::{Fixed, isqrt_u128, recip_bits};
+pub use self::fixed::Fixed;
+#[cfg(feature = "fixtures")]
+pub use self::fixed::{isqrt_u128, recip_bits};
 
 use core::fmt::{Debug, Display};
 use core::ops::{Add, AddAssign, Mul, Neg, Sub, SubAssign};

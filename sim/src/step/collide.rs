@@ -1,4 +1,4 @@
-//! Collisions: nodes whose spheres overlap push each other apart (the seed's
+//! Collisions: nodes whose spheres overlap push each other apart (the thesis's
 //! `EffectGlobalCollision` reporting pairs to `EffectNodeSpringCollision`).
 
 use super::springs::spring_magnitude;
@@ -13,7 +13,7 @@ use crate::{Scalar, Vec3, World};
 /// Springs are ignored as obstacles; nodes joined by a spring do not collide with each
 /// other, but other nodes of the same structure do, so a body cannot fold through itself. The
 /// force only ever pushes apart: a damper that would pull separating nodes together is cut to
-/// zero. Contacts are reported in [`crate::Events::contacts`].
+/// zero. Contacts are reported in [`crate::StepEvents::contacts`].
 pub struct Collisions<S: Scalar> {
     /// Stiffness of the contact spring; a few times the structural springs' is typical.
     pub stiffness: S,

@@ -1,4 +1,4 @@
-//! Destruction: springs stretched too far break (the seed's `EffectDestruction`).
+//! Destruction: springs stretched too far break (the thesis's `EffectDestruction`).
 
 use super::{Effect, Stage};
 use crate::events::Break;
@@ -6,7 +6,7 @@ use crate::{Scalar, World};
 
 /// Breaks every spring stretched past `break_ratio` times its rest length, then splits the
 /// structures that fall apart, in the same step. Breaks are reported in id order in
-/// [`crate::Events::breaks`], splits in [`crate::Events::splits`].
+/// [`crate::StepEvents::breaks`], splits in [`crate::StepEvents::splits`].
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Destruction;
 

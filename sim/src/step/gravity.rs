@@ -1,4 +1,4 @@
-//! Gravity in any direction; anchored nodes are exempt (the seed's `EffectGravity`).
+//! Gravity in any direction; anchored nodes are exempt (the thesis's `EffectGravity`).
 
 use super::{Effect, Stage};
 use crate::{Scalar, Vec3, World};

@@ -1,12 +1,12 @@
-//! Integrators: the seed's explicit Euler, and symplectic Euler, the stable default.
+//! Integrators: the thesis's explicit Euler, and symplectic Euler, the stable default.
 
 use super::{Effect, Stage};
 use crate::{Scalar, World};
 
-/// The seed's explicit Euler (`EffectEulerMove`): the position moves with the *old* velocity.
+/// The thesis's explicit Euler (`EffectEulerMove`): the position moves with the *old* velocity.
 ///
 /// `x += v dt; v += F/m dt`. It adds energy to every oscillation, so stiff springs blow up
-/// at time steps that [`SymplecticEuler`] takes in its stride; kept to reproduce the seed.
+/// at time steps that [`SymplecticEuler`] takes in its stride; kept to reproduce the thesis.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct ExplicitEuler;
 

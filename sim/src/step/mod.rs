@@ -1,4 +1,4 @@
-//! The step: a fixed, user-configured pipeline of effects (the seed's modules).
+//! The step: a fixed, user-configured pipeline of effects (the thesis's modules).
 //!
 //! A step reads top to bottom: clear forces, then each effect in order (force effects, the
 //! integrator, post-step effects), then the clock advances and pending external forces are
@@ -9,6 +9,7 @@ mod destruction;
 mod external;
 mod gravity;
 mod integrate;
+#[cfg(feature = "fixtures")]
 mod perturb;
 mod springs;
 
@@ -17,6 +18,7 @@ pub use destruction::Destruction;
 pub use external::ExternalForces;
 pub use gravity::Gravity;
 pub use integrate::{ExplicitEuler, SymplecticEuler};
+#[cfg(feature = "fixtures")]
 pub use perturb::Perturb;
 pub use springs::{SpringForces, pair_force};
 
@@ -34,7 +36,7 @@ pub enum Stage {
     PostStep,
 }
 
-/// One stage of the pipeline: the seed's `IEffect`.
+/// One stage of the pipeline: the thesis's `IEffect`.
 ///
 /// An effect may keep per-node or per-structure data in columns it attaches in
 /// [`Effect::attach`]; its `apply` must be deterministic (no clocks, no hash-map iteration, no
@@ -91,8 +93,8 @@ impl<S: Scalar> Pipeline<S> {
         .expect("the standard pipeline is ordered")
     }
 
-    /// The seed's pipeline: as [`Pipeline::standard`] but with explicit Euler.
-    pub fn seed(g: Vec3<S>) -> Self {
+    /// The thesis's pipeline: as [`Pipeline::standard`] but with explicit Euler.
+    pub fn thesis(g: Vec3<S>) -> Self {
         let mut p = Self::standard(g);
         p.replace("symplectic-euler", Box::new(ExplicitEuler))
             .expect("the standard pipeline has an integrator");
@@ -181,10 +183,8 @@ impl<S: Scalar> Pipeline<S> {
         };
         let others = self.effects[..before].iter().chain(&self.effects[after..]);
         if let Some(same) = others.clone().find(|e| e.name() == effect.name()) {
-            return Err(Error::InvalidParameter {
-                name: "effect name",
-                value: same.name().to_owned(),
-                rule: "must be unique in the pipeline",
+            return Err(Error::EffectExists {
+                name: same.name().to_owned(),
             });
         }
         if let Some(prev) = before.checked_sub(1).map(|i| &self.effects[i])

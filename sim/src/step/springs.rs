@@ -1,9 +1,9 @@
-//! Spring forces: the seed's Hooke spring with a damper along the spring.
+//! Spring forces: the thesis's Hooke spring with a damper along the spring.
 
 use super::{Effect, Stage};
 use crate::{Scalar, Vec3, World};
 
-/// Adds every spring's force to its two nodes (the seed's `EffectEulerSpringForce`).
+/// Adds every spring's force to its two nodes (the thesis's `EffectEulerSpringForce`).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct SpringForces;
 
@@ -54,7 +54,7 @@ const CHUNK: usize = 16;
 /// The force on node `a` of a spring-damper between `a` and `b`; `b` gets its negation.
 ///
 /// With `d` the unit vector from `a` to `b`: `k (|xb - xa| - rest) d + s ((vb - va) · d) d`,
-/// the seed's `Fs + Fd`. It is computed once per pair and applied as `+f` and `-f`, so the
+/// the thesis's `Fs + Fd`. It is computed once per pair and applied as `+f` and `-f`, so the
 /// pair's forces cancel exactly. Coincident nodes have no direction and get no force.
 #[inline(always)]
 pub fn pair_force<S: Scalar>(

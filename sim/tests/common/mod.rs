@@ -6,7 +6,7 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use springlock_sim::{Scalar, World};
 
-/// Shuffles the storage order of nodes, springs and structures: the seed's "mask".
+/// Shuffles the storage order of nodes, springs and structures: the thesis's "mask".
 pub fn shuffle_storage<S: Scalar>(world: &mut World<S>, seed: u64) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut nodes = world.nodes().ids().to_vec();

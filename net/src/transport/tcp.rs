@@ -1,25 +1,14 @@
-//! How a session reaches the relay: any byte pipe behind [`Transport`], polled without
-//! blocking so it fits a game's own loop.
+//! TCP on a non-blocking std socket: no async runtime in the game.
 
-use crate::{ClientCodec, ClientMsg, Error, ServerMsg};
+use super::Transport;
+use crate::{ClientCodec, ClientMsg, Error, ServerMsg, Traffic};
 use bytes::BytesMut;
-use std::collections::VecDeque;
 use std::io::{ErrorKind, Read, Write};
-use std::sync::mpsc;
-use tokio_util::codec::{Decoder, Encoder};
 
-/// A message pipe to the relay. Neither call may block.
-pub trait Transport: Send {
-    /// Queues a message for sending.
-    fn send(&mut self, msg: ClientMsg) -> Result<(), Error>;
-    /// The next message received, if one is complete; an error means the pipe is gone.
-    fn try_recv(&mut self) -> Result<Option<ServerMsg>, Error>;
-}
-
-/// Most bytes a TCP transport buffers for a peer that does not read.
+/// Most bytes a TCP transport buffers for a relay that does not read.
 const MAX_UNSENT: usize = 4 << 20;
 
-/// TCP on a non-blocking std socket: no runtime needed, nothing blocks.
+/// TCP on a non-blocking std socket: no runtime needed, nothing blocks once connected.
 pub struct TcpTransport {
     stream: std::net::TcpStream,
     codec: ClientCodec,
@@ -86,58 +75,8 @@ impl Transport for TcpTransport {
             }
         }
     }
-}
 
-/// An in-memory transport, with the far end in the test's hands.
-pub struct MemoryTransport {
-    to_relay: mpsc::Sender<ClientMsg>,
-    from_relay: mpsc::Receiver<ServerMsg>,
-}
-
-/// The relay's end of a [`MemoryTransport`].
-pub struct MemoryRelay {
-    /// What the client sent.
-    pub from_client: mpsc::Receiver<ClientMsg>,
-    /// Where to put what the client should receive.
-    pub to_client: mpsc::Sender<ServerMsg>,
-}
-
-impl MemoryTransport {
-    /// A connected pair.
-    pub fn pair() -> (Self, MemoryRelay) {
-        let (to_relay, from_client) = mpsc::channel();
-        let (to_client, from_relay) = mpsc::channel();
-        (
-            Self {
-                to_relay,
-                from_relay,
-            },
-            MemoryRelay {
-                from_client,
-                to_client,
-            },
-        )
-    }
-}
-
-impl MemoryRelay {
-    /// Everything the client has sent so far.
-    pub fn drain(&self) -> VecDeque<ClientMsg> {
-        self.from_client.try_iter().collect()
-    }
-}
-
-impl Transport for MemoryTransport {
-    fn send(&mut self, msg: ClientMsg) -> Result<(), Error> {
-        self.to_relay
-            .send(msg)
-            .map_err(|_| Error::Io(ErrorKind::BrokenPipe.into()))
-    }
-    fn try_recv(&mut self) -> Result<Option<ServerMsg>, Error> {
-        match self.from_relay.try_recv() {
-            Ok(msg) => Ok(Some(msg)),
-            Err(mpsc::TryRecvError::Empty) => Ok(None),
-            Err(mpsc::TryRecvError::Disconnected) => Err(Error::Io(ErrorKind::BrokenPipe.into())),
-        }
+    fn traffic(&self) -> Traffic {
+        self.codec.traffic()
     }
 }

@@ -1,0 +1,126 @@
+//! Comparing the players' state hashes: collect each tick's reports, and once every connected
+//! player has reported a tick, say whether they agree and, if not, who is in the majority.
+
+use springlock_net::{PlayerId, Tick};
+use std::collections::BTreeMap;
+
+/// What a tick's complete reports say.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub(crate) enum Verdict {
+    /// Not every connected player has reported the tick yet.
+    Pending,
+    /// Every report is the same hash.
+    Agree,
+    /// The reports differ: the largest group (ties go to the group holding the smallest
+    /// player id), and everyone else.
+    Disagree {
+        majority: Vec<PlayerId>,
+        disagreeing: Vec<PlayerId>,
+    },
+}
+
+/// Hashes reported for ticks not yet complete.
+#[derive(Debug, Default)]
+pub(crate) struct HashVotes {
+    reports: BTreeMap<Tick, BTreeMap<PlayerId, u64>>,
+}
+
+impl HashVotes {
+    /// Files `player`'s hash of `tick`; `connected` are the players whose reports a tick
+    /// needs. A complete tick is judged and forgotten, with every older tick: those never
+    /// completed and now will not.
+    pub(crate) fn report(
+        &mut self,
+        tick: Tick,
+        player: PlayerId,
+        hash: u64,
+        connected: &[PlayerId],
+    ) -> Verdict {
+        let reports = self.reports.entry(tick).or_default();
+        reports.insert(player, hash);
+        if !connected.iter().all(|id| reports.contains_key(id)) {
+            return Verdict::Pending;
+        }
+        let reports = self.reports.remove(&tick).unwrap_or_default();
+        self.reports.retain(|&t, _| t > tick);
+        let mut groups: BTreeMap<u64, Vec<PlayerId>> = BTreeMap::new();
+        for (&p, &h) in &reports {
+            groups.entry(h).or_default().push(p);
+        }
+        if groups.len() < 2 {
+            return Verdict::Agree;
+        }
+        let majority = groups
+            .into_values()
+            .max_by(|a, b| a.len().cmp(&b.len()).then(b[0].cmp(&a[0])))
+            .unwrap_or_default();
+        let disagreeing = reports
+            .into_keys()
+            .filter(|p| !majority.contains(p))
+            .collect();
+        Verdict::Disagree {
+            majority,
+            disagreeing,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const ALL: [PlayerId; 3] = [PlayerId(0), PlayerId(1), PlayerId(2)];
+
+    #[test]
+    fn a_tick_is_judged_once_every_connected_player_reported_it() {
+        let mut votes = HashVotes::default();
+        assert_eq!(
+            votes.report(Tick(4), PlayerId(0), 7, &ALL),
+            Verdict::Pending
+        );
+        assert_eq!(
+            votes.report(Tick(4), PlayerId(2), 7, &ALL),
+            Verdict::Pending
+        );
+        assert_eq!(votes.report(Tick(4), PlayerId(1), 7, &ALL), Verdict::Agree);
+    }
+
+    #[test]
+    fn the_minority_is_named_and_ties_go_to_the_smallest_id() {
+        let mut votes = HashVotes::default();
+        votes.report(Tick(1), PlayerId(0), 5, &ALL);
+        votes.report(Tick(1), PlayerId(1), 6, &ALL);
+        let verdict = votes.report(Tick(1), PlayerId(2), 5, &ALL);
+        assert_eq!(
+            verdict,
+            Verdict::Disagree {
+                majority: vec![PlayerId(0), PlayerId(2)],
+                disagreeing: vec![PlayerId(1)],
+            }
+        );
+        let two = [PlayerId(0), PlayerId(1)];
+        votes.report(Tick(2), PlayerId(1), 1, &two);
+        let verdict = votes.report(Tick(2), PlayerId(0), 2, &two);
+        assert_eq!(
+            verdict,
+            Verdict::Disagree {
+                majority: vec![PlayerId(0)],
+                disagreeing: vec![PlayerId(1)],
+            }
+        );
+    }
+
+    #[test]
+    fn a_complete_tick_forgets_older_incomplete_ones() {
+        let mut votes = HashVotes::default();
+        votes.report(Tick(1), PlayerId(0), 5, &ALL);
+        for p in ALL {
+            votes.report(Tick(2), p, 9, &ALL);
+        }
+        // Tick 1 was forgotten: reporting the rest of it starts a new, incomplete vote.
+        assert_eq!(
+            votes.report(Tick(1), PlayerId(1), 5, &ALL),
+            Verdict::Pending
+        );
+    }
+}

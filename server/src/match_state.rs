@@ -1,0 +1,478 @@
+//! One match, as a plain state machine: fed joins, the players' messages and clock ticks, it
+//! returns the messages to send and the records to keep. No sockets, no clocks, no tasks: the
+//! tokio layer wraps it, and tests and the simulated-peer harness drive it directly.
+
+use crate::hashes::{HashVotes, Verdict};
+use crate::replay::Record;
+use springlock_net::{
+    ClientMsg, EndReason, Force, PlayerId, Refusal, Rejection, ServerMsg, Tick, Welcome,
+};
+use std::collections::BTreeMap;
+
+/// How a match runs; the same for every match of a server.
+#[derive(Clone, Debug)]
+pub struct MatchConfig {
+    /// Ticks per second.
+    pub tick_rate: u16,
+    /// Ticks between the current tick and the one new inputs are meant for.
+    pub input_delay: u16,
+    /// Slots in a match.
+    pub max_players: u8,
+    /// Players that start the match by joining (at most `max_players`).
+    pub start_players: u8,
+    /// The largest force component accepted, in Q32.32 bits.
+    pub max_force_bits: i64,
+    /// The most forces one player may send for one tick.
+    pub max_forces_per_tick: u32,
+    /// How far ahead of the next frame an input may be, in ticks.
+    pub input_window: u32,
+    /// How long a dropped player's slot is kept for a rejoin, in ticks.
+    pub rejoin_grace: u32,
+    /// The match ends at this tick, if set.
+    pub tick_limit: Option<u32>,
+}
+
+impl Default for MatchConfig {
+    fn default() -> Self {
+        Self {
+            tick_rate: 30,
+            input_delay: 3,
+            max_players: 8,
+            start_players: 2,
+            max_force_bits: 1_000_000 << 32,
+            max_forces_per_tick: 64,
+            input_window: 300,
+            rejoin_grace: 30 * 30,
+            tick_limit: None,
+        }
+    }
+}
+
+/// Who a message is for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum To {
+    /// One player.
+    One(PlayerId),
+    /// Every connected player.
+    All,
+    /// Every connected player but one.
+    AllBut(PlayerId),
+}
+
+impl To {
+    /// Whether `player` (if connected) is among the recipients.
+    pub fn includes(self, player: PlayerId) -> bool {
+        match self {
+            To::One(p) => p == player,
+            To::All => true,
+            To::AllBut(p) => p != player,
+        }
+    }
+}
+
+/// What the match wants done.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Out {
+    /// Send a message.
+    Send(To, ServerMsg),
+    /// Keep this in the replay.
+    Record(Record),
+    /// Close this player's connection (after what was sent to it).
+    Close(PlayerId),
+}
+
+/// Whether a player is here.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Presence {
+    Connected,
+    /// The connection was lost at this tick; the slot waits for a rejoin until the grace ends.
+    Dropped {
+        at: Tick,
+    },
+    /// Gone for good: left, or dropped past the grace.
+    Left,
+}
+
+#[derive(Clone, Debug)]
+struct Player {
+    name: String,
+    presence: Presence,
+}
+
+/// Where a match is in its life.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    /// Waiting for players: no frames yet.
+    Waiting,
+    /// Producing a frame every tick.
+    Running,
+    /// Over; nobody joins any more.
+    Ended,
+}
+
+/// One match's state.
+#[derive(Debug)]
+pub struct Match {
+    config: MatchConfig,
+    settings: Vec<u8>,
+    players: BTreeMap<PlayerId, Player>,
+    phase: Phase,
+    next_tick: Tick,
+    /// Inputs received for ticks whose frame is not out yet.
+    pending: BTreeMap<Tick, BTreeMap<PlayerId, Vec<Force>>>,
+    /// Every frame sent, for joiners to catch up.
+    frames: Vec<ServerMsg>,
+    hashes: HashVotes,
+    desync: Option<Tick>,
+    dumps: BTreeMap<Tick, BTreeMap<PlayerId, Vec<u8>>>,
+}
+
+impl Match {
+    /// A match with the settings of its first join.
+    pub fn new(config: MatchConfig, settings: Vec<u8>) -> Self {
+        Self {
+            config,
+            settings,
+            players: BTreeMap::new(),
+            phase: Phase::Waiting,
+            next_tick: Tick(0),
+            pending: BTreeMap::new(),
+            frames: Vec::new(),
+            hashes: HashVotes::default(),
+            desync: None,
+            dumps: BTreeMap::new(),
+        }
+    }
+
+    /// The match's settings blob.
+    pub fn settings(&self) -> &[u8] {
+        &self.settings
+    }
+    /// The tick of the next frame.
+    pub fn next_tick(&self) -> Tick {
+        self.next_tick
+    }
+    /// Where the match is in its life.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+    /// Players currently connected.
+    pub fn connected(&self) -> usize {
+        self.connected_ids().len()
+    }
+    /// Whether `player` is connected now.
+    pub fn is_connected(&self, player: PlayerId) -> bool {
+        self.players
+            .get(&player)
+            .is_some_and(|p| p.presence == Presence::Connected)
+    }
+    /// The first tick whose hashes disagreed, if any.
+    pub fn desync(&self) -> Option<Tick> {
+        self.desync
+    }
+    /// The dumps uploaded of `tick`, by player.
+    pub fn dumps(&self, tick: Tick) -> impl Iterator<Item = (PlayerId, &[u8])> {
+        let dumps = self.dumps.get(&tick).into_iter().flatten();
+        dumps.map(|(&p, bytes)| (p, bytes.as_slice()))
+    }
+
+    fn connected_ids(&self) -> Vec<PlayerId> {
+        let players = self.players.iter();
+        let connected = players.filter(|(_, p)| p.presence == Presence::Connected);
+        connected.map(|(&id, _)| id).collect()
+    }
+
+    /// Admits a player (or takes one back into its slot) and catches it up.
+    pub fn join(
+        &mut self,
+        name: String,
+        rejoin: Option<PlayerId>,
+    ) -> Result<(PlayerId, Vec<Out>), Refusal> {
+        if self.phase == Phase::Ended {
+            return Err(Refusal::MatchOver);
+        }
+        let mut out = Vec::new();
+        let player = match rejoin {
+            Some(id) => {
+                let grace = self.config.rejoin_grace;
+                let now = self.next_tick;
+                let p = self.players.get_mut(&id).ok_or(Refusal::NoSuchSlot)?;
+                match p.presence {
+                    Presence::Dropped { at } if now.0 - at.0 <= grace => {}
+                    _ => return Err(Refusal::NoSuchSlot),
+                }
+                p.presence = Presence::Connected;
+                out.push(Out::Send(To::AllBut(id), ServerMsg::PlayerRejoined(id)));
+                id
+            }
+            None => {
+                let id = (0..self.config.max_players)
+                    .map(PlayerId)
+                    .find(|id| !self.players.contains_key(id))
+                    .ok_or(Refusal::MatchFull)?;
+                let presence = Presence::Connected;
+                let player = Player {
+                    name: name.clone(),
+                    presence,
+                };
+                self.players.insert(id, player);
+                out.push(Out::Send(To::AllBut(id), ServerMsg::PlayerJoined(id, name)));
+                id
+            }
+        };
+        let name = self.players[&player].name.clone();
+        out.push(Out::Record(Record::Joined(player, name)));
+        let welcome = Welcome {
+            player,
+            tick_rate: self.config.tick_rate,
+            input_delay: self.config.input_delay,
+            settings: self.settings.clone(),
+            roster: self
+                .players
+                .iter()
+                .map(|(&id, p)| (id, p.name.clone()))
+                .collect(),
+            next_tick: self.next_tick,
+        };
+        out.push(Out::Send(To::One(player), ServerMsg::Welcome(welcome)));
+        let catch_up = self.frames.iter().cloned();
+        out.extend(catch_up.map(|f| Out::Send(To::One(player), f)));
+        if self.phase == Phase::Waiting
+            && self.connected() >= usize::from(self.config.start_players)
+        {
+            self.phase = Phase::Running;
+        }
+        Ok((player, out))
+    }
+
+    /// Everything a joined player says, after its connection admitted it: the one place each
+    /// message is handled. A player who is not connected is not listened to.
+    pub fn handle(&mut self, player: PlayerId, msg: ClientMsg) -> Vec<Out> {
+        if !self.is_connected(player) {
+            return Vec::new();
+        }
+        match msg {
+            ClientMsg::Input { tick, forces, hash } => self.input(player, tick, forces, hash),
+            ClientMsg::Start => self.start(),
+            ClientMsg::Dump { tick, bytes } => self.dump(player, tick, bytes),
+            ClientMsg::FetchDumps { tick } => self.fetch_dumps(player, tick),
+            ClientMsg::Ping { nonce } => vec![send(player, ServerMsg::Pong { nonce })],
+            ClientMsg::Leave => {
+                let mut out = self.depart(player, Presence::Left);
+                out.push(Out::Close(player));
+                out
+            }
+            ClientMsg::Hello { .. } => vec![reject(player, Rejection::AlreadyJoined)],
+        }
+    }
+
+    /// A player's connection was lost: its slot waits for a rejoin.
+    pub fn drop_player(&mut self, player: PlayerId) -> Vec<Out> {
+        let at = self.next_tick;
+        self.depart(player, Presence::Dropped { at })
+    }
+
+    /// The server is going away: the match ends, and every player is told.
+    pub fn shut_down(&mut self) -> Vec<Out> {
+        self.end(EndReason::ServerShutdown)
+    }
+
+    /// The clock: emits the next frame if the match is running, and ends it at the limit.
+    pub fn tick(&mut self) -> Vec<Out> {
+        if self.phase != Phase::Running {
+            return Vec::new();
+        }
+        let tick = self.next_tick;
+        let inputs: Vec<(PlayerId, Vec<Force>)> = self
+            .pending
+            .remove(&tick)
+            .unwrap_or_default()
+            .into_iter()
+            .collect();
+        let frame = ServerMsg::Frame {
+            tick,
+            inputs: inputs.clone(),
+        };
+        self.frames.push(frame.clone());
+        self.next_tick = tick.plus(1);
+        let grace = self.config.rejoin_grace;
+        for p in self.players.values_mut() {
+            if let Presence::Dropped { at } = p.presence
+                && self.next_tick.0 - at.0 > grace
+            {
+                p.presence = Presence::Left;
+            }
+        }
+        let mut out = vec![
+            Out::Record(Record::Frame(tick, inputs)),
+            Out::Send(To::All, frame),
+        ];
+        let limit = self.config.tick_limit;
+        if limit.is_some_and(|limit| self.next_tick.0 >= limit) {
+            out.extend(self.end(EndReason::TickLimit));
+        }
+        out
+    }
+
+    /// Starts the match with whoever is present.
+    fn start(&mut self) -> Vec<Out> {
+        if self.phase == Phase::Waiting {
+            self.phase = Phase::Running;
+        }
+        Vec::new()
+    }
+
+    /// A connected player is gone, for now or for good.
+    fn depart(&mut self, player: PlayerId, presence: Presence) -> Vec<Out> {
+        let Some(p) = self.players.get_mut(&player) else {
+            return Vec::new();
+        };
+        if p.presence != Presence::Connected {
+            return Vec::new();
+        }
+        p.presence = presence;
+        let mut out = vec![
+            Out::Send(To::AllBut(player), ServerMsg::PlayerLeft(player)),
+            Out::Record(Record::Left(player)),
+        ];
+        if self.phase == Phase::Running && self.connected() == 0 {
+            out.extend(self.end(EndReason::EveryoneLeft));
+        }
+        out
+    }
+
+    /// A player's input for `tick` and its hash of an earlier tick.
+    fn input(
+        &mut self,
+        player: PlayerId,
+        tick: Tick,
+        forces: Vec<Force>,
+        hash: Option<(Tick, u64)>,
+    ) -> Vec<Out> {
+        let mut out = Vec::new();
+        if let Some((t, h)) = hash {
+            out.extend(self.hash(player, t, h));
+        }
+        if forces.is_empty() {
+            return out;
+        }
+        let max_bits = self.config.max_force_bits;
+        if let Some(f) = forces
+            .iter()
+            .find(|f| f.max_component_bits() > max_bits as u64)
+        {
+            let node = f.node;
+            out.push(reject(player, Rejection::ForceTooLarge { node, max_bits }));
+            return out;
+        }
+        let window = self.config.input_window;
+        if tick.0 > self.next_tick.0.saturating_add(window) {
+            let next_tick = self.next_tick;
+            let beyond = Rejection::BeyondWindow {
+                tick,
+                next_tick,
+                window,
+            };
+            out.push(reject(player, beyond));
+            return out;
+        }
+        let scheduled = tick.max(self.next_tick);
+        let slot = self
+            .pending
+            .entry(scheduled)
+            .or_default()
+            .entry(player)
+            .or_default();
+        let max = self.config.max_forces_per_tick;
+        if slot.len() + forces.len() > max as usize {
+            let tick = scheduled;
+            out.push(reject(player, Rejection::TooManyForces { tick, max }));
+            return out;
+        }
+        slot.extend(forces);
+        if scheduled != tick {
+            let requested = tick;
+            out.push(send(
+                player,
+                ServerMsg::InputMoved {
+                    requested,
+                    scheduled,
+                },
+            ));
+        }
+        out
+    }
+
+    /// A player's state hash of `tick`. The first disagreement is announced with the players
+    /// who differ from the majority, and one player from each side is asked for a state dump.
+    fn hash(&mut self, player: PlayerId, tick: Tick, hash: u64) -> Vec<Out> {
+        if tick >= self.next_tick || self.desync.is_some_and(|d| d < tick) {
+            return Vec::new();
+        }
+        let mut out = vec![Out::Record(Record::Hash(tick, player, hash))];
+        let connected = self.connected_ids();
+        let verdict = self.hashes.report(tick, player, hash, &connected);
+        let Verdict::Disagree {
+            majority,
+            disagreeing,
+        } = verdict
+        else {
+            return out;
+        };
+        if self.desync.is_some() {
+            return out;
+        }
+        self.desync = Some(tick);
+        out.push(Out::Record(Record::Desync(tick, disagreeing.clone())));
+        let dump_from = [majority[0], disagreeing[0]];
+        out.push(Out::Send(To::All, ServerMsg::Desync { tick, disagreeing }));
+        for p in dump_from {
+            out.push(send(p, ServerMsg::DumpRequest { tick }));
+        }
+        out
+    }
+
+    /// A state dump uploaded by `player`; kept only for the desynced tick.
+    fn dump(&mut self, player: PlayerId, tick: Tick, bytes: Vec<u8>) -> Vec<Out> {
+        if self.desync != Some(tick) {
+            return vec![reject(player, Rejection::NoDumpRequested { tick })];
+        }
+        self.dumps.entry(tick).or_default().insert(player, bytes);
+        Vec::new()
+    }
+
+    /// Sends `player` the dumps held for `tick`.
+    fn fetch_dumps(&self, player: PlayerId, tick: Tick) -> Vec<Out> {
+        let dumps = self.dumps(tick);
+        dumps
+            .map(|(from, bytes)| {
+                let bytes = bytes.to_vec();
+                send(
+                    player,
+                    ServerMsg::Dump {
+                        player: from,
+                        tick,
+                        bytes,
+                    },
+                )
+            })
+            .collect()
+    }
+
+    fn end(&mut self, reason: EndReason) -> Vec<Out> {
+        self.phase = Phase::Ended;
+        let mut out = vec![Out::Send(To::All, ServerMsg::MatchEnded(reason))];
+        out.extend(self.players.keys().map(|&p| Out::Close(p)));
+        out
+    }
+}
+
+/// A message for one player.
+fn send(player: PlayerId, msg: ServerMsg) -> Out {
+    Out::Send(To::One(player), msg)
+}
+
+/// Tells `player` that its message was rejected.
+fn reject(player: PlayerId, rejection: Rejection) -> Out {
+    send(player, ServerMsg::Rejected(rejection))
+}

@@ -1,0 +1,216 @@
+//! The task that owns one match: it runs the clock, hands the players' messages to the
+//! [`Match`], carries out what the match says (sending to the players' connections, closing
+//! them) and appends records to the replay.
+
+use crate::connection::ConnectionId;
+use crate::replay::{self, Header, ReplayWriter};
+use crate::{Match, Out, ServerConfig, Stats};
+use springlock_net::{ClientMsg, PROTOCOL_VERSION, PlayerId, Refusal, ServerMsg};
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::sync::{mpsc, oneshot};
+use tokio_util::sync::CancellationToken;
+use tracing::{info, warn};
+
+/// A player admitted: its slot, and the queue of what is sent to it.
+pub(crate) type Admission = (PlayerId, mpsc::Receiver<ServerMsg>);
+
+/// What a connection tells its match.
+#[derive(Debug)]
+pub(crate) enum ToMatch {
+    /// A hello that passed the connection's checks.
+    Join {
+        name: String,
+        rejoin: Option<PlayerId>,
+        conn: ConnectionId,
+        reply: oneshot::Sender<Result<Admission, Refusal>>,
+    },
+    /// A joined player's message.
+    Message {
+        player: PlayerId,
+        conn: ConnectionId,
+        msg: ClientMsg,
+    },
+    /// The connection is gone.
+    Gone {
+        player: PlayerId,
+        conn: ConnectionId,
+    },
+}
+
+/// One connected player's outbox, and which connection it belongs to.
+struct Outbox {
+    conn: ConnectionId,
+    tx: mpsc::Sender<ServerMsg>,
+}
+
+pub(crate) struct MatchTask {
+    id: String,
+    state: Match,
+    outboxes: BTreeMap<PlayerId, Outbox>,
+    replay: Option<ReplayWriter>,
+    config: Arc<ServerConfig>,
+    stats: Arc<Stats>,
+}
+
+impl MatchTask {
+    pub(crate) fn new(
+        id: String,
+        settings: Vec<u8>,
+        config: Arc<ServerConfig>,
+        stats: Arc<Stats>,
+    ) -> Self {
+        let state = Match::new(config.matches.clone(), settings.clone());
+        let replay = config.replay_dir.as_ref().and_then(|dir| {
+            let header = Header {
+                protocol: PROTOCOL_VERSION,
+                match_id: id.clone(),
+                settings,
+                tick_rate: config.matches.tick_rate,
+                input_delay: config.matches.input_delay,
+            };
+            let path = dir.join(replay::replay_file_name(&id));
+            ReplayWriter::create(&path, header)
+                .inspect_err(|e| warn!(match_id = %id, cause = %e, "cannot write replay"))
+                .ok()
+        });
+        Self {
+            id,
+            state,
+            outboxes: BTreeMap::new(),
+            replay,
+            config,
+            stats,
+        }
+    }
+
+    pub(crate) async fn run(
+        mut self,
+        mut queue: mpsc::Receiver<ToMatch>,
+        shutdown: CancellationToken,
+    ) {
+        Stats::add(&self.stats.matches, 1);
+        info!(match_id = %self.id, "match created");
+        let rate = self.config.matches.tick_rate.max(1);
+        let period = Duration::from_secs_f64(1.0 / f64::from(rate));
+        let mut clock = tokio::time::interval(period);
+        clock.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+        loop {
+            tokio::select! {
+                _ = clock.tick() => {
+                    let out = self.state.tick();
+                    if !out.is_empty() {
+                        Stats::add(&self.stats.frames, 1);
+                    }
+                    self.carry_out(out);
+                }
+                event = queue.recv() => match event {
+                    Some(event) => self.handle(event),
+                    None => break,
+                },
+                _ = shutdown.cancelled() => {
+                    let out = self.state.shut_down();
+                    self.carry_out(out);
+                }
+            }
+            if self.state.phase() == crate::Phase::Ended {
+                break;
+            }
+        }
+        if let Some(replay) = &mut self.replay {
+            let _ = replay.flush();
+        }
+        Stats::sub(&self.stats.matches, 1);
+        let ticks = self.state.next_tick().0;
+        info!(match_id = %self.id, ticks, "match over");
+    }
+
+    fn handle(&mut self, event: ToMatch) {
+        let out = match event {
+            ToMatch::Join {
+                name,
+                rejoin,
+                conn,
+                reply,
+            } => match self.state.join(name, rejoin) {
+                Ok((player, out)) => {
+                    // Room for every catch-up frame on top of the usual outbox.
+                    let frames = self.state.next_tick().0 as usize;
+                    let (tx, rx) = mpsc::channel(self.config.outbox.max(1) + frames);
+                    if reply.send(Ok((player, rx))).is_err() {
+                        self.state.drop_player(player);
+                        return;
+                    }
+                    self.outboxes.insert(player, Outbox { conn, tx });
+                    Stats::add(&self.stats.players, 1);
+                    out
+                }
+                Err(refusal) => {
+                    let _ = reply.send(Err(refusal));
+                    return;
+                }
+            },
+            ToMatch::Message { player, conn, msg } if self.is_current(player, conn) => {
+                self.state.handle(player, msg)
+            }
+            ToMatch::Gone { player, conn } if self.is_current(player, conn) => {
+                self.drop_player(player)
+            }
+            // From a connection the player has since replaced (or that the match closed).
+            ToMatch::Message { .. } | ToMatch::Gone { .. } => return,
+        };
+        self.carry_out(out);
+    }
+
+    /// Whether `conn` is the connection `player` is in the match through.
+    fn is_current(&self, player: PlayerId, conn: ConnectionId) -> bool {
+        self.outboxes.get(&player).is_some_and(|o| o.conn == conn)
+    }
+
+    fn drop_player(&mut self, player: PlayerId) -> Vec<Out> {
+        self.close(player);
+        self.state.drop_player(player)
+    }
+
+    fn close(&mut self, player: PlayerId) {
+        if self.outboxes.remove(&player).is_some() {
+            Stats::sub(&self.stats.players, 1);
+        }
+    }
+
+    /// Carries out what the match asked; a player whose outbox is full or gone is dropped
+    /// (which the match may answer with more to carry out).
+    fn carry_out(&mut self, out: Vec<Out>) {
+        let mut queue: VecDeque<Out> = out.into();
+        while let Some(o) = queue.pop_front() {
+            match o {
+                Out::Send(to, msg) => {
+                    if matches!(msg, ServerMsg::Desync { .. }) {
+                        Stats::add(&self.stats.desyncs, 1);
+                    }
+                    let targets: Vec<PlayerId> = self.outboxes.keys().copied().collect();
+                    for p in targets.into_iter().filter(|&p| to.includes(p)) {
+                        let Some(outbox) = self.outboxes.get(&p) else {
+                            continue;
+                        };
+                        if outbox.tx.try_send(msg.clone()).is_err() {
+                            warn!(match_id = %self.id, player = p.0, "dropping a player that does not keep up");
+                            Stats::add(&self.stats.rejected, 1);
+                            queue.extend(self.drop_player(p));
+                        }
+                    }
+                }
+                Out::Record(record) => {
+                    if let Some(replay) = &mut self.replay
+                        && let Err(e) = replay.record(record)
+                    {
+                        warn!(match_id = %self.id, cause = %e, "replay write failed; replay stops");
+                        self.replay = None;
+                    }
+                }
+                Out::Close(p) => self.close(p),
+            }
+        }
+    }
+}

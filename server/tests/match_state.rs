@@ -1,0 +1,382 @@
+//! The match state machine, driven directly: frames, late inputs, desyncs, rejoins, limits.
+
+use springlock_net::{
+    ClientMsg, EndReason, Force, NodeId, PlayerId, Refusal, Rejection, ServerMsg, Tick,
+};
+use springlock_server::{Match, MatchConfig, Out, Phase, Record, To};
+
+fn config(start_players: u8) -> MatchConfig {
+    MatchConfig {
+        start_players,
+        rejoin_grace: 10,
+        tick_limit: Some(1000),
+        ..MatchConfig::default()
+    }
+}
+
+fn push(node: u32, x: i64) -> Force {
+    Force {
+        node: NodeId(node),
+        bits: [x, 0, 0],
+    }
+}
+
+/// The messages in `out` for `to`.
+fn sent(out: &[Out], to: To) -> Vec<ServerMsg> {
+    out.iter()
+        .filter_map(|o| match o {
+            Out::Send(t, m) if *t == to => Some(m.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+fn frame(out: &[Out]) -> (Tick, Vec<(PlayerId, Vec<Force>)>) {
+    match &sent(out, To::All)[..] {
+        [ServerMsg::Frame { tick, inputs }, ..] => (*tick, inputs.clone()),
+        other => panic!("no frame in {other:?}"),
+    }
+}
+
+fn input(
+    game: &mut Match,
+    player: PlayerId,
+    tick: Tick,
+    forces: Vec<Force>,
+    hash: Option<(Tick, u64)>,
+) -> Vec<Out> {
+    game.handle(player, ClientMsg::Input { tick, forces, hash })
+}
+
+fn game_of(n: u8) -> (Match, Vec<PlayerId>) {
+    let mut game = Match::new(config(n), b"scenario".to_vec());
+    let ids = (0..n)
+        .map(|i| game.join(format!("p{i}"), None).unwrap().0)
+        .collect();
+    (game, ids)
+}
+
+#[test]
+fn the_match_starts_when_enough_players_join_and_frames_carry_sorted_inputs() {
+    let mut game = Match::new(config(2), vec![]);
+    let (a, _) = game.join("a".into(), None).unwrap();
+    assert!(game.tick().is_empty(), "no frames before the match starts");
+    let (b, out) = game.join("b".into(), None).unwrap();
+    assert!(
+        matches!(&sent(&out, To::One(b))[0], ServerMsg::Welcome(w) if w.roster.len() == 2 && w.player == b)
+    );
+    assert_eq!(
+        sent(&out, To::AllBut(b)),
+        [ServerMsg::PlayerJoined(b, "b".into())]
+    );
+    assert!(game.phase() == Phase::Running);
+    input(&mut game, b, Tick(1), vec![push(7, 5)], None);
+    input(&mut game, a, Tick(1), vec![push(3, -5)], None);
+    assert_eq!(frame(&game.tick()), (Tick(0), vec![]));
+    assert_eq!(
+        frame(&game.tick()),
+        (Tick(1), vec![(a, vec![push(3, -5)]), (b, vec![push(7, 5)])])
+    );
+}
+
+#[test]
+fn a_late_input_moves_to_the_next_open_tick_and_the_sender_is_told() {
+    let (mut game, p) = game_of(2);
+    for _ in 0..5 {
+        game.tick();
+    }
+    let out = input(&mut game, p[1], Tick(2), vec![push(1, 1)], None);
+    assert_eq!(
+        sent(&out, To::One(p[1])),
+        [ServerMsg::InputMoved {
+            requested: Tick(2),
+            scheduled: Tick(5)
+        }]
+    );
+    assert_eq!(
+        frame(&game.tick()),
+        (Tick(5), vec![(p[1], vec![push(1, 1)])])
+    );
+}
+
+#[test]
+fn the_minority_is_named_on_a_desync_and_both_sides_are_asked_for_dumps() {
+    let (mut game, p) = game_of(3);
+    for _ in 0..4 {
+        game.tick();
+    }
+    for (i, &player) in p.iter().enumerate() {
+        let hash = if i == 1 { 0xbad } else { 0x600d };
+        let out = input(&mut game, player, Tick(4), vec![], Some((Tick(2), hash)));
+        if i < 2 {
+            assert!(sent(&out, To::All).is_empty(), "not every hash is in yet");
+        } else {
+            assert_eq!(
+                sent(&out, To::All),
+                [ServerMsg::Desync {
+                    tick: Tick(2),
+                    disagreeing: vec![p[1]]
+                }]
+            );
+            assert_eq!(
+                sent(&out, To::One(p[0])),
+                [ServerMsg::DumpRequest { tick: Tick(2) }]
+            );
+            assert_eq!(
+                sent(&out, To::One(p[1])),
+                [ServerMsg::DumpRequest { tick: Tick(2) }]
+            );
+        }
+    }
+    assert_eq!(game.desync(), Some(Tick(2)));
+    game.handle(
+        p[0],
+        ClientMsg::Dump {
+            tick: Tick(2),
+            bytes: vec![1, 2],
+        },
+    );
+    game.handle(
+        p[1],
+        ClientMsg::Dump {
+            tick: Tick(2),
+            bytes: vec![3],
+        },
+    );
+    let fetched = sent(
+        &game.handle(p[2], ClientMsg::FetchDumps { tick: Tick(2) }),
+        To::One(p[2]),
+    );
+    assert_eq!(fetched.len(), 2);
+    assert!(matches!(
+        &game.handle(
+            p[0],
+            ClientMsg::Dump {
+                tick: Tick(3),
+                bytes: vec![]
+            }
+        )[..],
+        [Out::Send(
+            To::One(_),
+            ServerMsg::Rejected(Rejection::NoDumpRequested { tick: Tick(3) })
+        )]
+    ));
+}
+
+#[test]
+fn agreeing_hashes_raise_nothing() {
+    let (mut game, p) = game_of(3);
+    game.tick();
+    for &player in &p {
+        let out = input(&mut game, player, Tick(1), vec![], Some((Tick(0), 42)));
+        assert!(
+            out.iter()
+                .all(|o| matches!(o, Out::Record(Record::Hash(..))))
+        );
+    }
+    assert_eq!(game.desync(), None);
+}
+
+#[test]
+fn a_dropped_player_rejoins_its_slot_within_the_grace_period_and_catches_up() {
+    let (mut game, p) = game_of(2);
+    game.tick();
+    let out = game.drop_player(p[1]);
+    assert_eq!(sent(&out, To::AllBut(p[1])), [ServerMsg::PlayerLeft(p[1])]);
+    for _ in 0..3 {
+        game.tick();
+    }
+    assert_eq!(
+        game.join("x".into(), Some(p[0])).unwrap_err(),
+        Refusal::NoSuchSlot,
+        "p0 never left"
+    );
+    let (back, out) = game.join("p1".into(), Some(p[1])).unwrap();
+    assert_eq!(back, p[1]);
+    let to_him = sent(&out, To::One(back));
+    assert!(matches!(to_him[0], ServerMsg::Welcome(ref w) if w.next_tick == Tick(4)));
+    assert_eq!(
+        to_him.len(),
+        1 + 4,
+        "the welcome, then every frame since tick 0"
+    );
+    assert_eq!(
+        sent(&out, To::AllBut(back)),
+        [ServerMsg::PlayerRejoined(back)]
+    );
+}
+
+#[test]
+fn after_the_grace_period_the_slot_is_gone() {
+    let (mut game, p) = game_of(3);
+    game.drop_player(p[2]);
+    for _ in 0..12 {
+        game.tick();
+    }
+    assert_eq!(
+        game.join("p2".into(), Some(p[2])).unwrap_err(),
+        Refusal::NoSuchSlot
+    );
+}
+
+#[test]
+fn a_late_joiner_receives_every_frame_so_far() {
+    let (mut game, _) = game_of(2);
+    for _ in 0..7 {
+        game.tick();
+    }
+    let (late, out) = game.join("late".into(), None).unwrap();
+    let frames = sent(&out, To::One(late))
+        .into_iter()
+        .filter(|m| matches!(m, ServerMsg::Frame { .. }))
+        .count();
+    assert_eq!(frames, 7);
+}
+
+#[test]
+fn hostile_inputs_are_refused_and_the_match_goes_on() {
+    let (mut game, p) = game_of(2);
+    let too_strong = push(1, MatchConfig::default().max_force_bits + 1);
+    let rejections = |out: Vec<Out>| -> Vec<Rejection> {
+        sent(&out, To::One(p[0]))
+            .into_iter()
+            .filter_map(|m| match m {
+                ServerMsg::Rejected(r) => Some(r),
+                _ => None,
+            })
+            .collect()
+    };
+    let max_bits = MatchConfig::default().max_force_bits;
+    assert_eq!(
+        rejections(input(&mut game, p[0], Tick(1), vec![too_strong], None)),
+        [Rejection::ForceTooLarge {
+            node: NodeId(1),
+            max_bits
+        }]
+    );
+    assert_eq!(
+        rejections(input(&mut game, p[0], Tick(1), vec![push(1, 1); 65], None)),
+        [Rejection::TooManyForces {
+            tick: Tick(1),
+            max: 64
+        }]
+    );
+    assert_eq!(
+        rejections(input(
+            &mut game,
+            p[0],
+            Tick(1_000_000),
+            vec![push(1, 1)],
+            None
+        )),
+        [Rejection::BeyondWindow {
+            tick: Tick(1_000_000),
+            next_tick: Tick(0),
+            window: 300
+        }]
+    );
+    let future_hash = Some((Tick(u32::MAX), 1));
+    assert_eq!(
+        rejections(input(&mut game, p[0], Tick(u32::MAX), vec![], future_hash)),
+        [],
+        "a hash of the future is ignored"
+    );
+    assert_eq!(
+        rejections(game.handle(
+            p[0],
+            springlock_net::ClientMsg::Hello {
+                protocol: 2,
+                match_id: "m".into(),
+                token: springlock_net::Token([0; 32]),
+                name: "again".into(),
+                settings: vec![],
+                rejoin: None,
+            }
+        )),
+        [Rejection::AlreadyJoined]
+    );
+    input(&mut game, p[1], Tick(0), vec![push(2, 2)], None);
+    assert_eq!(
+        frame(&game.tick()),
+        (Tick(0), vec![(p[1], vec![push(2, 2)])]),
+        "only the valid input"
+    );
+}
+
+#[test]
+fn the_match_ends_at_its_tick_limit_or_when_everyone_leaves() {
+    let mut game = Match::new(
+        MatchConfig {
+            tick_limit: Some(3),
+            start_players: 1,
+            ..MatchConfig::default()
+        },
+        vec![],
+    );
+    let (p, _) = game.join("solo".into(), None).unwrap();
+    game.tick();
+    game.tick();
+    let out = game.tick();
+    assert!(sent(&out, To::All).contains(&ServerMsg::MatchEnded(EndReason::TickLimit)));
+    assert!(out.contains(&Out::Close(p)));
+    assert!(game.phase() == Phase::Ended && game.tick().is_empty());
+    assert_eq!(
+        game.join("late".into(), None).unwrap_err(),
+        Refusal::MatchOver
+    );
+
+    let (mut game, ids) = game_of(2);
+    game.handle(ids[0], ClientMsg::Leave);
+    let out = game.handle(ids[1], ClientMsg::Leave);
+    assert!(game.phase() == Phase::Ended && out.contains(&Out::Close(ids[1])));
+}
+
+#[test]
+fn a_full_match_refuses_newcomers() {
+    let mut game = Match::new(
+        MatchConfig {
+            max_players: 2,
+            ..config(2)
+        },
+        vec![],
+    );
+    game.join("a".into(), None).unwrap();
+    game.join("b".into(), None).unwrap();
+    assert_eq!(game.join("c".into(), None).unwrap_err(), Refusal::MatchFull);
+}
+
+#[test]
+fn a_ping_is_answered_and_a_player_who_left_is_not_listened_to() {
+    let (mut game, p) = game_of(3);
+    let out = game.handle(p[0], ClientMsg::Ping { nonce: 9 });
+    assert_eq!(sent(&out, To::One(p[0])), [ServerMsg::Pong { nonce: 9 }]);
+    let out = game.handle(p[2], ClientMsg::Leave);
+    assert!(out.contains(&Out::Close(p[2])));
+    assert_eq!(sent(&out, To::AllBut(p[2])), [ServerMsg::PlayerLeft(p[2])]);
+    assert!(game.handle(p[2], ClientMsg::Ping { nonce: 1 }).is_empty());
+    assert!(
+        input(&mut game, p[2], Tick(1), vec![push(1, 1)], None).is_empty(),
+        "no input from a player who left"
+    );
+    assert_eq!(
+        game.join("p2".into(), Some(p[2])).unwrap_err(),
+        Refusal::NoSuchSlot,
+        "leaving is for good"
+    );
+    game.tick();
+    assert_eq!(frame(&game.tick()), (Tick(1), vec![]));
+}
+
+#[test]
+fn start_begins_a_waiting_match_and_the_recipients_of_a_message_are_whom_it_names() {
+    let mut game = Match::new(config(3), vec![]);
+    let (a, _) = game.join("a".into(), None).unwrap();
+    assert_eq!(game.phase(), Phase::Waiting);
+    assert!(game.handle(a, ClientMsg::Start).is_empty());
+    assert_eq!(game.phase(), Phase::Running);
+    assert_eq!(frame(&game.tick()).0, Tick(0));
+    let (b, c) = (PlayerId(1), PlayerId(2));
+    assert!(To::All.includes(a) && To::All.includes(b));
+    assert!(To::One(b).includes(b) && !To::One(b).includes(c));
+    assert!(To::AllBut(b).includes(c) && !To::AllBut(b).includes(b));
+}
