@@ -114,7 +114,7 @@ struct Peer {
     free_in: u64,
     free_out: u64,
     /// `(tick, hash)` this peer computed, every tick.
-    hashes: BTreeMap<u32, u64>,
+    hashes: BTreeMap<Tick, u64>,
     events: Vec<Event>,
 }
 
@@ -416,7 +416,7 @@ impl Harness {
             if let Some((t, h)) = lockstep.last_hash()
                 && after > before
             {
-                p.hashes.insert(t.0, h);
+                p.hashes.insert(t, h);
             }
             if after > before && !lockstep.catching_up() {
                 let forces = (p.input)(lockstep.sim().world(), p.player, after.0);

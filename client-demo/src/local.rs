@@ -4,7 +4,7 @@
 use crate::arena::Settings;
 use crate::bots::BotKind;
 use crate::peer::{self, PeerOptions, PeerReport, Status};
-use springlock_net::Token;
+use springlock_net::{Tick, Token};
 use springlock_server::{MatchConfig, ServerConfig};
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
@@ -97,7 +97,7 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
             if let Some(tick) = late {
                 while probe
                     .lock()
-                    .map(|s| s.peers.values().map(|p| p.0).max().unwrap_or(0))
+                    .map(|s| s.peers.values().map(|p| p.next_tick.0).max().unwrap_or(0))
                     .unwrap_or(0)
                     < tick
                 {
@@ -124,10 +124,10 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
 }
 
 /// Whether every peer's hash agrees at the latest tick that all of them have recorded.
-pub fn agreement(status: &Status) -> Option<(u32, bool)> {
+pub fn agreement(status: &Status) -> Option<(Tick, bool)> {
     let mut peers = status.peers.values();
-    let first = &peers.next()?.1;
-    let rest: Vec<_> = peers.map(|p| &p.1).collect();
+    let first = &peers.next()?.hashes;
+    let rest: Vec<_> = peers.map(|p| &p.hashes).collect();
     let (&tick, &hash) = first
         .iter()
         .rev()

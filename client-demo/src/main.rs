@@ -203,10 +203,10 @@ fn run_local(l: Local, json: bool) -> anyhow::Result<()> {
             return;
         }
         last = Instant::now();
-        let ticks: Vec<u32> = status.peers.values().map(|p| p.0).collect();
+        let ticks: Vec<u32> = status.peers.values().map(|p| p.next_tick.0).collect();
         let agree = match local::agreement(status) {
-            Some((tick, true)) => format!("all hashes agree at tick {tick}"),
-            Some((tick, false)) => format!("HASHES DIFFER at tick {tick}"),
+            Some((tick, true)) => format!("all hashes agree at {tick}"),
+            Some((tick, false)) => format!("HASHES DIFFER at {tick}"),
             None => "waiting for peers".into(),
         };
         println!(

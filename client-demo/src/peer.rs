@@ -69,10 +69,19 @@ pub struct PeerReport {
 /// What the progress display reads while peers run.
 #[derive(Clone, Debug, Default)]
 pub struct Status {
-    /// Per player: ticks applied and recent hashes by tick.
-    pub peers: BTreeMap<u8, (u32, BTreeMap<u32, u64>)>,
+    /// What each player's peer has done.
+    pub peers: BTreeMap<PlayerId, PeerStatus>,
     /// Ship integrity as seen by the first peer.
     pub integrity: Vec<usize>,
+}
+
+/// One peer, as the progress display sees it.
+#[derive(Clone, Debug, Default)]
+pub struct PeerStatus {
+    /// The tick whose frame it applies next.
+    pub next_tick: Tick,
+    /// Its hashes of the latest ticks (a few hundred).
+    pub hashes: BTreeMap<Tick, u64>,
 }
 
 fn join(o: &PeerOptions, rejoin: Option<PlayerId>) -> anyhow::Result<Session> {
@@ -204,11 +213,11 @@ pub fn run(
         }
         if let (Some(status), Some((tick, hash))) = (&status, lockstep.last_hash()) {
             let mut s = status.lock().unwrap_or_else(|e| e.into_inner());
-            let entry = s.peers.entry(player.0).or_default();
-            entry.0 = tick.0 + 1;
-            entry.1.insert(tick.0, hash);
-            while entry.1.len() > 256 {
-                entry.1.pop_first();
+            let entry = s.peers.entry(player).or_default();
+            entry.next_tick = tick.plus(1);
+            entry.hashes.insert(tick, hash);
+            while entry.hashes.len() > 256 {
+                entry.hashes.pop_first();
             }
             if player.0 == 0 {
                 s.integrity = arena::integrity(lockstep.sim().world(), &arena.ships);

@@ -3,8 +3,8 @@
 
 use crate::arena::{self, Settings};
 use serde::Serialize;
-use springlock_server::Record;
-use springlock_server::Replay;
+use springlock_net::{PlayerId, Tick};
+use springlock_server::{Record, Replay};
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -39,10 +39,10 @@ pub fn verify(path: &Path) -> anyhow::Result<Verification> {
     let replay = Replay::read(path)?;
     let settings = Settings::from_bytes(&replay.header.settings)?;
     let mut sim = arena::build(&settings)?.sim;
-    let mut recorded: BTreeMap<u32, Vec<(u8, u64)>> = BTreeMap::new();
+    let mut recorded: BTreeMap<Tick, Vec<(PlayerId, u64)>> = BTreeMap::new();
     for r in &replay.records {
         if let Record::Hash(t, p, h) = r {
-            recorded.entry(t.0).or_default().push((p.0, *h));
+            recorded.entry(*t).or_default().push((*p, *h));
         }
     }
     let mut v = Verification {
@@ -61,13 +61,13 @@ pub fn verify(path: &Path) -> anyhow::Result<Verification> {
         sim.step();
         v.frames += 1;
         let hash = sim.state_hash();
-        for &(player, h) in recorded.get(&tick.0).into_iter().flatten() {
+        for &(player, h) in recorded.get(tick).into_iter().flatten() {
             v.hashes_checked += 1;
             if h != hash && v.first_mismatch.is_none() {
                 let (recorded, computed) = (format!("{h:016x}"), format!("{hash:016x}"));
                 v.first_mismatch = Some(Mismatch {
                     tick: tick.0,
-                    player,
+                    player: player.0,
                     recorded,
                     computed,
                 });

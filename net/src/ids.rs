@@ -4,8 +4,10 @@ use serde::{Deserialize, Serialize};
 pub use springlock_sim::NodeId;
 
 /// A simulation tick number: frame `t` is applied by the step that takes a world from tick
-/// `t` to tick `t + 1`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+/// `t` to tick `t + 1`. The default is tick 0, where every match begins.
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
+)]
 #[serde(transparent)]
 pub struct Tick(pub u32);
 
