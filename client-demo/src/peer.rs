@@ -156,11 +156,10 @@ pub fn run(
         let mut ended = false;
         for event in events {
             match event {
-                Event::Desync { tick, players } => {
-                    report
-                        .desyncs
-                        .push((tick.0, players.iter().map(|p| p.0).collect()));
-                    lockstep.session_mut().fetch_dumps(tick);
+                Event::Desync(desync) => {
+                    let players = desync.disagreeing().iter().map(|p| p.0).collect();
+                    report.desyncs.push((desync.tick.0, players));
+                    lockstep.session_mut().fetch_dumps(desync.tick);
                 }
                 Event::Dump(from, tick, bytes) => {
                     let got = dumps.entry(tick).or_default();

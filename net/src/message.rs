@@ -188,6 +188,34 @@ pub enum EndReason {
     ServerShutdown,
 }
 
+/// Hashes of one tick disagree: who computed what.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Desync {
+    /// The first tick found to differ.
+    pub tick: Tick,
+    /// The players grouped by the hash they reported, largest group first (ties: the group
+    /// holding the smallest player id first).
+    pub groups: Vec<Vec<PlayerId>>,
+}
+
+impl Desync {
+    /// Whether one hash is held by more players than any other.
+    pub fn has_majority(&self) -> bool {
+        match &self.groups[..] {
+            [first, second, ..] => first.len() > second.len(),
+            _ => true,
+        }
+    }
+
+    /// The players who differ from the majority; with no majority, every player.
+    pub fn disagreeing(&self) -> Vec<PlayerId> {
+        let skip = usize::from(self.has_majority());
+        let mut players: Vec<PlayerId> = self.groups.iter().skip(skip).flatten().copied().collect();
+        players.sort();
+        players
+    }
+}
+
 /// What the server sends.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum ServerMsg {
@@ -215,13 +243,8 @@ pub enum ServerMsg {
     PlayerLeft(PlayerId),
     /// Someone came back to their slot.
     PlayerRejoined(PlayerId),
-    /// Hashes of `tick` disagree: these players differ from the majority.
-    Desync {
-        /// The first tick found to differ.
-        tick: Tick,
-        /// The players whose hash differs from the majority's.
-        disagreeing: Vec<PlayerId>,
-    },
+    /// Hashes of a tick disagree (announced once per match, for the first such tick).
+    Desync(Desync),
     /// Please send a state dump of `tick`.
     DumpRequest {
         /// The tick.

@@ -5,8 +5,8 @@
 //! (which rides along with the next input, so an idle tick is one small message).
 
 use crate::{
-    ClientMsg, EndReason, Error, Force, PROTOCOL_VERSION, PlayerId, Refusal, Rejection, ServerMsg,
-    Tick, Token, Traffic, Transport, Welcome,
+    ClientMsg, Desync, EndReason, Error, Force, PROTOCOL_VERSION, PlayerId, Refusal, Rejection,
+    ServerMsg, Tick, Token, Traffic, Transport, Welcome,
 };
 use std::time::{Duration, Instant};
 
@@ -60,13 +60,8 @@ pub enum Event {
         /// Applied at.
         scheduled: Tick,
     },
-    /// Hashes disagreed at `tick`; `players` differ from the majority.
-    Desync {
-        /// The first tick that differed.
-        tick: Tick,
-        /// The players in the minority.
-        players: Vec<PlayerId>,
-    },
+    /// Hashes disagreed: the tick, and who computed what.
+    Desync(Desync),
     /// The relay asks for our state dump of `tick`.
     DumpRequested(Tick),
     /// A player's dump of a tick.
@@ -232,10 +227,7 @@ impl Session {
                     requested,
                     scheduled,
                 }),
-                ServerMsg::Desync { tick, disagreeing } => Some(Event::Desync {
-                    tick,
-                    players: disagreeing,
-                }),
+                ServerMsg::Desync(desync) => Some(Event::Desync(desync)),
                 ServerMsg::DumpRequest { tick } => Some(Event::DumpRequested(tick)),
                 ServerMsg::Dump {
                     player,

@@ -4,8 +4,8 @@
 use bytes::BytesMut;
 use proptest::prelude::*;
 use springlock_net::{
-    ClientCodec, ClientMsg, Codec, EndReason, Error, Force, NodeId, PlayerId, Refusal, Rejection,
-    ServerCodec, ServerMsg, Tick, Token, encoded_len,
+    ClientCodec, ClientMsg, Codec, Desync, EndReason, Error, Force, NodeId, PlayerId, Refusal,
+    Rejection, ServerCodec, ServerMsg, Tick, Token, encoded_len,
 };
 
 fn force() -> impl Strategy<Value = Force> {
@@ -67,12 +67,19 @@ fn server_msg() -> impl Strategy<Value = ServerMsg> {
                 tick: Tick(t),
                 inputs: inputs.into_iter().map(|(p, f)| (PlayerId(p), f)).collect(),
             }),
-        (any::<u32>(), prop::collection::vec(any::<u8>(), 0..8)).prop_map(|(t, ps)| {
-            ServerMsg::Desync {
-                tick: Tick(t),
-                disagreeing: ps.into_iter().map(PlayerId).collect(),
-            }
-        }),
+        (
+            any::<u32>(),
+            prop::collection::vec(prop::collection::vec(any::<u8>(), 1..4), 0..4)
+        )
+            .prop_map(|(t, groups)| {
+                ServerMsg::Desync(Desync {
+                    tick: Tick(t),
+                    groups: groups
+                        .into_iter()
+                        .map(|g| g.into_iter().map(PlayerId).collect())
+                        .collect(),
+                })
+            }),
         (any::<u32>(), any::<u32>(), any::<u32>()).prop_map(|(t, n, window)| {
             ServerMsg::Rejected(Rejection::BeyondWindow {
                 tick: Tick(t),

@@ -2,8 +2,8 @@
 //! riding along with inputs.
 
 use springlock_net::{
-    ClientMsg, EndReason, Event, JoinRequest, MemoryTransport, PlayerId, Refusal, Rejection,
-    ServerMsg, Session, SessionError, Tick, Token, Welcome,
+    ClientMsg, Desync, EndReason, Event, JoinRequest, MemoryTransport, PlayerId, Refusal,
+    Rejection, ServerMsg, Session, SessionError, Tick, Token, Welcome,
 };
 use std::time::Duration;
 
@@ -14,6 +14,13 @@ fn request() -> JoinRequest {
         name: "n".into(),
         settings: vec![9],
         rejoin: None,
+    }
+}
+
+fn desync() -> Desync {
+    Desync {
+        tick: Tick(7),
+        groups: vec![vec![PlayerId(1), PlayerId(2)], vec![PlayerId(3)]],
     }
 }
 
@@ -85,10 +92,7 @@ fn relay_messages_become_events_and_the_end_closes_the_session() {
             inputs: vec![],
         },
         ServerMsg::PlayerJoined(PlayerId(3), "x".into()),
-        ServerMsg::Desync {
-            tick: Tick(7),
-            disagreeing: vec![PlayerId(3)],
-        },
+        ServerMsg::Desync(desync()),
         ServerMsg::DumpRequest { tick: Tick(7) },
         ServerMsg::Pong { nonce: 1 },
         ServerMsg::Rejected(Rejection::AlreadyJoined),
@@ -105,10 +109,7 @@ fn relay_messages_become_events_and_the_end_closes_the_session() {
         [
             Event::Frame(Tick(0), vec![]),
             Event::PlayerJoined(PlayerId(3), "x".into()),
-            Event::Desync {
-                tick: Tick(7),
-                players: vec![PlayerId(3)]
-            },
+            Event::Desync(desync()),
             Event::DumpRequested(Tick(7)),
             Event::Rejected(Rejection::AlreadyJoined),
             Event::Ended(EndReason::TickLimit),

@@ -11,12 +11,9 @@ pub(crate) enum Verdict {
     Pending,
     /// Every report is the same hash.
     Agree,
-    /// The reports differ: the largest group (ties go to the group holding the smallest
-    /// player id), and everyone else.
-    Disagree {
-        majority: Vec<PlayerId>,
-        disagreeing: Vec<PlayerId>,
-    },
+    /// The reports differ: the players grouped by hash, largest group first (ties: the
+    /// group holding the smallest player id first).
+    Disagree(Vec<Vec<PlayerId>>),
 }
 
 /// Hashes reported for ticks not yet complete.
@@ -50,18 +47,9 @@ impl HashVotes {
         if groups.len() < 2 {
             return Verdict::Agree;
         }
-        let majority = groups
-            .into_values()
-            .max_by(|a, b| a.len().cmp(&b.len()).then(b[0].cmp(&a[0])))
-            .unwrap_or_default();
-        let disagreeing = reports
-            .into_keys()
-            .filter(|p| !majority.contains(p))
-            .collect();
-        Verdict::Disagree {
-            majority,
-            disagreeing,
-        }
+        let mut groups: Vec<Vec<PlayerId>> = groups.into_values().collect();
+        groups.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
+        Verdict::Disagree(groups)
     }
 }
 
@@ -86,27 +74,21 @@ mod tests {
     }
 
     #[test]
-    fn the_minority_is_named_and_ties_go_to_the_smallest_id() {
+    fn reports_are_grouped_by_hash_largest_first_and_ties_by_the_smallest_id() {
         let mut votes = HashVotes::default();
         votes.report(Tick(1), PlayerId(0), 5, &ALL);
         votes.report(Tick(1), PlayerId(1), 6, &ALL);
         let verdict = votes.report(Tick(1), PlayerId(2), 5, &ALL);
-        assert_eq!(
-            verdict,
-            Verdict::Disagree {
-                majority: vec![PlayerId(0), PlayerId(2)],
-                disagreeing: vec![PlayerId(1)],
-            }
-        );
+        let groups = vec![vec![PlayerId(0), PlayerId(2)], vec![PlayerId(1)]];
+        assert_eq!(verdict, Verdict::Disagree(groups));
         let two = [PlayerId(0), PlayerId(1)];
         votes.report(Tick(2), PlayerId(1), 1, &two);
         let verdict = votes.report(Tick(2), PlayerId(0), 2, &two);
+        let groups = vec![vec![PlayerId(0)], vec![PlayerId(1)]];
         assert_eq!(
             verdict,
-            Verdict::Disagree {
-                majority: vec![PlayerId(0)],
-                disagreeing: vec![PlayerId(1)],
-            }
+            Verdict::Disagree(groups),
+            "a tie: the smallest id first"
         );
     }
 

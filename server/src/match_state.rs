@@ -5,7 +5,7 @@
 use crate::hashes::{HashVotes, Verdict};
 use crate::replay::Record;
 use springlock_net::{
-    ClientMsg, EndReason, Force, PlayerId, Refusal, Rejection, ServerMsg, Tick, Welcome,
+    ClientMsg, Desync, EndReason, Force, PlayerId, Refusal, Rejection, ServerMsg, Tick, Welcome,
 };
 use std::collections::BTreeMap;
 
@@ -403,8 +403,9 @@ impl Match {
         out
     }
 
-    /// A player's state hash of `tick`. The first disagreement is announced with the players
-    /// who differ from the majority, and one player from each side is asked for a state dump.
+    /// A player's state hash of `tick`. The first disagreement is announced with who computed
+    /// what (a majority, or none), and one player of each of the two largest groups is asked
+    /// for a state dump.
     fn hash(&mut self, player: PlayerId, tick: Tick, hash: u64) -> Vec<Out> {
         if tick >= self.next_tick || self.desync.is_some_and(|d| d < tick) {
             return Vec::new();
@@ -412,20 +413,18 @@ impl Match {
         let mut out = vec![Out::Record(Record::Hash(tick, player, hash))];
         let connected = self.connected_ids();
         let verdict = self.hashes.report(tick, player, hash, &connected);
-        let Verdict::Disagree {
-            majority,
-            disagreeing,
-        } = verdict
-        else {
+        let Verdict::Disagree(groups) = verdict else {
             return out;
         };
         if self.desync.is_some() {
             return out;
         }
         self.desync = Some(tick);
-        out.push(Out::Record(Record::Desync(tick, disagreeing.clone())));
-        let dump_from = [majority[0], disagreeing[0]];
-        out.push(Out::Send(To::All, ServerMsg::Desync { tick, disagreeing }));
+        let desync = Desync { tick, groups };
+        out.push(Out::Record(Record::Desync(tick, desync.disagreeing())));
+        // A dump from each of the two largest groups: what most computed, and the nearest rival.
+        let dump_from: Vec<PlayerId> = desync.groups.iter().take(2).map(|g| g[0]).collect();
+        out.push(Out::Send(To::All, ServerMsg::Desync(desync)));
         for p in dump_from {
             out.push(send(p, ServerMsg::DumpRequest { tick }));
         }

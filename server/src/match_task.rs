@@ -186,7 +186,7 @@ impl MatchTask {
         while let Some(o) = queue.pop_front() {
             match o {
                 Out::Send(to, msg) => {
-                    if matches!(msg, ServerMsg::Desync { .. }) {
+                    if matches!(msg, ServerMsg::Desync(_)) {
                         Stats::add(&self.stats.desyncs, 1);
                     }
                     let targets: Vec<PlayerId> = self.outboxes.keys().copied().collect();

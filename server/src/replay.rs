@@ -31,7 +31,8 @@ pub enum Record {
     Frame(Tick, Vec<(PlayerId, Vec<Force>)>),
     /// A player's state hash of a tick.
     Hash(Tick, PlayerId, u64),
-    /// Hashes of this tick disagreed; these players differed from the majority.
+    /// Hashes of this tick disagreed; these players differed from the majority (every
+    /// reporter, when there was none).
     Desync(Tick, Vec<PlayerId>),
 }
 

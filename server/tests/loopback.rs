@@ -149,14 +149,13 @@ async fn three_players_and_one_disagrees_names_it() {
         .unwrap();
     }
     for w in &mut wires {
-        let desync = until(w, "the desync", |m| matches!(m, ServerMsg::Desync { .. })).await;
-        assert_eq!(
-            desync,
-            ServerMsg::Desync {
-                tick: Tick(3),
-                disagreeing: vec![ids[2]]
-            }
-        );
+        let desync = until(w, "the desync", |m| matches!(m, ServerMsg::Desync(_))).await;
+        let ServerMsg::Desync(desync) = desync else {
+            unreachable!("until returns what it picked")
+        };
+        assert_eq!(desync.tick, Tick(3));
+        assert!(desync.has_majority());
+        assert_eq!(desync.disagreeing(), [ids[2]]);
     }
     server.shutdown().await;
 }

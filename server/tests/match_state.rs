@@ -1,7 +1,7 @@
 //! The match state machine, driven directly: frames, late inputs, desyncs, rejoins, limits.
 
 use springlock_net::{
-    ClientMsg, EndReason, Force, NodeId, PlayerId, Refusal, Rejection, ServerMsg, Tick,
+    ClientMsg, Desync, EndReason, Force, NodeId, PlayerId, Refusal, Rejection, ServerMsg, Tick,
 };
 use springlock_server::{Match, MatchConfig, Out, Phase, Record, To};
 
@@ -113,10 +113,10 @@ fn the_minority_is_named_on_a_desync_and_both_sides_are_asked_for_dumps() {
         } else {
             assert_eq!(
                 sent(&out, To::All),
-                [ServerMsg::Desync {
+                [ServerMsg::Desync(Desync {
                     tick: Tick(2),
-                    disagreeing: vec![p[1]]
-                }]
+                    groups: vec![vec![p[0], p[2]], vec![p[1]]],
+                })]
             );
             assert_eq!(
                 sent(&out, To::One(p[0])),
@@ -379,4 +379,23 @@ fn start_begins_a_waiting_match_and_the_recipients_of_a_message_are_whom_it_name
     assert!(To::All.includes(a) && To::All.includes(b));
     assert!(To::One(b).includes(b) && !To::One(b).includes(c));
     assert!(To::AllBut(b).includes(c) && !To::AllBut(b).includes(b));
+}
+
+#[test]
+fn two_players_who_disagree_are_both_named_with_no_majority() {
+    let (mut game, p) = game_of(2);
+    game.tick();
+    game.tick();
+    input(&mut game, p[0], Tick(3), vec![], Some((Tick(1), 0xa)));
+    let out = input(&mut game, p[1], Tick(3), vec![], Some((Tick(1), 0xb)));
+    let [ServerMsg::Desync(desync)] = &sent(&out, To::All)[..] else {
+        panic!("one desync announced: {out:?}");
+    };
+    assert!(!desync.has_majority());
+    assert_eq!(desync.disagreeing(), [p[0], p[1]], "both named");
+    assert!(out.contains(&Out::Record(Record::Desync(Tick(1), vec![p[0], p[1]]))));
+    for &player in &p {
+        let asked = sent(&out, To::One(player));
+        assert_eq!(asked, [ServerMsg::DumpRequest { tick: Tick(1) }]);
+    }
 }
