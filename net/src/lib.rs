@@ -26,8 +26,8 @@ pub use force::Force;
 pub use ids::{NodeId, PlayerId, Tick};
 pub use lockstep::{DEFAULT_HISTORY, Lockstep, diff_dumps};
 pub use message::{
-    ClientMsg, Desync, EndReason, MAX_NAME_LEN, PROTOCOL_VERSION, Refusal, Rejection, ServerMsg,
-    Welcome,
+    ClientMsg, Desync, EndReason, MAX_HASHES_PER_MESSAGE, MAX_NAME_LEN, PROTOCOL_VERSION, Refusal,
+    Rejection, ServerMsg, Welcome,
 };
 pub use session::{Event, JoinRequest, Session, SessionError};
 pub use token::{BadTokenText, Token};

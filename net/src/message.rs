@@ -11,6 +11,9 @@ use serde::{Deserialize, Serialize};
 /// (2: rejections, refusals and the end of a match are typed.)
 pub const PROTOCOL_VERSION: u32 = 2;
 
+/// The most hashes one [`ClientMsg::Hashes`] may carry.
+pub const MAX_HASHES_PER_MESSAGE: usize = 512;
+
 /// Longest match id and player name accepted, in bytes.
 pub const MAX_NAME_LEN: usize = 64;
 
@@ -41,6 +44,15 @@ pub enum ClientMsg {
         forces: Vec<Force>,
         /// `(tick, hash)` of a tick this client has simulated.
         hash: Option<(Tick, u64)>,
+    },
+    /// State hashes of a run of consecutive ticks, `first` onwards: how a peer catching up
+    /// reports hundreds of ticks without hundreds of messages. At most
+    /// [`MAX_HASHES_PER_MESSAGE`].
+    Hashes {
+        /// The tick of the first hash.
+        first: Tick,
+        /// One hash per tick.
+        hashes: Vec<u64>,
     },
     /// Start the match now, with the players present.
     Start,
@@ -168,6 +180,12 @@ pub enum Rejection {
     NoDumpRequested {
         /// The tick of the dump.
         tick: Tick,
+    },
+    /// More hashes in one message than [`MAX_HASHES_PER_MESSAGE`]; none was taken.
+    #[error("more than {max} hashes in one message")]
+    TooManyHashes {
+        /// The most accepted.
+        max: usize,
     },
     /// A hello on a connection that has joined.
     #[error("already joined")]

@@ -5,8 +5,8 @@
 //! (which rides along with the next input, so an idle tick is one small message).
 
 use crate::{
-    ClientMsg, Desync, EndReason, Error, Force, PROTOCOL_VERSION, PlayerId, Refusal, Rejection,
-    ServerMsg, Tick, Token, Traffic, Transport, Welcome,
+    ClientMsg, Desync, EndReason, Error, Force, MAX_HASHES_PER_MESSAGE, PROTOCOL_VERSION, PlayerId,
+    Refusal, Rejection, ServerMsg, Tick, Token, Traffic, Transport, Welcome,
 };
 use std::time::{Duration, Instant};
 
@@ -80,7 +80,8 @@ pub enum Event {
 pub struct Session {
     transport: Box<dyn Transport>,
     welcome: Welcome,
-    hash: Option<(Tick, u64)>,
+    /// Hashes reported and not yet sent: a run of consecutive ticks.
+    hashes: Vec<(Tick, u64)>,
     sent_this_poll: bool,
     closed: bool,
     /// Why the transport failed, until reported by `poll`.
@@ -110,7 +111,7 @@ impl Session {
                     return Ok(Self {
                         transport,
                         welcome,
-                        hash: None,
+                        hashes: Vec::new(),
                         sent_this_poll: false,
                         closed: false,
                         broken: None,
@@ -141,29 +142,37 @@ impl Session {
         self.transport.traffic()
     }
 
-    /// Sends our input for `tick`, with the latest reported hash.
+    /// Sends our input for `tick`, with the latest reported hash (a longer run of hashes
+    /// goes just before it, in one message).
     pub fn send_input(&mut self, tick: Tick, forces: Vec<Force>) {
-        let msg = ClientMsg::Input {
-            tick,
-            forces,
-            hash: self.hash.take(),
-        };
+        if self.hashes.len() > 1 {
+            self.flush_hashes();
+        }
+        let hash = self.hashes.pop();
+        let msg = ClientMsg::Input { tick, forces, hash };
         self.send(msg);
         self.sent_this_poll = true;
     }
 
-    /// Reports our state hash after applying the frame of `tick`; sent with the next input,
-    /// or by the next [`Session::poll`] if no input goes out first.
+    /// Reports our state hash after applying the frame of `tick`. One hash rides along with
+    /// the next input; a run of them (a peer catching up) travels as one
+    /// [`ClientMsg::Hashes`] per [`MAX_HASHES_PER_MESSAGE`]; whatever is left goes by the next
+    /// [`Session::poll`].
     pub fn report_hash(&mut self, tick: Tick, hash: u64) {
-        if let Some(older) = self.hash.replace((tick, hash)) {
-            // Two hashes before an input: send the older now rather than lose it.
-            let msg = ClientMsg::Input {
-                tick: older.0,
-                forces: Vec::new(),
-                hash: Some(older),
-            };
-            self.send(msg);
+        let follows = self.hashes.last().is_none_or(|&(t, _)| t.plus(1) == tick);
+        if !follows || self.hashes.len() >= MAX_HASHES_PER_MESSAGE {
+            self.flush_hashes();
         }
+        self.hashes.push((tick, hash));
+    }
+
+    /// Sends the pending run of hashes.
+    fn flush_hashes(&mut self) {
+        let Some(&(first, _)) = self.hashes.first() else {
+            return;
+        };
+        let hashes = self.hashes.drain(..).map(|(_, h)| h).collect();
+        self.send(ClientMsg::Hashes { first, hashes });
     }
 
     /// Uploads our state dump of `tick`.
@@ -183,22 +192,17 @@ impl Session {
         self.closed = true;
     }
 
-    /// Leaves the match for good.
+    /// Leaves the match for good, after sending the hashes not yet sent.
     pub fn leave(&mut self) {
+        self.flush_hashes();
         self.send(ClientMsg::Leave);
         self.closed = true;
     }
 
-    /// Everything that has arrived, as events; flushes a pending hash.
+    /// Everything that has arrived, as events; sends the hashes no input carried.
     pub fn poll(&mut self) -> Vec<Event> {
-        if !self.sent_this_poll
-            && let Some((tick, hash)) = self.hash.take()
-        {
-            self.send(ClientMsg::Input {
-                tick,
-                forces: Vec::new(),
-                hash: Some((tick, hash)),
-            });
+        if !self.sent_this_poll {
+            self.flush_hashes();
         }
         self.sent_this_poll = false;
         let mut events = Vec::new();

@@ -46,6 +46,12 @@ fn client_msg() -> impl Strategy<Value = ClientMsg> {
                 hash: hash.map(|(t, h)| (Tick(t), h))
             }),
         Just(ClientMsg::Start),
+        (any::<u32>(), prop::collection::vec(any::<u64>(), 0..600)).prop_map(|(t, hashes)| {
+            ClientMsg::Hashes {
+                first: Tick(t),
+                hashes,
+            }
+        }),
         Just(ClientMsg::Leave),
         any::<u64>().prop_map(|nonce| ClientMsg::Ping { nonce }),
         (any::<u32>(), prop::collection::vec(any::<u8>(), 0..300)).prop_map(|(t, bytes)| {

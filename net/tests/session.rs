@@ -135,21 +135,50 @@ fn a_hash_rides_with_the_next_input_or_goes_alone_at_the_next_poll() {
     s.poll();
     s.report_hash(Tick(5), 55);
     s.poll();
-    assert_eq!(
-        relay.drain(),
-        [ClientMsg::Input {
-            tick: Tick(5),
-            forces: vec![],
-            hash: Some((Tick(5), 55))
-        }]
-    );
-    s.report_hash(Tick(6), 66);
-    s.report_hash(Tick(7), 77);
-    assert_eq!(
-        relay.drain().len(),
-        1,
-        "two hashes before an input: the older goes at once"
-    );
+    let alone = ClientMsg::Hashes {
+        first: Tick(5),
+        hashes: vec![55],
+    };
+    assert_eq!(relay.drain(), [alone]);
+}
+
+#[test]
+fn a_run_of_hashes_travels_in_few_messages() {
+    let (mut s, relay) = joined();
+    // A peer catching up applies 1200 frames in one update.
+    for t in 0..1200u32 {
+        s.report_hash(Tick(t), u64::from(t) * 3);
+    }
+    s.poll();
+    let sent = relay.drain();
+    assert_eq!(sent.len(), 3, "512 + 512 + 176");
+    let mut next = 0u32;
+    for msg in sent {
+        let ClientMsg::Hashes { first, hashes } = msg else {
+            panic!("{msg:?}");
+        };
+        assert_eq!(first, Tick(next));
+        for (i, h) in hashes.iter().enumerate() {
+            assert_eq!(*h, u64::from(next + i as u32) * 3);
+        }
+        next += hashes.len() as u32;
+    }
+    assert_eq!(next, 1200);
+    // A gap starts a new run; the input carries only the last hash.
+    s.report_hash(Tick(2000), 1);
+    s.report_hash(Tick(2001), 2);
+    s.report_hash(Tick(2005), 5);
+    s.send_input(Tick(2010), vec![]);
+    let run = ClientMsg::Hashes {
+        first: Tick(2000),
+        hashes: vec![1, 2],
+    };
+    let input = ClientMsg::Input {
+        tick: Tick(2010),
+        forces: vec![],
+        hash: Some((Tick(2005), 5)),
+    };
+    assert_eq!(relay.drain(), [run, input]);
 }
 
 #[test]

@@ -21,8 +21,14 @@ pub struct ServerConfig {
     pub write_timeout: Duration,
     /// Largest message accepted from a client, in bytes.
     pub max_message: usize,
-    /// Messages per second a client may send (averaged over a second); more closes it.
-    pub max_messages_per_second: u32,
+    /// Messages a client may send per tick of the match's clock, on average; with
+    /// [`ServerConfig::messages_per_second`] on top, this is the rate of its token bucket, so
+    /// the limit follows the tick rate. More closes the connection.
+    pub messages_per_tick: u32,
+    /// Messages per second allowed beyond the per-tick share (joins, pings, dumps).
+    pub messages_per_second: u32,
+    /// Seconds of that rate a client may send at once (the bucket's size).
+    pub message_burst_seconds: u32,
     /// Messages queued for a client before it is dropped as too slow.
     pub outbox: usize,
     /// How often the one-line statistics are logged; never if unset.
@@ -30,6 +36,12 @@ pub struct ServerConfig {
 }
 
 impl ServerConfig {
+    /// The sustained message rate a client may send, per second.
+    pub fn message_rate(&self) -> u32 {
+        let per_tick = u32::from(self.matches.tick_rate).saturating_mul(self.messages_per_tick);
+        per_tick.saturating_add(self.messages_per_second)
+    }
+
     /// Defaults around `secret`.
     pub fn new(secret: impl Into<Vec<u8>>) -> Self {
         Self {
@@ -40,7 +52,9 @@ impl ServerConfig {
             handshake_timeout: Duration::from_secs(5),
             write_timeout: Duration::from_secs(5),
             max_message: springlock_net::DEFAULT_MAX_MESSAGE,
-            max_messages_per_second: 240,
+            messages_per_tick: 4,
+            messages_per_second: 32,
+            message_burst_seconds: 2,
             outbox: 1024,
             stats_every: Some(Duration::from_secs(10)),
         }

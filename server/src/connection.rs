@@ -1,16 +1,18 @@
 //! One client connection: the handshake (time limit, version, name, token), then relaying
-//! between its socket and its match under a message-rate limit. What a joined player's
+//! between its socket and its match under a message-rate limit (a token bucket whose rate
+//! follows the tick rate). What a joined player's
 //! messages mean is the match's business ([`crate::Match::handle`]); this file only moves
 //! them.
 
 use crate::match_task::ToMatch;
+use crate::rate_limit::TokenBucket;
 use crate::registry::Registry;
 use crate::{ServerConfig, Stats};
 use futures_util::{SinkExt, StreamExt};
 use springlock_net::{
     ClientMsg, MAX_NAME_LEN, PROTOCOL_VERSION, PlayerId, Refusal, ServerCodec, ServerMsg, Traffic,
 };
-use std::time::{Duration, Instant};
+use std::time::Instant;
 use tokio::io::{AsyncRead, AsyncWrite};
 use tokio::sync::{mpsc, oneshot};
 use tokio_util::codec::Framed;
@@ -139,8 +141,10 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
         queue: &mpsc::Sender<ToMatch>,
         mut outbox: mpsc::Receiver<ServerMsg>,
     ) {
-        let mut window = (Instant::now(), 0u32);
-        let max_per_second = self.config.max_messages_per_second;
+        let max_per_second = self.config.message_rate();
+        let rate = f64::from(max_per_second);
+        let burst = rate * f64::from(self.config.message_burst_seconds.max(1));
+        let mut bucket = TokenBucket::new(rate, burst, Instant::now());
         loop {
             tokio::select! {
                 incoming = self.wire.next() => {
@@ -155,11 +159,7 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
                         }
                         None => return,
                     };
-                    if window.0.elapsed() >= Duration::from_secs(1) {
-                        window = (Instant::now(), 0);
-                    }
-                    window.1 += 1;
-                    if window.1 > max_per_second {
+                    if !bucket.take(1.0, Instant::now()) {
                         self.refuse(Refusal::MessageRate { max_per_second }).await;
                         return;
                     }

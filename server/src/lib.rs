@@ -11,6 +11,7 @@ mod connection;
 mod hashes;
 mod match_state;
 mod match_task;
+mod rate_limit;
 mod registry;
 mod replay;
 mod server;

@@ -5,7 +5,8 @@
 use crate::hashes::{HashVotes, Verdict};
 use crate::replay::Record;
 use springlock_net::{
-    ClientMsg, Desync, EndReason, Force, PlayerId, Refusal, Rejection, ServerMsg, Tick, Welcome,
+    ClientMsg, Desync, EndReason, Force, MAX_HASHES_PER_MESSAGE, PlayerId, Refusal, Rejection,
+    ServerMsg, Tick, Welcome,
 };
 use std::collections::BTreeMap;
 
@@ -253,6 +254,7 @@ impl Match {
         }
         match msg {
             ClientMsg::Input { tick, forces, hash } => self.input(player, tick, forces, hash),
+            ClientMsg::Hashes { first, hashes } => self.hashes(player, first, &hashes),
             ClientMsg::Start => self.start(),
             ClientMsg::Dump { tick, bytes } => self.dump(player, tick, bytes),
             ClientMsg::FetchDumps { tick } => self.fetch_dumps(player, tick),
@@ -401,6 +403,20 @@ impl Match {
             ));
         }
         out
+    }
+
+    /// A player's hashes of a run of ticks from `first`.
+    fn hashes(&mut self, player: PlayerId, first: Tick, hashes: &[u64]) -> Vec<Out> {
+        if hashes.len() > MAX_HASHES_PER_MESSAGE {
+            let max = MAX_HASHES_PER_MESSAGE;
+            return vec![reject(player, Rejection::TooManyHashes { max })];
+        }
+        // Ticks past the last one there can be are no ticks at all.
+        let ticks = (0..).map_while(|i| first.0.checked_add(i).map(Tick));
+        let reports = ticks.zip(hashes);
+        reports
+            .flat_map(|(t, &h)| self.hash(player, t, h))
+            .collect()
     }
 
     /// A player's state hash of `tick`. The first disagreement is announced with who computed

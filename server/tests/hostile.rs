@@ -203,7 +203,9 @@ async fn bad_inputs_get_errors_and_the_match_goes_on() {
 #[tokio::test]
 async fn a_flood_beyond_the_rate_closes_the_flooder() {
     let mut cfg = config();
-    cfg.max_messages_per_second = 50;
+    cfg.messages_per_tick = 0;
+    cfg.messages_per_second = 50;
+    cfg.message_burst_seconds = 1;
     let server = start(cfg).await;
     let mut bystander = Bystander::new(server.addr).await;
     let (mut a, _) = join(server.addr, "flood", "a").await;

@@ -399,3 +399,31 @@ fn two_players_who_disagree_are_both_named_with_no_majority() {
         assert_eq!(asked, [ServerMsg::DumpRequest { tick: Tick(1) }]);
     }
 }
+
+#[test]
+fn a_run_of_hashes_is_judged_tick_by_tick_and_hostile_runs_are_harmless() {
+    let (mut game, p) = game_of(2);
+    for _ in 0..10 {
+        game.tick();
+    }
+    let run = |first: u32, hashes: Vec<u64>| ClientMsg::Hashes {
+        first: Tick(first),
+        hashes,
+    };
+    game.handle(p[0], run(2, vec![7, 7, 7, 7]));
+    let out = game.handle(p[1], run(2, vec![7, 7, 9, 7]));
+    let [ServerMsg::Desync(desync)] = &sent(&out, To::All)[..] else {
+        panic!("the third tick of the run differs: {out:?}");
+    };
+    assert_eq!(desync.tick, Tick(4));
+    let too_many = game.handle(p[0], run(0, vec![0; 513]));
+    assert_eq!(
+        sent(&too_many, To::One(p[0])),
+        [ServerMsg::Rejected(Rejection::TooManyHashes { max: 512 })]
+    );
+    let near_the_end = game.handle(p[0], run(u32::MAX - 2, vec![1; 512]));
+    assert!(
+        near_the_end.is_empty(),
+        "hashes of ticks to come are ignored"
+    );
+}
