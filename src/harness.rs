@@ -124,7 +124,7 @@ pub struct Harness {
     build: BuildFn,
     settings: Vec<u8>,
     /// The relay's state of the one match.
-    game: Match,
+    match_state: Match,
     peers: Vec<Peer>,
     now_ms: u64,
     ticks_emitted: u64,
@@ -146,7 +146,7 @@ impl Harness {
         };
         Self {
             build,
-            game: Match::new(config, settings.clone()),
+            match_state: Match::new(config, settings.clone()),
             settings,
             rng: SplitMix64::seed_from_u64(options.seed ^ 0x9e37_79b9_7f4a_7c15),
             options,
@@ -158,7 +158,8 @@ impl Harness {
     }
 
     /// Adds a peer that builds its world with the harness's settings and decides with `input`;
-    /// returns its index. Panics if the relay refuses it (more peers than slots).
+    /// returns its index. Panics if the relay refuses it (more peers than slots): a harness
+    /// scenario that does that is wrong.
     pub fn add_peer(&mut self, input: InputFn) -> usize {
         self.add_peer_with(input, None)
     }
@@ -203,7 +204,7 @@ impl Harness {
         p.live = None;
         p.inbound.clear();
         p.outbound.clear();
-        let out = self.game.drop_player(p.player);
+        let out = self.match_state.drop_player(p.player);
         self.route(out);
     }
 
@@ -292,17 +293,23 @@ impl Harness {
     }
     /// The first difference between the two dumps the relay holds for a desynced `tick`.
     pub fn dump_diff(&self, tick: Tick) -> Option<Difference> {
-        let dumps: Vec<&[u8]> = self.game.dumps(tick).map(|(_, bytes)| bytes).collect();
+        let dumps: Vec<&[u8]> = self
+            .match_state
+            .dumps(tick)
+            .map(|(_, bytes)| bytes)
+            .collect();
         match &dumps[..] {
             [a, b, ..] => springlock_net::diff_dumps(a, b).ok().flatten(),
             _ => None,
         }
     }
 
+    /// Joins (or rejoins) the relay as peer `index`; panics if the relay refuses.
     fn connect(&mut self, index: usize, rejoin: Option<PlayerId>) {
         let name = self.peers[index].name.clone();
-        let Ok((player, out)) = self.game.join(name.clone(), rejoin) else {
-            return;
+        let (player, out) = match self.match_state.join(name.clone(), rejoin) {
+            Ok(admitted) => admitted,
+            Err(refusal) => panic!("the relay refused peer {index}: {refusal}"),
         };
         let (transport, relay) = MemoryTransport::pair();
         // The welcome and the catch-up frames arrive at once; what follows travels the link.
@@ -386,7 +393,7 @@ impl Harness {
         let due = self.now_ms * u64::from(self.options.tick_rate) / 1000;
         while self.ticks_emitted < due {
             self.ticks_emitted += 1;
-            let out = self.game.tick();
+            let out = self.match_state.tick();
             self.route(out);
         }
         for i in 0..self.peers.len() {
@@ -397,7 +404,7 @@ impl Harness {
                 .is_some_and(|m| m.0 <= self.now_ms)
             {
                 let (_, msg) = self.peers[i].outbound.pop_front().expect("just seen");
-                let out = self.game.handle(self.peers[i].player, msg);
+                let out = self.match_state.handle(self.peers[i].player, msg);
                 self.route(out);
             }
             // Deliver what reached the peer, and let it run.

@@ -44,7 +44,7 @@ struct Local {
     /// Write PNG images of the arena (top view, a colour per structure) into this folder.
     #[arg(long)]
     render: Option<PathBuf>,
-    /// Ticks between rendered frames.
+    /// Ticks between images.
     #[arg(long, default_value_t = 20)]
     render_every: u32,
     /// Corrupt peer P at tick T (one node nudged by one ulp): `P:T`.

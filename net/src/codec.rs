@@ -49,10 +49,11 @@ impl<In, Out> Clone for Codec<In, Out> {
 }
 
 impl<In, Out> Codec<In, Out> {
-    /// A codec refusing messages longer than `max_message` bytes (at most 2^28).
+    /// A codec refusing messages longer than `max_message` bytes. A four-byte LEB128 prefix
+    /// holds lengths below 2^28, so larger limits are lowered to that.
     pub fn new(max_message: usize) -> Self {
         Self {
-            max_message: max_message.min(1 << 28),
+            max_message: max_message.min((1 << 28) - 1),
             traffic: Traffic::default(),
             _types: PhantomData,
         }

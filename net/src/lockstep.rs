@@ -53,7 +53,8 @@ impl Lockstep {
     pub fn sim(&self) -> &Simulation<Fixed> {
         &self.sim
     }
-    /// The simulation, writable: for tests that perturb a peer.
+    /// The simulation, writable: for tests that perturb a peer. Changing the world outside a
+    /// frame makes this peer desync from the others; a game changes it only through inputs.
     pub fn sim_mut(&mut self) -> &mut Simulation<Fixed> {
         &mut self.sim
     }

@@ -149,7 +149,8 @@ pub enum Refusal {
 /// Why the relay rejected one message; the connection goes on.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, thiserror::Error)]
 pub enum Rejection {
-    /// A force component exceeds the match's bound; the whole input was dropped.
+    /// A force component exceeds the match's bound; the input's forces were dropped (a hash
+    /// riding along still counts).
     #[error("force on {node} exceeds the bound of {max_bits} bits")]
     ForceTooLarge {
         /// The node pushed.
@@ -157,7 +158,7 @@ pub enum Rejection {
         /// The largest component accepted, in Q32.32 bits.
         max_bits: i64,
     },
-    /// An input for a tick too far ahead; it was dropped.
+    /// An input for a tick too far ahead; its forces were dropped.
     #[error("input for {tick} is beyond the window of {window} ticks after {next_tick}")]
     BeyondWindow {
         /// The tick it was for.
@@ -167,7 +168,7 @@ pub enum Rejection {
         /// How far ahead an input may be.
         window: u32,
     },
-    /// More forces for one tick than a player may send; the input was dropped.
+    /// More forces for one tick than a player may send; the input's forces were dropped.
     #[error("more than {max} forces for {tick}")]
     TooManyForces {
         /// The tick the forces were for.
@@ -195,7 +196,7 @@ pub enum Rejection {
 /// Why a match ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, thiserror::Error)]
 pub enum EndReason {
-    /// Every player left or dropped for good.
+    /// Nobody was connected any more (every player left or dropped).
     #[error("every player left")]
     EveryoneLeft,
     /// The match reached the server's tick limit.

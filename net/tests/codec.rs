@@ -139,7 +139,7 @@ proptest! {
 }
 
 #[test]
-fn a_frame_over_the_limit_is_refused_before_it_arrives() {
+fn a_message_over_the_limit_is_refused_before_it_arrives() {
     let mut codec: Codec<ClientMsg, ServerMsg> = Codec::new(1000);
     // Claims 2^27 bytes; only the prefix has arrived.
     let mut stream = BytesMut::from(&[0x80, 0x80, 0x80, 0x40][..]);
@@ -149,7 +149,7 @@ fn a_frame_over_the_limit_is_refused_before_it_arrives() {
     }
     assert!(
         stream.capacity() < 1 << 20,
-        "nothing reserved for the claimed frame"
+        "nothing reserved for the claimed message"
     );
 }
 
@@ -163,7 +163,7 @@ fn a_length_prefix_past_four_bytes_is_refused() {
 }
 
 #[test]
-fn garbage_and_trailing_bytes_inside_a_frame_are_malformed() {
+fn garbage_and_trailing_bytes_inside_a_message_are_malformed() {
     let mut stream = BytesMut::from(&[3, 0xee, 0xee, 0xee][..]);
     assert!(matches!(
         ServerCodec::default().decode(&mut stream),
@@ -183,8 +183,8 @@ fn garbage_and_trailing_bytes_inside_a_frame_are_malformed() {
 }
 
 #[test]
-fn a_hostile_vector_length_inside_a_frame_does_not_allocate() {
-    // An Input claiming 2^60 forces, in a 12-byte frame.
+fn a_hostile_vector_length_inside_a_message_does_not_allocate() {
+    // An Input claiming 2^60 forces, in a 12-byte message.
     let mut body = vec![1u8, 5]; // variant Input, tick 5
     body.extend([0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0x0f].map(|b| b as u8)); // u64 varint marker follows
     let mut stream = BytesMut::from(&[body.len() as u8][..]);

@@ -56,7 +56,7 @@ pub(crate) async fn serve<T: AsyncRead + AsyncWrite + Unpin>(
         Ok(joined) => joined,
         Err(refusal) => {
             debug!(conn = conn.0, ?refusal, "refused");
-            Stats::add(&registry.stats.rejected, 1);
+            Stats::add(&registry.stats.refused, 1);
             link.send(ServerMsg::Refused(refusal)).await;
             return;
         }
@@ -182,7 +182,7 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
 
     /// Closes the connection for misbehaving, saying why.
     async fn refuse(&mut self, refusal: Refusal) {
-        Stats::add(&self.stats.rejected, 1);
+        Stats::add(&self.stats.refused, 1);
         self.send(ServerMsg::Refused(refusal)).await;
     }
 

@@ -16,25 +16,35 @@ use tracing::{info, warn};
 /// A player admitted: its slot, and the queue of what is sent to it.
 pub(crate) type Admission = (PlayerId, mpsc::Receiver<ServerMsg>);
 
-/// What a connection tells its match.
+/// What a connection tells its match. `conn` says which connection speaks, so that what a
+/// replaced or closed connection still had in flight is ignored.
 #[derive(Debug)]
 pub(crate) enum ToMatch {
-    /// A hello that passed the connection's checks.
+    /// A hello that passed the connection's checks (version, name, token).
     Join {
+        /// The player's name.
         name: String,
+        /// The slot to take back, if any.
         rejoin: Option<PlayerId>,
+        /// The connection asking.
         conn: ConnectionId,
+        /// Where the match answers: the slot and the outbox, or why not.
         reply: oneshot::Sender<Result<Admission, Refusal>>,
     },
-    /// A joined player's message.
+    /// A joined player's message, for [`Match::handle`].
     Message {
+        /// Whose.
         player: PlayerId,
+        /// Through which connection.
         conn: ConnectionId,
+        /// What it said.
         msg: ClientMsg,
     },
-    /// The connection is gone.
+    /// The connection is gone (closed, unreadable, or too slow).
     Gone {
+        /// Whose.
         player: PlayerId,
+        /// Which connection.
         conn: ConnectionId,
     },
 }
@@ -45,7 +55,10 @@ struct Outbox {
     tx: mpsc::Sender<ServerMsg>,
 }
 
+/// One match's task: the match's state, the outboxes of its connected players, and its
+/// replay file.
 pub(crate) struct MatchTask {
+    /// The match id, for logs and the replay.
     id: String,
     state: Match,
     outboxes: BTreeMap<PlayerId, Outbox>,
@@ -105,8 +118,8 @@ impl MatchTask {
                     }
                     self.carry_out(out);
                 }
-                event = queue.recv() => match event {
-                    Some(event) => self.handle(event),
+                msg = queue.recv() => match msg {
+                    Some(msg) => self.handle(msg),
                     None => break,
                 },
                 _ = shutdown.cancelled() => {
@@ -126,8 +139,8 @@ impl MatchTask {
         info!(match_id = %self.id, ticks, "match over");
     }
 
-    fn handle(&mut self, event: ToMatch) {
-        let out = match event {
+    fn handle(&mut self, msg: ToMatch) {
+        let out = match msg {
             ToMatch::Join {
                 name,
                 rejoin,
@@ -196,7 +209,7 @@ impl MatchTask {
                         };
                         if outbox.tx.try_send(msg.clone()).is_err() {
                             warn!(match_id = %self.id, player = p.0, "dropping a player that does not keep up");
-                            Stats::add(&self.stats.rejected, 1);
+                            Stats::add(&self.stats.refused, 1);
                             queue.extend(self.drop_player(p));
                         }
                     }

@@ -47,7 +47,7 @@ pub async fn run(
         let _ = stream.set_nodelay(true);
         next_conn += 1;
         let Ok(permit) = permits.clone().try_acquire_owned() else {
-            Stats::add(&stats.rejected, 1);
+            Stats::add(&stats.refused, 1);
             tracker.spawn(refuse(stream, Refusal::Unavailable));
             continue;
         };
@@ -90,7 +90,7 @@ async fn log_stats(stats: Arc<Stats>, every: Duration, shutdown: CancellationTok
             bytes_in = Stats::get(&stats.bytes_in),
             bytes_out = Stats::get(&stats.bytes_out),
             desyncs = Stats::get(&stats.desyncs),
-            rejected = Stats::get(&stats.rejected),
+            refused = Stats::get(&stats.refused),
             "stats"
         );
         frames = now;

@@ -17,8 +17,8 @@ pub struct Stats {
     pub bytes_out: AtomicU64,
     /// Desyncs detected.
     pub desyncs: AtomicU64,
-    /// Connections refused or closed for misbehaving.
-    pub rejected: AtomicU64,
+    /// Connections refused, or closed for misbehaving or not keeping up.
+    pub refused: AtomicU64,
 }
 
 impl Stats {

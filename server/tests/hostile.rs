@@ -39,7 +39,7 @@ async fn refusal(wire: &mut Wire) -> Refusal {
 }
 
 #[tokio::test]
-async fn an_oversized_frame_closes_only_that_connection() {
+async fn an_oversized_message_closes_only_that_connection() {
     let server = start(config()).await;
     let mut bystander = Bystander::new(server.addr).await;
     let (mut wire, _) = join(server.addr, "big", "a").await;

@@ -39,29 +39,29 @@ fn frame(out: &[Out]) -> (Tick, Vec<(PlayerId, Vec<Force>)>) {
 }
 
 fn input(
-    game: &mut Match,
+    state: &mut Match,
     player: PlayerId,
     tick: Tick,
     forces: Vec<Force>,
     hash: Option<(Tick, u64)>,
 ) -> Vec<Out> {
-    game.handle(player, ClientMsg::Input { tick, forces, hash })
+    state.handle(player, ClientMsg::Input { tick, forces, hash })
 }
 
-fn game_of(n: u8) -> (Match, Vec<PlayerId>) {
-    let mut game = Match::new(config(n), b"scenario".to_vec());
+fn match_of(n: u8) -> (Match, Vec<PlayerId>) {
+    let mut state = Match::new(config(n), b"scenario".to_vec());
     let ids = (0..n)
-        .map(|i| game.join(format!("p{i}"), None).unwrap().0)
+        .map(|i| state.join(format!("p{i}"), None).unwrap().0)
         .collect();
-    (game, ids)
+    (state, ids)
 }
 
 #[test]
 fn the_match_starts_when_enough_players_join_and_frames_carry_sorted_inputs() {
-    let mut game = Match::new(config(2), vec![]);
-    let (a, _) = game.join("a".into(), None).unwrap();
-    assert!(game.tick().is_empty(), "no frames before the match starts");
-    let (b, out) = game.join("b".into(), None).unwrap();
+    let mut state = Match::new(config(2), vec![]);
+    let (a, _) = state.join("a".into(), None).unwrap();
+    assert!(state.tick().is_empty(), "no frames before the match starts");
+    let (b, out) = state.join("b".into(), None).unwrap();
     assert!(
         matches!(&sent(&out, To::One(b))[0], ServerMsg::Welcome(w) if w.roster.len() == 2 && w.player == b)
     );
@@ -69,23 +69,23 @@ fn the_match_starts_when_enough_players_join_and_frames_carry_sorted_inputs() {
         sent(&out, To::AllBut(b)),
         [ServerMsg::PlayerJoined(b, "b".into())]
     );
-    assert!(game.phase() == Phase::Running);
-    input(&mut game, b, Tick(1), vec![push(7, 5)], None);
-    input(&mut game, a, Tick(1), vec![push(3, -5)], None);
-    assert_eq!(frame(&game.tick()), (Tick(0), vec![]));
+    assert!(state.phase() == Phase::Running);
+    input(&mut state, b, Tick(1), vec![push(7, 5)], None);
+    input(&mut state, a, Tick(1), vec![push(3, -5)], None);
+    assert_eq!(frame(&state.tick()), (Tick(0), vec![]));
     assert_eq!(
-        frame(&game.tick()),
+        frame(&state.tick()),
         (Tick(1), vec![(a, vec![push(3, -5)]), (b, vec![push(7, 5)])])
     );
 }
 
 #[test]
 fn a_late_input_moves_to_the_next_open_tick_and_the_sender_is_told() {
-    let (mut game, p) = game_of(2);
+    let (mut state, p) = match_of(2);
     for _ in 0..5 {
-        game.tick();
+        state.tick();
     }
-    let out = input(&mut game, p[1], Tick(2), vec![push(1, 1)], None);
+    let out = input(&mut state, p[1], Tick(2), vec![push(1, 1)], None);
     assert_eq!(
         sent(&out, To::One(p[1])),
         [ServerMsg::InputMoved {
@@ -94,20 +94,20 @@ fn a_late_input_moves_to_the_next_open_tick_and_the_sender_is_told() {
         }]
     );
     assert_eq!(
-        frame(&game.tick()),
+        frame(&state.tick()),
         (Tick(5), vec![(p[1], vec![push(1, 1)])])
     );
 }
 
 #[test]
 fn the_minority_is_named_on_a_desync_and_both_sides_are_asked_for_dumps() {
-    let (mut game, p) = game_of(3);
+    let (mut state, p) = match_of(3);
     for _ in 0..4 {
-        game.tick();
+        state.tick();
     }
     for (i, &player) in p.iter().enumerate() {
         let hash = if i == 1 { 0xbad } else { 0x600d };
-        let out = input(&mut game, player, Tick(4), vec![], Some((Tick(2), hash)));
+        let out = input(&mut state, player, Tick(4), vec![], Some((Tick(2), hash)));
         if i < 2 {
             assert!(sent(&out, To::All).is_empty(), "not every hash is in yet");
         } else {
@@ -128,15 +128,15 @@ fn the_minority_is_named_on_a_desync_and_both_sides_are_asked_for_dumps() {
             );
         }
     }
-    assert_eq!(game.desync(), Some(Tick(2)));
-    game.handle(
+    assert_eq!(state.desync(), Some(Tick(2)));
+    state.handle(
         p[0],
         ClientMsg::Dump {
             tick: Tick(2),
             bytes: vec![1, 2],
         },
     );
-    game.handle(
+    state.handle(
         p[1],
         ClientMsg::Dump {
             tick: Tick(2),
@@ -144,12 +144,12 @@ fn the_minority_is_named_on_a_desync_and_both_sides_are_asked_for_dumps() {
         },
     );
     let fetched = sent(
-        &game.handle(p[2], ClientMsg::FetchDumps { tick: Tick(2) }),
+        &state.handle(p[2], ClientMsg::FetchDumps { tick: Tick(2) }),
         To::One(p[2]),
     );
     assert_eq!(fetched.len(), 2);
     assert!(matches!(
-        &game.handle(
+        &state.handle(
             p[0],
             ClientMsg::Dump {
                 tick: Tick(3),
@@ -165,33 +165,33 @@ fn the_minority_is_named_on_a_desync_and_both_sides_are_asked_for_dumps() {
 
 #[test]
 fn agreeing_hashes_raise_nothing() {
-    let (mut game, p) = game_of(3);
-    game.tick();
+    let (mut state, p) = match_of(3);
+    state.tick();
     for &player in &p {
-        let out = input(&mut game, player, Tick(1), vec![], Some((Tick(0), 42)));
+        let out = input(&mut state, player, Tick(1), vec![], Some((Tick(0), 42)));
         assert!(
             out.iter()
                 .all(|o| matches!(o, Out::Record(Record::Hash(..))))
         );
     }
-    assert_eq!(game.desync(), None);
+    assert_eq!(state.desync(), None);
 }
 
 #[test]
 fn a_dropped_player_rejoins_its_slot_within_the_grace_period_and_catches_up() {
-    let (mut game, p) = game_of(2);
-    game.tick();
-    let out = game.drop_player(p[1]);
+    let (mut state, p) = match_of(2);
+    state.tick();
+    let out = state.drop_player(p[1]);
     assert_eq!(sent(&out, To::AllBut(p[1])), [ServerMsg::PlayerLeft(p[1])]);
     for _ in 0..3 {
-        game.tick();
+        state.tick();
     }
     assert_eq!(
-        game.join("x".into(), Some(p[0])).unwrap_err(),
+        state.join("x".into(), Some(p[0])).unwrap_err(),
         Refusal::NoSuchSlot,
         "p0 never left"
     );
-    let (back, out) = game.join("p1".into(), Some(p[1])).unwrap();
+    let (back, out) = state.join("p1".into(), Some(p[1])).unwrap();
     assert_eq!(back, p[1]);
     let to_him = sent(&out, To::One(back));
     assert!(matches!(to_him[0], ServerMsg::Welcome(ref w) if w.next_tick == Tick(4)));
@@ -208,24 +208,24 @@ fn a_dropped_player_rejoins_its_slot_within_the_grace_period_and_catches_up() {
 
 #[test]
 fn after_the_grace_period_the_slot_is_gone() {
-    let (mut game, p) = game_of(3);
-    game.drop_player(p[2]);
+    let (mut state, p) = match_of(3);
+    state.drop_player(p[2]);
     for _ in 0..12 {
-        game.tick();
+        state.tick();
     }
     assert_eq!(
-        game.join("p2".into(), Some(p[2])).unwrap_err(),
+        state.join("p2".into(), Some(p[2])).unwrap_err(),
         Refusal::NoSuchSlot
     );
 }
 
 #[test]
 fn a_late_joiner_receives_every_frame_so_far() {
-    let (mut game, _) = game_of(2);
+    let (mut state, _) = match_of(2);
     for _ in 0..7 {
-        game.tick();
+        state.tick();
     }
-    let (late, out) = game.join("late".into(), None).unwrap();
+    let (late, out) = state.join("late".into(), None).unwrap();
     let frames = sent(&out, To::One(late))
         .into_iter()
         .filter(|m| matches!(m, ServerMsg::Frame { .. }))
@@ -235,7 +235,7 @@ fn a_late_joiner_receives_every_frame_so_far() {
 
 #[test]
 fn hostile_inputs_are_refused_and_the_match_goes_on() {
-    let (mut game, p) = game_of(2);
+    let (mut state, p) = match_of(2);
     let too_strong = push(1, MatchConfig::default().max_force_bits + 1);
     let rejections = |out: Vec<Out>| -> Vec<Rejection> {
         sent(&out, To::One(p[0]))
@@ -248,14 +248,14 @@ fn hostile_inputs_are_refused_and_the_match_goes_on() {
     };
     let max_bits = MatchConfig::default().max_force_bits;
     assert_eq!(
-        rejections(input(&mut game, p[0], Tick(1), vec![too_strong], None)),
+        rejections(input(&mut state, p[0], Tick(1), vec![too_strong], None)),
         [Rejection::ForceTooLarge {
             node: NodeId(1),
             max_bits
         }]
     );
     assert_eq!(
-        rejections(input(&mut game, p[0], Tick(1), vec![push(1, 1); 65], None)),
+        rejections(input(&mut state, p[0], Tick(1), vec![push(1, 1); 65], None)),
         [Rejection::TooManyForces {
             tick: Tick(1),
             max: 64
@@ -263,7 +263,7 @@ fn hostile_inputs_are_refused_and_the_match_goes_on() {
     );
     assert_eq!(
         rejections(input(
-            &mut game,
+            &mut state,
             p[0],
             Tick(1_000_000),
             vec![push(1, 1)],
@@ -277,12 +277,12 @@ fn hostile_inputs_are_refused_and_the_match_goes_on() {
     );
     let future_hash = Some((Tick(u32::MAX), 1));
     assert_eq!(
-        rejections(input(&mut game, p[0], Tick(u32::MAX), vec![], future_hash)),
+        rejections(input(&mut state, p[0], Tick(u32::MAX), vec![], future_hash)),
         [],
         "a hash of the future is ignored"
     );
     assert_eq!(
-        rejections(game.handle(
+        rejections(state.handle(
             p[0],
             springlock_net::ClientMsg::Hello {
                 protocol: 2,
@@ -295,9 +295,9 @@ fn hostile_inputs_are_refused_and_the_match_goes_on() {
         )),
         [Rejection::AlreadyJoined]
     );
-    input(&mut game, p[1], Tick(0), vec![push(2, 2)], None);
+    input(&mut state, p[1], Tick(0), vec![push(2, 2)], None);
     assert_eq!(
-        frame(&game.tick()),
+        frame(&state.tick()),
         (Tick(0), vec![(p[1], vec![push(2, 2)])]),
         "only the valid input"
     );
@@ -305,7 +305,7 @@ fn hostile_inputs_are_refused_and_the_match_goes_on() {
 
 #[test]
 fn the_match_ends_at_its_tick_limit_or_when_everyone_leaves() {
-    let mut game = Match::new(
+    let mut state = Match::new(
         MatchConfig {
             tick_limit: Some(3),
             start_players: 1,
@@ -313,68 +313,71 @@ fn the_match_ends_at_its_tick_limit_or_when_everyone_leaves() {
         },
         vec![],
     );
-    let (p, _) = game.join("solo".into(), None).unwrap();
-    game.tick();
-    game.tick();
-    let out = game.tick();
+    let (p, _) = state.join("solo".into(), None).unwrap();
+    state.tick();
+    state.tick();
+    let out = state.tick();
     assert!(sent(&out, To::All).contains(&ServerMsg::MatchEnded(EndReason::TickLimit)));
     assert!(out.contains(&Out::Close(p)));
-    assert!(game.phase() == Phase::Ended && game.tick().is_empty());
+    assert!(state.phase() == Phase::Ended && state.tick().is_empty());
     assert_eq!(
-        game.join("late".into(), None).unwrap_err(),
+        state.join("late".into(), None).unwrap_err(),
         Refusal::MatchOver
     );
 
-    let (mut game, ids) = game_of(2);
-    game.handle(ids[0], ClientMsg::Leave);
-    let out = game.handle(ids[1], ClientMsg::Leave);
-    assert!(game.phase() == Phase::Ended && out.contains(&Out::Close(ids[1])));
+    let (mut state, ids) = match_of(2);
+    state.handle(ids[0], ClientMsg::Leave);
+    let out = state.handle(ids[1], ClientMsg::Leave);
+    assert!(state.phase() == Phase::Ended && out.contains(&Out::Close(ids[1])));
 }
 
 #[test]
 fn a_full_match_refuses_newcomers() {
-    let mut game = Match::new(
+    let mut state = Match::new(
         MatchConfig {
             max_players: 2,
             ..config(2)
         },
         vec![],
     );
-    game.join("a".into(), None).unwrap();
-    game.join("b".into(), None).unwrap();
-    assert_eq!(game.join("c".into(), None).unwrap_err(), Refusal::MatchFull);
+    state.join("a".into(), None).unwrap();
+    state.join("b".into(), None).unwrap();
+    assert_eq!(
+        state.join("c".into(), None).unwrap_err(),
+        Refusal::MatchFull
+    );
 }
 
 #[test]
 fn a_ping_is_answered_and_a_player_who_left_is_not_listened_to() {
-    let (mut game, p) = game_of(3);
-    let out = game.handle(p[0], ClientMsg::Ping { nonce: 9 });
+    let (mut state, p) = match_of(3);
+    let out = state.handle(p[0], ClientMsg::Ping { nonce: 9 });
     assert_eq!(sent(&out, To::One(p[0])), [ServerMsg::Pong { nonce: 9 }]);
-    let out = game.handle(p[2], ClientMsg::Leave);
+    let out = state.handle(p[2], ClientMsg::Leave);
     assert!(out.contains(&Out::Close(p[2])));
     assert_eq!(sent(&out, To::AllBut(p[2])), [ServerMsg::PlayerLeft(p[2])]);
-    assert!(game.handle(p[2], ClientMsg::Ping { nonce: 1 }).is_empty());
+    assert!(state.handle(p[2], ClientMsg::Ping { nonce: 1 }).is_empty());
     assert!(
-        input(&mut game, p[2], Tick(1), vec![push(1, 1)], None).is_empty(),
+        input(&mut state, p[2], Tick(1), vec![push(1, 1)], None).is_empty(),
         "no input from a player who left"
     );
     assert_eq!(
-        game.join("p2".into(), Some(p[2])).unwrap_err(),
+        state.join("p2".into(), Some(p[2])).unwrap_err(),
         Refusal::NoSuchSlot,
         "leaving is for good"
     );
-    game.tick();
-    assert_eq!(frame(&game.tick()), (Tick(1), vec![]));
+    state.tick();
+    assert_eq!(frame(&state.tick()), (Tick(1), vec![]));
 }
 
 #[test]
 fn start_begins_a_waiting_match_and_the_recipients_of_a_message_are_whom_it_names() {
-    let mut game = Match::new(config(3), vec![]);
-    let (a, _) = game.join("a".into(), None).unwrap();
-    assert_eq!(game.phase(), Phase::Waiting);
-    assert!(game.handle(a, ClientMsg::Start).is_empty());
-    assert_eq!(game.phase(), Phase::Running);
-    assert_eq!(frame(&game.tick()).0, Tick(0));
+    let mut state = Match::new(config(3), vec![]);
+    let (a, _) = state.join("a".into(), None).unwrap();
+    assert_eq!(state.phase(), Phase::Waiting);
+    assert!(state.handle(a, ClientMsg::Start).is_empty());
+    assert_eq!(state.phase(), Phase::Running);
+    assert_eq!(frame(&state.tick()).0, Tick(0));
     let (b, c) = (PlayerId(1), PlayerId(2));
     assert!(To::All.includes(a) && To::All.includes(b));
     assert!(To::One(b).includes(b) && !To::One(b).includes(c));
@@ -383,11 +386,11 @@ fn start_begins_a_waiting_match_and_the_recipients_of_a_message_are_whom_it_name
 
 #[test]
 fn two_players_who_disagree_are_both_named_with_no_majority() {
-    let (mut game, p) = game_of(2);
-    game.tick();
-    game.tick();
-    input(&mut game, p[0], Tick(3), vec![], Some((Tick(1), 0xa)));
-    let out = input(&mut game, p[1], Tick(3), vec![], Some((Tick(1), 0xb)));
+    let (mut state, p) = match_of(2);
+    state.tick();
+    state.tick();
+    input(&mut state, p[0], Tick(3), vec![], Some((Tick(1), 0xa)));
+    let out = input(&mut state, p[1], Tick(3), vec![], Some((Tick(1), 0xb)));
     let [ServerMsg::Desync(desync)] = &sent(&out, To::All)[..] else {
         panic!("one desync announced: {out:?}");
     };
@@ -402,26 +405,26 @@ fn two_players_who_disagree_are_both_named_with_no_majority() {
 
 #[test]
 fn a_run_of_hashes_is_judged_tick_by_tick_and_hostile_runs_are_harmless() {
-    let (mut game, p) = game_of(2);
+    let (mut state, p) = match_of(2);
     for _ in 0..10 {
-        game.tick();
+        state.tick();
     }
     let run = |first: u32, hashes: Vec<u64>| ClientMsg::Hashes {
         first: Tick(first),
         hashes,
     };
-    game.handle(p[0], run(2, vec![7, 7, 7, 7]));
-    let out = game.handle(p[1], run(2, vec![7, 7, 9, 7]));
+    state.handle(p[0], run(2, vec![7, 7, 7, 7]));
+    let out = state.handle(p[1], run(2, vec![7, 7, 9, 7]));
     let [ServerMsg::Desync(desync)] = &sent(&out, To::All)[..] else {
         panic!("the third tick of the run differs: {out:?}");
     };
     assert_eq!(desync.tick, Tick(4));
-    let too_many = game.handle(p[0], run(0, vec![0; 513]));
+    let too_many = state.handle(p[0], run(0, vec![0; 513]));
     assert_eq!(
         sent(&too_many, To::One(p[0])),
         [ServerMsg::Rejected(Rejection::TooManyHashes { max: 512 })]
     );
-    let near_the_end = game.handle(p[0], run(u32::MAX - 2, vec![1; 512]));
+    let near_the_end = state.handle(p[0], run(u32::MAX - 2, vec![1; 512]));
     assert!(
         near_the_end.is_empty(),
         "hashes of ticks to come are ignored"

@@ -92,7 +92,7 @@ fn csv(path: &Path, header: &str, rows: impl Iterator<Item = String>) -> anyhow:
 }
 
 /// A top view (x, y) of a world, a colour per structure.
-fn frame(path: &Path, world: &World<Fixed>) -> anyhow::Result<()> {
+fn picture(path: &Path, world: &World<Fixed>) -> anyhow::Result<()> {
     let root = SVGBackend::new(path, (480, 480)).into_drawing_area();
     root.fill(&WHITE)?;
     let mut chart = ChartBuilder::on(&root)
@@ -274,16 +274,16 @@ fn main() -> anyhow::Result<()> {
         summary.insert("determinism".into(), json!(rows));
     }
     if all || args.which == Which::Destruction {
-        let mut frames = 0;
+        let mut pictures = 0;
         let out = args.out.clone();
         let sizes = experiments::destruction::<Fixed>(method, 480, 60, |w| {
-            if frame(
+            if picture(
                 &out.join(format!("destruction-{tag}-{:03}.svg", w.tick())),
                 w,
             )
             .is_ok()
             {
-                frames += 1;
+                pictures += 1;
             }
         })?;
         csv(
@@ -309,7 +309,7 @@ fn main() -> anyhow::Result<()> {
         )?;
         summary.insert(
             "destruction".into(),
-            json!({"frames": frames, "final_sizes": sizes.last().map(|s| s.1.clone())}),
+            json!({"pictures": pictures, "final_sizes": sizes.last().map(|s| s.1.clone())}),
         );
     }
     if args.json {

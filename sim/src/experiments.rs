@@ -6,6 +6,8 @@ use crate::{
     Bracing, Collisions, Error, Lattice, NodeId, Pipeline, Scalar, Simulation, SpringParams, Vec3,
     World,
 };
+use rand_xoshiro::SplitMix64;
+use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 
 /// Which integrator an experiment runs with: the thesis's, or ours.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -227,14 +229,8 @@ fn shuffle<S: Scalar>(world: &mut World<S>, mask: u64) -> Result<(), Error> {
     if mask == 0 {
         return Ok(());
     }
-    let mut state = mask;
-    let mut next = move |n: usize| {
-        state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        ((z ^ (z >> 31)) % n as u64) as usize
-    };
+    let mut rng = SplitMix64::seed_from_u64(mask);
+    let mut next = move |n: usize| (rng.next_u64() % n as u64) as usize;
     let mut nodes = world.nodes().ids().to_vec();
     for i in (1..nodes.len()).rev() {
         nodes.swap(i, next(i + 1));
@@ -248,12 +244,12 @@ fn shuffle<S: Scalar>(world: &mut World<S>, mask: u64) -> Result<(), Error> {
 }
 
 /// Experiment 5: the satellite cut by a flying blade; every `every` steps, the sizes of all
-/// structures (largest first), and the world for drawing.
+/// structures (largest first), and the world handed to `draw`.
 pub fn destruction<S: Scalar>(
     integrator: Integrator,
     steps: u64,
     every: u64,
-    mut frame: impl FnMut(&World<S>),
+    mut draw: impl FnMut(&World<S>),
 ) -> Result<Vec<(f64, Vec<usize>)>, Error> {
     let mut scene = satellite::<S>(integrator.pipeline())?;
     let mut out = Vec::new();
@@ -268,7 +264,7 @@ pub fn destruction<S: Scalar>(
                 .collect();
             sizes.sort_unstable_by(|a, b| b.cmp(a));
             out.push((w.tick() as f64 / 240.0, sizes));
-            frame(w);
+            draw(w);
         }
         scene.step();
     }

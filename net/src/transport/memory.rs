@@ -40,7 +40,7 @@ impl MemoryTransport {
 }
 
 impl MemoryRelay {
-    /// Everything the client has sent so far.
+    /// What the client has sent since the last drain, oldest first.
     pub fn drain(&self) -> VecDeque<ClientMsg> {
         self.from_client.try_iter().collect()
     }
