@@ -322,8 +322,7 @@ impl Harness {
         }
         let request = JoinRequest {
             match_id: "harness".into(),
-            token: Token([0; 32]),
-            name,
+            token: Token::mint_for(b"harness", "harness", &name, Duration::from_secs(3600)),
             settings: self.settings.clone(),
             rejoin,
         };

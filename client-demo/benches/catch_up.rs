@@ -72,8 +72,7 @@ fn main() {
     }
     let request = JoinRequest {
         match_id: "bench".into(),
-        token: Token([0; 32]),
-        name: "late".into(),
+        token: Token::mint_for(b"bench", "bench", "late", Duration::from_secs(60)),
         settings: vec![],
         rejoin: None,
     };

@@ -36,6 +36,9 @@ pub struct LocalOptions {
     pub stop: Arc<AtomicBool>,
 }
 
+/// How long the local match's tokens admit.
+const TOKEN_TTL: Duration = Duration::from_secs(24 * 3600);
+
 /// The match id of the local match.
 pub const MATCH_ID: &str = "local";
 
@@ -77,8 +80,7 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
         let options = PeerOptions {
             server: addr.to_string(),
             match_id: MATCH_ID.into(),
-            token: Token::mint(&secret, MATCH_ID),
-            name: format!("bot-{i}"),
+            token: Token::mint_for(&secret, MATCH_ID, &format!("bot-{i}"), TOKEN_TTL),
             bot: if i % 2 == 0 {
                 BotKind::Chaser
             } else {

@@ -59,15 +59,13 @@ enum Mode {
         /// The relay's address.
         #[arg(long)]
         server: String,
-        /// The match id.
+        /// The match id (default: the token's).
         #[arg(long = "match")]
-        match_id: String,
-        /// The join token (64 hex digits).
+        match_id: Option<String>,
+        /// The join token from `springlock-server token` or the game's backend; the player
+        /// plays under the name it names.
         #[arg(long)]
         token: String,
-        /// Display name.
-        #[arg(long, default_value = "player")]
-        name: String,
         /// How the bot flies.
         #[arg(long, value_enum, default_value = "chaser")]
         bot: BotKind,
@@ -117,13 +115,13 @@ fn main() -> anyhow::Result<()> {
             server,
             match_id,
             token,
-            name,
             bot,
             ticks,
             ships,
             seed,
         }) => {
             let token: springlock_net::Token = token.parse()?;
+            let match_id = match_id.unwrap_or_else(|| token.match_id().to_owned());
             let stop = Arc::new(AtomicBool::new(false));
             let flag = stop.clone();
             ctrlc_flag(flag)?;
@@ -131,7 +129,6 @@ fn main() -> anyhow::Result<()> {
                 server,
                 match_id,
                 token,
-                name,
                 bot,
                 ticks,
                 settings: Settings {

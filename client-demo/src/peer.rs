@@ -21,8 +21,6 @@ pub struct PeerOptions {
     pub match_id: String,
     /// The join token.
     pub token: Token,
-    /// Display name.
-    pub name: String,
     /// How the bot flies.
     pub bot: BotKind,
     /// Leave once this many ticks are applied.
@@ -88,8 +86,7 @@ fn join(o: &PeerOptions, rejoin: Option<PlayerId>) -> anyhow::Result<Session> {
     let transport = Box::new(TcpTransport::connect(&o.server)?);
     let request = JoinRequest {
         match_id: o.match_id.clone(),
-        token: o.token,
-        name: o.name.clone(),
+        token: o.token.clone(),
         settings: o.settings.to_bytes(),
         rejoin,
     };

@@ -30,7 +30,7 @@ pub use message::{
     Rejection, ServerMsg, Welcome,
 };
 pub use session::{Event, JoinRequest, Session, SessionError};
-pub use token::{BadTokenText, Token};
+pub use token::{BadTokenText, Token, TokenError};
 pub use transport::{MemoryRelay, MemoryTransport, TcpTransport, Transport};
 
 /// The relay's codec: reads client messages, writes server messages.

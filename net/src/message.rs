@@ -26,10 +26,8 @@ pub enum ClientMsg {
         protocol: u32,
         /// The match to join (created by its first valid join).
         match_id: String,
-        /// Proof of admission.
+        /// Proof of admission; the player's name is the one it names.
         token: Token,
-        /// Display name.
-        name: String,
         /// The game's scenario and seed, opaque to the server; the first join's is the
         /// match's, later joins may send it empty.
         settings: Vec<u8>,
@@ -105,9 +103,21 @@ pub enum Refusal {
         /// The server's.
         server: u32,
     },
-    /// The token is not valid for this match.
-    #[error("the token does not admit to this match")]
+    /// The token was not minted with the server's secret (forged or altered).
+    #[error("the token was not minted with this server's secret")]
     BadToken,
+    /// The token is for another match.
+    #[error("the token is for another match")]
+    TokenForOtherMatch,
+    /// The token has expired.
+    #[error("the token has expired")]
+    TokenExpired,
+    /// A rejoin with the token of another player than the slot's.
+    #[error("that slot belongs to another player")]
+    NotYourSlot,
+    /// A player of this name is connected already.
+    #[error("a player of that name is in the match")]
+    NameTaken,
     /// Every slot is taken.
     #[error("every slot of the match is taken")]
     MatchFull,
@@ -123,8 +133,8 @@ pub enum Refusal {
     /// The hello did not arrive in time.
     #[error("no hello in time")]
     HelloTimeout,
-    /// The match id is empty or too long, or the name too long.
-    #[error("match id and name must be 1 to {max_len} bytes")]
+    /// The match id is empty or too long.
+    #[error("the match id must be 1 to {max_len} bytes")]
     BadName {
         /// The longest accepted, in bytes ([`MAX_NAME_LEN`]).
         max_len: usize,

@@ -15,10 +15,8 @@ use std::time::{Duration, Instant};
 pub struct JoinRequest {
     /// The match id.
     pub match_id: String,
-    /// The join token from the game's backend.
+    /// The join token from the game's backend; the player plays under the name it names.
     pub token: Token,
-    /// Display name.
-    pub name: String,
     /// The match settings, for the match's first join.
     pub settings: Vec<u8>,
     /// The slot to take back, after a drop.
@@ -99,7 +97,6 @@ impl Session {
             protocol: PROTOCOL_VERSION,
             match_id: request.match_id,
             token: request.token,
-            name: request.name,
             settings: request.settings,
             rejoin: request.rejoin,
         };

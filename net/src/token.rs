@@ -1,64 +1,155 @@
-//! Join tokens: HMAC-SHA256 of the match id under the server's secret.
+//! Join tokens: one per player, HMAC-SHA256 over the match id, the player's name and an
+//! expiry, under a secret the game's backend shares with the relay.
 //!
-//! The game's backend, which shares the secret with the relay, mints a token per match and
-//! hands it to its players; the relay checks it in constant time. Both live here, in the client
-//! crate, so that neither a backend nor a game has to link the server.
+//! The claims travel in clear beside the MAC, so the relay can say exactly what is wrong with
+//! a token (forged, for another match, expired, for another player's slot). Minting and
+//! checking live here, in the client crate, so neither a backend nor a game links the server.
 
+use crate::MAX_NAME_LEN;
 use hmac::{Hmac, Mac};
 use serde::{Deserialize, Serialize};
 use sha2::Sha256;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 /// Tells tokens of this protocol apart from other uses of the same secret.
-const CONTEXT: &[u8] = b"springlock-join-v1\0";
+const CONTEXT: &[u8] = b"springlock-player-token-v2\0";
 
-/// Proof of admission to a match.
-#[derive(Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub struct Token(pub [u8; 32]);
+/// Longest token text accepted: the hex of the largest token there can be.
+const MAX_TEXT_LEN: usize = 2 * (3 * 10 + 2 * MAX_NAME_LEN + 32);
 
-/// Text that is not a token: anything but 64 hex digits.
+/// Proof that a player may take part in a match, until a time.
+#[derive(Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct Token {
+    match_id: String,
+    player: String,
+    /// Seconds since the Unix epoch after which the token admits nobody.
+    expires: u64,
+    mac: [u8; 32],
+}
+
+/// What is wrong with a token.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
-#[error("a token is 64 hex digits")]
+pub enum TokenError {
+    /// The MAC does not match the claims: forged, altered, or minted with another secret.
+    #[error("the token was not minted with this server's secret")]
+    Forged,
+    /// A valid token for another match.
+    #[error("the token is for another match")]
+    OtherMatch,
+    /// A valid token whose time is up.
+    #[error("the token has expired")]
+    Expired,
+}
+
+/// Text that is not a token.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("not a springlock token (hex of at most {MAX_TEXT_LEN} digits)")]
 pub struct BadTokenText;
 
-fn mac(secret: &[u8], match_id: &str) -> Hmac<Sha256> {
+fn mac(secret: &[u8], match_id: &str, player: &str, expires: u64) -> Hmac<Sha256> {
     // HMAC takes keys of any length, so this cannot fail.
     let mut mac = Hmac::<Sha256>::new_from_slice(secret).expect("any key length");
     mac.update(CONTEXT);
-    mac.update(match_id.as_bytes());
+    // Lengths first, so that no two claims share their bytes.
+    for part in [match_id.as_bytes(), player.as_bytes()] {
+        mac.update(&(part.len() as u64).to_le_bytes());
+        mac.update(part);
+    }
+    mac.update(&expires.to_le_bytes());
     mac
 }
 
+/// Seconds since the Unix epoch (0 before it).
+fn unix_seconds(t: SystemTime) -> u64 {
+    t.duration_since(UNIX_EPOCH).map_or(0, |d| d.as_secs())
+}
+
 impl Token {
-    /// The token admitting players to `match_id`.
-    pub fn mint(secret: &[u8], match_id: &str) -> Self {
-        Self(mac(secret, match_id).finalize().into_bytes().into())
+    /// The token admitting `player` to `match_id` until `expires`.
+    pub fn mint(secret: &[u8], match_id: &str, player: &str, expires: SystemTime) -> Self {
+        let expires = unix_seconds(expires);
+        let mac = mac(secret, match_id, player, expires)
+            .finalize()
+            .into_bytes()
+            .into();
+        Self {
+            match_id: match_id.to_owned(),
+            player: player.to_owned(),
+            expires,
+            mac,
+        }
     }
 
-    /// Whether this token admits to `match_id`, compared in constant time.
-    pub fn admits(&self, secret: &[u8], match_id: &str) -> bool {
-        mac(secret, match_id).verify_slice(&self.0).is_ok()
+    /// The token admitting `player` to `match_id` for `ttl` from now.
+    pub fn mint_for(secret: &[u8], match_id: &str, player: &str, ttl: Duration) -> Self {
+        let expires = SystemTime::now().checked_add(ttl).unwrap_or(UNIX_EPOCH);
+        Self::mint(secret, match_id, player, expires)
     }
 
-    /// The token as 64 lower-case hex digits, for command lines and configuration.
-    pub fn to_hex(&self) -> String {
-        hex::encode(self.0)
+    /// The match it is for.
+    pub fn match_id(&self) -> &str {
+        &self.match_id
+    }
+    /// The player it names: the name the player plays under.
+    pub fn player(&self) -> &str {
+        &self.player
+    }
+    /// When it stops admitting.
+    pub fn expires(&self) -> SystemTime {
+        UNIX_EPOCH + Duration::from_secs(self.expires)
+    }
+
+    /// Whether it admits its player to `match_id` at `now`: the MAC (in constant time), then
+    /// the match, then the time.
+    pub fn check(&self, secret: &[u8], match_id: &str, now: SystemTime) -> Result<(), TokenError> {
+        mac(secret, &self.match_id, &self.player, self.expires)
+            .verify_slice(&self.mac)
+            .map_err(|_| TokenError::Forged)?;
+        if self.match_id != match_id {
+            return Err(TokenError::OtherMatch);
+        }
+        if unix_seconds(now) >= self.expires {
+            return Err(TokenError::Expired);
+        }
+        Ok(())
+    }
+
+    /// The token as text (lower-case hex), for command lines and configuration.
+    pub fn to_text(&self) -> String {
+        let bytes = bincode::serde::encode_to_vec(self, bincode::config::standard())
+            .expect("a token always encodes");
+        hex::encode(bytes)
     }
 }
 
 impl std::str::FromStr for Token {
     type Err = BadTokenText;
 
-    /// Reads 64 hex digits (surrounding whitespace allowed).
+    /// Reads [`Token::to_text`]'s form (surrounding whitespace allowed).
     fn from_str(text: &str) -> Result<Self, BadTokenText> {
-        let mut bytes = [0u8; 32];
-        hex::decode_to_slice(text.trim(), &mut bytes).map_err(|_| BadTokenText)?;
-        Ok(Self(bytes))
+        let text = text.trim();
+        if text.len() > MAX_TEXT_LEN {
+            return Err(BadTokenText);
+        }
+        let bytes = hex::decode(text).map_err(|_| BadTokenText)?;
+        let config = bincode::config::standard().with_limit::<{ MAX_TEXT_LEN / 2 }>();
+        let (token, used): (Token, usize) =
+            bincode::serde::decode_from_slice(&bytes, config).map_err(|_| BadTokenText)?;
+        let names_fit = token.match_id.len() <= MAX_NAME_LEN && token.player.len() <= MAX_NAME_LEN;
+        if used != bytes.len() || !names_fit {
+            return Err(BadTokenText);
+        }
+        Ok(token)
     }
 }
 
 impl std::fmt::Debug for Token {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("Token(..)")
+        f.debug_struct("Token")
+            .field("match_id", &self.match_id)
+            .field("player", &self.player)
+            .field("expires", &self.expires)
+            .finish_non_exhaustive()
     }
 }
 
@@ -66,26 +157,62 @@ impl std::fmt::Debug for Token {
 mod tests {
     use super::*;
 
+    const HOUR: Duration = Duration::from_secs(3600);
+
     #[test]
-    fn a_token_admits_its_match_only_and_survives_hex() {
-        let t = Token::mint(b"secret", "arena");
-        assert!(t.admits(b"secret", "arena"));
-        assert!(!t.admits(b"secret", "arena2"));
-        assert!(!t.admits(b"other", "arena"));
-        assert_eq!(t.to_hex().parse::<Token>(), Ok(t));
-        assert_eq!(format!(" {}\n", t.to_hex()).parse::<Token>(), Ok(t));
+    fn a_token_admits_its_player_to_its_match_until_it_expires() {
+        let now = SystemTime::now();
+        let t = Token::mint(b"secret", "arena", "ada", now + HOUR);
+        assert_eq!((t.match_id(), t.player()), ("arena", "ada"));
+        assert_eq!(t.check(b"secret", "arena", now), Ok(()));
+        assert_eq!(
+            t.check(b"secret", "arena2", now),
+            Err(TokenError::OtherMatch)
+        );
+        assert_eq!(t.check(b"other", "arena", now), Err(TokenError::Forged));
+        assert_eq!(
+            t.check(b"secret", "arena", now + 2 * HOUR),
+            Err(TokenError::Expired)
+        );
     }
 
     #[test]
-    fn text_that_is_not_64_hex_digits_is_refused() {
-        let good = Token::mint(b"s", "m").to_hex();
+    fn altered_claims_are_forgeries() {
+        let now = SystemTime::now();
+        let t = Token::mint(b"secret", "arena", "ada", now + HOUR);
+        let mut bob = t.clone();
+        bob.player = "bob".into();
+        let mut later = t.clone();
+        later.expires += 3600;
+        let mut shifted = t.clone();
+        // "arena" + "ada" must not equal "aren" + "aada".
+        shifted.match_id = "aren".into();
+        shifted.player = "aada".into();
+        for forged in [bob, later, shifted] {
+            assert_eq!(
+                forged.check(b"secret", forged.match_id(), now),
+                Err(TokenError::Forged)
+            );
+        }
+    }
+
+    #[test]
+    fn tokens_survive_their_text_and_bad_text_is_refused() {
+        let t = Token::mint_for(b"s", "m", "p", HOUR);
+        let text = t.to_text();
+        assert_eq!(text.parse::<Token>(), Ok(t.clone()));
+        assert_eq!(format!(" {text}\n").parse::<Token>(), Ok(t));
+        let long_name = Token::mint_for(b"s", "m", &"x".repeat(MAX_NAME_LEN + 1), HOUR);
         for bad in [
             String::new(),
-            good[..63].to_owned(),
-            format!("{good}0"),
-            format!("+{}", &good[1..]),
-            format!("g{}", &good[1..]),
-            "é".repeat(32),
+            text[..text.len() - 2].to_owned(),
+            format!("{text}00"),
+            format!("+{}", &text[1..]),
+            format!("g{}", &text[1..]),
+            "é".repeat(40),
+            "0".repeat(MAX_TEXT_LEN + 2),
+            "ff".repeat(60),
+            long_name.to_text(),
         ] {
             assert_eq!(bad.parse::<Token>(), Err(BadTokenText), "{bad:?}");
         }

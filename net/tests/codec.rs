@@ -20,17 +20,17 @@ fn client_msg() -> impl Strategy<Value = ClientMsg> {
         (
             any::<u32>(),
             ".{0,40}",
-            any::<[u8; 32]>(),
             ".{0,20}",
+            any::<u64>(),
             prop::collection::vec(any::<u8>(), 0..64),
             any::<Option<u8>>()
         )
-            .prop_map(|(protocol, match_id, token, name, settings, rejoin)| {
+            .prop_map(|(protocol, match_id, name, secs, settings, rejoin)| {
+                let expires = std::time::UNIX_EPOCH + std::time::Duration::from_secs(secs >> 2);
                 ClientMsg::Hello {
                     protocol,
+                    token: Token::mint(b"secret", &match_id, &name, expires),
                     match_id,
-                    token: Token(token),
-                    name,
                     settings,
                     rejoin: rejoin.map(PlayerId),
                 }

@@ -10,8 +10,7 @@ use std::time::Duration;
 fn request() -> JoinRequest {
     JoinRequest {
         match_id: "m".into(),
-        token: Token([1; 32]),
-        name: "n".into(),
+        token: Token::mint_for(b"secret", "m", "n", std::time::Duration::from_secs(60)),
         settings: vec![9],
         rejoin: None,
     }

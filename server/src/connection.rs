@@ -10,9 +10,10 @@ use crate::registry::Registry;
 use crate::{ServerConfig, Stats};
 use futures_util::{SinkExt, StreamExt};
 use springlock_net::{
-    ClientMsg, MAX_NAME_LEN, PROTOCOL_VERSION, PlayerId, Refusal, ServerCodec, ServerMsg, Traffic,
+    ClientMsg, MAX_NAME_LEN, PROTOCOL_VERSION, PlayerId, Refusal, ServerCodec, ServerMsg,
+    TokenError, Traffic,
 };
-use std::time::Instant;
+use std::time::{Instant, SystemTime};
 use tokio::io::{AsyncRead, AsyncWrite};
 use tokio::sync::{mpsc, oneshot};
 use tokio_util::codec::Framed;
@@ -77,7 +78,6 @@ async fn admit(
         protocol,
         match_id,
         token,
-        name,
         settings,
         rejoin,
     } = hello
@@ -91,13 +91,17 @@ async fn admit(
             server,
         });
     }
-    if match_id.is_empty() || match_id.len() > MAX_NAME_LEN || name.len() > MAX_NAME_LEN {
+    if match_id.is_empty() || match_id.len() > MAX_NAME_LEN {
         let max_len = MAX_NAME_LEN;
         return Err(Refusal::BadName { max_len });
     }
-    if !token.admits(&registry.config.secret, &match_id) {
-        return Err(Refusal::BadToken);
-    }
+    let checked = token.check(&registry.config.secret, &match_id, SystemTime::now());
+    checked.map_err(|e| match e {
+        TokenError::Forged => Refusal::BadToken,
+        TokenError::OtherMatch => Refusal::TokenForOtherMatch,
+        TokenError::Expired => Refusal::TokenExpired,
+    })?;
+    let name = token.player().to_owned();
     // A match task that just ended may still be registered: then make a fresh one.
     for _ in 0..2 {
         let queue = registry.find_or_create(&match_id, &settings);

@@ -2,7 +2,7 @@
 
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
-use springlock_net::Token;
+use springlock_net::{MAX_NAME_LEN, Token};
 use springlock_server::{MatchConfig, ServerConfig};
 use std::path::PathBuf;
 use std::time::Duration;
@@ -20,7 +20,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Print the join token of a match, as the game's backend would mint it.
+    /// Print a player's join token for a match, as the game's backend would mint it.
     Token {
         /// The server's secret.
         #[arg(long, env = "SPRINGLOCK_SECRET")]
@@ -28,6 +28,12 @@ enum Command {
         /// The match id.
         #[arg(long = "match")]
         match_id: String,
+        /// The player's name (what it plays under; its slot is bound to it).
+        #[arg(long)]
+        player: String,
+        /// How long the token admits, e.g. 90s, 30m, 1h, 2days.
+        #[arg(long, default_value = "1h", value_parser = humantime::parse_duration)]
+        ttl: Duration,
     },
 }
 
@@ -78,8 +84,19 @@ fn main() -> anyhow::Result<()> {
         )
         .init();
     let cli = Cli::parse();
-    if let Some(Command::Token { secret, match_id }) = cli.command {
-        println!("{}", Token::mint(secret.as_bytes(), &match_id).to_hex());
+    if let Some(Command::Token {
+        secret,
+        match_id,
+        player,
+        ttl,
+    }) = cli.command
+    {
+        anyhow::ensure!(
+            !match_id.is_empty() && match_id.len() <= MAX_NAME_LEN && player.len() <= MAX_NAME_LEN,
+            "--match must be 1 to {MAX_NAME_LEN} bytes, --player at most {MAX_NAME_LEN}"
+        );
+        let token = Token::mint_for(secret.as_bytes(), &match_id, &player, ttl);
+        println!("{}", token.to_text());
         return Ok(());
     }
     let s = cli.serve;

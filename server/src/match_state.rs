@@ -82,7 +82,7 @@ pub enum Out {
     Close(PlayerId),
 }
 
-/// Whether a player is here.
+/// Whether a player in a slot is here. A player gone for good has no slot.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Presence {
     Connected,
@@ -90,8 +90,6 @@ enum Presence {
     Dropped {
         at: Tick,
     },
-    /// Gone for good: left, or dropped past the grace.
-    Left,
 }
 
 #[derive(Clone, Debug)]
@@ -183,7 +181,8 @@ impl Match {
         connected.map(|(&id, _)| id).collect()
     }
 
-    /// Admits a player (or takes one back into its slot) and catches it up.
+    /// Admits the player `name` (as its token names it) and catches it up: into its own
+    /// slot if it dropped and `rejoin` names that slot (or names none), else into a free slot.
     pub fn join(
         &mut self,
         name: String,
@@ -192,17 +191,17 @@ impl Match {
         if self.phase == Phase::Ended {
             return Err(Refusal::MatchOver);
         }
+        let own_slot = self.players.iter().find(|(_, p)| p.name == name);
+        let rejoin = match (rejoin, own_slot.map(|(&id, p)| (id, p.presence))) {
+            (_, Some((_, Presence::Connected))) => return Err(Refusal::NameTaken),
+            (Some(id), _) => Some(id),
+            (None, Some((id, Presence::Dropped { .. }))) => Some(id),
+            (None, None) => None,
+        };
         let mut out = Vec::new();
         let player = match rejoin {
             Some(id) => {
-                let grace = self.config.rejoin_grace;
-                let now = self.next_tick;
-                let p = self.players.get_mut(&id).ok_or(Refusal::NoSuchSlot)?;
-                match p.presence {
-                    Presence::Dropped { at } if now.0 - at.0 <= grace => {}
-                    _ => return Err(Refusal::NoSuchSlot),
-                }
-                p.presence = Presence::Connected;
+                self.take_back(id, &name)?;
                 out.push(Out::Send(To::AllBut(id), ServerMsg::PlayerRejoined(id)));
                 id
             }
@@ -246,6 +245,22 @@ impl Match {
         Ok((player, out))
     }
 
+    /// Gives a dropped slot back to the player it belongs to, within the grace period.
+    fn take_back(&mut self, id: PlayerId, name: &str) -> Result<(), Refusal> {
+        let grace = self.config.rejoin_grace;
+        let now = self.next_tick;
+        let p = self.players.get_mut(&id).ok_or(Refusal::NoSuchSlot)?;
+        if p.name != name {
+            return Err(Refusal::NotYourSlot);
+        }
+        match p.presence {
+            Presence::Dropped { at } if now.0 - at.0 <= grace => {}
+            _ => return Err(Refusal::NoSuchSlot),
+        }
+        p.presence = Presence::Connected;
+        Ok(())
+    }
+
     /// Everything a joined player says, after its connection admitted it: the one place each
     /// message is handled. A player who is not connected is not listened to.
     pub fn handle(&mut self, player: PlayerId, msg: ClientMsg) -> Vec<Out> {
@@ -260,7 +275,7 @@ impl Match {
             ClientMsg::FetchDumps { tick } => self.fetch_dumps(player, tick),
             ClientMsg::Ping { nonce } => vec![send(player, ServerMsg::Pong { nonce })],
             ClientMsg::Leave => {
-                let mut out = self.depart(player, Presence::Left);
+                let mut out = self.depart(player, None);
                 out.push(Out::Close(player));
                 out
             }
@@ -271,7 +286,7 @@ impl Match {
     /// A player's connection was lost: its slot waits for a rejoin.
     pub fn drop_player(&mut self, player: PlayerId) -> Vec<Out> {
         let at = self.next_tick;
-        self.depart(player, Presence::Dropped { at })
+        self.depart(player, Some(Presence::Dropped { at }))
     }
 
     /// The server is going away: the match ends, and every player is told.
@@ -297,14 +312,13 @@ impl Match {
         };
         self.frames.push(frame.clone());
         self.next_tick = tick.plus(1);
+        // A slot whose player did not come back in time is free again.
         let grace = self.config.rejoin_grace;
-        for p in self.players.values_mut() {
-            if let Presence::Dropped { at } = p.presence
-                && self.next_tick.0 - at.0 > grace
-            {
-                p.presence = Presence::Left;
-            }
-        }
+        let next = self.next_tick;
+        self.players.retain(|_, p| match p.presence {
+            Presence::Dropped { at } => next.0 - at.0 <= grace,
+            Presence::Connected => true,
+        });
         let mut out = vec![
             Out::Record(Record::Frame(tick, inputs)),
             Out::Send(To::All, frame),
@@ -324,15 +338,19 @@ impl Match {
         Vec::new()
     }
 
-    /// A connected player is gone, for now or for good.
-    fn depart(&mut self, player: PlayerId, presence: Presence) -> Vec<Out> {
+    /// A connected player is gone: for now (`Some` presence: dropped, the slot waits), or for
+    /// good (`None`: the slot is free for a newcomer).
+    fn depart(&mut self, player: PlayerId, presence: Option<Presence>) -> Vec<Out> {
         let Some(p) = self.players.get_mut(&player) else {
             return Vec::new();
         };
         if p.presence != Presence::Connected {
             return Vec::new();
         }
-        p.presence = presence;
+        match presence {
+            Some(presence) => p.presence = presence,
+            None => drop(self.players.remove(&player)),
+        }
         let mut out = vec![
             Out::Send(To::AllBut(player), ServerMsg::PlayerLeft(player)),
             Out::Record(Record::Left(player)),

@@ -6,6 +6,7 @@ mod support;
 use futures_util::SinkExt;
 use springlock_net::{ClientMsg, Force, NodeId, PROTOCOL_VERSION, Refusal, ServerMsg, Tick, Token};
 use springlock_server::{Record, Replay};
+use std::time::Duration;
 use support::*;
 
 fn push(node: u32) -> Force {
@@ -48,46 +49,87 @@ async fn two_players_get_every_frame_with_their_inputs() {
     server.shutdown().await;
 }
 
+/// The refusal a hello gets.
+async fn refusal_of(addr: std::net::SocketAddr, hello: ClientMsg) -> Option<ServerMsg> {
+    let mut wire = connect(addr).await;
+    wire.send(hello).await.unwrap();
+    let answer = next(&mut wire).await;
+    assert_eq!(next(&mut wire).await, None, "closed after the refusal");
+    answer
+}
+
+fn with_token(mut hello: ClientMsg, t: Token) -> ClientMsg {
+    if let ClientMsg::Hello { token, .. } = &mut hello {
+        *token = t;
+    }
+    hello
+}
+
 #[tokio::test]
-async fn a_wrong_token_or_version_is_refused_with_a_reason() {
+async fn each_bad_token_and_a_wrong_version_is_refused_with_its_reason() {
     let server = start(config()).await;
     let mut bystander = Bystander::new(server.addr).await;
-    let mut wire = connect(server.addr).await;
-    let mut bad = hello("m2", "eve", None);
-    if let ClientMsg::Hello { token, .. } = &mut bad {
-        *token = Token([7; 32]);
-    }
-    wire.send(bad).await.unwrap();
-    assert_eq!(
-        next(&mut wire).await,
-        Some(ServerMsg::Refused(Refusal::BadToken))
-    );
-    assert_eq!(next(&mut wire).await, None, "closed after the refusal");
+    let hour = Duration::from_secs(3600);
+    let refused = |r| Some(ServerMsg::Refused(r));
+    let forged = Token::mint_for(b"another secret", "m2", "eve", hour);
+    let answer = refusal_of(server.addr, with_token(hello("m2", "eve", None), forged)).await;
+    assert_eq!(answer, refused(Refusal::BadToken));
+    let other_match = token("m3", "mallory");
+    let answer = refusal_of(server.addr, with_token(hello("m2", "x", None), other_match)).await;
+    assert_eq!(answer, refused(Refusal::TokenForOtherMatch));
+    let past = std::time::SystemTime::now() - hour;
+    let expired = Token::mint(SECRET, "m2", "late", past);
+    let answer = refusal_of(server.addr, with_token(hello("m2", "x", None), expired)).await;
+    assert_eq!(answer, refused(Refusal::TokenExpired));
 
-    let mut wire = connect(server.addr).await;
     let mut old = hello("m2", "old", None);
     if let ClientMsg::Hello { protocol, .. } = &mut old {
         *protocol = 0;
     }
-    wire.send(old).await.unwrap();
     let want = Refusal::Version {
         client: 0,
         server: PROTOCOL_VERSION,
     };
-    assert_eq!(next(&mut wire).await, Some(ServerMsg::Refused(want)));
-
-    // A token for another match does not open this one.
-    let mut wire = connect(server.addr).await;
-    let mut other = hello("m2", "mallory", None);
-    if let ClientMsg::Hello { token, .. } = &mut other {
-        *token = Token::mint(SECRET, "m3");
-    }
-    wire.send(other).await.unwrap();
-    assert_eq!(
-        next(&mut wire).await,
-        Some(ServerMsg::Refused(Refusal::BadToken))
-    );
+    assert_eq!(refusal_of(server.addr, old).await, refused(want));
     bystander.still_ticking().await;
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn a_slot_is_taken_back_only_with_its_players_token_and_a_slot_left_is_free() {
+    let server = start(config()).await;
+    let (mut ada, wa) = join(server.addr, "slots", "ada").await;
+    let (bob, wb) = join(server.addr, "slots", "bob").await;
+    frame_at_least(&mut ada, 3).await;
+    drop(bob);
+    until(&mut ada, "bob dropped", |m| {
+        *m == ServerMsg::PlayerLeft(wb.player)
+    })
+    .await;
+    // Ada's token cannot take Bob's slot, nor can a second connection as Ada.
+    let answer = refusal_of(server.addr, hello("slots", "ada", Some(wb.player))).await;
+    assert_eq!(answer, Some(ServerMsg::Refused(Refusal::NameTaken)));
+    let answer = refusal_of(server.addr, hello("slots", "carol", Some(wb.player))).await;
+    assert_eq!(answer, Some(ServerMsg::Refused(Refusal::NotYourSlot)));
+    // Bob's own token does.
+    let mut back = connect(server.addr).await;
+    back.send(hello("slots", "bob", Some(wb.player)))
+        .await
+        .unwrap();
+    match next(&mut back).await {
+        Some(ServerMsg::Welcome(w)) => assert_eq!(w.player, wb.player),
+        other => panic!("expected a welcome, got {other:?}"),
+    }
+    // Bob leaves for good: a newcomer gets his slot.
+    back.send(ClientMsg::Leave).await.unwrap();
+    until(&mut ada, "bob left", |m| {
+        *m == ServerMsg::PlayerLeft(wb.player)
+    })
+    .await;
+    let (_dan, wd) = join(server.addr, "slots", "dan").await;
+    assert_eq!(wd.player, wb.player, "the freed slot");
+    assert!(wd.roster.iter().all(|(_, name)| name != "bob"));
+    assert_ne!(wd.player, wa.player);
     server.shutdown().await;
 }
 

@@ -187,9 +187,14 @@ fn a_dropped_player_rejoins_its_slot_within_the_grace_period_and_catches_up() {
         state.tick();
     }
     assert_eq!(
-        state.join("x".into(), Some(p[0])).unwrap_err(),
-        Refusal::NoSuchSlot,
+        state.join("p0".into(), Some(p[0])).unwrap_err(),
+        Refusal::NameTaken,
         "p0 never left"
+    );
+    assert_eq!(
+        state.join("x".into(), Some(p[1])).unwrap_err(),
+        Refusal::NotYourSlot,
+        "p1's slot is p1's"
     );
     let (back, out) = state.join("p1".into(), Some(p[1])).unwrap();
     assert_eq!(back, p[1]);
@@ -287,8 +292,7 @@ fn hostile_inputs_are_refused_and_the_match_goes_on() {
             springlock_net::ClientMsg::Hello {
                 protocol: 2,
                 match_id: "m".into(),
-                token: springlock_net::Token([0; 32]),
-                name: "again".into(),
+                token: springlock_net::Token::mint_for(b"s", "m", "p0", Default::default()),
                 settings: vec![],
                 rejoin: None,
             }

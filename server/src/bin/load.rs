@@ -185,9 +185,13 @@ async fn client(
     let mut wire = Framed::new(stream, ClientCodec::default());
     let hello = ClientMsg::Hello {
         protocol: PROTOCOL_VERSION,
-        token: Token::mint(SECRET, &match_id),
+        token: Token::mint_for(
+            SECRET,
+            &match_id,
+            &format!("bot-{p}"),
+            Duration::from_secs(3600),
+        ),
         match_id,
-        name: format!("bot-{p}"),
         settings: Vec::new(),
         rejoin: None,
     };

@@ -65,11 +65,15 @@ pub fn hello(match_id: &str, name: &str, rejoin: Option<PlayerId>) -> ClientMsg 
     ClientMsg::Hello {
         protocol: PROTOCOL_VERSION,
         match_id: match_id.into(),
-        token: Token::mint(SECRET, match_id),
-        name: name.into(),
+        token: token(match_id, name),
         settings: b"settings".to_vec(),
         rejoin,
     }
+}
+
+/// A token for `name` in `match_id`, valid for an hour.
+pub fn token(match_id: &str, name: &str) -> Token {
+    Token::mint_for(SECRET, match_id, name, Duration::from_secs(3600))
 }
 
 pub async fn connect(addr: SocketAddr) -> Wire {
