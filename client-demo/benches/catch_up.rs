@@ -65,6 +65,7 @@ fn main() {
         settings: settings.to_bytes(),
         roster: vec![],
         next_tick: Tick(TICKS),
+        checkpoint: None,
     };
     relay.to_client.send(ServerMsg::Welcome(welcome)).unwrap();
     for f in frames {

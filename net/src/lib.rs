@@ -16,6 +16,7 @@ mod force;
 mod ids;
 mod lockstep;
 mod message;
+mod parts;
 mod session;
 mod token;
 mod transport;
@@ -29,6 +30,7 @@ pub use message::{
     ClientMsg, Desync, EndReason, MAX_HASHES_PER_MESSAGE, MAX_NAME_LEN, PROTOCOL_VERSION, Refusal,
     Rejection, ServerMsg, Welcome,
 };
+pub use parts::{Assembly, MAX_PART, Part, PartError, split};
 pub use session::{Event, JoinRequest, Session, SessionError};
 pub use token::{BadTokenText, Token, TokenError};
 pub use transport::{MemoryRelay, MemoryTransport, TcpTransport, Transport};

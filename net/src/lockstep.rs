@@ -2,8 +2,9 @@
 //!
 //! The game pushes its inputs and reads positions; [`Lockstep`] owns the
 //! [`springlock_sim::Simulation`], applies frames strictly in tick order (catching up at full
-//! speed after a late join or a rejoin), keeps recent snapshots so it can answer the relay's
-//! dump requests, and passes every other event on.
+//! speed after a late join or a rejoin), restores the match's checkpoint when it joins from
+//! one (and checks its hash first), keeps recent snapshots so it can answer the relay's dump
+//! and checkpoint requests, and passes every other event on.
 
 use crate::{Event, Force, PlayerId, Session, Tick};
 use springlock_sim::{Difference, Fixed, Simulation, Snapshot};
@@ -18,23 +19,35 @@ pub struct Lockstep {
     sim: Simulation<Fixed>,
     /// Frames received but not yet applied, by tick.
     queued: BTreeMap<Tick, Vec<(PlayerId, Vec<Force>)>>,
-    /// `(tick, snapshot after that tick's frame)`, newest last.
-    history: VecDeque<(Tick, Snapshot<Fixed>)>,
+    /// `(tick, hash, snapshot after that tick's frame)`, newest last.
+    history: VecDeque<(Tick, u64, Snapshot<Fixed>)>,
     history_len: usize,
     last_hash: Option<(Tick, u64)>,
+    /// The checkpoint to restore before any frame is applied.
+    awaiting: Option<Tick>,
+    /// The world as built, while a checkpoint may still have to be undone.
+    built: Option<Snapshot<Fixed>>,
+    /// A checkpoint asked of us for a tick we have not reached yet.
+    checkpoint_asked: Option<Tick>,
 }
 
 impl Lockstep {
-    /// Keeps `sim` (built from the match settings, at tick 0) in step with the session's frames.
+    /// Keeps `sim` (built from the match settings, at tick 0) in step with the session's
+    /// frames, from the session's checkpoint if the welcome names one.
     pub fn new(session: Session, sim: Simulation<Fixed>) -> Self {
-        Self {
+        let mut lockstep = Self {
             session,
             sim,
             queued: BTreeMap::new(),
             history: VecDeque::new(),
             history_len: DEFAULT_HISTORY,
             last_hash: None,
-        }
+            awaiting: None,
+            built: None,
+            checkpoint_asked: None,
+        };
+        lockstep.await_checkpoint(lockstep.session.welcome().checkpoint);
+        lockstep
     }
 
     /// The session.
@@ -45,9 +58,11 @@ impl Lockstep {
     pub fn session_mut(&mut self) -> &mut Session {
         &mut self.session
     }
-    /// Swaps in a new session after a reconnect; frames already applied are skipped.
+    /// Swaps in a new session after a reconnect; frames already applied are skipped, and the
+    /// new welcome's checkpoint is restored if it is ahead of us.
     pub fn replace_session(&mut self, session: Session) {
         self.session = session;
+        self.await_checkpoint(self.session.welcome().checkpoint);
     }
     /// The simulation.
     pub fn sim(&self) -> &Simulation<Fixed> {
@@ -62,9 +77,10 @@ impl Lockstep {
     pub fn next_tick(&self) -> Tick {
         Tick(self.sim.world().tick() as u32)
     }
-    /// Whether frames older than the match's present are still being re-simulated.
+    /// Whether this peer is still getting to the match's present: restoring a checkpoint or
+    /// re-simulating frames older than the welcome.
     pub fn catching_up(&self) -> bool {
-        self.next_tick() < self.session.welcome().next_tick
+        self.awaiting.is_some() || self.next_tick() < self.session.welcome().next_tick
     }
     /// The hash after the last applied frame.
     pub fn last_hash(&self) -> Option<(Tick, u64)> {
@@ -73,9 +89,8 @@ impl Lockstep {
 
     /// Sends our input: it applies `input_delay` ticks after the next frame.
     pub fn push_input(&mut self, forces: Vec<Force>) {
-        let tick = self
-            .next_tick()
-            .plus(u32::from(self.session.welcome().input_delay));
+        let delay = u32::from(self.session.welcome().input_delay);
+        let tick = self.next_tick().plus(delay);
         self.session.send_input(tick, forces);
     }
 
@@ -89,22 +104,90 @@ impl Lockstep {
                     self.queued.insert(*tick, inputs.clone());
                 }
                 Event::DumpRequested(tick) => {
-                    if let Some((_, snap)) = self.history.iter().find(|(t, _)| t == tick) {
+                    if let Some((_, _, snap)) = self.history.iter().find(|(t, ..)| t == tick) {
                         let bytes = snap.to_bytes();
-                        self.session.upload_dump(*tick, bytes);
+                        self.session.upload_dump(*tick, &bytes);
                     }
                 }
+                Event::CheckpointRequested(tick) => self.answer_checkpoint_request(*tick),
+                Event::Checkpoint { tick, hash, bytes } if self.awaiting == Some(*tick) => {
+                    self.restore(*tick, *hash, bytes);
+                }
+                Event::Fallback(checkpoint) => self.fall_back(*checkpoint),
                 _ => {}
             }
         }
         for _ in 0..max_steps {
             let next = self.next_tick();
+            if self.awaiting.is_some() {
+                break;
+            }
             let Some(inputs) = self.queued.remove(&next) else {
                 break;
             };
             self.apply(next, &inputs);
         }
         events
+    }
+
+    /// Waits for the checkpoint of `tick` if restoring it takes us forward.
+    fn await_checkpoint(&mut self, tick: Option<Tick>) {
+        let Some(tick) = tick.filter(|t| t.plus(1) > self.next_tick()) else {
+            return;
+        };
+        self.awaiting = Some(tick);
+        self.built.get_or_insert_with(|| self.sim.snapshot());
+    }
+
+    /// Restores the checkpoint of `tick` if it has the confirmed hash; otherwise goes back to
+    /// the world as built and tells the relay, which falls back to an older checkpoint.
+    fn restore(&mut self, tick: Tick, hash: u64, bytes: &[u8]) {
+        let restored = Snapshot::<Fixed>::from_bytes(bytes)
+            .and_then(|snap| self.sim.restore(&snap))
+            .is_ok()
+            && self.next_tick() == tick.plus(1)
+            && self.sim.state_hash() == hash;
+        self.awaiting = None;
+        if restored {
+            self.last_hash = Some((tick, hash));
+            self.queued.retain(|&t, _| t > tick);
+            return;
+        }
+        if let Some(built) = &self.built {
+            self.sim
+                .restore(built)
+                .expect("the world's own snapshot restores");
+        }
+        self.session.report_bad_checkpoint(tick);
+        // Apply nothing until the relay says where to start instead.
+        self.awaiting = Some(tick);
+    }
+
+    /// The relay discarded the checkpoint we disputed: wait for another, or start from 0.
+    fn fall_back(&mut self, checkpoint: Option<Tick>) {
+        self.awaiting = None;
+        match checkpoint {
+            Some(tick) => self.await_checkpoint(Some(tick)),
+            None => {
+                if let Some(built) = &self.built {
+                    self.sim
+                        .restore(built)
+                        .expect("the world's own snapshot restores");
+                }
+            }
+        }
+    }
+
+    /// Uploads our snapshot of `tick` now, or once we have applied its frame.
+    fn answer_checkpoint_request(&mut self, tick: Tick) {
+        if tick >= self.next_tick() {
+            self.checkpoint_asked = Some(tick);
+            return;
+        }
+        if let Some((_, hash, snap)) = self.history.iter().find(|(t, ..)| *t == tick) {
+            let (hash, bytes) = (*hash, snap.to_bytes());
+            self.session.upload_checkpoint(tick, hash, &bytes);
+        }
     }
 
     fn apply(&mut self, tick: Tick, inputs: &[(PlayerId, Vec<Force>)]) {
@@ -116,10 +199,17 @@ impl Lockstep {
             }
         }
         self.sim.step();
+        self.built = None;
         let hash = self.sim.state_hash();
         self.last_hash = Some((tick, hash));
         self.session.report_hash(tick, hash);
-        self.history.push_back((tick, self.sim.snapshot()));
+        let snapshot = self.sim.snapshot();
+        if self.checkpoint_asked == Some(tick) {
+            self.checkpoint_asked = None;
+            self.session
+                .upload_checkpoint(tick, hash, &snapshot.to_bytes());
+        }
+        self.history.push_back((tick, hash, snapshot));
         while self.history.len() > self.history_len {
             self.history.pop_front();
         }

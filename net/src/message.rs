@@ -4,7 +4,7 @@
 //! are varint-encoded by the codec, so the common message, an empty input with a hash, is a
 //! handful of bytes.
 
-use crate::{Force, NodeId, PlayerId, Tick, Token};
+use crate::{Force, NodeId, Part, PartError, PlayerId, Tick, Token};
 use serde::{Deserialize, Serialize};
 
 /// The protocol version; a peer of another version is refused with both versions named.
@@ -54,12 +54,29 @@ pub enum ClientMsg {
     },
     /// Start the match now, with the players present.
     Start,
-    /// A state dump of `tick`, answering [`ServerMsg::DumpRequest`].
+    /// Part of a state dump of `tick` (the snapshot after that tick's frame), answering
+    /// [`ServerMsg::DumpRequest`].
     Dump {
-        /// The tick it was taken at.
+        /// The tick.
         tick: Tick,
-        /// The snapshot bytes.
-        bytes: Vec<u8>,
+        /// The piece of the snapshot bytes.
+        part: Part,
+    },
+    /// Part of this peer's snapshot after `tick`'s frame, answering
+    /// [`ServerMsg::CheckpointRequest`]; `hash` is the state hash it claims for it.
+    Checkpoint {
+        /// The tick.
+        tick: Tick,
+        /// The claimed state hash of that tick.
+        hash: u64,
+        /// The piece of the snapshot bytes.
+        part: Part,
+    },
+    /// The checkpoint of `tick` this peer restored does not have its hash: forged or
+    /// corrupt. The relay discards it and sends a [`ServerMsg::Fallback`].
+    BadCheckpoint {
+        /// The checkpoint's tick.
+        tick: Tick,
     },
     /// Ask for the dumps the server holds of a desynced tick.
     FetchDumps {
@@ -88,8 +105,11 @@ pub struct Welcome {
     pub settings: Vec<u8>,
     /// Everyone in the match, this player included.
     pub roster: Vec<(PlayerId, String)>,
-    /// The tick of the next frame (0 before the match starts); every earlier frame follows.
+    /// The tick of the next frame (0 before the match starts).
     pub next_tick: Tick,
+    /// A checkpoint of this tick follows (as [`ServerMsg::Checkpoint`] parts), then every
+    /// frame after it; without one, every frame since tick 0 follows.
+    pub checkpoint: Option<Tick>,
 }
 
 /// Why a connection was refused, or closed by the relay. The connection closes after it.
@@ -192,6 +212,26 @@ pub enum Rejection {
         /// The tick of the dump.
         tick: Tick,
     },
+    /// A checkpoint upload nobody asked for (of this player, for this tick).
+    #[error("no checkpoint was asked for {tick}")]
+    NoCheckpointRequested {
+        /// The tick of the upload.
+        tick: Tick,
+    },
+    /// The hash claimed for an uploaded checkpoint is not the tick's majority hash.
+    #[error("the checkpoint of {tick} does not claim the tick's agreed hash")]
+    WrongCheckpointHash {
+        /// The tick of the upload.
+        tick: Tick,
+    },
+    /// A part of an upload was refused, and the upload with it.
+    #[error("upload of {tick}: {error}")]
+    BadPart {
+        /// The tick of the upload.
+        tick: Tick,
+        /// What was wrong.
+        error: PartError,
+    },
     /// More hashes in one message than [`MAX_HASHES_PER_MESSAGE`]; none was taken.
     #[error("more than {max} hashes in one message")]
     TooManyHashes {
@@ -279,14 +319,46 @@ pub enum ServerMsg {
         /// The tick.
         tick: Tick,
     },
-    /// A dump another player uploaded.
+    /// Part of a dump another player uploaded.
     Dump {
         /// Whose.
         player: PlayerId,
         /// Of which tick.
         tick: Tick,
-        /// The snapshot bytes.
-        bytes: Vec<u8>,
+        /// The piece of the snapshot bytes.
+        part: Part,
+    },
+    /// Please upload your snapshot after `tick`'s frame ([`ClientMsg::Checkpoint`]): the
+    /// match's next checkpoint, once its hash is confirmed by the majority.
+    CheckpointRequest {
+        /// The tick.
+        tick: Tick,
+    },
+    /// Part of the match's checkpoint after `tick`'s frame, for a joiner to restore; `hash`
+    /// is the majority-confirmed state hash the restored world must have.
+    Checkpoint {
+        /// The tick.
+        tick: Tick,
+        /// The confirmed hash.
+        hash: u64,
+        /// The piece of the snapshot bytes.
+        part: Part,
+    },
+    /// The checkpoint this joiner disputed is gone: start again from `checkpoint` (its parts
+    /// follow), or from tick 0 if `None`; the frames after it follow.
+    Fallback {
+        /// The checkpoint to restore instead.
+        checkpoint: Option<Tick>,
+    },
+    /// A joiner found a checkpoint's hash wrong: the relay discarded it. Either the uploader
+    /// sent a forged or corrupt snapshot, or the reporter lies; both are named.
+    CheckpointDisputed {
+        /// The checkpoint's tick.
+        tick: Tick,
+        /// Who uploaded it.
+        uploader: PlayerId,
+        /// Who reported it.
+        reporter: PlayerId,
     },
     /// A message of this player's was rejected; the connection goes on.
     Rejected(Rejection),

@@ -5,9 +5,10 @@
 //! (which rides along with the next input, so an idle tick is one small message).
 
 use crate::{
-    ClientMsg, Desync, EndReason, Error, Force, MAX_HASHES_PER_MESSAGE, PROTOCOL_VERSION, PlayerId,
-    Refusal, Rejection, ServerMsg, Tick, Token, Traffic, Transport, Welcome,
+    Assembly, ClientMsg, Desync, EndReason, Error, Force, MAX_HASHES_PER_MESSAGE, PROTOCOL_VERSION,
+    Part, PlayerId, Refusal, Rejection, ServerMsg, Tick, Token, Traffic, Transport, Welcome, split,
 };
+use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 /// How to join a match.
@@ -62,8 +63,30 @@ pub enum Event {
     Desync(Desync),
     /// The relay asks for our state dump of `tick`.
     DumpRequested(Tick),
-    /// A player's dump of a tick.
+    /// A player's dump of a tick, whole.
     Dump(PlayerId, Tick, Vec<u8>),
+    /// The relay asks for our snapshot after `tick`'s frame, as the next checkpoint.
+    CheckpointRequested(Tick),
+    /// The match's checkpoint after `tick`'s frame, whole; restored, it must hash to `hash`.
+    Checkpoint {
+        /// The tick.
+        tick: Tick,
+        /// The majority-confirmed hash.
+        hash: u64,
+        /// The snapshot bytes.
+        bytes: Vec<u8>,
+    },
+    /// The checkpoint we disputed is gone: restore this one instead, or start from tick 0.
+    Fallback(Option<Tick>),
+    /// A checkpoint was disputed (by `reporter`, uploaded by `uploader`) and discarded.
+    CheckpointDisputed {
+        /// The checkpoint's tick.
+        tick: Tick,
+        /// Who uploaded it.
+        uploader: PlayerId,
+        /// Who found it wrong.
+        reporter: PlayerId,
+    },
     /// The relay rejected a message of ours; the session goes on.
     Rejected(Rejection),
     /// The match is over.
@@ -84,7 +107,19 @@ pub struct Session {
     closed: bool,
     /// Why the transport failed, until reported by `poll`.
     broken: Option<String>,
+    /// Dumps and the checkpoint being received, part by part.
+    incoming: BTreeMap<Incoming, Assembly>,
 }
+
+/// A payload being received.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+enum Incoming {
+    Dump(PlayerId, Tick),
+    Checkpoint(Tick, u64),
+}
+
+/// The largest dump or checkpoint a session accepts: the engine's snapshot limit.
+const MAX_PAYLOAD: usize = springlock_sim::MAX_SNAPSHOT_BYTES;
 
 impl Session {
     /// Says hello and waits (up to `timeout`) for the welcome.
@@ -112,6 +147,7 @@ impl Session {
                         sent_this_poll: false,
                         closed: false,
                         broken: None,
+                        incoming: BTreeMap::new(),
                     });
                 }
                 Some(ServerMsg::Refused(r)) => return Err(SessionError::Refused(r)),
@@ -172,9 +208,24 @@ impl Session {
         self.send(ClientMsg::Hashes { first, hashes });
     }
 
-    /// Uploads our state dump of `tick`.
-    pub fn upload_dump(&mut self, tick: Tick, bytes: Vec<u8>) {
-        self.send(ClientMsg::Dump { tick, bytes });
+    /// Uploads our state dump of `tick`, in parts.
+    pub fn upload_dump(&mut self, tick: Tick, bytes: &[u8]) {
+        for part in split(bytes) {
+            self.send(ClientMsg::Dump { tick, part });
+        }
+    }
+
+    /// Uploads our snapshot after `tick`'s frame as the match's checkpoint, in parts, with
+    /// the hash we computed for it.
+    pub fn upload_checkpoint(&mut self, tick: Tick, hash: u64, bytes: &[u8]) {
+        for part in split(bytes) {
+            self.send(ClientMsg::Checkpoint { tick, hash, part });
+        }
+    }
+
+    /// Tells the relay that the checkpoint of `tick` does not restore to its hash.
+    pub fn report_bad_checkpoint(&mut self, tick: Tick) {
+        self.send(ClientMsg::BadCheckpoint { tick });
     }
 
     /// Asks for the dumps the relay holds of `tick`.
@@ -230,11 +281,25 @@ impl Session {
                 }),
                 ServerMsg::Desync(desync) => Some(Event::Desync(desync)),
                 ServerMsg::DumpRequest { tick } => Some(Event::DumpRequested(tick)),
-                ServerMsg::Dump {
-                    player,
+                ServerMsg::Dump { player, tick, part } => {
+                    let done = self.assemble(Incoming::Dump(player, tick), part);
+                    done.map(|bytes| Event::Dump(player, tick, bytes))
+                }
+                ServerMsg::CheckpointRequest { tick } => Some(Event::CheckpointRequested(tick)),
+                ServerMsg::Checkpoint { tick, hash, part } => {
+                    let done = self.assemble(Incoming::Checkpoint(tick, hash), part);
+                    done.map(|bytes| Event::Checkpoint { tick, hash, bytes })
+                }
+                ServerMsg::Fallback { checkpoint } => Some(Event::Fallback(checkpoint)),
+                ServerMsg::CheckpointDisputed {
                     tick,
-                    bytes,
-                } => Some(Event::Dump(player, tick, bytes)),
+                    uploader,
+                    reporter,
+                } => Some(Event::CheckpointDisputed {
+                    tick,
+                    uploader,
+                    reporter,
+                }),
                 ServerMsg::Rejected(r) => Some(Event::Rejected(r)),
                 ServerMsg::MatchEnded(why) => {
                     self.closed = true;
@@ -248,6 +313,23 @@ impl Session {
             });
         }
         events
+    }
+
+    /// Adds a part to its payload; the payload, once whole. A part that does not fit drops
+    /// what was received of that payload (the relay sends it whole again if asked again).
+    fn assemble(&mut self, key: Incoming, part: Part) -> Option<Vec<u8>> {
+        let result = match self.incoming.remove(&key) {
+            Some(mut assembly) => assembly.push(part).map(|done| (assembly, done)),
+            None => Assembly::start(part, MAX_PAYLOAD),
+        };
+        match result {
+            Ok((_, Some(whole))) => Some(whole),
+            Ok((assembly, None)) => {
+                self.incoming.insert(key, assembly);
+                None
+            }
+            Err(_) => None,
+        }
     }
 
     fn send(&mut self, msg: ClientMsg) {

@@ -4,8 +4,8 @@
 use bytes::BytesMut;
 use proptest::prelude::*;
 use springlock_net::{
-    ClientCodec, ClientMsg, Codec, Desync, EndReason, Error, Force, NodeId, PlayerId, Refusal,
-    Rejection, ServerCodec, ServerMsg, Tick, Token, encoded_len,
+    ClientCodec, ClientMsg, Codec, Desync, EndReason, Error, Force, NodeId, Part, PlayerId,
+    Refusal, Rejection, ServerCodec, ServerMsg, Tick, Token, encoded_len,
 };
 
 fn force() -> impl Strategy<Value = Force> {
@@ -54,13 +54,32 @@ fn client_msg() -> impl Strategy<Value = ClientMsg> {
         }),
         Just(ClientMsg::Leave),
         any::<u64>().prop_map(|nonce| ClientMsg::Ping { nonce }),
-        (any::<u32>(), prop::collection::vec(any::<u8>(), 0..300)).prop_map(|(t, bytes)| {
-            ClientMsg::Dump {
+        (any::<u32>(), part()).prop_map(|(t, part)| ClientMsg::Dump {
+            tick: Tick(t),
+            part
+        }),
+        (any::<u32>(), any::<u64>(), part()).prop_map(|(t, hash, part)| {
+            ClientMsg::Checkpoint {
                 tick: Tick(t),
-                bytes,
+                hash,
+                part,
             }
         }),
+        any::<u32>().prop_map(|t| ClientMsg::BadCheckpoint { tick: Tick(t) }),
     ]
+}
+
+fn part() -> impl Strategy<Value = Part> {
+    (
+        any::<u32>(),
+        any::<u32>(),
+        prop::collection::vec(any::<u8>(), 0..300),
+    )
+        .prop_map(|(total, offset, bytes)| Part {
+            total,
+            offset,
+            bytes,
+        })
 }
 
 fn server_msg() -> impl Strategy<Value = ServerMsg> {
@@ -95,6 +114,28 @@ fn server_msg() -> impl Strategy<Value = ServerMsg> {
         }),
         ".{0,30}".prop_map(|reason| ServerMsg::Refused(Refusal::Unreadable { reason })),
         Just(ServerMsg::MatchEnded(EndReason::TickLimit)),
+        (any::<u32>(), any::<u64>(), part()).prop_map(|(t, hash, part)| {
+            ServerMsg::Checkpoint {
+                tick: Tick(t),
+                hash,
+                part,
+            }
+        }),
+        (any::<u8>(), any::<u32>(), part()).prop_map(|(p, t, part)| ServerMsg::Dump {
+            player: PlayerId(p),
+            tick: Tick(t),
+            part,
+        }),
+        any::<Option<u32>>().prop_map(|t| ServerMsg::Fallback {
+            checkpoint: t.map(Tick)
+        }),
+        (any::<u32>(), any::<u8>(), any::<u8>()).prop_map(|(t, u, r)| {
+            ServerMsg::CheckpointDisputed {
+                tick: Tick(t),
+                uploader: PlayerId(u),
+                reporter: PlayerId(r),
+            }
+        }),
         any::<u64>().prop_map(|nonce| ServerMsg::Pong { nonce }),
     ]
 }
@@ -239,7 +280,7 @@ fn the_codec_counts_the_bytes_it_moves_and_encoded_len_agrees() {
         ClientMsg::Start,
         ClientMsg::Dump {
             tick: Tick(9),
-            bytes: vec![7; 300],
+            part: springlock_net::split(&[7; 300]).remove(0),
         },
         ClientMsg::Input {
             tick: Tick(70_000),

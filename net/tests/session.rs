@@ -31,6 +31,7 @@ fn welcome() -> ServerMsg {
         settings: vec![9],
         roster: vec![(PlayerId(2), "n".into())],
         next_tick: Tick(0),
+        checkpoint: None,
     })
 }
 

@@ -9,11 +9,15 @@ use std::collections::BTreeMap;
 pub(crate) enum Verdict {
     /// Not every connected player has reported the tick yet.
     Pending,
-    /// Every report is the same hash.
-    Agree,
+    /// Every report is this hash.
+    Agree(u64),
     /// The reports differ: the players grouped by hash, largest group first (ties: the
-    /// group holding the smallest player id first).
-    Disagree(Vec<Vec<PlayerId>>),
+    /// group holding the smallest player id first), and the largest group's hash if it is
+    /// larger than every other.
+    Disagree {
+        groups: Vec<Vec<PlayerId>>,
+        majority: Option<u64>,
+    },
 }
 
 /// Hashes reported for ticks not yet complete.
@@ -23,7 +27,7 @@ pub(crate) struct HashVotes {
 }
 
 impl HashVotes {
-    /// Files `player`'s hash of `tick`; `connected` are the players whose reports a tick
+    /// Files `player`'s hash of `tick`; `connected` are the players whose reports the tick
     /// needs. A complete tick is judged and forgotten, with every older tick: those never
     /// completed and now will not.
     pub(crate) fn report(
@@ -44,12 +48,14 @@ impl HashVotes {
         for (&p, &h) in &reports {
             groups.entry(h).or_default().push(p);
         }
-        if groups.len() < 2 {
-            return Verdict::Agree;
+        let mut groups: Vec<(u64, Vec<PlayerId>)> = groups.into_iter().collect();
+        if let [(hash, _)] = groups[..] {
+            return Verdict::Agree(hash);
         }
-        let mut groups: Vec<Vec<PlayerId>> = groups.into_values().collect();
-        groups.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
-        Verdict::Disagree(groups)
+        groups.sort_by(|a, b| b.1.len().cmp(&a.1.len()).then(a.1[0].cmp(&b.1[0])));
+        let majority = (groups[0].1.len() > groups[1].1.len()).then_some(groups[0].0);
+        let groups = groups.into_iter().map(|(_, g)| g).collect();
+        Verdict::Disagree { groups, majority }
     }
 }
 
@@ -70,7 +76,10 @@ mod tests {
             votes.report(Tick(4), PlayerId(2), 7, &ALL),
             Verdict::Pending
         );
-        assert_eq!(votes.report(Tick(4), PlayerId(1), 7, &ALL), Verdict::Agree);
+        assert_eq!(
+            votes.report(Tick(4), PlayerId(1), 7, &ALL),
+            Verdict::Agree(7)
+        );
     }
 
     #[test]
@@ -80,16 +89,17 @@ mod tests {
         votes.report(Tick(1), PlayerId(1), 6, &ALL);
         let verdict = votes.report(Tick(1), PlayerId(2), 5, &ALL);
         let groups = vec![vec![PlayerId(0), PlayerId(2)], vec![PlayerId(1)]];
-        assert_eq!(verdict, Verdict::Disagree(groups));
+        let majority = Some(5);
+        assert_eq!(verdict, Verdict::Disagree { groups, majority });
         let two = [PlayerId(0), PlayerId(1)];
         votes.report(Tick(2), PlayerId(1), 1, &two);
         let verdict = votes.report(Tick(2), PlayerId(0), 2, &two);
         let groups = vec![vec![PlayerId(0)], vec![PlayerId(1)]];
-        assert_eq!(
-            verdict,
-            Verdict::Disagree(groups),
-            "a tie: the smallest id first"
-        );
+        let tie = Verdict::Disagree {
+            groups,
+            majority: None,
+        };
+        assert_eq!(verdict, tie, "a tie: no majority, the smallest id first");
     }
 
     #[test]

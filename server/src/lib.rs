@@ -6,8 +6,10 @@
 //! between the socket and the match; [`run`] accepts connections under a limit and shuts
 //! everything down cleanly. [`ReplayWriter`] and [`Replay`] write and read replay files.
 
+mod checkpoints;
 mod config;
 mod connection;
+mod frames;
 mod hashes;
 mod match_state;
 mod match_task;
@@ -18,7 +20,7 @@ mod server;
 mod stats;
 
 pub use config::ServerConfig;
-pub use match_state::{Match, MatchConfig, Out, Phase, To};
+pub use match_state::{Held, Match, MatchConfig, Out, Phase, To};
 pub use replay::{
     Header, REPLAY_FORMAT, REPLAY_MAGIC, Record, Replay, ReplayError, ReplayWriter,
     replay_file_name,

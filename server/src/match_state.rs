@@ -2,11 +2,13 @@
 //! returns the messages to send and the records to keep. No sockets, no clocks, no tasks: the
 //! tokio layer wraps it, and tests and the simulated-peer harness drive it directly.
 
+use crate::checkpoints::{Checkpoints, Outcome};
+use crate::frames::FrameLog;
 use crate::hashes::{HashVotes, Verdict};
 use crate::replay::Record;
 use springlock_net::{
-    ClientMsg, Desync, EndReason, Force, MAX_HASHES_PER_MESSAGE, PlayerId, Refusal, Rejection,
-    ServerMsg, Tick, Welcome,
+    Assembly, ClientMsg, Desync, EndReason, Force, MAX_HASHES_PER_MESSAGE, Part, PlayerId, Refusal,
+    Rejection, ServerMsg, Tick, Welcome, split,
 };
 use std::collections::BTreeMap;
 
@@ -31,6 +33,10 @@ pub struct MatchConfig {
     pub rejoin_grace: u32,
     /// The match ends at this tick, if set.
     pub tick_limit: Option<u32>,
+    /// Ticks between checkpoints (0: none, and every frame is held for joiners).
+    pub checkpoint_every: u32,
+    /// The largest snapshot accepted as a checkpoint or a dump, in bytes.
+    pub max_snapshot_bytes: usize,
 }
 
 impl Default for MatchConfig {
@@ -45,6 +51,8 @@ impl Default for MatchConfig {
             input_window: 300,
             rejoin_grace: 30 * 30,
             tick_limit: None,
+            checkpoint_every: 300,
+            max_snapshot_bytes: 64 << 20,
         }
     }
 }
@@ -96,6 +104,19 @@ enum Presence {
 struct Player {
     name: String,
     presence: Presence,
+    /// The first tick whose hash it will report: it was sent the checkpoint before it.
+    from: Tick,
+    /// Whether it has disputed a checkpoint since it joined (once is all it may).
+    disputed: bool,
+}
+
+/// What a match holds in memory for joiners.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Held {
+    /// Frames held.
+    pub frames: usize,
+    /// Bytes of frames (as encoded) and checkpoint snapshots.
+    pub bytes: usize,
 }
 
 /// Where a match is in its life.
@@ -119,16 +140,20 @@ pub struct Match {
     next_tick: Tick,
     /// Inputs received for ticks whose frame is not out yet.
     pending: BTreeMap<Tick, BTreeMap<PlayerId, Vec<Force>>>,
-    /// Every frame sent, for joiners to catch up.
-    frames: Vec<ServerMsg>,
+    /// The frames a joiner may need.
+    frames: FrameLog,
+    checkpoints: Checkpoints,
     hashes: HashVotes,
     desync: Option<Tick>,
-    dumps: BTreeMap<Tick, BTreeMap<PlayerId, Vec<u8>>>,
+    /// Dumps of the desynced tick, whole, and those still arriving.
+    dumps: BTreeMap<PlayerId, Vec<u8>>,
+    dump_uploads: BTreeMap<PlayerId, Assembly>,
 }
 
 impl Match {
     /// A match with the settings of its first join.
     pub fn new(config: MatchConfig, settings: Vec<u8>) -> Self {
+        let checkpoints = Checkpoints::new(config.checkpoint_every, config.max_snapshot_bytes);
         Self {
             config,
             settings,
@@ -136,10 +161,12 @@ impl Match {
             phase: Phase::Waiting,
             next_tick: Tick(0),
             pending: BTreeMap::new(),
-            frames: Vec::new(),
+            frames: FrameLog::default(),
+            checkpoints,
             hashes: HashVotes::default(),
             desync: None,
             dumps: BTreeMap::new(),
+            dump_uploads: BTreeMap::new(),
         }
     }
 
@@ -171,8 +198,20 @@ impl Match {
     }
     /// The dumps uploaded of `tick`, by player.
     pub fn dumps(&self, tick: Tick) -> impl Iterator<Item = (PlayerId, &[u8])> {
-        let dumps = self.dumps.get(&tick).into_iter().flatten();
+        let of_tick = (self.desync == Some(tick)).then_some(&self.dumps);
+        let dumps = of_tick.into_iter().flatten();
         dumps.map(|(&p, bytes)| (p, bytes.as_slice()))
+    }
+    /// The tick of the newest accepted checkpoint.
+    pub fn checkpoint(&self) -> Option<Tick> {
+        self.checkpoints.newest().map(|c| c.tick)
+    }
+    /// What the match holds for joiners: bounded by the checkpoint interval, not by the
+    /// match's length.
+    pub fn held(&self) -> Held {
+        let frames = self.frames.len();
+        let bytes = self.frames.bytes() + self.checkpoints.bytes();
+        Held { frames, bytes }
     }
 
     fn connected_ids(&self) -> Vec<PlayerId> {
@@ -190,6 +229,11 @@ impl Match {
     ) -> Result<(PlayerId, Vec<Out>), Refusal> {
         if self.phase == Phase::Ended {
             return Err(Refusal::MatchOver);
+        }
+        if self.checkpoints.newest().is_none() && self.frames.first() > Tick(0) {
+            // Every checkpoint was disputed and the frames before them are gone: until the
+            // next checkpoint, nobody can be brought up to date.
+            return Err(Refusal::Unavailable);
         }
         let own_slot = self.players.iter().find(|(_, p)| p.name == name);
         let rejoin = match (rejoin, own_slot.map(|(&id, p)| (id, p.presence))) {
@@ -210,10 +254,11 @@ impl Match {
                     .map(PlayerId)
                     .find(|id| !self.players.contains_key(id))
                     .ok_or(Refusal::MatchFull)?;
-                let presence = Presence::Connected;
                 let player = Player {
                     name: name.clone(),
-                    presence,
+                    presence: Presence::Connected,
+                    from: Tick(0),
+                    disputed: false,
                 };
                 self.players.insert(id, player);
                 out.push(Out::Send(To::AllBut(id), ServerMsg::PlayerJoined(id, name)));
@@ -233,16 +278,37 @@ impl Match {
                 .map(|(&id, p)| (id, p.name.clone()))
                 .collect(),
             next_tick: self.next_tick,
+            checkpoint: self.checkpoint(),
         };
-        out.push(Out::Send(To::One(player), ServerMsg::Welcome(welcome)));
-        let catch_up = self.frames.iter().cloned();
-        out.extend(catch_up.map(|f| Out::Send(To::One(player), f)));
+        out.push(send(player, ServerMsg::Welcome(welcome)));
+        out.extend(self.catch_up(player));
+        if let Some(p) = self.players.get_mut(&player) {
+            p.disputed = false;
+        }
         if self.phase == Phase::Waiting
             && self.connected() >= usize::from(self.config.start_players)
         {
             self.phase = Phase::Running;
         }
         Ok((player, out))
+    }
+
+    /// What brings `player` to the present: the newest checkpoint's parts and the frames
+    /// after it (every frame, without one). Its hash reports count from there.
+    fn catch_up(&mut self, player: PlayerId) -> Vec<Out> {
+        let newest = self.checkpoints.newest();
+        let mut out = Vec::new();
+        if let Some(c) = newest {
+            let (tick, hash) = (c.tick, c.hash);
+            let parts = split(&c.bytes).into_iter();
+            out.extend(parts.map(|part| send(player, ServerMsg::Checkpoint { tick, hash, part })));
+        }
+        let after = newest.map(|c| c.tick);
+        out.extend(self.frames.after(after).map(|f| send(player, f.clone())));
+        if let Some(p) = self.players.get_mut(&player) {
+            p.from = after.map_or(Tick(0), |t| t.plus(1));
+        }
+        out
     }
 
     /// Gives a dropped slot back to the player it belongs to, within the grace period.
@@ -271,7 +337,12 @@ impl Match {
             ClientMsg::Input { tick, forces, hash } => self.input(player, tick, forces, hash),
             ClientMsg::Hashes { first, hashes } => self.hashes(player, first, &hashes),
             ClientMsg::Start => self.start(),
-            ClientMsg::Dump { tick, bytes } => self.dump(player, tick, bytes),
+            ClientMsg::Dump { tick, part } => self.dump(player, tick, part),
+            ClientMsg::Checkpoint { tick, hash, part } => {
+                let outcome = self.checkpoints.part(player, tick, hash, part);
+                self.checkpoint_outcome(outcome)
+            }
+            ClientMsg::BadCheckpoint { tick } => self.dispute(player, tick),
             ClientMsg::FetchDumps { tick } => self.fetch_dumps(player, tick),
             ClientMsg::Ping { nonce } => vec![send(player, ServerMsg::Pong { nonce })],
             ClientMsg::Leave => {
@@ -312,6 +383,14 @@ impl Match {
         };
         self.frames.push(frame.clone());
         self.next_tick = tick.plus(1);
+        let mut out = vec![
+            Out::Record(Record::Frame(tick, inputs)),
+            Out::Send(To::All, frame),
+        ];
+        let candidates: Vec<PlayerId> = self.connected_ids();
+        if let Some(uploader) = self.checkpoints.request(tick, &candidates) {
+            out.push(send(uploader, ServerMsg::CheckpointRequest { tick }));
+        }
         // A slot whose player did not come back in time is free again.
         let grace = self.config.rejoin_grace;
         let next = self.next_tick;
@@ -319,10 +398,6 @@ impl Match {
             Presence::Dropped { at } => next.0 - at.0 <= grace,
             Presence::Connected => true,
         });
-        let mut out = vec![
-            Out::Record(Record::Frame(tick, inputs)),
-            Out::Send(To::All, frame),
-        ];
         let limit = self.config.tick_limit;
         if limit.is_some_and(|limit| self.next_tick.0 >= limit) {
             out.extend(self.end(EndReason::TickLimit));
@@ -445,12 +520,18 @@ impl Match {
             return Vec::new();
         }
         let mut out = vec![Out::Record(Record::Hash(tick, player, hash))];
-        let connected = self.connected_ids();
-        let verdict = self.hashes.report(tick, player, hash, &connected);
-        let Verdict::Disagree(groups) = verdict else {
-            return out;
+        // Those who joined from a later checkpoint never report this tick.
+        let players = self.players.iter();
+        let required = players.filter(|(_, p)| p.presence == Presence::Connected && p.from <= tick);
+        let required: Vec<PlayerId> = required.map(|(&id, _)| id).collect();
+        let (groups, majority) = match self.hashes.report(tick, player, hash, &required) {
+            Verdict::Pending => return out,
+            Verdict::Agree(hash) => (Vec::new(), Some(hash)),
+            Verdict::Disagree { groups, majority } => (groups, majority),
         };
-        if self.desync.is_some() {
+        let outcome = self.checkpoints.confirm(tick, majority);
+        out.extend(self.checkpoint_outcome(outcome));
+        if groups.is_empty() || self.desync.is_some() {
             return out;
         }
         self.desync = Some(tick);
@@ -465,31 +546,78 @@ impl Match {
         out
     }
 
-    /// A state dump uploaded by `player`; kept only for the desynced tick.
-    fn dump(&mut self, player: PlayerId, tick: Tick, bytes: Vec<u8>) -> Vec<Out> {
+    /// A part of a state dump uploaded by `player`; kept only for the desynced tick.
+    fn dump(&mut self, player: PlayerId, tick: Tick, part: Part) -> Vec<Out> {
         if self.desync != Some(tick) {
             return vec![reject(player, Rejection::NoDumpRequested { tick })];
         }
-        self.dumps.entry(tick).or_default().insert(player, bytes);
+        let max = self.config.max_snapshot_bytes;
+        let step = match self.dump_uploads.remove(&player) {
+            Some(mut assembly) => assembly.push(part).map(|done| (assembly, done)),
+            None => Assembly::start(part, max),
+        };
+        match step {
+            Ok((_, Some(bytes))) => drop(self.dumps.insert(player, bytes)),
+            Ok((assembly, None)) => drop(self.dump_uploads.insert(player, assembly)),
+            Err(error) => return vec![reject(player, Rejection::BadPart { tick, error })],
+        }
         Vec::new()
     }
 
-    /// Sends `player` the dumps held for `tick`.
+    /// Sends `player` the dumps held for `tick`, in parts.
     fn fetch_dumps(&self, player: PlayerId, tick: Tick) -> Vec<Out> {
-        let dumps = self.dumps(tick);
-        dumps
-            .map(|(from, bytes)| {
-                let bytes = bytes.to_vec();
-                send(
-                    player,
-                    ServerMsg::Dump {
-                        player: from,
-                        tick,
-                        bytes,
-                    },
-                )
-            })
-            .collect()
+        let mut out = Vec::new();
+        for (from, bytes) in self.dumps(tick) {
+            let parts = split(bytes).into_iter();
+            let dump = |part| ServerMsg::Dump {
+                player: from,
+                tick,
+                part,
+            };
+            out.extend(parts.map(|part| send(player, dump(part))));
+        }
+        out
+    }
+
+    /// Carries out what became of a checkpoint upload: an accepted one lets older frames go.
+    fn checkpoint_outcome(&mut self, outcome: Outcome) -> Vec<Out> {
+        match outcome {
+            Outcome::Pending => Vec::new(),
+            Outcome::Accepted { keep_after } => {
+                self.frames.forget_through(keep_after);
+                Vec::new()
+            }
+            Outcome::Refused(uploader, rejection) => vec![reject(uploader, rejection)],
+        }
+    }
+
+    /// `reporter` restored the checkpoint of `tick` and found the wrong hash: it is
+    /// discarded, everyone hears who uploaded and who reported it, and the reporter starts
+    /// again from the previous checkpoint (or tick 0). A player may dispute once per join.
+    fn dispute(&mut self, reporter: PlayerId, tick: Tick) -> Vec<Out> {
+        let Some(p) = self.players.get_mut(&reporter).filter(|p| !p.disputed) else {
+            return Vec::new();
+        };
+        p.disputed = true;
+        let mut out = Vec::new();
+        if let Some(gone) = self.checkpoints.dispute(tick) {
+            let uploader = gone.uploader;
+            let disputed = ServerMsg::CheckpointDisputed {
+                tick,
+                uploader,
+                reporter,
+            };
+            out.push(Out::Send(To::All, disputed));
+        }
+        if self.checkpoints.newest().is_none() && self.frames.first() > Tick(0) {
+            out.push(send(reporter, ServerMsg::Refused(Refusal::Unavailable)));
+            out.push(Out::Close(reporter));
+            return out;
+        }
+        let checkpoint = self.checkpoint();
+        out.push(send(reporter, ServerMsg::Fallback { checkpoint }));
+        out.extend(self.catch_up(reporter));
+        out
     }
 
     fn end(&mut self, reason: EndReason) -> Vec<Out> {

@@ -38,6 +38,12 @@ fn frame(out: &[Out]) -> (Tick, Vec<(PlayerId, Vec<Force>)>) {
     }
 }
 
+/// A whole dump of `tick` in one part.
+fn dump(tick: Tick, bytes: &[u8]) -> ClientMsg {
+    let part = springlock_net::split(bytes).remove(0);
+    ClientMsg::Dump { tick, part }
+}
+
 fn input(
     state: &mut Match,
     player: PlayerId,
@@ -129,33 +135,15 @@ fn the_minority_is_named_on_a_desync_and_both_sides_are_asked_for_dumps() {
         }
     }
     assert_eq!(state.desync(), Some(Tick(2)));
-    state.handle(
-        p[0],
-        ClientMsg::Dump {
-            tick: Tick(2),
-            bytes: vec![1, 2],
-        },
-    );
-    state.handle(
-        p[1],
-        ClientMsg::Dump {
-            tick: Tick(2),
-            bytes: vec![3],
-        },
-    );
+    state.handle(p[0], dump(Tick(2), &[1, 2]));
+    state.handle(p[1], dump(Tick(2), &[3]));
     let fetched = sent(
         &state.handle(p[2], ClientMsg::FetchDumps { tick: Tick(2) }),
         To::One(p[2]),
     );
     assert_eq!(fetched.len(), 2);
     assert!(matches!(
-        &state.handle(
-            p[0],
-            ClientMsg::Dump {
-                tick: Tick(3),
-                bytes: vec![]
-            }
-        )[..],
+        &state.handle(p[0], dump(Tick(3), &[]))[..],
         [Out::Send(
             To::One(_),
             ServerMsg::Rejected(Rejection::NoDumpRequested { tick: Tick(3) })

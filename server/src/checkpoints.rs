@@ -1,0 +1,287 @@
+//! A match's checkpoints: every so many ticks one player is asked for its snapshot, and the
+//! upload is kept only once the hash its uploader claims equals the tick's majority hash. The
+//! relay cannot read a snapshot (it never simulates), so a joiner checks the restored hash
+//! itself and may dispute a checkpoint; the previous one is kept for that fallback.
+
+use springlock_net::{Assembly, Part, PartError, PlayerId, Rejection, Tick};
+use std::collections::VecDeque;
+
+/// How many accepted checkpoints are kept: the newest, and the one to fall back to.
+const KEPT: usize = 2;
+
+/// A snapshot the majority's hash vouches for.
+#[derive(Clone, Debug)]
+pub(crate) struct Checkpoint {
+    /// The snapshot is of the world after this tick's frame.
+    pub(crate) tick: Tick,
+    /// The majority-confirmed state hash of that tick.
+    pub(crate) hash: u64,
+    /// The snapshot, as uploaded.
+    pub(crate) bytes: Vec<u8>,
+    /// Who uploaded it.
+    pub(crate) uploader: PlayerId,
+}
+
+/// The checkpoint being asked for.
+#[derive(Debug)]
+struct Upload {
+    tick: Tick,
+    player: PlayerId,
+    /// The hash the uploader claims, with the parts received so far.
+    receiving: Option<(u64, Assembly)>,
+    /// The whole snapshot and its claimed hash, once every part is in.
+    received: Option<(u64, Vec<u8>)>,
+    /// The tick's majority hash, once the hashes are in.
+    confirmed: Option<u64>,
+}
+
+/// What became of an upload's part or a tick's verdict.
+#[derive(Debug, PartialEq, Eq)]
+pub(crate) enum Outcome {
+    /// Nothing decided yet.
+    Pending,
+    /// A new checkpoint is kept; frames up to `keep_after` are no longer needed.
+    Accepted { keep_after: Tick },
+    /// The upload was refused; tell its uploader.
+    Refused(PlayerId, Rejection),
+}
+
+/// The checkpoints of one match.
+#[derive(Debug)]
+pub(crate) struct Checkpoints {
+    every: u32,
+    max_bytes: usize,
+    /// Accepted checkpoints, oldest first.
+    kept: VecDeque<Checkpoint>,
+    upload: Option<Upload>,
+    last_uploader: Option<PlayerId>,
+}
+
+impl Checkpoints {
+    /// Checkpoints every `every` ticks (never if 0), of snapshots up to `max_bytes`.
+    pub(crate) fn new(every: u32, max_bytes: usize) -> Self {
+        Self {
+            every,
+            max_bytes,
+            kept: VecDeque::new(),
+            upload: None,
+            last_uploader: None,
+        }
+    }
+
+    /// The newest accepted checkpoint.
+    pub(crate) fn newest(&self) -> Option<&Checkpoint> {
+        self.kept.back()
+    }
+
+    /// Bytes of snapshots held.
+    pub(crate) fn bytes(&self) -> usize {
+        self.kept.iter().map(|c| c.bytes.len()).sum()
+    }
+
+    /// After emitting `tick`'s frame: asks the next of `candidates` (round robin, so two
+    /// checkpoints in a row come from different players) for its snapshot, if one is due.
+    pub(crate) fn request(&mut self, tick: Tick, candidates: &[PlayerId]) -> Option<PlayerId> {
+        if self.every == 0 || !tick.0.saturating_add(1).is_multiple_of(self.every) {
+            return None;
+        }
+        let after = |p: &&PlayerId| self.last_uploader.is_none_or(|last| **p > last);
+        let player = *candidates.iter().find(after).or(candidates.first())?;
+        self.last_uploader = Some(player);
+        self.upload = Some(Upload {
+            tick,
+            player,
+            receiving: None,
+            received: None,
+            confirmed: None,
+        });
+        Some(player)
+    }
+
+    /// A part of `player`'s upload of `tick`, claiming `hash`.
+    pub(crate) fn part(&mut self, player: PlayerId, tick: Tick, hash: u64, part: Part) -> Outcome {
+        let max = self.max_bytes;
+        let Some(upload) = self
+            .upload
+            .as_mut()
+            .filter(|u| u.player == player && u.tick == tick && u.received.is_none())
+        else {
+            return Outcome::Refused(player, Rejection::NoCheckpointRequested { tick });
+        };
+        let step = match upload.receiving.take() {
+            Some((claimed, mut assembly)) if claimed == hash => {
+                assembly.push(part).map(|done| (assembly, done))
+            }
+            Some(_) => Err(PartError::Misplaced {
+                offset: part.offset,
+                expected: 0,
+            }),
+            None => Assembly::start(part, max),
+        };
+        match step {
+            Ok((_, Some(bytes))) => upload.received = Some((hash, bytes)),
+            Ok((assembly, None)) => upload.receiving = Some((hash, assembly)),
+            Err(error) => {
+                self.upload = None;
+                return Outcome::Refused(player, Rejection::BadPart { tick, error });
+            }
+        }
+        self.decide()
+    }
+
+    /// The majority hash of `tick` is known (`None`: there was no majority).
+    pub(crate) fn confirm(&mut self, tick: Tick, majority: Option<u64>) -> Outcome {
+        let Some(upload) = self.upload.as_mut().filter(|u| u.tick == tick) else {
+            return Outcome::Pending;
+        };
+        match majority {
+            Some(hash) => upload.confirmed = Some(hash),
+            None => self.upload = None,
+        }
+        self.decide()
+    }
+
+    /// Keeps the upload once it is whole and its claim is the majority's.
+    fn decide(&mut self) -> Outcome {
+        let Some(Upload {
+            tick,
+            player,
+            received: Some((claimed, _)),
+            confirmed: Some(hash),
+            ..
+        }) = self.upload
+        else {
+            return Outcome::Pending;
+        };
+        let upload = self.upload.take().expect("just matched");
+        if claimed != hash {
+            return Outcome::Refused(player, Rejection::WrongCheckpointHash { tick });
+        }
+        let (_, bytes) = upload.received.expect("just matched");
+        let uploader = player;
+        self.kept.push_back(Checkpoint {
+            tick,
+            hash,
+            bytes,
+            uploader,
+        });
+        while self.kept.len() > KEPT {
+            self.kept.pop_front();
+        }
+        let keep_after = self.kept.front().map_or(tick, |c| c.tick);
+        Outcome::Accepted { keep_after }
+    }
+
+    /// A joiner found the checkpoint of `tick` wrong: it is discarded (and any newer one,
+    /// which the joiner never saw). Returns it, if it was kept.
+    pub(crate) fn dispute(&mut self, tick: Tick) -> Option<Checkpoint> {
+        let at = self.kept.iter().position(|c| c.tick == tick)?;
+        self.kept.drain(at..).next()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use springlock_net::split;
+
+    const P: [PlayerId; 3] = [PlayerId(0), PlayerId(1), PlayerId(2)];
+
+    fn upload(
+        c: &mut Checkpoints,
+        player: PlayerId,
+        tick: Tick,
+        hash: u64,
+        bytes: &[u8],
+    ) -> Outcome {
+        let mut last = Outcome::Pending;
+        for part in split(bytes) {
+            last = c.part(player, tick, hash, part);
+        }
+        last
+    }
+
+    #[test]
+    fn an_upload_is_kept_once_its_claim_is_the_majoritys_and_two_are_kept() {
+        let mut c = Checkpoints::new(10, 1 << 20);
+        assert_eq!(c.request(Tick(4), &P), None, "not due");
+        assert_eq!(c.request(Tick(9), &P), Some(P[0]));
+        assert_eq!(
+            upload(&mut c, P[0], Tick(9), 77, b"snapshot"),
+            Outcome::Pending
+        );
+        let accepted = c.confirm(Tick(9), Some(77));
+        assert_eq!(
+            accepted,
+            Outcome::Accepted {
+                keep_after: Tick(9)
+            }
+        );
+        assert_eq!(c.request(Tick(19), &P), Some(P[1]), "round robin");
+        assert_eq!(
+            c.confirm(Tick(19), Some(5)),
+            Outcome::Pending,
+            "hash before upload"
+        );
+        let accepted = upload(&mut c, P[1], Tick(19), 5, &[1; 300_000]);
+        assert_eq!(
+            accepted,
+            Outcome::Accepted {
+                keep_after: Tick(9)
+            }
+        );
+        c.request(Tick(29), &P);
+        upload(&mut c, P[2], Tick(29), 6, b"x");
+        let accepted = c.confirm(Tick(29), Some(6));
+        assert_eq!(
+            accepted,
+            Outcome::Accepted {
+                keep_after: Tick(19)
+            },
+            "the oldest goes"
+        );
+        assert_eq!(c.newest().map(|n| n.tick), Some(Tick(29)));
+        assert_eq!(c.bytes(), 300_001);
+    }
+
+    #[test]
+    fn wrong_claims_strangers_and_oversized_uploads_are_refused() {
+        let mut c = Checkpoints::new(10, 100);
+        c.request(Tick(9), &P);
+        let stranger = upload(&mut c, P[1], Tick(9), 1, b"x");
+        let refused = Rejection::NoCheckpointRequested { tick: Tick(9) };
+        assert_eq!(stranger, Outcome::Refused(P[1], refused));
+        upload(&mut c, P[0], Tick(9), 1, b"x");
+        let wrong = Rejection::WrongCheckpointHash { tick: Tick(9) };
+        assert_eq!(c.confirm(Tick(9), Some(2)), Outcome::Refused(P[0], wrong));
+        assert!(c.newest().is_none());
+        c.request(Tick(19), &P);
+        let big = upload(&mut c, P[1], Tick(19), 1, &[0; 101]);
+        assert!(matches!(
+            big,
+            Outcome::Refused(_, Rejection::BadPart { .. })
+        ));
+        c.request(Tick(29), &P);
+        upload(&mut c, P[2], Tick(29), 1, b"x");
+        assert_eq!(
+            c.confirm(Tick(29), None),
+            Outcome::Pending,
+            "no majority: dropped"
+        );
+        assert!(c.newest().is_none());
+    }
+
+    #[test]
+    fn a_disputed_checkpoint_leaves_the_previous_one() {
+        let mut c = Checkpoints::new(10, 1 << 20);
+        for (i, tick) in [Tick(9), Tick(19)].into_iter().enumerate() {
+            let player = c.request(tick, &P).expect("due");
+            upload(&mut c, player, tick, i as u64, b"s");
+            c.confirm(tick, Some(i as u64));
+        }
+        let gone = c.dispute(Tick(19)).expect("kept");
+        assert_eq!((gone.tick, gone.uploader), (Tick(19), P[1]));
+        assert_eq!(c.newest().map(|n| n.tick), Some(Tick(9)));
+        assert!(c.dispute(Tick(19)).is_none(), "only once");
+    }
+}
