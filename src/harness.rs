@@ -38,8 +38,8 @@ use springlock_net::{
     ClientMsg, Event, Force, JoinRequest, Lockstep, MemoryRelay, MemoryTransport, PlayerId,
     ServerMsg, Session, Tick, Token,
 };
-use springlock_server::{Match, MatchConfig, Out, Record, To};
-use springlock_sim::{Difference, Fixed, NodeId, Simulation, World};
+use springlock_server::{Held, Match, MatchConfig, Out, Record, To};
+use springlock_sim::{Difference, Fixed, NodeId, Scalar, Simulation, Snapshot, Vec3, World};
 use std::collections::{BTreeMap, VecDeque};
 use std::time::Duration;
 
@@ -79,6 +79,8 @@ pub struct Options {
     pub players: u8,
     /// The link every new peer gets.
     pub link: Link,
+    /// Ticks between the relay's checkpoints (0: none).
+    pub checkpoint_every: u32,
 }
 
 impl Default for Options {
@@ -89,6 +91,7 @@ impl Default for Options {
             input_delay: 3,
             players: 2,
             link: Link::default(),
+            checkpoint_every: 300,
         }
     }
 }
@@ -116,6 +119,10 @@ struct Peer {
     /// `(tick, hash)` this peer computed, every tick.
     hashes: BTreeMap<Tick, u64>,
     events: Vec<Event>,
+    /// Whether its checkpoint uploads are forged (a node moved by one ulp, the hash kept).
+    forges: bool,
+    /// The upload being forged: its tick, claimed hash and the bytes so far.
+    forging: Option<(Tick, u64, Vec<u8>)>,
 }
 
 /// The relay, the peers and the network between them.
@@ -128,6 +135,8 @@ pub struct Harness {
     peers: Vec<Peer>,
     now_ms: u64,
     ticks_emitted: u64,
+    /// Whether a peer acted in the last step (it may have more to say at once).
+    busy: bool,
     /// The network's jitter.
     rng: SplitMix64,
     records: Vec<Record>,
@@ -142,6 +151,7 @@ impl Harness {
             start_players: options.players,
             max_players: options.players.max(8),
             rejoin_grace: u32::MAX / 2,
+            checkpoint_every: options.checkpoint_every,
             ..MatchConfig::default()
         };
         Self {
@@ -153,6 +163,7 @@ impl Harness {
             peers: Vec::new(),
             now_ms: 0,
             ticks_emitted: 0,
+            busy: false,
             records: Vec::new(),
         }
     }
@@ -182,6 +193,8 @@ impl Harness {
             free_out: 0,
             hashes: BTreeMap::new(),
             events: Vec::new(),
+            forges: false,
+            forging: None,
         };
         self.peers.push(peer);
         self.connect(index, None);
@@ -228,10 +241,18 @@ impl Harness {
         }
     }
 
+    /// From now on, `peer` uploads forged checkpoints under the correct hash: the snapshot
+    /// with one node moved by one ulp. A joiner restoring one must notice.
+    pub fn forge_checkpoints(&mut self, peer: usize) {
+        self.peers[peer].forges = true;
+    }
+
     /// Advances the virtual clock by `ms` milliseconds.
     pub fn run_ms(&mut self, ms: u64) {
-        for _ in 0..ms {
-            self.step_ms();
+        let end = self.now_ms + ms;
+        while self.now_ms < end {
+            let at = self.next_event().min(end);
+            self.step_to(at);
         }
     }
 
@@ -246,8 +267,18 @@ impl Harness {
                 .iter()
                 .any(|p| p.live.as_ref().is_some_and(|(l, _)| l.next_tick().0 < tick))
         {
-            self.step_ms();
+            let at = self.next_event().min(limit);
+            self.step_to(at);
         }
+    }
+
+    /// What the relay holds for joiners now.
+    pub fn relay_held(&self) -> Held {
+        self.match_state.held()
+    }
+    /// The tick of the relay's newest checkpoint.
+    pub fn checkpoint(&self) -> Option<Tick> {
+        self.match_state.checkpoint()
     }
 
     /// The virtual time, in milliseconds.
@@ -387,8 +418,25 @@ impl Harness {
         }
     }
 
-    fn step_ms(&mut self) {
-        self.now_ms += 1;
+    /// When something next happens: a frame is due, a message arrives, or (if a peer acted
+    /// last time) the next millisecond. Nothing happens in between, so the clock skips there.
+    fn next_event(&self) -> u64 {
+        if self.busy {
+            return self.now_ms + 1;
+        }
+        let rate = u64::from(self.options.tick_rate.max(1));
+        let frame_due = ((self.ticks_emitted + 1) * 1000).div_ceil(rate);
+        let arrivals = self.peers.iter().flat_map(|p| {
+            let inbound = p.inbound.front().map(|m| m.0);
+            inbound.into_iter().chain(p.outbound.front().map(|m| m.0))
+        });
+        arrivals.fold(frame_due, u64::min).max(self.now_ms + 1)
+    }
+
+    /// Moves the clock to `now` and lets everything due happen.
+    fn step_to(&mut self, now: u64) {
+        self.now_ms = now;
+        self.busy = false;
         let due = self.now_ms * u64::from(self.options.tick_rate) / 1000;
         while self.ticks_emitted < due {
             self.ticks_emitted += 1;
@@ -429,7 +477,11 @@ impl Harness {
                 lockstep.push_input(forces);
             }
             p.events.extend(events);
-            let sent: Vec<ClientMsg> = relay.drain().into_iter().collect();
+            let mut sent: Vec<ClientMsg> = relay.drain().into_iter().collect();
+            if p.forges {
+                sent = forge(p, &self.settings, sent);
+            }
+            self.busy |= after > before || !sent.is_empty();
             for msg in sent {
                 let last = self.peers[i].outbound.back().map(|m| m.0);
                 let at = self.arrival(i, springlock_net::encoded_len(&msg), false, last);
@@ -437,4 +489,36 @@ impl Harness {
             }
         }
     }
+}
+
+/// Replaces a forging peer's checkpoint upload, once whole, with a forged one: the same world
+/// with one node moved by one ulp, under the hash of the true one.
+fn forge(peer: &mut Peer, settings: &[u8], sent: Vec<ClientMsg>) -> Vec<ClientMsg> {
+    let mut out = Vec::new();
+    for msg in sent {
+        let ClientMsg::Checkpoint { tick, hash, part } = msg else {
+            out.push(msg);
+            continue;
+        };
+        let (_, _, bytes) = peer.forging.get_or_insert((tick, hash, Vec::new()));
+        bytes.extend_from_slice(&part.bytes);
+        if bytes.len() < part.total as usize {
+            continue;
+        }
+        let (tick, hash, bytes) = peer.forging.take().expect("just filled");
+        let mut sim = (peer.build)(settings);
+        let restored = Snapshot::<Fixed>::from_bytes(&bytes).and_then(|s| sim.restore(&s));
+        let node = sim.world().nodes().ids().first().copied();
+        let forged = match (restored, node) {
+            (Ok(()), Some(node)) => {
+                let nudge = Vec3::new(Fixed::ULP, Fixed::ZERO, Fixed::ZERO);
+                let _ = sim.world_mut().translate(&[node], nudge);
+                sim.snapshot().to_bytes()
+            }
+            _ => bytes,
+        };
+        let parts = springlock_net::split(&forged).into_iter();
+        out.extend(parts.map(|part| ClientMsg::Checkpoint { tick, hash, part }));
+    }
+    out
 }

@@ -1,0 +1,132 @@
+//! Checkpoints over a simulated network: a match of hours holds only a checkpoint interval of
+//! frames, a late joiner starts from the newest checkpoint, and a forged checkpoint is caught
+//! by the joiner, which falls back and still agrees.
+
+use springlock::harness::{Harness, InputFn, Options};
+use springlock::net::{Event, Force, Tick};
+use springlock::sim::{Fixed, Lattice, NodeId, Scalar, Simulation, SpringParams, Vec3, World};
+
+/// A small springy body: cheap enough to simulate for hours of virtual time.
+fn build(_: &[u8]) -> Simulation<Fixed> {
+    let mut world = World::new(Fixed::from_ratio(1, 30)).unwrap();
+    let springs = SpringParams::new(Fixed::from_int(60), Fixed::ONE);
+    let lattice = Lattice::new([2, 2, 2], Fixed::ONE, Fixed::ONE, springs);
+    world.add_lattice(&lattice).unwrap();
+    Simulation::standard(world, Vec3::ZERO).unwrap()
+}
+
+/// A push every few ticks, different per player, so the world keeps moving.
+fn pusher() -> InputFn {
+    Box::new(|_world, player, tick| {
+        if (tick + u32::from(player.0)) % 7 != 0 {
+            return Vec::new();
+        }
+        let node = NodeId(u32::from(player.0) % 8);
+        let sign = if tick % 14 == 0 { 1 } else { -1 };
+        vec![Force::new(node, Vec3::from_int(sign, 0, 0))]
+    })
+}
+
+fn options(players: u8, checkpoint_every: u32) -> Options {
+    Options {
+        seed: 7,
+        tick_rate: 30,
+        players,
+        checkpoint_every,
+        ..Options::default()
+    }
+}
+
+/// The tick of the checkpoint a peer was welcomed with (or fell back to), and the frames it
+/// then re-simulated to reach the present.
+fn restored_checkpoint(h: &Harness, peer: usize) -> Option<Tick> {
+    let restored = h.events(peer).iter().filter_map(|e| match e {
+        Event::Checkpoint { tick, .. } => Some(*tick),
+        _ => None,
+    });
+    restored.last()
+}
+
+#[test]
+fn a_two_hour_match_holds_one_interval_of_frames_and_a_late_joiner_starts_from_a_checkpoint() {
+    const TWO_HOURS: u32 = 2 * 3600 * 30;
+    const EVERY: u32 = 300;
+    let mut h = Harness::new(options(2, EVERY), vec![], build);
+    h.add_peer(pusher());
+    h.add_peer(pusher());
+    let mut most_held = 0;
+    let mut tick = 0;
+    while tick < TWO_HOURS {
+        tick += 1000;
+        h.run_until_tick(tick);
+        most_held = most_held.max(h.relay_held().frames);
+    }
+    // Frames after the older of the two kept checkpoints: two intervals, plus the few ticks
+    // it takes the players' hashes to confirm a checkpoint.
+    assert!(
+        most_held <= 2 * EVERY as usize + 30,
+        "held {most_held} frames"
+    );
+    assert!(h.relay_held().bytes < 2 << 20, "{:?}", h.relay_held());
+    let newest = h.checkpoint().expect("checkpoints were taken");
+    assert!(newest.0 > TWO_HOURS - 2 * EVERY, "{newest:?}");
+
+    let late = h.add_peer(pusher());
+    h.run_until_tick(TWO_HOURS + 300);
+    let from = restored_checkpoint(&h, late).expect("the joiner restored a checkpoint");
+    assert!(from >= newest, "{from:?} {newest:?}");
+    let resimulated = TWO_HOURS - from.0;
+    assert!(resimulated < 2 * EVERY, "re-simulated {resimulated} ticks");
+    assert!(h.desyncs().is_empty(), "{:?}", h.desyncs());
+    assert!(h.all_agree());
+}
+
+#[test]
+fn a_forged_checkpoint_is_caught_by_the_joiner_which_falls_back_and_agrees() {
+    let mut h = Harness::new(options(3, 100), vec![], build);
+    let peers: Vec<usize> = (0..3).map(|_| h.add_peer(pusher())).collect();
+    // Checkpoints go round: the second one (tick 199) is uploaded by the second player.
+    let forger = peers[1];
+    h.forge_checkpoints(forger);
+    h.run_until_tick(230);
+    assert_eq!(
+        h.checkpoint(),
+        Some(Tick(199)),
+        "the relay cannot tell a forgery"
+    );
+
+    let late = h.add_peer(pusher());
+    h.run_until_tick(400);
+    let fell_back = h
+        .events(late)
+        .iter()
+        .any(|e| *e == Event::Fallback(Some(Tick(99))));
+    assert!(fell_back, "the joiner fell back to the previous checkpoint");
+    let named = |peer: usize| {
+        h.events(peer).iter().any(|e| {
+            matches!(e, Event::CheckpointDisputed { tick: Tick(199), uploader, reporter }
+                if *uploader == h.player(forger) && *reporter == h.player(late))
+        })
+    };
+    assert!(
+        peers.iter().all(|&p| named(p)),
+        "every player hears who uploaded it"
+    );
+    assert_eq!(restored_checkpoint(&h, late), Some(Tick(99)));
+    assert!(h.desyncs().is_empty(), "{:?}", h.desyncs());
+    assert!(h.all_agree(), "the joiner agrees with everyone");
+}
+
+#[test]
+fn without_checkpoints_every_frame_is_held_and_a_joiner_replays_from_tick_zero() {
+    let mut h = Harness::new(options(2, 0), vec![], build);
+    h.add_peer(pusher());
+    h.add_peer(pusher());
+    h.run_until_tick(900);
+    assert!(h.relay_held().frames >= 900);
+    assert_eq!(h.checkpoint(), None);
+    let late = h.add_peer(pusher());
+    h.run_until_tick(1000);
+    assert_eq!(restored_checkpoint(&h, late), None);
+    assert!(h.all_agree());
+}
