@@ -37,14 +37,13 @@ fn options(players: u8, checkpoint_every: u32) -> Options {
     }
 }
 
-/// The tick of the checkpoint a peer was welcomed with (or fell back to), and the frames it
-/// then re-simulated to reach the present.
+/// The tick of the last checkpoint a peer received (welcomed with, or fell back to).
 fn restored_checkpoint(h: &Harness, peer: usize) -> Option<Tick> {
-    let restored = h.events(peer).iter().filter_map(|e| match e {
+    let mut restored = h.events(peer).iter().filter_map(|e| match e {
         Event::Checkpoint { tick, .. } => Some(*tick),
         _ => None,
     });
-    restored.last()
+    restored.next_back()
 }
 
 #[test]
@@ -97,10 +96,7 @@ fn a_forged_checkpoint_is_caught_by_the_joiner_which_falls_back_and_agrees() {
 
     let late = h.add_peer(pusher());
     h.run_until_tick(400);
-    let fell_back = h
-        .events(late)
-        .iter()
-        .any(|e| *e == Event::Fallback(Some(Tick(99))));
+    let fell_back = h.events(late).contains(&Event::Fallback(Some(Tick(99))));
     assert!(fell_back, "the joiner fell back to the previous checkpoint");
     let named = |peer: usize| {
         h.events(peer).iter().any(|e| {
