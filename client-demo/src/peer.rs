@@ -52,8 +52,11 @@ pub struct PeerReport {
     pub diff_node: Option<u32>,
     /// Bytes sent and received.
     pub bytes: (u64, u64),
-    /// Ticks re-simulated while catching up, and the seconds it took.
+    /// The tick it was caught up at (0 if it never had to catch up), and the seconds that
+    /// took from the welcome.
     pub catch_up: (u32, f64),
+    /// The checkpoint it joined from, if the relay had one.
+    pub checkpoint: Option<u32>,
     /// The tick this peer was deliberately corrupted at, if it was.
     pub corrupted_at: Option<u32>,
     /// The node it nudged.
@@ -128,10 +131,12 @@ pub fn run(
         }))?;
     }
     let mut bot = Bot::new(o.bot, settings.seed, player.0);
+    let checkpoint = session.welcome().checkpoint.map(|t| t.0);
     let mut lockstep = Lockstep::new(session, arena.sim);
     let mut report = PeerReport {
         player: player.0,
         corrupted_at: o.corrupt_at,
+        checkpoint,
         corrupted_node: o.corrupt_at.map(|_| arena.ships[0].nodes[3].0),
         ..PeerReport::default()
     };

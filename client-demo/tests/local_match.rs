@@ -62,6 +62,32 @@ fn a_peer_that_drops_rejoins_catches_up_and_agrees() {
 }
 
 #[test]
+fn a_joiner_5000_ticks_late_at_300_hz_starts_from_a_checkpoint_and_nobody_is_dropped() {
+    let reports = local::run(
+        &LocalOptions {
+            peers: 3,
+            tick_rate: 300,
+            late: Some((2, 5000)),
+            ..options(5400)
+        },
+        |_| {},
+    )
+    .unwrap();
+    assert_eq!(reports.len(), 3);
+    for r in &reports {
+        assert_eq!(r.final_tick, 5400, "player {}", r.player);
+        assert_eq!(r.final_hash, reports[0].final_hash, "player {}", r.player);
+        assert!(r.desyncs.is_empty(), "player {}: {:?}", r.player, r.desyncs);
+        assert_eq!(r.reconnects, 0, "player {} was dropped", r.player);
+    }
+    let late = reports.iter().find(|r| r.catch_up.0 > 0).expect("the late joiner");
+    let from = late.checkpoint.expect("it joined from a checkpoint");
+    assert!(from >= 4500, "from checkpoint {from}");
+    let resimulated = late.catch_up.0 - from;
+    assert!(resimulated < 700, "re-simulated {resimulated} ticks");
+}
+
+#[test]
 fn a_late_joiner_catches_up_and_agrees() {
     let reports = local::run(
         &LocalOptions {
