@@ -80,7 +80,10 @@ fn a_joiner_5000_ticks_late_at_300_hz_starts_from_a_checkpoint_and_nobody_is_dro
         assert!(r.desyncs.is_empty(), "player {}: {:?}", r.player, r.desyncs);
         assert_eq!(r.reconnects, 0, "player {} was dropped", r.player);
     }
-    let late = reports.iter().find(|r| r.catch_up.0 > 0).expect("the late joiner");
+    let late = reports
+        .iter()
+        .find(|r| r.catch_up.0 > 0)
+        .expect("the late joiner");
     let from = late.checkpoint.expect("it joined from a checkpoint");
     assert!(from >= 4500, "from checkpoint {from}");
     let resimulated = late.catch_up.0 - from;

@@ -50,6 +50,15 @@ impl Lockstep {
         lockstep
     }
 
+    /// Keeps snapshots of the last `ticks` ticks (at least 1) for dump and checkpoint
+    /// requests, instead of [`DEFAULT_HISTORY`]: fewer for very large worlds, more for peers
+    /// that run far behind the relay.
+    #[must_use]
+    pub fn with_history(mut self, ticks: usize) -> Self {
+        self.history_len = ticks.max(1);
+        self
+    }
+
     /// The session.
     pub fn session(&self) -> &Session {
         &self.session

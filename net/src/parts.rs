@@ -13,7 +13,9 @@ pub struct Part {
     pub total: u32,
     /// Where this piece starts.
     pub offset: u32,
-    /// The piece.
+    /// The piece (encoded as one run of bytes, not element by element: the same bytes on
+    /// the wire, much less work).
+    #[serde(with = "serde_bytes")]
     pub bytes: Vec<u8>,
 }
 

@@ -5,8 +5,9 @@ use crate::{ClientCodec, ClientMsg, Error, ServerMsg, Traffic};
 use bytes::BytesMut;
 use std::io::{ErrorKind, Read, Write};
 
-/// Most bytes a TCP transport buffers for a relay that does not read.
-const MAX_UNSENT: usize = 4 << 20;
+/// Most bytes a TCP transport buffers for a relay that does not read: room for the largest
+/// snapshot (a checkpoint upload queues whole) and a few megabytes of messages behind it.
+const MAX_UNSENT: usize = springlock_sim::MAX_SNAPSHOT_BYTES + (4 << 20);
 
 /// TCP on a non-blocking std socket: no runtime needed, nothing blocks once connected.
 pub struct TcpTransport {
