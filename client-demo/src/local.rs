@@ -120,7 +120,7 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
         reports.push(p.join().map_err(|_| anyhow::anyhow!("a peer panicked"))??);
     }
     let _ = stop_server.send(());
-    runtime.block_on(server)?;
+    runtime.block_on(server)??;
     reports.sort_by_key(|r| r.player);
     Ok(reports)
 }

@@ -16,6 +16,7 @@ mod match_task;
 mod rate_limit;
 mod registry;
 mod replay;
+mod replay_thread;
 mod server;
 mod stats;
 

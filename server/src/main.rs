@@ -130,7 +130,7 @@ fn main() -> anyhow::Result<()> {
         let listener = tokio::net::TcpListener::bind(&s.bind)
             .await
             .with_context(|| format!("binding {}", s.bind))?;
-        springlock_server::run(listener, config, shutdown_signal()).await;
+        springlock_server::run(listener, config, shutdown_signal()).await?;
         Ok(())
     })
 }

@@ -3,7 +3,8 @@
 //! them) and appends records to the replay.
 
 use crate::connection::ConnectionId;
-use crate::replay::{self, Header, ReplayWriter};
+use crate::replay::{Header, Record};
+use crate::replay_thread::ReplayFile;
 use crate::{Match, Out, ServerConfig, Stats};
 use springlock_net::{ClientMsg, PROTOCOL_VERSION, PlayerId, Refusal, ServerMsg};
 use std::collections::{BTreeMap, VecDeque};
@@ -62,31 +63,28 @@ pub(crate) struct MatchTask {
     id: String,
     state: Match,
     outboxes: BTreeMap<PlayerId, Outbox>,
-    replay: Option<ReplayWriter>,
+    replay: Option<ReplayFile>,
     config: Arc<ServerConfig>,
     stats: Arc<Stats>,
 }
 
 impl MatchTask {
+    /// A match with the settings of its first join; `replay` opens its replay file, given
+    /// the header.
     pub(crate) fn new(
         id: String,
         settings: Vec<u8>,
         config: Arc<ServerConfig>,
         stats: Arc<Stats>,
+        replay: impl FnOnce(Header) -> Option<ReplayFile>,
     ) -> Self {
         let state = Match::new(config.matches.clone(), settings.clone());
-        let replay = config.replay_dir.as_ref().and_then(|dir| {
-            let header = Header {
-                protocol: PROTOCOL_VERSION,
-                match_id: id.clone(),
-                settings,
-                tick_rate: config.matches.tick_rate,
-                input_delay: config.matches.input_delay,
-            };
-            let path = dir.join(replay::replay_file_name(&id));
-            ReplayWriter::create(&path, header)
-                .inspect_err(|e| warn!(match_id = %id, cause = %e, "cannot write replay"))
-                .ok()
+        let replay = replay(Header {
+            protocol: PROTOCOL_VERSION,
+            match_id: id.clone(),
+            settings,
+            tick_rate: config.matches.tick_rate,
+            input_delay: config.matches.input_delay,
         });
         Self {
             id,
@@ -116,30 +114,29 @@ impl MatchTask {
                     if !out.is_empty() {
                         Stats::add(&self.stats.frames, 1);
                     }
-                    self.carry_out(out);
+                    self.carry_out(out).await;
                 }
                 msg = queue.recv() => match msg {
-                    Some(msg) => self.handle(msg),
+                    Some(msg) => self.handle(msg).await,
                     None => break,
                 },
                 _ = shutdown.cancelled() => {
                     let out = self.state.shut_down();
-                    self.carry_out(out);
+                    self.carry_out(out).await;
                 }
             }
             if self.state.phase() == crate::Phase::Ended {
                 break;
             }
         }
-        if let Some(replay) = &mut self.replay {
-            let _ = replay.flush();
-        }
+        // Dropping the replay file closes it, after everything written.
+        self.replay = None;
         Stats::sub(&self.stats.matches, 1);
         let ticks = self.state.next_tick().0;
         info!(match_id = %self.id, ticks, "match over");
     }
 
-    fn handle(&mut self, msg: ToMatch) {
+    async fn handle(&mut self, msg: ToMatch) {
         let out = match msg {
             ToMatch::Join {
                 name,
@@ -173,7 +170,7 @@ impl MatchTask {
             // From a connection the player has since replaced (or that the match closed).
             ToMatch::Message { .. } | ToMatch::Gone { .. } => return,
         };
-        self.carry_out(out);
+        self.carry_out(out).await;
     }
 
     /// Whether `conn` is the connection `player` is in the match through.
@@ -193,10 +190,15 @@ impl MatchTask {
     }
 
     /// Carries out what the match asked; a player whose outbox is full or gone is dropped
-    /// (which the match may answer with more to carry out).
-    fn carry_out(&mut self, out: Vec<Out>) {
+    /// (which the match may answer with more to carry out). Records go to the replay in
+    /// order; a frame's record is in the file before anything after it is sent.
+    async fn carry_out(&mut self, out: Vec<Out>) {
         let mut queue: VecDeque<Out> = out.into();
+        let mut records = Vec::new();
         while let Some(o) = queue.pop_front() {
+            if !matches!(o, Out::Record(_)) {
+                self.write_replay(std::mem::take(&mut records)).await;
+            }
             match o {
                 Out::Send(to, msg) => {
                     if matches!(msg, ServerMsg::Desync(_)) {
@@ -214,16 +216,26 @@ impl MatchTask {
                         }
                     }
                 }
-                Out::Record(record) => {
-                    if let Some(replay) = &mut self.replay
-                        && let Err(e) = replay.record(record)
-                    {
-                        warn!(match_id = %self.id, cause = %e, "replay write failed; replay stops");
-                        self.replay = None;
-                    }
-                }
+                Out::Record(record) => records.push(record),
                 Out::Close(p) => self.close(p),
             }
+        }
+        self.write_replay(records).await;
+    }
+
+    /// Hands records to the replay thread: waits for them to be in the file if a frame is
+    /// among them (it is about to be sent), else goes on at once.
+    async fn write_replay(&self, records: Vec<Record>) {
+        let Some(replay) = &self.replay else {
+            return;
+        };
+        if records.is_empty() {
+            return;
+        }
+        if records.iter().any(|r| matches!(r, Record::Frame(..))) {
+            replay.write(records).await;
+        } else {
+            replay.append(records);
         }
     }
 }

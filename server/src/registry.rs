@@ -2,8 +2,11 @@
 //! holds what every connection and match shares (configuration, counters, shutdown).
 
 use crate::match_task::{MatchTask, ToMatch};
+use crate::replay::replay_file_name;
+use crate::replay_thread::ReplayThread;
 use crate::{ServerConfig, Stats};
 use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use tokio::sync::mpsc;
 use tokio_util::sync::CancellationToken;
@@ -24,18 +27,28 @@ pub(crate) struct Registry {
     pub(crate) tracker: TaskTracker,
     /// Cancelled when the server shuts down.
     pub(crate) shutdown: CancellationToken,
+    /// Writes every match's replay, if replays are kept.
+    replays: Option<ReplayThread>,
+    /// Numbers the replay files.
+    next_file: AtomicU64,
 }
 
 impl Registry {
     /// An empty directory.
-    pub(crate) fn new(config: ServerConfig, tracker: TaskTracker) -> Self {
-        Self {
+    pub(crate) fn new(config: ServerConfig, tracker: TaskTracker) -> std::io::Result<Self> {
+        let replays = match config.replay_dir {
+            Some(_) => Some(ReplayThread::start()?),
+            None => None,
+        };
+        Ok(Self {
             matches: Mutex::new(BTreeMap::new()),
             config: Arc::new(config),
             stats: Arc::new(Stats::default()),
             tracker,
             shutdown: CancellationToken::new(),
-        }
+            replays,
+            next_file: AtomicU64::new(0),
+        })
     }
 
     /// The match's queue, starting the match if it does not exist.
@@ -46,7 +59,13 @@ impl Registry {
         }
         let (tx, rx) = mpsc::channel(MATCH_QUEUE);
         let config = self.config.clone();
-        let task = MatchTask::new(id.to_owned(), settings.to_vec(), config, self.stats.clone());
+        let replay = |header| {
+            let (replays, dir) = (self.replays.as_ref()?, self.config.replay_dir.as_ref()?);
+            let file = self.next_file.fetch_add(1, Ordering::Relaxed);
+            Some(replays.open(file, dir.join(replay_file_name(id)), header))
+        };
+        let stats = self.stats.clone();
+        let task = MatchTask::new(id.to_owned(), settings.to_vec(), config, stats, replay);
         self.tracker.spawn(task.run(rx, self.shutdown.clone()));
         matches.insert(id.to_owned(), tx.clone());
         tx

@@ -2,9 +2,9 @@
 //!
 //! Layout (format 1): the 16 bytes `SPRINGLOCK-RPLY\n`, a little-endian `u32` format number,
 //! then records, each framed like a wire message (varint length, bincode body). The first
-//! record is the [`Header`]; then [`Record`]s in the order they happened. The writer flushes
-//! after every frame, so a crash loses at most the records of the tick in progress, and a
-//! reader stops cleanly at a record cut short.
+//! record is the [`Header`]; then [`Record`]s in the order they happened. The server flushes
+//! before it sends each frame, so a crash loses nothing a client has seen, and a reader stops
+//! cleanly at a record cut short.
 
 use bytes::BytesMut;
 use serde::{Deserialize, Serialize};
@@ -113,14 +113,9 @@ impl ReplayWriter {
         Ok(w)
     }
 
-    /// Appends a record; frames are flushed to the file at once.
-    pub fn record(&mut self, record: Record) -> std::io::Result<()> {
-        let flush = matches!(record, Record::Frame(..));
-        self.item(Item::Record(record))?;
-        if flush {
-            self.file.flush()?;
-        }
-        Ok(())
+    /// Appends a record (buffered: [`ReplayWriter::flush`] puts it in the file).
+    pub fn append(&mut self, record: Record) -> std::io::Result<()> {
+        self.item(Item::Record(record))
     }
 
     /// Flushes everything written.

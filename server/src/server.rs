@@ -15,14 +15,15 @@ use tokio_util::task::TaskTracker;
 use tracing::{info, warn};
 
 /// Serves on `listener` until `shutdown` completes, then ends every match (flushing its
-/// replay) and waits for all tasks. Returns the counters, for reports and tests.
+/// replay) and waits for all tasks. Returns the counters, for reports and tests; fails only
+/// if the replay thread cannot be started.
 pub async fn run(
     listener: TcpListener,
     config: ServerConfig,
     shutdown: impl Future<Output = ()>,
-) -> Arc<Stats> {
+) -> std::io::Result<Arc<Stats>> {
     let tracker = TaskTracker::new();
-    let registry = Arc::new(Registry::new(config, tracker.clone()));
+    let registry = Arc::new(Registry::new(config, tracker.clone())?);
     let stats = registry.stats.clone();
     if let Some(every) = registry.config.stats_every {
         let token = registry.shutdown.clone();
@@ -63,7 +64,7 @@ pub async fn run(
     registry.shutdown.cancel();
     tracker.close();
     tracker.wait().await;
-    stats
+    Ok(stats)
 }
 
 async fn refuse(stream: tokio::net::TcpStream, refusal: Refusal) {

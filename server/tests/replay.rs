@@ -40,7 +40,7 @@ fn written() -> Vec<u8> {
         std::env::temp_dir().join(format!("springlock-replay-test-{}-{n}", std::process::id()));
     let mut w = ReplayWriter::create(&path, header()).unwrap();
     for r in records() {
-        w.record(r).unwrap();
+        w.append(r).unwrap();
     }
     w.flush().unwrap();
     let bytes = std::fs::read(&path).unwrap();

@@ -117,7 +117,7 @@ fn main() -> anyhow::Result<()> {
     let cpu = server_cpu()? - cpu0;
     let sent = sent.load(Ordering::Relaxed) - sent0;
     let _ = stop.send(());
-    let stats: Arc<Stats> = server_rt.block_on(server)?;
+    let stats: Arc<Stats> = server_rt.block_on(server)??;
 
     let period = Duration::from_secs_f64(1.0 / f64::from(args.rate));
     // Delays in microseconds, up to a minute, to three significant digits.

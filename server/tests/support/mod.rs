@@ -20,13 +20,13 @@ pub const SECRET: &[u8] = b"test secret";
 pub struct TestServer {
     pub addr: SocketAddr,
     pub stop: Option<oneshot::Sender<()>>,
-    pub task: JoinHandle<Arc<Stats>>,
+    pub task: JoinHandle<std::io::Result<Arc<Stats>>>,
 }
 
 impl TestServer {
     pub async fn shutdown(mut self) -> Arc<Stats> {
         let _ = self.stop.take().map(|s| s.send(()));
-        self.task.await.unwrap()
+        self.task.await.unwrap().unwrap()
     }
 }
 
