@@ -28,7 +28,7 @@ pub struct JoinRequest {
 #[derive(Debug, thiserror::Error)]
 pub enum SessionError {
     /// The relay refused the join.
-    #[error("refused: {0:?}")]
+    #[error("refused: {0}")]
     Refused(Refusal),
     /// No welcome in time.
     #[error("no answer from the relay within {0:?}")]

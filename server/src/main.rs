@@ -66,6 +66,16 @@ struct Serve {
     /// Seconds a dropped player may take to rejoin its slot.
     #[arg(long, default_value_t = 30)]
     rejoin_grace: u32,
+    /// Ticks between checkpoints (a player's snapshot, confirmed by the majority's hash, that
+    /// joiners start from; 0: none, every frame is held and replayed).
+    #[arg(long, default_value_t = 300)]
+    checkpoint_every: u32,
+    /// Largest checkpoint or dump accepted, in MiB.
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..=256))]
+    max_snapshot_mib: u32,
+    /// Messages a client may send per tick on average (plus 32 a second), before it is closed.
+    #[arg(long, default_value_t = 4)]
+    messages_per_tick: u32,
     /// Directory for replay files (one per match).
     #[arg(long)]
     replay_dir: Option<PathBuf>,
@@ -120,8 +130,11 @@ fn main() -> anyhow::Result<()> {
         max_force_bits: i64::from(s.max_force) << 32,
         tick_limit: s.tick_limit,
         rejoin_grace: s.rejoin_grace.saturating_mul(u32::from(s.tick_rate)),
+        checkpoint_every: s.checkpoint_every,
+        max_snapshot_bytes: (s.max_snapshot_mib as usize) << 20,
         ..MatchConfig::default()
     };
+    config.messages_per_tick = s.messages_per_tick;
     config.replay_dir = s.replay_dir;
     config.max_connections = s.max_connections;
     config.stats_every = (s.stats_every > 0).then(|| Duration::from_secs(s.stats_every));

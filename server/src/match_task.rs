@@ -209,10 +209,17 @@ impl MatchTask {
                         let Some(outbox) = self.outboxes.get(&p) else {
                             continue;
                         };
-                        if outbox.tx.try_send(msg.clone()).is_err() {
-                            warn!(match_id = %self.id, player = p.0, "dropping a player that does not keep up");
-                            Stats::add(&self.stats.refused, 1);
-                            queue.extend(self.drop_player(p));
+                        match outbox.tx.try_send(msg.clone()) {
+                            Ok(()) => {}
+                            Err(mpsc::error::TrySendError::Full(_)) => {
+                                warn!(match_id = %self.id, player = p.0, "dropping a player that does not keep up");
+                                Stats::add(&self.stats.refused, 1);
+                                queue.extend(self.drop_player(p));
+                            }
+                            // The connection has ended; its goodbye is on the way.
+                            Err(mpsc::error::TrySendError::Closed(_)) => {
+                                queue.extend(self.drop_player(p));
+                            }
                         }
                     }
                 }
