@@ -309,6 +309,11 @@ impl Harness {
             .as_ref()
             .map_or(0, |(l, _)| l.next_tick().0)
     }
+    /// Whether a peer is still restoring a checkpoint or re-simulating to the present.
+    pub fn catching_up(&self, peer: usize) -> bool {
+        let live = self.peers[peer].live.as_ref();
+        live.is_none_or(|(l, _)| l.catching_up())
+    }
     /// Every event a peer's session produced.
     pub fn events(&self, peer: usize) -> &[Event] {
         &self.peers[peer].events
