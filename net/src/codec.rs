@@ -125,7 +125,7 @@ impl<In, Out: Serialize> Codec<In, Out> {
     /// Appends `msg`, framed, to `dst`.
     pub fn encode(&mut self, msg: Out, dst: &mut BytesMut) -> Result<(), Error> {
         let body = bincode::serde::encode_to_vec(&msg, config())
-            .map_err(|e| Error::Malformed(e.to_string()))?;
+            .map_err(|e| Error::Unencodable(e.to_string()))?;
         if body.len() > self.max_message {
             return Err(Error::MessageTooLarge {
                 len: body.len(),

@@ -14,9 +14,12 @@ pub enum Error {
     /// The length prefix runs past four bytes.
     #[error("message length prefix is longer than four bytes")]
     BadLength,
-    /// The bytes are not a message.
+    /// The bytes are not a message (bincode's reason, for people).
     #[error("malformed message: {0}")]
     Malformed(String),
+    /// A message this side built could not be encoded (bincode's reason, for people).
+    #[error("message cannot be encoded: {0}")]
+    Unencodable(String),
     /// The transport failed.
     #[error("i/o: {0}")]
     Io(#[from] std::io::Error),

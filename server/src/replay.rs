@@ -79,9 +79,18 @@ enum Item {
 /// Why a replay could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum ReplayError {
-    /// Not a replay, or of another format.
-    #[error("not a springlock replay of format {REPLAY_FORMAT}: {0}")]
-    NotAReplay(String),
+    /// The file does not start with [`REPLAY_MAGIC`] and a format number.
+    #[error("not a springlock replay (no magic bytes)")]
+    NotAReplay,
+    /// A replay of another layout.
+    #[error("a replay of format {found}; this build reads format {REPLAY_FORMAT}")]
+    Format {
+        /// The file's format number.
+        found: u32,
+    },
+    /// The records do not start with exactly one header.
+    #[error("the replay's header is missing or repeated")]
+    NoHeader,
     /// The bytes are corrupt (not merely cut short).
     #[error("corrupt replay: {0}")]
     Corrupt(#[from] WireError),
@@ -153,27 +162,27 @@ impl Replay {
 
     /// Parses replay bytes.
     pub fn parse(bytes: &[u8]) -> Result<Self, ReplayError> {
-        let bad = |why: &str| ReplayError::NotAReplay(why.to_owned());
         let rest = bytes
             .strip_prefix(REPLAY_MAGIC.as_slice())
-            .ok_or_else(|| bad("no magic"))?;
+            .ok_or(ReplayError::NotAReplay)?;
         let (format, rest) = rest
             .split_first_chunk::<4>()
-            .ok_or_else(|| bad("no format"))?;
-        if u32::from_le_bytes(*format) != REPLAY_FORMAT {
-            return Err(bad(&format!("format {}", u32::from_le_bytes(*format))));
+            .ok_or(ReplayError::NotAReplay)?;
+        let found = u32::from_le_bytes(*format);
+        if found != REPLAY_FORMAT {
+            return Err(ReplayError::Format { found });
         }
         let mut codec: Codec<Item, Item> = Codec::new(MAX_RECORD);
         let mut buf = BytesMut::from(rest);
         let header = match codec.decode(&mut buf)? {
             Some(Item::Header(h)) => h,
-            _ => return Err(bad("no header")),
+            _ => return Err(ReplayError::NoHeader),
         };
         let mut records = Vec::new();
         while let Some(item) = codec.decode(&mut buf)? {
             match item {
                 Item::Record(r) => records.push(r),
-                Item::Header(_) => return Err(bad("a second header")),
+                Item::Header(_) => return Err(ReplayError::NoHeader),
             }
         }
         Ok(Self {

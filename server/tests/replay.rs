@@ -75,7 +75,9 @@ fn a_file_cut_anywhere_reads_up_to_its_last_whole_record() {
                 );
                 seen_partial |= replay.truncated;
             }
-            Err(ReplayError::NotAReplay(_)) => assert!(cut < 40, "cut at {cut} lost the header"),
+            Err(ReplayError::NotAReplay | ReplayError::NoHeader) => {
+                assert!(cut < 40, "cut at {cut} lost the header")
+            }
             Err(e) => panic!("cut at {cut}: {e}"),
         }
     }
@@ -86,13 +88,13 @@ fn a_file_cut_anywhere_reads_up_to_its_last_whole_record() {
 fn other_files_are_not_replays() {
     assert!(matches!(
         Replay::parse(b"hello"),
-        Err(ReplayError::NotAReplay(_))
+        Err(ReplayError::NotAReplay)
     ));
     let mut wrong = written();
     wrong[16] = 9;
     assert!(matches!(
         Replay::parse(&wrong),
-        Err(ReplayError::NotAReplay(_))
+        Err(ReplayError::Format { found: 9 })
     ));
     let mut garbled = written();
     let last = garbled.len() - 3;
