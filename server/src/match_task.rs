@@ -5,7 +5,7 @@
 use crate::connection::ConnectionId;
 use crate::replay::{Header, Record};
 use crate::replay_thread::ReplayFile;
-use crate::{Match, Out, ServerConfig, Stats};
+use crate::{Match, Out, ServerConfig, Stats, To};
 use springlock_net::{ClientMsg, PROTOCOL_VERSION, PlayerId, Refusal, ServerMsg};
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
@@ -145,9 +145,11 @@ impl MatchTask {
                 reply,
             } => match self.state.join(name, rejoin) {
                 Ok((player, out)) => {
-                    // Room for every catch-up frame on top of the usual outbox.
-                    let frames = self.state.next_tick().0 as usize;
-                    let (tx, rx) = mpsc::channel(self.config.outbox.max(1) + frames);
+                    // Room for the welcome and the catch-up on top of the usual outbox.
+                    let to_joiner =
+                        |o: &&Out| matches!(o, Out::Send(To::One(p), _) if *p == player);
+                    let catch_up = out.iter().filter(to_joiner).count();
+                    let (tx, rx) = mpsc::channel(self.config.outbox.max(1) + catch_up);
                     if reply.send(Ok((player, rx))).is_err() {
                         self.state.drop_player(player);
                         return;
