@@ -96,7 +96,8 @@ impl Default for Options {
     }
 }
 
-/// Decides a peer's input for a tick from its own world, as a player would.
+/// Decides a peer's input for a tick (the third argument) from its own world, as a player
+/// would; called once for every tick the peer owes an input for.
 pub type InputFn = Box<dyn FnMut(&World<Fixed>, PlayerId, u32) -> Vec<Force>>;
 /// Builds a peer's simulation from the match settings.
 pub type BuildFn = fn(&[u8]) -> Simulation<Fixed>;
@@ -477,9 +478,10 @@ impl Harness {
             {
                 p.hashes.insert(t, h);
             }
-            if after > before && !lockstep.catching_up() {
-                let forces = (p.input)(lockstep.sim().world(), p.player, after.0);
-                lockstep.push_input(forces);
+            while let Some(tick) = lockstep.wanted_input() {
+                let forces = (p.input)(lockstep.sim().world(), p.player, tick.0);
+                let pushed = lockstep.push_input(forces);
+                debug_assert_eq!(pushed, Ok(tick), "the wanted tick is the one pushed");
             }
             p.events.extend(events);
             let mut sent: Vec<ClientMsg> = relay.drain().into_iter().collect();

@@ -144,7 +144,6 @@ pub fn run(
     let mut dropped = false;
     let catch_up_start = Instant::now();
     let mut caught_up = !lockstep.catching_up();
-    let mut last_input: Option<Tick> = None;
     while !stop.load(Ordering::Relaxed) {
         let before = lockstep.next_tick();
         // Never step past the last tick, even when several frames arrive at once.
@@ -203,14 +202,10 @@ pub fn run(
         {
             crate::render::write_image(lockstep.sim().world(), dir)?;
         }
-        if now > before && !lockstep.catching_up() && last_input != Some(now) {
-            last_input = Some(now);
-            let forces = bot.decide(
-                lockstep.sim().world(),
-                usize::from(player.0) % arena.ships.len(),
-                &arena.ships,
-            );
-            lockstep.push_input(forces);
+        while lockstep.wanted_input().is_some() {
+            let ship = usize::from(player.0) % arena.ships.len();
+            let forces = bot.decide(lockstep.sim().world(), ship, &arena.ships);
+            lockstep.push_input(forces)?;
         }
         if let (Some(status), Some((tick, hash))) = (&status, lockstep.last_hash()) {
             let mut s = status.lock().unwrap_or_else(|e| e.into_inner());

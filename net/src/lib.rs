@@ -25,7 +25,7 @@ pub use codec::{Codec, DEFAULT_MAX_MESSAGE, Traffic, encoded_len};
 pub use error::Error;
 pub use force::Force;
 pub use ids::{NodeId, PlayerId, Tick};
-pub use lockstep::{DEFAULT_HISTORY, Lockstep, diff_dumps};
+pub use lockstep::{DEFAULT_HISTORY, InputError, Lockstep, diff_dumps};
 pub use message::{
     ClientMsg, Desync, EndReason, MAX_HASHES_PER_MESSAGE, MAX_NAME_LEN, PROTOCOL_VERSION, Refusal,
     Rejection, ServerMsg, Welcome,

@@ -29,6 +29,20 @@ pub struct Lockstep {
     built: Option<Snapshot<Fixed>>,
     /// A checkpoint asked of us for a tick we have not reached yet.
     checkpoint_asked: Option<Tick>,
+    /// The tick our next input is for; set once we are caught up.
+    next_input: Option<Tick>,
+}
+
+/// Why [`Lockstep::push_input`] sent nothing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum InputError {
+    /// Still restoring a checkpoint or re-simulating: the match's present has not been reached,
+    /// so there is no tick to play yet.
+    #[error("catching up: no input is wanted yet")]
+    CatchingUp,
+    /// This tick's input has been sent; the next is wanted once the next frame is applied.
+    #[error("the input for {0} was sent already")]
+    AlreadySent(Tick),
 }
 
 impl Lockstep {
@@ -45,6 +59,7 @@ impl Lockstep {
             awaiting: None,
             built: None,
             checkpoint_asked: None,
+            next_input: None,
         };
         lockstep.await_checkpoint(lockstep.session.welcome().checkpoint);
         lockstep
@@ -96,11 +111,40 @@ impl Lockstep {
         self.last_hash
     }
 
-    /// Sends our input: it applies `input_delay` ticks after the next frame.
-    pub fn push_input(&mut self, forces: Vec<Force>) {
-        let delay = u32::from(self.session.welcome().input_delay);
-        let tick = self.next_tick().plus(delay);
+    /// The tick whose input this peer owes now, if any: one per applied frame, for the tick
+    /// `input_delay` after it, once caught up. A game loop that runs faster than the tick rate
+    /// sees `None` between frames; one that runs slower owes several, oldest first:
+    /// `while let Some(tick) = lockstep.wanted_input() { lockstep.push_input(decide(tick))?; }`
+    /// Inputs for ticks before the next frame are no longer owed (the relay would only move
+    /// them later), and none is ever owed twice, across a rejoin too.
+    pub fn wanted_input(&self) -> Option<Tick> {
+        let last = self.last_wanted()?;
+        let next = self.next_input.map_or(last, |n| n.max(self.next_tick()));
+        (next <= last).then_some(next)
+    }
+
+    /// Sends our input for [`Lockstep::wanted_input`]'s tick and returns that tick. Pushing
+    /// when no input is wanted sends nothing: while catching up, or a second time for a tick
+    /// (the relay would add both to the frame).
+    pub fn push_input(&mut self, forces: Vec<Force>) -> Result<Tick, InputError> {
+        let Some(tick) = self.wanted_input() else {
+            return Err(match self.next_input {
+                Some(next) if !self.catching_up() => InputError::AlreadySent(Tick(next.0 - 1)),
+                _ => InputError::CatchingUp,
+            });
+        };
         self.session.send_input(tick, forces);
+        self.next_input = Some(tick.plus(1));
+        Ok(tick)
+    }
+
+    /// The latest tick an input is owed for: `input_delay` after the next frame.
+    fn last_wanted(&self) -> Option<Tick> {
+        if self.catching_up() {
+            return None;
+        }
+        let delay = u32::from(self.session.welcome().input_delay);
+        Some(self.next_tick().plus(delay))
     }
 
     /// Polls the session and applies up to `max_steps` ready frames; returns every event

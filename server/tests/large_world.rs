@@ -51,8 +51,8 @@ fn peer(
             last = game.last_hash();
             let (tick, hash) = last.expect("just applied");
             hashes.lock().unwrap().insert(tick, hash);
-            if !game.catching_up() {
-                game.push_input(vec![]);
+            while game.wanted_input().is_some() {
+                game.push_input(vec![]).unwrap();
             }
         }
         assert!(!game.session().is_closed(), "{name} was dropped");
