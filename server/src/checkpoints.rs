@@ -79,10 +79,15 @@ impl Checkpoints {
         self.kept.iter().map(|c| c.bytes.len()).sum()
     }
 
+    /// Whether a checkpoint of `tick` is due.
+    pub(crate) fn due(&self, tick: Tick) -> bool {
+        self.every != 0 && tick.0.saturating_add(1).is_multiple_of(self.every)
+    }
+
     /// After emitting `tick`'s frame: asks the next of `candidates` (round robin, so two
     /// checkpoints in a row come from different players) for its snapshot, if one is due.
     pub(crate) fn request(&mut self, tick: Tick, candidates: &[PlayerId]) -> Option<PlayerId> {
-        if self.every == 0 || !tick.0.saturating_add(1).is_multiple_of(self.every) {
+        if !self.due(tick) {
             return None;
         }
         let after = |p: &&PlayerId| self.last_uploader.is_none_or(|last| **p > last);

@@ -5,21 +5,18 @@
 use springlock_net::{ServerMsg, Tick, encoded_len};
 use std::collections::VecDeque;
 
-/// Frames in tick order, with their encoded sizes.
+/// Frames in tick order.
 #[derive(Debug, Default)]
 pub(crate) struct FrameLog {
     /// The tick of the first frame held.
     first: Tick,
-    frames: VecDeque<(ServerMsg, usize)>,
-    bytes: usize,
+    frames: VecDeque<ServerMsg>,
 }
 
 impl FrameLog {
     /// Keeps the frame of the next tick.
     pub(crate) fn push(&mut self, frame: ServerMsg) {
-        let len = encoded_len(&frame);
-        self.bytes += len;
-        self.frames.push_back((frame, len));
+        self.frames.push_back(frame);
     }
 
     /// The tick of the first frame held: 0 until frames are forgotten.
@@ -32,24 +29,20 @@ impl FrameLog {
         self.frames.len()
     }
 
-    /// Their encoded size, in bytes.
+    /// Their encoded size, in bytes: measured when asked (a report, not the tick's work).
     pub(crate) fn bytes(&self) -> usize {
-        self.bytes
+        self.frames.iter().map(encoded_len).sum()
     }
 
     /// The frames after `tick` (every frame held, if `None`).
     pub(crate) fn after(&self, tick: Option<Tick>) -> impl Iterator<Item = &ServerMsg> {
         let from = tick.map_or(0, |t| (t.0 + 1).saturating_sub(self.first.0) as usize);
-        self.frames.iter().skip(from).map(|(f, _)| f)
+        self.frames.iter().skip(from)
     }
 
     /// Forgets the frames up to and including `tick`.
     pub(crate) fn forget_through(&mut self, tick: Tick) {
-        while self.first <= tick {
-            let Some((_, len)) = self.frames.pop_front() else {
-                break;
-            };
-            self.bytes -= len;
+        while self.first <= tick && self.frames.pop_front().is_some() {
             self.first = self.first.plus(1);
         }
     }

@@ -27,7 +27,7 @@ pub(crate) struct HashVotes {
 }
 
 impl HashVotes {
-    /// Files `player`'s hash of `tick`; `connected` are the players whose reports the tick
+    /// Files `player`'s hash of `tick`; `required` are the players whose reports the tick
     /// needs. A complete tick is judged and forgotten, with every older tick: those never
     /// completed and now will not.
     pub(crate) fn report(
@@ -35,11 +35,11 @@ impl HashVotes {
         tick: Tick,
         player: PlayerId,
         hash: u64,
-        connected: &[PlayerId],
+        mut required: impl Iterator<Item = PlayerId>,
     ) -> Verdict {
         let reports = self.reports.entry(tick).or_default();
         reports.insert(player, hash);
-        if !connected.iter().all(|id| reports.contains_key(id)) {
+        if !required.all(|id| reports.contains_key(&id)) {
             return Verdict::Pending;
         }
         let reports = self.reports.remove(&tick).unwrap_or_default();
@@ -69,15 +69,15 @@ mod tests {
     fn a_tick_is_judged_once_every_connected_player_reported_it() {
         let mut votes = HashVotes::default();
         assert_eq!(
-            votes.report(Tick(4), PlayerId(0), 7, &ALL),
+            votes.report(Tick(4), PlayerId(0), 7, ALL.into_iter()),
             Verdict::Pending
         );
         assert_eq!(
-            votes.report(Tick(4), PlayerId(2), 7, &ALL),
+            votes.report(Tick(4), PlayerId(2), 7, ALL.into_iter()),
             Verdict::Pending
         );
         assert_eq!(
-            votes.report(Tick(4), PlayerId(1), 7, &ALL),
+            votes.report(Tick(4), PlayerId(1), 7, ALL.into_iter()),
             Verdict::Agree(7)
         );
     }
@@ -85,15 +85,15 @@ mod tests {
     #[test]
     fn reports_are_grouped_by_hash_largest_first_and_ties_by_the_smallest_id() {
         let mut votes = HashVotes::default();
-        votes.report(Tick(1), PlayerId(0), 5, &ALL);
-        votes.report(Tick(1), PlayerId(1), 6, &ALL);
-        let verdict = votes.report(Tick(1), PlayerId(2), 5, &ALL);
+        votes.report(Tick(1), PlayerId(0), 5, ALL.into_iter());
+        votes.report(Tick(1), PlayerId(1), 6, ALL.into_iter());
+        let verdict = votes.report(Tick(1), PlayerId(2), 5, ALL.into_iter());
         let groups = vec![vec![PlayerId(0), PlayerId(2)], vec![PlayerId(1)]];
         let majority = Some(5);
         assert_eq!(verdict, Verdict::Disagree { groups, majority });
         let two = [PlayerId(0), PlayerId(1)];
-        votes.report(Tick(2), PlayerId(1), 1, &two);
-        let verdict = votes.report(Tick(2), PlayerId(0), 2, &two);
+        votes.report(Tick(2), PlayerId(1), 1, two.into_iter());
+        let verdict = votes.report(Tick(2), PlayerId(0), 2, two.into_iter());
         let groups = vec![vec![PlayerId(0)], vec![PlayerId(1)]];
         let tie = Verdict::Disagree {
             groups,
@@ -105,13 +105,13 @@ mod tests {
     #[test]
     fn a_complete_tick_forgets_older_incomplete_ones() {
         let mut votes = HashVotes::default();
-        votes.report(Tick(1), PlayerId(0), 5, &ALL);
+        votes.report(Tick(1), PlayerId(0), 5, ALL.into_iter());
         for p in ALL {
-            votes.report(Tick(2), p, 9, &ALL);
+            votes.report(Tick(2), p, 9, ALL.into_iter());
         }
         // Tick 1 was forgotten: reporting the rest of it starts a new, incomplete vote.
         assert_eq!(
-            votes.report(Tick(1), PlayerId(1), 5, &ALL),
+            votes.report(Tick(1), PlayerId(1), 5, ALL.into_iter()),
             Verdict::Pending
         );
     }

@@ -230,9 +230,7 @@ impl Match {
         if self.phase == Phase::Ended {
             return Err(Refusal::MatchOver);
         }
-        if self.checkpoints.newest().is_none() && self.frames.first() > Tick(0) {
-            // Every checkpoint was disputed and the frames before them are gone: until the
-            // next checkpoint, nobody can be brought up to date.
+        if !self.can_catch_up() {
             return Err(Refusal::Unavailable);
         }
         let own_slot = self.players.iter().find(|(_, p)| p.name == name);
@@ -291,6 +289,13 @@ impl Match {
             self.phase = Phase::Running;
         }
         Ok((player, out))
+    }
+
+    /// Whether a joiner can be brought up to date: from a checkpoint, or from tick 0 while
+    /// every frame is held. Not when every checkpoint was disputed after frames were dropped;
+    /// then not until the next checkpoint.
+    fn can_catch_up(&self) -> bool {
+        self.checkpoints.newest().is_some() || self.frames.first() == Tick(0)
     }
 
     /// What brings `player` to the present: the newest checkpoint's parts and the frames
@@ -387,9 +392,11 @@ impl Match {
             Out::Record(Record::Frame(tick, inputs)),
             Out::Send(To::All, frame),
         ];
-        let candidates: Vec<PlayerId> = self.connected_ids();
-        if let Some(uploader) = self.checkpoints.request(tick, &candidates) {
-            out.push(send(uploader, ServerMsg::CheckpointRequest { tick }));
+        if self.checkpoints.due(tick) {
+            let candidates = self.connected_ids();
+            if let Some(uploader) = self.checkpoints.request(tick, &candidates) {
+                out.push(send(uploader, ServerMsg::CheckpointRequest { tick }));
+            }
         }
         // A slot whose player did not come back in time is free again.
         let grace = self.config.rejoin_grace;
@@ -523,8 +530,8 @@ impl Match {
         // Those who joined from a later checkpoint never report this tick.
         let players = self.players.iter();
         let required = players.filter(|(_, p)| p.presence == Presence::Connected && p.from <= tick);
-        let required: Vec<PlayerId> = required.map(|(&id, _)| id).collect();
-        let (groups, majority) = match self.hashes.report(tick, player, hash, &required) {
+        let required = required.map(|(&id, _)| id);
+        let (groups, majority) = match self.hashes.report(tick, player, hash, required) {
             Verdict::Pending => return out,
             Verdict::Agree(hash) => (Vec::new(), Some(hash)),
             Verdict::Disagree { groups, majority } => (groups, majority),
@@ -609,7 +616,7 @@ impl Match {
             };
             out.push(Out::Send(To::All, disputed));
         }
-        if self.checkpoints.newest().is_none() && self.frames.first() > Tick(0) {
+        if !self.can_catch_up() {
             out.push(send(reporter, ServerMsg::Refused(Refusal::Unavailable)));
             out.push(Out::Close(reporter));
             return out;
