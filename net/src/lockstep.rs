@@ -206,11 +206,7 @@ impl Lockstep {
             self.queued.retain(|&t, _| t > tick);
             return;
         }
-        if let Some(built) = &self.built {
-            self.sim
-                .restore(built)
-                .expect("the world's own snapshot restores");
-        }
+        self.back_to_built();
         self.session.report_bad_checkpoint(tick);
         // Apply nothing until the relay says where to start instead.
         self.awaiting = Some(tick);
@@ -221,13 +217,16 @@ impl Lockstep {
         self.awaiting = None;
         match checkpoint {
             Some(tick) => self.await_checkpoint(Some(tick)),
-            None => {
-                if let Some(built) = &self.built {
-                    self.sim
-                        .restore(built)
-                        .expect("the world's own snapshot restores");
-                }
-            }
+            None => self.back_to_built(),
+        }
+    }
+
+    /// Undoes a checkpoint: the world as built from the settings, before any frame.
+    fn back_to_built(&mut self) {
+        if let Some(built) = &self.built {
+            self.sim
+                .restore(built)
+                .expect("the world's own snapshot restores");
         }
     }
 

@@ -91,6 +91,24 @@ impl Assembly {
         Ok((assembly, done))
     }
 
+    /// Adds `part` to the payload being received in `slot`, starting one if the slot is
+    /// empty; `Some` with the whole payload once the last part is in. The slot keeps what is
+    /// still incomplete, and is emptied when the payload is whole or a part is refused.
+    pub fn receive(
+        slot: &mut Option<Assembly>,
+        part: Part,
+        max: usize,
+    ) -> Result<Option<Vec<u8>>, PartError> {
+        let (assembly, whole) = match slot.take() {
+            Some(mut assembly) => assembly.push(part).map(|whole| (assembly, whole))?,
+            None => Assembly::start(part, max)?,
+        };
+        if whole.is_none() {
+            *slot = Some(assembly);
+        }
+        Ok(whole)
+    }
+
     /// Adds the next part; `Some` with the whole payload once the last has arrived.
     pub fn push(&mut self, part: Part) -> Result<Option<Vec<u8>>, PartError> {
         let expected = self.bytes.len() as u32;

@@ -318,18 +318,14 @@ impl Session {
     /// Adds a part to its payload; the payload, once whole. A part that does not fit drops
     /// what was received of that payload (the relay sends it whole again if asked again).
     fn assemble(&mut self, key: Incoming, part: Part) -> Option<Vec<u8>> {
-        let result = match self.incoming.remove(&key) {
-            Some(mut assembly) => assembly.push(part).map(|done| (assembly, done)),
-            None => Assembly::start(part, MAX_PAYLOAD),
-        };
-        match result {
-            Ok((_, Some(whole))) => Some(whole),
-            Ok((assembly, None)) => {
-                self.incoming.insert(key, assembly);
-                None
-            }
-            Err(_) => None,
+        let mut slot = self.incoming.remove(&key);
+        let whole = Assembly::receive(&mut slot, part, MAX_PAYLOAD)
+            .ok()
+            .flatten();
+        if let Some(assembly) = slot {
+            self.incoming.insert(key, assembly);
         }
+        whole
     }
 
     fn send(&mut self, msg: ClientMsg) {

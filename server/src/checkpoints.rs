@@ -3,7 +3,7 @@
 //! relay cannot read a snapshot (it never simulates), so a joiner checks the restored hash
 //! itself and may dispute a checkpoint; the previous one is kept for that fallback.
 
-use springlock_net::{Assembly, Part, PartError, PlayerId, Rejection, Tick};
+use springlock_net::{Assembly, Part, PlayerId, Rejection, Tick};
 use std::collections::VecDeque;
 
 /// How many accepted checkpoints are kept: the newest, and the one to fall back to.
@@ -27,10 +27,12 @@ pub(crate) struct Checkpoint {
 struct Upload {
     tick: Tick,
     player: PlayerId,
-    /// The hash the uploader claims, with the parts received so far.
-    receiving: Option<(u64, Assembly)>,
-    /// The whole snapshot and its claimed hash, once every part is in.
-    received: Option<(u64, Vec<u8>)>,
+    /// The hash the uploader claims (every part must claim the same).
+    claimed: Option<u64>,
+    /// The parts received so far.
+    receiving: Option<Assembly>,
+    /// The whole snapshot, once every part is in.
+    received: Option<Vec<u8>>,
     /// The tick's majority hash, once the hashes are in.
     confirmed: Option<u64>,
 }
@@ -96,6 +98,7 @@ impl Checkpoints {
         self.upload = Some(Upload {
             tick,
             player,
+            claimed: None,
             receiving: None,
             received: None,
             confirmed: None,
@@ -113,19 +116,14 @@ impl Checkpoints {
         else {
             return Outcome::Refused(player, Rejection::NoCheckpointRequested { tick });
         };
-        let step = match upload.receiving.take() {
-            Some((claimed, mut assembly)) if claimed == hash => {
-                assembly.push(part).map(|done| (assembly, done))
-            }
-            Some(_) => Err(PartError::Misplaced {
-                offset: part.offset,
-                expected: 0,
-            }),
-            None => Assembly::start(part, max),
-        };
-        match step {
-            Ok((_, Some(bytes))) => upload.received = Some((hash, bytes)),
-            Ok((assembly, None)) => upload.receiving = Some((hash, assembly)),
+        if *upload.claimed.get_or_insert(hash) != hash {
+            // Parts of one snapshot claiming two hashes.
+            self.upload = None;
+            return Outcome::Refused(player, Rejection::WrongCheckpointHash { tick });
+        }
+        match Assembly::receive(&mut upload.receiving, part, max) {
+            Ok(Some(bytes)) => upload.received = Some(bytes),
+            Ok(None) => {}
             Err(error) => {
                 self.upload = None;
                 return Outcome::Refused(player, Rejection::BadPart { tick, error });
@@ -151,7 +149,8 @@ impl Checkpoints {
         let Some(Upload {
             tick,
             player,
-            received: Some((claimed, _)),
+            claimed: Some(claimed),
+            received: Some(_),
             confirmed: Some(hash),
             ..
         }) = self.upload
@@ -162,7 +161,7 @@ impl Checkpoints {
         if claimed != hash {
             return Outcome::Refused(player, Rejection::WrongCheckpointHash { tick });
         }
-        let (_, bytes) = upload.received.expect("just matched");
+        let bytes = upload.received.expect("just matched");
         let uploader = player;
         self.kept.push_back(Checkpoint {
             tick,

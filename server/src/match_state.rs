@@ -558,14 +558,14 @@ impl Match {
         if self.desync != Some(tick) {
             return vec![reject(player, Rejection::NoDumpRequested { tick })];
         }
-        let max = self.config.max_snapshot_bytes;
-        let step = match self.dump_uploads.remove(&player) {
-            Some(mut assembly) => assembly.push(part).map(|done| (assembly, done)),
-            None => Assembly::start(part, max),
-        };
-        match step {
-            Ok((_, Some(bytes))) => drop(self.dumps.insert(player, bytes)),
-            Ok((assembly, None)) => drop(self.dump_uploads.insert(player, assembly)),
+        let mut slot = self.dump_uploads.remove(&player);
+        let received = Assembly::receive(&mut slot, part, self.config.max_snapshot_bytes);
+        if let Some(assembly) = slot {
+            self.dump_uploads.insert(player, assembly);
+        }
+        match received {
+            Ok(Some(bytes)) => drop(self.dumps.insert(player, bytes)),
+            Ok(None) => {}
             Err(error) => return vec![reject(player, Rejection::BadPart { tick, error })],
         }
         Vec::new()
