@@ -11,20 +11,21 @@ use springlock::net::Force;
 use springlock::sim::{Fixed, Simulation, Vec3};
 use std::time::Instant;
 
-const SETTINGS: Settings = Settings {
-    seed: 5,
-    ships: 8,
-    tick_rate: 30,
-};
+const SETTINGS: Settings = Settings { seed: 5, ships: 8 };
+const TICK_RATE: u16 = 30;
 
 fn build(settings: &[u8]) -> Simulation<Fixed> {
     let settings = Settings::from_bytes(settings).expect("the bench's settings");
-    arena::build(&settings).expect("the demo arena").sim
+    arena::build(&settings, TICK_RATE)
+        .expect("the demo arena")
+        .sim
 }
 
 /// Every tick, a push on each of this player's ship's thrusters, turning slowly.
 fn thrust() -> InputFn {
-    let ships = arena::build(&SETTINGS).expect("the demo arena").ships;
+    let ships = arena::build(&SETTINGS, TICK_RATE)
+        .expect("the demo arena")
+        .ships;
     Box::new(move |_world, player, tick| {
         let ship = &ships[usize::from(player.0) % ships.len()];
         let phase = (tick / 60 % 4) as i32;
@@ -40,10 +41,10 @@ fn thrust() -> InputFn {
     })
 }
 
-fn run(minutes: u32, checkpoint_every: u32) {
+fn run(minutes: u64, checkpoint_every: u64) {
     let options = Options {
         seed: 1,
-        tick_rate: SETTINGS.tick_rate,
+        tick_rate: TICK_RATE,
         // Seven start the match; the eighth joins late.
         players: SETTINGS.ships - 1,
         checkpoint_every,
@@ -53,7 +54,7 @@ fn run(minutes: u32, checkpoint_every: u32) {
     for _ in 0..SETTINGS.ships - 1 {
         h.add_peer(thrust());
     }
-    let ticks = minutes * 60 * u32::from(SETTINGS.tick_rate);
+    let ticks = minutes * 60 * u64::from(TICK_RATE);
     let started = Instant::now();
     h.run_until_tick(ticks);
     let held = h.relay_held();

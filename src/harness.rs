@@ -35,11 +35,11 @@
 use rand_xoshiro::SplitMix64;
 use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 use springlock_net::{
-    ClientMsg, Event, Force, JoinRequest, Lockstep, MemoryRelay, MemoryTransport, PlayerId,
-    ServerMsg, Session, Tick, Token,
+    ClientMsg, Comparison, Event, Force, JoinRequest, Lockstep, MemoryRelay, MemoryTransport,
+    PlayerId, ServerMsg, Session, Tick, Token,
 };
-use springlock_server::{Held, Match, MatchConfig, Out, Record, To};
-use springlock_sim::{Difference, Fixed, NodeId, Scalar, Simulation, Snapshot, Vec3, World};
+use springlock_server::{DelayPolicy, Held, Match, MatchConfig, Out, Record, To};
+use springlock_sim::{Fixed, NodeId, Scalar, Simulation, Snapshot, Vec3, World};
 use std::collections::{BTreeMap, VecDeque};
 use std::time::Duration;
 
@@ -73,14 +73,15 @@ pub struct Options {
     pub seed: u64,
     /// Ticks per second.
     pub tick_rate: u16,
-    /// Input delay, in ticks.
-    pub input_delay: u16,
+    /// How the relay chooses the input delay (by default as the server does: from the
+    /// peers' measured round trips).
+    pub input_delay: DelayPolicy,
     /// Players whose joining starts the match (the match has at least this many slots).
     pub players: u8,
     /// The link every new peer gets.
     pub link: Link,
     /// Ticks between the relay's checkpoints (0: none).
-    pub checkpoint_every: u32,
+    pub checkpoint_every: u64,
 }
 
 impl Default for Options {
@@ -88,7 +89,7 @@ impl Default for Options {
         Self {
             seed: 0,
             tick_rate: 50,
-            input_delay: 3,
+            input_delay: DelayPolicy::default(),
             players: 2,
             link: Link::default(),
             checkpoint_every: 300,
@@ -98,7 +99,7 @@ impl Default for Options {
 
 /// Decides a peer's input for a tick (the third argument) from its own world, as a player
 /// would; called once for every tick the peer owes an input for.
-pub type InputFn = Box<dyn FnMut(&World<Fixed>, PlayerId, u32) -> Vec<Force>>;
+pub type InputFn = Box<dyn FnMut(&World<Fixed>, PlayerId, u64) -> Vec<Force>>;
 /// Builds a peer's simulation from the match settings.
 pub type BuildFn = fn(&[u8]) -> Simulation<Fixed>;
 
@@ -151,7 +152,7 @@ impl Harness {
             input_delay: options.input_delay,
             start_players: options.players,
             max_players: options.players.max(8),
-            rejoin_grace: u32::MAX / 2,
+            rejoin_grace: u64::MAX / 2,
             checkpoint_every: options.checkpoint_every,
             ..MatchConfig::default()
         };
@@ -228,13 +229,16 @@ impl Harness {
         self.connect(peer, Some(player));
     }
 
-    /// Nudges `node`'s velocity by one ulp at the end of the step of frame `tick` on `peer`.
-    pub fn perturb(&mut self, peer: usize, tick: u32, node: NodeId) {
-        if let Some((lockstep, _)) = &mut self.peers[peer].live {
-            let nudge = springlock_sim::Perturb {
-                tick: u64::from(tick),
-                node,
+    /// Nudges `node`'s velocity by one ulp at the end of the step of frame `tick` on `peer`:
+    /// a subtly broken build. Every other live peer gets the same effect, never firing, so
+    /// that all run the same pipeline and a desync report can name the effect.
+    pub fn perturb(&mut self, peer: usize, tick: u64, node: NodeId) {
+        for (i, p) in self.peers.iter_mut().enumerate() {
+            let Some((lockstep, _)) = &mut p.live else {
+                continue;
             };
+            let tick = Tick(if i == peer { tick } else { u64::MAX });
+            let nudge = springlock_sim::Perturb { tick, node };
             lockstep
                 .sim_mut()
                 .push_effect(Box::new(nudge))
@@ -258,10 +262,9 @@ impl Harness {
     }
 
     /// Runs until every live peer has applied `tick` frames (or the clock passes a bound).
-    pub fn run_until_tick(&mut self, tick: u32) {
-        let limit = self.now_ms
-            + 1000 * u64::from(tick) / u64::from(self.options.tick_rate.max(1)) * 4
-            + 60_000;
+    pub fn run_until_tick(&mut self, tick: u64) {
+        let limit =
+            self.now_ms + 1000 * tick / u64::from(self.options.tick_rate.max(1)) * 4 + 60_000;
         while self.now_ms < limit
             && self
                 .peers
@@ -304,7 +307,7 @@ impl Harness {
         self.peers[peer].player
     }
     /// Ticks a peer has applied (0 while crashed).
-    pub fn tick_of(&self, peer: usize) -> u32 {
+    pub fn tick_of(&self, peer: usize) -> u64 {
         self.peers[peer]
             .live
             .as_ref()
@@ -328,21 +331,30 @@ impl Harness {
                 .all(|(t, h)| first.get(t).is_none_or(|x| x == h))
         }) && self.peers.iter().all(|p| !p.hashes.is_empty())
     }
-    /// The first difference between the two dumps the relay holds for a desynced `tick`.
-    pub fn dump_diff(&self, tick: Tick) -> Option<Difference> {
+    /// Where the first two dumps the relay holds for a desynced `tick` differ.
+    pub fn dump_diff(&self, tick: Tick) -> Option<Comparison> {
         let dumps: Vec<&[u8]> = self
             .match_state
             .dumps(tick)
             .map(|(_, bytes)| bytes)
             .collect();
         match &dumps[..] {
-            [a, b, ..] => springlock_net::diff_dumps(a, b).ok().flatten(),
+            [a, b, ..] => springlock_net::diff_dumps(a, b).ok(),
             _ => None,
         }
+    }
+    /// What the relay recorded for the replay, in order.
+    pub fn records(&self) -> &[Record] {
+        &self.records
+    }
+    /// The input delay the relay has set for the frame of `tick` (as far as announced).
+    pub fn input_delay(&self, tick: Tick) -> u16 {
+        self.match_state.input_delay(tick)
     }
 
     /// Joins (or rejoins) the relay as peer `index`; panics if the relay refuses.
     fn connect(&mut self, index: usize, rejoin: Option<PlayerId>) {
+        self.match_state.set_now(Duration::from_millis(self.now_ms));
         let name = self.peers[index].name.clone();
         let (player, out) = match self.match_state.join(name.clone(), rejoin) {
             Ok(admitted) => admitted,
@@ -363,8 +375,7 @@ impl Harness {
             settings: self.settings.clone(),
             rejoin,
         };
-        let session = Session::join(Box::new(transport), request, Duration::from_secs(1))
-            .expect("the welcome is queued");
+        let session = Session::join(Box::new(transport), request, Duration::from_secs(1));
         relay.drain();
         let p = &mut self.peers[index];
         p.player = player;
@@ -443,6 +454,7 @@ impl Harness {
     fn step_to(&mut self, now: u64) {
         self.now_ms = now;
         self.busy = false;
+        self.match_state.set_now(Duration::from_millis(now));
         let due = self.now_ms * u64::from(self.options.tick_rate) / 1000;
         while self.ticks_emitted < due {
             self.ticks_emitted += 1;

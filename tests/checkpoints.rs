@@ -18,7 +18,7 @@ fn build(_: &[u8]) -> Simulation<Fixed> {
 /// A push every few ticks, different per player, so the world keeps moving.
 fn pusher() -> InputFn {
     Box::new(|_world, player, tick| {
-        if (tick + u32::from(player.0)) % 7 != 0 {
+        if (tick + u64::from(player.0)) % 7 != 0 {
             return Vec::new();
         }
         let node = NodeId(u32::from(player.0) % 8);
@@ -27,7 +27,7 @@ fn pusher() -> InputFn {
     })
 }
 
-fn options(players: u8, checkpoint_every: u32) -> Options {
+fn options(players: u8, checkpoint_every: u64) -> Options {
     Options {
         seed: 7,
         tick_rate: 30,
@@ -48,8 +48,8 @@ fn restored_checkpoint(h: &Harness, peer: usize) -> Option<Tick> {
 
 #[test]
 fn a_two_hour_match_holds_one_interval_of_frames_and_a_late_joiner_starts_from_a_checkpoint() {
-    const TWO_HOURS: u32 = 2 * 3600 * 30;
-    const EVERY: u32 = 300;
+    const TWO_HOURS: u64 = 2 * 3600 * 30;
+    const EVERY: u64 = 300;
     let mut h = Harness::new(options(2, EVERY), vec![], build);
     h.add_peer(pusher());
     h.add_peer(pusher());

@@ -32,7 +32,7 @@ fn the_quoted_demo_hashes_are_what_the_engine_computes() {
             other => panic!("the README quotes an unknown scene {other}"),
         };
         let mut s = build(Pipeline::standard).unwrap();
-        s.run_to(tick);
+        s.run_to(springlock_sim::Tick(tick));
         assert_eq!(
             format!("{:016x}", s.sim.state_hash()),
             hash,

@@ -2,7 +2,7 @@
 //! late joins, and a perturbed or differently built peer is caught at once.
 
 use springlock::harness::{BuildFn, Harness, InputFn, Link, Options};
-use springlock::net::{Force, Tick};
+use springlock::net::{Event, Force, PlayerId, Tick};
 use springlock::sim::{
     Collisions, Destruction, ExplicitEuler, Fixed, Lattice, NodeId, Pipeline, Scalar, Simulation,
     SpringParams, Vec3, World,
@@ -159,8 +159,35 @@ fn a_late_joiner_catches_up_and_agrees() {
     assert!(h.desyncs().is_empty() && h.all_agree());
 }
 
+/// What a desync report names: the tick, the minority side, the node, the field, the effect.
+type Named = (Tick, Vec<PlayerId>, Option<NodeId>, String, String);
+
+/// A peer's desync reports, as what they name.
+fn reports(h: &Harness, peer: usize) -> Vec<Named> {
+    let events = h.events(peer).iter();
+    let reports = events.filter_map(|e| match e {
+        Event::DesyncReport(r) => Some(r),
+        _ => None,
+    });
+    reports
+        .map(|r| {
+            let c = r.comparison.as_ref().expect("both dumps are readable");
+            let state = c.state.as_ref().expect("the states differ");
+            let effect = c.effect.as_ref().expect("the steps differ").to_string();
+            let side = r.desync.groups[1].clone();
+            (
+                r.desync.tick,
+                side,
+                state.node,
+                state.field.to_owned(),
+                effect,
+            )
+        })
+        .collect()
+}
+
 #[test]
-fn a_perturbed_peer_is_reported_at_that_tick_and_the_dump_diff_names_the_node() {
+fn a_perturbed_peer_is_reported_to_every_peer_with_the_node_the_field_and_the_effect() {
     let mut h = harness(4, 6);
     h.run_until_tick(100);
     let victim = NodeId(13);
@@ -168,8 +195,37 @@ fn a_perturbed_peer_is_reported_at_that_tick_and_the_dump_diff_names_the_node() 
     h.run_until_tick(300);
     let desyncs = h.desyncs();
     assert_eq!(desyncs, vec![(Tick(250), vec![h.player(3)])]);
+    let expected = (
+        Tick(250),
+        vec![h.player(3)],
+        Some(victim),
+        "vel.x".to_owned(),
+        "effect 6 `perturb` diverged".to_owned(),
+    );
+    for peer in 0..4 {
+        assert_eq!(reports(&h, peer), vec![expected.clone()], "peer {peer}");
+    }
     let diff = h.dump_diff(Tick(250)).expect("both dumps arrived");
-    assert_eq!((diff.node, diff.field), (Some(victim), "vel.x"), "{diff}");
+    assert_eq!(diff.state.and_then(|d| d.node), Some(victim));
+}
+
+#[test]
+fn a_desync_found_200_ticks_late_is_still_reported_from_the_leaders_history() {
+    let mut h = harness(4, 12);
+    h.run_until_tick(240);
+    h.perturb(3, 250, NodeId(7));
+    // Peer 2 goes silent for 5 s (250 ticks): tick 250's verdict waits for its hash.
+    h.partition(2, 5000);
+    h.run_ms(5000);
+    let lead = h.tick_of(0);
+    assert!(lead >= 450, "the others ran on: {lead}");
+    h.run_until_tick(lead + 100);
+    assert_eq!(h.desyncs(), vec![(Tick(250), vec![h.player(3)])]);
+    for peer in 0..4 {
+        let got = reports(&h, peer);
+        assert_eq!(got.len(), 1, "peer {peer}: {got:?}");
+        assert_eq!(got[0].2, Some(NodeId(7)), "peer {peer}");
+    }
 }
 
 #[test]

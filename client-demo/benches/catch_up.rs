@@ -11,16 +11,12 @@ use springlock_net::{
 };
 use std::time::{Duration, Instant};
 
-const TICKS: u32 = 3000;
+const TICKS: u64 = 3000;
 
 fn main() {
-    let settings = Settings {
-        seed: 7,
-        ships: 4,
-        tick_rate: 60,
-    };
+    let settings = Settings { seed: 7, ships: 4 };
     // Record a match: bots decide on a local world, exactly as peers would.
-    let mut a = arena::build(&settings).unwrap();
+    let mut a = arena::build(&settings, 60).unwrap();
     let mut bots: Vec<Bot> = (0..4)
         .map(|p| Bot::new(BotKind::Chaser, settings.seed, p))
         .collect();
@@ -53,7 +49,7 @@ fn main() {
             inputs,
         });
     }
-    let per = |d: Duration| d.as_secs_f64() * 1e6 / f64::from(TICKS);
+    let per = |d: Duration| d.as_secs_f64() * 1e6 / TICKS as f64;
     let nodes = a.sim.world().nodes().len();
 
     // Catch up: a fresh peer receives every frame at once.
@@ -77,15 +73,15 @@ fn main() {
         settings: vec![],
         rejoin: None,
     };
-    let session = Session::join(Box::new(transport), request, Duration::from_secs(1)).unwrap();
-    let mut lockstep = Lockstep::new(session, arena::build(&settings).unwrap().sim);
+    let session = Session::join(Box::new(transport), request, Duration::from_secs(1));
+    let mut lockstep = Lockstep::new(session, arena::build(&settings, 60).unwrap().sim);
     let start = Instant::now();
     while lockstep.next_tick().0 < TICKS {
         lockstep.update(usize::MAX);
         relay.drain();
     }
     let catch_up = start.elapsed().as_secs_f64();
-    let rate = f64::from(TICKS) / catch_up;
+    let rate = TICKS as f64 / catch_up;
     println!("demo arena: {nodes} nodes, 4 ships, bots pushing every tick");
     println!(
         "step {:.1} us, hash {:.1} us, snapshot for the dump history {:.1} us per tick",

@@ -18,8 +18,6 @@ pub struct Settings {
     pub seed: u64,
     /// Ships, one per player slot.
     pub ships: u8,
-    /// Ticks per second (the world's time step is its inverse).
-    pub tick_rate: u16,
 }
 
 impl Settings {
@@ -31,10 +29,7 @@ impl Settings {
     pub fn from_bytes(bytes: &[u8]) -> anyhow::Result<Self> {
         let (s, _): (Self, usize) =
             bincode::serde::decode_from_slice(bytes, bincode::config::standard())?;
-        anyhow::ensure!(
-            s.ships > 0 && s.ships <= 16 && s.tick_rate > 0,
-            "settings out of range: {s:?}"
-        );
+        anyhow::ensure!(s.ships > 0 && s.ships <= 16, "settings out of range: {s:?}");
         Ok(s)
     }
 }
@@ -68,9 +63,11 @@ fn fx(n: i32) -> Fixed {
     Fixed::from_int(n)
 }
 
-/// Builds the arena of `settings`.
-pub fn build(settings: &Settings) -> anyhow::Result<Arena> {
-    let mut world = World::new(Fixed::from_ratio(1, i64::from(settings.tick_rate)))?;
+/// Builds the arena of `settings`, stepping `1 / tick_rate` seconds per tick: the relay's
+/// tick rate, so that the world keeps time with the clock.
+pub fn build(settings: &Settings, tick_rate: u16) -> anyhow::Result<Arena> {
+    anyhow::ensure!(tick_rate > 0, "a tick rate of 0");
+    let mut world = World::new(Fixed::from_ratio(1, i64::from(tick_rate)))?;
     let half = Fixed::from_ratio(1, 2);
     let quarter = Fixed::from_ratio(1, 4);
     let hull_springs = SpringParams::new(fx(60), fx(1)).breaking_at(Fixed::from_ratio(7, 5));

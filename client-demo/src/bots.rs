@@ -47,7 +47,7 @@ impl Bot {
         let Some(here) = centre(world, &ships[me].nodes) else {
             return Vec::new();
         };
-        if world.tick().is_multiple_of(30) || self.goal == [0.0; 3] {
+        if world.tick().0.is_multiple_of(30) || self.goal == [0.0; 3] {
             self.goal = match self.kind {
                 BotKind::Chaser => ships
                     .iter()

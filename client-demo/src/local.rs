@@ -17,7 +17,7 @@ pub struct LocalOptions {
     /// Bot peers.
     pub peers: u8,
     /// Ticks to play.
-    pub ticks: u32,
+    pub ticks: u64,
     /// Ticks per second.
     pub tick_rate: u16,
     /// The arena's seed.
@@ -25,13 +25,15 @@ pub struct LocalOptions {
     /// Where the relay writes the match's replay.
     pub replay_dir: Option<PathBuf>,
     /// Peer (slot order of start) to corrupt at a tick, for the desync demonstration.
-    pub corrupt: Option<(u8, u32)>,
+    pub corrupt: Option<(u8, u64)>,
     /// Peer that drops and rejoins at a tick.
-    pub drop: Option<(u8, u32)>,
+    pub drop: Option<(u8, u64)>,
     /// Peer that joins only once the match has reached this tick.
-    pub late: Option<(u8, u32)>,
+    pub late: Option<(u8, u64)>,
     /// Where the first peer writes PNG images, and how many ticks apart.
-    pub render: Option<(PathBuf, u32)>,
+    pub render: Option<(PathBuf, u64)>,
+    /// Where the first peer writes both sides' dumps of a desync.
+    pub dump_dir: Option<PathBuf>,
     /// Set to make every peer leave (Ctrl-C).
     pub stop: Arc<AtomicBool>,
 }
@@ -50,8 +52,8 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
     config.matches = MatchConfig {
         tick_rate: o.tick_rate,
         start_players: starters.max(1),
-        tick_limit: Some(o.ticks + 5 * u32::from(o.tick_rate)),
-        rejoin_grace: 10 * u32::from(o.tick_rate),
+        tick_limit: Some(o.ticks + 5 * u64::from(o.tick_rate)),
+        rejoin_grace: 10 * u64::from(o.tick_rate),
         ..MatchConfig::default()
     };
     config.replay_dir = o.replay_dir.clone();
@@ -71,7 +73,6 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
     let settings = Settings {
         seed: o.seed,
         ships: o.peers,
-        tick_rate: o.tick_rate,
     };
     let status = Arc::new(Mutex::new(Status::default()));
     let stop = o.stop.clone();
@@ -91,6 +92,7 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
             corrupt_at: o.corrupt.filter(|c| c.0 == i).map(|c| c.1),
             drop_at: o.drop.filter(|d| d.0 == i).map(|d| d.1),
             render: o.render.clone().filter(|_| i == 0),
+            dump_dir: o.dump_dir.clone().filter(|_| i == 0),
         };
         let late = o.late.filter(|l| l.0 == i).map(|l| l.1);
         let (status, stop) = (status.clone(), stop.clone());

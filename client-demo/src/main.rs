@@ -31,7 +31,7 @@ struct Local {
     peers: u8,
     /// Ticks to play.
     #[arg(long, default_value_t = 2000)]
-    ticks: u32,
+    ticks: u64,
     /// Ticks per second.
     #[arg(long, default_value_t = 60, value_parser = clap::value_parser!(u16).range(1..=1000))]
     tick_rate: u16,
@@ -46,10 +46,14 @@ struct Local {
     render: Option<PathBuf>,
     /// Ticks between images.
     #[arg(long, default_value_t = 20)]
-    render_every: u32,
+    render_every: u64,
     /// Corrupt peer P at tick T (one node nudged by one ulp): `P:T`.
     #[arg(long, value_parser = peer_tick)]
-    corrupt: Option<(u8, u32)>,
+    corrupt: Option<(u8, u64)>,
+    /// Write both sides' dumps of a desync into this folder (`client-demo diff A B` reads
+    /// them).
+    #[arg(long)]
+    dump_dir: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -71,7 +75,7 @@ enum Mode {
         bot: BotKind,
         /// Ticks to play.
         #[arg(long, default_value_t = 2000)]
-        ticks: u32,
+        ticks: u64,
         /// Ships and seed if this join creates the match.
         #[arg(long, default_value_t = 4)]
         ships: u8,
@@ -93,7 +97,7 @@ enum Mode {
     },
 }
 
-fn peer_tick(s: &str) -> Result<(u8, u32), String> {
+fn peer_tick(s: &str) -> Result<(u8, u64), String> {
     let (p, t) = s.split_once(':').ok_or("expected PEER:TICK")?;
     Ok((
         p.parse().map_err(|e| format!("{e}"))?,
@@ -131,14 +135,11 @@ fn main() -> anyhow::Result<()> {
                 token,
                 bot,
                 ticks,
-                settings: Settings {
-                    seed,
-                    ships,
-                    tick_rate: 60,
-                },
+                settings: Settings { seed, ships },
                 corrupt_at: None,
                 drop_at: None,
                 render: None,
+                dump_dir: None,
             };
             let report = peer::run(options, None, stop)?;
             if cli.json {
@@ -153,14 +154,15 @@ fn main() -> anyhow::Result<()> {
         }
         Some(Mode::Replay { file }) => verify_replay(&file, cli.json),
         Some(Mode::Diff { a, b }) => {
-            let d = springlock_net::diff_dumps(&std::fs::read(&a)?, &std::fs::read(&b)?)?;
-            match (&d, cli.json) {
-                (_, true) => println!(
+            let c = springlock_net::diff_dumps(&std::fs::read(&a)?, &std::fs::read(&b)?)?;
+            if cli.json {
+                let state = c.state.as_ref();
+                println!(
                     "{}",
-                    serde_json::json!({"mode": "diff", "difference": d.as_ref().map(|d| d.to_string()), "node": d.as_ref().and_then(|d| d.node).map(|n| n.0)})
-                ),
-                (Some(d), false) => println!("first difference: {d}"),
-                (None, false) => println!("the dumps are identical"),
+                    serde_json::json!({"mode": "diff", "difference": state.map(|d| d.to_string()), "node": state.and_then(|d| d.node).map(|n| n.0), "effect": c.effect.as_ref().map(|e| e.to_string())})
+                );
+            } else {
+                println!("{c}");
             }
             Ok(())
         }
@@ -184,6 +186,7 @@ fn run_local(l: Local, json: bool) -> anyhow::Result<()> {
         drop: None,
         late: None,
         render: l.render.map(|dir| (dir, l.render_every)),
+        dump_dir: l.dump_dir,
         stop: Arc::new(AtomicBool::new(false)),
     };
     ctrlc_flag(options.stop.clone())?;
@@ -200,7 +203,7 @@ fn run_local(l: Local, json: bool) -> anyhow::Result<()> {
             return;
         }
         last = Instant::now();
-        let ticks: Vec<u32> = status.peers.values().map(|p| p.next_tick.0).collect();
+        let ticks: Vec<u64> = status.peers.values().map(|p| p.next_tick.0).collect();
         let agree = match local::agreement(status) {
             Some((tick, true)) => format!("all hashes agree at {tick}"),
             Some((tick, false)) => format!("HASHES DIFFER at {tick}"),
@@ -232,7 +235,7 @@ fn run_local(l: Local, json: bool) -> anyhow::Result<()> {
                 "all_hashes_equal": all_equal,
                 "desyncs": reports.iter().flat_map(|r| r.desyncs.clone()).collect::<std::collections::BTreeSet<_>>(),
                 "diff": reports.iter().find_map(|r| r.diff.clone()),
-                "bytes_per_tick": reports.iter().map(|r| (r.player.to_string(), (r.bytes.0 as f64 / f64::from(ticks), r.bytes.1 as f64 / f64::from(ticks)))).collect::<std::collections::BTreeMap<_, _>>(),
+                "bytes_per_tick": reports.iter().map(|r| (r.player.to_string(), (r.bytes.0 as f64 / ticks as f64, r.bytes.1 as f64 / ticks as f64))).collect::<std::collections::BTreeMap<_, _>>(),
                 "peers": reports,
             })
         );
@@ -244,8 +247,8 @@ fn run_local(l: Local, json: bool) -> anyhow::Result<()> {
                 r.player,
                 r.final_tick,
                 r.final_hash,
-                r.bytes.0 as f64 / f64::from(r.final_tick.max(1)),
-                r.bytes.1 as f64 / f64::from(r.final_tick.max(1)),
+                r.bytes.0 as f64 / r.final_tick.max(1) as f64,
+                r.bytes.1 as f64 / r.final_tick.max(1) as f64,
                 r.desyncs
             );
         }

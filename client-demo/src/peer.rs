@@ -5,9 +5,11 @@ use crate::arena::{self, Settings};
 use crate::bots::{Bot, BotKind};
 use serde::Serialize;
 use springlock_net::{
-    Event, JoinRequest, Lockstep, PlayerId, Session, TcpTransport, Tick, Token, diff_dumps,
+    DesyncReport, Event, JoinRequest, Lockstep, PlayerId, Session, TcpTransport, Tick, Token,
 };
 use std::collections::BTreeMap;
+use std::net::ToSocketAddrs;
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -24,15 +26,17 @@ pub struct PeerOptions {
     /// How the bot flies.
     pub bot: BotKind,
     /// Leave once this many ticks are applied.
-    pub ticks: u32,
+    pub ticks: u64,
     /// Settings to create the match with (ignored when joining an existing match).
     pub settings: Settings,
     /// Nudge one node by one ulp at the end of this tick's step (a deliberately broken peer).
-    pub corrupt_at: Option<u32>,
+    pub corrupt_at: Option<u64>,
     /// Drop the connection once at this tick, then rejoin.
-    pub drop_at: Option<u32>,
+    pub drop_at: Option<u64>,
     /// Write a PNG of the arena into this folder every this many ticks.
-    pub render: Option<(std::path::PathBuf, u32)>,
+    pub render: Option<(PathBuf, u64)>,
+    /// Write both sides' dumps of a desync into this folder, for `client-demo diff`.
+    pub dump_dir: Option<PathBuf>,
 }
 
 /// What a peer saw, for the summary and `--json`.
@@ -41,24 +45,28 @@ pub struct PeerReport {
     /// Its slot.
     pub player: u8,
     /// Ticks applied.
-    pub final_tick: u32,
+    pub final_tick: u64,
     /// Hash after the last applied tick, hex.
     pub final_hash: String,
     /// `(tick, players)` of each desync announced.
-    pub desyncs: Vec<(u32, Vec<u8>)>,
-    /// The first difference between the dumps of a desynced tick, if both arrived.
+    pub desyncs: Vec<(u64, Vec<u8>)>,
+    /// The desync's report: where the two sides' dumps first differ, if both arrived.
     pub diff: Option<String>,
-    /// The node the diff names.
+    /// The node the report names.
     pub diff_node: Option<u32>,
+    /// The step's first effect whose output differed, as the report names it.
+    pub diff_effect: Option<String>,
+    /// The dump files written, if `dump_dir` was given.
+    pub dump_files: Vec<PathBuf>,
     /// Bytes sent and received.
     pub bytes: (u64, u64),
     /// The tick it was caught up at (0 if it never had to catch up), and the seconds that
     /// took from the welcome.
-    pub catch_up: (u32, f64),
+    pub catch_up: (u64, f64),
     /// The checkpoint it joined from, if the relay had one.
-    pub checkpoint: Option<u32>,
+    pub checkpoint: Option<u64>,
     /// The tick this peer was deliberately corrupted at, if it was.
-    pub corrupted_at: Option<u32>,
+    pub corrupted_at: Option<u64>,
     /// The node it nudged.
     pub corrupted_node: Option<u32>,
     /// Times the connection was re-established.
@@ -85,31 +93,75 @@ pub struct PeerStatus {
     pub hashes: BTreeMap<Tick, u64>,
 }
 
+/// Starts joining: returns at once, the welcome comes as an event.
 fn join(o: &PeerOptions, rejoin: Option<PlayerId>) -> anyhow::Result<Session> {
-    let transport = Box::new(TcpTransport::connect(&o.server)?);
+    let addr = o.server.to_socket_addrs()?.next();
+    let addr = addr.ok_or_else(|| anyhow::anyhow!("{} names no address", o.server))?;
+    let transport = Box::new(TcpTransport::connect(addr)?);
     let request = JoinRequest {
         match_id: o.match_id.clone(),
         token: o.token.clone(),
         settings: o.settings.to_bytes(),
         rejoin,
     };
-    Ok(Session::join(transport, request, Duration::from_secs(5))?)
+    Ok(Session::join(transport, request, Duration::from_secs(5)))
 }
 
-/// Rejoins with exponential backoff (25 ms doubling to 1.6 s) for up to `within`.
-fn rejoin(o: &PeerOptions, player: PlayerId, within: Duration) -> anyhow::Result<Session> {
-    let start = Instant::now();
-    let mut wait = Duration::from_millis(25);
+/// Polls a joining session until it is welcomed: the demo's loop before the world exists.
+fn welcomed(mut session: Session) -> anyhow::Result<Session> {
     loop {
-        match join(o, Some(player)) {
-            Ok(s) => return Ok(s),
-            Err(e) if start.elapsed() + wait > within => return Err(e.context("rejoin gave up")),
-            Err(_) => {
-                std::thread::sleep(wait);
-                wait = (wait * 2).min(Duration::from_millis(1600));
+        for event in session.poll() {
+            match event {
+                Event::Welcome(_) => return Ok(session),
+                Event::Refused(r) => anyhow::bail!("refused: {r}"),
+                Event::Disconnected(d) => anyhow::bail!("{d}"),
+                _ => {}
             }
         }
+        std::thread::sleep(Duration::from_millis(1));
     }
+}
+
+/// Rejoining after a drop, with exponential backoff (25 ms doubling to 1.6 s) for 10 s.
+struct Rejoin {
+    since: Instant,
+    wait: Duration,
+    next_try: Instant,
+}
+
+impl Rejoin {
+    const WITHIN: Duration = Duration::from_secs(10);
+
+    fn start() -> Self {
+        let now = Instant::now();
+        let wait = Duration::from_millis(25);
+        Self {
+            since: now,
+            wait,
+            next_try: now,
+        }
+    }
+
+    /// The attempt failed: when to try again, unless it is time to give up.
+    fn failed(&mut self) -> anyhow::Result<()> {
+        anyhow::ensure!(self.since.elapsed() < Self::WITHIN, "rejoin gave up");
+        self.next_try = Instant::now() + self.wait;
+        self.wait = (self.wait * 2).min(Duration::from_millis(1600));
+        Ok(())
+    }
+}
+
+/// Writes a desync's dumps into `dir`, one file per player.
+fn write_dumps(dir: &std::path::Path, report: &DesyncReport) -> anyhow::Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir)?;
+    let mut files = Vec::new();
+    for (player, bytes) in &report.dumps {
+        let tick = report.desync.tick.0;
+        let path = dir.join(format!("dump-tick-{tick}-player-{}.bin", player.0));
+        std::fs::write(&path, bytes)?;
+        files.push(path);
+    }
+    Ok(files)
 }
 
 /// Plays until `o.ticks` are applied, the match ends, or `stop` is set.
@@ -118,33 +170,39 @@ pub fn run(
     status: Option<Arc<Mutex<Status>>>,
     stop: Arc<AtomicBool>,
 ) -> anyhow::Result<PeerReport> {
-    let session = join(&o, None)?;
-    let player = session.player();
-    let settings = Settings::from_bytes(&session.welcome().settings)?;
-    let mut arena = arena::build(&settings)?;
+    let session = welcomed(join(&o, None)?)?;
+    let welcome = session.welcome().expect("welcomed").clone();
+    let player = welcome.player;
+    let settings = Settings::from_bytes(&welcome.settings)?;
+    let mut arena = arena::build(&settings, welcome.tick_rate)?;
     if let Some(tick) = o.corrupt_at {
         // During the step applying frame T, the world's tick is still T.
         let node = arena.ships[0].nodes[3];
         arena.sim.push_effect(Box::new(springlock_sim::Perturb {
-            tick: u64::from(tick),
+            tick: Tick(tick),
             node,
         }))?;
     }
     let mut bot = Bot::new(o.bot, settings.seed, player.0);
-    let checkpoint = session.welcome().checkpoint.map(|t| t.0);
     let mut lockstep = Lockstep::new(session, arena.sim);
     let mut report = PeerReport {
         player: player.0,
         corrupted_at: o.corrupt_at,
-        checkpoint,
+        checkpoint: welcome.checkpoint.map(|t| t.0),
         corrupted_node: o.corrupt_at.map(|_| arena.ships[0].nodes[3].0),
         ..PeerReport::default()
     };
-    let mut dumps: BTreeMap<Tick, Vec<(PlayerId, Vec<u8>)>> = BTreeMap::new();
     let mut dropped = false;
+    let mut rejoin: Option<Rejoin> = None;
     let catch_up_start = Instant::now();
     let mut caught_up = !lockstep.catching_up();
     while !stop.load(Ordering::Relaxed) {
+        if let Some(r) = &rejoin
+            && lockstep.session().is_closed()
+            && Instant::now() >= r.next_try
+        {
+            lockstep.replace_session(join(&o, Some(player))?);
+        }
         let before = lockstep.next_tick();
         // Never step past the last tick, even when several frames arrive at once.
         let budget = o.ticks.saturating_sub(before.0).min(10_000) as usize;
@@ -157,29 +215,32 @@ pub fn run(
         let mut ended = false;
         for event in events {
             match event {
+                Event::Welcome(_) => rejoin = None,
                 Event::Desync(desync) => {
                     let players = desync.disagreeing().iter().map(|p| p.0).collect();
                     report.desyncs.push((desync.tick.0, players));
-                    lockstep.session_mut().fetch_dumps(desync.tick);
                 }
-                Event::Dump(from, tick, bytes) => {
-                    let got = dumps.entry(tick).or_default();
-                    got.push((from, bytes));
-                    if got.len() == 2 && report.diff.is_none() {
-                        if let Ok(Some(d)) = diff_dumps(&got[0].1, &got[1].1) {
-                            report.diff_node = d.node.map(|n| n.0);
-                            report.diff = Some(d.to_string());
-                        }
-                    } else if got.len() < 2 {
-                        lockstep.session_mut().fetch_dumps(tick);
+                Event::DesyncReport(desync) => {
+                    tracing::info!(player = player.0, "{desync}");
+                    if let Ok(c) = &desync.comparison {
+                        report.diff = c.state.as_ref().map(|d| d.to_string());
+                        report.diff_node = c.state.as_ref().and_then(|d| d.node).map(|n| n.0);
+                        report.diff_effect = c.effect.as_ref().map(|e| e.to_string());
+                    }
+                    if let Some(dir) = &o.dump_dir {
+                        report.dump_files = write_dumps(dir, &desync)?;
                     }
                 }
                 Event::Ended(_) => ended = true,
                 Event::Disconnected(_) | Event::Refused(_) => {
                     tracing::info!(player = player.0, ?event, "disconnected; rejoining");
-                    let session = rejoin(&o, player, Duration::from_secs(10))?;
-                    lockstep.replace_session(session);
-                    report.reconnects += 1;
+                    match &mut rejoin {
+                        None => {
+                            rejoin = Some(Rejoin::start());
+                            report.reconnects += 1;
+                        }
+                        Some(r) => r.failed()?,
+                    }
                 }
                 _ => {}
             }
@@ -191,8 +252,7 @@ pub fn run(
             dropped = true;
             // A network drop: the socket goes away without a goodbye.
             lockstep.session_mut().drop_connection();
-            let session = rejoin(&o, player, Duration::from_secs(10))?;
-            lockstep.replace_session(session);
+            rejoin = Some(Rejoin::start());
             report.reconnects += 1;
             continue;
         }

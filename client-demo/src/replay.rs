@@ -12,7 +12,7 @@ use std::path::Path;
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
 pub struct Mismatch {
     /// The tick.
-    pub tick: u32,
+    pub tick: u64,
     /// Whose hash it was.
     pub player: u8,
     /// The hash in the replay.
@@ -38,7 +38,7 @@ pub struct Verification {
 pub fn verify(path: &Path) -> anyhow::Result<Verification> {
     let replay = Replay::read(path)?;
     let settings = Settings::from_bytes(&replay.header.settings)?;
-    let mut sim = arena::build(&settings)?.sim;
+    let mut sim = arena::build(&settings, replay.header.tick_rate)?.sim;
     let mut recorded: BTreeMap<Tick, Vec<(PlayerId, u64)>> = BTreeMap::new();
     for r in &replay.records {
         if let Record::Hash(t, p, h) = r {

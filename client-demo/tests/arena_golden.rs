@@ -8,12 +8,8 @@ use springlock_sim::{Fixed, Scalar, Vec3};
 
 /// Steps the arena `ticks` times, pushing thruster nodes as a seeded schedule says.
 fn run(ticks: u64) -> (u64, usize) {
-    let settings = Settings {
-        seed: 7,
-        ships: 4,
-        tick_rate: 60,
-    };
-    let mut a = arena::build(&settings).unwrap();
+    let settings = Settings { seed: 7, ships: 4 };
+    let mut a = arena::build(&settings, 60).unwrap();
     let mut rng = SplitMix64::seed_from_u64(99);
     for _ in 0..ticks {
         // Every ship flies at the centre (they start on a ring at x or z = ±12), jittered.

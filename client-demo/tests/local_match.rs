@@ -4,7 +4,7 @@
 use client_demo::local::{self, LocalOptions};
 use client_demo::peer::PeerReport;
 
-fn options(ticks: u32) -> LocalOptions {
+fn options(ticks: u64) -> LocalOptions {
     LocalOptions {
         peers: 4,
         ticks,
@@ -15,11 +15,12 @@ fn options(ticks: u32) -> LocalOptions {
         drop: None,
         late: None,
         render: None,
+        dump_dir: None,
         stop: Default::default(),
     }
 }
 
-fn all_agree(reports: &[PeerReport], ticks: u32) {
+fn all_agree(reports: &[PeerReport], ticks: u64) {
     assert_eq!(reports.len(), 4);
     for r in reports {
         assert_eq!(r.final_tick, ticks, "player {}", r.player);

@@ -11,8 +11,10 @@
 //! it); a game needs none.
 
 mod codec;
+mod dump;
 mod error;
 mod force;
+mod history;
 mod ids;
 mod lockstep;
 mod message;
@@ -22,16 +24,18 @@ mod token;
 mod transport;
 
 pub use codec::{Codec, DEFAULT_MAX_MESSAGE, Traffic, encoded_len};
+pub use dump::{Comparison, DesyncReport, Dump, DumpError, diff_dumps};
 pub use error::Error;
 pub use force::Force;
+pub use history::KEYFRAME_EVERY;
 pub use ids::{NodeId, PlayerId, Tick};
-pub use lockstep::{DEFAULT_HISTORY, InputError, Lockstep, diff_dumps};
+pub use lockstep::{DEFAULT_HISTORY, InputError, Lockstep};
 pub use message::{
     ClientMsg, Desync, EndReason, MAX_HASHES_PER_MESSAGE, MAX_NAME_LEN, PROTOCOL_VERSION, Refusal,
     Rejection, ServerMsg, Welcome,
 };
 pub use parts::{Assembly, MAX_PART, Part, PartError, split};
-pub use session::{Event, JoinRequest, Session, SessionError};
+pub use session::{Disconnect, Event, JoinRequest, Session};
 pub use token::{BadTokenText, Token, TokenError};
 pub use transport::{MemoryRelay, MemoryTransport, TcpTransport, Transport};
 

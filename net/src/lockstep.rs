@@ -6,12 +6,14 @@
 //! one (and checks its hash first), keeps recent snapshots so it can answer the relay's dump
 //! and checkpoint requests, and passes every other event on.
 
-use crate::{Event, Force, PlayerId, Session, Tick};
-use springlock_sim::{Difference, Fixed, Simulation, Snapshot};
-use std::collections::{BTreeMap, VecDeque};
+use crate::history::{Applied, History};
+use crate::{DesyncReport, Dump, Event, Force, PlayerId, Session, Tick};
+use springlock_sim::{Fixed, Simulation, Snapshot, StepTrace};
+use std::collections::BTreeMap;
 
-/// How many past ticks' snapshots are kept for dump requests.
-pub const DEFAULT_HISTORY: usize = 64;
+/// How many past ticks are kept to answer dump and checkpoint requests: longer than a hash
+/// comparison lags behind the fastest peer in any sane match (34 s at 30 Hz).
+pub const DEFAULT_HISTORY: usize = 1024;
 
 /// A session and the simulation it keeps in step.
 pub struct Lockstep {
@@ -19,10 +21,10 @@ pub struct Lockstep {
     sim: Simulation<Fixed>,
     /// Frames received but not yet applied, by tick.
     queued: BTreeMap<Tick, Vec<(PlayerId, Vec<Force>)>>,
-    /// `(tick, hash, snapshot after that tick's frame)`, newest last.
-    history: VecDeque<(Tick, u64, Snapshot<Fixed>)>,
-    history_len: usize,
+    history: History,
     last_hash: Option<(Tick, u64)>,
+    /// Whether the welcome (and so where the match stands) has been seen.
+    welcomed: bool,
     /// The checkpoint to restore before any frame is applied.
     awaiting: Option<Tick>,
     /// The world as built, while a checkpoint may still have to be undone.
@@ -31,13 +33,22 @@ pub struct Lockstep {
     checkpoint_asked: Option<Tick>,
     /// The tick our next input is for; set once we are caught up.
     next_input: Option<Tick>,
+    /// The match's desync, while its dumps arrive; reported once.
+    investigation: Option<Investigation>,
+}
+
+/// A desync whose dumps are being collected.
+struct Investigation {
+    desync: crate::Desync,
+    dumps: BTreeMap<PlayerId, Vec<u8>>,
+    reported: bool,
 }
 
 /// Why [`Lockstep::push_input`] sent nothing.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum InputError {
-    /// Still restoring a checkpoint or re-simulating: the match's present has not been reached,
-    /// so there is no tick to play yet.
+    /// Still joining, restoring a checkpoint or re-simulating: the match's present has not
+    /// been reached, so there is no tick to play yet.
     #[error("catching up: no input is wanted yet")]
     CatchingUp,
     /// This tick's input has been sent; the next is wanted once the next frame is applied.
@@ -47,30 +58,32 @@ pub enum InputError {
 
 impl Lockstep {
     /// Keeps `sim` (built from the match settings, at tick 0) in step with the session's
-    /// frames, from the session's checkpoint if the welcome names one.
+    /// frames, from the session's checkpoint if the welcome names one. The session may still
+    /// be joining (a rejoin builds nothing new): the welcome is then handled when it comes.
     pub fn new(session: Session, sim: Simulation<Fixed>) -> Self {
         let mut lockstep = Self {
             session,
             sim,
             queued: BTreeMap::new(),
-            history: VecDeque::new(),
-            history_len: DEFAULT_HISTORY,
+            history: History::new(DEFAULT_HISTORY),
             last_hash: None,
+            welcomed: false,
             awaiting: None,
             built: None,
             checkpoint_asked: None,
             next_input: None,
+            investigation: None,
         };
-        lockstep.await_checkpoint(lockstep.session.welcome().checkpoint);
+        lockstep.welcome_if_welcomed();
         lockstep
     }
 
-    /// Keeps snapshots of the last `ticks` ticks (at least 1) for dump and checkpoint
-    /// requests, instead of [`DEFAULT_HISTORY`]: fewer for very large worlds, more for peers
-    /// that run far behind the relay.
+    /// Keeps the last `ticks` ticks (at least 1) for dump and checkpoint requests, instead of
+    /// [`DEFAULT_HISTORY`]: more for peers that may run far ahead of the slowest. The frames
+    /// are kept, and a snapshot every [`crate::KEYFRAME_EVERY`] ticks.
     #[must_use]
     pub fn with_history(mut self, ticks: usize) -> Self {
-        self.history_len = ticks.max(1);
+        self.history = History::new(ticks);
         self
     }
 
@@ -82,11 +95,12 @@ impl Lockstep {
     pub fn session_mut(&mut self) -> &mut Session {
         &mut self.session
     }
-    /// Swaps in a new session after a reconnect; frames already applied are skipped, and the
-    /// new welcome's checkpoint is restored if it is ahead of us.
+    /// Swaps in a new session after a reconnect (joining or joined); frames already applied
+    /// are skipped, and the new welcome's checkpoint is restored if it is ahead of us.
     pub fn replace_session(&mut self, session: Session) {
         self.session = session;
-        self.await_checkpoint(self.session.welcome().checkpoint);
+        self.welcomed = false;
+        self.welcome_if_welcomed();
     }
     /// The simulation.
     pub fn sim(&self) -> &Simulation<Fixed> {
@@ -99,12 +113,15 @@ impl Lockstep {
     }
     /// The tick whose frame is applied next.
     pub fn next_tick(&self) -> Tick {
-        Tick(self.sim.world().tick() as u32)
+        self.sim.world().tick()
     }
     /// Whether this peer is still getting to the match's present: restoring a checkpoint or
     /// re-simulating frames older than the welcome.
     pub fn catching_up(&self) -> bool {
-        self.awaiting.is_some() || self.next_tick() < self.session.welcome().next_tick
+        let Some(welcome) = self.session.welcome() else {
+            return true;
+        };
+        self.awaiting.is_some() || self.next_tick() < welcome.next_tick
     }
     /// The hash after the last applied frame.
     pub fn last_hash(&self) -> Option<(Tick, u64)> {
@@ -138,35 +155,37 @@ impl Lockstep {
         Ok(tick)
     }
 
-    /// The latest tick an input is owed for: `input_delay` after the next frame.
+    /// The latest tick an input is owed for: the input delay after the next frame.
     fn last_wanted(&self) -> Option<Tick> {
         if self.catching_up() {
             return None;
         }
-        let delay = u32::from(self.session.welcome().input_delay);
-        Some(self.next_tick().plus(delay))
+        let next = self.next_tick();
+        Some(next.plus(u64::from(self.session.input_delay(next))))
     }
 
     /// Polls the session and applies up to `max_steps` ready frames; returns every event
-    /// (frames included, after they were applied).
+    /// (frames included, after they were applied), and an [`Event::DesyncReport`] once both
+    /// sides' dumps of a desync are in.
     pub fn update(&mut self, max_steps: usize) -> Vec<Event> {
-        let events = self.session.poll();
+        let mut events = self.session.poll();
+        let mut reports = Vec::new();
         for e in &events {
             match e {
+                Event::Welcome(_) => self.welcome_if_welcomed(),
                 Event::Frame(tick, inputs) if *tick >= self.next_tick() => {
                     self.queued.insert(*tick, inputs.clone());
                 }
-                Event::DumpRequested(tick) => {
-                    if let Some((_, _, snap)) = self.history.iter().find(|(t, ..)| t == tick) {
-                        let bytes = snap.to_bytes();
-                        self.session.upload_dump(*tick, &bytes);
-                    }
-                }
+                Event::DumpRequested(tick) => self.answer_dump_request(*tick),
                 Event::CheckpointRequested(tick) => self.answer_checkpoint_request(*tick),
                 Event::Checkpoint { tick, hash, bytes } if self.awaiting == Some(*tick) => {
                     self.restore(*tick, *hash, bytes);
                 }
                 Event::Fallback(checkpoint) => self.fall_back(*checkpoint),
+                Event::Desync(desync) => self.investigate(desync),
+                Event::Dump(player, tick, bytes) => {
+                    reports.extend(self.evidence(*player, *tick, bytes))
+                }
                 _ => {}
             }
         }
@@ -178,9 +197,63 @@ impl Lockstep {
             let Some(inputs) = self.queued.remove(&next) else {
                 break;
             };
-            self.apply(next, &inputs);
+            self.apply(next, inputs);
         }
+        events.extend(
+            reports
+                .into_iter()
+                .map(|r| Event::DesyncReport(Box::new(r))),
+        );
         events
+    }
+
+    /// Takes in the welcome, once the session has it: where to start from.
+    fn welcome_if_welcomed(&mut self) {
+        if self.welcomed {
+            return;
+        }
+        let Some(welcome) = self.session.welcome() else {
+            return;
+        };
+        self.welcomed = true;
+        let checkpoint = welcome.checkpoint;
+        self.await_checkpoint(checkpoint);
+    }
+
+    /// The match desynced: ask for both sides' dumps (the relay sends each as it arrives).
+    fn investigate(&mut self, desync: &crate::Desync) {
+        if self.investigation.is_some() {
+            return;
+        }
+        self.session.fetch_dumps(desync.tick);
+        self.investigation = Some(Investigation {
+            desync: desync.clone(),
+            dumps: BTreeMap::new(),
+            reported: false,
+        });
+    }
+
+    /// A dump of the desynced tick: the report, once one dump of each side is in.
+    fn evidence(&mut self, player: PlayerId, tick: Tick, bytes: &[u8]) -> Option<DesyncReport> {
+        let inv = self.investigation.as_mut()?;
+        if inv.desync.tick != tick || inv.reported {
+            return None;
+        }
+        inv.dumps.entry(player).or_insert_with(|| bytes.to_vec());
+        let side = |g: usize| {
+            let group = inv.desync.groups.get(g)?;
+            group.iter().copied().find(|p| inv.dumps.contains_key(p))
+        };
+        let compared = (side(0)?, side(1)?);
+        inv.reported = true;
+        let comparison = crate::diff_dumps(&inv.dumps[&compared.0], &inv.dumps[&compared.1]);
+        let dumps = inv.dumps.iter().map(|(&p, b)| (p, b.clone())).collect();
+        Some(DesyncReport {
+            desync: inv.desync.clone(),
+            compared,
+            comparison,
+            dumps,
+        })
     }
 
     /// Waits for the checkpoint of `tick` if restoring it takes us forward.
@@ -201,6 +274,7 @@ impl Lockstep {
             && self.next_tick() == tick.plus(1)
             && self.sim.state_hash() == hash;
         self.awaiting = None;
+        self.history.clear();
         if restored {
             self.last_hash = Some((tick, hash));
             self.queued.retain(|&t, _| t > tick);
@@ -223,6 +297,7 @@ impl Lockstep {
 
     /// Undoes a checkpoint: the world as built from the settings, before any frame.
     fn back_to_built(&mut self) {
+        self.history.clear();
         if let Some(built) = &self.built {
             self.sim
                 .restore(built)
@@ -236,39 +311,66 @@ impl Lockstep {
             self.checkpoint_asked = Some(tick);
             return;
         }
-        if let Some((_, hash, snap)) = self.history.iter().find(|(t, ..)| *t == tick) {
-            let (hash, bytes) = (*hash, snap.to_bytes());
+        if let (Some(hash), Some(dump)) = (self.history.hash(tick), self.revisit(tick)) {
+            let bytes = dump.snapshot.to_bytes();
             self.session.upload_checkpoint(tick, hash, &bytes);
         }
     }
 
-    fn apply(&mut self, tick: Tick, inputs: &[(PlayerId, Vec<Force>)]) {
-        let world = self.sim.world_mut();
-        for (_, forces) in inputs {
-            for f in forces {
-                // A push on a node that broke off and was removed is void on every peer alike.
-                let _ = world.apply_force(f.node, f.vector());
-            }
+    /// Uploads our dump of `tick`, if it is still in the history.
+    fn answer_dump_request(&mut self, tick: Tick) {
+        if let Some(dump) = self.revisit(tick) {
+            self.session.upload_dump(tick, &dump.to_bytes());
         }
+    }
+
+    /// Re-simulates the frame of `tick` from the history, tracing its step: the world after
+    /// it, and a hash after every effect. The live world is left as it was.
+    fn revisit(&mut self, tick: Tick) -> Option<Dump> {
+        let replay = self.history.replay(tick)?;
+        let present = self.sim.snapshot();
+        self.sim.restore(replay.keyframe).ok()?;
+        let (last, before) = replay.frames.split_last()?;
+        for applied in before {
+            push_forces(&mut self.sim, &applied.inputs);
+            self.sim.step();
+        }
+        push_forces(&mut self.sim, &last.inputs);
+        let trace: StepTrace = self.sim.step_traced();
+        let snapshot = self.sim.snapshot();
+        self.sim
+            .restore(&present)
+            .expect("the world's own snapshot restores");
+        debug_assert_eq!(trace.tick(), tick);
+        Some(Dump { snapshot, trace })
+    }
+
+    fn apply(&mut self, tick: Tick, inputs: Vec<(PlayerId, Vec<Force>)>) {
+        if self.history.wants_keyframe(tick) {
+            self.history.keyframe(self.sim.snapshot());
+        }
+        push_forces(&mut self.sim, &inputs);
         self.sim.step();
         self.built = None;
         let hash = self.sim.state_hash();
         self.last_hash = Some((tick, hash));
         self.session.report_hash(tick, hash);
-        let snapshot = self.sim.snapshot();
         if self.checkpoint_asked == Some(tick) {
             self.checkpoint_asked = None;
-            self.session
-                .upload_checkpoint(tick, hash, &snapshot.to_bytes());
+            let bytes = self.sim.snapshot().to_bytes();
+            self.session.upload_checkpoint(tick, hash, &bytes);
         }
-        self.history.push_back((tick, hash, snapshot));
-        while self.history.len() > self.history_len {
-            self.history.pop_front();
-        }
+        self.history.push(Applied { tick, inputs, hash });
     }
 }
 
-/// The first difference between two uploaded dumps: which node, which field, both values.
-pub fn diff_dumps(a: &[u8], b: &[u8]) -> Result<Option<Difference>, springlock_sim::Error> {
-    Ok(Snapshot::<Fixed>::from_bytes(a)?.first_difference(&Snapshot::from_bytes(b)?))
+/// Adds a frame's pushes to the next step.
+fn push_forces(sim: &mut Simulation<Fixed>, inputs: &[(PlayerId, Vec<Force>)]) {
+    let world = sim.world_mut();
+    for (_, forces) in inputs {
+        for f in forces {
+            // A push on a node that broke off and was removed is void on every peer alike.
+            let _ = world.apply_force(f.node, f.vector());
+        }
+    }
 }

@@ -8,8 +8,9 @@ use crate::{Force, NodeId, Part, PartError, PlayerId, Tick, Token};
 use serde::{Deserialize, Serialize};
 
 /// The protocol version; a peer of another version is refused with both versions named.
-/// (2: rejections, refusals and the end of a match are typed.)
-pub const PROTOCOL_VERSION: u32 = 2;
+/// (2: rejections, refusals and the end of a match are typed; 3: ticks are 64-bit, the relay
+/// pings and may change the input delay mid-match.)
+pub const PROTOCOL_VERSION: u32 = 3;
 
 /// The most hashes one [`ClientMsg::Hashes`] may carry.
 pub const MAX_HASHES_PER_MESSAGE: usize = 512;
@@ -83,9 +84,9 @@ pub enum ClientMsg {
         /// The tick.
         tick: Tick,
     },
-    /// Round-trip probe.
-    Ping {
-        /// Echoed back.
+    /// The answer to [`ServerMsg::Ping`], sent as soon as the ping is read.
+    Pong {
+        /// The ping's nonce.
         nonce: u64,
     },
     /// Leaving for good.
@@ -99,7 +100,8 @@ pub struct Welcome {
     pub player: PlayerId,
     /// Ticks per second.
     pub tick_rate: u16,
-    /// How many ticks ahead of the current one inputs are scheduled.
+    /// How many ticks after an applied frame the input it calls for is meant for (the relay
+    /// may change it later with [`ServerMsg::InputDelay`]).
     pub input_delay: u16,
     /// The match's settings (its first join's).
     pub settings: Vec<u8>,
@@ -196,7 +198,7 @@ pub enum Rejection {
         /// The tick of the relay's next frame.
         next_tick: Tick,
         /// How far ahead an input may be.
-        window: u32,
+        window: u64,
     },
     /// More forces for one tick than a player may send; the input's forces were dropped.
     #[error("more than {max} forces for {tick}")]
@@ -362,10 +364,21 @@ pub enum ServerMsg {
     },
     /// A message of this player's was rejected; the connection goes on.
     Rejected(Rejection),
-    /// Answer to a ping.
-    Pong {
-        /// The ping's nonce.
+    /// A round-trip probe: answer with [`ClientMsg::Pong`] at once. The relay measures each
+    /// player's round trip this way, to choose the match's input delay.
+    Ping {
+        /// Echo it in the pong.
         nonce: u64,
+        /// This player's smoothed round trip as the relay measured it so far, in microseconds.
+        rtt_us: Option<u32>,
+    },
+    /// From the frame of `from` on, a peer owes its input `delay` ticks ahead. Announced
+    /// ahead of `from`, so that every peer switches at the same tick.
+    InputDelay {
+        /// The first tick the delay applies to.
+        from: Tick,
+        /// The new delay, in ticks.
+        delay: u16,
     },
     /// The match is over; the connection closes after this.
     MatchEnded(EndReason),

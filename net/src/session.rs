@@ -24,26 +24,27 @@ pub struct JoinRequest {
     pub rejoin: Option<PlayerId>,
 }
 
-/// Why a session could not start or went on no longer.
-#[derive(Debug, thiserror::Error)]
-pub enum SessionError {
-    /// The relay refused the join.
-    #[error("refused: {0}")]
-    Refused(Refusal),
-    /// No welcome in time.
-    #[error("no answer from the relay within {0:?}")]
-    Timeout(Duration),
-    /// The transport failed.
-    #[error(transparent)]
-    Transport(#[from] Error),
-    /// The relay said something out of place.
-    #[error("unexpected message during the handshake: {0:?}")]
-    Unexpected(Box<ServerMsg>),
+/// Why a session's connection is gone.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum Disconnect {
+    /// The transport failed or the relay closed the connection; the error, for people.
+    #[error("connection lost: {0}")]
+    Transport(String),
+    /// No welcome within the join's timeout.
+    #[error("no welcome from the relay within {0:?}")]
+    NoWelcome(Duration),
+    /// The relay sent something else before its welcome.
+    #[error("the relay spoke before its welcome")]
+    Unexpected,
 }
 
 /// What happened, as the game sees it.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Event {
+    /// Admitted: the slot, the tick rate, the settings to build the world from, and where the
+    /// match stands. Always the last event of its poll, so that the game can build its world
+    /// before the first frame arrives.
+    Welcome(Welcome),
     /// Every player's input for a tick: apply, then step.
     Frame(Tick, Vec<(PlayerId, Vec<Force>)>),
     /// A player joined.
@@ -52,6 +53,14 @@ pub enum Event {
     PlayerLeft(PlayerId),
     /// A player came back.
     PlayerRejoined(PlayerId),
+    /// From tick `from` on, inputs are owed `delay` ticks ahead (the relay changed the
+    /// match's input delay; [`Session::input_delay`] follows it).
+    InputDelay {
+        /// The first tick the new delay applies to.
+        from: Tick,
+        /// Ticks between an applied frame and the tick of the input it calls for.
+        delay: u16,
+    },
     /// Our input for `requested` will apply at `scheduled`.
     InputMoved {
         /// Sent for.
@@ -61,6 +70,9 @@ pub enum Event {
     },
     /// Hashes disagreed: the tick, and who computed what.
     Desync(Desync),
+    /// The desync traced to its cause from both sides' dumps: made by [`crate::Lockstep`]
+    /// (a bare session never emits it), once per match.
+    DesyncReport(Box<crate::DesyncReport>),
     /// The relay asks for our state dump of `tick`.
     DumpRequested(Tick),
     /// A player's dump of a tick, whole.
@@ -91,22 +103,32 @@ pub enum Event {
     Rejected(Rejection),
     /// The match is over.
     Ended(EndReason),
-    /// The relay closed the connection, saying why.
+    /// The relay refused the join, or closed the connection, saying why.
     Refused(Refusal),
-    /// The connection is gone (the transport's error, for people).
-    Disconnected(String),
+    /// The connection is gone.
+    Disconnected(Disconnect),
 }
 
-/// A joined match.
+/// A connection to one match: joining at first, then joined.
+///
+/// Nothing here blocks: [`Session::join`] returns at once, and [`Session::poll`] yields the
+/// [`Event::Welcome`] (or a refusal) when it comes, then the match's events.
 pub struct Session {
     transport: Box<dyn Transport>,
-    welcome: Welcome,
+    /// `None` until the welcome arrives.
+    welcome: Option<Welcome>,
+    /// When to give up waiting for the welcome, and the timeout that set it.
+    join_deadline: (Instant, Duration),
+    /// The input delay from each tick on: the welcome's, then each change announced.
+    delays: Vec<(Tick, u16)>,
+    /// Our round trip to the relay, as the relay measured it.
+    rtt: Option<Duration>,
     /// Hashes reported and not yet sent: a run of consecutive ticks.
     hashes: Vec<(Tick, u64)>,
     sent_this_poll: bool,
     closed: bool,
-    /// Why the transport failed, until reported by `poll`.
-    broken: Option<String>,
+    /// Why the connection broke while sending, until reported by `poll`.
+    broken: Option<Disconnect>,
     /// Dumps and the checkpoint being received, part by part.
     incoming: BTreeMap<Incoming, Assembly>,
 }
@@ -122,49 +144,39 @@ enum Incoming {
 const MAX_PAYLOAD: usize = springlock_sim::MAX_SNAPSHOT_BYTES;
 
 impl Session {
-    /// Says hello and waits (up to `timeout`) for the welcome.
-    pub fn join(
-        mut transport: Box<dyn Transport>,
-        request: JoinRequest,
-        timeout: Duration,
-    ) -> Result<Self, SessionError> {
-        let hello = ClientMsg::Hello {
+    /// Says hello and returns at once. [`Session::poll`] yields [`Event::Welcome`], or
+    /// [`Event::Refused`], or [`Event::Disconnected`] if the transport fails or no welcome
+    /// comes within `timeout`.
+    pub fn join(transport: Box<dyn Transport>, request: JoinRequest, timeout: Duration) -> Self {
+        let mut session = Self {
+            transport,
+            welcome: None,
+            join_deadline: (Instant::now() + timeout, timeout),
+            delays: Vec::new(),
+            rtt: None,
+            hashes: Vec::new(),
+            sent_this_poll: false,
+            closed: false,
+            broken: None,
+            incoming: BTreeMap::new(),
+        };
+        session.send(ClientMsg::Hello {
             protocol: PROTOCOL_VERSION,
             match_id: request.match_id,
             token: request.token,
             settings: request.settings,
             rejoin: request.rejoin,
-        };
-        transport.send(hello)?;
-        let deadline = Instant::now() + timeout;
-        loop {
-            match transport.try_recv()? {
-                Some(ServerMsg::Welcome(welcome)) => {
-                    return Ok(Self {
-                        transport,
-                        welcome,
-                        hashes: Vec::new(),
-                        sent_this_poll: false,
-                        closed: false,
-                        broken: None,
-                        incoming: BTreeMap::new(),
-                    });
-                }
-                Some(ServerMsg::Refused(r)) => return Err(SessionError::Refused(r)),
-                Some(other) => return Err(SessionError::Unexpected(Box::new(other))),
-                None if Instant::now() >= deadline => return Err(SessionError::Timeout(timeout)),
-                None => std::thread::sleep(Duration::from_millis(1)),
-            }
-        }
+        });
+        session
     }
 
-    /// Our slot.
-    pub fn player(&self) -> PlayerId {
-        self.welcome.player
+    /// The welcome, once it has come: slot, tick rate, settings, roster, where the match stood.
+    pub fn welcome(&self) -> Option<&Welcome> {
+        self.welcome.as_ref()
     }
-    /// The welcome: tick rate, input delay, settings, roster, where the match stood.
-    pub fn welcome(&self) -> &Welcome {
-        &self.welcome
+    /// Our slot, once welcomed.
+    pub fn player(&self) -> Option<PlayerId> {
+        self.welcome.as_ref().map(|w| w.player)
     }
     /// Whether the connection is gone.
     pub fn is_closed(&self) -> bool {
@@ -173,6 +185,18 @@ impl Session {
     /// Bytes sent and received over this session's connection.
     pub fn traffic(&self) -> Traffic {
         self.transport.traffic()
+    }
+    /// How many ticks ahead of the frame of `tick` our input is owed: the welcome's delay,
+    /// or the latest change announced for a tick at or before `tick`.
+    pub fn input_delay(&self, tick: Tick) -> u16 {
+        let applies = self.delays.iter().rev().find(|&&(from, _)| from <= tick);
+        let first = self.delays.first();
+        applies.or(first).map_or(0, |&(_, delay)| delay)
+    }
+    /// Our round-trip time to the relay, as the relay last measured it (it pings each
+    /// player a few times a second; the session answers in [`Session::poll`]).
+    pub fn rtt(&self) -> Option<Duration> {
+        self.rtt
     }
 
     /// Sends our input for `tick`, with the latest reported hash (a longer run of hashes
@@ -247,7 +271,9 @@ impl Session {
         self.closed = true;
     }
 
-    /// Everything that has arrived, as events; sends the hashes no input carried.
+    /// Everything that has arrived, as events; sends the hashes no input carried and
+    /// answers the relay's pings. While joining, the poll that yields [`Event::Welcome`]
+    /// ends with it: frames come from the next poll on.
     pub fn poll(&mut self) -> Vec<Event> {
         if !self.sent_this_poll {
             self.flush_hashes();
@@ -263,56 +289,105 @@ impl Session {
                 Ok(None) => break,
                 Err(e) => {
                     self.closed = true;
-                    events.push(Event::Disconnected(e.to_string()));
+                    events.push(Event::Disconnected(Disconnect::Transport(e.to_string())));
                     break;
                 }
             };
-            events.extend(match msg {
-                ServerMsg::Frame { tick, inputs } => Some(Event::Frame(tick, inputs)),
-                ServerMsg::PlayerJoined(p, name) => Some(Event::PlayerJoined(p, name)),
-                ServerMsg::PlayerLeft(p) => Some(Event::PlayerLeft(p)),
-                ServerMsg::PlayerRejoined(p) => Some(Event::PlayerRejoined(p)),
-                ServerMsg::InputMoved {
-                    requested,
-                    scheduled,
-                } => Some(Event::InputMoved {
-                    requested,
-                    scheduled,
-                }),
-                ServerMsg::Desync(desync) => Some(Event::Desync(desync)),
-                ServerMsg::DumpRequest { tick } => Some(Event::DumpRequested(tick)),
-                ServerMsg::Dump { player, tick, part } => {
-                    let done = self.assemble(Incoming::Dump(player, tick), part);
-                    done.map(|bytes| Event::Dump(player, tick, bytes))
+            if self.welcome.is_none() {
+                let event = self.handshake(msg);
+                let welcomed = matches!(event, Event::Welcome(_));
+                events.push(event);
+                if welcomed {
+                    return events;
                 }
-                ServerMsg::CheckpointRequest { tick } => Some(Event::CheckpointRequested(tick)),
-                ServerMsg::Checkpoint { tick, hash, part } => {
-                    let done = self.assemble(Incoming::Checkpoint(tick, hash), part);
-                    done.map(|bytes| Event::Checkpoint { tick, hash, bytes })
-                }
-                ServerMsg::Fallback { checkpoint } => Some(Event::Fallback(checkpoint)),
-                ServerMsg::CheckpointDisputed {
-                    tick,
-                    uploader,
-                    reporter,
-                } => Some(Event::CheckpointDisputed {
-                    tick,
-                    uploader,
-                    reporter,
-                }),
-                ServerMsg::Rejected(r) => Some(Event::Rejected(r)),
-                ServerMsg::MatchEnded(why) => {
-                    self.closed = true;
-                    Some(Event::Ended(why))
-                }
-                ServerMsg::Refused(r) => {
-                    self.closed = true;
-                    Some(Event::Refused(r))
-                }
-                ServerMsg::Pong { .. } | ServerMsg::Welcome(_) => None,
-            });
+            } else {
+                events.extend(self.event(msg));
+            }
+        }
+        let (deadline, timeout) = self.join_deadline;
+        if self.welcome.is_none() && !self.closed && Instant::now() >= deadline {
+            self.closed = true;
+            events.push(Event::Disconnected(Disconnect::NoWelcome(timeout)));
         }
         events
+    }
+
+    /// The relay's answer to our hello: a welcome, or why not.
+    fn handshake(&mut self, msg: ServerMsg) -> Event {
+        match msg {
+            ServerMsg::Welcome(welcome) => {
+                self.delays = vec![(Tick(0), welcome.input_delay)];
+                self.welcome = Some(welcome.clone());
+                Event::Welcome(welcome)
+            }
+            ServerMsg::Refused(r) => {
+                self.closed = true;
+                Event::Refused(r)
+            }
+            _ => {
+                self.closed = true;
+                Event::Disconnected(Disconnect::Unexpected)
+            }
+        }
+    }
+
+    /// A message of the joined match, as the game sees it (`None`: handled here, or a part
+    /// of a payload still arriving).
+    fn event(&mut self, msg: ServerMsg) -> Option<Event> {
+        Some(match msg {
+            ServerMsg::Frame { tick, inputs } => Event::Frame(tick, inputs),
+            ServerMsg::PlayerJoined(p, name) => Event::PlayerJoined(p, name),
+            ServerMsg::PlayerLeft(p) => Event::PlayerLeft(p),
+            ServerMsg::PlayerRejoined(p) => Event::PlayerRejoined(p),
+            ServerMsg::InputDelay { from, delay } => {
+                self.delays.retain(|&(t, _)| t < from);
+                self.delays.push((from, delay));
+                Event::InputDelay { from, delay }
+            }
+            ServerMsg::InputMoved {
+                requested,
+                scheduled,
+            } => Event::InputMoved {
+                requested,
+                scheduled,
+            },
+            ServerMsg::Desync(desync) => Event::Desync(desync),
+            ServerMsg::DumpRequest { tick } => Event::DumpRequested(tick),
+            ServerMsg::Dump { player, tick, part } => {
+                let bytes = self.assemble(Incoming::Dump(player, tick), part)?;
+                Event::Dump(player, tick, bytes)
+            }
+            ServerMsg::CheckpointRequest { tick } => Event::CheckpointRequested(tick),
+            ServerMsg::Checkpoint { tick, hash, part } => {
+                let bytes = self.assemble(Incoming::Checkpoint(tick, hash), part)?;
+                Event::Checkpoint { tick, hash, bytes }
+            }
+            ServerMsg::Fallback { checkpoint } => Event::Fallback(checkpoint),
+            ServerMsg::CheckpointDisputed {
+                tick,
+                uploader,
+                reporter,
+            } => Event::CheckpointDisputed {
+                tick,
+                uploader,
+                reporter,
+            },
+            ServerMsg::Rejected(r) => Event::Rejected(r),
+            ServerMsg::Ping { nonce, rtt_us } => {
+                self.rtt = rtt_us.map(|us| Duration::from_micros(u64::from(us)));
+                self.send(ClientMsg::Pong { nonce });
+                return None;
+            }
+            ServerMsg::MatchEnded(why) => {
+                self.closed = true;
+                Event::Ended(why)
+            }
+            ServerMsg::Refused(r) => {
+                self.closed = true;
+                Event::Refused(r)
+            }
+            ServerMsg::Welcome(_) => return None,
+        })
     }
 
     /// Adds a part to its payload; the payload, once whole. A part that does not fit drops
@@ -334,7 +409,7 @@ impl Session {
         }
         if let Err(e) = self.transport.send(msg) {
             self.closed = true;
-            self.broken = Some(e.to_string());
+            self.broken = Some(Disconnect::Transport(e.to_string()));
         }
     }
 }

@@ -36,9 +36,9 @@ fn client_msg() -> impl Strategy<Value = ClientMsg> {
                 }
             }),
         (
-            any::<u32>(),
+            any::<u64>(),
             prop::collection::vec(force(), 0..8),
-            any::<Option<(u32, u64)>>()
+            any::<Option<(u64, u64)>>()
         )
             .prop_map(|(tick, forces, hash)| ClientMsg::Input {
                 tick: Tick(tick),
@@ -46,26 +46,26 @@ fn client_msg() -> impl Strategy<Value = ClientMsg> {
                 hash: hash.map(|(t, h)| (Tick(t), h))
             }),
         Just(ClientMsg::Start),
-        (any::<u32>(), prop::collection::vec(any::<u64>(), 0..600)).prop_map(|(t, hashes)| {
+        (any::<u64>(), prop::collection::vec(any::<u64>(), 0..600)).prop_map(|(t, hashes)| {
             ClientMsg::Hashes {
                 first: Tick(t),
                 hashes,
             }
         }),
         Just(ClientMsg::Leave),
-        any::<u64>().prop_map(|nonce| ClientMsg::Ping { nonce }),
-        (any::<u32>(), part()).prop_map(|(t, part)| ClientMsg::Dump {
+        any::<u64>().prop_map(|nonce| ClientMsg::Pong { nonce }),
+        (any::<u64>(), part()).prop_map(|(t, part)| ClientMsg::Dump {
             tick: Tick(t),
             part
         }),
-        (any::<u32>(), any::<u64>(), part()).prop_map(|(t, hash, part)| {
+        (any::<u64>(), any::<u64>(), part()).prop_map(|(t, hash, part)| {
             ClientMsg::Checkpoint {
                 tick: Tick(t),
                 hash,
                 part,
             }
         }),
-        any::<u32>().prop_map(|t| ClientMsg::BadCheckpoint { tick: Tick(t) }),
+        any::<u64>().prop_map(|t| ClientMsg::BadCheckpoint { tick: Tick(t) }),
     ]
 }
 
@@ -85,7 +85,7 @@ fn part() -> impl Strategy<Value = Part> {
 fn server_msg() -> impl Strategy<Value = ServerMsg> {
     prop_oneof![
         (
-            any::<u32>(),
+            any::<u64>(),
             prop::collection::vec((any::<u8>(), prop::collection::vec(force(), 0..4)), 0..8)
         )
             .prop_map(|(t, inputs)| ServerMsg::Frame {
@@ -93,7 +93,7 @@ fn server_msg() -> impl Strategy<Value = ServerMsg> {
                 inputs: inputs.into_iter().map(|(p, f)| (PlayerId(p), f)).collect(),
             }),
         (
-            any::<u32>(),
+            any::<u64>(),
             prop::collection::vec(prop::collection::vec(any::<u8>(), 1..4), 0..4)
         )
             .prop_map(|(t, groups)| {
@@ -105,7 +105,7 @@ fn server_msg() -> impl Strategy<Value = ServerMsg> {
                         .collect(),
                 })
             }),
-        (any::<u32>(), any::<u32>(), any::<u32>()).prop_map(|(t, n, window)| {
+        (any::<u64>(), any::<u64>(), any::<u64>()).prop_map(|(t, n, window)| {
             ServerMsg::Rejected(Rejection::BeyondWindow {
                 tick: Tick(t),
                 next_tick: Tick(n),
@@ -114,29 +114,34 @@ fn server_msg() -> impl Strategy<Value = ServerMsg> {
         }),
         ".{0,30}".prop_map(|reason| ServerMsg::Refused(Refusal::Unreadable { reason })),
         Just(ServerMsg::MatchEnded(EndReason::TickLimit)),
-        (any::<u32>(), any::<u64>(), part()).prop_map(|(t, hash, part)| {
+        (any::<u64>(), any::<u64>(), part()).prop_map(|(t, hash, part)| {
             ServerMsg::Checkpoint {
                 tick: Tick(t),
                 hash,
                 part,
             }
         }),
-        (any::<u8>(), any::<u32>(), part()).prop_map(|(p, t, part)| ServerMsg::Dump {
+        (any::<u8>(), any::<u64>(), part()).prop_map(|(p, t, part)| ServerMsg::Dump {
             player: PlayerId(p),
             tick: Tick(t),
             part,
         }),
-        any::<Option<u32>>().prop_map(|t| ServerMsg::Fallback {
+        any::<Option<u64>>().prop_map(|t| ServerMsg::Fallback {
             checkpoint: t.map(Tick)
         }),
-        (any::<u32>(), any::<u8>(), any::<u8>()).prop_map(|(t, u, r)| {
+        (any::<u64>(), any::<u8>(), any::<u8>()).prop_map(|(t, u, r)| {
             ServerMsg::CheckpointDisputed {
                 tick: Tick(t),
                 uploader: PlayerId(u),
                 reporter: PlayerId(r),
             }
         }),
-        any::<u64>().prop_map(|nonce| ServerMsg::Pong { nonce }),
+        (any::<u64>(), any::<Option<u32>>())
+            .prop_map(|(nonce, rtt_us)| ServerMsg::Ping { nonce, rtt_us }),
+        (any::<u64>(), any::<u16>()).prop_map(|(t, delay)| ServerMsg::InputDelay {
+            from: Tick(t),
+            delay
+        }),
     ]
 }
 

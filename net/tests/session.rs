@@ -2,9 +2,11 @@
 //! riding along with inputs.
 
 use springlock_net::{
-    ClientMsg, Desync, EndReason, Event, JoinRequest, MemoryTransport, PlayerId, Refusal,
-    Rejection, ServerMsg, Session, SessionError, Tick, Token, Welcome,
+    ClientMsg, Desync, Disconnect, EndReason, Event, JoinRequest, MemoryTransport, PlayerId,
+    Refusal, Rejection, ServerMsg, Session, Tick, Token, Traffic, Transport, Welcome,
 };
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
 fn request() -> JoinRequest {
@@ -38,7 +40,8 @@ fn welcome() -> ServerMsg {
 fn joined() -> (Session, springlock_net::MemoryRelay) {
     let (t, relay) = MemoryTransport::pair();
     relay.to_client.send(welcome()).unwrap();
-    let s = Session::join(Box::new(t), request(), Duration::from_secs(1)).unwrap();
+    let mut s = Session::join(Box::new(t), request(), Duration::from_secs(1));
+    assert!(matches!(&s.poll()[..], [Event::Welcome(_)]));
     assert!(matches!(
         relay.drain().front(),
         Some(ClientMsg::Hello { .. })
@@ -46,23 +49,117 @@ fn joined() -> (Session, springlock_net::MemoryRelay) {
     (s, relay)
 }
 
+/// A transport whose relay answers only after `silent` polls, counting them.
+struct Slow {
+    polls: Arc<AtomicUsize>,
+    silent: usize,
+    answer: Option<ServerMsg>,
+    sent: Vec<ClientMsg>,
+}
+
+impl Transport for Slow {
+    fn send(&mut self, msg: ClientMsg) -> Result<(), springlock_net::Error> {
+        self.sent.push(msg);
+        Ok(())
+    }
+    fn try_recv(&mut self) -> Result<Option<ServerMsg>, springlock_net::Error> {
+        let polls = self.polls.fetch_add(1, Ordering::Relaxed) + 1;
+        Ok(if polls > self.silent {
+            self.answer.take()
+        } else {
+            None
+        })
+    }
+    fn traffic(&self) -> Traffic {
+        Traffic::default()
+    }
+}
+
+/// Joins over a [`Slow`] transport; the session and the poll counter.
+fn slow_join(silent: usize, answer: ServerMsg, timeout: Duration) -> (Session, Arc<AtomicUsize>) {
+    let polls = Arc::new(AtomicUsize::new(0));
+    let transport = Slow {
+        polls: polls.clone(),
+        silent,
+        answer: Some(answer),
+        sent: Vec::new(),
+    };
+    let session = Session::join(Box::new(transport), request(), timeout);
+    (session, polls)
+}
+
 #[test]
-fn a_refusal_a_silence_and_a_stray_message_end_the_handshake() {
-    let (t, relay) = MemoryTransport::pair();
-    relay
-        .to_client
-        .send(ServerMsg::Refused(Refusal::BadToken))
-        .unwrap();
-    assert!(matches!(
-        Session::join(Box::new(t), request(), Duration::from_secs(1)),
-        Err(SessionError::Refused(Refusal::BadToken))
-    ));
+fn joining_never_blocks_the_welcome_comes_as_an_event_after_many_polls() {
+    let started = std::time::Instant::now();
+    let (mut s, polls) = slow_join(500, welcome(), Duration::from_secs(60));
+    assert_eq!(
+        polls.load(Ordering::Relaxed),
+        0,
+        "join returns before reading anything"
+    );
+    assert_eq!(s.welcome(), None);
+    assert_eq!(s.player(), None);
+    for i in 1..=500 {
+        assert_eq!(s.poll(), [], "poll {i}");
+        assert_eq!(
+            polls.load(Ordering::Relaxed),
+            i,
+            "one read per poll while nothing came"
+        );
+    }
+    let events = s.poll();
+    assert!(matches!(&events[..], [Event::Welcome(w)] if w.player == PlayerId(2)));
+    assert_eq!(s.player(), Some(PlayerId(2)));
+    assert_eq!(s.input_delay(Tick(0)), 3);
+    assert!(!s.is_closed());
+    assert!(
+        started.elapsed() < Duration::from_secs(10),
+        "nothing waited on a clock"
+    );
+}
+
+#[test]
+fn a_refusal_a_silence_and_a_stray_message_end_the_join_as_events() {
+    let (mut s, _) = slow_join(
+        3,
+        ServerMsg::Refused(Refusal::BadToken),
+        Duration::from_secs(60),
+    );
+    let events: Vec<Event> = (0..5).flat_map(|_| s.poll()).collect();
+    assert_eq!(events, [Event::Refused(Refusal::BadToken)]);
+    assert!(s.is_closed() && s.welcome().is_none());
+
     let (t, _relay) = MemoryTransport::pair();
-    assert!(matches!(
-        Session::join(Box::new(t), request(), Duration::from_millis(20)),
-        Err(SessionError::Timeout(_))
-    ));
+    let mut s = Session::join(Box::new(t), request(), Duration::from_millis(20));
+    assert_eq!(s.poll(), [], "not yet");
+    std::thread::sleep(Duration::from_millis(30));
+    let timeout = Event::Disconnected(Disconnect::NoWelcome(Duration::from_millis(20)));
+    assert_eq!(s.poll(), [timeout]);
+    assert!(s.is_closed());
+
     let (t, relay) = MemoryTransport::pair();
+    let frame = ServerMsg::Frame {
+        tick: Tick(0),
+        inputs: vec![],
+    };
+    relay.to_client.send(frame).unwrap();
+    let mut s = Session::join(Box::new(t), request(), Duration::from_secs(1));
+    assert_eq!(s.poll(), [Event::Disconnected(Disconnect::Unexpected)]);
+
+    let (t, relay) = MemoryTransport::pair();
+    drop(relay);
+    let mut s = Session::join(Box::new(t), request(), Duration::from_secs(1));
+    assert!(matches!(
+        &s.poll()[..],
+        [Event::Disconnected(Disconnect::Transport(_))]
+    ));
+    assert!(s.poll().is_empty(), "reported once");
+}
+
+#[test]
+fn the_welcome_ends_its_poll_so_the_world_is_built_before_the_first_frame() {
+    let (t, relay) = MemoryTransport::pair();
+    relay.to_client.send(welcome()).unwrap();
     relay
         .to_client
         .send(ServerMsg::Frame {
@@ -70,22 +167,54 @@ fn a_refusal_a_silence_and_a_stray_message_end_the_handshake() {
             inputs: vec![],
         })
         .unwrap();
-    assert!(matches!(
-        Session::join(Box::new(t), request(), Duration::from_secs(1)),
-        Err(SessionError::Unexpected(_))
-    ));
-    let (t, relay) = MemoryTransport::pair();
-    drop(relay);
-    assert!(matches!(
-        Session::join(Box::new(t), request(), Duration::from_secs(1)),
-        Err(SessionError::Transport(_))
-    ));
+    let mut s = Session::join(Box::new(t), request(), Duration::from_secs(1));
+    assert!(matches!(&s.poll()[..], [Event::Welcome(_)]));
+    assert_eq!(s.poll(), [Event::Frame(Tick(0), vec![])]);
+}
+
+#[test]
+fn pings_are_answered_at_once_and_delay_changes_apply_from_their_tick() {
+    let (mut s, relay) = joined();
+    assert_eq!(s.rtt(), None);
+    relay
+        .to_client
+        .send(ServerMsg::Ping {
+            nonce: 5,
+            rtt_us: Some(42_000),
+        })
+        .unwrap();
+    let change = ServerMsg::InputDelay {
+        from: Tick(10),
+        delay: 7,
+    };
+    relay.to_client.send(change).unwrap();
+    assert_eq!(
+        s.poll(),
+        [Event::InputDelay {
+            from: Tick(10),
+            delay: 7
+        }]
+    );
+    assert_eq!(relay.drain(), [ClientMsg::Pong { nonce: 5 }]);
+    assert_eq!(s.rtt(), Some(Duration::from_millis(42)));
+    assert_eq!(s.input_delay(Tick(9)), 3);
+    assert_eq!(s.input_delay(Tick(10)), 7);
+    assert_eq!(s.input_delay(Tick(1000)), 7);
+    // A later announcement for an earlier tick replaces the ones after it.
+    let change = ServerMsg::InputDelay {
+        from: Tick(8),
+        delay: 2,
+    };
+    relay.to_client.send(change).unwrap();
+    s.poll();
+    assert_eq!(s.input_delay(Tick(7)), 3);
+    assert_eq!(s.input_delay(Tick(10)), 2);
 }
 
 #[test]
 fn relay_messages_become_events_and_the_end_closes_the_session() {
     let (mut s, relay) = joined();
-    assert_eq!(s.player(), PlayerId(2));
+    assert_eq!(s.player(), Some(PlayerId(2)));
     for m in [
         ServerMsg::Frame {
             tick: Tick(0),
@@ -94,7 +223,10 @@ fn relay_messages_become_events_and_the_end_closes_the_session() {
         ServerMsg::PlayerJoined(PlayerId(3), "x".into()),
         ServerMsg::Desync(desync()),
         ServerMsg::DumpRequest { tick: Tick(7) },
-        ServerMsg::Pong { nonce: 1 },
+        ServerMsg::Ping {
+            nonce: 1,
+            rtt_us: None,
+        },
         ServerMsg::Rejected(Rejection::AlreadyJoined),
         ServerMsg::MatchEnded(EndReason::TickLimit),
         ServerMsg::Frame {
@@ -146,22 +278,22 @@ fn a_hash_rides_with_the_next_input_or_goes_alone_at_the_next_poll() {
 fn a_run_of_hashes_travels_in_few_messages() {
     let (mut s, relay) = joined();
     // A peer catching up applies 1200 frames in one update.
-    for t in 0..1200u32 {
-        s.report_hash(Tick(t), u64::from(t) * 3);
+    for t in 0..1200u64 {
+        s.report_hash(Tick(t), t * 3);
     }
     s.poll();
     let sent = relay.drain();
     assert_eq!(sent.len(), 3, "512 + 512 + 176");
-    let mut next = 0u32;
+    let mut next = 0u64;
     for msg in sent {
         let ClientMsg::Hashes { first, hashes } = msg else {
             panic!("{msg:?}");
         };
         assert_eq!(first, Tick(next));
         for (i, h) in hashes.iter().enumerate() {
-            assert_eq!(*h, u64::from(next + i as u32) * 3);
+            assert_eq!(*h, (next + i as u64) * 3);
         }
-        next += hashes.len() as u32;
+        next += hashes.len() as u64;
     }
     assert_eq!(next, 1200);
     // A gap starts a new run; the input carries only the last hash.

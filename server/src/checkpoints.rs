@@ -51,7 +51,7 @@ pub(crate) enum Outcome {
 /// The checkpoints of one match.
 #[derive(Debug)]
 pub(crate) struct Checkpoints {
-    every: u32,
+    every: u64,
     max_bytes: usize,
     /// Accepted checkpoints, oldest first.
     kept: VecDeque<Checkpoint>,
@@ -61,7 +61,7 @@ pub(crate) struct Checkpoints {
 
 impl Checkpoints {
     /// Checkpoints every `every` ticks (never if 0), of snapshots up to `max_bytes`.
-    pub(crate) fn new(every: u32, max_bytes: usize) -> Self {
+    pub(crate) fn new(every: u64, max_bytes: usize) -> Self {
         Self {
             every,
             max_bytes,

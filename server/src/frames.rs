@@ -52,14 +52,14 @@ impl FrameLog {
 mod tests {
     use super::*;
 
-    fn frame(t: u32) -> ServerMsg {
+    fn frame(t: u64) -> ServerMsg {
         ServerMsg::Frame {
             tick: Tick(t),
             inputs: vec![],
         }
     }
 
-    fn ticks<'a>(frames: impl Iterator<Item = &'a ServerMsg>) -> Vec<u32> {
+    fn ticks<'a>(frames: impl Iterator<Item = &'a ServerMsg>) -> Vec<u64> {
         let tick = |f: &ServerMsg| match f {
             ServerMsg::Frame { tick, .. } => tick.0,
             _ => unreachable!("frames only"),

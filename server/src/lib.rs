@@ -11,16 +11,19 @@ mod config;
 mod connection;
 mod frames;
 mod hashes;
+mod input_delay;
 mod match_state;
 mod match_task;
 mod rate_limit;
 mod registry;
 mod replay;
 mod replay_thread;
+mod rtt;
 mod server;
 mod stats;
 
 pub use config::ServerConfig;
+pub use input_delay::DelayPolicy;
 pub use match_state::{Held, Match, MatchConfig, Out, Phase, To};
 pub use replay::{
     Header, REPLAY_FORMAT, REPLAY_MAGIC, Record, Replay, ReplayError, ReplayWriter,

@@ -3,7 +3,7 @@
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use springlock_net::{MAX_NAME_LEN, Token};
-use springlock_server::{MatchConfig, ServerConfig};
+use springlock_server::{DelayPolicy, MatchConfig, ServerConfig};
 use std::path::PathBuf;
 use std::time::Duration;
 use tracing_subscriber::EnvFilter;
@@ -48,9 +48,17 @@ struct Serve {
     /// Ticks per second.
     #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u16).range(1..=1000))]
     tick_rate: u16,
-    /// Ticks between now and the tick new inputs are for.
-    #[arg(long, default_value_t = 3)]
-    input_delay: u16,
+    /// Ticks between a frame and the tick of the input it calls for: `auto` (chosen from the
+    /// players' measured round trips, within --min-input-delay..=--max-input-delay, and
+    /// changed mid-match as they change) or a fixed number.
+    #[arg(long, default_value = "auto")]
+    input_delay: DelayPolicy,
+    /// The least delay `auto` chooses, in ticks.
+    #[arg(long, default_value_t = 1)]
+    min_input_delay: u16,
+    /// The most delay `auto` chooses, in ticks.
+    #[arg(long, default_value_t = 30)]
+    max_input_delay: u16,
     /// Slots per match.
     #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u8).range(1..))]
     max_players: u8,
@@ -62,14 +70,14 @@ struct Serve {
     max_force: u32,
     /// End matches at this tick.
     #[arg(long)]
-    tick_limit: Option<u32>,
+    tick_limit: Option<u64>,
     /// Seconds a dropped player may take to rejoin its slot.
     #[arg(long, default_value_t = 30)]
-    rejoin_grace: u32,
+    rejoin_grace: u64,
     /// Ticks between checkpoints (a player's snapshot, confirmed by the majority's hash, that
     /// joiners start from; 0: none, every frame is held and replayed).
     #[arg(long, default_value_t = 300)]
-    checkpoint_every: u32,
+    checkpoint_every: u64,
     /// Largest checkpoint or dump accepted, in MiB.
     #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..=256))]
     max_snapshot_mib: u32,
@@ -124,12 +132,18 @@ fn main() -> anyhow::Result<()> {
     let mut config = ServerConfig::new(secret);
     config.matches = MatchConfig {
         tick_rate: s.tick_rate,
-        input_delay: s.input_delay,
+        input_delay: match s.input_delay {
+            DelayPolicy::Auto { .. } => DelayPolicy::Auto {
+                min: s.min_input_delay,
+                max: s.max_input_delay.max(s.min_input_delay),
+            },
+            fixed => fixed,
+        },
         max_players: s.max_players,
         start_players: s.start_players,
         max_force_bits: i64::from(s.max_force) << 32,
         tick_limit: s.tick_limit,
-        rejoin_grace: s.rejoin_grace.saturating_mul(u32::from(s.tick_rate)),
+        rejoin_grace: s.rejoin_grace.saturating_mul(u64::from(s.tick_rate)),
         checkpoint_every: s.checkpoint_every,
         max_snapshot_bytes: (s.max_snapshot_mib as usize) << 20,
         ..MatchConfig::default()

@@ -1,24 +1,28 @@
 //! One match, as a plain state machine: fed joins, the players' messages and clock ticks, it
-//! returns the messages to send and the records to keep. No sockets, no clocks, no tasks: the
-//! tokio layer wraps it, and tests and the simulated-peer harness drive it directly.
+//! returns the messages to send and the records to keep. No sockets and no tasks, and its
+//! time is the driver's ([`Match::set_now`]): the tokio layer wraps it, and tests and the
+//! simulated-peer harness drive it directly.
 
 use crate::checkpoints::{Checkpoints, Outcome};
 use crate::frames::FrameLog;
 use crate::hashes::{HashVotes, Verdict};
+use crate::input_delay::{DelayPolicy, InputDelay};
 use crate::replay::Record;
+use crate::rtt::Rtt;
 use springlock_net::{
     Assembly, ClientMsg, Desync, EndReason, Force, MAX_HASHES_PER_MESSAGE, Part, PlayerId, Refusal,
     Rejection, ServerMsg, Tick, Welcome, split,
 };
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
+use std::time::Duration;
 
 /// How a match runs; the same for every match of a server.
 #[derive(Clone, Debug)]
 pub struct MatchConfig {
     /// Ticks per second.
     pub tick_rate: u16,
-    /// Ticks between the current tick and the one new inputs are meant for.
-    pub input_delay: u16,
+    /// How the input delay is chosen: fixed, or from the players' round trips.
+    pub input_delay: DelayPolicy,
     /// Slots in a match.
     pub max_players: u8,
     /// Players that start the match by joining (at most `max_players`).
@@ -28,13 +32,13 @@ pub struct MatchConfig {
     /// The most forces one player may send for one tick.
     pub max_forces_per_tick: u32,
     /// How far ahead of the next frame an input may be, in ticks.
-    pub input_window: u32,
+    pub input_window: u64,
     /// How long a dropped player's slot is kept for a rejoin, in ticks.
-    pub rejoin_grace: u32,
+    pub rejoin_grace: u64,
     /// The match ends at this tick, if set.
-    pub tick_limit: Option<u32>,
+    pub tick_limit: Option<u64>,
     /// Ticks between checkpoints (0: none, and every frame is held for joiners).
-    pub checkpoint_every: u32,
+    pub checkpoint_every: u64,
     /// The largest snapshot accepted as a checkpoint or a dump, in bytes.
     pub max_snapshot_bytes: usize,
 }
@@ -43,7 +47,7 @@ impl Default for MatchConfig {
     fn default() -> Self {
         Self {
             tick_rate: 30,
-            input_delay: 3,
+            input_delay: DelayPolicy::default(),
             max_players: 8,
             start_players: 2,
             max_force_bits: 1_000_000 << 32,
@@ -108,6 +112,8 @@ struct Player {
     from: Tick,
     /// Whether it has disputed a checkpoint since it joined (once is all it may).
     disputed: bool,
+    /// Its round trip, measured by pings.
+    rtt: Rtt,
 }
 
 /// What a match holds in memory for joiners.
@@ -148,12 +154,20 @@ pub struct Match {
     /// Dumps of the desynced tick, whole, and those still arriving.
     dumps: BTreeMap<PlayerId, Vec<u8>>,
     dump_uploads: BTreeMap<PlayerId, Assembly>,
+    /// Players who asked for the dumps: each new one is sent to them as it completes.
+    dump_watchers: BTreeSet<PlayerId>,
+    delay: InputDelay,
+    /// The driver's clock, as last set.
+    now: Duration,
+    /// The nonce of the next round of pings.
+    next_ping: u64,
 }
 
 impl Match {
     /// A match with the settings of its first join.
     pub fn new(config: MatchConfig, settings: Vec<u8>) -> Self {
         let checkpoints = Checkpoints::new(config.checkpoint_every, config.max_snapshot_bytes);
+        let delay = InputDelay::new(config.input_delay, config.tick_rate);
         Self {
             config,
             settings,
@@ -167,7 +181,18 @@ impl Match {
             desync: None,
             dumps: BTreeMap::new(),
             dump_uploads: BTreeMap::new(),
+            dump_watchers: BTreeSet::new(),
+            delay,
+            now: Duration::ZERO,
+            next_ping: 0,
         }
+    }
+
+    /// Sets the match's clock: the driver's time, before it hands over messages or ticks.
+    /// Pings are timed by it, to measure round trips; time never goes back (an earlier time
+    /// is ignored).
+    pub fn set_now(&mut self, now: Duration) {
+        self.now = self.now.max(now);
     }
 
     /// The match's settings blob.
@@ -191,6 +216,10 @@ impl Match {
         self.players
             .get(&player)
             .is_some_and(|p| p.presence == Presence::Connected)
+    }
+    /// The input delay in effect for the frame of `tick` (as far as announced).
+    pub fn input_delay(&self, tick: Tick) -> u16 {
+        self.delay.at(tick)
     }
     /// The first tick whose hashes disagreed, if any.
     pub fn desync(&self) -> Option<Tick> {
@@ -257,6 +286,7 @@ impl Match {
                     presence: Presence::Connected,
                     from: Tick(0),
                     disputed: false,
+                    rtt: Rtt::default(),
                 };
                 self.players.insert(id, player);
                 out.push(Out::Send(To::AllBut(id), ServerMsg::PlayerJoined(id, name)));
@@ -268,7 +298,7 @@ impl Match {
         let welcome = Welcome {
             player,
             tick_rate: self.config.tick_rate,
-            input_delay: self.config.input_delay,
+            input_delay: self.delay.at(self.next_tick),
             settings: self.settings.clone(),
             roster: self
                 .players
@@ -279,6 +309,9 @@ impl Match {
             checkpoint: self.checkpoint(),
         };
         out.push(send(player, ServerMsg::Welcome(welcome)));
+        if let Some((from, delay)) = self.delay.pending(self.next_tick) {
+            out.push(send(player, ServerMsg::InputDelay { from, delay }));
+        }
         out.extend(self.catch_up(player));
         if let Some(p) = self.players.get_mut(&player) {
             p.disputed = false;
@@ -325,7 +358,7 @@ impl Match {
             return Err(Refusal::NotYourSlot);
         }
         match p.presence {
-            Presence::Dropped { at } if now.0 - at.0 <= grace => {}
+            Presence::Dropped { at } if now.since(at) <= grace => {}
             _ => return Err(Refusal::NoSuchSlot),
         }
         p.presence = Presence::Connected;
@@ -349,7 +382,13 @@ impl Match {
             }
             ClientMsg::BadCheckpoint { tick } => self.dispute(player, tick),
             ClientMsg::FetchDumps { tick } => self.fetch_dumps(player, tick),
-            ClientMsg::Ping { nonce } => vec![send(player, ServerMsg::Pong { nonce })],
+            ClientMsg::Pong { nonce } => {
+                let now = self.now;
+                if let Some(p) = self.players.get_mut(&player) {
+                    p.rtt.answered(nonce, now);
+                }
+                Vec::new()
+            }
             ClientMsg::Leave => {
                 let mut out = self.depart(player, None);
                 out.push(Out::Close(player));
@@ -392,6 +431,7 @@ impl Match {
             Out::Record(Record::Frame(tick, inputs)),
             Out::Send(To::All, frame),
         ];
+        out.extend(self.ping_and_pace(tick));
         if self.checkpoints.due(tick) {
             let candidates = self.connected_ids();
             if let Some(uploader) = self.checkpoints.request(tick, &candidates) {
@@ -402,12 +442,44 @@ impl Match {
         let grace = self.config.rejoin_grace;
         let next = self.next_tick;
         self.players.retain(|_, p| match p.presence {
-            Presence::Dropped { at } => next.0 - at.0 <= grace,
+            Presence::Dropped { at } => next.since(at) <= grace,
             Presence::Connected => true,
         });
         let limit = self.config.tick_limit;
         if limit.is_some_and(|limit| self.next_tick.0 >= limit) {
             out.extend(self.end(EndReason::TickLimit));
+        }
+        out
+    }
+
+    /// Twice a second: pings every connected player (telling it its round trip so far), and
+    /// lets the input delay follow the round trips.
+    fn ping_and_pace(&mut self, tick: Tick) -> Vec<Out> {
+        let every = u64::from(self.config.tick_rate / 2).max(1);
+        if !tick.0.is_multiple_of(every) {
+            return Vec::new();
+        }
+        let mut out = Vec::new();
+        let nonce = self.next_ping;
+        self.next_ping += 1;
+        let now = self.now;
+        for (&id, p) in &mut self.players {
+            if p.presence != Presence::Connected {
+                continue;
+            }
+            let rtt_us = p
+                .rtt
+                .estimate()
+                .map(|e| e.mean.as_micros().min(u32::MAX.into()) as u32);
+            out.push(send(id, ServerMsg::Ping { nonce, rtt_us }));
+            p.rtt.sent(nonce, now);
+        }
+        let players = self.players.values();
+        let connected = players.filter(|p| p.presence == Presence::Connected);
+        let estimates = connected.filter_map(|p| p.rtt.estimate());
+        if let Some((from, delay)) = self.delay.evaluate(self.next_tick, estimates) {
+            out.push(Out::Send(To::All, ServerMsg::InputDelay { from, delay }));
+            out.push(Out::Record(Record::InputDelay(from, delay)));
         }
         out
     }
@@ -468,7 +540,7 @@ impl Match {
             return out;
         }
         let window = self.config.input_window;
-        if tick.0 > self.next_tick.0.saturating_add(window) {
+        if tick > self.next_tick.plus(window) {
             let next_tick = self.next_tick;
             let beyond = Rejection::BeyondWindow {
                 tick,
@@ -563,27 +635,27 @@ impl Match {
         if let Some(assembly) = slot {
             self.dump_uploads.insert(player, assembly);
         }
-        match received {
-            Ok(Some(bytes)) => drop(self.dumps.insert(player, bytes)),
-            Ok(None) => {}
+        let bytes = match received {
+            Ok(Some(bytes)) if !self.dumps.contains_key(&player) => bytes,
+            Ok(_) => return Vec::new(),
             Err(error) => return vec![reject(player, Rejection::BadPart { tick, error })],
-        }
-        Vec::new()
+        };
+        let watchers = self.dump_watchers.iter().map(|&w| To::One(w));
+        let out = watchers
+            .flat_map(|to| dump_parts(to, player, tick, &bytes))
+            .collect();
+        self.dumps.insert(player, bytes);
+        out
     }
 
-    /// Sends `player` the dumps held for `tick`, in parts.
-    fn fetch_dumps(&self, player: PlayerId, tick: Tick) -> Vec<Out> {
-        let mut out = Vec::new();
-        for (from, bytes) in self.dumps(tick) {
-            let parts = split(bytes).into_iter();
-            let dump = |part| ServerMsg::Dump {
-                player: from,
-                tick,
-                part,
-            };
-            out.extend(parts.map(|part| send(player, dump(part))));
+    /// Sends `player` the dumps held for `tick`, in parts, and each one still to come.
+    fn fetch_dumps(&mut self, player: PlayerId, tick: Tick) -> Vec<Out> {
+        if self.desync == Some(tick) {
+            self.dump_watchers.insert(player);
         }
-        out
+        let dumps = self.dumps(tick);
+        let out = dumps.flat_map(|(from, bytes)| dump_parts(To::One(player), from, tick, bytes));
+        out.collect()
     }
 
     /// Carries out what became of a checkpoint upload: an accepted one lets older frames go.
@@ -633,6 +705,17 @@ impl Match {
         out.extend(self.players.keys().map(|&p| Out::Close(p)));
         out
     }
+}
+
+/// A dump of `from`'s, in parts, for `to`.
+fn dump_parts(to: To, from: PlayerId, tick: Tick, bytes: &[u8]) -> Vec<Out> {
+    let parts = split(bytes).into_iter();
+    let dump = |part| ServerMsg::Dump {
+        player: from,
+        tick,
+        part,
+    };
+    parts.map(|part| Out::Send(to, dump(part))).collect()
 }
 
 /// A message for one player.

@@ -84,7 +84,7 @@ impl MatchTask {
             match_id: id.clone(),
             settings,
             tick_rate: config.matches.tick_rate,
-            input_delay: config.matches.input_delay,
+            input_delay: config.matches.input_delay.start(),
         });
         Self {
             id,
@@ -107,9 +107,11 @@ impl MatchTask {
         let period = Duration::from_secs_f64(1.0 / f64::from(rate));
         let mut clock = tokio::time::interval(period);
         clock.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+        let started = tokio::time::Instant::now();
         loop {
             tokio::select! {
                 _ = clock.tick() => {
+                    self.state.set_now(started.elapsed());
                     let out = self.state.tick();
                     if !out.is_empty() {
                         Stats::add(&self.stats.frames, 1);
@@ -117,7 +119,10 @@ impl MatchTask {
                     self.carry_out(out).await;
                 }
                 msg = queue.recv() => match msg {
-                    Some(msg) => self.handle(msg).await,
+                    Some(msg) => {
+                        self.state.set_now(started.elapsed());
+                        self.handle(msg).await
+                    }
                     None => break,
                 },
                 _ = shutdown.cancelled() => {

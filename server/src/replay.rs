@@ -1,6 +1,6 @@
 //! Replay files: everything needed to re-simulate a match and check its hashes.
 //!
-//! Layout (format 1): the 16 bytes `SPRINGLOCK-RPLY\n`, a little-endian `u32` format number,
+//! Layout (format 2): the 16 bytes `SPRINGLOCK-RPLY\n`, a little-endian `u32` format number,
 //! then records, each framed like a wire message (varint length, bincode body). The first
 //! record is the [`Header`]; then [`Record`]s in the order they happened. The server flushes
 //! before it sends each frame, so a crash loses nothing a client has seen, and a reader stops
@@ -16,7 +16,7 @@ use std::path::Path;
 /// The file's first bytes.
 pub const REPLAY_MAGIC: &[u8; 16] = b"SPRINGLOCK-RPLY\n";
 /// The layout version this build writes and reads.
-pub const REPLAY_FORMAT: u32 = 1;
+pub const REPLAY_FORMAT: u32 = 2;
 /// The largest record accepted when reading.
 const MAX_RECORD: usize = 16 << 20;
 
@@ -34,6 +34,8 @@ pub enum Record {
     /// Hashes of this tick disagreed; these players differed from the majority (every
     /// reporter, when there was none).
     Desync(Tick, Vec<PlayerId>),
+    /// From this tick's frame on, the input delay is this many ticks.
+    InputDelay(Tick, u16),
 }
 
 /// A file name for a match's replay that any match id maps to safely: the id's safe
@@ -65,7 +67,7 @@ pub struct Header {
     pub settings: Vec<u8>,
     /// Ticks per second.
     pub tick_rate: u16,
-    /// Input delay, in ticks.
+    /// The input delay the match started with, in ticks (changes are records).
     pub input_delay: u16,
 }
 

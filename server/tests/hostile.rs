@@ -210,7 +210,7 @@ async fn a_flood_beyond_the_rate_closes_the_flooder() {
     let mut bystander = Bystander::new(server.addr).await;
     let (mut a, _) = join(server.addr, "flood", "a").await;
     for nonce in 0..200 {
-        if a.send(ClientMsg::Ping { nonce }).await.is_err() {
+        if a.send(ClientMsg::Pong { nonce }).await.is_err() {
             break;
         }
     }

@@ -5,7 +5,7 @@ use springlock_net::{
     ClientMsg, Force, JoinRequest, Lockstep, MemoryRelay, MemoryTransport, NodeId, PlayerId,
     Session, Tick, Token,
 };
-use springlock_server::{Match, MatchConfig, Out, Record};
+use springlock_server::{DelayPolicy, Match, MatchConfig, Out, Record};
 use springlock_sim::{Fixed, Lattice, Scalar, Simulation, SpringParams, Vec3, World};
 use std::collections::BTreeMap;
 use std::time::Duration;
@@ -36,14 +36,14 @@ fn deliver(out: Vec<Out>, player: PlayerId, relay: &MemoryRelay) -> Vec<(Tick, u
 }
 
 /// Substeps of the relay's tick: the clock fires every `TICK` substeps.
-const TICK: u32 = 6;
+const TICK: u64 = 6;
 
 /// Plays 300 ticks with a game loop running every `every` substeps (2: three times a tick;
 /// 12: every other tick); returns how many forces the player has in each frame.
-fn play(every: u32) -> BTreeMap<Tick, usize> {
+fn play(every: u64) -> BTreeMap<Tick, usize> {
     let config = MatchConfig {
         start_players: 1,
-        input_delay: 3,
+        input_delay: DelayPolicy::Fixed(3),
         checkpoint_every: 0,
         ..MatchConfig::default()
     };
@@ -57,7 +57,7 @@ fn play(every: u32) -> BTreeMap<Tick, usize> {
         settings: vec![],
         rejoin: None,
     };
-    let session = Session::join(Box::new(transport), request, Duration::from_secs(1)).unwrap();
+    let session = Session::join(Box::new(transport), request, Duration::from_secs(1));
     assert!(matches!(
         relay.drain().front(),
         Some(ClientMsg::Hello { .. })

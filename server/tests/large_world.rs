@@ -36,8 +36,15 @@ fn peer(
         settings: vec![],
         rejoin: None,
     };
-    let session = Session::join(Box::new(transport), request, Duration::from_secs(10)).unwrap();
-    let checkpoint = session.welcome().checkpoint;
+    let mut session = Session::join(Box::new(transport), request, Duration::from_secs(10));
+    let welcome = loop {
+        match session.poll().pop() {
+            Some(springlock_net::Event::Welcome(welcome)) => break welcome,
+            None => std::thread::sleep(Duration::from_millis(1)),
+            Some(other) => panic!("{name} was not welcomed: {other:?}"),
+        }
+    };
+    let checkpoint = welcome.checkpoint;
     let mut game = Lockstep::new(session, big_world()).with_history(4);
     let mut last = None;
     while !stop.load(Ordering::Relaxed) {

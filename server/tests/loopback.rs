@@ -350,7 +350,7 @@ fn the_replay_survives_the_server_being_killed_mid_match() {
         "every frame a client saw was flushed first"
     );
     assert!(
-        ticks.iter().enumerate().all(|(i, t)| t.0 == i as u32),
+        ticks.iter().enumerate().all(|(i, t)| t.0 == i as u64),
         "no gaps"
     );
     assert!(

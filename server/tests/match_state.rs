@@ -268,9 +268,9 @@ fn hostile_inputs_are_refused_and_the_match_goes_on() {
             window: 300
         }]
     );
-    let future_hash = Some((Tick(u32::MAX), 1));
+    let future_hash = Some((Tick(u64::MAX), 1));
     assert_eq!(
-        rejections(input(&mut state, p[0], Tick(u32::MAX), vec![], future_hash)),
+        rejections(input(&mut state, p[0], Tick(u64::MAX), vec![], future_hash)),
         [],
         "a hash of the future is ignored"
     );
@@ -340,15 +340,99 @@ fn a_full_match_refuses_newcomers() {
     );
 }
 
+/// Runs the clock of `state` (at `now`) for `ticks` ticks; what it said.
+fn ticks(state: &mut Match, ticks: u64) -> Vec<Out> {
+    (0..ticks).flat_map(|_| state.tick()).collect()
+}
+
+/// The pings in `out` for `player`: `(nonce, rtt_us)`.
+fn pings(out: &[Out], player: PlayerId) -> Vec<(u64, Option<u32>)> {
+    let sent = sent(out, To::One(player)).into_iter();
+    let pings = sent.filter_map(|m| match m {
+        ServerMsg::Ping { nonce, rtt_us } => Some((nonce, rtt_us)),
+        _ => None,
+    });
+    pings.collect()
+}
+
 #[test]
-fn a_ping_is_answered_and_a_player_who_left_is_not_listened_to() {
+fn pings_measure_round_trips_and_tell_each_player_its_own() {
+    let (mut state, p) = match_of(2);
+    let ms = std::time::Duration::from_millis;
+    state.set_now(ms(1000));
+    let out = ticks(&mut state, 15);
+    let first = pings(&out, p[0]);
+    assert_eq!(
+        first,
+        [(0, None)],
+        "one ping per half second (15 ticks at 30 Hz)"
+    );
+    assert_eq!(pings(&out, p[1]), first);
+    state.set_now(ms(1080));
+    assert!(state.handle(p[0], ClientMsg::Pong { nonce: 0 }).is_empty());
+    state.set_now(ms(1020));
+    state.handle(p[1], ClientMsg::Pong { nonce: 0 });
+    state.handle(p[1], ClientMsg::Pong { nonce: 77 });
+    let out = ticks(&mut state, 15);
+    assert_eq!(pings(&out, p[0]), [(1, Some(80_000))]);
+    assert_eq!(
+        pings(&out, p[1]),
+        [(1, Some(80_000))],
+        "time never goes back; an unknown nonce is ignored"
+    );
+}
+
+#[test]
+fn the_auto_delay_rises_with_the_slowest_round_trip_announced_ahead_and_recorded() {
+    let (mut state, p) = match_of(2);
+    let ms = std::time::Duration::from_millis;
+    assert_eq!(state.input_delay(Tick(0)), 3);
+    let mut now = ms(0);
+    let mut announced = Vec::new();
+    for round in 0..6u64 {
+        state.set_now(now);
+        let out = ticks(&mut state, 15);
+        let said: Vec<(Tick, u16)> = sent(&out, To::All)
+            .into_iter()
+            .filter_map(|m| match m {
+                ServerMsg::InputDelay { from, delay } => Some((from, delay)),
+                _ => None,
+            })
+            .collect();
+        let recorded: Vec<(Tick, u16)> = out
+            .iter()
+            .filter_map(|o| match o {
+                Out::Record(Record::InputDelay(from, delay)) => Some((*from, *delay)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(said, recorded, "every change is recorded for the replay");
+        announced.extend(said);
+        // Player 0 answers after 20 ms, player 1 after 300 ms.
+        for (player, trip) in [(p[0], 20), (p[1], 300)] {
+            state.set_now(now + ms(trip));
+            state.handle(player, ClientMsg::Pong { nonce: round });
+        }
+        now += ms(500);
+    }
+    // 300 ms at 30 Hz is 9 ticks, plus the deviation of the first sample.
+    let (from, delay) = *announced.last().expect("a change was announced");
+    assert!((9..=30).contains(&delay), "{announced:?}");
+    assert!(from > Tick(15), "announced for a later tick: {announced:?}");
+    assert_eq!(state.input_delay(from), delay);
+    assert!(
+        announced.windows(2).all(|w| w[0].0 < w[1].0),
+        "{announced:?}"
+    );
+}
+
+#[test]
+fn a_player_who_left_is_not_listened_to() {
     let (mut state, p) = match_of(3);
-    let out = state.handle(p[0], ClientMsg::Ping { nonce: 9 });
-    assert_eq!(sent(&out, To::One(p[0])), [ServerMsg::Pong { nonce: 9 }]);
     let out = state.handle(p[2], ClientMsg::Leave);
     assert!(out.contains(&Out::Close(p[2])));
     assert_eq!(sent(&out, To::AllBut(p[2])), [ServerMsg::PlayerLeft(p[2])]);
-    assert!(state.handle(p[2], ClientMsg::Ping { nonce: 1 }).is_empty());
+    assert!(state.handle(p[2], ClientMsg::Pong { nonce: 0 }).is_empty());
     assert!(
         input(&mut state, p[2], Tick(1), vec![push(1, 1)], None).is_empty(),
         "no input from a player who left"
@@ -401,7 +485,7 @@ fn a_run_of_hashes_is_judged_tick_by_tick_and_hostile_runs_are_harmless() {
     for _ in 0..10 {
         state.tick();
     }
-    let run = |first: u32, hashes: Vec<u64>| ClientMsg::Hashes {
+    let run = |first: u64, hashes: Vec<u64>| ClientMsg::Hashes {
         first: Tick(first),
         hashes,
     };
@@ -416,7 +500,7 @@ fn a_run_of_hashes_is_judged_tick_by_tick_and_hostile_runs_are_harmless() {
         sent(&too_many, To::One(p[0])),
         [ServerMsg::Rejected(Rejection::TooManyHashes { max: 512 })]
     );
-    let near_the_end = state.handle(p[0], run(u32::MAX - 2, vec![1; 512]));
+    let near_the_end = state.handle(p[0], run(u64::MAX - 2, vec![1; 512]));
     assert!(
         near_the_end.is_empty(),
         "hashes of ticks to come are ignored"

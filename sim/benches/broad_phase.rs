@@ -78,7 +78,7 @@ fn main() {
     let contacts = rain.sim.world().events().contacts.len();
     println!(
         "50 cubes raining on a plate ({nodes} nodes), full step with collisions and destruction: \
-         {:.3} ms per step over ticks up to {} ({contacts} contacts at the last)",
+         {:.3} ms per step over {} ({contacts} contacts at the last)",
         t.as_secs_f64() * 1e3,
         rain.sim.world().tick(),
     );

@@ -96,7 +96,7 @@ fn picture(path: &Path, world: &World<Fixed>) -> anyhow::Result<()> {
     let root = SVGBackend::new(path, (480, 480)).into_drawing_area();
     root.fill(&WHITE)?;
     let mut chart = ChartBuilder::on(&root)
-        .caption(format!("tick {}", world.tick()), ("sans-serif", 16))
+        .caption(format!("tick {}", world.tick().0), ("sans-serif", 16))
         .margin(8)
         .build_cartesian_2d(-4.0..6.0, -3.0..7.0)?;
     let n = world.nodes();
@@ -278,7 +278,7 @@ fn main() -> anyhow::Result<()> {
         let out = args.out.clone();
         let sizes = experiments::destruction::<Fixed>(method, 480, 60, |w| {
             if picture(
-                &out.join(format!("destruction-{tag}-{:03}.svg", w.tick())),
+                &out.join(format!("destruction-{tag}-{:03}.svg", w.tick().0)),
                 w,
             )
             .is_ok()

@@ -4,12 +4,13 @@
 //!
 //! `cargo run --release -p springlock-sim --example hashes`
 
+use springlock_sim::Tick;
 use springlock_sim::scenarios::{Scenario, cube_on_plate, spinning_bar};
 use springlock_sim::{Error, Fixed, Pipeline, Scalar};
 
 fn report<S: Scalar>(name: &str, mut scene: Scenario<S>, ticks: &[u64]) {
     for &tick in ticks {
-        scene.run_to(tick);
+        scene.run_to(Tick(tick));
         let w = scene.sim.world();
         println!(
             "{name:<14} {:<5} tick {tick:>4}  hash {:016x}  nodes {:>3}  springs {:>4}  \

@@ -50,8 +50,8 @@ impl<S: Scalar> Snapshot<S> {
             return diff(
                 "tick".into(),
                 "number",
-                self.tick.to_string(),
-                other.tick.to_string(),
+                self.tick.0.to_string(),
+                other.tick.0.to_string(),
                 None,
             );
         }

@@ -263,7 +263,7 @@ pub fn destruction<S: Scalar>(
                 .map(|&s| w.nodes_of(s).map_or(0, |n| n.len()))
                 .collect();
             sizes.sort_unstable_by(|a, b| b.cmp(a));
-            out.push((w.tick() as f64 / 240.0, sizes));
+            out.push((w.tick().0 as f64 / 240.0, sizes));
             draw(w);
         }
         scene.step();

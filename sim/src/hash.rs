@@ -86,7 +86,7 @@ impl<S: Scalar> World<S> {
     pub fn state_hash(&self) -> u64 {
         let mut h = StateHasher::new();
         h.bytes(b"springlock-state-v1");
-        h.u64(self.tick);
+        h.u64(self.tick.0);
         h.scalar(self.dt);
         let n = &self.nodes;
         h.u32(n.ids.issued());

@@ -17,7 +17,7 @@
 //! let corner = cube.at(2, 2, 2).unwrap();
 //! sim.world_mut().apply_force(corner, Vec3::from_int(50, 0, 0))?;
 //! sim.run(60);
-//! assert_eq!(sim.world().tick(), 60);
+//! assert_eq!(sim.world().tick(), springlock_sim::Tick(60));
 //! println!("hash after one second: {:016x}", sim.state_hash());
 //! # Ok::<(), springlock_sim::Error>(())
 //! ```
@@ -59,6 +59,8 @@ mod split;
 mod springs;
 mod step;
 mod structures;
+mod tick;
+mod trace;
 mod vec3;
 mod world;
 
@@ -81,6 +83,11 @@ pub use step::{
     SpringForces, Stage, SymplecticEuler, pair_force,
 };
 pub use structures::Structures;
+pub use tick::Tick;
+pub use trace::{
+    MAX_TRACE_BYTES, MAX_TRACE_EFFECTS, MAX_TRACE_NAME_BYTES, StepTrace, TraceDifference,
+    TraceError,
+};
 pub use vec3::Vec3;
 pub use world::{Node, World};
 

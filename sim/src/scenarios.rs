@@ -4,7 +4,7 @@
 
 use crate::{
     Bracing, Collisions, Destruction, Error, Lattice, NodeId, Pipeline, Scalar, Simulation,
-    SpringParams, StructureId, Vec3, World,
+    SpringParams, StructureId, Tick, Vec3, World,
 };
 
 /// A simulation together with a script of external forces (player inputs) to apply.
@@ -20,7 +20,7 @@ impl<S: Scalar> Scenario<S> {
     pub fn step(&mut self) {
         let tick = self.sim.world().tick();
         for &(from, to, node, force) in &self.inputs {
-            if (from..to).contains(&tick) {
+            if (from..to).contains(&tick.0) {
                 // Scripted nodes are never removed in these scenes.
                 let _ = self.sim.world_mut().apply_force(node, force);
             }
@@ -29,7 +29,7 @@ impl<S: Scalar> Scenario<S> {
     }
 
     /// Steps until the world's tick reaches `tick`.
-    pub fn run_to(&mut self, tick: u64) {
+    pub fn run_to(&mut self, tick: Tick) {
         while self.sim.world().tick() < tick {
             self.step();
         }

@@ -1,6 +1,6 @@
 //! A world and the pipeline that steps it.
 
-use crate::{Effect, Error, Pipeline, Scalar, Snapshot, Vec3, World};
+use crate::{Effect, Error, Pipeline, Scalar, Snapshot, StepTrace, Vec3, World};
 
 /// A [`World`] together with the [`Pipeline`] of effects that advances it one tick at a time.
 ///
@@ -58,15 +58,37 @@ impl<S: Scalar> Simulation<S> {
 
     /// Advances the world by one tick.
     pub fn step(&mut self) {
+        self.step_with(|_, _| {});
+    }
+
+    /// Advances the world by one tick exactly as [`Simulation::step`] does, hashing the world
+    /// as the step begins and after every effect ("heavy mode"): comparing two peers' traces
+    /// of a tick names the first effect whose output differs. Costs a hash per effect.
+    pub fn step_traced(&mut self) -> StepTrace {
+        let mut trace = StepTrace::new(self.world.tick);
+        self.step_with(|effect, world| match effect {
+            None => trace.start = world.step_hash(),
+            Some(effect) => trace.push(effect.name(), world.step_hash()),
+        });
+        trace
+    }
+
+    /// The one body of a step. `observe` sees the world with `None` once forces and events
+    /// are cleared, then after each effect with that effect; it only reads, so a traced step
+    /// is the same step.
+    #[inline(always)]
+    fn step_with(&mut self, mut observe: impl FnMut(Option<&dyn Effect<S>>, &World<S>)) {
         self.world.events.clear();
         for f in &mut self.world.nodes.force {
             *f = Vec3::ZERO;
         }
+        observe(None, &self.world);
         for effect in self.pipeline.effects_mut() {
             effect.apply(&mut self.world);
+            observe(Some(effect.as_ref()), &self.world);
         }
         self.world.external.clear();
-        self.world.tick += 1;
+        self.world.tick = self.world.tick.plus(1);
     }
 
     /// Advances the world by `ticks` ticks.

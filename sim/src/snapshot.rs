@@ -8,7 +8,7 @@ use crate::columns::encoding;
 use crate::ids::IdTable;
 use crate::nodes::NodeRow;
 use crate::{
-    Error, NodeId, Scalar, SnapshotError, SpringId, SpringParams, StructureId, Vec3, World,
+    Error, NodeId, Scalar, SnapshotError, SpringId, SpringParams, StructureId, Tick, Vec3, World,
 };
 use bincode::error::DecodeError;
 use serde::{Deserialize, Serialize};
@@ -27,7 +27,7 @@ pub struct Snapshot<S> {
     format: u32,
     scalar: String,
     dt: S,
-    pub(crate) tick: u64,
+    pub(crate) tick: Tick,
     ids_issued: [u32; 3],
     pub(crate) nodes: Vec<(NodeId, NodeRow<S>)>,
     pub(crate) springs: Vec<SpringRow<S>>,
@@ -48,7 +48,7 @@ pub(crate) struct SpringRow<S> {
 
 impl<S: Scalar> Snapshot<S> {
     /// The tick the snapshot was taken at.
-    pub fn tick(&self) -> u64 {
+    pub fn tick(&self) -> Tick {
         self.tick
     }
 

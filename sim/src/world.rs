@@ -5,7 +5,7 @@ use crate::error::{Error, check};
 use crate::events::StepEvents;
 use crate::nodes::NodeRow;
 use crate::{
-    NodeId, Nodes, Scalar, SpringId, SpringParams, Springs, StructureId, Structures, Vec3,
+    NodeId, Nodes, Scalar, SpringId, SpringParams, Springs, StructureId, Structures, Tick, Vec3,
 };
 
 /// A node to add: where it is, how it moves, how heavy and how big it is.
@@ -45,7 +45,7 @@ impl<S: Scalar> Node<S> {
 #[derive(Clone, Debug)]
 pub struct World<S: Scalar> {
     pub(crate) dt: S,
-    pub(crate) tick: u64,
+    pub(crate) tick: Tick,
     pub(crate) nodes: Nodes<S>,
     pub(crate) springs: Springs<S>,
     pub(crate) structures: Structures,
@@ -63,7 +63,7 @@ impl<S: Scalar> World<S> {
         check(dt > S::ZERO, "time step", dt, "must be greater than 0")?;
         Ok(Self {
             dt,
-            tick: 0,
+            tick: Tick(0),
             nodes: Nodes::default(),
             springs: Springs::default(),
             structures: Structures::default(),
@@ -79,7 +79,7 @@ impl<S: Scalar> World<S> {
         self.dt
     }
     /// How many steps have run.
-    pub fn tick(&self) -> u64 {
+    pub fn tick(&self) -> Tick {
         self.tick
     }
     /// All nodes, by storage slot.

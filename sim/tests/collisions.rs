@@ -1,6 +1,7 @@
 //! Collision response: bodies rest on each other instead of passing through, contact forces
 //! cancel exactly, only ever push, and the broad phase chosen changes nothing.
 
+use springlock_sim::Tick;
 use springlock_sim::broad_phase::{BruteForce, Octree};
 use springlock_sim::scenarios::cube_on_plate_collision;
 use springlock_sim::{
@@ -37,7 +38,7 @@ fn a_dropped_cube_comes_to_rest_on_the_plate() {
         let highest_plate = heights(w, drop.plate).into_iter().fold(f64::MIN, f64::max);
         assert!(
             lowest_cube > highest_plate,
-            "tick {}: the cube passed into the plate",
+            "{}: the cube passed into the plate",
             w.tick()
         );
     }
@@ -70,7 +71,7 @@ fn contact_forces_cancel_exactly_so_momentum_exchange_is_symmetric() {
             .filter(|(_, anchored)| !**anchored)
             .fold(Vec3::ZERO, |sum, (&m, _)| sum + g * m);
         // Springs and contacts are pairs of +f and -f: only gravity remains, to the bit.
-        assert_eq!(w.total_force(), weight, "tick {}", w.tick());
+        assert_eq!(w.total_force(), weight, "{}", w.tick());
         contact_steps += usize::from(!w.events().contacts.is_empty());
     }
     assert!(
@@ -86,7 +87,7 @@ fn every_broad_phase_gives_the_same_world() {
         if let Some(c) = replace {
             scene.sim.replace_effect("collisions", Box::new(c)).unwrap();
         }
-        scene.run_to(400);
+        scene.run_to(Tick(400));
         (
             scene.sim.state_hash(),
             scene.sim.world().events().contacts.clone(),

@@ -4,6 +4,7 @@
 //! A change to the engine that alters them must say why in its commit message, and update
 //! them here in the same commit.
 
+use springlock_sim::Tick;
 use springlock_sim::scenarios::{
     PipelineFor, Scenario, cube_on_plate, cube_on_plate_collision, satellite, spinning_bar,
 };
@@ -18,7 +19,7 @@ fn hashes_at(
     ticks
         .iter()
         .map(|&t| {
-            scene.run_to(t);
+            scene.run_to(Tick(t));
             format!("{t}:{:016x}", scene.sim.state_hash())
         })
         .collect()

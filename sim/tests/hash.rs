@@ -2,6 +2,7 @@
 
 mod common;
 
+use springlock_sim::Tick;
 use springlock_sim::scenarios::cube_on_plate;
 use springlock_sim::{Bracing, Fixed, Lattice, Pipeline, Scalar, SpringParams, Vec3, World};
 
@@ -79,8 +80,8 @@ fn the_hash_does_not_depend_on_the_slot_moves_behind_a_state() {
 fn float_worlds_hash_their_exact_bits_too() {
     let mut a = cube_on_plate::<f64>(Pipeline::standard).unwrap();
     let mut b = cube_on_plate::<f64>(Pipeline::standard).unwrap();
-    a.run_to(50);
-    b.run_to(50);
+    a.run_to(Tick(50));
+    b.run_to(Tick(50));
     assert_eq!(
         a.sim.state_hash(),
         b.sim.state_hash(),

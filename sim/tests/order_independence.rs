@@ -4,6 +4,7 @@
 mod common;
 
 use common::shuffle_storage;
+use springlock_sim::Tick;
 use springlock_sim::scenarios::{cube_on_plate, satellite, spinning_bar};
 use springlock_sim::{Fixed, Pipeline};
 
@@ -12,7 +13,7 @@ const MASKS: u64 = 32;
 #[test]
 fn permuted_cube_on_plate_hashes_alike_after_300_steps() {
     let mut reference = cube_on_plate::<Fixed>(Pipeline::standard).unwrap();
-    reference.run_to(300);
+    reference.run_to(Tick(300));
     let want = reference.sim.state_hash();
     for mask in 0..MASKS {
         let mut scene = cube_on_plate::<Fixed>(Pipeline::standard).unwrap();
@@ -23,7 +24,7 @@ fn permuted_cube_on_plate_hashes_alike_after_300_steps() {
             before,
             "mask {mask}: reordering alone changed the hash"
         );
-        scene.run_to(300);
+        scene.run_to(Tick(300));
         assert_eq!(scene.sim.state_hash(), want, "mask {mask}");
     }
 }
@@ -68,7 +69,7 @@ fn reshuffling_mid_run_keeps_the_future() {
 #[test]
 fn the_hash_sees_a_one_ulp_change() {
     let mut scene = spinning_bar::<Fixed>(Pipeline::standard).unwrap();
-    scene.run_to(30);
+    scene.run_to(Tick(30));
     let before = scene.sim.state_hash();
     let world = scene.sim.world_mut();
     world.nodes_mut().velocities_mut()[17].z += Fixed::ULP;

@@ -5,6 +5,7 @@ mod common;
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use springlock_sim::Tick;
 use springlock_sim::scenarios::{cube_on_plate, spinning_bar};
 use springlock_sim::{Error, Fixed, NodeId, Pipeline, Scalar, Snapshot, SnapshotError};
 
@@ -14,7 +15,7 @@ fn restored_at_a_random_tick_continues_identically_for_500_steps() {
     for _ in 0..3 {
         let at = rng.random_range(1..400);
         let mut original = spinning_bar::<Fixed>(Pipeline::standard).unwrap();
-        original.run_to(at);
+        original.run_to(Tick(at));
         let bytes = original.sim.snapshot().to_bytes();
 
         let mut restored = spinning_bar::<Fixed>(Pipeline::standard).unwrap();
@@ -22,7 +23,7 @@ fn restored_at_a_random_tick_continues_identically_for_500_steps() {
             .sim
             .restore(&Snapshot::from_bytes(&bytes).unwrap())
             .unwrap();
-        assert_eq!(restored.sim.world().tick(), at);
+        assert_eq!(restored.sim.world().tick(), Tick(at));
         assert_eq!(restored.sim.state_hash(), original.sim.state_hash());
         for _ in 0..500 {
             original.step();
@@ -40,11 +41,11 @@ fn restored_at_a_random_tick_continues_identically_for_500_steps() {
 fn keeps_storage_order_so_float_worlds_restore_exactly_too() {
     let mut original = cube_on_plate::<f64>(Pipeline::standard).unwrap();
     common::shuffle_storage(original.sim.world_mut(), 3);
-    original.run_to(100);
+    original.run_to(Tick(100));
     let mut restored = cube_on_plate::<f64>(Pipeline::standard).unwrap();
     restored.sim.restore(&original.sim.snapshot()).unwrap();
-    original.run_to(400);
-    restored.run_to(400);
+    original.run_to(Tick(400));
+    restored.run_to(Tick(400));
     assert_eq!(restored.sim.state_hash(), original.sim.state_hash());
     assert_eq!(
         restored.sim.world().nodes().positions(),
@@ -71,7 +72,7 @@ fn pending_inputs_are_part_of_the_snapshot() {
 
 fn snapshot_bytes() -> Vec<u8> {
     let mut scene = cube_on_plate::<Fixed>(Pipeline::standard).unwrap();
-    scene.run_to(10);
+    scene.run_to(Tick(10));
     scene.sim.snapshot().to_bytes()
 }
 
@@ -145,7 +146,7 @@ fn a_snapshot_of_another_scalar_is_refused() {
 /// A snapshot whose content was edited through serde (as a hostile peer could), to `edit`.
 fn edited_snapshot(edit: impl FnOnce(&mut serde_json::Value)) -> Snapshot<Fixed> {
     let mut scene = cube_on_plate::<Fixed>(Pipeline::standard).unwrap();
-    scene.run_to(10);
+    scene.run_to(Tick(10));
     let mut json = serde_json::to_value(scene.sim.snapshot()).unwrap();
     edit(&mut json);
     serde_json::from_value(json).unwrap()
@@ -248,7 +249,7 @@ proptest! {
 #[test]
 fn the_diff_names_the_first_differing_node_and_field() {
     let mut scene = spinning_bar::<Fixed>(Pipeline::standard).unwrap();
-    scene.run_to(40);
+    scene.run_to(Tick(40));
     let a = scene.sim.snapshot();
     assert_eq!(a.first_difference(&a.clone()), None);
     let world = scene.sim.world_mut();

@@ -3,6 +3,7 @@
 
 mod common;
 
+use springlock_sim::Tick;
 use springlock_sim::scenarios::satellite;
 use springlock_sim::{
     Bracing, Destruction, Fixed, Lattice, LatticeNodes, NodeId, Pipeline, Scalar, Simulation,
@@ -165,7 +166,7 @@ fn an_overstretched_spring_breaks_and_the_body_splits_in_the_same_step() {
 #[test]
 fn the_satellite_is_cut_into_large_parts_and_fragments() {
     let mut scene = satellite::<Fixed>(Pipeline::standard).unwrap();
-    scene.run_to(240);
+    scene.run_to(Tick(240));
     let w = scene.sim.world();
     let mut sizes: Vec<usize> = w
         .structures()

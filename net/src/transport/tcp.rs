@@ -3,35 +3,65 @@
 use super::Transport;
 use crate::{ClientCodec, ClientMsg, Error, ServerMsg, Traffic};
 use bytes::BytesMut;
+use socket2::{Domain, Protocol, Socket, Type};
 use std::io::{ErrorKind, Read, Write};
+use std::net::{SocketAddr, TcpStream};
 
 /// Most bytes a TCP transport buffers for a relay that does not read: room for the largest
 /// snapshot (a checkpoint upload queues whole) and a few megabytes of messages behind it.
 const MAX_UNSENT: usize = springlock_sim::MAX_SNAPSHOT_BYTES + (4 << 20);
 
-/// TCP on a non-blocking std socket: no runtime needed, nothing blocks once connected.
+/// TCP on a non-blocking std socket: no runtime needed, and nothing blocks, connecting
+/// included. What is sent before the connection is up waits in the transport.
 pub struct TcpTransport {
-    stream: std::net::TcpStream,
+    stream: TcpStream,
+    connected: bool,
     codec: ClientCodec,
     read: BytesMut,
     unsent: BytesMut,
 }
 
 impl TcpTransport {
-    /// Connects (this call blocks until connected), then switches to non-blocking.
-    pub fn connect(addr: impl std::net::ToSocketAddrs) -> Result<Self, Error> {
-        let stream = std::net::TcpStream::connect(addr)?;
-        stream.set_nodelay(true)?;
-        stream.set_nonblocking(true)?;
+    /// Starts connecting to `addr` and returns at once; the connection completes (or fails,
+    /// as an error of `send` or `try_recv`) while the session is polled. Resolving a host
+    /// name blocks, so it is the caller's: `"host:port".to_socket_addrs()` off the game loop.
+    pub fn connect(addr: SocketAddr) -> Result<Self, Error> {
+        let socket = Socket::new(Domain::for_address(addr), Type::STREAM, Some(Protocol::TCP))?;
+        socket.set_nonblocking(true)?;
+        socket.set_tcp_nodelay(true)?;
+        match socket.connect(&addr.into()) {
+            Ok(()) => {}
+            Err(e) if in_progress(&e) => {}
+            Err(e) => return Err(e.into()),
+        }
         Ok(Self {
-            stream,
+            stream: socket.into(),
+            connected: false,
             codec: ClientCodec::default(),
             read: BytesMut::new(),
             unsent: BytesMut::new(),
         })
     }
 
+    /// Whether the connection is up; an error if connecting failed.
+    fn check_connected(&mut self) -> Result<bool, Error> {
+        if !self.connected {
+            if let Some(e) = self.stream.take_error()? {
+                return Err(e.into());
+            }
+            match self.stream.peer_addr() {
+                Ok(_) => self.connected = true,
+                Err(e) if e.kind() == ErrorKind::NotConnected => {}
+                Err(e) => return Err(e.into()),
+            }
+        }
+        Ok(self.connected)
+    }
+
     fn flush(&mut self) -> Result<(), Error> {
+        if !self.check_connected()? {
+            return Ok(());
+        }
         while !self.unsent.is_empty() {
             match self.stream.write(&self.unsent) {
                 Ok(0) => return Err(Error::Io(ErrorKind::WriteZero.into())),
@@ -57,6 +87,9 @@ impl Transport for TcpTransport {
 
     fn try_recv(&mut self) -> Result<Option<ServerMsg>, Error> {
         self.flush()?;
+        if !self.connected {
+            return Ok(None);
+        }
         if let Some(msg) = self.codec.decode(&mut self.read)? {
             return Ok(Some(msg));
         }
@@ -80,4 +113,14 @@ impl Transport for TcpTransport {
     fn traffic(&self) -> Traffic {
         self.codec.traffic()
     }
+}
+
+/// Whether a non-blocking connect's error only says "under way" (`EINPROGRESS` on Unix,
+/// which std's stable `ErrorKind` does not name yet; `WouldBlock` on Windows).
+fn in_progress(e: &std::io::Error) -> bool {
+    #[cfg(unix)]
+    let started = e.raw_os_error() == Some(libc::EINPROGRESS);
+    #[cfg(not(unix))]
+    let started = false;
+    started || e.kind() == ErrorKind::WouldBlock
 }

@@ -50,7 +50,7 @@ const SECRET: &[u8] = b"load";
 #[derive(Default)]
 struct Seen {
     /// `(tick, arrival)` of every frame while measuring.
-    arrivals: Vec<(u32, Instant)>,
+    arrivals: Vec<(u64, Instant)>,
     lost: u64,
 }
 
@@ -127,10 +127,15 @@ fn main() -> anyhow::Result<()> {
         let seen = client_rt.block_on(c)?.context("a client failed")?;
         lost += seen.lost;
         frames += seen.arrivals.len() as u64;
-        let base = seen.arrivals.iter().map(|&(t, at)| at - period * t).min();
+        let since_start = |t: u64| period.mul_f64(t as f64);
+        let base = seen
+            .arrivals
+            .iter()
+            .map(|&(t, at)| at - since_start(t))
+            .min();
         if let Some(base) = base {
             for &(t, at) in &seen.arrivals {
-                let delay = at.duration_since(base + period * t).as_micros() as u64;
+                let delay = at.duration_since(base + since_start(t)).as_micros() as u64;
                 delays.saturating_record(delay.max(1));
             }
         }
@@ -197,7 +202,7 @@ async fn client(
     };
     wire.send(hello).await?;
     let mut seen = Seen::default();
-    let mut expected = 0u32;
+    let mut expected = 0u64;
     let mut first = true;
     while let Some(msg) = wire.next().await {
         let ServerMsg::Frame { tick, .. } = msg? else {
@@ -210,7 +215,7 @@ async fn client(
         }
         match measuring.load(Ordering::Relaxed) {
             1 => {
-                seen.lost += u64::from(tick.0 - expected);
+                seen.lost += tick.0 - expected;
                 seen.arrivals.push((tick.0, now));
             }
             2 => break,
@@ -220,7 +225,7 @@ async fn client(
         let input = ClientMsg::Input {
             tick: tick.plus(3),
             forces: vec![],
-            hash: Some((tick, u64::from(tick.0))),
+            hash: Some((tick, tick.0)),
         };
         wire.send(input).await?;
         sent.fetch_add(1, Ordering::Relaxed);

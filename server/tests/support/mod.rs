@@ -116,7 +116,7 @@ pub async fn until(wire: &mut Wire, what: &str, pick: impl Fn(&ServerMsg) -> boo
 /// Reads until a frame of tick `tick` or later arrives; returns it.
 pub async fn frame_at_least(
     wire: &mut Wire,
-    tick: u32,
+    tick: u64,
 ) -> (Tick, Vec<(PlayerId, Vec<springlock_net::Force>)>) {
     match until(
         wire,

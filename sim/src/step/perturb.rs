@@ -1,7 +1,7 @@
 //! A deliberate one-ulp error, for testing that desyncs are caught and traced.
 
 use super::{Effect, Stage};
-use crate::{Fixed, NodeId, World};
+use crate::{Fixed, NodeId, Tick, World};
 
 /// Nudges one node's x velocity by one ulp at the end of the step applying frame `tick`
 /// (while the world's tick is still `tick`): a peer with a subtly broken build. Add it to one
@@ -10,7 +10,7 @@ use crate::{Fixed, NodeId, World};
 #[derive(Clone, Copy, Debug)]
 pub struct Perturb {
     /// The frame whose step it corrupts.
-    pub tick: u64,
+    pub tick: Tick,
     /// The node nudged.
     pub node: NodeId,
 }
