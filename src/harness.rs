@@ -38,7 +38,8 @@ use springlock_net::{
     ClientMsg, Comparison, Event, Force, JoinRequest, Lockstep, MemoryRelay, MemoryTransport,
     PlayerId, ServerMsg, Session, Tick, Token,
 };
-use springlock_server::{DelayPolicy, Held, Match, MatchConfig, Out, Record, To};
+pub use springlock_server::{DelayPolicy, Record};
+use springlock_server::{Held, Match, MatchConfig, Out, To};
 use springlock_sim::{Fixed, NodeId, Scalar, Simulation, Snapshot, Vec3, World};
 use std::collections::{BTreeMap, VecDeque};
 use std::time::Duration;
@@ -120,6 +121,10 @@ struct Peer {
     free_out: u64,
     /// `(tick, hash)` this peer computed, every tick.
     hashes: BTreeMap<Tick, u64>,
+    /// When each of its inputs was pushed, by tick, until the frame of that tick is applied.
+    pushed: BTreeMap<Tick, u64>,
+    /// Milliseconds from pushing an input to applying the frame of its tick, per input.
+    latencies: Vec<u64>,
     events: Vec<Event>,
     /// Whether its checkpoint uploads are forged (a node moved by one ulp, the hash kept).
     forges: bool,
@@ -194,6 +199,8 @@ impl Harness {
             free_in: 0,
             free_out: 0,
             hashes: BTreeMap::new(),
+            pushed: BTreeMap::new(),
+            latencies: Vec::new(),
             events: Vec::new(),
             forges: false,
             forging: None,
@@ -219,6 +226,7 @@ impl Harness {
         p.live = None;
         p.inbound.clear();
         p.outbound.clear();
+        p.pushed.clear();
         let out = self.match_state.drop_player(p.player);
         self.route(out);
     }
@@ -317,6 +325,11 @@ impl Harness {
     pub fn catching_up(&self, peer: usize) -> bool {
         let live = self.peers[peer].live.as_ref();
         live.is_none_or(|(l, _)| l.catching_up())
+    }
+    /// Milliseconds from each input a peer pushed to its applying the frame of that tick:
+    /// what a player feels as input latency.
+    pub fn input_latencies_ms(&self, peer: usize) -> &[u64] {
+        &self.peers[peer].latencies
     }
     /// Every event a peer's session produced.
     pub fn events(&self, peer: usize) -> &[Event] {
@@ -490,10 +503,16 @@ impl Harness {
             {
                 p.hashes.insert(t, h);
             }
+            let applied: Vec<Tick> = p.pushed.range(..after).map(|(&t, _)| t).collect();
+            for t in applied {
+                let at = p.pushed.remove(&t).expect("just seen");
+                p.latencies.push(now - at);
+            }
             while let Some(tick) = lockstep.wanted_input() {
                 let forces = (p.input)(lockstep.sim().world(), p.player, tick.0);
                 let pushed = lockstep.push_input(forces);
                 debug_assert_eq!(pushed, Ok(tick), "the wanted tick is the one pushed");
+                p.pushed.insert(tick, now);
             }
             p.events.extend(events);
             let mut sent: Vec<ClientMsg> = relay.drain().into_iter().collect();

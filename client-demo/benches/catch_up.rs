@@ -1,5 +1,6 @@
 //! Catch-up speed of the demo arena (ticks re-simulated per second against real time) and the
-//! per-tick client overhead (session, hash, dump history) as a fraction of a step.
+//! per-tick client overhead (hash and dump history; then session, hash and history, in situ)
+//! as a fraction of a step.
 //!
 //! `cargo bench -p client-demo --bench catch_up`. Frames come from four bots flying a local
 //! copy of the arena, then are fed through an in-memory transport to a fresh [`Lockstep`].
@@ -7,7 +8,8 @@
 use client_demo::arena::{self, Settings};
 use client_demo::bots::{Bot, BotKind};
 use springlock_net::{
-    JoinRequest, Lockstep, MemoryTransport, PlayerId, ServerMsg, Session, Tick, Token, Welcome,
+    JoinRequest, KEYFRAME_EVERY, Lockstep, MemoryTransport, PlayerId, ServerMsg, Session, Tick,
+    Token, Welcome,
 };
 use std::time::{Duration, Instant};
 
@@ -21,7 +23,7 @@ fn main() {
         .map(|p| Bot::new(BotKind::Chaser, settings.seed, p))
         .collect();
     let mut frames = Vec::new();
-    let (mut step_time, mut hash_time, mut snap_time) =
+    let (mut step_time, mut hash_time, mut key_time) =
         (Duration::ZERO, Duration::ZERO, Duration::ZERO);
     for t in 0..TICKS {
         let inputs: Vec<(PlayerId, Vec<springlock_net::Force>)> = (0..4)
@@ -32,18 +34,18 @@ fn main() {
                 )
             })
             .collect();
-        for f in inputs.iter().flat_map(|(_, f)| f) {
-            let _ = a.sim.world_mut().apply_force(f.node, f.vector());
+        if t.is_multiple_of(KEYFRAME_EVERY) {
+            let s = Instant::now();
+            std::hint::black_box(a.sim.snapshot());
+            key_time += s.elapsed();
         }
+        push(&mut a.sim, &inputs);
         let s = Instant::now();
         a.sim.step();
         step_time += s.elapsed();
         let s = Instant::now();
         std::hint::black_box(a.sim.state_hash());
         hash_time += s.elapsed();
-        let s = Instant::now();
-        std::hint::black_box(a.sim.snapshot());
-        snap_time += s.elapsed();
         frames.push(ServerMsg::Frame {
             tick: Tick(t),
             inputs,
@@ -51,8 +53,56 @@ fn main() {
     }
     let per = |d: Duration| d.as_secs_f64() * 1e6 / TICKS as f64;
     let nodes = a.sim.world().nodes().len();
+    println!("demo arena: {nodes} nodes, 4 ships, bots pushing every tick");
+    println!(
+        "step {:.1} us, hash {:.2} us, keyframe (a snapshot every {KEYFRAME_EVERY} ticks) {:.2} us per tick",
+        per(step_time),
+        per(hash_time),
+        per(key_time)
+    );
+    println!(
+        "client overhead per tick (hash + history), measured apart: {:.1}% of a step",
+        100.0 * (hash_time + key_time).as_secs_f64() / step_time.as_secs_f64()
+    );
 
-    // Catch up: a fresh peer receives every frame at once.
+    // The same frames, three times each, alternating: stepped bare, and through Lockstep (a
+    // fresh late peer receiving every frame at once).
+    let (mut bare, mut through) = (f64::MAX, f64::MAX);
+    for _ in 0..3 {
+        let mut sim = arena::build(&settings, 60).unwrap().sim;
+        let start = Instant::now();
+        for f in &frames {
+            if let ServerMsg::Frame { inputs, .. } = f {
+                push(&mut sim, inputs);
+                sim.step();
+            }
+        }
+        bare = bare.min(start.elapsed().as_secs_f64());
+        through = through.min(catch_up(&settings, &frames));
+    }
+    let rate = TICKS as f64 / through;
+    println!(
+        "catch-up: {TICKS} ticks stepped bare in {bare:.3} s, through Lockstep (session, hash, history) in {through:.3} s: {:.1}% more",
+        100.0 * (through / bare - 1.0)
+    );
+    println!(
+        "catch-up through Lockstep: {rate:.0} ticks/s = {:.0}x real time at 60 Hz",
+        rate / 60.0
+    );
+}
+
+/// Adds a frame's pushes to the next step.
+fn push(
+    sim: &mut springlock_sim::Simulation<springlock_sim::Fixed>,
+    inputs: &[(PlayerId, Vec<springlock_net::Force>)],
+) {
+    for f in inputs.iter().flat_map(|(_, f)| f) {
+        let _ = sim.world_mut().apply_force(f.node, f.vector());
+    }
+}
+
+/// Seconds a fresh peer takes to apply `frames` through [`Lockstep`].
+fn catch_up(settings: &Settings, frames: &[ServerMsg]) -> f64 {
     let (transport, relay) = MemoryTransport::pair();
     let welcome = Welcome {
         player: PlayerId(4),
@@ -65,7 +115,7 @@ fn main() {
     };
     relay.to_client.send(ServerMsg::Welcome(welcome)).unwrap();
     for f in frames {
-        relay.to_client.send(f).unwrap();
+        relay.to_client.send(f.clone()).unwrap();
     }
     let request = JoinRequest {
         match_id: "bench".into(),
@@ -74,27 +124,11 @@ fn main() {
         rejoin: None,
     };
     let session = Session::join(Box::new(transport), request, Duration::from_secs(1));
-    let mut lockstep = Lockstep::new(session, arena::build(&settings, 60).unwrap().sim);
+    let mut lockstep = Lockstep::new(session, arena::build(settings, 60).unwrap().sim);
     let start = Instant::now();
     while lockstep.next_tick().0 < TICKS {
         lockstep.update(usize::MAX);
         relay.drain();
     }
-    let catch_up = start.elapsed().as_secs_f64();
-    let rate = TICKS as f64 / catch_up;
-    println!("demo arena: {nodes} nodes, 4 ships, bots pushing every tick");
-    println!(
-        "step {:.1} us, hash {:.1} us, snapshot for the dump history {:.1} us per tick",
-        per(step_time),
-        per(hash_time),
-        per(snap_time)
-    );
-    println!(
-        "client overhead per tick (hash + dump history) = {:.1}% of a step",
-        100.0 * (hash_time + snap_time).as_secs_f64() / step_time.as_secs_f64()
-    );
-    println!(
-        "catch-up through Lockstep: {TICKS} ticks in {catch_up:.3} s = {rate:.0} ticks/s = {:.0}x real time at 60 Hz",
-        rate / 60.0
-    );
+    start.elapsed().as_secs_f64()
 }
