@@ -97,12 +97,8 @@ fn peers_at_20_and_200_ms_get_a_delay_under_which_no_input_is_late() {
     let delay = h.input_delay(Tick(h.tick_of(0)));
     assert!((10..=12).contains(&delay), "chosen delay {delay}");
     h.run_ms(20_000);
-    for peer in 0..3 {
-        assert_eq!(
-            late(&h, peer),
-            settled[peer],
-            "peer {peer}: an input arrived late"
-        );
+    for (peer, &before) in settled.iter().enumerate() {
+        assert_eq!(late(&h, peer), before, "peer {peer}: an input arrived late");
     }
     let last = h.input_delay(Tick(h.tick_of(0)));
     assert!(
