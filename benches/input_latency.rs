@@ -7,15 +7,10 @@
 
 use springlock::harness::{Harness, Link, Options};
 use springlock::net::{Event, Force, Tick};
-use springlock::sim::{Fixed, Lattice, NodeId, Scalar, Simulation, SpringParams, Vec3, World};
+use springlock::sim::{Fixed, NodeId, Simulation, Vec3};
 
-fn build_at(tick_rate: u16) -> Simulation<Fixed> {
-    let mut world = World::new(Fixed::from_ratio(1, i64::from(tick_rate))).expect("dt > 0");
-    let springs = SpringParams::new(Fixed::from_int(150), Fixed::ONE);
-    let cube = Lattice::new([3, 3, 3], Fixed::from_ratio(1, 2), Fixed::ONE, springs);
-    world.add_lattice(&cube).expect("a small cube");
-    Simulation::standard(world, Vec3::ZERO).expect("the standard pipeline")
-}
+#[path = "../tests/common/mod.rs"]
+mod common;
 
 fn run(tick_rate: u16, one_way_ms: u32, jitter_ms: u32) {
     let options = Options {
@@ -25,8 +20,8 @@ fn run(tick_rate: u16, one_way_ms: u32, jitter_ms: u32) {
         ..Options::default()
     };
     let build = match tick_rate {
-        30 => (|_: &[u8]| build_at(30)) as fn(&[u8]) -> Simulation<Fixed>,
-        _ => |_: &[u8]| build_at(60),
+        30 => (|_: &[u8]| common::cube(30)) as fn(&[u8]) -> Simulation<Fixed>,
+        _ => |_: &[u8]| common::cube(60),
     };
     let mut h = Harness::new(options, vec![], build);
     for i in 0..4 {

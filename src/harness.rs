@@ -36,7 +36,7 @@ use rand_xoshiro::SplitMix64;
 use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 use springlock_net::{
     ClientMsg, Comparison, Event, Force, JoinRequest, Lockstep, MemoryRelay, MemoryTransport,
-    PlayerId, ServerMsg, Session, Tick, Token,
+    PlayerId, Role, ServerMsg, Session, Tick, Token,
 };
 pub use springlock_server::{DelayPolicy, Record};
 use springlock_server::{Held, Match, MatchConfig, Out, To};
@@ -107,6 +107,8 @@ pub type BuildFn = fn(&[u8]) -> Simulation<Fixed>;
 struct Peer {
     name: String,
     player: PlayerId,
+    /// Whether it watches instead of playing.
+    spectator: bool,
     build: BuildFn,
     input: InputFn,
     /// `None` while crashed.
@@ -184,11 +186,22 @@ impl Harness {
 
     /// Adds a peer with its own way of building the world (a different build, say).
     pub fn add_peer_with(&mut self, input: InputFn, build: Option<BuildFn>) -> usize {
+        self.add(input, build, false)
+    }
+
+    /// Adds a spectator: it joins from the newest checkpoint, receives every frame, checks
+    /// its own hashes and sends no input. Panics if the relay refuses it.
+    pub fn add_spectator(&mut self) -> usize {
+        self.add(Box::new(|_, _, _| Vec::new()), None, true)
+    }
+
+    fn add(&mut self, input: InputFn, build: Option<BuildFn>, spectator: bool) -> usize {
         let index = self.peers.len();
         let build = build.unwrap_or(self.build);
         let peer = Peer {
             name: format!("peer-{index}"),
             player: PlayerId(u8::MAX),
+            spectator,
             build,
             input,
             live: None,
@@ -369,7 +382,11 @@ impl Harness {
     fn connect(&mut self, index: usize, rejoin: Option<PlayerId>) {
         self.match_state.set_now(Duration::from_millis(self.now_ms));
         let name = self.peers[index].name.clone();
-        let (player, out) = match self.match_state.join(name.clone(), rejoin) {
+        let admitted = match self.peers[index].spectator {
+            false => self.match_state.join(name.clone(), rejoin),
+            true => self.match_state.watch(name.clone()),
+        };
+        let (player, out) = match admitted {
             Ok(admitted) => admitted,
             Err(refusal) => panic!("the relay refused peer {index}: {refusal}"),
         };
@@ -382,9 +399,14 @@ impl Harness {
                 let _ = relay.to_client.send(msg.clone());
             }
         }
+        let role = match self.peers[index].spectator {
+            false => Role::Player,
+            true => Role::Spectator,
+        };
+        let expires = std::time::SystemTime::now() + Duration::from_secs(3600);
         let request = JoinRequest {
             match_id: "harness".into(),
-            token: Token::mint_for(b"harness", "harness", &name, Duration::from_secs(3600)),
+            token: Token::mint_as(role, b"harness", "harness", &name, expires),
             settings: self.settings.clone(),
             rejoin,
         };

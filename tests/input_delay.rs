@@ -3,17 +3,15 @@
 
 use springlock::harness::{BuildFn, Harness, InputFn, Link, Options, Record};
 use springlock::net::{Event, Force, Tick};
-use springlock::sim::{Fixed, Lattice, NodeId, Scalar, Simulation, SpringParams, Vec3, World};
+use springlock::sim::{Fixed, NodeId, Simulation, Vec3};
 use std::collections::BTreeMap;
 
 const TICK_RATE: u16 = 50;
 
+mod common;
+
 fn build(_: &[u8]) -> Simulation<Fixed> {
-    let mut world = World::new(Fixed::from_ratio(1, i64::from(TICK_RATE))).unwrap();
-    let springs = SpringParams::new(Fixed::from_int(150), Fixed::ONE);
-    let cube = Lattice::new([3, 3, 3], Fixed::from_ratio(1, 2), Fixed::ONE, springs);
-    world.add_lattice(&cube).unwrap();
-    Simulation::standard(world, Vec3::ZERO).unwrap()
+    common::cube(TICK_RATE)
 }
 
 /// A push on a node every tick, from each player: every frame carries every input.

@@ -8,8 +8,8 @@
 use client_demo::arena::{self, Settings};
 use client_demo::bots::{Bot, BotKind};
 use springlock_net::{
-    JoinRequest, KEYFRAME_EVERY, Lockstep, MemoryTransport, PlayerId, ServerMsg, Session, Tick,
-    Token, Welcome,
+    JoinRequest, KEYFRAME_EVERY, Lockstep, MemoryTransport, PlayerId, Role, ServerMsg, Session,
+    Tick, Token, Welcome,
 };
 use std::time::{Duration, Instant};
 
@@ -106,6 +106,7 @@ fn catch_up(settings: &Settings, frames: &[ServerMsg]) -> f64 {
     let (transport, relay) = MemoryTransport::pair();
     let welcome = Welcome {
         player: PlayerId(4),
+        role: Role::Player,
         tick_rate: 60,
         input_delay: 3,
         settings: settings.to_bytes(),

@@ -34,6 +34,8 @@ pub struct LocalOptions {
     pub render: Option<(PathBuf, u64)>,
     /// Where the first peer writes both sides' dumps of a desync.
     pub dump_dir: Option<PathBuf>,
+    /// Spectators watching the match (each joins once the match has run a second).
+    pub spectators: u8,
     /// Set to make every peer leave (Ctrl-C).
     pub stop: Arc<AtomicBool>,
 }
@@ -77,11 +79,16 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
     let status = Arc::new(Mutex::new(Status::default()));
     let stop = o.stop.clone();
     let mut peers = Vec::new();
-    for i in 0..o.peers {
+    for i in 0..o.peers + o.spectators {
+        let watching = i >= o.peers;
+        let token = match watching {
+            false => Token::mint_for(&secret, MATCH_ID, &format!("bot-{i}"), TOKEN_TTL),
+            true => Token::spectator_for(&secret, MATCH_ID, &format!("watcher-{i}"), TOKEN_TTL),
+        };
         let options = PeerOptions {
             server: addr.to_string(),
             match_id: MATCH_ID.into(),
-            token: Token::mint_for(&secret, MATCH_ID, &format!("bot-{i}"), TOKEN_TTL),
+            token,
             bot: if i % 2 == 0 {
                 BotKind::Chaser
             } else {
@@ -94,7 +101,10 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
             render: o.render.clone().filter(|_| i == 0),
             dump_dir: o.dump_dir.clone().filter(|_| i == 0),
         };
-        let late = o.late.filter(|l| l.0 == i).map(|l| l.1);
+        let late = match watching {
+            false => o.late.filter(|l| l.0 == i).map(|l| l.1),
+            true => Some(u64::from(o.tick_rate) * u64::from(i - o.peers + 1)),
+        };
         let (status, stop) = (status.clone(), stop.clone());
         let probe = status.clone();
         peers.push(std::thread::spawn(move || {

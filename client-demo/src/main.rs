@@ -54,34 +54,57 @@ struct Local {
     /// them).
     #[arg(long)]
     dump_dir: Option<PathBuf>,
+    /// Spectators that watch the local match (joining one a second from the newest
+    /// checkpoint), checking their hashes against the players'.
+    #[arg(long, default_value_t = 0)]
+    spectators: u8,
+}
+
+/// Where a peer of a real relay's match goes, and for how long.
+#[derive(clap::Args)]
+struct Remote {
+    /// The relay's address.
+    #[arg(long)]
+    server: String,
+    /// The match id (default: the token's).
+    #[arg(long = "match")]
+    match_id: Option<String>,
+    /// The join token from `springlock-server token` (`--spectator` for `watch`) or the
+    /// game's backend; the peer plays or watches under the name it names.
+    #[arg(long)]
+    token: String,
+    /// Ticks to play or watch.
+    #[arg(long, default_value_t = 2000)]
+    ticks: u64,
 }
 
 #[derive(Subcommand)]
 enum Mode {
     /// Join a real relay as one peer.
     Play {
-        /// The relay's address.
-        #[arg(long)]
-        server: String,
-        /// The match id (default: the token's).
-        #[arg(long = "match")]
-        match_id: Option<String>,
-        /// The join token from `springlock-server token` or the game's backend; the player
-        /// plays under the name it names.
-        #[arg(long)]
-        token: String,
+        #[command(flatten)]
+        remote: Remote,
         /// How the bot flies.
         #[arg(long, value_enum, default_value = "chaser")]
         bot: BotKind,
-        /// Ticks to play.
-        #[arg(long, default_value_t = 2000)]
-        ticks: u64,
         /// Ships and seed if this join creates the match.
         #[arg(long, default_value_t = 4)]
         ships: u8,
         /// The arena's seed if this join creates the match.
         #[arg(long, default_value_t = 7)]
         seed: u64,
+    },
+    /// Watch a match on a real relay as a spectator (a spectator's token): every frame
+    /// applied and hash-checked, no input sent.
+    Watch {
+        #[command(flatten)]
+        remote: Remote,
+        /// Write PNG images of the arena into this folder.
+        #[arg(long)]
+        render: Option<PathBuf>,
+        /// Ticks between images.
+        #[arg(long, default_value_t = 20)]
+        render_every: u64,
     },
     /// Re-simulate a replay and verify every recorded hash.
     Replay {
@@ -116,41 +139,29 @@ fn main() -> anyhow::Result<()> {
     match cli.mode {
         None => run_local(cli.local, cli.json),
         Some(Mode::Play {
-            server,
-            match_id,
-            token,
+            remote,
             bot,
-            ticks,
             ships,
             seed,
         }) => {
-            let token: springlock_net::Token = token.parse()?;
-            let match_id = match_id.unwrap_or_else(|| token.match_id().to_owned());
-            let stop = Arc::new(AtomicBool::new(false));
-            let flag = stop.clone();
-            ctrlc_flag(flag)?;
-            let options = PeerOptions {
-                server,
-                match_id,
-                token,
-                bot,
-                ticks,
-                settings: Settings { seed, ships },
-                corrupt_at: None,
-                drop_at: None,
-                render: None,
-                dump_dir: None,
-            };
-            let report = peer::run(options, None, stop)?;
-            if cli.json {
-                println!("{}", serde_json::json!({"mode": "play", "report": report}));
-            } else {
-                println!(
-                    "player {} played {} ticks, final hash {}, desyncs {:?}",
-                    report.player, report.final_tick, report.final_hash, report.desyncs
-                );
-            }
-            Ok(())
+            let settings = Settings { seed, ships };
+            run_remote(remote, bot, settings, None, cli.json)
+        }
+        Some(Mode::Watch {
+            remote,
+            render,
+            render_every,
+        }) => {
+            let token: springlock_net::Token = remote.token.parse()?;
+            anyhow::ensure!(
+                token.role() == springlock_net::Role::Spectator,
+                "`watch` needs a spectator's token (springlock-server token --spectator)"
+            );
+            // The settings and the bot are unused: a spectator builds the match's world and
+            // sends nothing.
+            let settings = Settings { seed: 0, ships: 1 };
+            let render = render.map(|dir| (dir, render_every));
+            run_remote(remote, BotKind::Drifter, settings, render, cli.json)
         }
         Some(Mode::Replay { file }) => verify_replay(&file, cli.json),
         Some(Mode::Diff { a, b }) => {
@@ -167,6 +178,49 @@ fn main() -> anyhow::Result<()> {
             Ok(())
         }
     }
+}
+
+/// Runs one peer of a real relay's match until its ticks are done or Ctrl-C, and says how
+/// it went: a player or a spectator, as its token says.
+fn run_remote(
+    remote: Remote,
+    bot: BotKind,
+    settings: Settings,
+    render: Option<(PathBuf, u64)>,
+    json: bool,
+) -> anyhow::Result<()> {
+    let token: springlock_net::Token = remote.token.parse()?;
+    let match_id = remote
+        .match_id
+        .unwrap_or_else(|| token.match_id().to_owned());
+    let options = PeerOptions {
+        server: remote.server,
+        match_id,
+        token,
+        bot,
+        ticks: remote.ticks,
+        settings,
+        corrupt_at: None,
+        drop_at: None,
+        render,
+        dump_dir: None,
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    ctrlc_flag(stop.clone())?;
+    let report = peer::run(options, None, stop)?;
+    let (mode, who, did) = match report.spectator {
+        false => ("play", "player", "played"),
+        true => ("watch", "spectator", "watched"),
+    };
+    if json {
+        println!("{}", serde_json::json!({"mode": mode, "report": report}));
+    } else {
+        println!(
+            "{who} {} {did} {} ticks, final hash {}, desyncs {:?}",
+            report.player, report.final_tick, report.final_hash, report.desyncs
+        );
+    }
+    Ok(())
 }
 
 /// Sets `flag` on Ctrl-C, so a peer leaves its match cleanly.
@@ -187,6 +241,7 @@ fn run_local(l: Local, json: bool) -> anyhow::Result<()> {
         late: None,
         render: l.render.map(|dir| (dir, l.render_every)),
         dump_dir: l.dump_dir,
+        spectators: l.spectators,
         stop: Arc::new(AtomicBool::new(false)),
     };
     ctrlc_flag(options.stop.clone())?;
@@ -243,7 +298,8 @@ fn run_local(l: Local, json: bool) -> anyhow::Result<()> {
         println!("done in {:.1} s", started.elapsed().as_secs_f64());
         for r in &reports {
             println!(
-                "  player {}: {} ticks, final hash {}, {:.1} B/tick sent, {:.1} B/tick received, desyncs {:?}",
+                "  {} {}: {} ticks, final hash {}, {:.1} B/tick sent, {:.1} B/tick received, desyncs {:?}",
+                if r.spectator { "spectator" } else { "player" },
                 r.player,
                 r.final_tick,
                 r.final_hash,
@@ -254,6 +310,12 @@ fn run_local(l: Local, json: bool) -> anyhow::Result<()> {
         }
         if let Some(d) = reports.iter().find_map(|r| r.diff.clone()) {
             println!("  dump diff: {d}");
+        }
+        if let Some(e) = reports.iter().find_map(|r| r.diff_effect.clone()) {
+            println!("  first differing effect: {e}");
+        }
+        for f in reports.iter().flat_map(|r| &r.dump_files) {
+            println!("  dump written: {}", f.display());
         }
         println!(
             "  ship integrity (nodes still in each hull): {:?}",

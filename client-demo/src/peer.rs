@@ -44,6 +44,8 @@ pub struct PeerOptions {
 pub struct PeerReport {
     /// Its slot.
     pub player: u8,
+    /// Whether it watched (a spectator's token) rather than played.
+    pub spectator: bool,
     /// Ticks applied.
     pub final_tick: u64,
     /// Hash after the last applied tick, hex.
@@ -187,6 +189,7 @@ pub fn run(
     let mut lockstep = Lockstep::new(session, arena.sim);
     let mut report = PeerReport {
         player: player.0,
+        spectator: welcome.role == springlock_net::Role::Spectator,
         corrupted_at: o.corrupt_at,
         checkpoint: welcome.checkpoint.map(|t| t.0),
         corrupted_node: o.corrupt_at.map(|_| arena.ships[0].nodes[3].0),

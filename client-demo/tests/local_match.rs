@@ -16,6 +16,7 @@ fn options(ticks: u64) -> LocalOptions {
         late: None,
         render: None,
         dump_dir: None,
+        spectators: 0,
         stop: Default::default(),
     }
 }
@@ -145,9 +146,11 @@ fn the_servers_replay_verifies() {
 fn a_corrupted_peer_is_caught_on_the_tick_and_the_diff_names_the_node() {
     let dir = std::env::temp_dir().join(format!("client-demo-corrupt-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
+    let dumps = dir.with_extension("dumps");
     let run = LocalOptions {
         corrupt: Some((2, 150)),
         replay_dir: Some(dir.clone()),
+        dump_dir: Some(dumps.clone()),
         ..options(400)
     };
     let reports = local::run(&run, |_| {}).unwrap();
@@ -167,6 +170,18 @@ fn a_corrupted_peer_is_caught_on_the_tick_and_the_diff_names_the_node() {
     assert_eq!(Some(diff_node), bad.corrupted_node);
     let diff = reports.iter().find_map(|r| r.diff.clone()).unwrap();
     assert!(diff.contains("vel.x"), "{diff}");
+    // Only the corrupted peer runs the nudging effect, so the steps differ in their pipelines.
+    let effect = reports.iter().find_map(|r| r.diff_effect.clone()).unwrap();
+    assert!(effect.contains("perturb"), "{effect}");
+    // The first peer wrote both dumps; `client-demo diff` reads them and names the node.
+    let files = &reports[0].dump_files;
+    assert_eq!(files.len(), 2, "{files:?}");
+    let read = |i: usize| std::fs::read(&files[i]).unwrap();
+    let comparison = springlock_net::diff_dumps(&read(0), &read(1)).unwrap();
+    assert_eq!(
+        comparison.state.and_then(|d| d.node).map(|n| n.0),
+        bad.corrupted_node
+    );
     // The replay holds the corrupted peer's hashes: verification points at the same tick.
     let file = std::fs::read_dir(&dir)
         .unwrap()
@@ -180,4 +195,39 @@ fn a_corrupted_peer_is_caught_on_the_tick_and_the_diff_names_the_node() {
         .unwrap();
     assert_eq!((mismatch.tick, mismatch.player), (150, bad.player));
     let _ = std::fs::remove_dir_all(dir);
+    let _ = std::fs::remove_dir_all(dumps);
+}
+
+#[test]
+fn spectators_watch_the_local_match_and_end_on_the_players_hash() {
+    let reports = local::run(
+        &LocalOptions {
+            spectators: 2,
+            ..options(800)
+        },
+        |_| {},
+    )
+    .unwrap();
+    let (watchers, players): (Vec<_>, Vec<_>) = reports.into_iter().partition(|r| r.spectator);
+    all_agree(&players, 800);
+    assert_eq!(watchers.len(), 2);
+    for w in &watchers {
+        assert_eq!(w.final_tick, 800, "spectator {}", w.player);
+        assert_eq!(
+            w.final_hash, players[0].final_hash,
+            "spectator {}",
+            w.player
+        );
+        assert!(
+            w.desyncs.is_empty(),
+            "spectator {}: {:?}",
+            w.player,
+            w.desyncs
+        );
+        assert!(
+            w.catch_up.0 >= 200,
+            "it joined a running match: {:?}",
+            w.catch_up
+        );
+    }
 }

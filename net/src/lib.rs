@@ -36,7 +36,7 @@ pub use message::{
 };
 pub use parts::{Assembly, MAX_PART, Part, PartError, split};
 pub use session::{Disconnect, Event, JoinRequest, Session};
-pub use token::{BadTokenText, Token, TokenError};
+pub use token::{BadTokenText, Role, Token, TokenError};
 pub use transport::{MemoryRelay, MemoryTransport, TcpTransport, Transport};
 
 /// The relay's codec: reads client messages, writes server messages.

@@ -7,7 +7,7 @@
 //! and checkpoint requests, and passes every other event on.
 
 use crate::history::{Applied, History};
-use crate::{DesyncReport, Dump, Event, Force, PlayerId, Session, Tick};
+use crate::{DesyncReport, Dump, Event, Force, PlayerId, Role, Session, Tick};
 use springlock_sim::{Fixed, Simulation, Snapshot, StepTrace};
 use std::collections::BTreeMap;
 
@@ -54,6 +54,9 @@ pub enum InputError {
     /// This tick's input has been sent; the next is wanted once the next frame is applied.
     #[error("the input for {0} was sent already")]
     AlreadySent(Tick),
+    /// A spectator sends no inputs.
+    #[error("a spectator sends no inputs")]
+    Spectating,
 }
 
 impl Lockstep {
@@ -145,6 +148,9 @@ impl Lockstep {
     /// (the relay would add both to the frame).
     pub fn push_input(&mut self, forces: Vec<Force>) -> Result<Tick, InputError> {
         let Some(tick) = self.wanted_input() else {
+            if self.spectating() {
+                return Err(InputError::Spectating);
+            }
             return Err(match self.next_input {
                 Some(next) if !self.catching_up() => InputError::AlreadySent(Tick(next.0 - 1)),
                 _ => InputError::CatchingUp,
@@ -155,9 +161,16 @@ impl Lockstep {
         Ok(tick)
     }
 
+    /// Whether this peer watches: it owes no inputs.
+    pub fn spectating(&self) -> bool {
+        self.session
+            .welcome()
+            .is_some_and(|w| w.role == Role::Spectator)
+    }
+
     /// The latest tick an input is owed for: the input delay after the next frame.
     fn last_wanted(&self) -> Option<Tick> {
-        if self.catching_up() {
+        if self.catching_up() || self.spectating() {
             return None;
         }
         let next = self.next_tick();

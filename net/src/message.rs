@@ -4,7 +4,7 @@
 //! are varint-encoded by the codec, so the common message, an empty input with a hash, is a
 //! handful of bytes.
 
-use crate::{Force, NodeId, Part, PartError, PlayerId, Tick, Token};
+use crate::{Force, NodeId, Part, PartError, PlayerId, Role, Tick, Token};
 use serde::{Deserialize, Serialize};
 
 /// The protocol version; a peer of another version is refused with both versions named.
@@ -96,8 +96,10 @@ pub enum ClientMsg {
 /// Where a match stands and who is in it, sent on joining.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Welcome {
-    /// The slot the server gave this connection.
+    /// The slot the server gave this connection (a spectator's is past the players' slots).
     pub player: PlayerId,
+    /// Playing or watching, as the token said.
+    pub role: Role,
     /// Ticks per second.
     pub tick_rate: u16,
     /// How many ticks after an applied frame the input it calls for is meant for (the relay
@@ -105,7 +107,7 @@ pub struct Welcome {
     pub input_delay: u16,
     /// The match's settings (its first join's).
     pub settings: Vec<u8>,
-    /// Everyone in the match, this player included.
+    /// Every player in the match, this one included (spectators are not listed).
     pub roster: Vec<(PlayerId, String)>,
     /// The tick of the next frame (0 before the match starts).
     pub next_tick: Tick,
@@ -143,6 +145,9 @@ pub enum Refusal {
     /// Every slot is taken.
     #[error("every slot of the match is taken")]
     MatchFull,
+    /// The match has as many spectators as it admits.
+    #[error("the match has all the spectators it admits")]
+    SpectatorsFull,
     /// The match has ended.
     #[error("the match is over")]
     MatchOver,
@@ -243,6 +248,9 @@ pub enum Rejection {
     /// A hello on a connection that has joined.
     #[error("already joined")]
     AlreadyJoined,
+    /// Forces from a spectator, or its dispute of a checkpoint: spectators only watch.
+    #[error("spectators send no inputs")]
+    Spectating,
 }
 
 /// Why a match ended.

@@ -1,5 +1,5 @@
-//! Join tokens: one per player, HMAC-SHA256 over the match id, the player's name and an
-//! expiry, under a secret the game's backend shares with the relay.
+//! Join tokens: one per player or spectator, HMAC-SHA256 over the match id, the name, the
+//! role and an expiry, under a secret the game's backend shares with the relay.
 //!
 //! The claims travel in clear beside the MAC, so the relay can say exactly what is wrong with
 //! a token (forged, for another match, expired, for another player's slot). Minting and
@@ -12,16 +12,28 @@ use sha2::Sha256;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 /// Tells tokens of this protocol apart from other uses of the same secret.
-const CONTEXT: &[u8] = b"springlock-player-token-v2\0";
+const CONTEXT: &[u8] = b"springlock-player-token-v3\0";
 
 /// Longest token text accepted: the hex of the largest token there can be.
-const MAX_TEXT_LEN: usize = 2 * (3 * 10 + 2 * MAX_NAME_LEN + 32);
+const MAX_TEXT_LEN: usize = 2 * (3 * 10 + 1 + 2 * MAX_NAME_LEN + 32);
 
-/// Proof that a player may take part in a match, until a time.
+/// What a token admits its holder as.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Role {
+    /// Takes a slot and sends inputs; its hash counts in the majority.
+    #[default]
+    Player,
+    /// Watches: receives every frame and checks its own hashes, sends no input, and is never
+    /// counted; told alone if it desyncs.
+    Spectator,
+}
+
+/// Proof that a player (or spectator) may take part in a match, until a time.
 #[derive(Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct Token {
     match_id: String,
     player: String,
+    role: Role,
     /// Seconds since the Unix epoch after which the token admits nobody.
     expires: u64,
     mac: [u8; 32],
@@ -46,7 +58,7 @@ pub enum TokenError {
 #[error("not a springlock token (hex of at most {MAX_TEXT_LEN} digits)")]
 pub struct BadTokenText;
 
-fn mac(secret: &[u8], match_id: &str, player: &str, expires: u64) -> Hmac<Sha256> {
+fn mac(secret: &[u8], match_id: &str, player: &str, role: Role, expires: u64) -> Hmac<Sha256> {
     // HMAC takes keys of any length, so this cannot fail.
     let mut mac = Hmac::<Sha256>::new_from_slice(secret).expect("any key length");
     mac.update(CONTEXT);
@@ -55,6 +67,7 @@ fn mac(secret: &[u8], match_id: &str, player: &str, expires: u64) -> Hmac<Sha256
         mac.update(&(part.len() as u64).to_le_bytes());
         mac.update(part);
     }
+    mac.update(&[role as u8]);
     mac.update(&expires.to_le_bytes());
     mac
 }
@@ -65,34 +78,56 @@ fn unix_seconds(t: SystemTime) -> u64 {
 }
 
 impl Token {
-    /// The token admitting `player` to `match_id` until `expires`.
+    /// The token admitting `player` to `match_id` until `expires`, as a player.
     pub fn mint(secret: &[u8], match_id: &str, player: &str, expires: SystemTime) -> Self {
+        Self::mint_as(Role::Player, secret, match_id, player, expires)
+    }
+
+    /// The token admitting `name` to `match_id` in `role` until `expires`.
+    pub fn mint_as(
+        role: Role,
+        secret: &[u8],
+        match_id: &str,
+        name: &str,
+        expires: SystemTime,
+    ) -> Self {
         let expires = unix_seconds(expires);
-        let mac = mac(secret, match_id, player, expires)
+        let mac = mac(secret, match_id, name, role, expires)
             .finalize()
             .into_bytes()
             .into();
         Self {
             match_id: match_id.to_owned(),
-            player: player.to_owned(),
+            player: name.to_owned(),
+            role,
             expires,
             mac,
         }
     }
 
-    /// The token admitting `player` to `match_id` for `ttl` from now.
+    /// The token admitting `player` to `match_id` for `ttl` from now, as a player.
     pub fn mint_for(secret: &[u8], match_id: &str, player: &str, ttl: Duration) -> Self {
         let expires = SystemTime::now().checked_add(ttl).unwrap_or(UNIX_EPOCH);
         Self::mint(secret, match_id, player, expires)
+    }
+
+    /// The token admitting spectator `name` to `match_id` for `ttl` from now.
+    pub fn spectator_for(secret: &[u8], match_id: &str, name: &str, ttl: Duration) -> Self {
+        let expires = SystemTime::now().checked_add(ttl).unwrap_or(UNIX_EPOCH);
+        Self::mint_as(Role::Spectator, secret, match_id, name, expires)
     }
 
     /// The match it is for.
     pub fn match_id(&self) -> &str {
         &self.match_id
     }
-    /// The player it names: the name the player plays under.
+    /// The player it names: the name the player plays (or watches) under.
     pub fn player(&self) -> &str {
         &self.player
+    }
+    /// What it admits its holder as.
+    pub fn role(&self) -> Role {
+        self.role
     }
     /// When it stops admitting.
     pub fn expires(&self) -> SystemTime {
@@ -102,9 +137,15 @@ impl Token {
     /// Whether it admits its player to `match_id` at `now`: the MAC (in constant time), then
     /// the match, then the time.
     pub fn check(&self, secret: &[u8], match_id: &str, now: SystemTime) -> Result<(), TokenError> {
-        mac(secret, &self.match_id, &self.player, self.expires)
-            .verify_slice(&self.mac)
-            .map_err(|_| TokenError::Forged)?;
+        mac(
+            secret,
+            &self.match_id,
+            &self.player,
+            self.role,
+            self.expires,
+        )
+        .verify_slice(&self.mac)
+        .map_err(|_| TokenError::Forged)?;
         if self.match_id != match_id {
             return Err(TokenError::OtherMatch);
         }
@@ -148,6 +189,7 @@ impl std::fmt::Debug for Token {
         f.debug_struct("Token")
             .field("match_id", &self.match_id)
             .field("player", &self.player)
+            .field("role", &self.role)
             .field("expires", &self.expires)
             .finish_non_exhaustive()
     }
@@ -184,16 +226,28 @@ mod tests {
         bob.player = "bob".into();
         let mut later = t.clone();
         later.expires += 3600;
+        let mut watching = t.clone();
+        watching.role = Role::Spectator;
         let mut shifted = t.clone();
         // "arena" + "ada" must not equal "aren" + "aada".
         shifted.match_id = "aren".into();
         shifted.player = "aada".into();
-        for forged in [bob, later, shifted] {
+        for forged in [bob, later, watching, shifted] {
             assert_eq!(
                 forged.check(b"secret", forged.match_id(), now),
                 Err(TokenError::Forged)
             );
         }
+    }
+
+    #[test]
+    fn a_spectators_token_says_so_and_survives_its_text() {
+        let t = Token::spectator_for(b"s", "m", "eve", HOUR);
+        assert_eq!(t.role(), Role::Spectator);
+        assert_eq!(Token::mint_for(b"s", "m", "eve", HOUR).role(), Role::Player);
+        let back: Token = t.to_text().parse().unwrap();
+        assert_eq!(back.role(), Role::Spectator);
+        assert_eq!(back.check(b"s", "m", SystemTime::now()), Ok(()));
     }
 
     #[test]

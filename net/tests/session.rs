@@ -3,7 +3,7 @@
 
 use springlock_net::{
     ClientMsg, Desync, Disconnect, EndReason, Event, JoinRequest, MemoryTransport, PlayerId,
-    Refusal, Rejection, ServerMsg, Session, Tick, Token, Traffic, Transport, Welcome,
+    Refusal, Rejection, Role, ServerMsg, Session, Tick, Token, Traffic, Transport, Welcome,
 };
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -28,6 +28,7 @@ fn desync() -> Desync {
 fn welcome() -> ServerMsg {
     ServerMsg::Welcome(Welcome {
         player: PlayerId(2),
+        role: Role::Player,
         tick_rate: 30,
         input_delay: 3,
         settings: vec![9],

@@ -110,6 +110,7 @@ async fn admit(
         let join = ToMatch::Join {
             name,
             rejoin,
+            role: token.role(),
             conn,
             reply,
         };

@@ -20,6 +20,7 @@ mod replay;
 mod replay_thread;
 mod rtt;
 mod server;
+mod spectators;
 mod stats;
 
 pub use config::ServerConfig;

@@ -34,6 +34,9 @@ enum Command {
         /// How long the token admits, e.g. 90s, 30m, 1h, 2days.
         #[arg(long, default_value = "1h", value_parser = humantime::parse_duration)]
         ttl: Duration,
+        /// A spectator's token: it watches, sends no inputs and is never counted.
+        #[arg(long)]
+        spectator: bool,
     },
 }
 
@@ -62,6 +65,9 @@ struct Serve {
     /// Slots per match.
     #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u8).range(1..))]
     max_players: u8,
+    /// Spectators a match admits at once (at most 256 minus --max-players).
+    #[arg(long, default_value_t = 16)]
+    max_spectators: u8,
     /// Players whose joining starts a match (default: 2, at most --max-players).
     #[arg(long, default_value_t = 2)]
     start_players: u8,
@@ -107,13 +113,18 @@ fn main() -> anyhow::Result<()> {
         match_id,
         player,
         ttl,
+        spectator,
     }) = cli.command
     {
         anyhow::ensure!(
             !match_id.is_empty() && match_id.len() <= MAX_NAME_LEN && player.len() <= MAX_NAME_LEN,
             "--match must be 1 to {MAX_NAME_LEN} bytes, --player at most {MAX_NAME_LEN}"
         );
-        let token = Token::mint_for(secret.as_bytes(), &match_id, &player, ttl);
+        let token = if spectator {
+            Token::spectator_for(secret.as_bytes(), &match_id, &player, ttl)
+        } else {
+            Token::mint_for(secret.as_bytes(), &match_id, &player, ttl)
+        };
         println!("{}", token.to_text());
         return Ok(());
     }
@@ -140,6 +151,7 @@ fn main() -> anyhow::Result<()> {
             fixed => fixed,
         },
         max_players: s.max_players,
+        max_spectators: s.max_spectators,
         start_players: s.start_players,
         max_force_bits: i64::from(s.max_force) << 32,
         tick_limit: s.tick_limit,

@@ -9,9 +9,10 @@ use crate::hashes::{HashVotes, Verdict};
 use crate::input_delay::{DelayPolicy, InputDelay};
 use crate::replay::Record;
 use crate::rtt::Rtt;
+use crate::spectators::SpectatorChecks;
 use springlock_net::{
     Assembly, ClientMsg, Desync, EndReason, Force, MAX_HASHES_PER_MESSAGE, Part, PlayerId, Refusal,
-    Rejection, ServerMsg, Tick, Welcome, split,
+    Rejection, Role, ServerMsg, Tick, Welcome, split,
 };
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Duration;
@@ -41,6 +42,9 @@ pub struct MatchConfig {
     pub checkpoint_every: u64,
     /// The largest snapshot accepted as a checkpoint or a dump, in bytes.
     pub max_snapshot_bytes: usize,
+    /// Spectators a match admits at once (their ids follow the players' slots, so
+    /// `max_players + max_spectators` is at most 256).
+    pub max_spectators: u8,
 }
 
 impl Default for MatchConfig {
@@ -57,6 +61,7 @@ impl Default for MatchConfig {
             tick_limit: None,
             checkpoint_every: 300,
             max_snapshot_bytes: 64 << 20,
+            max_spectators: 16,
         }
     }
 }
@@ -114,6 +119,7 @@ struct Player {
     disputed: bool,
     /// Its round trip, measured by pings.
     rtt: Rtt,
+    role: Role,
 }
 
 /// What a match holds in memory for joiners.
@@ -161,6 +167,7 @@ pub struct Match {
     now: Duration,
     /// The nonce of the next round of pings.
     next_ping: u64,
+    spectators: SpectatorChecks,
 }
 
 impl Match {
@@ -185,6 +192,7 @@ impl Match {
             delay,
             now: Duration::ZERO,
             next_ping: 0,
+            spectators: SpectatorChecks::default(),
         }
     }
 
@@ -207,9 +215,14 @@ impl Match {
     pub fn phase(&self) -> Phase {
         self.phase
     }
-    /// Players currently connected.
+    /// Players currently connected (spectators not counted).
     pub fn connected(&self) -> usize {
         self.connected_ids().len()
+    }
+    /// Spectators currently watching.
+    pub fn spectators(&self) -> usize {
+        let spectators = self.players.values().filter(|p| p.role == Role::Spectator);
+        spectators.count()
     }
     /// Whether `player` is connected now.
     pub fn is_connected(&self, player: PlayerId) -> bool {
@@ -243,9 +256,10 @@ impl Match {
         Held { frames, bytes }
     }
 
+    /// The players (not spectators) connected now.
     fn connected_ids(&self) -> Vec<PlayerId> {
         let players = self.players.iter();
-        let connected = players.filter(|(_, p)| p.presence == Presence::Connected);
+        let connected = players.filter(|(_, p)| p.plays() && p.presence == Presence::Connected);
         connected.map(|(&id, _)| id).collect()
     }
 
@@ -281,34 +295,58 @@ impl Match {
                     .map(PlayerId)
                     .find(|id| !self.players.contains_key(id))
                     .ok_or(Refusal::MatchFull)?;
-                let player = Player {
-                    name: name.clone(),
-                    presence: Presence::Connected,
-                    from: Tick(0),
-                    disputed: false,
-                    rtt: Rtt::default(),
-                };
-                self.players.insert(id, player);
+                self.players.insert(id, Player::new(&name, Role::Player));
                 out.push(Out::Send(To::AllBut(id), ServerMsg::PlayerJoined(id, name)));
                 id
             }
         };
         let name = self.players[&player].name.clone();
         out.push(Out::Record(Record::Joined(player, name)));
+        out.extend(self.welcome(player, Role::Player));
+        if self.phase == Phase::Waiting
+            && self.connected() >= usize::from(self.config.start_players)
+        {
+            self.phase = Phase::Running;
+        }
+        Ok((player, out))
+    }
+
+    /// Admits the spectator `name` (as its token names it): it watches from the newest
+    /// checkpoint (or tick 0) and is never counted; players are not told.
+    pub fn watch(&mut self, name: String) -> Result<(PlayerId, Vec<Out>), Refusal> {
+        if self.phase == Phase::Ended {
+            return Err(Refusal::MatchOver);
+        }
+        if !self.can_catch_up() {
+            return Err(Refusal::Unavailable);
+        }
+        if self.players.values().any(|p| p.name == name) {
+            return Err(Refusal::NameTaken);
+        }
+        let first = u16::from(self.config.max_players);
+        let last = (first + u16::from(self.config.max_spectators)).min(256);
+        let id = (first..last)
+            .map(|i| PlayerId(i as u8))
+            .find(|id| !self.players.contains_key(id))
+            .ok_or(Refusal::SpectatorsFull)?;
+        self.players.insert(id, Player::new(&name, Role::Spectator));
+        Ok((id, self.welcome(id, Role::Spectator)))
+    }
+
+    /// The welcome of a joiner and what brings it up to date.
+    fn welcome(&mut self, player: PlayerId, role: Role) -> Vec<Out> {
+        let players = self.players.iter().filter(|(_, p)| p.plays());
         let welcome = Welcome {
             player,
+            role,
             tick_rate: self.config.tick_rate,
             input_delay: self.delay.at(self.next_tick),
             settings: self.settings.clone(),
-            roster: self
-                .players
-                .iter()
-                .map(|(&id, p)| (id, p.name.clone()))
-                .collect(),
+            roster: players.map(|(&id, p)| (id, p.name.clone())).collect(),
             next_tick: self.next_tick,
             checkpoint: self.checkpoint(),
         };
-        out.push(send(player, ServerMsg::Welcome(welcome)));
+        let mut out = vec![send(player, ServerMsg::Welcome(welcome))];
         if let Some((from, delay)) = self.delay.pending(self.next_tick) {
             out.push(send(player, ServerMsg::InputDelay { from, delay }));
         }
@@ -316,12 +354,7 @@ impl Match {
         if let Some(p) = self.players.get_mut(&player) {
             p.disputed = false;
         }
-        if self.phase == Phase::Waiting
-            && self.connected() >= usize::from(self.config.start_players)
-        {
-            self.phase = Phase::Running;
-        }
-        Ok((player, out))
+        out
     }
 
     /// Whether a joiner can be brought up to date: from a checkpoint, or from tick 0 while
@@ -371,6 +404,9 @@ impl Match {
         if !self.is_connected(player) {
             return Vec::new();
         }
+        if !self.players[&player].plays() {
+            return self.handle_spectator(player, msg);
+        }
         match msg {
             ClientMsg::Input { tick, forces, hash } => self.input(player, tick, forces, hash),
             ClientMsg::Hashes { first, hashes } => self.hashes(player, first, &hashes),
@@ -398,10 +434,81 @@ impl Match {
         }
     }
 
+    /// What a spectator may say: its hashes, pongs, and goodbye. It sends no inputs (a hash
+    /// riding on one still counts), uploads nothing and disputes nothing: a spectator whose
+    /// checkpoint does not restore is sent away to come back later.
+    fn handle_spectator(&mut self, spectator: PlayerId, msg: ClientMsg) -> Vec<Out> {
+        let mut out = Vec::new();
+        match msg {
+            ClientMsg::Input { forces, hash, .. } => {
+                if let Some((tick, hash)) = hash {
+                    out.extend(self.spectator_hash(spectator, tick, hash));
+                }
+                if !forces.is_empty() {
+                    out.push(reject(spectator, Rejection::Spectating));
+                }
+            }
+            ClientMsg::Hashes { first, hashes } => {
+                if hashes.len() > MAX_HASHES_PER_MESSAGE {
+                    let max = MAX_HASHES_PER_MESSAGE;
+                    return vec![reject(spectator, Rejection::TooManyHashes { max })];
+                }
+                let ticks = (0..).map_while(|i| first.0.checked_add(i).map(Tick));
+                for (tick, &hash) in ticks.zip(&hashes) {
+                    out.extend(self.spectator_hash(spectator, tick, hash));
+                }
+            }
+            ClientMsg::Pong { nonce } => {
+                let now = self.now;
+                if let Some(p) = self.players.get_mut(&spectator) {
+                    p.rtt.answered(nonce, now);
+                }
+            }
+            ClientMsg::FetchDumps { tick } => out.extend(self.fetch_dumps(spectator, tick)),
+            ClientMsg::BadCheckpoint { .. } => {
+                out.push(send(spectator, ServerMsg::Refused(Refusal::Unavailable)));
+                out.push(Out::Close(spectator));
+                out.extend(self.depart(spectator, None));
+            }
+            ClientMsg::Leave => {
+                out.extend(self.depart(spectator, None));
+                out.push(Out::Close(spectator));
+            }
+            ClientMsg::Hello { .. } => out.push(reject(spectator, Rejection::AlreadyJoined)),
+            ClientMsg::Start | ClientMsg::Dump { .. } | ClientMsg::Checkpoint { .. } => {
+                out.push(reject(spectator, Rejection::Spectating));
+            }
+        }
+        out
+    }
+
+    /// A spectator's hash of `tick`: checked against the players' majority, never counted.
+    fn spectator_hash(&mut self, spectator: PlayerId, tick: Tick, hash: u64) -> Vec<Out> {
+        if tick >= self.next_tick {
+            return Vec::new();
+        }
+        if self.spectators.report(tick, spectator, hash) {
+            return vec![self.spectator_desync(spectator, tick)];
+        }
+        Vec::new()
+    }
+
+    /// Tells a spectator, and only it, that its hash of `tick` is not the players'.
+    fn spectator_desync(&self, spectator: PlayerId, tick: Tick) -> Out {
+        let players = self.players.iter();
+        let agreed = players.filter(|(_, p)| p.plays() && p.from <= tick);
+        let agreed: Vec<PlayerId> = agreed.map(|(&id, _)| id).collect();
+        let groups = vec![agreed, vec![spectator]];
+        send(spectator, ServerMsg::Desync(Desync { tick, groups }))
+    }
+
     /// A player's connection was lost: its slot waits for a rejoin.
     pub fn drop_player(&mut self, player: PlayerId) -> Vec<Out> {
         let at = self.next_tick;
-        self.depart(player, Some(Presence::Dropped { at }))
+        let plays = self.players.get(&player).is_some_and(Player::plays);
+        // A spectator has no slot to come back to.
+        let presence = plays.then_some(Presence::Dropped { at });
+        self.depart(player, presence)
     }
 
     /// The server is going away: the match ends, and every player is told.
@@ -475,7 +582,7 @@ impl Match {
             p.rtt.sent(nonce, now);
         }
         let players = self.players.values();
-        let connected = players.filter(|p| p.presence == Presence::Connected);
+        let connected = players.filter(|p| p.plays() && p.presence == Presence::Connected);
         let estimates = connected.filter_map(|p| p.rtt.estimate());
         if let Some((from, delay)) = self.delay.evaluate(self.next_tick, estimates) {
             out.push(Out::Send(To::All, ServerMsg::InputDelay { from, delay }));
@@ -499,6 +606,11 @@ impl Match {
             return Vec::new();
         };
         if p.presence != Presence::Connected {
+            return Vec::new();
+        }
+        if !p.plays() {
+            self.players.remove(&player);
+            self.spectators.forget(player);
             return Vec::new();
         }
         match presence {
@@ -601,7 +713,8 @@ impl Match {
         let mut out = vec![Out::Record(Record::Hash(tick, player, hash))];
         // Those who joined from a later checkpoint never report this tick.
         let players = self.players.iter();
-        let required = players.filter(|(_, p)| p.presence == Presence::Connected && p.from <= tick);
+        let required = players
+            .filter(|(_, p)| p.plays() && p.presence == Presence::Connected && p.from <= tick);
         let required = required.map(|(&id, _)| id);
         let (groups, majority) = match self.hashes.report(tick, player, hash, required) {
             Verdict::Pending => return out,
@@ -610,6 +723,10 @@ impl Match {
         };
         let outcome = self.checkpoints.confirm(tick, majority);
         out.extend(self.checkpoint_outcome(outcome));
+        if let Some(hash) = majority {
+            let wrong = self.spectators.decided(tick, hash);
+            out.extend(wrong.into_iter().map(|s| self.spectator_desync(s, tick)));
+        }
         if groups.is_empty() || self.desync.is_some() {
             return out;
         }
@@ -704,6 +821,24 @@ impl Match {
         let mut out = vec![Out::Send(To::All, ServerMsg::MatchEnded(reason))];
         out.extend(self.players.keys().map(|&p| Out::Close(p)));
         out
+    }
+}
+
+impl Player {
+    fn new(name: &str, role: Role) -> Self {
+        Self {
+            name: name.to_owned(),
+            presence: Presence::Connected,
+            from: Tick(0),
+            disputed: false,
+            rtt: Rtt::default(),
+            role,
+        }
+    }
+
+    /// Whether it plays (rather than watches).
+    fn plays(&self) -> bool {
+        self.role == Role::Player
     }
 }
 

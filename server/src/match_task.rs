@@ -6,7 +6,7 @@ use crate::connection::ConnectionId;
 use crate::replay::{Header, Record};
 use crate::replay_thread::ReplayFile;
 use crate::{Match, Out, ServerConfig, Stats, To};
-use springlock_net::{ClientMsg, PROTOCOL_VERSION, PlayerId, Refusal, ServerMsg};
+use springlock_net::{ClientMsg, PROTOCOL_VERSION, PlayerId, Refusal, Role, ServerMsg};
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
 use std::time::Duration;
@@ -27,6 +27,8 @@ pub(crate) enum ToMatch {
         name: String,
         /// The slot to take back, if any.
         rejoin: Option<PlayerId>,
+        /// Playing or watching, as its token says.
+        role: Role,
         /// The connection asking.
         conn: ConnectionId,
         /// Where the match answers: the slot and the outbox, or why not.
@@ -146,9 +148,10 @@ impl MatchTask {
             ToMatch::Join {
                 name,
                 rejoin,
+                role,
                 conn,
                 reply,
-            } => match self.state.join(name, rejoin) {
+            } => match self.admit(name, rejoin, role) {
                 Ok((player, out)) => {
                     // Room for the welcome and the catch-up on top of the usual outbox.
                     let to_joiner =
@@ -178,6 +181,19 @@ impl MatchTask {
             ToMatch::Message { .. } | ToMatch::Gone { .. } => return,
         };
         self.carry_out(out).await;
+    }
+
+    /// Seats a joiner as its role says.
+    fn admit(
+        &mut self,
+        name: String,
+        rejoin: Option<PlayerId>,
+        role: Role,
+    ) -> Result<(PlayerId, Vec<Out>), Refusal> {
+        match role {
+            Role::Player => self.state.join(name, rejoin),
+            Role::Spectator => self.state.watch(name),
+        }
     }
 
     /// Whether `conn` is the connection `player` is in the match through.

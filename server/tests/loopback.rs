@@ -4,7 +4,9 @@
 mod support;
 
 use futures_util::SinkExt;
-use springlock_net::{ClientMsg, Force, NodeId, PROTOCOL_VERSION, Refusal, ServerMsg, Tick, Token};
+use springlock_net::{
+    ClientMsg, Force, NodeId, PROTOCOL_VERSION, Refusal, Rejection, Role, ServerMsg, Tick, Token,
+};
 use springlock_server::{Record, Replay};
 use std::time::Duration;
 use support::*;
@@ -360,4 +362,58 @@ fn the_replay_survives_the_server_being_killed_mid_match() {
     );
     drop(client_rt);
     let _ = std::fs::remove_dir_all(dir);
+}
+
+#[tokio::test]
+async fn a_spectator_token_watches_over_tcp_and_its_forces_are_refused() {
+    let server = start(config()).await;
+    let (mut a, wa) = join(server.addr, "watched", "alice").await;
+    let (_b, _) = join(server.addr, "watched", "bob").await;
+    let mut s = connect(server.addr).await;
+    let token = Token::spectator_for(SECRET, "watched", "eve", Duration::from_secs(60));
+    let mut hello = hello("watched", "eve", None);
+    if let ClientMsg::Hello { token: t, .. } = &mut hello {
+        *t = token;
+    }
+    s.send(hello).await.unwrap();
+    let welcome = match next(&mut s).await {
+        Some(ServerMsg::Welcome(w)) => w,
+        other => panic!("expected a welcome, got {other:?}"),
+    };
+    assert_eq!(welcome.role, Role::Spectator);
+    assert_eq!(welcome.roster.len(), 2, "the players, not the spectator");
+    s.send(ClientMsg::Input {
+        tick: Tick(30),
+        forces: vec![push(9)],
+        hash: None,
+    })
+    .await
+    .unwrap();
+    let rejected = until(&mut s, "a rejection", |m| {
+        matches!(m, ServerMsg::Rejected(_))
+    })
+    .await;
+    assert_eq!(rejected, ServerMsg::Rejected(Rejection::Spectating));
+    a.send(ClientMsg::Input {
+        tick: Tick(30),
+        forces: vec![push(1)],
+        hash: None,
+    })
+    .await
+    .unwrap();
+    // Alice's push lands in a frame (at 30, or later if late); the spectator gets it too.
+    let with_push =
+        |m: &ServerMsg| matches!(m, ServerMsg::Frame { inputs, .. } if !inputs.is_empty());
+    let seen_by_alice = until(&mut a, "alice's frame", with_push).await;
+    let seen_by_eve = until(&mut s, "alice's frame", with_push).await;
+    assert_eq!(seen_by_eve, seen_by_alice);
+    let ServerMsg::Frame { inputs, .. } = seen_by_eve else {
+        unreachable!("picked a frame")
+    };
+    assert_eq!(
+        inputs,
+        vec![(wa.player, vec![push(1)])],
+        "nothing of the spectator's"
+    );
+    server.shutdown().await;
 }

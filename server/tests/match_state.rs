@@ -506,3 +506,85 @@ fn a_run_of_hashes_is_judged_tick_by_tick_and_hostile_runs_are_harmless() {
         "hashes of ticks to come are ignored"
     );
 }
+
+#[test]
+fn spectators_watch_from_their_own_seats_send_nothing_and_are_capped() {
+    let mut state = Match::new(
+        MatchConfig {
+            max_players: 2,
+            max_spectators: 2,
+            ..config(2)
+        },
+        vec![],
+    );
+    let (a, _) = state.join("a".into(), None).unwrap();
+    let (s, out) = state.watch("watcher".into()).unwrap();
+    assert_eq!(s, PlayerId(2), "after the players' slots");
+    let welcome = sent(&out, To::One(s));
+    assert!(
+        matches!(&welcome[0], ServerMsg::Welcome(w) if w.role == springlock_net::Role::Spectator && w.roster.len() == 1)
+    );
+    assert!(
+        sent(&out, To::AllBut(s)).is_empty(),
+        "players are not told of spectators"
+    );
+    assert_eq!(
+        state.phase(),
+        Phase::Waiting,
+        "a spectator does not start the match"
+    );
+    assert_eq!(
+        state.watch("a".into()).unwrap_err(),
+        Refusal::NameTaken,
+        "names are unique across roles"
+    );
+    state.watch("w2".into()).unwrap();
+    assert_eq!(
+        state.watch("w3".into()).unwrap_err(),
+        Refusal::SpectatorsFull
+    );
+    let (b, _) = state.join("b".into(), None).unwrap();
+    assert_eq!(state.phase(), Phase::Running);
+    assert_eq!((state.connected(), state.spectators()), (2, 2));
+    let out = input(&mut state, s, Tick(3), vec![push(1, 1)], None);
+    assert_eq!(
+        sent(&out, To::One(s)),
+        [ServerMsg::Rejected(Rejection::Spectating)]
+    );
+    let frame_out = state.tick();
+    assert_eq!(
+        frame(&frame_out).1,
+        vec![],
+        "no spectator input reached a frame"
+    );
+    for msg in [ClientMsg::Start, dump(Tick(0), b"x")] {
+        let out = state.handle(s, msg);
+        assert_eq!(
+            sent(&out, To::One(s)),
+            [ServerMsg::Rejected(Rejection::Spectating)]
+        );
+    }
+    // A spectator's hash never decides a tick: only the players' do.
+    let hashes = |first, hashes| ClientMsg::Hashes { first, hashes };
+    assert!(state.handle(s, hashes(Tick(0), vec![5])).is_empty());
+    state.handle(a, hashes(Tick(0), vec![7]));
+    let out = state.handle(b, hashes(Tick(0), vec![7]));
+    assert_eq!(
+        sent(&out, To::One(s)),
+        [ServerMsg::Desync(Desync {
+            tick: Tick(0),
+            groups: vec![vec![a, b], vec![s]]
+        })],
+        "the spectator alone is told"
+    );
+    assert!(sent(&out, To::All).is_empty() && state.desync().is_none());
+    // A spectator whose checkpoint does not restore is sent away; its seat is free again.
+    let out = state.handle(s, ClientMsg::BadCheckpoint { tick: Tick(0) });
+    assert!(out.contains(&Out::Close(s)));
+    assert_eq!(state.spectators(), 1);
+    assert_eq!(state.watch("w4".into()).unwrap().0, s);
+    // A dropped spectator leaves at once: no slot is kept, nobody is told.
+    let out = state.drop_player(s);
+    assert!(out.is_empty());
+    assert_eq!(state.spectators(), 1);
+}
