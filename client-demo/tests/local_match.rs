@@ -173,8 +173,10 @@ fn a_corrupted_peer_is_caught_on_the_tick_and_the_diff_names_the_node() {
     // Only the corrupted peer runs the nudging effect, so the steps differ in their pipelines.
     let effect = reports.iter().find_map(|r| r.diff_effect.clone()).unwrap();
     assert!(effect.contains("perturb"), "{effect}");
-    // The first peer wrote both dumps; `client-demo diff` reads them and names the node.
-    let files = &reports[0].dump_files;
+    // The first peer started (whichever slot it got) wrote both dumps; `client-demo diff`
+    // reads them and names the node.
+    let writer = reports.iter().find(|r| !r.dump_files.is_empty());
+    let files = &writer.expect("the dumps were written").dump_files;
     assert_eq!(files.len(), 2, "{files:?}");
     let read = |i: usize| std::fs::read(&files[i]).unwrap();
     let comparison = springlock_net::diff_dumps(&read(0), &read(1)).unwrap();
