@@ -1,20 +1,25 @@
 //! One client connection: the handshake (time limit, version, name, token), then relaying
 //! between its socket and its match under a message-rate limit (a token bucket whose rate
-//! follows the tick rate). What a joined player's
-//! messages mean is the match's business ([`crate::Match::handle`]); this file only moves
-//! them.
+//! follows the tick rate). What a joined player's messages mean is the match's business
+//! ([`crate::Match::handle`]); this file only moves them.
+//!
+//! What the match sends arrives already encoded (one encoding per message, shared by every
+//! recipient); everything queued is written with one write, and only a write the socket
+//! cannot take at once runs against the write timeout.
 
 use crate::match_task::ToMatch;
 use crate::rate_limit::TokenBucket;
 use crate::registry::Registry;
 use crate::{ServerConfig, Stats};
+use bytes::{Bytes, BytesMut};
 use futures_util::{SinkExt, StreamExt};
 use springlock_net::{
     ClientMsg, MAX_NAME_LEN, PROTOCOL_VERSION, PlayerId, Refusal, ServerCodec, ServerMsg,
     TokenError, Traffic,
 };
+use std::task::Poll;
 use std::time::{Instant, SystemTime};
-use tokio::io::{AsyncRead, AsyncWrite};
+use tokio::io::{AsyncRead, AsyncWrite, AsyncWriteExt};
 use tokio::sync::{mpsc, oneshot};
 use tokio_util::codec::Framed;
 use tracing::{debug, info};
@@ -51,6 +56,7 @@ pub(crate) async fn serve<T: AsyncRead + AsyncWrite + Unpin>(
         config,
         stats: &registry.stats,
         counted: Traffic::default(),
+        batch: BytesMut::new(),
     };
     link.count();
     let (player, queue, outbox) = match joined {
@@ -73,7 +79,7 @@ async fn admit(
     hello: ClientMsg,
     conn: ConnectionId,
     registry: &Registry,
-) -> Result<(PlayerId, mpsc::Sender<ToMatch>, mpsc::Receiver<ServerMsg>), Refusal> {
+) -> Result<(PlayerId, mpsc::Sender<ToMatch>, mpsc::Receiver<Bytes>), Refusal> {
     let ClientMsg::Hello {
         protocol,
         match_id,
@@ -134,7 +140,12 @@ struct Link<'a, T> {
     stats: &'a Stats,
     /// The codec's traffic already added to the server's counters.
     counted: Traffic,
+    /// What is written next: every message queued, in one buffer.
+    batch: BytesMut,
 }
+
+/// The most bytes gathered into one write (more waits for the next).
+const MAX_BATCH: usize = 256 << 10;
 
 impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
     /// Relays until the connection ends: the client's messages to the match, the match's
@@ -144,7 +155,7 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
         player: PlayerId,
         conn: ConnectionId,
         queue: &mpsc::Sender<ToMatch>,
-        mut outbox: mpsc::Receiver<ServerMsg>,
+        mut outbox: mpsc::Receiver<Bytes>,
     ) {
         let max_per_second = self.config.message_rate();
         let rate = f64::from(max_per_second);
@@ -172,10 +183,10 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
                         return;
                     }
                 }
+                // The match closes the outbox after its goodbye (a refusal or the end).
                 out = outbox.recv() => match out {
-                    Some(msg) => {
-                        let last = matches!(msg, ServerMsg::MatchEnded(_) | ServerMsg::Refused(_));
-                        if !self.send(msg).await || last {
+                    Some(first) => {
+                        if !self.write_queued(first, &mut outbox).await {
                             return;
                         }
                     }
@@ -191,7 +202,36 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
         self.send(ServerMsg::Refused(refusal)).await;
     }
 
-    /// Writes a message, giving up (false) if the client does not take it in time.
+    /// Writes `first` and whatever else is queued behind it with one write; false if the
+    /// client does not take it within the write timeout (it stopped reading). Most writes
+    /// complete at once and never start a timer.
+    async fn write_queued(&mut self, first: Bytes, outbox: &mut mpsc::Receiver<Bytes>) -> bool {
+        self.batch.clear();
+        self.batch.extend_from_slice(&first);
+        while self.batch.len() < MAX_BATCH {
+            match outbox.try_recv() {
+                Ok(more) => self.batch.extend_from_slice(&more),
+                Err(_) => break,
+            }
+        }
+        Stats::add(&self.stats.bytes_out, self.batch.len() as u64);
+        let (stream, batch) = (self.wire.get_mut(), &self.batch);
+        let write = async {
+            stream.write_all(batch).await?;
+            stream.flush().await
+        };
+        tokio::pin!(write);
+        match futures_util::poll!(&mut write) {
+            Poll::Ready(done) => done.is_ok(),
+            Poll::Pending => {
+                let timeout = self.config.write_timeout;
+                matches!(tokio::time::timeout(timeout, write).await, Ok(Ok(())))
+            }
+        }
+    }
+
+    /// Writes a message of the connection's own (a refusal), giving up (false) if the client
+    /// does not take it in time.
     async fn send(&mut self, msg: ServerMsg) -> bool {
         let timeout = self.config.write_timeout;
         let sent = tokio::time::timeout(timeout, self.wire.send(msg)).await;

@@ -6,7 +6,10 @@ use crate::connection::ConnectionId;
 use crate::replay::{Header, Record};
 use crate::replay_thread::ReplayFile;
 use crate::{Match, Out, ServerConfig, Stats, To};
-use springlock_net::{ClientMsg, PROTOCOL_VERSION, PlayerId, Refusal, Role, ServerMsg};
+use bytes::{Bytes, BytesMut};
+use springlock_net::{
+    ClientMsg, PROTOCOL_VERSION, PlayerId, Refusal, Role, ServerCodec, ServerMsg,
+};
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
 use std::time::Duration;
@@ -14,8 +17,8 @@ use tokio::sync::{mpsc, oneshot};
 use tokio_util::sync::CancellationToken;
 use tracing::{info, warn};
 
-/// A player admitted: its slot, and the queue of what is sent to it.
-pub(crate) type Admission = (PlayerId, mpsc::Receiver<ServerMsg>);
+/// A player admitted: its slot, and the queue of what is sent to it, encoded.
+pub(crate) type Admission = (PlayerId, mpsc::Receiver<Bytes>);
 
 /// What a connection tells its match. `conn` says which connection speaks, so that what a
 /// replaced or closed connection still had in flight is ignored.
@@ -55,7 +58,7 @@ pub(crate) enum ToMatch {
 /// One connected player's outbox, and which connection it belongs to.
 struct Outbox {
     conn: ConnectionId,
-    tx: mpsc::Sender<ServerMsg>,
+    tx: mpsc::Sender<Bytes>,
 }
 
 /// One match's task: the match's state, the outboxes of its connected players, and its
@@ -68,6 +71,10 @@ pub(crate) struct MatchTask {
     replay: Option<ReplayFile>,
     config: Arc<ServerConfig>,
     stats: Arc<Stats>,
+    /// Encodes each message once for all its recipients.
+    codec: ServerCodec,
+    /// Where messages are encoded: each one is split off as shared bytes.
+    encoded: BytesMut,
 }
 
 impl MatchTask {
@@ -95,6 +102,8 @@ impl MatchTask {
             replay,
             config,
             stats,
+            codec: ServerCodec::new(usize::MAX),
+            encoded: BytesMut::new(),
         }
     }
 
@@ -110,6 +119,10 @@ impl MatchTask {
         let mut clock = tokio::time::interval(period);
         clock.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
         let started = tokio::time::Instant::now();
+        // One wait for the server's shutdown, not a new one (and its lock) every turn.
+        let shutting_down = shutdown.cancelled();
+        tokio::pin!(shutting_down);
+        let mut shut = false;
         loop {
             tokio::select! {
                 _ = clock.tick() => {
@@ -127,7 +140,8 @@ impl MatchTask {
                     }
                     None => break,
                 },
-                _ = shutdown.cancelled() => {
+                _ = &mut shutting_down, if !shut => {
+                    shut = true;
                     let out = self.state.shut_down();
                     self.carry_out(out).await;
                 }
@@ -227,23 +241,27 @@ impl MatchTask {
                     if matches!(msg, ServerMsg::Desync(_)) {
                         Stats::add(&self.stats.desyncs, 1);
                     }
-                    let targets: Vec<PlayerId> = self.outboxes.keys().copied().collect();
-                    for p in targets.into_iter().filter(|&p| to.includes(p)) {
-                        let Some(outbox) = self.outboxes.get(&p) else {
+                    let Some(bytes) = self.encode(msg) else {
+                        continue;
+                    };
+                    let mut behind = Vec::new();
+                    for (&p, outbox) in &self.outboxes {
+                        if !to.includes(p) {
                             continue;
-                        };
-                        match outbox.tx.try_send(msg.clone()) {
+                        }
+                        match outbox.tx.try_send(bytes.clone()) {
                             Ok(()) => {}
                             Err(mpsc::error::TrySendError::Full(_)) => {
                                 warn!(match_id = %self.id, player = p.0, "dropping a player that does not keep up");
                                 Stats::add(&self.stats.refused, 1);
-                                queue.extend(self.drop_player(p));
+                                behind.push(p);
                             }
                             // The connection has ended; its goodbye is on the way.
-                            Err(mpsc::error::TrySendError::Closed(_)) => {
-                                queue.extend(self.drop_player(p));
-                            }
+                            Err(mpsc::error::TrySendError::Closed(_)) => behind.push(p),
                         }
+                    }
+                    for p in behind {
+                        queue.extend(self.drop_player(p));
                     }
                 }
                 Out::Record(record) => records.push(record),
@@ -251,6 +269,22 @@ impl MatchTask {
             }
         }
         self.write_replay(records).await;
+    }
+
+    /// `msg` framed as on the wire, once, as bytes every recipient shares; `None` (logged) if
+    /// it cannot be encoded, which no message of the relay's own should be.
+    fn encode(&mut self, msg: ServerMsg) -> Option<Bytes> {
+        if self.encoded.capacity() < 4096 {
+            self.encoded.reserve(64 << 10);
+        }
+        match self.codec.encode(msg, &mut self.encoded) {
+            Ok(()) => Some(self.encoded.split().freeze()),
+            Err(e) => {
+                warn!(match_id = %self.id, cause = %e, "a message could not be encoded");
+                self.encoded.clear();
+                None
+            }
+        }
     }
 
     /// Hands records to the replay thread: waits for them to be in the file if a frame is

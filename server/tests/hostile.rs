@@ -304,3 +304,88 @@ async fn shutdown_ends_matches_with_a_message() {
     assert_eq!(ended, ServerMsg::MatchEnded(EndReason::ServerShutdown));
     assert!(springlock_server::Stats::get(&stats.frames) >= 2);
 }
+
+#[tokio::test]
+async fn a_stalled_reader_with_room_in_its_outbox_is_dropped_by_the_write_timeout() {
+    let mut cfg = config();
+    cfg.outbox = 1_000_000;
+    let timeout = cfg.write_timeout;
+    let server = start(cfg).await;
+    let (mut a, _) = join(server.addr, "stalled-late", "a").await;
+    let socket = tokio::net::TcpSocket::new_v4().unwrap();
+    socket.set_recv_buffer_size(4096).unwrap();
+    let stream = socket.connect(server.addr).await.unwrap();
+    let mut stalled =
+        tokio_util::codec::Framed::new(stream, springlock_net::ClientCodec::default());
+    stalled
+        .send(hello("stalled-late", "s", None))
+        .await
+        .unwrap();
+    let Some(ServerMsg::Welcome(ws)) = next(&mut stalled).await else {
+        panic!("no welcome")
+    };
+    let forces: Vec<Force> = (0..64)
+        .map(|n| Force {
+            node: NodeId(n),
+            bits: [i64::MAX >> 20; 3],
+        })
+        .collect();
+    let started = std::time::Instant::now();
+    let mut tick = 0;
+    loop {
+        match next(&mut a).await {
+            Some(ServerMsg::PlayerLeft(p)) if p == ws.player => break,
+            Some(ServerMsg::Frame { tick: t, .. }) => {
+                assert!(t.0 < 3000, "never dropped");
+                while tick <= t.0 + 2 {
+                    tick += 1;
+                    let forces = forces.clone();
+                    let input = ClientMsg::Input {
+                        tick: Tick(tick),
+                        forces,
+                        hash: None,
+                    };
+                    a.send(input).await.unwrap();
+                }
+            }
+            Some(_) => {}
+            None => panic!("the healthy player was closed"),
+        }
+    }
+    // The outbox never filled (a million messages): a write that waited out the timeout,
+    // once the kernel's buffers were full, dropped it.
+    assert!(started.elapsed() >= timeout);
+    frame_at_least(&mut a, tick + 5).await;
+    drop(stalled);
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn a_slow_reader_gets_a_thousand_queued_frames_in_order_without_loss() {
+    let mut cfg = config();
+    cfg.matches.tick_rate = 500;
+    cfg.messages_per_tick = 8;
+    let server = start(cfg).await;
+    let (mut slow, _) = join(server.addr, "burst", "slow").await;
+    let (_other, _) = join(server.addr, "burst", "other").await;
+    // Not a byte read for 2.2 s at 500 Hz: about 1100 frames pile up behind the socket.
+    tokio::time::sleep(Duration::from_millis(2200)).await;
+    let mut expected = None;
+    let mut frames = 0;
+    while frames < 1200 {
+        match next(&mut slow).await {
+            Some(ServerMsg::Frame { tick, .. }) => {
+                if let Some(e) = expected {
+                    assert_eq!(tick, e, "frames in order, none lost");
+                }
+                expected = Some(tick.plus(1));
+                frames += 1;
+            }
+            Some(ServerMsg::PlayerLeft(_) | ServerMsg::Refused(_)) | None => {
+                panic!("the slow reader was dropped after {frames} frames")
+            }
+            Some(_) => {}
+        }
+    }
+    server.shutdown().await;
+}

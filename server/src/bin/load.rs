@@ -1,9 +1,11 @@
-//! `springlock-load`: N matches × P players at R Hz against an in-process server on loopback.
+//! `springlock-load`: N matches × P players at R Hz against a relay on loopback: one in this
+//! process (the default), or with `--server ADDR` one in another process.
 //!
 //! Prints the matches and clients held, messages per second, bytes per player per tick, the
-//! delay from a tick's scheduled time to its frame's arrival (p50, p99, max), frames lost,
-//! and the server's CPU use. The server runs on its own runtime threads (named
-//! `relay-worker`), so its CPU time is read apart from the clients' (Linux only).
+//! delay from a tick's scheduled time to its frame's arrival (p50, p99, p99.9, max), frames
+//! lost, and CPU: the server's (its `relay-worker` threads in process, or the whole process
+//! given by `--server-pid`) and the load generator's own, each also per player-tick (Linux
+//! only).
 //!
 //! A tick's scheduled time is estimated per client as the earliest arrival minus its ticks'
 //! periods: the delay reported is how much later than the best case a frame arrived.
@@ -42,9 +44,38 @@ struct Args {
     /// Client worker threads.
     #[arg(long, default_value_t = 1)]
     client_threads: usize,
+    /// Drive the relay at this address (in another process) instead of one in this process.
+    #[arg(long)]
+    server: Option<std::net::SocketAddr>,
+    /// The secret of the relay at `--server`, to mint the clients' tokens.
+    #[arg(long, env = "SPRINGLOCK_SECRET", default_value = "load")]
+    secret: String,
+    /// The process id of the relay at `--server`, to read its CPU time.
+    #[arg(long)]
+    server_pid: Option<i32>,
 }
 
-const SECRET: &[u8] = b"load";
+/// Where the relay runs, and how its CPU time is read.
+enum Relay {
+    /// In this process, on its own runtime.
+    Here {
+        runtime: tokio::runtime::Runtime,
+        stop: tokio::sync::oneshot::Sender<()>,
+        task: tokio::task::JoinHandle<std::io::Result<Arc<Stats>>>,
+    },
+    /// Another process, perhaps with a known pid.
+    There { pid: Option<i32> },
+}
+
+impl Relay {
+    /// CPU seconds the relay has used so far, if they can be read.
+    fn cpu(&self) -> Option<f64> {
+        match self {
+            Relay::Here { .. } => threads_cpu("relay-worker").ok(),
+            Relay::There { pid } => process_cpu((*pid)?).ok(),
+        }
+    }
+}
 
 /// What one client saw.
 #[derive(Default)]
@@ -56,31 +87,21 @@ struct Seen {
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
-    let server_rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(args.server_threads)
-        .thread_name("relay-worker")
-        .enable_all()
-        .build()?;
     let client_rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(args.client_threads)
         .thread_name("load-client")
         .enable_all()
         .build()?;
-    let mut config = ServerConfig::new(SECRET);
-    config.matches = MatchConfig {
-        tick_rate: args.rate,
-        start_players: args.players,
-        ..MatchConfig::default()
+    let secret = args.secret.clone().into_bytes();
+    let (addr, relay) = match args.server {
+        Some(addr) => (
+            addr,
+            Relay::There {
+                pid: args.server_pid,
+            },
+        ),
+        None => start_here(&args, &secret)?,
     };
-    config.stats_every = None;
-    config.max_connections = args.matches * usize::from(args.players) + 16;
-    let listener = server_rt.block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))?;
-    let addr = listener.local_addr()?;
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = server_rt.spawn(springlock_server::run(listener, config, async {
-        let _ = stopped.await;
-    }));
-
     let measuring = Arc::new(AtomicU64::new(0));
     let started = Arc::new(AtomicU64::new(0));
     let sent = Arc::new(AtomicU64::new(0));
@@ -88,7 +109,9 @@ fn main() -> anyhow::Result<()> {
         .flat_map(|m| (0..args.players).map(move |p| (m, p)))
         .map(|(m, p)| {
             let (measuring, started, sent) = (measuring.clone(), started.clone(), sent.clone());
-            client_rt.spawn(async move { client(addr, m, p, measuring, started, sent).await })
+            let secret = secret.clone();
+            client_rt
+                .spawn(async move { client(addr, &secret, m, p, measuring, started, sent).await })
         })
         .collect();
     let total = (args.matches * usize::from(args.players)) as u64;
@@ -107,17 +130,31 @@ fn main() -> anyhow::Result<()> {
         args.rate,
         ramp.elapsed().as_secs_f64()
     );
-    let cpu0 = server_cpu()?;
+    let cpu0 = relay.cpu();
+    let own0 = process_cpu(std::process::id() as i32).ok();
     let t0 = Instant::now();
     let sent0 = sent.load(Ordering::Relaxed);
     measuring.store(1, Ordering::Relaxed);
     std::thread::sleep(Duration::from_secs(args.seconds));
     measuring.store(2, Ordering::Relaxed);
     let elapsed = t0.elapsed().as_secs_f64();
-    let cpu = server_cpu()? - cpu0;
+    let cpu = relay.cpu().zip(cpu0).map(|(b, a)| b - a);
+    let own = process_cpu(std::process::id() as i32)
+        .ok()
+        .zip(own0)
+        .map(|(b, a)| b - a);
     let sent = sent.load(Ordering::Relaxed) - sent0;
-    let _ = stop.send(());
-    let stats: Arc<Stats> = server_rt.block_on(server)??;
+    let stats = match relay {
+        Relay::Here {
+            runtime,
+            stop,
+            task,
+        } => {
+            let _ = stop.send(());
+            Some(runtime.block_on(task)??)
+        }
+        Relay::There { .. } => None,
+    };
 
     let period = Duration::from_secs_f64(1.0 / f64::from(args.rate));
     // Delays in microseconds, up to a minute, to three significant digits.
@@ -155,29 +192,71 @@ fn main() -> anyhow::Result<()> {
         sent as f64 / elapsed,
         frames as f64 / elapsed
     );
+    let totals = stats.map_or(String::new(), |stats| {
+        let (i, o) = (Stats::get(&stats.bytes_in), Stats::get(&stats.bytes_out));
+        format!("; server totals in {i} B, out {o} B")
+    });
+    println!("bytes per player per tick (idle): {idle_up} up, {idle_down} down{totals}");
     println!(
-        "bytes per player per tick (idle): {idle_up} up, {idle_down} down; server totals in {} B, out {} B",
-        Stats::get(&stats.bytes_in),
-        Stats::get(&stats.bytes_out)
-    );
-    println!(
-        "frame delay after its scheduled time: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms over {} frames; lost frames: {lost}",
+        "frame delay after its scheduled time: p50 {:.2} ms, p99 {:.2} ms, p99.9 {:.2} ms, max {:.2} ms over {} frames; lost frames: {lost}",
         ms(delays.value_at_quantile(0.50)),
         ms(delays.value_at_quantile(0.99)),
+        ms(delays.value_at_quantile(0.999)),
         ms(delays.max()),
         delays.len(),
     );
-    println!(
-        "server CPU: {:.0}% of one core ({:.2} s over {elapsed:.1} s)",
-        100.0 * cpu / elapsed,
-        cpu
-    );
+    // One frame received is one player-tick.
+    let per_player_tick = |cpu: f64| cpu * 1e6 / frames.max(1) as f64;
+    for (who, cpu) in [("server", cpu), ("load generator", own)] {
+        match cpu {
+            Some(cpu) => println!(
+                "{who} CPU: {:.0}% of one core ({cpu:.2} s over {elapsed:.1} s), {:.2} us per player-tick",
+                100.0 * cpu / elapsed,
+                per_player_tick(cpu)
+            ),
+            None => {
+                println!("{who} CPU: not measured (Linux, and --server-pid for a server elsewhere)")
+            }
+        }
+    }
     Ok(())
+}
+
+/// Starts a relay on its own runtime in this process.
+fn start_here(args: &Args, secret: &[u8]) -> anyhow::Result<(std::net::SocketAddr, Relay)> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(args.server_threads)
+        .thread_name("relay-worker")
+        .enable_all()
+        .build()?;
+    let mut config = ServerConfig::new(secret);
+    config.matches = MatchConfig {
+        tick_rate: args.rate,
+        start_players: args.players,
+        ..MatchConfig::default()
+    };
+    config.stats_every = None;
+    config.max_connections = args.matches * usize::from(args.players) + 16;
+    let listener = runtime.block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))?;
+    let addr = listener.local_addr()?;
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let task = runtime.spawn(springlock_server::run(listener, config, async {
+        let _ = stopped.await;
+    }));
+    Ok((
+        addr,
+        Relay::Here {
+            runtime,
+            stop,
+            task,
+        },
+    ))
 }
 
 /// One player: joins, answers every frame with an empty input and a hash, records arrivals.
 async fn client(
     addr: std::net::SocketAddr,
+    secret: &[u8],
     m: usize,
     p: u8,
     measuring: Arc<AtomicU64>,
@@ -191,7 +270,7 @@ async fn client(
     let hello = ClientMsg::Hello {
         protocol: PROTOCOL_VERSION,
         token: Token::mint_for(
-            SECRET,
+            secret,
             &match_id,
             &format!("bot-{p}"),
             Duration::from_secs(3600),
@@ -204,9 +283,21 @@ async fn client(
     let mut seen = Seen::default();
     let mut expected = 0u64;
     let mut first = true;
+    let mut delay = 3;
     while let Some(msg) = wire.next().await {
-        let ServerMsg::Frame { tick, .. } = msg? else {
-            continue;
+        let tick = match msg? {
+            ServerMsg::Frame { tick, .. } => tick,
+            // As a game's session does: answer pings, follow the relay's input delay.
+            ServerMsg::Ping { nonce, .. } => {
+                wire.send(ClientMsg::Pong { nonce }).await?;
+                sent.fetch_add(1, Ordering::Relaxed);
+                continue;
+            }
+            ServerMsg::InputDelay { delay: d, .. } => {
+                delay = u64::from(d);
+                continue;
+            }
+            _ => continue,
         };
         let now = Instant::now();
         if first {
@@ -223,7 +314,7 @@ async fn client(
         }
         expected = tick.0 + 1;
         let input = ClientMsg::Input {
-            tick: tick.plus(3),
+            tick: tick.plus(1 + delay),
             forces: vec![],
             hash: Some((tick, tick.0)),
         };
@@ -233,22 +324,35 @@ async fn client(
     Ok(seen)
 }
 
-/// CPU seconds used so far by the server's worker threads.
+/// CPU seconds used so far by this process's threads whose names start with `prefix`.
 #[cfg(target_os = "linux")]
-fn server_cpu() -> anyhow::Result<f64> {
+fn threads_cpu(prefix: &str) -> anyhow::Result<f64> {
     let ticks_per_second = procfs::ticks_per_second() as f64;
     let mut total = 0.0;
     for task in procfs::process::Process::myself()?.tasks()? {
         let stat = task?.stat()?;
-        if stat.comm.starts_with("relay-worker") {
+        if stat.comm.starts_with(prefix) {
             total += (stat.utime + stat.stime) as f64 / ticks_per_second;
         }
     }
     Ok(total)
 }
 
+/// CPU seconds used so far by the process `pid`, every thread of it.
+#[cfg(target_os = "linux")]
+fn process_cpu(pid: i32) -> anyhow::Result<f64> {
+    let stat = procfs::process::Process::new(pid)?.stat()?;
+    Ok((stat.utime + stat.stime) as f64 / procfs::ticks_per_second() as f64)
+}
+
 /// Per-thread CPU time is read from Linux's /proc only.
 #[cfg(not(target_os = "linux"))]
-fn server_cpu() -> anyhow::Result<f64> {
-    anyhow::bail!("the server's CPU time is measured on Linux only")
+fn threads_cpu(_: &str) -> anyhow::Result<f64> {
+    anyhow::bail!("CPU time is measured on Linux only")
+}
+
+/// Per-process CPU time is read from Linux's /proc only.
+#[cfg(not(target_os = "linux"))]
+fn process_cpu(_: i32) -> anyhow::Result<f64> {
+    anyhow::bail!("CPU time is measured on Linux only")
 }
