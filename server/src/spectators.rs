@@ -5,7 +5,7 @@
 //! hash of a tick not yet decided waits for the verdict. Both are bounded.
 
 use springlock_net::{PlayerId, Tick};
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
 /// Decided ticks whose majority hash is kept, for spectators that report late (one who joins
 /// from a checkpoint reports up to two checkpoint intervals behind).
@@ -16,7 +16,9 @@ const WAITING_KEPT: usize = 4096;
 /// The majority's recent hashes and the spectators' hashes waiting for one.
 #[derive(Debug, Default)]
 pub(crate) struct SpectatorChecks {
-    decided: BTreeMap<Tick, u64>,
+    /// `(tick, majority hash)`, in tick order: verdicts come in order, so this is a ring
+    /// buffer, as cheap as the relay's every tick needs it to be.
+    decided: VecDeque<(Tick, u64)>,
     waiting: BTreeMap<Tick, Vec<(PlayerId, u64)>>,
     waiting_len: usize,
     /// Spectators told they desynced (each is told once).
@@ -27,9 +29,19 @@ impl SpectatorChecks {
     /// The players' majority hashed `tick` to `hash`: the spectators whose waiting hash of it
     /// differs, each reported once.
     pub(crate) fn decided(&mut self, tick: Tick, hash: u64) -> Vec<PlayerId> {
-        self.decided.insert(tick, hash);
-        while self.decided.len() > DECIDED_KEPT {
-            self.decided.pop_first();
+        match self.decided.back() {
+            Some(&(last, _)) if last >= tick => {
+                if let Err(at) = self.decided.binary_search_by_key(&tick, |&(t, _)| t) {
+                    self.decided.insert(at, (tick, hash));
+                }
+            }
+            _ => self.decided.push_back((tick, hash)),
+        }
+        if self.decided.len() > DECIDED_KEPT {
+            self.decided.pop_front();
+        }
+        if self.waiting.is_empty() {
+            return Vec::new();
         }
         let waiting = self.waiting.remove(&tick).unwrap_or_default();
         self.waiting_len -= waiting.len();
@@ -42,8 +54,9 @@ impl SpectatorChecks {
         if self.told.contains(&spectator) {
             return false;
         }
-        match self.decided.get(&tick) {
-            Some(&majority) => majority != hash && self.tell(spectator).is_some(),
+        let decided = self.decided.binary_search_by_key(&tick, |&(t, _)| t);
+        match decided.ok().map(|i| self.decided[i].1) {
+            Some(majority) => majority != hash && self.tell(spectator).is_some(),
             None => {
                 if self.waiting_len >= WAITING_KEPT {
                     // Players far behind the spectators: drop the oldest waiting hash.
@@ -97,7 +110,13 @@ mod tests {
         assert!(!c.report(Tick(2), T, 0), "told once");
         assert!(!c.report(Tick(2), S, 5), "the verdict is not in yet");
         c.decided(Tick(3), 1);
+        c.decided(Tick(2), 5);
         assert!(c.report(Tick(3), S, 2), "late, and wrong");
+        assert_eq!(
+            c.decided.iter().map(|d| d.0.0).collect::<Vec<_>>(),
+            [1, 2, 3],
+            "in order"
+        );
         assert!(!c.report(Tick(3), S, 2), "told once");
         c.forget(S);
         c.forget(T);
