@@ -56,6 +56,7 @@ pub(crate) async fn serve<T: AsyncRead + AsyncWrite + Unpin>(
         config,
         stats: &registry.stats,
         counted: Traffic::default(),
+        written: 0,
         batch: BytesMut::new(),
     };
     link.count();
@@ -140,6 +141,8 @@ struct Link<'a, T> {
     stats: &'a Stats,
     /// The codec's traffic already added to the server's counters.
     counted: Traffic,
+    /// Bytes written around the codec (the match's, already encoded), not yet added.
+    written: u64,
     /// What is written next: every message queued, in one buffer.
     batch: BytesMut,
 }
@@ -214,7 +217,8 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
                 Err(_) => break,
             }
         }
-        Stats::add(&self.stats.bytes_out, self.batch.len() as u64);
+        self.written += self.batch.len() as u64;
+        self.count();
         let (stream, batch) = (self.wire.get_mut(), &self.batch);
         let write = async {
             stream.write_all(batch).await?;
@@ -238,12 +242,40 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
         self.count();
         matches!(sent, Ok(Ok(())))
     }
+}
 
-    /// Adds the bytes the codec moved since the last count to the server's counters.
+/// Bytes a connection moves before it adds them to the server's counters.
+const COUNT_EVERY: u64 = 16 << 10;
+
+impl<T> Link<'_, T> {
+    /// Adds the bytes moved since the last count to the server's counters, once there are
+    /// enough of them: the counters are shared by every worker thread, and touching them for
+    /// every message costs more than the message.
     fn count(&mut self) {
+        if self.uncounted() >= COUNT_EVERY {
+            self.flush_count();
+        }
+    }
+
+    fn uncounted(&self) -> u64 {
+        let now = self.wire.codec().traffic();
+        now.received - self.counted.received + now.sent - self.counted.sent + self.written
+    }
+
+    fn flush_count(&mut self) {
         let now = self.wire.codec().traffic();
         Stats::add(&self.stats.bytes_in, now.received - self.counted.received);
-        Stats::add(&self.stats.bytes_out, now.sent - self.counted.sent);
+        Stats::add(
+            &self.stats.bytes_out,
+            now.sent - self.counted.sent + self.written,
+        );
         self.counted = now;
+        self.written = 0;
+    }
+}
+
+impl<T> Drop for Link<'_, T> {
+    fn drop(&mut self) {
+        self.flush_count();
     }
 }
