@@ -33,6 +33,8 @@ pub struct ServerConfig {
     pub outbox: usize,
     /// How often the one-line statistics are logged; never if unset.
     pub stats_every: Option<Duration>,
+    /// Worker threads, each running whole matches with their connections (0: one per core).
+    pub threads: usize,
 }
 
 impl ServerConfig {
@@ -57,6 +59,7 @@ impl ServerConfig {
             message_burst_seconds: 2,
             outbox: 1024,
             stats_every: Some(Duration::from_secs(10)),
+            threads: 0,
         }
     }
 }

@@ -17,11 +17,14 @@ use springlock_net::{
     ClientMsg, MAX_NAME_LEN, PROTOCOL_VERSION, PlayerId, Refusal, ServerCodec, ServerMsg,
     TokenError, Traffic,
 };
+use std::sync::Arc;
 use std::task::Poll;
 use std::time::{Instant, SystemTime};
 use tokio::io::{AsyncRead, AsyncWrite, AsyncWriteExt};
-use tokio::sync::{mpsc, oneshot};
-use tokio_util::codec::Framed;
+use tokio::net::TcpStream;
+use tokio::runtime::Handle;
+use tokio::sync::{OwnedSemaphorePermit, mpsc, oneshot};
+use tokio_util::codec::{Framed, FramedParts};
 use tracing::{debug, info};
 
 /// A connection's number, unique within a server's run: tells a player's current connection
@@ -31,11 +34,14 @@ pub(crate) struct ConnectionId(pub(crate) u64);
 
 type Wire<T> = Framed<T, ServerCodec>;
 
-/// Serves one connection until it closes, the match ends or the server shuts down.
-pub(crate) async fn serve<T: AsyncRead + AsyncWrite + Unpin>(
-    stream: T,
+/// Serves one connection until it closes, the match ends or the server shuts down: reads its
+/// hello here, then moves it to its match's shard. `permit` counts it against the
+/// connection limit for as long as it lives.
+pub(crate) async fn serve(
+    stream: TcpStream,
     conn: ConnectionId,
-    registry: &Registry,
+    registry: Arc<Registry>,
+    permit: OwnedSemaphorePermit,
 ) {
     let config = &registry.config;
     let mut wire = Framed::new(stream, ServerCodec::new(config.max_message));
@@ -44,35 +50,46 @@ pub(crate) async fn serve<T: AsyncRead + AsyncWrite + Unpin>(
         _ = registry.shutdown.cancelled() => return,
     };
     let joined = match hello {
-        Ok(Some(Ok(hello))) => admit(hello, conn, registry).await,
+        Ok(Some(Ok(hello))) => admit(hello, conn, &registry).await,
         Ok(Some(Err(e))) => Err(Refusal::Unreadable {
             reason: e.to_string(),
         }),
         Ok(None) => return,
         Err(_) => Err(Refusal::HelloTimeout),
     };
-    let mut link = Link {
-        wire,
-        config,
-        stats: &registry.stats,
-        counted: Traffic::default(),
-        written: 0,
-        batch: BytesMut::new(),
-    };
-    link.count();
-    let (player, queue, outbox) = match joined {
+    let (player, queue, outbox, shard) = match joined {
         Ok(joined) => joined,
         Err(refusal) => {
             debug!(conn = conn.0, ?refusal, "refused");
             Stats::add(&registry.stats.refused, 1);
-            link.send(ServerMsg::Refused(refusal)).await;
+            Link::new(wire, &registry)
+                .send(ServerMsg::Refused(refusal))
+                .await;
             return;
         }
     };
     info!(conn = conn.0, player = player.0, "joined");
-    // From here the match ends the connection, on shutdown too: it says so, then closes.
-    link.relay(player, conn, &queue, outbox).await;
-    let _ = queue.send(ToMatch::Gone { player, conn }).await;
+    // The socket and what was read beyond the hello go to the match's shard. Should the
+    // move fail, the outbox closes with this task and the match drops the player.
+    let parts = wire.into_parts();
+    let Ok(socket) = parts.io.into_std() else {
+        return;
+    };
+    let (codec, read_buf, write_buf) = (parts.codec, parts.read_buf, parts.write_buf);
+    let moved = registry.clone();
+    let relay = async move {
+        let _permit = permit;
+        let Ok(io) = TcpStream::from_std(socket) else {
+            return;
+        };
+        let mut parts = FramedParts::new::<ServerMsg>(io, codec);
+        (parts.read_buf, parts.write_buf) = (read_buf, write_buf);
+        let mut link = Link::new(Framed::from_parts(parts), &moved);
+        // From here the match ends the connection, on shutdown too: it says so, then closes.
+        link.relay(player, conn, &queue, outbox).await;
+        let _ = queue.send(ToMatch::Gone { player, conn }).await;
+    };
+    registry.tracker.spawn_on(relay, &shard);
 }
 
 /// Checks the hello and joins the match (creating it on its first valid join).
@@ -80,7 +97,15 @@ async fn admit(
     hello: ClientMsg,
     conn: ConnectionId,
     registry: &Registry,
-) -> Result<(PlayerId, mpsc::Sender<ToMatch>, mpsc::Receiver<Bytes>), Refusal> {
+) -> Result<
+    (
+        PlayerId,
+        mpsc::Sender<ToMatch>,
+        mpsc::Receiver<Bytes>,
+        Handle,
+    ),
+    Refusal,
+> {
     let ClientMsg::Hello {
         protocol,
         match_id,
@@ -126,7 +151,10 @@ async fn admit(
             continue;
         }
         return match answer.await {
-            Ok(Ok((player, outbox))) => Ok((player, queue, outbox)),
+            Ok(Ok((player, outbox))) => {
+                let shard = registry.shards.of(&match_id).clone();
+                Ok((player, queue, outbox, shard))
+            }
             Ok(Err(refusal)) => Err(refusal),
             Err(_) => Err(Refusal::MatchOver),
         };
@@ -149,6 +177,19 @@ struct Link<'a, T> {
 
 /// The most bytes gathered into one write (more waits for the next).
 const MAX_BATCH: usize = 256 << 10;
+
+impl<'a, T> Link<'a, T> {
+    fn new(wire: Wire<T>, registry: &'a Registry) -> Self {
+        Self {
+            wire,
+            config: &registry.config,
+            stats: &registry.stats,
+            counted: Traffic::default(),
+            written: 0,
+            batch: BytesMut::new(),
+        }
+    }
+}
 
 impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
     /// Relays until the connection ends: the client's messages to the match, the match's

@@ -20,6 +20,7 @@ mod replay;
 mod replay_thread;
 mod rtt;
 mod server;
+mod shards;
 mod spectators;
 mod stats;
 

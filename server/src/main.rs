@@ -99,7 +99,8 @@ struct Serve {
     /// Seconds between statistics lines (0: never).
     #[arg(long, default_value_t = 10)]
     stats_every: u64,
-    /// Worker threads the matches and connections spread over (default: one per core).
+    /// Worker threads, each running whole matches with their players' connections (default:
+    /// one per core).
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..=1024))]
     threads: Option<u16>,
 }
@@ -167,11 +168,11 @@ fn main() -> anyhow::Result<()> {
     config.replay_dir = s.replay_dir;
     config.max_connections = s.max_connections;
     config.stats_every = (s.stats_every > 0).then(|| Duration::from_secs(s.stats_every));
-    let mut runtime = tokio::runtime::Builder::new_multi_thread();
-    if let Some(threads) = s.threads {
-        runtime.worker_threads(usize::from(threads));
-    }
-    let runtime = runtime.thread_name("relay-worker").enable_all().build()?;
+    config.threads = s.threads.map_or(0, usize::from);
+    // The listener and the handshakes; matches run on their own worker threads.
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
     runtime.block_on(async {
         let listener = tokio::net::TcpListener::bind(&s.bind)
             .await

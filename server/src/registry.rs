@@ -4,6 +4,7 @@
 use crate::match_task::{MatchTask, ToMatch};
 use crate::replay::replay_file_name;
 use crate::replay_thread::ReplayThread;
+use crate::shards::Shards;
 use crate::{ServerConfig, Stats};
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -31,6 +32,8 @@ pub(crate) struct Registry {
     replays: Option<ReplayThread>,
     /// Numbers the replay files.
     next_file: AtomicU64,
+    /// The worker threads that matches (and their connections) run on.
+    pub(crate) shards: Shards,
 }
 
 impl Registry {
@@ -40,7 +43,12 @@ impl Registry {
             Some(_) => Some(ReplayThread::start()?),
             None => None,
         };
+        let threads = match config.threads {
+            0 => std::thread::available_parallelism().map_or(1, usize::from),
+            n => n,
+        };
         Ok(Self {
+            shards: Shards::start(threads)?,
             matches: Mutex::new(BTreeMap::new()),
             config: Arc::new(config),
             stats: Arc::new(Stats::default()),
@@ -66,7 +74,9 @@ impl Registry {
         };
         let stats = self.stats.clone();
         let task = MatchTask::new(id.to_owned(), settings.to_vec(), config, stats, replay);
-        self.tracker.spawn(task.run(rx, self.shutdown.clone()));
+        let shard = self.shards.of(id);
+        self.tracker
+            .spawn_on(task.run(rx, self.shutdown.clone()), shard);
         matches.insert(id.to_owned(), tx.clone());
         tx
     }

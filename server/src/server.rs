@@ -54,11 +54,8 @@ pub async fn run(
         };
         let registry = registry.clone();
         let conn = ConnectionId(next_conn);
-        tracker.spawn(async move {
-            tracing::debug!(conn = conn.0, %peer, "connected");
-            connection::serve(stream, conn, &registry).await;
-            drop(permit);
-        });
+        tracing::debug!(conn = conn.0, %peer, "connected");
+        tracker.spawn(connection::serve(stream, conn, registry, permit));
     }
     info!("shutting down");
     registry.shutdown.cancel();

@@ -224,12 +224,14 @@ fn main() -> anyhow::Result<()> {
 
 /// Starts a relay on its own runtime in this process.
 fn start_here(args: &Args, secret: &[u8]) -> anyhow::Result<(std::net::SocketAddr, Relay)> {
+    // The listener's runtime; the matches run on `server_threads` workers of their own.
     let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(args.server_threads)
-        .thread_name("relay-worker")
+        .worker_threads(1)
+        .thread_name("relay-worker-listener")
         .enable_all()
         .build()?;
     let mut config = ServerConfig::new(secret);
+    config.threads = args.server_threads;
     config.matches = MatchConfig {
         tick_rate: args.rate,
         start_players: args.players,

@@ -1,0 +1,66 @@
+//! Shards: one single-threaded runtime per worker thread, each owning whole matches.
+//!
+//! A match's task and its players' connections all run on its shard, so the messages between
+//! them never wake another thread, and nothing on the hot path is shared between threads.
+//! The listener reads a connection's hello, then hands the socket (and whatever it has read
+//! beyond the hello) to the shard of the hello's match.
+
+use std::hash::{Hash, Hasher};
+use tokio::runtime::Handle;
+use tokio::sync::oneshot;
+
+/// The worker threads and their runtimes; dropping them stops the threads.
+pub(crate) struct Shards {
+    handles: Vec<Handle>,
+    /// Each thread runs until its sender is dropped.
+    stops: Vec<oneshot::Sender<()>>,
+    threads: Vec<std::thread::JoinHandle<()>>,
+}
+
+impl Shards {
+    /// `n` shards (at least one), each on its own thread.
+    pub(crate) fn start(n: usize) -> std::io::Result<Self> {
+        let mut shards = Self {
+            handles: Vec::new(),
+            stops: Vec::new(),
+            threads: Vec::new(),
+        };
+        for i in 0..n.max(1) {
+            let runtime = tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()?;
+            let (stop, stopped) = oneshot::channel::<()>();
+            shards.handles.push(runtime.handle().clone());
+            shards.stops.push(stop);
+            let thread = std::thread::Builder::new()
+                .name(format!("relay-worker-{i}"))
+                .spawn(move || {
+                    runtime.block_on(async {
+                        let _ = stopped.await;
+                    });
+                })?;
+            shards.threads.push(thread);
+        }
+        Ok(shards)
+    }
+
+    /// The runtime of the shard that owns match `id` (the same for the same id, always).
+    pub(crate) fn of(&self, id: &str) -> &Handle {
+        let mut hasher = std::hash::DefaultHasher::new();
+        id.hash(&mut hasher);
+        &self.handles[(hasher.finish() % self.handles.len() as u64) as usize]
+    }
+}
+
+impl Drop for Shards {
+    fn drop(&mut self) {
+        self.stops.clear();
+        let here = std::thread::current().id();
+        for thread in self.threads.drain(..) {
+            // A shard cannot wait for itself to end.
+            if thread.thread().id() != here {
+                let _ = thread.join();
+            }
+        }
+    }
+}
