@@ -53,6 +53,10 @@ struct Args {
     /// The process id of the relay at `--server`, to read its CPU time.
     #[arg(long)]
     server_pid: Option<i32>,
+    /// Find the largest load whose p99 frame delay stays under this many milliseconds:
+    /// rounds of `--matches`, twice that, three times, ... until one is over.
+    #[arg(long)]
+    sweep: Option<f64>,
 }
 
 /// Where the relay runs, and how its CPU time is read.
@@ -102,19 +106,78 @@ fn main() -> anyhow::Result<()> {
         ),
         None => start_here(&args, &secret)?,
     };
+    match args.sweep {
+        None => drop(round(
+            &args,
+            args.matches,
+            0,
+            addr,
+            &relay,
+            &client_rt,
+            &secret,
+        )?),
+        Some(limit) => {
+            let mut passed = None;
+            for level in 1..=20 {
+                let matches = level * args.matches;
+                let p99 = round(&args, matches, level, addr, &relay, &client_rt, &secret)?;
+                if p99 > limit {
+                    break;
+                }
+                passed = Some(matches);
+            }
+            match passed {
+                Some(m) => println!(
+                    "largest load with p99 under {limit} ms: {m} matches x {}",
+                    args.players
+                ),
+                None => println!(
+                    "even {} matches x {} are over {limit} ms at p99",
+                    args.matches, args.players
+                ),
+            }
+        }
+    }
+    if let Relay::Here {
+        runtime,
+        stop,
+        task,
+    } = relay
+    {
+        let _ = stop.send(());
+        let stats = runtime.block_on(task)??;
+        let (i, o) = (Stats::get(&stats.bytes_in), Stats::get(&stats.bytes_out));
+        println!("server totals: in {i} B, out {o} B");
+    }
+    Ok(())
+}
+
+/// One measured round of `matches` matches (ids unique to `level`): prints what it saw;
+/// returns its p99 frame delay, in milliseconds.
+fn round(
+    args: &Args,
+    matches: usize,
+    level: usize,
+    addr: std::net::SocketAddr,
+    relay: &Relay,
+    client_rt: &tokio::runtime::Runtime,
+    secret: &[u8],
+) -> anyhow::Result<f64> {
     let measuring = Arc::new(AtomicU64::new(0));
     let started = Arc::new(AtomicU64::new(0));
     let sent = Arc::new(AtomicU64::new(0));
-    let clients: Vec<_> = (0..args.matches)
+    let clients: Vec<_> = (0..matches)
         .flat_map(|m| (0..args.players).map(move |p| (m, p)))
         .map(|(m, p)| {
             let (measuring, started, sent) = (measuring.clone(), started.clone(), sent.clone());
-            let secret = secret.clone();
-            client_rt
-                .spawn(async move { client(addr, &secret, m, p, measuring, started, sent).await })
+            let secret = secret.to_vec();
+            let match_id = format!("load-{level}-{m}");
+            client_rt.spawn(async move {
+                client(addr, &secret, match_id, p, measuring, started, sent).await
+            })
         })
         .collect();
-    let total = (args.matches * usize::from(args.players)) as u64;
+    let total = (matches * usize::from(args.players)) as u64;
     let ramp = Instant::now();
     while started.load(Ordering::Relaxed) < total {
         anyhow::ensure!(
@@ -125,7 +188,7 @@ fn main() -> anyhow::Result<()> {
     }
     println!(
         "{} matches x {} players at {} Hz: all {total} clients in frames after {:.1} s",
-        args.matches,
+        matches,
         args.players,
         args.rate,
         ramp.elapsed().as_secs_f64()
@@ -144,17 +207,6 @@ fn main() -> anyhow::Result<()> {
         .zip(own0)
         .map(|(b, a)| b - a);
     let sent = sent.load(Ordering::Relaxed) - sent0;
-    let stats = match relay {
-        Relay::Here {
-            runtime,
-            stop,
-            task,
-        } => {
-            let _ = stop.send(());
-            Some(runtime.block_on(task)??)
-        }
-        Relay::There { .. } => None,
-    };
 
     let period = Duration::from_secs_f64(1.0 / f64::from(args.rate));
     // Delays in microseconds, up to a minute, to three significant digits.
@@ -192,11 +244,7 @@ fn main() -> anyhow::Result<()> {
         sent as f64 / elapsed,
         frames as f64 / elapsed
     );
-    let totals = stats.map_or(String::new(), |stats| {
-        let (i, o) = (Stats::get(&stats.bytes_in), Stats::get(&stats.bytes_out));
-        format!("; server totals in {i} B, out {o} B")
-    });
-    println!("bytes per player per tick (idle): {idle_up} up, {idle_down} down{totals}");
+    println!("bytes per player per tick (idle): {idle_up} up, {idle_down} down");
     println!(
         "frame delay after its scheduled time: p50 {:.2} ms, p99 {:.2} ms, p99.9 {:.2} ms, max {:.2} ms over {} frames; lost frames: {lost}",
         ms(delays.value_at_quantile(0.50)),
@@ -219,7 +267,7 @@ fn main() -> anyhow::Result<()> {
             }
         }
     }
-    Ok(())
+    Ok(ms(delays.value_at_quantile(0.99)))
 }
 
 /// Starts a relay on its own runtime in this process.
@@ -259,13 +307,12 @@ fn start_here(args: &Args, secret: &[u8]) -> anyhow::Result<(std::net::SocketAdd
 async fn client(
     addr: std::net::SocketAddr,
     secret: &[u8],
-    m: usize,
+    match_id: String,
     p: u8,
     measuring: Arc<AtomicU64>,
     started: Arc<AtomicU64>,
     sent: Arc<AtomicU64>,
 ) -> anyhow::Result<Seen> {
-    let match_id = format!("load-{m}");
     let stream = tokio::net::TcpStream::connect(addr).await?;
     stream.set_nodelay(true)?;
     let mut wire = Framed::new(stream, ClientCodec::default());
