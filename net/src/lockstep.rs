@@ -3,8 +3,9 @@
 //! The game pushes its inputs and reads positions; [`Lockstep`] owns the
 //! [`springlock_sim::Simulation`], applies frames strictly in tick order (catching up at full
 //! speed after a late join or a rejoin), restores the match's checkpoint when it joins from
-//! one (and checks its hash first), keeps recent snapshots so it can answer the relay's dump
-//! and checkpoint requests, and passes every other event on.
+//! one (and checks its hash first), keeps its recent frames and a snapshot now and then so it
+//! can answer the relay's dump and checkpoint requests by re-simulating, turns the match's
+//! desync into one report from both sides' dumps, and passes every other event on.
 
 use crate::history::{Applied, History};
 use crate::{DesyncReport, Dump, Event, Force, PlayerId, Role, Session, Tick};
