@@ -419,10 +419,7 @@ impl Match {
             ClientMsg::BadCheckpoint { tick } => self.dispute(player, tick),
             ClientMsg::FetchDumps { tick } => self.fetch_dumps(player, tick),
             ClientMsg::Pong { nonce } => {
-                let now = self.now;
-                if let Some(p) = self.players.get_mut(&player) {
-                    p.rtt.answered(nonce, now);
-                }
+                self.pong(player, nonce);
                 Vec::new()
             }
             ClientMsg::Leave => {
@@ -442,28 +439,16 @@ impl Match {
         match msg {
             ClientMsg::Input { forces, hash, .. } => {
                 if let Some((tick, hash)) = hash {
-                    out.extend(self.spectator_hash(spectator, tick, hash));
+                    out.extend(self.hash(spectator, tick, hash));
                 }
                 if !forces.is_empty() {
                     out.push(reject(spectator, Rejection::Spectating));
                 }
             }
             ClientMsg::Hashes { first, hashes } => {
-                if hashes.len() > MAX_HASHES_PER_MESSAGE {
-                    let max = MAX_HASHES_PER_MESSAGE;
-                    return vec![reject(spectator, Rejection::TooManyHashes { max })];
-                }
-                let ticks = (0..).map_while(|i| first.0.checked_add(i).map(Tick));
-                for (tick, &hash) in ticks.zip(&hashes) {
-                    out.extend(self.spectator_hash(spectator, tick, hash));
-                }
+                out.extend(self.hashes(spectator, first, &hashes))
             }
-            ClientMsg::Pong { nonce } => {
-                let now = self.now;
-                if let Some(p) = self.players.get_mut(&spectator) {
-                    p.rtt.answered(nonce, now);
-                }
-            }
+            ClientMsg::Pong { nonce } => self.pong(spectator, nonce),
             ClientMsg::FetchDumps { tick } => out.extend(self.fetch_dumps(spectator, tick)),
             ClientMsg::BadCheckpoint { .. } => {
                 out.push(send(spectator, ServerMsg::Refused(Refusal::Unavailable)));
@@ -484,13 +469,18 @@ impl Match {
 
     /// A spectator's hash of `tick`: checked against the players' majority, never counted.
     fn spectator_hash(&mut self, spectator: PlayerId, tick: Tick, hash: u64) -> Vec<Out> {
-        if tick >= self.next_tick {
-            return Vec::new();
-        }
         if self.spectators.report(tick, spectator, hash) {
             return vec![self.spectator_desync(spectator, tick)];
         }
         Vec::new()
+    }
+
+    /// A pong: the round trip of `player`'s ping, timed by the match's clock.
+    fn pong(&mut self, player: PlayerId, nonce: u64) {
+        let now = self.now;
+        if let Some(p) = self.players.get_mut(&player) {
+            p.rtt.answered(nonce, now);
+        }
     }
 
     /// Tells a spectator, and only it, that its hash of `tick` is not the players'.
@@ -705,9 +695,15 @@ impl Match {
 
     /// A player's state hash of `tick`. The first disagreement is announced with who computed
     /// what (a majority, or none), and one player of each of the two largest groups is asked
-    /// for a state dump.
+    /// for a state dump. A spectator's goes to the spectators' checks instead.
     fn hash(&mut self, player: PlayerId, tick: Tick, hash: u64) -> Vec<Out> {
-        if tick >= self.next_tick || self.desync.is_some_and(|d| d < tick) {
+        if tick >= self.next_tick {
+            return Vec::new();
+        }
+        if !self.players.get(&player).is_some_and(Player::plays) {
+            return self.spectator_hash(player, tick, hash);
+        }
+        if self.desync.is_some_and(|d| d < tick) {
             return Vec::new();
         }
         let mut out = vec![Out::Record(Record::Hash(tick, player, hash))];
