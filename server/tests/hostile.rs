@@ -223,23 +223,24 @@ async fn a_flood_beyond_the_rate_closes_the_flooder() {
     server.shutdown().await;
 }
 
-#[tokio::test]
-async fn a_client_that_stops_reading_is_dropped_and_the_others_go_on() {
-    let mut cfg = config();
-    cfg.outbox = 16;
-    let server = start(cfg).await;
-    let (mut a, wa) = join(server.addr, "stalled", "a").await;
-    // The stalled client has a tiny receive buffer and never reads after its welcome.
+/// A client with a tiny receive buffer that never reads after its welcome, joined to
+/// `match_id`, while `a` pushes 64 nodes every tick (heavy frames). Returns the stalled
+/// connection (to keep it open), whether the relay dropped it before tick 3000, and the
+/// last tick `a` sent an input for.
+async fn stall_while_pushing(
+    addr: std::net::SocketAddr,
+    match_id: &str,
+    a: &mut Wire,
+) -> (Wire, bool, u64) {
     let socket = tokio::net::TcpSocket::new_v4().unwrap();
     socket.set_recv_buffer_size(4096).unwrap();
-    let stream = socket.connect(server.addr).await.unwrap();
+    let stream = socket.connect(addr).await.unwrap();
     let mut stalled =
         tokio_util::codec::Framed::new(stream, springlock_net::ClientCodec::default());
-    stalled.send(hello("stalled", "s", None)).await.unwrap();
+    stalled.send(hello(match_id, "s", None)).await.unwrap();
     let Some(ServerMsg::Welcome(ws)) = next(&mut stalled).await else {
         panic!("no welcome")
     };
-    // Heavy frames: `a` pushes 64 nodes every tick.
     let forces: Vec<Force> = (0..64)
         .map(|n| Force {
             node: NodeId(n),
@@ -248,7 +249,7 @@ async fn a_client_that_stops_reading_is_dropped_and_the_others_go_on() {
         .collect();
     let mut tick = 0;
     let dropped = loop {
-        match next(&mut a).await {
+        match next(a).await {
             Some(ServerMsg::PlayerLeft(p)) if p == ws.player => break true,
             Some(ServerMsg::Frame { tick: t, .. }) if t.0 > 3000 => break false,
             Some(ServerMsg::Frame { tick: t, .. }) => {
@@ -266,6 +267,16 @@ async fn a_client_that_stops_reading_is_dropped_and_the_others_go_on() {
             None => panic!("the healthy player was closed"),
         }
     };
+    (stalled, dropped, tick)
+}
+
+#[tokio::test]
+async fn a_client_that_stops_reading_is_dropped_and_the_others_go_on() {
+    let mut cfg = config();
+    cfg.outbox = 16;
+    let server = start(cfg).await;
+    let (mut a, wa) = join(server.addr, "stalled", "a").await;
+    let (stalled, dropped, _) = stall_while_pushing(server.addr, "stalled", &mut a).await;
     assert!(dropped, "the stalled client was never dropped");
     let (t, inputs) = frame_at_least(&mut a, 0).await;
     assert!(inputs.iter().all(|(p, _)| *p == wa.player));
@@ -312,46 +323,9 @@ async fn a_stalled_reader_with_room_in_its_outbox_is_dropped_by_the_write_timeou
     let timeout = cfg.write_timeout;
     let server = start(cfg).await;
     let (mut a, _) = join(server.addr, "stalled-late", "a").await;
-    let socket = tokio::net::TcpSocket::new_v4().unwrap();
-    socket.set_recv_buffer_size(4096).unwrap();
-    let stream = socket.connect(server.addr).await.unwrap();
-    let mut stalled =
-        tokio_util::codec::Framed::new(stream, springlock_net::ClientCodec::default());
-    stalled
-        .send(hello("stalled-late", "s", None))
-        .await
-        .unwrap();
-    let Some(ServerMsg::Welcome(ws)) = next(&mut stalled).await else {
-        panic!("no welcome")
-    };
-    let forces: Vec<Force> = (0..64)
-        .map(|n| Force {
-            node: NodeId(n),
-            bits: [i64::MAX >> 20; 3],
-        })
-        .collect();
     let started = std::time::Instant::now();
-    let mut tick = 0;
-    loop {
-        match next(&mut a).await {
-            Some(ServerMsg::PlayerLeft(p)) if p == ws.player => break,
-            Some(ServerMsg::Frame { tick: t, .. }) => {
-                assert!(t.0 < 3000, "never dropped");
-                while tick <= t.0 + 2 {
-                    tick += 1;
-                    let forces = forces.clone();
-                    let input = ClientMsg::Input {
-                        tick: Tick(tick),
-                        forces,
-                        hash: None,
-                    };
-                    a.send(input).await.unwrap();
-                }
-            }
-            Some(_) => {}
-            None => panic!("the healthy player was closed"),
-        }
-    }
+    let (stalled, dropped, tick) = stall_while_pushing(server.addr, "stalled-late", &mut a).await;
+    assert!(dropped, "never dropped");
     // The outbox never filled (a million messages): a write that waited out the timeout,
     // once the kernel's buffers were full, dropped it.
     assert!(started.elapsed() >= timeout);
