@@ -21,6 +21,9 @@ pub struct Settings {
 }
 
 impl Settings {
+    /// The default demo's arena: four ships, the rocks of seed 7.
+    pub const DEMO: Self = Self { seed: 7, ships: 4 };
+
     /// The settings blob that crosses the wire.
     pub fn to_bytes(&self) -> Vec<u8> {
         bincode::serde::encode_to_vec(self, bincode::config::standard()).unwrap_or_default()

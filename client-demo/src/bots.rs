@@ -13,10 +13,11 @@ use springlock_sim::{Fixed, Vec3, World};
 /// Newtons on each live thruster node (a ship has four, and 26 kg): a chaser rams at 3 to 4
 /// m/s after a few seconds, hard enough to break hull springs (they break at 40 % stretch).
 /// At a third of this, ships only bump.
-const THRUST: f64 = 6.0;
+pub const THRUST: f64 = 6.0;
 
 /// How a bot flies.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[cfg_attr(feature = "native", derive(clap::ValueEnum))]
 pub enum BotKind {
     /// Rams the nearest other ship.
     Chaser,
@@ -43,12 +44,6 @@ impl Bot {
 
     /// This tick's pushes for `me`, from the world as it stands.
     pub fn decide(&mut self, world: &World<Fixed>, me: usize, ships: &[Ship]) -> Vec<Force> {
-        let alive: Vec<_> = ships[me]
-            .thrusters
-            .iter()
-            .copied()
-            .filter(|&n| world.contains_node(n))
-            .collect();
         let Some(here) = centre(world, &ships[me].nodes) else {
             return Vec::new();
         };
@@ -71,13 +66,24 @@ impl Bot {
         ];
         let len = dist(self.goal, here).max(1e-6);
         let wobble = f64::from(draw(&mut self.rng, -10, 10)) / 40.0;
-        let push = Vec3::<Fixed>::from_f64(
+        let push = [
             THRUST * d[0] / len + wobble,
             THRUST * d[1] / len,
             THRUST * d[2] / len - wobble,
-        );
-        alive.into_iter().map(|n| Force::new(n, push)).collect()
+        ];
+        thrust(world, &ships[me], push)
     }
+}
+
+/// The pushes that fire `ship`'s live thrusters with `newtons` each: a bot's or a person's
+/// input.
+pub fn thrust(world: &World<Fixed>, ship: &Ship, newtons: [f64; 3]) -> Vec<Force> {
+    let push = Vec3::<Fixed>::from_f64(newtons[0], newtons[1], newtons[2]);
+    ship.thrusters
+        .iter()
+        .filter(|&&n| world.contains_node(n))
+        .map(|&n| Force::new(n, push))
+        .collect()
 }
 
 fn centre(world: &World<Fixed>, nodes: &[springlock_sim::NodeId]) -> Option<[f64; 3]> {

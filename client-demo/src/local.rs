@@ -4,7 +4,7 @@
 use crate::arena::Settings;
 use crate::bots::BotKind;
 use crate::peer::{self, PeerOptions, PeerReport, Status};
-use springlock_net::{Tick, Token};
+use springlock_net::{Role, Tick, Token};
 use springlock_server::{MatchConfig, ServerConfig};
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
@@ -36,8 +36,41 @@ pub struct LocalOptions {
     pub dump_dir: Option<PathBuf>,
     /// Spectators watching the match (each joins once the match has run a second).
     pub spectators: u8,
+    /// Players that join from elsewhere (a browser, [`token`]): each has a ship, and the
+    /// match starts once they are in.
+    pub guests: u8,
+    /// Where the relay also takes WebSocket connections (a browser's).
+    pub websocket: Option<Arc<std::net::TcpListener>>,
     /// Set to make every peer leave (Ctrl-C).
     pub stop: Arc<AtomicBool>,
+}
+
+impl LocalOptions {
+    /// The default match ([`DEMO`]), with no faults, guests, spectators or pictures.
+    pub fn new() -> Self {
+        Self {
+            peers: DEMO.peers,
+            ticks: DEMO.ticks,
+            tick_rate: DEMO.tick_rate,
+            seed: DEMO.seed,
+            replay_dir: None,
+            corrupt: None,
+            drop: None,
+            late: None,
+            render: None,
+            dump_dir: None,
+            spectators: 0,
+            guests: 0,
+            websocket: None,
+            stop: Arc::new(AtomicBool::new(false)),
+        }
+    }
+}
+
+impl Default for LocalOptions {
+    fn default() -> Self {
+        Self::new()
+    }
 }
 
 /// The default local match, as `client-demo` with no arguments plays it.
@@ -54,10 +87,10 @@ pub struct Demo {
 
 /// The default local match: long enough for ships to ram and break each other.
 pub const DEMO: Demo = Demo {
-    peers: 4,
+    peers: Settings::DEMO.ships,
     ticks: 2000,
     tick_rate: 60,
-    seed: 7,
+    seed: Settings::DEMO.seed,
 };
 
 /// How long the local match's tokens admit.
@@ -66,11 +99,24 @@ const TOKEN_TTL: Duration = Duration::from_secs(24 * 3600);
 /// The match id of the local match.
 pub const MATCH_ID: &str = "local";
 
+/// The local relay's secret: the local match is for one machine's loopback only.
+const SECRET: &[u8] = b"local demo secret";
+
+/// A token for the local match: a bot's, a spectator's, or a guest's from elsewhere.
+pub fn token(role: Role, name: &str) -> Token {
+    Token::mint_as(
+        role,
+        SECRET,
+        MATCH_ID,
+        name,
+        std::time::SystemTime::now() + TOKEN_TTL,
+    )
+}
+
 /// Runs the match; `progress` is called about once a second with the live status.
 pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Result<Vec<PeerReport>> {
-    let secret = b"local demo secret".to_vec();
-    let mut config = ServerConfig::new(secret.clone());
-    let starters = o.peers - u8::from(o.late.is_some());
+    let mut config = ServerConfig::new(SECRET.to_vec());
+    let starters = o.peers - u8::from(o.late.is_some()) + o.guests;
     config.matches = MatchConfig {
         tick_rate: o.tick_rate,
         start_players: starters.max(1),
@@ -80,6 +126,7 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
     };
     config.replay_dir = o.replay_dir.clone();
     config.stats_every = None;
+    config.websocket = o.websocket.clone();
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .thread_name("relay")
@@ -94,7 +141,7 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
 
     let settings = Settings {
         seed: o.seed,
-        ships: o.peers,
+        ships: o.peers + o.guests,
     };
     let status = Arc::new(Mutex::new(Status::default()));
     let stop = o.stop.clone();
@@ -102,8 +149,8 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
     for i in 0..o.peers + o.spectators {
         let watching = i >= o.peers;
         let token = match watching {
-            false => Token::mint_for(&secret, MATCH_ID, &format!("bot-{i}"), TOKEN_TTL),
-            true => Token::spectator_for(&secret, MATCH_ID, &format!("watcher-{i}"), TOKEN_TTL),
+            false => token(Role::Player, &format!("bot-{i}")),
+            true => token(Role::Spectator, &format!("watcher-{i}")),
         };
         let options = PeerOptions {
             server: addr.to_string(),

@@ -106,6 +106,34 @@ enum Mode {
         #[arg(long, default_value_t = 20)]
         render_every: u64,
     },
+    /// Play a ship in a browser: a local relay that also takes WebSocket connections, bots,
+    /// and the page (built by `web/build.sh`) on a local HTTP port. Prints the URL to open.
+    Web {
+        /// Bots beside the browser's player.
+        #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u8).range(1..=7))]
+        bots: u8,
+        /// Ticks the bots play (the match ends a few seconds later); 10 minutes at 60 Hz.
+        #[arg(long, default_value_t = 36_000)]
+        ticks: u64,
+        /// Ticks per second.
+        #[arg(long, default_value_t = local::DEMO.tick_rate, value_parser = clap::value_parser!(u16).range(1..=1000))]
+        tick_rate: u16,
+        /// The arena's seed.
+        #[arg(long, default_value_t = local::DEMO.seed)]
+        seed: u64,
+        /// The built page.
+        #[arg(long, default_value = "web/pkg")]
+        page: PathBuf,
+        /// Where the page is served.
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        http: std::net::SocketAddr,
+        /// Where the relay takes the browser's WebSocket.
+        #[arg(long, default_value = "127.0.0.1:8081")]
+        ws: std::net::SocketAddr,
+        /// Where the relay writes the match's replay.
+        #[arg(long)]
+        replay_dir: Option<PathBuf>,
+    },
     /// Re-simulate a replay and verify every recorded hash.
     Replay {
         /// The replay file.
@@ -162,6 +190,48 @@ fn main() -> anyhow::Result<()> {
             let settings = Settings { seed: 0, ships: 1 };
             let render = render.map(|dir| (dir, render_every));
             run_remote(remote, BotKind::Drifter, settings, render, cli.json)
+        }
+        Some(Mode::Web {
+            bots,
+            ticks,
+            tick_rate,
+            seed,
+            page,
+            http,
+            ws,
+            replay_dir,
+        }) => {
+            let page = client_demo::web::Page::load(&page)?;
+            let http = std::net::TcpListener::bind(http)?;
+            let ws = std::net::TcpListener::bind(ws)?;
+            let (http_addr, ws_addr) = (http.local_addr()?, ws.local_addr()?);
+            let stop_page = tokio_util::sync::CancellationToken::new();
+            let page = client_demo::web::serve(http, page, stop_page.clone())?;
+            let url = |role, name| {
+                let token = local::token(role, name).to_text();
+                format!("http://{http_addr}/#ws=ws://{ws_addr}/&token={token}")
+            };
+            let options = LocalOptions {
+                peers: bots,
+                ticks,
+                tick_rate,
+                seed,
+                replay_dir,
+                guests: 1,
+                websocket: Some(Arc::new(ws)),
+                ..LocalOptions::new()
+            };
+            if !cli.json {
+                println!(
+                    "springlock in a browser: {bots} bots wait for you.\n  play:  {}\n  watch: {}",
+                    url(springlock_net::Role::Player, "browser"),
+                    url(springlock_net::Role::Spectator, "browser-watcher"),
+                );
+            }
+            let played = play_local(options, cli.json);
+            stop_page.cancel();
+            let _ = page.join();
+            played
         }
         Some(Mode::Replay { file }) => verify_replay(&file, cli.json),
         Some(Mode::Diff { a, b }) => {
@@ -237,20 +307,23 @@ fn run_local(l: Local, json: bool) -> anyhow::Result<()> {
         seed: l.seed,
         replay_dir: l.replay_dir,
         corrupt: l.corrupt,
-        drop: None,
-        late: None,
         render: l.render.map(|dir| (dir, l.render_every)),
         dump_dir: l.dump_dir,
         spectators: l.spectators,
-        stop: Arc::new(AtomicBool::new(false)),
+        ..LocalOptions::new()
     };
-    ctrlc_flag(options.stop.clone())?;
     if !json {
         println!(
             "springlock local match: embedded relay on loopback, {} bot peers, {} ticks at {} Hz",
             l.peers, l.ticks, l.tick_rate
         );
     }
+    play_local(options, json)
+}
+
+/// Plays a local match, showing its progress every second, and reports how it ended.
+fn play_local(options: LocalOptions, json: bool) -> anyhow::Result<()> {
+    ctrlc_flag(options.stop.clone())?;
     let started = Instant::now();
     let mut last = Instant::now();
     let reports = local::run(&options, |status| {

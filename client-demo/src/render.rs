@@ -1,28 +1,12 @@
-//! Pictures of the arena as PNG images: a top-down orthographic view (x right, z down), each
-//! structure in its own colour, so a person can see ships bend and break.
+//! Pictures of the arena as PNG images, in the shared top view ([`crate::view`]), so a person
+//! can see ships bend and break.
 
+use crate::view::{colour, project};
 use springlock_sim::{Fixed, World};
 use std::path::Path;
 
 /// Pixels per side.
 const SIZE: usize = 512;
-/// World units from the centre to the picture's edge.
-const HALF_WIDTH: f64 = 18.0;
-
-/// A colour for a structure id, the same in every image.
-fn colour(id: u32) -> [u8; 3] {
-    const PALETTE: [[u8; 3]; 8] = [
-        [230, 80, 60],
-        [70, 160, 230],
-        [240, 200, 60],
-        [120, 210, 100],
-        [200, 110, 220],
-        [250, 150, 70],
-        [90, 220, 210],
-        [220, 220, 220],
-    ];
-    PALETTE[(id as usize).wrapping_mul(2_654_435_761) % PALETTE.len()]
-}
 
 /// Writes the world as `dir/arena-TICK.png`.
 pub fn write_image(world: &World<Fixed>, dir: &Path) -> anyhow::Result<()> {
@@ -30,8 +14,8 @@ pub fn write_image(world: &World<Fixed>, dir: &Path) -> anyhow::Result<()> {
     let n = world.nodes();
     for (p, s) in n.positions().iter().zip(n.structures()) {
         let [x, _, z] = p.to_f64();
-        let px = ((x / HALF_WIDTH + 1.0) * 0.5 * SIZE as f64) as i64;
-        let pz = ((z / HALF_WIDTH + 1.0) * 0.5 * SIZE as f64) as i64;
+        let (px, pz) = project(x, z, SIZE as f64);
+        let (px, pz) = (px as i64, pz as i64);
         for dy in -2..=2 {
             for dx in -2..=2 {
                 let (u, v) = (px + dx, pz + dy);

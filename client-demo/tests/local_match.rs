@@ -10,14 +10,7 @@ fn options(ticks: u64) -> LocalOptions {
         ticks,
         tick_rate: 200,
         seed: 3,
-        replay_dir: None,
-        corrupt: None,
-        drop: None,
-        late: None,
-        render: None,
-        dump_dir: None,
-        spectators: 0,
-        stop: Default::default(),
+        ..LocalOptions::new()
     }
 }
 

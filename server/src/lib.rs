@@ -14,6 +14,7 @@ mod config;
 mod connection;
 mod frames;
 mod hashes;
+pub mod http;
 mod input_delay;
 mod listener;
 mod match_state;

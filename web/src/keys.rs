@@ -1,0 +1,57 @@
+//! The keyboard as a thruster: the held arrow or WASD keys give a direction in the top view.
+
+use client_demo::bots::THRUST;
+
+/// The direction keys held down.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Keys {
+    left: bool,
+    right: bool,
+    up: bool,
+    down: bool,
+}
+
+impl Keys {
+    /// A key went down or up (`KeyboardEvent.code`); whether it is one of ours.
+    pub fn set(&mut self, code: &str, down: bool) -> bool {
+        let key = match code {
+            "ArrowLeft" | "KeyA" => &mut self.left,
+            "ArrowRight" | "KeyD" => &mut self.right,
+            "ArrowUp" | "KeyW" => &mut self.up,
+            "ArrowDown" | "KeyS" => &mut self.down,
+            _ => return false,
+        };
+        *key = down;
+        true
+    }
+
+    /// Newtons on each thruster node: full thrust towards the held direction (diagonals
+    /// too), none when no key or two opposite keys are held. Up is the picture's up, −z.
+    pub fn thrust(&self) -> Option<[f64; 3]> {
+        let axis = |minus: bool, plus: bool| f64::from(i8::from(plus) - i8::from(minus));
+        let (x, z) = (axis(self.left, self.right), axis(self.up, self.down));
+        let len = x.hypot(z);
+        (len > 0.0).then(|| [THRUST * x / len, 0.0, THRUST * z / len])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn held_keys_push_at_full_thrust_in_their_direction() {
+        let mut keys = Keys::default();
+        assert_eq!(keys.thrust(), None);
+        assert!(keys.set("ArrowUp", true));
+        assert_eq!(keys.thrust(), Some([0.0, 0.0, -THRUST]));
+        assert!(keys.set("KeyD", true));
+        let [x, _, z] = keys.thrust().unwrap();
+        assert!((x.hypot(z) - THRUST).abs() < 1e-9 && x > 0.0 && z < 0.0);
+        assert!(keys.set("KeyS", true), "down against up");
+        assert_eq!(keys.thrust(), Some([THRUST, 0.0, 0.0]));
+        keys.set("KeyD", false);
+        assert_eq!(keys.thrust(), None, "opposite keys cancel");
+        assert!(!keys.set("Space", true));
+    }
+}

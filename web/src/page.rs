@@ -1,0 +1,172 @@
+//! What the page's script sees: a [`Page`] to make, feed keys and call every animation frame.
+
+use crate::keys::Keys;
+use crate::play::{Peer, Timing};
+use springlock_net::{Token, WebSocketTransport};
+use std::fmt::Write;
+use wasm_bindgen::JsCast;
+use wasm_bindgen::prelude::*;
+use web_sys::{CanvasRenderingContext2d, HtmlCanvasElement, Performance};
+
+/// One peer of a match, drawn on a canvas.
+#[wasm_bindgen]
+pub struct Page {
+    peer: Peer,
+    keys: Keys,
+    canvas: HtmlCanvasElement,
+    ctx: CanvasRenderingContext2d,
+    clock: Performance,
+    /// The work of one animation frame: applying frames, sending input, drawing.
+    work: Timing,
+}
+
+#[wasm_bindgen]
+impl Page {
+    /// Joins the match that `token` (its text form) names, through the relay's WebSocket
+    /// endpoint at `url` (`ws://host:port/`), and draws it on `canvas`.
+    #[wasm_bindgen(constructor)]
+    pub fn new(canvas: HtmlCanvasElement, url: &str, token: &str) -> Result<Page, JsError> {
+        let token: Token = token.parse()?;
+        let transport = WebSocketTransport::connect(url)?;
+        let ctx = canvas
+            .get_context("2d")
+            .ok()
+            .flatten()
+            .and_then(|c| c.dyn_into::<CanvasRenderingContext2d>().ok())
+            .ok_or_else(|| JsError::new("the canvas has no 2d context"))?;
+        let clock = web_sys::window()
+            .and_then(|w| w.performance())
+            .ok_or_else(|| JsError::new("no performance clock"))?;
+        Ok(Self {
+            peer: Peer::join(Box::new(transport), token),
+            keys: Keys::default(),
+            canvas,
+            ctx,
+            clock,
+            work: Timing::default(),
+        })
+    }
+
+    /// A key went down or up (`KeyboardEvent.code`); whether it steers the ship.
+    pub fn key(&mut self, code: &str, down: bool) -> bool {
+        self.keys.set(code, down)
+    }
+
+    /// One animation frame: play what is ready, then draw.
+    pub fn frame(&mut self) {
+        let clock = self.clock.clone();
+        let now = move || clock.now();
+        let start = now();
+        self.peer.frame(self.keys.thrust(), &now);
+        if let Some(game) = self.peer.game() {
+            let size = f64::from(self.canvas.width());
+            let world = game.lockstep.sim().world();
+            crate::canvas::draw(&self.ctx, size, world, game.own_ship());
+        }
+        self.work.add(now() - start);
+    }
+
+    /// The tick whose frame is applied next (0 until welcomed).
+    pub fn tick(&self) -> f64 {
+        self.peer
+            .game()
+            .map_or(0.0, |g| g.lockstep.next_tick().0 as f64)
+    }
+
+    /// Every applied tick's hash as `tick:hash` (hex), comma-separated, for tests.
+    pub fn hashes(&self) -> String {
+        let mut out = String::new();
+        for (tick, hash) in self.peer.hashes() {
+            let _ = write!(
+                out,
+                "{}{}:{hash:016x}",
+                if out.is_empty() { "" } else { "," },
+                tick.0
+            );
+        }
+        out
+    }
+
+    /// Why the match is over for this page, once it is.
+    pub fn over(&self) -> Option<String> {
+        self.peer.over().map(str::to_string)
+    }
+
+    /// The HUD's lines.
+    pub fn hud(&self) -> String {
+        let Some(game) = self.peer.game() else {
+            return match self.peer.over() {
+                Some(why) => why.to_string(),
+                None => "joining…".to_string(),
+            };
+        };
+        let l = &game.lockstep;
+        let next = l.next_tick();
+        let delay = l.session().input_delay(next);
+        let mut hud = format!(
+            "tick {} · {} players · input delay {delay} ticks",
+            next.0,
+            self.peer.roster().len()
+        );
+        if let Some(rtt) = l.session().rtt() {
+            let _ = write!(hud, " · rtt {} ms", rtt.as_millis());
+        }
+        hud.push('\n');
+        match game.own_ship() {
+            Some(_) => {
+                let _ = write!(
+                    hud,
+                    "you: player {} (ringed) · arrows or WASD to thrust",
+                    game.player.0
+                );
+            }
+            None => hud.push_str("watching"),
+        }
+        hud.push('\n');
+        hud.push_str(
+            self.peer
+                .desync()
+                .unwrap_or("hashes: no desync announced by the relay"),
+        );
+        let (step, work) = (self.peer.step_time(), self.work);
+        let _ = write!(
+            hud,
+            "\nstep {:.2} ms (max {:.2}) · frame work {:.2} ms (max {:.2})",
+            step.mean(),
+            step.max(),
+            work.mean(),
+            work.max()
+        );
+        let traffic = l.session().traffic();
+        let ticks = next.0.max(1) as f64;
+        let _ = write!(
+            hud,
+            " · {:.0} B/tick in, {:.0} out",
+            traffic.received as f64 / ticks,
+            traffic.sent as f64 / ticks
+        );
+        if let Some(why) = self.peer.over() {
+            let _ = write!(hud, "\n{why}");
+        }
+        hud
+    }
+
+    /// The figures a test reads: step and frame-work means and maxima (ms), and bytes.
+    pub fn stats(&self) -> String {
+        let (step, work) = (self.peer.step_time(), self.work);
+        let traffic = self
+            .peer
+            .game()
+            .map(|g| g.lockstep.session().traffic())
+            .unwrap_or_default();
+        format!(
+            "{{\"step_ms\":{:.4},\"step_max_ms\":{:.4},\"frame_ms\":{:.4},\"frame_max_ms\":{:.4},\"sent\":{},\"received\":{}}}",
+            step.mean(),
+            step.max(),
+            work.mean(),
+            work.max(),
+            traffic.sent,
+            traffic.received
+        )
+    }
+}
