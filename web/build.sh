@@ -14,8 +14,9 @@ if [ "$(wasm-bindgen --version 2>/dev/null)" != "wasm-bindgen $version" ]; then
   echo "installing wasm-bindgen-cli $version (a few minutes, once)"
   # Its own lockfile first; a registry that lacks a version that lockfile names gets the
   # newest compatible dependencies instead.
-  cargo install --locked wasm-bindgen-cli --version "$version" \
-    || cargo install wasm-bindgen-cli --version "$version"
+  # (No TLS: the test runner's downloads are not needed, and rustls's build is the slowest.)
+  cargo install --locked --no-default-features wasm-bindgen-cli --version "$version" \
+    || cargo install --no-default-features wasm-bindgen-cli --version "$version"
 fi
 
 cargo build --locked --release -p springlock-web --target wasm32-unknown-unknown
