@@ -106,12 +106,17 @@ impl Token {
     }
 
     /// The token admitting `player` to `match_id` for `ttl` from now, as a player.
+    ///
+    /// It reads the system clock, which `wasm32-unknown-unknown` has none of (std panics
+    /// there): tokens are minted by a backend, and a browser only parses them; [`Token::mint`]
+    /// takes the expiry instead.
     pub fn mint_for(secret: &[u8], match_id: &str, player: &str, ttl: Duration) -> Self {
         let expires = SystemTime::now().checked_add(ttl).unwrap_or(UNIX_EPOCH);
         Self::mint(secret, match_id, player, expires)
     }
 
-    /// The token admitting spectator `name` to `match_id` for `ttl` from now.
+    /// The token admitting spectator `name` to `match_id` for `ttl` from now (the system
+    /// clock, as [`Token::mint_for`]).
     pub fn spectator_for(secret: &[u8], match_id: &str, name: &str, ttl: Duration) -> Self {
         let expires = SystemTime::now().checked_add(ttl).unwrap_or(UNIX_EPOCH);
         Self::mint_as(Role::Spectator, secret, match_id, name, expires)

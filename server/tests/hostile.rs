@@ -202,10 +202,7 @@ async fn bad_inputs_get_errors_and_the_match_goes_on() {
 
 #[tokio::test]
 async fn a_flood_beyond_the_rate_closes_the_flooder() {
-    let mut cfg = config();
-    cfg.messages_per_tick = 0;
-    cfg.messages_per_second = 50;
-    cfg.message_burst_seconds = 1;
+    let cfg = rate_limited();
     let server = start(cfg).await;
     let mut bystander = Bystander::new(server.addr).await;
     let (mut a, _) = join(server.addr, "flood", "a").await;
@@ -229,10 +226,7 @@ async fn a_flood_beyond_the_rate_closes_the_flooder() {
 /// and drains the client's input before closing, so the last message always arrives.
 #[tokio::test]
 async fn a_client_still_sending_when_closed_reads_why() {
-    let mut cfg = config();
-    cfg.messages_per_tick = 0;
-    cfg.messages_per_second = 50;
-    cfg.message_burst_seconds = 1;
+    let cfg = rate_limited();
     let server = start(cfg).await;
     for round in 0..5 {
         let (a, _) = join(server.addr, &format!("flood-on-{round}"), "a").await;
@@ -302,9 +296,7 @@ async fn a_client_that_stops_reading_is_dropped_and_the_others_go_on() {
     let (mut a, wa) = join(server.addr, "stalled", "a").await;
     let (stalled, dropped, _) = stall_while_pushing(server.addr, "stalled", &mut a).await;
     assert!(dropped, "the stalled client was never dropped");
-    let (t, inputs) = frame_at_least(&mut a, 0).await;
-    assert!(inputs.iter().all(|(p, _)| *p == wa.player));
-    frame_at_least(&mut a, t.0 + 5).await;
+    goes_on_with_only(&mut a, wa.player).await;
     drop(stalled);
     server.shutdown().await;
 }

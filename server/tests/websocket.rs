@@ -250,10 +250,7 @@ async fn silence_before_and_after_the_upgrade_is_cut_off() {
 
 #[tokio::test]
 async fn a_websocket_flood_beyond_the_rate_closes_the_flooder() {
-    let mut cfg = config();
-    cfg.messages_per_tick = 0;
-    cfg.messages_per_second = 50;
-    cfg.message_burst_seconds = 1;
+    let cfg = rate_limited();
     let (server, ws_addr) = start_ws(cfg).await;
     let mut bystander = Bystander::new(server.addr).await;
     let (mut web, _) = WsClient::join(ws_addr, "flood", "a").await;
@@ -293,9 +290,7 @@ async fn a_websocket_client_that_stops_reading_is_dropped_and_the_others_go_on()
     // `a` sends heavy frames that the stalled client never reads.
     let (dropped, _) = push_until_dropped(&mut a, ws.player).await;
     assert!(dropped, "the stalled WebSocket client was never dropped");
-    let (t, inputs) = frame_at_least(&mut a, 0).await;
-    assert!(inputs.iter().all(|(p, _)| *p == wa.player));
-    frame_at_least(&mut a, t.0 + 5).await;
+    goes_on_with_only(&mut a, wa.player).await;
     drop(stalled);
     server.shutdown().await;
 }
@@ -304,10 +299,7 @@ async fn a_websocket_client_that_stops_reading_is_dropped_and_the_others_go_on()
 /// forwards what the relay wrote before it stopped reading.
 #[tokio::test]
 async fn a_websocket_client_still_sending_when_closed_reads_why() {
-    let mut cfg = config();
-    cfg.messages_per_tick = 0;
-    cfg.messages_per_second = 50;
-    cfg.message_burst_seconds = 1;
+    let cfg = rate_limited();
     let (server, ws_addr) = start_ws(cfg).await;
     for round in 0..3 {
         let (web, _) = WsClient::join(ws_addr, &format!("flood-on-{round}"), "a").await;

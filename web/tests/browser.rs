@@ -1,6 +1,7 @@
 //! The page in headless Chromium against a local match of three native bots: the engine built
 //! for wasm32 and run by V8 gives the same hash as the bots' x86_64 builds at every tick, with
-//! the browser's player pushing its ship from the keyboard.
+//! the browser's player pushing its ship from the keyboard, and a second page watching with a
+//! spectator's token agrees too.
 //!
 //! It needs the page built (`web/build.sh`) and Chromium (`/usr/bin/chromium`, or the path in
 //! `CHROMIUM`), so it is built only with the `browser-test` feature; `.ci/run` runs it:
@@ -11,11 +12,11 @@ use client_demo::local::{self, LocalOptions};
 use client_demo::web::{self, Page};
 use headless_chrome::protocol::cdp::Page::CaptureScreenshotFormatOption;
 use headless_chrome::{Browser, LaunchOptions, Tab};
-use springlock_net::PlayerId;
+use springlock_net::{PlayerId, Role};
 use springlock_server::{Record, Replay};
 use std::collections::BTreeMap;
 use std::ffi::OsStr;
-use std::net::TcpListener;
+use std::net::{SocketAddr, TcpListener};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -83,6 +84,33 @@ fn play_until(tab: &Tab, ticks: u64) {
     }
 }
 
+/// A new tab on the page, joining as `role` under `name`.
+fn open(browser: &Browser, http: SocketAddr, ws: SocketAddr, role: Role, name: &str) -> Arc<Tab> {
+    let tab = browser.new_tab().unwrap();
+    let token = local::token(role, name).to_text();
+    tab.navigate_to(&format!("http://{http}/#ws=ws://{ws}/&token={token}"))
+        .unwrap();
+    tab.wait_until_navigated().unwrap();
+    tab
+}
+
+/// The page's hashes, tick by tick.
+fn hashes_of(tab: &Tab) -> Vec<(u64, u64)> {
+    let text = eval(tab, "springlockPage.hashes()");
+    text.as_str()
+        .unwrap()
+        .split(',')
+        .filter(|pair| !pair.is_empty())
+        .map(|pair| {
+            let (tick, hash) = pair.split_once(':').unwrap();
+            (
+                tick.parse().unwrap(),
+                u64::from_str_radix(hash, 16).unwrap(),
+            )
+        })
+        .collect()
+}
+
 /// Whether a PNG shows a picture: decodes, and has many colours (not a blank page).
 fn colours_in(png_bytes: &[u8]) -> usize {
     let decoder = png::Decoder::new(std::io::Cursor::new(png_bytes));
@@ -123,7 +151,8 @@ fn the_page_plays_600_ticks_in_chromium_and_agrees_with_the_native_bots_at_every
     let options = LocalOptions {
         peers: 3,
         guests: 1,
-        ticks: TICKS + 120,
+        // Long enough to be still running when the test has seen what it needs and stops it.
+        ticks: TICKS * 3,
         tick_rate: 60,
         websocket: Some(Arc::new(ws)),
         replay_dir: Some(replays.clone()),
@@ -133,19 +162,16 @@ fn the_page_plays_600_ticks_in_chromium_and_agrees_with_the_native_bots_at_every
     let local_match = std::thread::spawn(move || local::run(&options, |_| {}));
 
     let browser = launch();
-    let tab = browser.new_tab().unwrap();
-    let token = local::token(springlock_net::Role::Player, "browser").to_text();
-    tab.navigate_to(&format!(
-        "http://{http_addr}/#ws=ws://{ws_addr}/&token={token}"
-    ))
-    .unwrap();
-    tab.wait_until_navigated().unwrap();
+    let tab = open(&browser, http_addr, ws_addr, Role::Player, "browser");
     play_until(&tab, 30);
     // The browser's player steers: up the picture, towards the rocks at the centre, held.
     eval(&tab, "springlockPage.key('ArrowUp', true)");
+    // A second page watches with a spectator's token, in a browser of its own: a tab in the
+    // background gets no animation frames.
+    let second = launch();
+    let watcher = open(&second, http_addr, ws_addr, Role::Spectator, "watcher");
     play_until(&tab, TICKS);
-
-    let hashes = eval(&tab, "springlockPage.hashes()");
+    let page_hashes = hashes_of(&tab);
     let stats: serde_json::Value =
         serde_json::from_str(eval(&tab, "springlockPage.stats()").as_str().unwrap()).unwrap();
     let screenshot = tab
@@ -156,25 +182,16 @@ fn the_page_plays_600_ticks_in_chromium_and_agrees_with_the_native_bots_at_every
     std::fs::write(shots.join("arena.png"), &screenshot).unwrap();
     let colours = colours_in(&screenshot);
     assert!(colours >= 6, "the screenshot shows {colours} colours");
+    play_until(&watcher, TICKS);
+    let watched = hashes_of(&watcher);
+    let hud = eval(&watcher, "document.getElementById('hud').textContent");
+    assert!(hud.as_str().unwrap().contains("watching"), "{hud}");
 
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let reports = local_match.join().unwrap().unwrap();
     stop_page.cancel();
     serving.join().unwrap();
 
-    // The page's own hashes, tick by tick.
-    let page_hashes: Vec<(u64, u64)> = hashes
-        .as_str()
-        .unwrap()
-        .split(',')
-        .map(|pair| {
-            let (tick, hash) = pair.split_once(':').unwrap();
-            (
-                tick.parse().unwrap(),
-                u64::from_str_radix(hash, 16).unwrap(),
-            )
-        })
-        .collect();
     let played: Vec<u64> = page_hashes
         .iter()
         .map(|(t, _)| *t)
@@ -206,6 +223,19 @@ fn the_page_plays_600_ticks_in_chromium_and_agrees_with_the_native_bots_at_every
                 bot.0
             );
         }
+    }
+    // The watcher applied every frame from where it joined (the start, or a checkpoint).
+    assert!(
+        watched.len() >= 300,
+        "the watcher applied {} frames",
+        watched.len()
+    );
+    for &(tick, hash) in watched.iter().take_while(|(t, _)| *t < TICKS) {
+        assert_eq!(
+            recorded[&tick].get(&bots[0]),
+            Some(&hash),
+            "the watcher at {tick}"
+        );
     }
     let pushed = replay.records.iter().any(|r| {
         matches!(r, Record::Frame(_, inputs) if inputs.iter().any(|(p, f)| *p == guest && !f.is_empty()))

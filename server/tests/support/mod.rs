@@ -63,6 +63,15 @@ pub fn config() -> ServerConfig {
     c
 }
 
+/// [`config`] with only a per-second message rate (50, one second of burst), for flood tests.
+pub fn rate_limited() -> ServerConfig {
+    let mut cfg = config();
+    cfg.messages_per_tick = 0;
+    cfg.messages_per_second = 50;
+    cfg.message_burst_seconds = 1;
+    cfg
+}
+
 pub async fn start(config: ServerConfig) -> TestServer {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
@@ -239,4 +248,12 @@ pub async fn push_until_dropped(a: &mut Wire, player: PlayerId) -> (bool, u64) {
         }
     };
     (dropped, tick)
+}
+
+/// After a player was dropped: the match goes on, with frames of `survivor`'s inputs only,
+/// for five more ticks.
+pub async fn goes_on_with_only(wire: &mut Wire, survivor: PlayerId) {
+    let (t, inputs) = frame_at_least(wire, 0).await;
+    assert!(inputs.iter().all(|(p, _)| *p == survivor));
+    frame_at_least(wire, t.0 + 5).await;
 }
