@@ -3,7 +3,8 @@
 //!
 //! `cargo bench -p springlock-sim --bench step` (add `-- --quick` for a shorter run). Each
 //! lattice is fully braced (13 springs per inner node), stepped by spring forces with damping
-//! and symplectic Euler, on one thread. Figures are the median of several timed batches.
+//! and symplectic Euler, on one thread and on two (`Simulation::with_threads`: the same bits
+//! in fixed point). Figures are the median of several timed batches.
 
 use springlock_sim::{
     Bracing, Fixed, Lattice, Pipeline, Scalar, Simulation, SpringForces, SpringParams,
@@ -21,7 +22,7 @@ struct Figures {
     hash: Duration,
 }
 
-fn lattice_sim<S: Scalar>(n: u32) -> Simulation<S> {
+fn lattice_sim<S: Scalar>(n: u32, threads: usize) -> Simulation<S> {
     let mut world = World::new(S::from_ratio(1, 60)).unwrap();
     let springs = SpringParams::new(S::from_int(500), S::from_int(2));
     let lattice = Lattice::new([n; 3], S::ONE, S::ONE, springs).braced(Bracing::Both);
@@ -35,11 +36,14 @@ fn lattice_sim<S: Scalar>(n: u32) -> Simulation<S> {
     }
     let pipeline =
         Pipeline::from_effects(vec![Box::new(SpringForces), Box::new(SymplecticEuler)]).unwrap();
-    Simulation::new(world, pipeline).unwrap()
+    Simulation::new(world, pipeline)
+        .unwrap()
+        .with_threads(threads)
+        .unwrap()
 }
 
-fn measure<S: Scalar>(n: u32, quick: bool) -> Figures {
-    let mut sim = lattice_sim::<S>(n);
+fn measure<S: Scalar>(n: u32, threads: usize, quick: bool) -> Figures {
+    let mut sim = lattice_sim::<S>(n, threads);
     let springs = sim.world().springs().len();
     let reps = (4_000_000 / springs as u32).clamp(1, 1000);
     let batches = if quick { 3 } else { 9 };
@@ -57,18 +61,22 @@ fn measure<S: Scalar>(n: u32, quick: bool) -> Figures {
 
 fn main() {
     let quick = common::quick();
-    println!("scalar  lattice   springs   step (ms)   M spring updates/s   hash (ms)   hash/step");
+    println!(
+        "scalar  threads lattice   springs   step (ms)   M spring updates/s   hash (ms)   hash/step"
+    );
     for n in [10, 32] {
         let mut rates = Vec::new();
-        for (name, f) in [
-            ("fixed", measure::<Fixed>(n, quick)),
-            ("f64", measure::<f64>(n, quick)),
-            ("f32", measure::<f32>(n, quick)),
+        for (name, threads, f) in [
+            ("fixed", 1, measure::<Fixed>(n, 1, quick)),
+            ("f64", 1, measure::<f64>(n, 1, quick)),
+            ("f32", 1, measure::<f32>(n, 1, quick)),
+            ("fixed", 2, measure::<Fixed>(n, 2, quick)),
+            ("f64", 2, measure::<f64>(n, 2, quick)),
         ] {
             let rate = f.springs as f64 / f.step.as_secs_f64() / 1e6;
             rates.push(rate);
             println!(
-                "{name:<7} {n:>2}^3 {:>12} {:>11.3} {:>20.1} {:>11.3} {:>10.1}%",
+                "{name:<7} {threads:>7} {n:>2}^3 {:>12} {:>11.3} {:>20.1} {:>11.3} {:>10.1}%",
                 f.springs,
                 f.step.as_secs_f64() * 1e3,
                 rate,
@@ -77,5 +85,10 @@ fn main() {
             );
         }
         println!("fixed/f64 throughput at {n}^3: {:.2}", rates[0] / rates[1]);
+        println!(
+            "2 threads / 1 at {n}^3: fixed {:.2}, f64 {:.2}",
+            rates[3] / rates[0],
+            rates[4] / rates[1]
+        );
     }
 }

@@ -14,6 +14,14 @@ pub enum Error {
     /// The structure was removed, merged away, or never existed.
     #[error("structure {0} does not exist (removed, merged, or never created)")]
     StructureGone(StructureId),
+    /// The threads a simulation asked for could not be started.
+    #[error("cannot start {threads} threads: {reason}")]
+    Threads {
+        /// How many were asked for.
+        threads: usize,
+        /// Why not, as the system said.
+        reason: String,
+    },
     /// A parameter is outside its valid range.
     #[error("invalid {name}: {value} ({rule})")]
     InvalidParameter {

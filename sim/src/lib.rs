@@ -5,7 +5,9 @@
 //! a [`Pipeline`] of [`Effect`]s: springs, gravity, external forces, an integrator, and any
 //! effect of your own. On the [`Fixed`] scalar every step is integer arithmetic, so every
 //! peer computes the same bits on every platform and in any node order, and
-//! [`World::state_hash`] tells in 64 bits whether two peers agree.
+//! [`World::state_hash`] tells in 64 bits whether two peers agree. A simulation may step on
+//! several threads ([`Simulation::with_threads`]): its force sums wrap, so they do not depend
+//! on how they are split, and the bits are the same on any number of threads.
 //!
 //! ```
 //! use springlock_sim::{Fixed, Lattice, Scalar, Simulation, SpringParams, Vec3, World};
@@ -49,6 +51,7 @@ pub mod experiments;
 mod hash;
 mod ids;
 mod nodes;
+mod parallel;
 mod scalar;
 #[cfg(feature = "fixtures")]
 #[cfg_attr(docsrs, doc(cfg(feature = "fixtures")))]

@@ -1,6 +1,8 @@
 //! A world and the pipeline that steps it.
 
+use crate::error::check;
 use crate::{Effect, Error, Pipeline, Scalar, Snapshot, StepTrace, Vec3, World};
+use std::sync::Arc;
 
 /// A [`World`] together with the [`Pipeline`] of effects that advances it one tick at a time.
 ///
@@ -8,6 +10,8 @@ use crate::{Effect, Error, Pipeline, Scalar, Snapshot, StepTrace, Vec3, World};
 pub struct Simulation<S: Scalar> {
     world: World<S>,
     pipeline: Pipeline<S>,
+    /// The threads a step runs on, when more than the caller's ([`Simulation::with_threads`]).
+    pool: Option<Arc<rayon::ThreadPool>>,
 }
 
 impl<S: Scalar> Simulation<S> {
@@ -16,7 +20,46 @@ impl<S: Scalar> Simulation<S> {
         for effect in pipeline.effects_mut() {
             effect.attach(&mut world)?;
         }
-        Ok(Self { world, pipeline })
+        Ok(Self {
+            world,
+            pipeline,
+            pool: None,
+        })
+    }
+
+    /// This simulation, stepping on `threads` threads: see [`Simulation::set_threads`].
+    pub fn with_threads(mut self, threads: usize) -> Result<Self, Error> {
+        self.set_threads(threads)?;
+        Ok(self)
+    }
+
+    /// Runs every step on `threads` threads (the caller's among them), started here once and
+    /// kept until the simulation is dropped or this is called again. With [`crate::Fixed`] a
+    /// step gives the same bits on any number of threads (wrapping sums do not depend on their
+    /// order); with floats only on the same number. It pays for worlds of thousands of
+    /// springs. `threads` must be at least 1 (1, the default: no pool). Fails on a platform
+    /// without threads (wasm32).
+    pub fn set_threads(&mut self, threads: usize) -> Result<(), Error> {
+        check(threads >= 1, "threads", threads, "must be at least 1")?;
+        self.pool = match threads {
+            1 => None,
+            n => Some(Arc::new(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .thread_name(|i| format!("springlock-sim-{i}"))
+                    .build()
+                    .map_err(|e| Error::Threads {
+                        threads,
+                        reason: e.to_string(),
+                    })?,
+            )),
+        };
+        Ok(())
+    }
+
+    /// The threads a step runs on.
+    pub fn threads(&self) -> usize {
+        self.pool.as_ref().map_or(1, |p| p.current_num_threads())
     }
 
     /// A world stepped by [`Pipeline::standard`] with gravity `g`.
@@ -77,7 +120,16 @@ impl<S: Scalar> Simulation<S> {
     /// are cleared, then after each effect with that effect; it only reads, so a traced step
     /// is the same step.
     #[inline(always)]
-    fn step_with(&mut self, mut observe: impl FnMut(Option<&dyn Effect<S>>, &World<S>)) {
+    fn step_with(&mut self, observe: impl FnMut(Option<&dyn Effect<S>>, &World<S>) + Send) {
+        match self.pool.clone() {
+            Some(pool) => pool.install(|| self.step_here(observe)),
+            None => self.step_here(observe),
+        }
+    }
+
+    /// A step on this thread (and, inside the pool, on its threads too).
+    #[inline(always)]
+    fn step_here(&mut self, mut observe: impl FnMut(Option<&dyn Effect<S>>, &World<S>)) {
         self.world.events.clear();
         for f in &mut self.world.nodes.force {
             *f = Vec3::ZERO;
@@ -121,6 +173,7 @@ impl<S: Scalar> std::fmt::Debug for Simulation<S> {
             .field("nodes", &self.world.nodes.len())
             .field("springs", &self.world.springs.len())
             .field("pipeline", &self.pipeline)
+            .field("threads", &self.threads())
             .finish()
     }
 }

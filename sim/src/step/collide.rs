@@ -5,7 +5,7 @@ use super::springs::spring_magnitude;
 use super::{Effect, Stage};
 use crate::broad_phase::{BroadPhase, UniformGrid, overlapping_pairs};
 use crate::events::Contact;
-use crate::{Scalar, Vec3, World};
+use crate::{Scalar, Vec3, World, parallel};
 
 /// Finds overlapping nodes with a [`BroadPhase`] and joins each such pair, for this step only,
 /// by a repulsive spring-damper whose rest length is the sum of their radii.
@@ -66,38 +66,46 @@ impl<S: Scalar> Effect<S> for Collisions<S> {
             &n.radius,
             &mut self.pairs,
         );
-        let contacts = &mut world.events.contacts;
-        for &(i, j) in &self.pairs {
-            let (i, j) = (i as usize, j as usize);
-            let (a, b) = if n.id[i] < n.id[j] { (i, j) } else { (j, i) };
-            if world.springs.joins(&n.id, n.id[a], n.id[b]) {
-                continue;
+        let (pairs, springs) = (&self.pairs, &world.springs);
+        let (stiffness, damping) = (self.stiffness, self.damping);
+        let (id, pos, vel, radius, structure) = (&n.id, &n.pos, &n.vel, &n.radius, &n.structure);
+        let found = parallel::sum_forces(&mut n.force, pairs.len(), |range, force| {
+            let mut contacts = Vec::new();
+            for &(i, j) in &pairs[range] {
+                let (i, j) = (i as usize, j as usize);
+                let (a, b) = if id[i] < id[j] { (i, j) } else { (j, i) };
+                if springs.joins(id, id[a], id[b]) {
+                    continue;
+                }
+                let delta = pos[b] - pos[a];
+                let len = delta.length();
+                // Coincident nodes have no direction; part them along x, lower id first.
+                let (delta, inv_len) = if len == S::ZERO {
+                    (Vec3::new(S::ONE, S::ZERO, S::ZERO), S::ONE)
+                } else {
+                    (delta, len.recip())
+                };
+                let (dir, magnitude) = spring_magnitude(
+                    delta,
+                    (len, inv_len),
+                    vel[b] - vel[a],
+                    radius[a] + radius[b],
+                    stiffness,
+                    damping,
+                );
+                let f = dir * magnitude.at_most(S::ZERO);
+                force[a] += f;
+                force[b] -= f;
+                contacts.push(Contact {
+                    a: id[a],
+                    b: id[b],
+                    structures: [structure[a], structure[b]],
+                });
             }
-            let delta = n.pos[b] - n.pos[a];
-            let len = delta.length();
-            // Coincident nodes have no direction; part them along x, lower id first.
-            let (delta, inv_len) = if len == S::ZERO {
-                (Vec3::new(S::ONE, S::ZERO, S::ZERO), S::ONE)
-            } else {
-                (delta, len.recip())
-            };
-            let (dir, magnitude) = spring_magnitude(
-                delta,
-                (len, inv_len),
-                n.vel[b] - n.vel[a],
-                n.radius[a] + n.radius[b],
-                self.stiffness,
-                self.damping,
-            );
-            let f = dir * magnitude.at_most(S::ZERO);
-            n.force[a] += f;
-            n.force[b] -= f;
-            contacts.push(Contact {
-                a: n.id[a],
-                b: n.id[b],
-                structures: [n.structure[a], n.structure[b]],
-            });
-        }
+            contacts
+        });
+        let contacts = &mut world.events.contacts;
+        contacts.extend(found.into_iter().flatten());
         contacts.sort_unstable();
     }
 }

@@ -1,7 +1,8 @@
 //! Integrators: the thesis's explicit Euler, and symplectic Euler, the stable default.
 
 use super::{Effect, Stage};
-use crate::{Scalar, World};
+use crate::{Scalar, Vec3, World, parallel};
+use rayon::prelude::*;
 
 /// The thesis's explicit Euler (`EffectEulerMove`): the position moves with the *old* velocity.
 ///
@@ -51,12 +52,29 @@ enum Order {
 fn euler<S: Scalar>(world: &mut World<S>, order: Order) {
     let dt = world.dt;
     let k = world.nodes.kinematics_mut();
-    let nodes = k
-        .pos
-        .iter_mut()
-        .zip(k.vel.iter_mut())
-        .zip(k.force)
-        .zip(k.inv_mass);
+    let len = k.pos.len();
+    if parallel::parts(len) == 1 {
+        return euler_part(k.pos, k.vel, k.force, k.inv_mass, dt, order);
+    }
+    let chunk = parallel::part_len(len);
+    k.pos
+        .par_chunks_mut(chunk)
+        .zip(k.vel.par_chunks_mut(chunk))
+        .zip(k.force.par_chunks(chunk))
+        .zip(k.inv_mass.par_chunks(chunk))
+        .for_each(|(((x, v), f), w)| euler_part(x, v, f, w, dt, order));
+}
+
+/// One part of the nodes: each node on its own, so any split gives the same bits.
+fn euler_part<S: Scalar>(
+    pos: &mut [Vec3<S>],
+    vel: &mut [Vec3<S>],
+    force: &[Vec3<S>],
+    inv_mass: &[S],
+    dt: S,
+    order: Order,
+) {
+    let nodes = pos.iter_mut().zip(vel.iter_mut()).zip(force).zip(inv_mass);
     for (((x, v), &f), &w) in nodes {
         let dv = f * w * dt;
         if order == Order::PositionFirst {

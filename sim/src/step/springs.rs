@@ -1,7 +1,9 @@
 //! Spring forces: the thesis's Hooke spring with a damper along the spring.
 
 use super::{Effect, Stage};
-use crate::{Scalar, Vec3, World};
+use crate::springs::Springs;
+use crate::{Scalar, Vec3, World, parallel};
+use std::ops::Range;
 
 /// Adds every spring's force to its two nodes (the thesis's `EffectEulerSpringForce`).
 #[derive(Clone, Copy, Debug, Default)]
@@ -17,33 +19,47 @@ impl<S: Scalar> Effect<S> for SpringForces {
     fn apply(&mut self, world: &mut World<S>) {
         let springs = &world.springs;
         let nodes = &mut world.nodes;
-        let mut deltas = [Vec3::ZERO; CHUNK];
-        let mut lengths = [S::ZERO; CHUNK];
-        let mut inverses = [S::ZERO; CHUNK];
-        for (start, ends) in (0..).step_by(CHUNK).zip(springs.ends.chunks(CHUNK)) {
-            // Lengths and their reciprocals first, for a whole chunk: each is a long chain of
-            // dependent instructions, and laying them side by side lets the CPU overlap them.
-            for (i, &[a, b]) in ends.iter().enumerate() {
-                deltas[i] = nodes.pos[b as usize] - nodes.pos[a as usize];
-                lengths[i] = deltas[i].length();
-                inverses[i] = lengths[i].recip();
-            }
-            for (i, &[a, b]) in ends.iter().enumerate() {
-                let (a, b) = (a as usize, b as usize);
-                let p = &springs.params[start + i];
-                let relative_velocity = nodes.vel[b] - nodes.vel[a];
-                let (dir, magnitude) = spring_magnitude(
-                    deltas[i],
-                    (lengths[i], inverses[i]),
-                    relative_velocity,
-                    springs.rest[start + i],
-                    p.stiffness,
-                    p.damping,
-                );
-                let f = dir * magnitude;
-                nodes.force[a] += f;
-                nodes.force[b] -= f;
-            }
+        let (pos, vel) = (&nodes.pos, &nodes.vel);
+        parallel::sum_forces(&mut nodes.force, springs.len(), |range, force| {
+            add_forces(springs, pos, vel, range, force);
+        });
+    }
+}
+
+/// Adds the forces of the springs in `range` to `force`.
+fn add_forces<S: Scalar>(
+    springs: &Springs<S>,
+    pos: &[Vec3<S>],
+    vel: &[Vec3<S>],
+    range: Range<usize>,
+    force: &mut [Vec3<S>],
+) {
+    let mut deltas = [Vec3::ZERO; CHUNK];
+    let mut lengths = [S::ZERO; CHUNK];
+    let mut inverses = [S::ZERO; CHUNK];
+    let ends = &springs.ends[range.clone()];
+    for (start, ends) in (range.start..).step_by(CHUNK).zip(ends.chunks(CHUNK)) {
+        // Lengths and their reciprocals first, for a whole chunk: each is a long chain of
+        // dependent instructions, and laying them side by side lets the CPU overlap them.
+        for (i, &[a, b]) in ends.iter().enumerate() {
+            deltas[i] = pos[b as usize] - pos[a as usize];
+            lengths[i] = deltas[i].length();
+            inverses[i] = lengths[i].recip();
+        }
+        for (i, &[a, b]) in ends.iter().enumerate() {
+            let (a, b) = (a as usize, b as usize);
+            let p = &springs.params[start + i];
+            let (dir, magnitude) = spring_magnitude(
+                deltas[i],
+                (lengths[i], inverses[i]),
+                vel[b] - vel[a],
+                springs.rest[start + i],
+                p.stiffness,
+                p.damping,
+            );
+            let f = dir * magnitude;
+            force[a] += f;
+            force[b] -= f;
         }
     }
 }

@@ -1,0 +1,141 @@
+//! Deterministic parallelism. A step that a [`crate::Simulation`] runs in its thread pool
+//! ([`crate::Simulation::with_threads`]) splits its longest loops over the pool: loops over
+//! nodes into contiguous parts, each node's arithmetic the same as in one loop, and sums over
+//! pairs (springs, contacts) into one force buffer per part, added together afterwards.
+//!
+//! With [`crate::Fixed`] addition wraps, so it is associative and commutative: every sum, and
+//! so every bit of the step, is the same for any number of threads as for one. With floats a
+//! sum depends on its order, so their bits are the same only for the same number of threads.
+
+use crate::{Scalar, Vec3};
+use rayon::prelude::*;
+use std::ops::Range;
+
+/// The fewest items a part is worth: below it, waking a thread costs more than it saves.
+/// Small enough that the reference scenes of the tests are split too.
+const MIN_PER_PART: usize = 64;
+
+/// Threads of the pool this code runs in: 1 outside a pool.
+fn threads() -> usize {
+    match rayon::current_thread_index() {
+        Some(_) => rayon::current_num_threads(),
+        None => 1,
+    }
+}
+
+/// Into how many parts a loop over `len` items is split here.
+pub(crate) fn parts(len: usize) -> usize {
+    threads().min(len / MIN_PER_PART).max(1)
+}
+
+/// The length of each part when `len` items are split into `parts(len)` parts.
+pub(crate) fn part_len(len: usize) -> usize {
+    len.div_ceil(parts(len)).max(1)
+}
+
+/// Adds the forces of `len` items (springs, contacts) to `force`: `add(range, out)` adds
+/// those of the items in `range` to `out`, a slice as long as `force`, and returns what else
+/// it found. Returns each part's findings in item order.
+pub(crate) fn sum_forces<S: Scalar, R: Send>(
+    force: &mut [Vec3<S>],
+    len: usize,
+    add: impl Fn(Range<usize>, &mut [Vec3<S>]) -> R + Sync,
+) -> Vec<R> {
+    let parts = parts(len);
+    if parts == 1 {
+        return vec![add(0..len, force)];
+    }
+    let size = len.div_ceil(parts);
+    let nodes = force.len();
+    // The first part adds straight into `force`; the others into buffers of their own.
+    let (first, others) = rayon::join(
+        || add(0..size.min(len), force),
+        || {
+            (1..parts)
+                .into_par_iter()
+                .map(|p| {
+                    let mut out = vec![Vec3::<S>::ZERO; nodes];
+                    let found = add(p * size..((p + 1) * size).min(len), &mut out);
+                    (out, found)
+                })
+                .collect::<Vec<_>>()
+        },
+    );
+    let (outs, found): (Vec<_>, Vec<_>) = others.into_iter().unzip();
+    let chunk = part_len(nodes);
+    force
+        .par_chunks_mut(chunk)
+        .enumerate()
+        .for_each(|(c, sums)| {
+            let start = c * chunk;
+            for out in &outs {
+                for (sum, f) in sums.iter_mut().zip(&out[start..]) {
+                    *sum += *f;
+                }
+            }
+        });
+    std::iter::once(first).chain(found).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Fixed;
+
+    fn pool(threads: usize) -> rayon::ThreadPool {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+    }
+
+    #[test]
+    fn loops_are_split_inside_a_pool_only() {
+        assert_eq!(parts(100_000), 1);
+        pool(3).install(|| {
+            assert_eq!(parts(100_000), 3);
+            assert_eq!(parts(130), 2);
+            assert_eq!(parts(63), 1);
+        });
+    }
+
+    #[test]
+    fn split_sums_equal_one_loop_and_report_in_order() {
+        // Pushes between pseudo-random node pairs, with values that overflow when summed.
+        let mut x = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        let nodes = 500;
+        let items: Vec<(usize, usize, Vec3<Fixed>)> = (0..5_000)
+            .map(|_| {
+                let [x, y, z] = [next(), next(), next()].map(|b| Fixed::from_bits(b as i64));
+                (
+                    next() as usize % nodes,
+                    next() as usize % nodes,
+                    Vec3::new(x, y, z),
+                )
+            })
+            .collect();
+        let add = |range: Range<usize>, out: &mut [Vec3<Fixed>]| {
+            for &(a, b, f) in &items[range.clone()] {
+                out[a] += f;
+                out[b] -= f;
+            }
+            range
+        };
+        let mut want = vec![Vec3::ZERO; nodes];
+        add(0..items.len(), &mut want);
+        for threads in [2, 3, 4, 7] {
+            let mut force = vec![Vec3::ZERO; nodes];
+            let ranges = pool(threads).install(|| sum_forces(&mut force, items.len(), add));
+            assert_eq!(ranges.len(), threads);
+            assert!(ranges.windows(2).all(|w| w[0].end == w[1].start));
+            assert_eq!((ranges[0].start, ranges[threads - 1].end), (0, items.len()));
+            assert!(force == want, "{threads} threads");
+        }
+    }
+}
