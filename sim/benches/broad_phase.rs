@@ -1,6 +1,8 @@
-//! Broad phases at 1k, 10k and 100k nodes, spread out and clustered: pairs found and time per
-//! step for brute force (where bearable), the octree and the grid; then full steps of a
-//! collision-heavy scene (50 small cubes raining onto a plate).
+//! Broad phases at 1k, 10k, 100k and 1M nodes, spread out and clustered: pairs found and time
+//! per step for brute force (where bearable), the octree (to 100k), the grid, and a plain
+//! reference grid written here (cell keys sorted, neighbours found by binary search), so the
+//! grid's figure is a ratio measured in the same run; then full steps of a collision-heavy
+//! scene (50 small cubes raining onto a plate).
 //!
 //! `cargo bench -p springlock-sim --bench broad_phase` (add `-- --quick` for a shorter run).
 
@@ -35,23 +37,64 @@ fn cloud(n: usize, clustered: bool) -> (Vec<Vec3<Fixed>>, Vec<Fixed>) {
     (pos, vec![Fixed::from_ratio(1, 4); n])
 }
 
+/// The plain reference: each node's cell key (cells twice the largest radius), sorted; each
+/// node looks up its 27 neighbouring cells by binary search.
+struct PlainGrid;
+
+impl BroadPhase<Fixed> for PlainGrid {
+    fn name(&self) -> &str {
+        "plain grid"
+    }
+    fn candidates(&mut self, pos: &[Vec3<Fixed>], radius: &[Fixed], out: &mut Vec<(u32, u32)>) {
+        let largest = radius.iter().map(|r| r.to_f64()).fold(0.0, f64::max);
+        let cell = (2.0 * largest).max(1e-9);
+        let key = |p: &Vec3<Fixed>| p.to_f64().map(|c| (c / cell).floor() as i64);
+        let mut keyed: Vec<([i64; 3], u32)> = pos
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (key(p), i as u32))
+            .collect();
+        keyed.sort_unstable();
+        for &(k, i) in &keyed {
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        let near = [k[0] + dx, k[1] + dy, k[2] + dz];
+                        let start = keyed.partition_point(|(c, _)| *c < near);
+                        for &(_, j) in keyed[start..].iter().take_while(|(c, _)| *c == near) {
+                            if i < j {
+                                out.push((i, j));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
 fn main() {
     let batches = if quick() { 3 } else { 7 };
     println!("nodes    cloud      broad phase   pairs      ms per step");
     for clustered in [false, true] {
         let mut per_step = std::collections::BTreeMap::new();
-        for n in [1_000, 10_000, 100_000] {
+        for n in [1_000, 10_000, 100_000, 1_000_000] {
             let (pos, radius) = cloud(n, clustered);
-            let mut phases: Vec<Box<dyn BroadPhase<Fixed>>> = vec![
-                Box::new(Octree::default()),
-                Box::new(UniformGrid::default()),
-            ];
+            let mut phases: Vec<Box<dyn BroadPhase<Fixed>>> =
+                vec![Box::new(UniformGrid::default()), Box::new(PlainGrid)];
+            if n <= 100_000 {
+                phases.insert(0, Box::new(Octree::default()));
+            }
             if n <= 10_000 {
                 phases.insert(0, Box::new(BruteForce));
             }
             for bp in &mut phases {
                 let mut out = Vec::new();
-                let reps = if n <= 1_000 { 20 } else { 2 };
+                let reps = match n {
+                    ..=1_000 => 20,
+                    1_001..=100_000 => 2,
+                    _ => 1,
+                };
                 let t = median(batches, reps, || {
                     overlapping_pairs(bp.as_mut(), &pos, &radius, &mut out)
                 });
@@ -69,6 +112,10 @@ fn main() {
             let growth =
                 per_step[&(name.to_owned(), 100_000)] / per_step[&(name.to_owned(), 10_000)];
             println!("{name}: 10k -> 100k nodes takes {growth:.1}x the time (10x is linear)");
+        }
+        for n in [100_000, 1_000_000] {
+            let ratio = per_step[&("grid".to_owned(), n)] / per_step[&("plain grid".to_owned(), n)];
+            println!("grid / plain grid at {n} nodes: {ratio:.2}");
         }
     }
 

@@ -1,5 +1,6 @@
 //! Step throughput: spring updates per second for each scalar, the price of determinism
-//! (fixed / f64), and what hashing every tick costs relative to a step.
+//! (fixed / f64), what hashing every tick costs relative to a step, and what a traced step
+//! (a hash after every effect, the client's heavy diagnosis mode) costs against a plain one.
 //!
 //! `cargo bench -p springlock-sim --bench step` (add `-- --quick` for a shorter run). Each
 //! lattice is fully braced (13 springs per inner node), stepped by spring forces with damping
@@ -20,6 +21,8 @@ struct Figures {
     springs: usize,
     step: Duration,
     hash: Duration,
+    /// A step with a hash after every effect (`step_traced`, the client's heavy mode).
+    traced: Duration,
 }
 
 fn lattice_sim<S: Scalar>(n: u32, threads: usize) -> Simulation<S> {
@@ -52,17 +55,21 @@ fn measure<S: Scalar>(n: u32, threads: usize, quick: bool) -> Figures {
     let hash = median(batches, reps, || {
         black_box(sim.state_hash());
     });
+    let traced = median(batches, reps, || {
+        black_box(sim.step_traced());
+    });
     Figures {
         springs,
         step,
         hash,
+        traced,
     }
 }
 
 fn main() {
     let quick = common::quick();
     println!(
-        "scalar  threads lattice   springs   step (ms)   M spring updates/s   hash (ms)   hash/step"
+        "scalar  threads lattice   springs   step (ms)   M spring updates/s   hash (ms)   hash/step   traced/step"
     );
     for n in [10, 32] {
         let mut rates = Vec::new();
@@ -76,12 +83,13 @@ fn main() {
             let rate = f.springs as f64 / f.step.as_secs_f64() / 1e6;
             rates.push(rate);
             println!(
-                "{name:<7} {threads:>7} {n:>2}^3 {:>12} {:>11.3} {:>20.1} {:>11.3} {:>10.1}%",
+                "{name:<7} {threads:>7} {n:>2}^3 {:>12} {:>11.3} {:>20.1} {:>11.3} {:>10.1}% {:>12.2}",
                 f.springs,
                 f.step.as_secs_f64() * 1e3,
                 rate,
                 f.hash.as_secs_f64() * 1e3,
                 100.0 * f.hash.as_secs_f64() / f.step.as_secs_f64(),
+                f.traced.as_secs_f64() / f.step.as_secs_f64(),
             );
         }
         println!("fixed/f64 throughput at {n}^3: {:.2}", rates[0] / rates[1]);
