@@ -45,17 +45,19 @@ pub(crate) fn sum_forces<S: Scalar, R: Send>(
     if parts == 1 {
         return vec![add(0..len, force)];
     }
-    let size = len.div_ceil(parts);
+    // Balanced bounds: every part holds `len / parts` items or one more, so none is empty
+    // (rounding every part up would leave the last ones past the end for many threads).
+    let part = |p: usize| p * len / parts..(p + 1) * len / parts;
     let nodes = force.len();
     // The first part adds straight into `force`; the others into buffers of their own.
     let (first, others) = rayon::join(
-        || add(0..size.min(len), force),
+        || add(part(0), force),
         || {
             (1..parts)
                 .into_par_iter()
                 .map(|p| {
                     let mut out = vec![Vec3::<S>::ZERO; nodes];
-                    let found = add(p * size..((p + 1) * size).min(len), &mut out);
+                    let found = add(part(p), &mut out);
                     (out, found)
                 })
                 .collect::<Vec<_>>()
@@ -110,7 +112,7 @@ mod tests {
             x
         };
         let nodes = 500;
-        let items: Vec<(usize, usize, Vec3<Fixed>)> = (0..5_000)
+        let items: Vec<(usize, usize, Vec3<Fixed>)> = (0..4_289)
             .map(|_| {
                 let [x, y, z] = [next(), next(), next()].map(|b| Fixed::from_bits(b as i64));
                 (
@@ -129,7 +131,9 @@ mod tests {
         };
         let mut want = vec![Vec3::ZERO; nodes];
         add(0..items.len(), &mut want);
-        for threads in [2, 3, 4, 7] {
+        // 67 threads: 4 289 items in parts of 64 or 65 (rounding every part up to 65 would
+        // have started the last one past the end).
+        for threads in [2, 3, 4, 7, 67] {
             let mut force = vec![Vec3::ZERO; nodes];
             let ranges = pool(threads).install(|| sum_forces(&mut force, items.len(), add));
             assert_eq!(ranges.len(), threads);

@@ -10,7 +10,7 @@ use std::sync::Arc;
 pub struct Simulation<S: Scalar> {
     world: World<S>,
     pipeline: Pipeline<S>,
-    /// The threads a step runs on, when more than the caller's ([`Simulation::with_threads`]).
+    /// The threads a step runs on, when more than one ([`Simulation::with_threads`]).
     pool: Option<Arc<rayon::ThreadPool>>,
 }
 
@@ -33,8 +33,8 @@ impl<S: Scalar> Simulation<S> {
         Ok(self)
     }
 
-    /// Runs every step on `threads` threads (the caller's among them), started here once and
-    /// kept until the simulation is dropped or this is called again. With [`crate::Fixed`] a
+    /// Runs every step on a pool of `threads` threads (the caller waits for the step), started
+    /// here once and kept until the simulation is dropped or this is called again. With [`crate::Fixed`] a
     /// step gives the same bits on any number of threads (wrapping sums do not depend on their
     /// order); with floats only on the same number. It pays for worlds of thousands of
     /// springs. `threads` must be at least 1 (1, the default: no pool). Fails on a platform

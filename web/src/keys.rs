@@ -25,6 +25,11 @@ impl Keys {
         true
     }
 
+    /// Lets go of every key: the window lost focus, and the keys' ups will not come.
+    pub fn release_all(&mut self) {
+        *self = Self::default();
+    }
+
     /// Newtons on each thruster node: full thrust towards the held direction (diagonals
     /// too), none when no key or two opposite keys are held. Up is the picture's up, −z.
     pub fn thrust(&self) -> Option<[f64; 3]> {
@@ -53,5 +58,8 @@ mod tests {
         keys.set("KeyD", false);
         assert_eq!(keys.thrust(), None, "opposite keys cancel");
         assert!(!keys.set("Space", true));
+        keys.set("KeyD", true);
+        keys.release_all();
+        assert_eq!(keys.thrust(), None);
     }
 }

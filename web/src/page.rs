@@ -52,6 +52,11 @@ impl Page {
         self.keys.set(code, down)
     }
 
+    /// Lets go of every key (the page lost focus, so their key-ups will not come).
+    pub fn release_keys(&mut self) {
+        self.keys.release_all();
+    }
+
     /// One animation frame: play what is ready, then draw.
     pub fn frame(&mut self) {
         let clock = self.clock.clone();
