@@ -124,10 +124,10 @@ enum Mode {
         /// The built page.
         #[arg(long, default_value = "web/pkg")]
         page: PathBuf,
-        /// Where the page is served.
+        /// Where the page is served (a loopback address).
         #[arg(long, default_value = "127.0.0.1:8080")]
         http: std::net::SocketAddr,
-        /// Where the relay takes the browser's WebSocket.
+        /// Where the relay takes the browser's WebSocket (a loopback address).
         #[arg(long, default_value = "127.0.0.1:8081")]
         ws: std::net::SocketAddr,
         /// Where the relay writes the match's replay.
@@ -201,6 +201,11 @@ fn main() -> anyhow::Result<()> {
             ws,
             replay_dir,
         }) => {
+            // The local match's tokens come from a secret in public source: loopback only.
+            anyhow::ensure!(
+                http.ip().is_loopback() && ws.ip().is_loopback(),
+                "--http and --ws must be loopback addresses: the local match's secret is public"
+            );
             let page = client_demo::web::Page::load(&page)?;
             let http = std::net::TcpListener::bind(http)?;
             let ws = std::net::TcpListener::bind(ws)?;
