@@ -9,23 +9,39 @@
 
 use crate::{Scalar, Vec3};
 use rayon::prelude::*;
+use std::cell::Cell;
 use std::ops::Range;
+
+thread_local! {
+    /// The threads of the simulation whose step this thread runs: 1 outside such a step, so a
+    /// simulation without a pool never borrows one it is called from (its float bits would
+    /// then follow that pool's size).
+    static STEP_THREADS: Cell<usize> = const { Cell::new(1) };
+}
+
+/// Runs `step` on `pool`, whose threads its loops are then split over.
+pub(crate) fn in_pool<R: Send>(pool: &rayon::ThreadPool, step: impl FnOnce() -> R + Send) -> R {
+    pool.install(|| {
+        let outer = STEP_THREADS.replace(pool.current_num_threads());
+        // Put back even if the step unwinds, so this pool thread forgets the step.
+        struct Restore(usize);
+        impl Drop for Restore {
+            fn drop(&mut self) {
+                STEP_THREADS.set(self.0);
+            }
+        }
+        let _restore = Restore(outer);
+        step()
+    })
+}
 
 /// The fewest items a part is worth: below it, waking a thread costs more than it saves.
 /// Small enough that the reference scenes of the tests are split too.
 const MIN_PER_PART: usize = 64;
 
-/// Threads of the pool this code runs in: 1 outside a pool.
-fn threads() -> usize {
-    match rayon::current_thread_index() {
-        Some(_) => rayon::current_num_threads(),
-        None => 1,
-    }
-}
-
 /// Into how many parts a loop over `len` items is split here.
 pub(crate) fn parts(len: usize) -> usize {
-    threads().min(len / MIN_PER_PART).max(1)
+    STEP_THREADS.get().min(len / MIN_PER_PART).max(1)
 }
 
 /// The length of each part when `len` items are split into `parts(len)` parts.
@@ -92,13 +108,17 @@ mod tests {
     }
 
     #[test]
-    fn loops_are_split_inside_a_pool_only() {
+    fn loops_are_split_inside_a_simulation_pool_only() {
         assert_eq!(parts(100_000), 1);
-        pool(3).install(|| {
+        let pool = pool(3);
+        // Another pool's thread, not a step of ours: not split.
+        assert_eq!(pool.install(|| parts(100_000)), 1);
+        in_pool(&pool, || {
             assert_eq!(parts(100_000), 3);
             assert_eq!(parts(130), 2);
             assert_eq!(parts(63), 1);
         });
+        assert_eq!(pool.install(|| parts(100_000)), 1, "the step is forgotten");
     }
 
     #[test]
@@ -135,7 +155,7 @@ mod tests {
         // have started the last one past the end).
         for threads in [2, 3, 4, 7, 67] {
             let mut force = vec![Vec3::ZERO; nodes];
-            let ranges = pool(threads).install(|| sum_forces(&mut force, items.len(), add));
+            let ranges = in_pool(&pool(threads), || sum_forces(&mut force, items.len(), add));
             assert_eq!(ranges.len(), threads);
             assert!(ranges.windows(2).all(|w| w[0].end == w[1].start));
             assert_eq!((ranges[0].start, ranges[threads - 1].end), (0, items.len()));

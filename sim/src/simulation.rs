@@ -122,7 +122,7 @@ impl<S: Scalar> Simulation<S> {
     #[inline(always)]
     fn step_with(&mut self, observe: impl FnMut(Option<&dyn Effect<S>>, &World<S>) + Send) {
         match self.pool.clone() {
-            Some(pool) => pool.install(|| self.step_here(observe)),
+            Some(pool) => crate::parallel::in_pool(&pool, || self.step_here(observe)),
             None => self.step_here(observe),
         }
     }
