@@ -143,7 +143,8 @@ impl Page {
             work.max()
         );
         let traffic = l.session().traffic();
-        let ticks = next.0.max(1) as f64;
+        // Per tick this page applied: a spectator joins from a checkpoint, not from tick 0.
+        let ticks = self.peer.hashes().len().max(1) as f64;
         let _ = write!(
             hud,
             " · {:.0} B/tick in, {:.0} out",
