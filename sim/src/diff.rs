@@ -78,12 +78,12 @@ impl<S: Scalar> Snapshot<S> {
                             return diff(format!("node {ia}"), field, show(x), show(y), Some(*ia));
                         }
                     }
-                    if ra.anchored != rb.anchored {
+                    if ra.mobility != rb.mobility {
                         return diff(
                             format!("node {ia}"),
-                            "anchored",
-                            ra.anchored.to_string(),
-                            rb.anchored.to_string(),
+                            "mobility",
+                            format!("{:?}", ra.mobility),
+                            format!("{:?}", rb.mobility),
                             Some(*ia),
                         );
                     }

@@ -8,6 +8,9 @@ pub enum Error {
     /// The node was removed, or never existed.
     #[error("node {0} does not exist (removed, or never created)")]
     NodeGone(NodeId),
+    /// The node is static: nothing can set it in motion (make it kinematic to script it).
+    #[error("node {0} is static: it cannot be set in motion (make it kinematic to move it)")]
+    StaticNode(NodeId),
     /// The spring was removed (or broke), or never existed.
     #[error("spring {0} does not exist (removed, or never created)")]
     SpringGone(SpringId),

@@ -3,8 +3,8 @@
 
 use crate::scenarios::{PipelineFor, satellite};
 use crate::{
-    Bracing, Collisions, Error, Lattice, NodeId, Pipeline, Scalar, Simulation, SpringParams, Vec3,
-    World,
+    Bracing, Collisions, Error, Lattice, Mobility, NodeId, Pipeline, Scalar, Simulation,
+    SpringParams, Vec3, World,
 };
 use rand_xoshiro::SplitMix64;
 use rand_xoshiro::rand_core::{RngCore, SeedableRng};
@@ -178,7 +178,8 @@ pub struct MaskResult {
     pub hash: u64,
 }
 
-/// Experiment 4: a cube falling onto the edge of a massive anchored plate, its storage order
+/// Experiment 4: a cube falling onto the edge of a massive anchored plate (the thesis's set-up,
+/// kept so its figures compare; a game would make the plate static), its storage order
 /// permuted by each mask (a specified shuffle of nodes and structures); after 180 steps of
 /// 0.01 s (the thesis's 0.05 s lets a falling node pass a contact in one step), the same node's
 /// position and velocity, and the hash.
@@ -196,7 +197,7 @@ pub fn determinism<S: Scalar>(
             world.add_lattice(
                 &Lattice::new([8, 1, 8], half, fx(1000.0), plate_springs)
                     .radius(quarter)
-                    .anchored(),
+                    .mobility(Mobility::Anchored),
             )?;
             let springs = SpringParams::new(fx(60.0), fx(0.5));
             let cube = world.add_lattice(

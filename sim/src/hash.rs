@@ -80,7 +80,7 @@ impl<S: Scalar> World<S> {
     /// The 64-bit hash of the canonical state; equal on every peer that holds the same state.
     ///
     /// Covers the tick, the time step, every node (id, position, velocity, mass, radius,
-    /// anchoring, structure), every spring (id, end ids, rest length, parameters), every
+    /// mobility, structure), every spring (id, end ids, rest length, parameters), every
     /// structure, the attached columns, the pending external forces and the id counters.
     /// The force accumulator is not state: every step recomputes it from scratch.
     pub fn state_hash(&self) -> u64 {
@@ -126,7 +126,7 @@ impl<S: Scalar> World<S> {
     }
 }
 
-/// One node as bytes: id, position, velocity, mass, radius, structure, anchoring.
+/// One node as bytes: id, position, velocity, mass, radius, structure, mobility.
 fn node_record<S: Scalar>(n: &Nodes<S>, slot: usize) -> [u8; 77] {
     let mut r = [0; 77];
     let words = [
@@ -144,7 +144,7 @@ fn node_record<S: Scalar>(n: &Nodes<S>, slot: usize) -> [u8; 77] {
         chunk.copy_from_slice(&w.to_hash_bits().to_le_bytes());
     }
     r[68..72].copy_from_slice(&n.structure[slot].0.to_le_bytes());
-    r[72] = u8::from(n.anchored[slot]);
+    r[72] = n.mobility[slot].to_byte();
     r[73..].copy_from_slice(b"node");
     r
 }

@@ -1,7 +1,7 @@
 //! Node storage: one column per attribute (struct of arrays), indexed by storage slot.
 
 use crate::ids::IdTable;
-use crate::{NodeId, Scalar, StructureId, Vec3};
+use crate::{Mobility, NodeId, Scalar, StructureId, Vec3};
 
 /// All nodes of a world, one array per attribute; slot `i` of every array is one node.
 ///
@@ -16,12 +16,12 @@ pub struct Nodes<S> {
     /// Accumulated force of the current step; cleared when a step begins.
     pub(crate) force: Vec<Vec3<S>>,
     pub(crate) mass: Vec<S>,
-    /// Kept beside `mass` so integrators multiply instead of divide.
+    /// Kept beside `mass` so integrators multiply instead of divide; zero for the nodes of
+    /// infinite mass (static and kinematic).
     pub(crate) inv_mass: Vec<S>,
     pub(crate) radius: Vec<S>,
-    /// Anchored nodes ignore gravity (the thesis anchors whole structures; a joined body may be
-    /// part anchored, like a cube resting on an anchored plate).
-    pub(crate) anchored: Vec<bool>,
+    /// How each node moves (a joined body may mix them, like a cube joined to static ground).
+    pub(crate) mobility: Vec<Mobility>,
     pub(crate) structure: Vec<StructureId>,
     pub(crate) ids: IdTable,
 }
@@ -34,7 +34,7 @@ pub struct Kinematics<'a, S> {
     pub vel: &'a mut [Vec3<S>],
     /// This step's accumulated forces.
     pub force: &'a [Vec3<S>],
-    /// Inverse masses.
+    /// Inverse masses: zero for static and kinematic nodes, so no force moves them.
     pub inv_mass: &'a [S],
 }
 
@@ -80,9 +80,9 @@ impl<S: Scalar> Nodes<S> {
     pub fn radii(&self) -> &[S] {
         &self.radius
     }
-    /// Whether each node ignores gravity, by slot.
-    pub fn anchored(&self) -> &[bool] {
-        &self.anchored
+    /// How each node moves, by slot.
+    pub fn mobility(&self) -> &[Mobility] {
+        &self.mobility
     }
     /// The structure each node belongs to, by slot.
     pub fn structures(&self) -> &[StructureId] {
@@ -92,7 +92,8 @@ impl<S: Scalar> Nodes<S> {
     pub fn positions_mut(&mut self) -> &mut [Vec3<S>] {
         &mut self.pos
     }
-    /// Velocities, writable.
+    /// Velocities, writable. A static node's velocity must stay zero; a kinematic node's is
+    /// its scripted motion.
     pub fn velocities_mut(&mut self) -> &mut [Vec3<S>] {
         &mut self.vel
     }
@@ -116,9 +117,9 @@ impl<S: Scalar> Nodes<S> {
         self.vel.push(row.vel);
         self.force.push(Vec3::ZERO);
         self.mass.push(row.mass);
-        self.inv_mass.push(row.mass.recip());
+        self.inv_mass.push(inverse_mass(row.mass, row.mobility));
         self.radius.push(row.radius);
-        self.anchored.push(row.anchored);
+        self.mobility.push(row.mobility);
         self.structure.push(row.structure);
     }
 
@@ -132,7 +133,7 @@ impl<S: Scalar> Nodes<S> {
         self.mass.swap_remove(slot);
         self.inv_mass.swap_remove(slot);
         self.radius.swap_remove(slot);
-        self.anchored.swap_remove(slot);
+        self.mobility.swap_remove(slot);
         self.structure.swap_remove(slot);
         if let Some(&moved) = self.id.get(slot) {
             self.ids.moved(moved, slot);
@@ -148,7 +149,7 @@ impl<S: Scalar> Nodes<S> {
         permute(&mut self.mass, order);
         permute(&mut self.inv_mass, order);
         permute(&mut self.radius, order);
-        permute(&mut self.anchored, order);
+        permute(&mut self.mobility, order);
         permute(&mut self.structure, order);
         for (slot, &id) in self.id.iter().enumerate() {
             self.ids.moved(id, slot);
@@ -164,7 +165,7 @@ pub(crate) struct NodeRow<S> {
     pub(crate) vel: Vec3<S>,
     pub(crate) mass: S,
     pub(crate) radius: S,
-    pub(crate) anchored: bool,
+    pub(crate) mobility: Mobility,
     pub(crate) structure: StructureId,
 }
 
@@ -175,9 +176,18 @@ impl<S: Scalar> Nodes<S> {
             vel: self.vel[slot],
             mass: self.mass[slot],
             radius: self.radius[slot],
-            anchored: self.anchored[slot],
+            mobility: self.mobility[slot],
             structure: self.structure[slot],
         }
+    }
+}
+
+/// The inverse mass a node of `mass` moves with: zero if nothing moves it.
+pub(crate) fn inverse_mass<S: Scalar>(mass: S, mobility: Mobility) -> S {
+    if mobility.moved_by_forces() {
+        mass.recip()
+    } else {
+        S::ZERO
     }
 }
 

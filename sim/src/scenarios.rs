@@ -46,7 +46,8 @@ pub fn cube_on_plate<S: Scalar>(pipeline: PipelineFor<S>) -> Result<Scenario<S>,
     let mut world = World::new(S::from_ratio(1, 60))?;
     let plate_springs = SpringParams::new(S::from_int(1_000_000), S::from_int(10_000));
     let plate = world.add_lattice(
-        &Lattice::new([6, 1, 6], S::ONE, S::from_int(100_000), plate_springs).anchored(),
+        &Lattice::new([6, 1, 6], S::ONE, S::from_int(100_000), plate_springs)
+            .mobility(crate::Mobility::Anchored),
     )?;
     let cube_springs = SpringParams::new(S::from_int(500), S::from_int(5));
     let cube = world.add_lattice(
@@ -140,7 +141,8 @@ pub fn cube_on_plate_collision<S: Scalar>(
     let mut world = World::new(S::from_ratio(1, 240))?;
     let plate_springs = SpringParams::new(S::from_int(1_000_000), S::from_int(2000));
     let plate = world.add_lattice(
-        &block([10, 2, 10], Vec3::ZERO, S::from_int(1000), plate_springs).anchored(),
+        &block([10, 2, 10], Vec3::ZERO, S::from_int(1000), plate_springs)
+            .mobility(crate::Mobility::Anchored),
     )?;
     let cube_springs = SpringParams::new(S::from_int(1000), S::from_int(5));
     let at = Vec3::new(S::from_ratio(3, 2), S::from_int(2), S::from_ratio(3, 2));
@@ -198,7 +200,7 @@ pub fn cube_rain<S: Scalar>(pipeline: PipelineFor<S>, count: u32) -> Result<Scen
             S::from_int(100),
             plate_springs,
         )
-        .anchored(),
+        .mobility(crate::Mobility::Anchored),
     )?;
     let springs = SpringParams::new(S::from_int(1000), S::from_int(5));
     for i in 0..count {

@@ -3,9 +3,10 @@
 use crate::columns::{Column, ColumnValue, Columns};
 use crate::error::{Error, check};
 use crate::events::StepEvents;
-use crate::nodes::NodeRow;
+use crate::nodes::{NodeRow, inverse_mass};
 use crate::{
-    NodeId, Nodes, Scalar, SpringId, SpringParams, Springs, StructureId, Structures, Tick, Vec3,
+    Mobility, NodeId, Nodes, Scalar, SpringId, SpringParams, Springs, StructureId, Structures,
+    Tick, Vec3,
 };
 
 /// A node to add: where it is, how it moves, how heavy and how big it is.
@@ -19,19 +20,19 @@ pub struct Node<S> {
     pub mass: S,
     /// Collision radius, at least zero.
     pub radius: S,
-    /// Whether the node ignores gravity.
-    pub anchored: bool,
+    /// How it moves; a static node's velocity must be zero.
+    pub mobility: Mobility,
 }
 
 impl<S: Scalar> Node<S> {
-    /// A node at rest at `pos` with mass `mass`, radius zero, not anchored.
+    /// A dynamic node at rest at `pos` with mass `mass`, radius zero.
     pub fn new(pos: Vec3<S>, mass: S) -> Self {
         Self {
             pos,
             vel: Vec3::ZERO,
             mass,
             radius: S::ZERO,
-            anchored: false,
+            mobility: Mobility::Dynamic,
         }
     }
 }
@@ -123,7 +124,7 @@ impl<S: Scalar> World<S> {
             vel: node.vel,
             mass: node.mass,
             radius: node.radius,
-            anchored: node.anchored,
+            mobility: node.mobility,
             structure,
         };
         self.check_node(&row)?;
@@ -187,9 +188,13 @@ impl<S: Scalar> World<S> {
         self.nodes.pos[slot] = pos;
         Ok(())
     }
-    /// Sets a node's velocity.
+    /// Sets a node's velocity: also how a game scripts a kinematic node between steps.
+    /// Refuses a static node.
     pub fn set_velocity(&mut self, id: NodeId, vel: Vec3<S>) -> Result<(), Error> {
         let slot = self.node_slot(id)?;
+        if self.nodes.mobility[slot] == Mobility::Static {
+            return Err(Error::StaticNode(id));
+        }
         self.nodes.vel[slot] = vel;
         Ok(())
     }
@@ -214,12 +219,23 @@ impl<S: Scalar> World<S> {
             .collect())
     }
 
-    /// Anchors (exempts from gravity) or frees every node of a structure.
-    pub fn set_anchored(&mut self, structure: StructureId, anchored: bool) -> Result<(), Error> {
+    /// Makes every node of a structure move as `mobility` says. Making them static stops
+    /// them (their velocity becomes zero); making them dynamic or anchored gives them back
+    /// their stored mass.
+    pub fn set_mobility(
+        &mut self,
+        structure: StructureId,
+        mobility: Mobility,
+    ) -> Result<(), Error> {
         self.structure_slot(structure)?;
-        for (flag, &s) in self.nodes.anchored.iter_mut().zip(&self.nodes.structure) {
-            if s == structure {
-                *flag = anchored;
+        let n = &mut self.nodes;
+        for slot in 0..n.len() {
+            if n.structure[slot] == structure {
+                n.mobility[slot] = mobility;
+                n.inv_mass[slot] = inverse_mass(n.mass[slot], mobility);
+                if mobility == Mobility::Static {
+                    n.vel[slot] = Vec3::ZERO;
+                }
             }
         }
         Ok(())
@@ -305,10 +321,12 @@ impl<S: Scalar> World<S> {
     }
 
     /// The checks every node passes to enter the world, added or restored: its structure
-    /// exists, and its mass and radius are valid (see [`check_node_attributes`]).
+    /// exists, its mass and radius are valid (see [`check_node_attributes`]), and it is not
+    /// a static node in motion.
     pub(crate) fn check_node(&self, row: &NodeRow<S>) -> Result<(), Error> {
         self.structure_slot(row.structure)?;
-        check_node_attributes(row.mass, row.radius)
+        check_node_attributes(row.mass, row.radius)?;
+        check_still(row.mobility, row.vel)
     }
 
     /// The checks every spring passes to enter the world, added or restored: its ends exist,
@@ -343,6 +361,16 @@ impl<S: Scalar> World<S> {
     pub(crate) fn structure_slot(&self, id: StructureId) -> Result<usize, Error> {
         self.structures.slot(id).ok_or(Error::StructureGone(id))
     }
+}
+
+/// A static node has no velocity: it would stand still while claiming to move.
+pub(crate) fn check_still<S: Scalar>(mobility: Mobility, vel: Vec3<S>) -> Result<(), Error> {
+    check(
+        mobility != Mobility::Static || vel == Vec3::ZERO,
+        "velocity of a static node",
+        format!("{vel:?}"),
+        "must be zero",
+    )
 }
 
 /// A node's own attributes: mass greater than zero, radius at least zero. Part of

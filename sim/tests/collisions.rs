@@ -67,8 +67,8 @@ fn contact_forces_cancel_exactly_so_momentum_exchange_is_symmetric() {
         let weight = n
             .masses()
             .iter()
-            .zip(n.anchored())
-            .filter(|(_, anchored)| !**anchored)
+            .zip(n.mobility())
+            .filter(|(_, mobility)| mobility.feels_gravity())
             .fold(Vec3::ZERO, |sum, (&m, _)| sum + g * m);
         // Springs and contacts are pairs of +f and -f: only gravity remains, to the bit.
         assert_eq!(w.total_force(), weight, "{}", w.tick());

@@ -4,7 +4,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use springlock_sim::{
-    Bracing, Fixed, Lattice, LatticeNodes, Pipeline, Scalar, Simulation, SpringForces,
+    Bracing, Fixed, Lattice, LatticeNodes, Mobility, Pipeline, Scalar, Simulation, SpringForces,
     SpringParams, Vec3, World,
 };
 
@@ -158,24 +158,43 @@ fn symplectic_euler_has_a_stability_limit_too() {
 }
 
 #[test]
-fn gravity_spares_anchored_nodes() {
+fn gravity_pulls_only_dynamic_nodes_and_forces_move_only_finite_masses() {
     let mut world = World::<Fixed>::new(Fixed::from_ratio(1, 4)).unwrap();
-    let free = world.add_structure().unwrap();
-    let held = world.add_structure().unwrap();
-    let a = world
-        .add_node(
-            free,
-            springlock_sim::Node::new(Vec3::ZERO, Fixed::from_int(2)),
-        )
-        .unwrap();
-    let b = world
-        .add_node(held, springlock_sim::Node::new(Vec3::ZERO, Fixed::ONE))
-        .unwrap();
-    world.set_anchored(held, true).unwrap();
+    let scripted = Vec3::from_int(1, 0, 0);
+    let nodes: Vec<_> = Mobility::ALL
+        .into_iter()
+        .map(|mobility| {
+            let s = world.add_structure().unwrap();
+            let mut node = springlock_sim::Node::new(Vec3::ZERO, Fixed::from_int(2));
+            node.mobility = mobility;
+            if mobility == Mobility::Kinematic {
+                node.vel = scripted;
+            }
+            world.add_node(s, node).unwrap()
+        })
+        .collect();
     let mut sim = Simulation::standard(world, Vec3::from_int(0, 0, -8)).unwrap();
+    for &n in &nodes {
+        // A push of 4 N on 2 kg for a quarter second: 0.5 m/s, if anything moves the node.
+        sim.world_mut()
+            .apply_force(n, Vec3::from_int(0, 4, 0))
+            .unwrap();
+    }
     sim.step();
-    assert_eq!(sim.world().velocity(a).unwrap(), Vec3::from_int(0, 0, -2));
-    assert_eq!(sim.world().velocity(b).unwrap(), Vec3::ZERO);
+    let velocity = |i: usize| sim.world().velocity(nodes[i]).unwrap();
+    let half = Fixed::from_ratio(1, 2);
+    assert_eq!(
+        velocity(0),
+        Vec3::new(Fixed::ZERO, half, Fixed::from_int(-2))
+    );
+    assert_eq!(velocity(1), Vec3::new(Fixed::ZERO, half, Fixed::ZERO));
+    assert_eq!(velocity(2), Vec3::ZERO);
+    assert_eq!(velocity(3), scripted);
+    let kinematic = sim.world().position(nodes[3]).unwrap();
+    assert_eq!(
+        kinematic,
+        Vec3::new(Fixed::from_ratio(1, 4), Fixed::ZERO, Fixed::ZERO)
+    );
 }
 
 #[test]

@@ -6,8 +6,8 @@ mod common;
 use springlock_sim::Tick;
 use springlock_sim::scenarios::satellite;
 use springlock_sim::{
-    Bracing, Destruction, Fixed, Lattice, LatticeNodes, NodeId, Pipeline, Scalar, Simulation,
-    SpringParams, StructureId, SymplecticEuler, Vec3, World,
+    Bracing, Destruction, Fixed, Lattice, LatticeNodes, Mobility, NodeId, Pipeline, Scalar,
+    Simulation, SpringParams, StructureId, SymplecticEuler, Vec3, World,
 };
 
 fn springs() -> SpringParams<Fixed> {
@@ -118,11 +118,11 @@ fn piece_ids_do_not_depend_on_storage_order() {
 }
 
 #[test]
-fn pieces_inherit_structure_columns_and_anchoring() {
+fn pieces_inherit_structure_columns_and_mobility() {
     let mut w = World::new(Fixed::from_ratio(1, 60)).unwrap();
     let key = w.attach_structure_column("team", 0u8).unwrap();
     let (l, cut) = lattice_and_cut(&mut w);
-    w.set_anchored(l.structure, true).unwrap();
+    w.set_mobility(l.structure, Mobility::Kinematic).unwrap();
     let (values, structures, _) = w.structure_column_mut(key).unwrap();
     values[structures.slot(l.structure).unwrap()] = 7;
     w.remove_springs(&cut).unwrap();
@@ -131,7 +131,7 @@ fn pieces_inherit_structure_columns_and_anchoring() {
         assert!(
             nodes
                 .iter()
-                .all(|&n| w.nodes().anchored()[w.nodes().slot(n).unwrap()])
+                .all(|&n| w.nodes().mobility()[w.nodes().slot(n).unwrap()] == Mobility::Kinematic)
         );
     }
 }

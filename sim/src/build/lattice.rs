@@ -1,7 +1,7 @@
 //! The lattice generator: a regular grid of nodes joined by edge and diagonal springs.
 
 use crate::error::{Error, check};
-use crate::{Node, NodeId, Scalar, SpringParams, StructureId, Vec3, World};
+use crate::{Mobility, Node, NodeId, Scalar, SpringParams, StructureId, Vec3, World};
 
 /// Which structural springs brace each cube of a lattice, besides its edges (the thesis offers
 /// face or body diagonals; both together give 13 springs per inner node).
@@ -34,12 +34,12 @@ pub struct Lattice<S> {
     pub springs: SpringParams<S>,
     /// The structural springs.
     pub bracing: Bracing,
-    /// Whether the nodes ignore gravity.
-    pub anchored: bool,
+    /// How every node moves.
+    pub mobility: Mobility,
 }
 
 impl<S: Scalar> Lattice<S> {
-    /// A lattice at the origin, face-braced, radius zero, not anchored.
+    /// A dynamic lattice at the origin, face-braced, radius zero.
     pub fn new(dims: [u32; 3], spacing: S, node_mass: S, springs: SpringParams<S>) -> Self {
         Self {
             dims,
@@ -49,7 +49,7 @@ impl<S: Scalar> Lattice<S> {
             node_radius: S::ZERO,
             springs,
             bracing: Bracing::FaceDiagonals,
-            anchored: false,
+            mobility: Mobility::Dynamic,
         }
     }
     /// The same lattice starting at `origin`.
@@ -67,12 +67,9 @@ impl<S: Scalar> Lattice<S> {
             ..self
         }
     }
-    /// The same lattice, anchored.
-    pub fn anchored(self) -> Self {
-        Self {
-            anchored: true,
-            ..self
-        }
+    /// The same lattice moving as `mobility` says: [`Mobility::Static`] for ground.
+    pub fn mobility(self, mobility: Mobility) -> Self {
+        Self { mobility, ..self }
     }
 }
 
@@ -171,7 +168,7 @@ impl<S: Scalar> World<S> {
                     let offset = Vec3::new(grid(x), grid(y), grid(z)) * lattice.spacing;
                     let node = Node {
                         radius: lattice.node_radius,
-                        anchored: lattice.anchored,
+                        mobility: lattice.mobility,
                         ..Node::new(lattice.origin + offset, lattice.node_mass)
                     };
                     nodes.push(self.add_node(structure, node)?);

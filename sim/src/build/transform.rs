@@ -1,7 +1,7 @@
 //! Moving, rotating and setting in motion a chosen set of nodes.
 
 use crate::error::{Error, check};
-use crate::{NodeId, Scalar, Vec3, World};
+use crate::{Mobility, NodeId, Scalar, Vec3, World};
 
 /// A rotation as a 3×3 matrix, built from an axis and an angle with deterministic trig.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -59,6 +59,18 @@ impl<S: Scalar> World<S> {
         nodes.iter().map(|&id| self.node_slot(id)).collect()
     }
 
+    /// The slots of `nodes`, if none is static.
+    fn movable_slots_of(&self, nodes: &[NodeId]) -> Result<Vec<usize>, Error> {
+        let slots = self.slots_of(nodes)?;
+        match slots
+            .iter()
+            .find(|&&s| self.nodes.mobility[s] == Mobility::Static)
+        {
+            Some(&s) => Err(Error::StaticNode(self.nodes.id[s])),
+            None => Ok(slots),
+        }
+    }
+
     /// Moves `nodes` by `offset`.
     pub fn translate(&mut self, nodes: &[NodeId], offset: Vec3<S>) -> Result<(), Error> {
         for slot in self.slots_of(nodes)? {
@@ -85,9 +97,9 @@ impl<S: Scalar> World<S> {
         Ok(())
     }
 
-    /// Adds `dv` to the velocity of `nodes`.
+    /// Adds `dv` to the velocity of `nodes`; refuses static nodes, which cannot move.
     pub fn add_velocity(&mut self, nodes: &[NodeId], dv: Vec3<S>) -> Result<(), Error> {
-        for slot in self.slots_of(nodes)? {
+        for slot in self.movable_slots_of(nodes)? {
             self.nodes.vel[slot] += dv;
         }
         Ok(())
@@ -95,13 +107,14 @@ impl<S: Scalar> World<S> {
 
     /// Sets `nodes` spinning with angular velocity `omega` (radians per unit time, along the
     /// axis) about `pivot`, on top of their current velocity: `v += omega × (x - pivot)`.
+    /// Refuses static nodes.
     pub fn add_spin(
         &mut self,
         nodes: &[NodeId],
         pivot: Vec3<S>,
         omega: Vec3<S>,
     ) -> Result<(), Error> {
-        for slot in self.slots_of(nodes)? {
+        for slot in self.movable_slots_of(nodes)? {
             self.nodes.vel[slot] += omega.cross(self.nodes.pos[slot] - pivot);
         }
         Ok(())

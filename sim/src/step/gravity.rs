@@ -1,9 +1,9 @@
-//! Gravity in any direction; anchored nodes are exempt (the thesis's `EffectGravity`).
+//! Gravity in any direction on dynamic nodes (the thesis's `EffectGravity`).
 
 use super::{Effect, Stage};
 use crate::{Scalar, Vec3, World};
 
-/// Adds `m g` to every node that is not anchored.
+/// Adds `m g` to every node whose [`crate::Mobility`] feels gravity: dynamic ones.
 #[derive(Clone, Copy, Debug)]
 pub struct Gravity<S> {
     /// The acceleration of gravity.
@@ -26,8 +26,8 @@ impl<S: Scalar> Effect<S> for Gravity<S> {
     }
     fn apply(&mut self, world: &mut World<S>) {
         let n = &mut world.nodes;
-        for ((f, &m), &anchored) in n.force.iter_mut().zip(&n.mass).zip(&n.anchored) {
-            if !anchored {
+        for ((f, &m), &mobility) in n.force.iter_mut().zip(&n.mass).zip(&n.mobility) {
+            if mobility.feels_gravity() {
                 *f += self.g * m;
             }
         }
