@@ -3,8 +3,8 @@
 //! scene changes its golden hashes, and the commit doing so must say why.
 
 use crate::{
-    Bracing, Collisions, Destruction, Error, Lattice, NodeId, Pipeline, Scalar, Simulation,
-    SpringParams, StructureId, Tick, Vec3, World,
+    Bracing, Collisions, Destruction, Error, Lattice, Mobility, NodeId, Pipeline, Scalar,
+    Simulation, SpringParams, StructureId, Tick, Vec3, World,
 };
 
 /// A simulation together with a script of external forces (player inputs) to apply.
@@ -39,15 +39,13 @@ impl<S: Scalar> Scenario<S> {
 /// Builds a scene's pipeline from its gravity: [`Pipeline::standard`] or [`Pipeline::thesis`].
 pub type PipelineFor<S> = fn(Vec3<S>) -> Pipeline<S>;
 
-/// A 3×3×3 cube settling under gravity (9.81 down y) on a heavy anchored 6×1×6 plate it is
-/// joined to.
+/// A 3×3×3 cube settling under gravity (9.81 down y) on a static 6×1×6 plate it is joined to.
 pub fn cube_on_plate<S: Scalar>(pipeline: PipelineFor<S>) -> Result<Scenario<S>, Error> {
     let g = Vec3::new(S::ZERO, S::from_ratio(-981, 100), S::ZERO);
     let mut world = World::new(S::from_ratio(1, 60))?;
     let plate_springs = SpringParams::new(S::from_int(1_000_000), S::from_int(10_000));
     let plate = world.add_lattice(
-        &Lattice::new([6, 1, 6], S::ONE, S::from_int(100_000), plate_springs)
-            .mobility(crate::Mobility::Anchored),
+        &Lattice::new([6, 1, 6], S::ONE, S::ONE, plate_springs).mobility(Mobility::Static),
     )?;
     let cube_springs = SpringParams::new(S::from_int(500), S::from_int(5));
     let cube = world.add_lattice(
@@ -127,22 +125,21 @@ fn block<S: Scalar>(dims: [u32; 3], at: Vec3<S>, mass: S, springs: SpringParams<
 
 /// The structures of a [`cube_on_plate_collision`] scene.
 pub struct Drop {
-    /// The anchored plate.
+    /// The static plate.
     pub plate: StructureId,
     /// The falling cube.
     pub cube: StructureId,
 }
 
-/// A 3×3×3 cube dropped from 1 m onto a heavy anchored 10×2×10 plate, resting on it by
-/// contact alone (240 ticks per second).
+/// A 3×3×3 cube dropped from 1 m onto a static 10×2×10 plate, resting on it by contact alone
+/// (240 ticks per second).
 pub fn cube_on_plate_collision<S: Scalar>(
     pipeline: PipelineFor<S>,
 ) -> Result<(Scenario<S>, Drop), Error> {
     let mut world = World::new(S::from_ratio(1, 240))?;
     let plate_springs = SpringParams::new(S::from_int(1_000_000), S::from_int(2000));
     let plate = world.add_lattice(
-        &block([10, 2, 10], Vec3::ZERO, S::from_int(1000), plate_springs)
-            .mobility(crate::Mobility::Anchored),
+        &block([10, 2, 10], Vec3::ZERO, S::ONE, plate_springs).mobility(Mobility::Static),
     )?;
     let cube_springs = SpringParams::new(S::from_int(1000), S::from_int(5));
     let at = Vec3::new(S::from_ratio(3, 2), S::from_int(2), S::from_ratio(3, 2));
@@ -185,7 +182,7 @@ pub fn satellite<S: Scalar>(pipeline: PipelineFor<S>) -> Result<Scenario<S>, Err
     })
 }
 
-/// `count` small 2×2×2 cubes raining from a staggered grid onto an anchored plate: a
+/// `count` small 2×2×2 cubes raining from a staggered grid onto a static plate: a
 /// collision-heavy scene for benchmarks (240 ticks per second).
 pub fn cube_rain<S: Scalar>(pipeline: PipelineFor<S>, count: u32) -> Result<Scenario<S>, Error> {
     let mut world = World::new(S::from_ratio(1, 240))?;
@@ -194,13 +191,8 @@ pub fn cube_rain<S: Scalar>(pipeline: PipelineFor<S>, count: u32) -> Result<Scen
     let row = count.isqrt() + u32::from(count.isqrt().pow(2) < count);
     let side = 2 + 2 * row;
     world.add_lattice(
-        &block(
-            [side * 2, 1, side * 2],
-            Vec3::ZERO,
-            S::from_int(100),
-            plate_springs,
-        )
-        .mobility(crate::Mobility::Anchored),
+        &block([side * 2, 1, side * 2], Vec3::ZERO, S::ONE, plate_springs)
+            .mobility(Mobility::Static),
     )?;
     let springs = SpringParams::new(S::from_int(1000), S::from_int(5));
     for i in 0..count {

@@ -219,23 +219,20 @@ impl<S: Scalar> World<S> {
             .collect())
     }
 
-    /// Makes every node of a structure move as `mobility` says. Making them static stops
-    /// them (their velocity becomes zero); making them dynamic or anchored gives them back
-    /// their stored mass.
-    pub fn set_mobility(
-        &mut self,
-        structure: StructureId,
-        mobility: Mobility,
-    ) -> Result<(), Error> {
-        self.structure_slot(structure)?;
+    /// Makes `nodes` move as `mobility` says (a whole body: [`World::nodes_of`]). Making a
+    /// node static stops it (its velocity becomes zero); making it dynamic or anchored gives it
+    /// back its stored mass. On error nothing changes.
+    pub fn set_mobility(&mut self, nodes: &[NodeId], mobility: Mobility) -> Result<(), Error> {
+        let slots: Vec<usize> = nodes
+            .iter()
+            .map(|&id| self.node_slot(id))
+            .collect::<Result<_, _>>()?;
         let n = &mut self.nodes;
-        for slot in 0..n.len() {
-            if n.structure[slot] == structure {
-                n.mobility[slot] = mobility;
-                n.inv_mass[slot] = inverse_mass(n.mass[slot], mobility);
-                if mobility == Mobility::Static {
-                    n.vel[slot] = Vec3::ZERO;
-                }
+        for slot in slots {
+            n.mobility[slot] = mobility;
+            n.inv_mass[slot] = inverse_mass(n.mass[slot], mobility);
+            if mobility == Mobility::Static {
+                n.vel[slot] = Vec3::ZERO;
             }
         }
         Ok(())

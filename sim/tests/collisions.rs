@@ -30,7 +30,9 @@ fn heights(w: &World<Fixed>, s: StructureId) -> Vec<f64> {
 fn a_dropped_cube_comes_to_rest_on_the_plate() {
     let (mut scene, drop) = cube_on_plate_collision::<Fixed>(Pipeline::standard).unwrap();
     let mut touched = false;
-    for _ in 0..1440 {
+    // It lands on top of the plate's nodes, slides into the hollows between them and settles
+    // there by about 8 s.
+    for _ in 0..2400 {
         scene.step();
         let w = scene.sim.world();
         touched |= !w.events().contacts.is_empty();

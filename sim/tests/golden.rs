@@ -26,14 +26,14 @@ fn hashes_at(
 }
 
 #[test]
-fn cube_settling_on_an_anchored_plate() {
+fn cube_settling_on_a_static_plate() {
     assert_eq!(
         hashes_at(cube_on_plate, Pipeline::standard, &[0, 60, 300, 600]),
         [
-            "0:f38d4d361eac083a",
-            "60:8c04cd44be49430e",
-            "300:5875cafad801e3d3",
-            "600:f4cc256a3893885c"
+            "0:5bb329113a64ebf8",
+            "60:927762024c657884",
+            "300:e051d15cb5b5d21f",
+            "600:82ce679cf58cc8b5"
         ]
     );
 }
@@ -64,7 +64,7 @@ fn cube_dropped_onto_a_plate() {
     let drop = |p| cube_on_plate_collision(p).map(|(scene, _)| scene);
     assert_eq!(
         hashes_at(drop, Pipeline::standard, &[240, 720]),
-        ["240:5bbcaa231b669faa", "720:2ed1e9e5423bda3e"]
+        ["240:356efb8f65079c36", "720:944c6126dfe28df1"]
     );
 }
 

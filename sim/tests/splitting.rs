@@ -122,7 +122,7 @@ fn pieces_inherit_structure_columns_and_mobility() {
     let mut w = World::new(Fixed::from_ratio(1, 60)).unwrap();
     let key = w.attach_structure_column("team", 0u8).unwrap();
     let (l, cut) = lattice_and_cut(&mut w);
-    w.set_mobility(l.structure, Mobility::Kinematic).unwrap();
+    w.set_mobility(l.nodes(), Mobility::Kinematic).unwrap();
     let (values, structures, _) = w.structure_column_mut(key).unwrap();
     values[structures.slot(l.structure).unwrap()] = 7;
     w.remove_springs(&cut).unwrap();
