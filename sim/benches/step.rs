@@ -5,7 +5,9 @@
 //! `cargo bench -p springlock-sim --bench step` (add `-- --quick` for a shorter run). Each
 //! lattice is fully braced (13 springs per inner node), stepped by spring forces with damping
 //! and symplectic Euler, on one thread and on two (`Simulation::with_threads`: the same bits
-//! in fixed point). Figures are the median of several timed batches.
+//! in fixed point). Beside them, in the same run, a plain deterministic kernel on the same
+//! lattice ([`Plain`]) is the reference the fixed path is measured against. Figures are the
+//! median of several timed batches.
 
 use springlock_sim::{
     Bracing, Fixed, Lattice, Pipeline, Scalar, Simulation, SpringForces, SpringParams,
@@ -14,6 +16,7 @@ use springlock_sim::{
 mod common;
 
 use common::median;
+use fixed::types::I32F32;
 use std::hint::black_box;
 use std::time::Duration;
 
@@ -43,6 +46,91 @@ fn lattice_sim<S: Scalar>(n: u32, threads: usize) -> Simulation<S> {
         .unwrap()
         .with_threads(threads)
         .unwrap()
+}
+
+/// A plain deterministic kernel, written as one would at first: Q32.32 from the `fixed` crate,
+/// one loop over springs, the exact integer square root of the squared length (an `f64`
+/// first guess, corrected), `fixed`'s own division for `1 / len`, one stiffness and damping
+/// for all springs, symplectic Euler. The reference for the engine's fixed path.
+struct Plain {
+    pos: Vec<[I32F32; 3]>,
+    vel: Vec<[I32F32; 3]>,
+    force: Vec<[I32F32; 3]>,
+    ends: Vec<[u32; 2]>,
+    rest: Vec<I32F32>,
+    stiffness: I32F32,
+    damping: I32F32,
+    dt: I32F32,
+}
+
+impl Plain {
+    /// The same lattice, springs and wobble as `sim` (all nodes of mass 1).
+    fn of(sim: &Simulation<Fixed>) -> Self {
+        let w = sim.world();
+        let bits = |v: Vec3<Fixed>| [v.x, v.y, v.z].map(Fixed::to_fixed);
+        let (n, s) = (w.nodes(), w.springs());
+        let p = s.params()[0];
+        Self {
+            pos: n.positions().iter().map(|&v| bits(v)).collect(),
+            vel: n.velocities().iter().map(|&v| bits(v)).collect(),
+            force: vec![[I32F32::ZERO; 3]; n.len()],
+            ends: s.ends().to_vec(),
+            rest: s.rest_lengths().iter().map(|r| r.to_fixed()).collect(),
+            stiffness: p.stiffness.to_fixed(),
+            damping: p.damping.to_fixed(),
+            dt: w.dt().to_fixed(),
+        }
+    }
+
+    fn step(&mut self) {
+        let sub = |a: [I32F32; 3], b: [I32F32; 3]| [0, 1, 2].map(|i| a[i].wrapping_sub(b[i]));
+        self.force.fill([I32F32::ZERO; 3]);
+        for (&[a, b], &rest) in self.ends.iter().zip(&self.rest) {
+            let (a, b) = (a as usize, b as usize);
+            let d = sub(self.pos[b], self.pos[a]);
+            let square: u128 = d.iter().map(|c| (c.to_bits() as i128).pow(2) as u128).sum();
+            let mut root = (square as f64).sqrt() as u128;
+            while root * root > square {
+                root -= 1;
+            }
+            while (root + 1) * (root + 1) <= square {
+                root += 1;
+            }
+            let len = I32F32::from_bits(root as i64);
+            let inv = I32F32::ONE.wrapping_div(len);
+            let dir = d.map(|c| c.wrapping_mul(inv));
+            let rel = sub(self.vel[b], self.vel[a]);
+            let speed = (0..3).fold(I32F32::ZERO, |s, i| {
+                s.wrapping_add(rel[i].wrapping_mul(dir[i]))
+            });
+            let magnitude = self
+                .stiffness
+                .wrapping_mul(len.wrapping_sub(rest))
+                .wrapping_add(self.damping.wrapping_mul(speed));
+            for (i, c) in dir.iter().enumerate() {
+                let f = c.wrapping_mul(magnitude);
+                self.force[a][i] = self.force[a][i].wrapping_add(f);
+                self.force[b][i] = self.force[b][i].wrapping_sub(f);
+            }
+        }
+        for ((x, v), f) in self.pos.iter_mut().zip(&mut self.vel).zip(&self.force) {
+            for i in 0..3 {
+                v[i] = v[i].wrapping_add(f[i].wrapping_mul(self.dt));
+                x[i] = x[i].wrapping_add(v[i].wrapping_mul(self.dt));
+            }
+        }
+    }
+}
+
+/// The plain kernel's time per step on the lattice of side `n`.
+fn measure_plain(n: u32, quick: bool) -> (usize, Duration) {
+    let mut plain = Plain::of(&lattice_sim::<Fixed>(n, 1));
+    let springs = plain.ends.len();
+    let reps = (4_000_000 / springs as u32).clamp(1, 1000);
+    plain.step();
+    let step = median(if quick { 3 } else { 9 }, reps, || plain.step());
+    black_box(&plain.pos);
+    (springs, step)
 }
 
 fn measure<S: Scalar>(n: u32, threads: usize, quick: bool) -> Figures {
@@ -92,6 +180,14 @@ fn main() {
                 f.traced.as_secs_f64() / f.step.as_secs_f64(),
             );
         }
+        let (springs, step) = measure_plain(n, quick);
+        let plain = springs as f64 / step.as_secs_f64() / 1e6;
+        println!(
+            "plain   {:>7} {n:>2}^3 {springs:>12} {:>11.3} {plain:>20.1}",
+            1,
+            step.as_secs_f64() * 1e3,
+        );
+        println!("fixed/plain throughput at {n}^3: {:.2}", rates[0] / plain);
         println!("fixed/f64 throughput at {n}^3: {:.2}", rates[0] / rates[1]);
         println!(
             "2 threads / 1 at {n}^3: fixed {:.2}, f64 {:.2}",
