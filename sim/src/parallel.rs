@@ -49,31 +49,42 @@ pub(crate) fn part_len(len: usize) -> usize {
     len.div_ceil(parts(len)).max(1)
 }
 
-/// Adds the forces of `len` items (springs, contacts) to `force`: `add(range, out)` adds
-/// those of the items in `range` to `out`, a slice as long as `force`, and returns what else
-/// it found. Returns each part's findings in item order.
-pub(crate) fn sum_forces<S: Scalar, R: Send>(
+/// Into how many parts a sum of `len` items into `nodes` forces is split. Each part beyond
+/// the first costs a buffer as long as the nodes and a pass adding it in, about an eighth of
+/// what as many items cost; so a few contacts in a big world stay in one part.
+fn sum_parts(len: usize, nodes: usize) -> usize {
+    parts(len).min((len * 8 / nodes.max(1)).max(1))
+}
+
+/// Adds the forces of `len` items (springs, contacts) to `force`: `add(range, out, found)`
+/// adds those of the items in `range` to `out`, a slice as long as `force`, and puts what
+/// else it finds in `found`. The first part (the only one on one thread) adds straight into
+/// `force` and `found`; the others' findings are returned, in item order.
+pub(crate) fn sum_forces<S: Scalar, R: Default + Send>(
     force: &mut [Vec3<S>],
     len: usize,
-    add: impl Fn(Range<usize>, &mut [Vec3<S>]) -> R + Sync,
+    found: &mut R,
+    add: impl Fn(Range<usize>, &mut [Vec3<S>], &mut R) + Sync,
 ) -> Vec<R> {
-    let parts = parts(len);
+    let nodes = force.len();
+    let parts = sum_parts(len, nodes);
     if parts == 1 {
-        return vec![add(0..len, force)];
+        add(0..len, force, found);
+        return Vec::new();
     }
     // Balanced bounds: every part holds `len / parts` items or one more, so none is empty
     // (rounding every part up would leave the last ones past the end for many threads).
     let part = |p: usize| p * len / parts..(p + 1) * len / parts;
-    let nodes = force.len();
     // The first part adds straight into `force`; the others into buffers of their own.
-    let (first, others) = rayon::join(
-        || add(part(0), force),
+    let ((), others) = rayon::join(
+        || add(part(0), force, found),
         || {
             (1..parts)
                 .into_par_iter()
                 .map(|p| {
                     let mut out = vec![Vec3::<S>::ZERO; nodes];
-                    let found = add(part(p), &mut out);
+                    let mut found = R::default();
+                    add(part(p), &mut out, &mut found);
                     (out, found)
                 })
                 .collect::<Vec<_>>()
@@ -92,7 +103,7 @@ pub(crate) fn sum_forces<S: Scalar, R: Send>(
                 }
             }
         });
-    std::iter::once(first).chain(found).collect()
+    found
 }
 
 #[cfg(test)]
@@ -122,6 +133,16 @@ mod tests {
     }
 
     #[test]
+    fn a_sum_of_few_items_into_many_nodes_is_not_split() {
+        in_pool(&pool(4), || {
+            assert_eq!(sum_parts(100_000, 10_000), 4);
+            assert_eq!(sum_parts(2_500, 10_000), 2);
+            assert_eq!(sum_parts(1_000, 10_000), 1);
+            assert_eq!(sum_parts(1_000, 0), 4);
+        });
+    }
+
+    #[test]
     fn split_sums_equal_one_loop_and_report_in_order() {
         // Pushes between pseudo-random node pairs, with values that overflow when summed.
         let mut x = 0x9e37_79b9_7f4a_7c15_u64;
@@ -142,20 +163,24 @@ mod tests {
                 )
             })
             .collect();
-        let add = |range: Range<usize>, out: &mut [Vec3<Fixed>]| {
+        let add = |range: Range<usize>, out: &mut [Vec3<Fixed>], found: &mut Vec<Range<usize>>| {
             for &(a, b, f) in &items[range.clone()] {
                 out[a] += f;
                 out[b] -= f;
             }
-            range
+            found.push(range);
         };
         let mut want = vec![Vec3::ZERO; nodes];
-        add(0..items.len(), &mut want);
+        add(0..items.len(), &mut want, &mut Vec::new());
         // 67 threads: 4 289 items in parts of 64 or 65 (rounding every part up to 65 would
         // have started the last one past the end).
         for threads in [2, 3, 4, 7, 67] {
             let mut force = vec![Vec3::ZERO; nodes];
-            let ranges = in_pool(&pool(threads), || sum_forces(&mut force, items.len(), add));
+            let mut ranges = Vec::new();
+            let others = in_pool(&pool(threads), || {
+                sum_forces(&mut force, items.len(), &mut ranges, add)
+            });
+            ranges.extend(others.into_iter().flatten());
             assert_eq!(ranges.len(), threads);
             assert!(ranges.windows(2).all(|w| w[0].end == w[1].start));
             assert_eq!((ranges[0].start, ranges[threads - 1].end), (0, items.len()));

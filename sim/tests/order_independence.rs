@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::shuffle_storage;
+use common::{shuffle_storage, step_alike};
 use springlock_sim::Tick;
 use springlock_sim::scenarios::{cube_on_plate, satellite, spinning_bar};
 use springlock_sim::{Fixed, Pipeline};
@@ -39,17 +39,9 @@ fn permuted_spinning_bar_with_inputs_hashes_alike_every_step() {
             scene
         })
         .collect();
-    for tick in 1..=300 {
-        reference.step();
-        for (mask, scene) in scenes.iter_mut().enumerate() {
-            scene.step();
-            assert_eq!(
-                scene.sim.state_hash(),
-                reference.sim.state_hash(),
-                "mask {mask}, tick {tick}"
-            );
-        }
-    }
+    step_alike(&mut reference, &mut scenes, 300, |mask| {
+        format!("mask {mask}")
+    });
 }
 
 #[test]

@@ -4,13 +4,13 @@
 
 mod common;
 
-use common::shuffle_storage;
+use common::{shuffle_storage, step_alike};
 use springlock_sim::scenarios::{
     PipelineFor, Scenario, cube_on_plate, cube_on_plate_collision, satellite, spinning_bar,
 };
 use springlock_sim::{
-    Bracing, Collisions, Error, Fixed, Lattice, Pipeline, Scalar, Simulation, SpringParams, Vec3,
-    World,
+    Bracing, Collisions, Error, Fixed, Lattice, Node, Pipeline, Scalar, Simulation, SpringParams,
+    Vec3, World,
 };
 
 const THREADS: [usize; 5] = [1, 2, 3, 4, 7];
@@ -29,23 +29,9 @@ fn on_threads(build: Build, threads: usize) -> Scenario<Fixed> {
 fn alike_every_tick(build: Build, ticks: u64) {
     let mut reference = build(Pipeline::standard).unwrap();
     let mut scenes: Vec<_> = THREADS.iter().map(|&n| on_threads(build, n)).collect();
-    for tick in 1..=ticks {
-        reference.step();
-        let want = reference.sim.state_hash();
-        for (scene, threads) in scenes.iter_mut().zip(THREADS) {
-            scene.step();
-            assert_eq!(
-                scene.sim.state_hash(),
-                want,
-                "{threads} threads, tick {tick}"
-            );
-            assert_eq!(
-                scene.sim.world().events(),
-                reference.sim.world().events(),
-                "{threads} threads, tick {tick}"
-            );
-        }
-    }
+    step_alike(&mut reference, &mut scenes, ticks, |i| {
+        format!("{} threads", THREADS[i])
+    });
 }
 
 #[test]
@@ -70,21 +56,13 @@ fn permuted_storage_on_any_number_of_threads_hashes_alike() {
             scene
         })
         .collect();
-    for tick in 1..=200 {
-        reference.step();
-        for (mask, scene) in scenes.iter_mut().enumerate() {
-            scene.step();
-            assert_eq!(
-                scene.sim.state_hash(),
-                reference.sim.state_hash(),
-                "mask {mask}, tick {tick}"
-            );
-        }
-    }
+    step_alike(&mut reference, &mut scenes, 200, |mask| {
+        format!("mask {mask}")
+    });
 }
 
-/// A world big enough that every loop of the step is split (3 375 nodes, braced, pressed
-/// against a second body), in fixed point and in floats.
+/// A world big enough that the springs' and the integrator's loops are split (3 591 nodes,
+/// braced, a small body pressed against a big one), in fixed point and in floats.
 fn big<S: Scalar>(threads: usize) -> Simulation<S> {
     let mut world = World::new(S::from_ratio(1, 120)).unwrap();
     let springs = SpringParams::new(S::from_int(200), S::from_int(2));
@@ -102,12 +80,14 @@ fn big<S: Scalar>(threads: usize) -> Simulation<S> {
             )
             .unwrap();
     }
+    falling(world, Collisions::stiffer_than(springs), threads)
+}
+
+/// `world` under gravity with `collisions`, stepping on `threads` threads.
+fn falling<S: Scalar>(world: World<S>, collisions: Collisions<S>, threads: usize) -> Simulation<S> {
     let mut pipeline = Pipeline::standard(Vec3::new(S::ZERO, S::from_int(-10), S::ZERO));
     pipeline
-        .insert_before(
-            "external-forces",
-            Box::new(Collisions::stiffer_than(springs)),
-        )
+        .insert_before("external-forces", Box::new(collisions))
         .unwrap();
     Simulation::new(world, pipeline)
         .unwrap()
@@ -115,14 +95,15 @@ fn big<S: Scalar>(threads: usize) -> Simulation<S> {
         .unwrap()
 }
 
-#[test]
-fn a_big_world_hashes_alike_on_any_number_of_threads() {
-    let mut reference = big::<Fixed>(1);
-    let mut sims: Vec<_> = THREADS[1..].iter().map(|&n| big::<Fixed>(n)).collect();
-    let mut contacts = 0;
-    for tick in 1..=60 {
+/// Steps `make(n)` for every thread count beside `make(1)` for `ticks` ticks, every hash and
+/// events alike; returns the most contacts of a step.
+fn alike_on_threads(make: fn(usize) -> Simulation<Fixed>, ticks: u64) -> usize {
+    let mut reference = make(1);
+    let mut sims: Vec<_> = THREADS[1..].iter().map(|&n| make(n)).collect();
+    let mut most = 0;
+    for tick in 1..=ticks {
         reference.step();
-        contacts += reference.world().events().contacts.len();
+        most = most.max(reference.world().events().contacts.len());
         for (sim, threads) in sims.iter_mut().zip(&THREADS[1..]) {
             sim.step();
             assert_eq!(
@@ -130,9 +111,52 @@ fn a_big_world_hashes_alike_on_any_number_of_threads() {
                 reference.state_hash(),
                 "{threads} threads, tick {tick}"
             );
+            assert_eq!(sim.world().events(), reference.world().events());
         }
     }
-    assert!(contacts > 0, "the bodies must touch");
+    most
+}
+
+#[test]
+fn a_big_world_hashes_alike_on_any_number_of_threads() {
+    assert!(
+        alike_on_threads(big::<Fixed>, 60) > 0,
+        "the bodies must touch"
+    );
+}
+
+/// 800 loose grains (one structure, no springs) packed so that each overlaps its neighbours,
+/// falling in a heap: more contacts than nodes, so the contact force sum is split too.
+fn grains(threads: usize) -> Simulation<Fixed> {
+    let mut world = World::new(Fixed::from_ratio(1, 120)).unwrap();
+    let body = world.add_structure().unwrap();
+    let spacing = Fixed::from_ratio(2, 5);
+    for i in 0..800 {
+        let (x, y, z) = (i % 20, i / 20 % 20, i / 400);
+        // A little off the grid, so no two grains line up exactly.
+        let jitter = Fixed::from_ratio(i64::from(i % 7), 100);
+        let pos = Vec3::new(
+            spacing * Fixed::from_int(x) + jitter,
+            spacing * Fixed::from_int(z),
+            spacing * Fixed::from_int(y) - jitter,
+        );
+        let grain = Node {
+            radius: Fixed::from_ratio(1, 4),
+            ..Node::new(pos, Fixed::ONE)
+        };
+        world.add_node(body, grain).unwrap();
+    }
+    let contacts = Collisions::new(Fixed::from_int(800), Fixed::from_int(8));
+    falling(world, contacts, threads)
+}
+
+#[test]
+fn split_contact_sums_hash_alike_on_any_number_of_threads() {
+    let most = alike_on_threads(grains, 60);
+    assert!(
+        most >= 800,
+        "{most} contacts: too few for the sum to be split"
+    );
 }
 
 #[test]

@@ -69,42 +69,45 @@ impl<S: Scalar> Effect<S> for Collisions<S> {
         let (pairs, springs) = (&self.pairs, &world.springs);
         let (stiffness, damping) = (self.stiffness, self.damping);
         let (id, pos, vel, radius, structure) = (&n.id, &n.pos, &n.vel, &n.radius, &n.structure);
-        let found = parallel::sum_forces(&mut n.force, pairs.len(), |range, force| {
-            let mut contacts = Vec::new();
-            for &(i, j) in &pairs[range] {
-                let (i, j) = (i as usize, j as usize);
-                let (a, b) = if id[i] < id[j] { (i, j) } else { (j, i) };
-                if springs.joins(id, id[a], id[b]) {
-                    continue;
-                }
-                let delta = pos[b] - pos[a];
-                let len = delta.length();
-                // Coincident nodes have no direction; part them along x, lower id first.
-                let (delta, inv_len) = if len == S::ZERO {
-                    (Vec3::new(S::ONE, S::ZERO, S::ZERO), S::ONE)
-                } else {
-                    (delta, len.recip())
-                };
-                let (dir, magnitude) = spring_magnitude(
-                    delta,
-                    (len, inv_len),
-                    vel[b] - vel[a],
-                    radius[a] + radius[b],
-                    stiffness,
-                    damping,
-                );
-                let f = dir * magnitude.at_most(S::ZERO);
-                force[a] += f;
-                force[b] -= f;
-                contacts.push(Contact {
-                    a: id[a],
-                    b: id[b],
-                    structures: [structure[a], structure[b]],
-                });
-            }
-            contacts
-        });
         let contacts = &mut world.events.contacts;
+        let found = parallel::sum_forces(
+            &mut n.force,
+            pairs.len(),
+            contacts,
+            |range, force, contacts| {
+                for &(i, j) in &pairs[range] {
+                    let (i, j) = (i as usize, j as usize);
+                    let (a, b) = if id[i] < id[j] { (i, j) } else { (j, i) };
+                    if springs.joins(id, id[a], id[b]) {
+                        continue;
+                    }
+                    let delta = pos[b] - pos[a];
+                    let len = delta.length();
+                    // Coincident nodes have no direction; part them along x, lower id first.
+                    let (delta, inv_len) = if len == S::ZERO {
+                        (Vec3::new(S::ONE, S::ZERO, S::ZERO), S::ONE)
+                    } else {
+                        (delta, len.recip())
+                    };
+                    let (dir, magnitude) = spring_magnitude(
+                        delta,
+                        (len, inv_len),
+                        vel[b] - vel[a],
+                        radius[a] + radius[b],
+                        stiffness,
+                        damping,
+                    );
+                    let f = dir * magnitude.at_most(S::ZERO);
+                    force[a] += f;
+                    force[b] -= f;
+                    contacts.push(Contact {
+                        a: id[a],
+                        b: id[b],
+                        structures: [structure[a], structure[b]],
+                    });
+                }
+            },
+        );
         contacts.extend(found.into_iter().flatten());
         contacts.sort_unstable();
     }

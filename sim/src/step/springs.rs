@@ -20,9 +20,14 @@ impl<S: Scalar> Effect<S> for SpringForces {
         let springs = &world.springs;
         let nodes = &mut world.nodes;
         let (pos, vel) = (&nodes.pos, &nodes.vel);
-        parallel::sum_forces(&mut nodes.force, springs.len(), |range, force| {
-            add_forces(springs, pos, vel, range, force);
-        });
+        parallel::sum_forces(
+            &mut nodes.force,
+            springs.len(),
+            &mut (),
+            |range, force, _| {
+                add_forces(springs, pos, vel, range, force);
+            },
+        );
     }
 }
 
