@@ -42,23 +42,27 @@ fn add_forces<S: Scalar>(
     let mut deltas = [Vec3::ZERO; CHUNK];
     let mut lengths = [S::ZERO; CHUNK];
     let mut inverses = [S::ZERO; CHUNK];
-    let ends = &springs.ends[range.clone()];
-    for (start, ends) in (range.start..).step_by(CHUNK).zip(ends.chunks(CHUNK)) {
+    let ends = springs.ends[range.clone()].chunks(CHUNK);
+    let rests = springs.rest[range.clone()].chunks(CHUNK);
+    let params = springs.params[range].chunks(CHUNK);
+    for ((ends, rests), params) in ends.zip(rests).zip(params) {
         // Lengths and their reciprocals first, for a whole chunk: each is a long chain of
         // dependent instructions, and laying them side by side lets the CPU overlap them.
-        for (i, &[a, b]) in ends.iter().enumerate() {
-            deltas[i] = pos[b as usize] - pos[a as usize];
-            lengths[i] = deltas[i].length();
-            inverses[i] = lengths[i].recip();
+        let measured = deltas.iter_mut().zip(&mut lengths).zip(&mut inverses);
+        for (&[a, b], ((delta, len), inv)) in ends.iter().zip(measured) {
+            *delta = pos[b as usize] - pos[a as usize];
+            *len = delta.length();
+            *inv = len.recip();
         }
-        for (i, &[a, b]) in ends.iter().enumerate() {
+        let measured = deltas.iter().zip(&lengths).zip(&inverses);
+        let springs = ends.iter().zip(rests).zip(params).zip(measured);
+        for (((&[a, b], &rest), p), ((&delta, &len), &inv)) in springs {
             let (a, b) = (a as usize, b as usize);
-            let p = &springs.params[start + i];
             let (dir, magnitude) = spring_magnitude(
-                deltas[i],
-                (lengths[i], inverses[i]),
+                delta,
+                (len, inv),
                 vel[b] - vel[a],
-                springs.rest[start + i],
+                rest,
                 p.stiffness,
                 p.damping,
             );
