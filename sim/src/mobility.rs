@@ -8,10 +8,13 @@ use serde::{Deserialize, Serialize};
 /// however large, changes their velocity, and a body that hits them meets a wall rather than a
 /// heavy plate it can shove. They still push back: a contact or spring between such a node
 /// and a dynamic one moves the dynamic one with the whole force. Their stored mass is kept for
-/// the diagnostics and for when they become dynamic again.
+/// when they become dynamic again; the diagnostics (energy, momentum, centre of mass) count
+/// them at it.
 ///
-/// Encoded (hash and snapshots) as one byte, `0..=3` in the order below; the first two are the
-/// bytes the former "anchored" flag had, so older snapshots and hashes read the same.
+/// Hashed and encoded by [`crate::Snapshot::to_bytes`] as one byte, `0..=3` in the order
+/// below; the first two are the bytes the former "anchored" flag had, so hashes and the
+/// engine's encoding of older worlds read the same (a self-describing format such as JSON
+/// named the field `anchored` and does not).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(into = "u8", try_from = "u8")]
 pub enum Mobility {
@@ -21,7 +24,8 @@ pub enum Mobility {
     /// Moved by forces, but exempt from gravity (the thesis's anchoring: a space station, a
     /// plate held up by nothing in particular).
     Anchored,
-    /// Never moves: ground, walls. Its velocity is zero, and stays zero.
+    /// No force and no step moves it: ground, walls. Its velocity is zero. (The tools can
+    /// still place it: `translate`, `rotate`, `set_position`.)
     Static,
     /// Moves at its own velocity, which only the game changes between steps (a moving
     /// platform, a paddle): forces act on what it touches, not on it.

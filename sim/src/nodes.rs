@@ -36,6 +36,8 @@ pub struct Kinematics<'a, S> {
     pub force: &'a [Vec3<S>],
     /// Inverse masses: zero for static and kinematic nodes, so no force moves them.
     pub inv_mass: &'a [S],
+    /// How each node moves: an integrator leaves static nodes where they are.
+    pub mobility: &'a [Mobility],
 }
 
 impl<S: Scalar> Nodes<S> {
@@ -92,8 +94,8 @@ impl<S: Scalar> Nodes<S> {
     pub fn positions_mut(&mut self) -> &mut [Vec3<S>] {
         &mut self.pos
     }
-    /// Velocities, writable. A static node's velocity must stay zero; a kinematic node's is
-    /// its scripted motion.
+    /// Velocities, writable. A kinematic node's velocity is its scripted motion; a static
+    /// node's should stay zero (the built-in integrators do not move it whatever it holds).
     pub fn velocities_mut(&mut self) -> &mut [Vec3<S>] {
         &mut self.vel
     }
@@ -108,6 +110,7 @@ impl<S: Scalar> Nodes<S> {
             vel: &mut self.vel,
             force: &self.force,
             inv_mass: &self.inv_mass,
+            mobility: &self.mobility,
         }
     }
 

@@ -49,11 +49,12 @@ pub(crate) fn part_len(len: usize) -> usize {
     len.div_ceil(parts(len)).max(1)
 }
 
-/// Into how many parts a sum of `len` items into `nodes` forces is split. Each part beyond
-/// the first costs a buffer as long as the nodes and a pass adding it in, about an eighth of
-/// what as many items cost; so a few contacts in a big world stay in one part.
+/// Into how many parts a sum of `len` items into `nodes` forces is split: at most one per
+/// eighth of `nodes` items. Each part costs a buffer as long as the nodes and a pass adding
+/// it in, about what an eighth as many items cost; so a few contacts in a big world stay in
+/// one part.
 fn sum_parts(len: usize, nodes: usize) -> usize {
-    parts(len).min((len * 8 / nodes.max(1)).max(1))
+    parts(len).min((len.saturating_mul(8) / nodes.max(1)).max(1))
 }
 
 /// Adds the forces of `len` items (springs, contacts) to `force`: `add(range, out, found)`

@@ -128,6 +128,7 @@ impl<S: Scalar> World<S> {
             structure,
         };
         self.check_node(&row)?;
+        check_still(row.mobility, row.vel)?;
         let slot = self.nodes.len();
         let id = self
             .nodes
@@ -189,10 +190,10 @@ impl<S: Scalar> World<S> {
         Ok(())
     }
     /// Sets a node's velocity: also how a game scripts a kinematic node between steps.
-    /// Refuses a static node.
+    /// Refuses to set a static node in motion.
     pub fn set_velocity(&mut self, id: NodeId, vel: Vec3<S>) -> Result<(), Error> {
         let slot = self.node_slot(id)?;
-        if self.nodes.mobility[slot] == Mobility::Static {
+        if self.nodes.mobility[slot] == Mobility::Static && vel != Vec3::ZERO {
             return Err(Error::StaticNode(id));
         }
         self.nodes.vel[slot] = vel;
@@ -220,8 +221,9 @@ impl<S: Scalar> World<S> {
     }
 
     /// Makes `nodes` move as `mobility` says (a whole body: [`World::nodes_of`]). Making a
-    /// node static stops it (its velocity becomes zero); making it dynamic or anchored gives it
-    /// back its stored mass. On error nothing changes.
+    /// node static stops it (its velocity becomes zero); making it kinematic keeps its
+    /// velocity, which it then keeps until the game changes it; making it dynamic or anchored
+    /// gives it back its stored mass. On error nothing changes.
     pub fn set_mobility(&mut self, nodes: &[NodeId], mobility: Mobility) -> Result<(), Error> {
         let slots: Vec<usize> = nodes
             .iter()
@@ -318,12 +320,10 @@ impl<S: Scalar> World<S> {
     }
 
     /// The checks every node passes to enter the world, added or restored: its structure
-    /// exists, its mass and radius are valid (see [`check_node_attributes`]), and it is not
-    /// a static node in motion.
+    /// exists, and its mass and radius are valid (see [`check_node_attributes`]).
     pub(crate) fn check_node(&self, row: &NodeRow<S>) -> Result<(), Error> {
         self.structure_slot(row.structure)?;
-        check_node_attributes(row.mass, row.radius)?;
-        check_still(row.mobility, row.vel)
+        check_node_attributes(row.mass, row.radius)
     }
 
     /// The checks every spring passes to enter the world, added or restored: its ends exist,
@@ -360,7 +360,9 @@ impl<S: Scalar> World<S> {
     }
 }
 
-/// A static node has no velocity: it would stand still while claiming to move.
+/// A static node added with a velocity would stand still while claiming to move. (A restored
+/// one is taken as it is: the integrators do not move it, and a world's own snapshot must
+/// restore even if a game wrote a static node's velocity.)
 pub(crate) fn check_still<S: Scalar>(mobility: Mobility, vel: Vec3<S>) -> Result<(), Error> {
     check(
         mobility != Mobility::Static || vel == Vec3::ZERO,

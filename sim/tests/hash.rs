@@ -87,7 +87,8 @@ fn float_worlds_hash_their_exact_bits_too() {
         b.sim.state_hash(),
         "same order, same platform, same bits"
     );
-    let v = &mut b.sim.world_mut().nodes_mut().velocities_mut()[3];
+    // A node of the cube (the plate's 36 come first, and are static).
+    let v = &mut b.sim.world_mut().nodes_mut().velocities_mut()[40];
     v.x = f64::from_bits(v.x.to_bits() ^ 1);
     assert_ne!(a.sim.state_hash(), b.sim.state_hash());
 }

@@ -4,7 +4,7 @@
 use springlock_sim::scenarios::{cube_on_plate_collision, cube_rain};
 use springlock_sim::{
     Collisions, Error, Fixed, Lattice, LatticeNodes, Mobility, Node, NodeId, Pipeline, Scalar,
-    Simulation, SpringParams, Vec3, World,
+    Simulation, Snapshot, SnapshotError, SpringParams, Vec3, World,
 };
 
 /// The demo's time step.
@@ -119,9 +119,15 @@ fn a_120_kg_body_at_14_m_s_stops_on_static_ground_and_rests() {
     );
     let (_, lowest) = y_range(w, body.nodes());
     assert!(lowest > 0.25, "resting in the ground, at {lowest}");
+    // At rest the ground carries the crate's weight: the contacts push it down by 120 g.
+    let on_ground: f64 = floor
+        .nodes()
+        .iter()
+        .map(|&n| w.nodes().forces()[w.nodes().slot(n).unwrap()].y.to_f64())
+        .sum();
     assert!(
-        w.total_force().y.to_f64().abs() > 100.0,
-        "the ground holds the body up: its reaction is in the force sum"
+        (on_ground + 120.0 * 9.81).abs() < 0.05 * 120.0 * 9.81,
+        "the ground carries {on_ground} N"
     );
 }
 
@@ -234,13 +240,15 @@ fn static_plates_stay_bit_identical_under_falling_bodies() {
         .nodes_of(rain.sim.world().structures().ids()[0])
         .unwrap();
     let floor_at_start = kinematic_state(rain.sim.world(), &floor);
-    let mut contacts = 0;
+    let (mut contacts, mut landed) = (0, 0);
     for _ in 0..720 {
         drop.step();
         rain.step();
         contacts += rain.sim.world().events().contacts.len();
+        landed += drop.sim.world().events().contacts.len();
     }
     assert!(contacts > 1000, "the rain must land ({contacts} contacts)");
+    assert!(landed > 100, "the cube must land ({landed} contacts)");
     assert_eq!(kinematic_state(drop.sim.world(), &plate), at_start);
     assert_eq!(kinematic_state(rain.sim.world(), &floor), floor_at_start);
 }
@@ -295,6 +303,9 @@ fn a_static_node_cannot_be_set_in_motion() {
     let n = world.add_node(s, ground).unwrap();
     let v = Vec3::from_int(1, 0, 0);
     assert_eq!(world.set_velocity(n, v), Err(Error::StaticNode(n)));
+    // Keeping it still is no motion.
+    assert_eq!(world.set_velocity(n, Vec3::ZERO), Ok(()));
+    assert_eq!(world.add_velocity(&[n], Vec3::ZERO), Ok(()));
     assert_eq!(world.add_velocity(&[n], v), Err(Error::StaticNode(n)));
     assert_eq!(
         world.add_spin(&[n], Vec3::from_int(0, 1, 0), v),
@@ -319,4 +330,81 @@ fn a_static_node_cannot_be_set_in_motion() {
         [Mobility::Static],
         "nothing changed"
     );
+}
+
+#[test]
+fn static_and_kinematic_nodes_survive_the_encoding_and_step_on_alike() {
+    let (mut sim, _, _) = paddle_scene();
+    let ground = sim.world_mut().add_structure().unwrap();
+    let still = Node {
+        mobility: Mobility::Static,
+        ..Node::new(Vec3::from_int(3, 0, 0), Fixed::ONE)
+    };
+    sim.world_mut().add_node(ground, still).unwrap();
+    sim.run(20);
+    let bytes = sim.snapshot().to_bytes();
+    let mut copy = paddle_scene().0;
+    copy.restore(&Snapshot::from_bytes(&bytes).unwrap())
+        .unwrap();
+    assert_eq!(
+        copy.world().nodes().mobility(),
+        sim.world().nodes().mobility()
+    );
+    assert_eq!(
+        copy.world().nodes().inverse_masses(),
+        sim.world().nodes().inverse_masses()
+    );
+    for tick in 0..100 {
+        sim.step();
+        copy.step();
+        assert_eq!(
+            copy.state_hash(),
+            sim.state_hash(),
+            "tick {tick} after the restore"
+        );
+    }
+}
+
+#[test]
+fn a_mobility_byte_naming_nothing_is_refused_by_the_decoder() {
+    let world = |mobility| {
+        let mut w = World::new(Fixed::from_ratio(DT.0, DT.1)).unwrap();
+        let s = w.add_structure().unwrap();
+        let node = Node {
+            mobility,
+            ..Node::new(Vec3::ZERO, Fixed::ONE)
+        };
+        w.add_node(s, node).unwrap();
+        w.snapshot().to_bytes()
+    };
+    // The encodings of one node dynamic and kinematic differ in its mobility byte alone.
+    let (dynamic, kinematic) = (world(Mobility::Dynamic), world(Mobility::Kinematic));
+    let at: Vec<usize> = (0..dynamic.len())
+        .filter(|&i| dynamic[i] != kinematic[i])
+        .collect();
+    assert_eq!(at.len(), 1);
+    assert_eq!((dynamic[at[0]], kinematic[at[0]]), (0, 3));
+    for byte in [4, 255] {
+        let mut forged = dynamic.clone();
+        forged[at[0]] = byte;
+        let err = Snapshot::<Fixed>::from_bytes(&forged).unwrap_err();
+        assert!(
+            matches!(err, Error::Snapshot(SnapshotError::Undecodable { .. })),
+            "{err}"
+        );
+    }
+}
+
+#[test]
+fn a_static_node_restored_with_a_velocity_stays_put() {
+    // As a game could leave it by writing velocities directly, or a forged snapshot hold it.
+    let (mut sim, floor, _) = heavy_drop(Mobility::Static);
+    let n = floor.nodes()[5];
+    let slot = sim.world().nodes().slot(n).unwrap();
+    sim.world_mut().nodes_mut().velocities_mut()[slot] = Vec3::from_int(0, 5, 0);
+    let snapshot = sim.snapshot();
+    let at = sim.world().position(n).unwrap();
+    sim.restore(&snapshot).unwrap();
+    sim.run(60);
+    assert_eq!(sim.world().position(n).unwrap(), at);
 }

@@ -7,7 +7,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use springlock_sim::Tick;
 use springlock_sim::scenarios::{cube_on_plate, spinning_bar};
-use springlock_sim::{Error, Fixed, Mobility, NodeId, Pipeline, Scalar, Snapshot, SnapshotError};
+use springlock_sim::{Error, Fixed, NodeId, Pipeline, Scalar, Snapshot, SnapshotError};
 
 #[test]
 fn restored_at_a_random_tick_continues_identically_for_500_steps() {
@@ -208,28 +208,6 @@ fn an_invalid_item_is_refused_by_the_checks_adding_it_makes() {
             ),
             "{cause}"
         ),
-        other => panic!("{other:?}"),
-    }
-
-    // A falling node of the cube, claimed static.
-    let moving_static = edited_snapshot(|j| {
-        node = serde_json::from_value(j["nodes"][40][0].clone()).unwrap();
-        j["nodes"][40][1]["mobility"] = Mobility::Static.to_byte().into();
-    });
-    match refused(moving_static) {
-        SnapshotError::InvalidNode { id, cause } => {
-            assert_eq!(id, node);
-            assert!(
-                matches!(
-                    *cause,
-                    Error::InvalidParameter {
-                        name: "velocity of a static node",
-                        ..
-                    }
-                ),
-                "{cause}"
-            );
-        }
         other => panic!("{other:?}"),
     }
 

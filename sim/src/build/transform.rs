@@ -59,19 +59,17 @@ impl<S: Scalar> World<S> {
         nodes.iter().map(|&id| self.node_slot(id)).collect()
     }
 
-    /// The slots of `nodes`, if none is static.
-    fn movable_slots_of(&self, nodes: &[NodeId]) -> Result<Vec<usize>, Error> {
+    /// The slots of `nodes`, if none is static or the change `by` is zero.
+    fn movable_slots_of(&self, nodes: &[NodeId], by: Vec3<S>) -> Result<Vec<usize>, Error> {
         let slots = self.slots_of(nodes)?;
-        match slots
-            .iter()
-            .find(|&&s| self.nodes.mobility[s] == Mobility::Static)
-        {
+        let still = |&&s: &&usize| self.nodes.mobility[s] == Mobility::Static;
+        match slots.iter().find(still).filter(|_| by != Vec3::ZERO) {
             Some(&s) => Err(Error::StaticNode(self.nodes.id[s])),
             None => Ok(slots),
         }
     }
 
-    /// Moves `nodes` by `offset`.
+    /// Moves `nodes` by `offset` (static ones too: this is placing, not motion).
     pub fn translate(&mut self, nodes: &[NodeId], offset: Vec3<S>) -> Result<(), Error> {
         for slot in self.slots_of(nodes)? {
             self.nodes.pos[slot] += offset;
@@ -97,9 +95,9 @@ impl<S: Scalar> World<S> {
         Ok(())
     }
 
-    /// Adds `dv` to the velocity of `nodes`; refuses static nodes, which cannot move.
+    /// Adds `dv` to the velocity of `nodes`; refuses to set static nodes in motion.
     pub fn add_velocity(&mut self, nodes: &[NodeId], dv: Vec3<S>) -> Result<(), Error> {
-        for slot in self.movable_slots_of(nodes)? {
+        for slot in self.movable_slots_of(nodes, dv)? {
             self.nodes.vel[slot] += dv;
         }
         Ok(())
@@ -107,14 +105,14 @@ impl<S: Scalar> World<S> {
 
     /// Sets `nodes` spinning with angular velocity `omega` (radians per unit time, along the
     /// axis) about `pivot`, on top of their current velocity: `v += omega × (x - pivot)`.
-    /// Refuses static nodes.
+    /// Refuses to set static nodes spinning.
     pub fn add_spin(
         &mut self,
         nodes: &[NodeId],
         pivot: Vec3<S>,
         omega: Vec3<S>,
     ) -> Result<(), Error> {
-        for slot in self.movable_slots_of(nodes)? {
+        for slot in self.movable_slots_of(nodes, omega)? {
             self.nodes.vel[slot] += omega.cross(self.nodes.pos[slot] - pivot);
         }
         Ok(())

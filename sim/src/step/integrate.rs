@@ -1,7 +1,7 @@
 //! Integrators: the thesis's explicit Euler, and symplectic Euler, the stable default.
 
 use super::{Effect, Stage};
-use crate::{Scalar, Vec3, World, parallel};
+use crate::{Mobility, Scalar, Vec3, World, parallel};
 use rayon::prelude::*;
 
 /// The thesis's explicit Euler (`EffectEulerMove`): the position moves with the *old* velocity.
@@ -54,7 +54,7 @@ fn euler<S: Scalar>(world: &mut World<S>, order: Order) {
     let k = world.nodes.kinematics_mut();
     let len = k.pos.len();
     if parallel::parts(len) == 1 {
-        return euler_part(k.pos, k.vel, k.force, k.inv_mass, dt, order);
+        return euler_part(k.pos, k.vel, (k.force, k.inv_mass, k.mobility), dt, order);
     }
     let chunk = parallel::part_len(len);
     k.pos
@@ -62,20 +62,26 @@ fn euler<S: Scalar>(world: &mut World<S>, order: Order) {
         .zip(k.vel.par_chunks_mut(chunk))
         .zip(k.force.par_chunks(chunk))
         .zip(k.inv_mass.par_chunks(chunk))
-        .for_each(|(((x, v), f), w)| euler_part(x, v, f, w, dt, order));
+        .zip(k.mobility.par_chunks(chunk))
+        .for_each(|((((x, v), f), w), m)| euler_part(x, v, (f, w, m), dt, order));
 }
 
-/// One part of the nodes: each node on its own, so any split gives the same bits.
+/// One part of the nodes: each node on its own, so any split gives the same bits. Static
+/// nodes stay put; kinematic ones have an inverse mass of zero, so forces leave their
+/// velocity as it is.
 fn euler_part<S: Scalar>(
     pos: &mut [Vec3<S>],
     vel: &mut [Vec3<S>],
-    force: &[Vec3<S>],
-    inv_mass: &[S],
+    (force, inv_mass, mobility): (&[Vec3<S>], &[S], &[Mobility]),
     dt: S,
     order: Order,
 ) {
-    let nodes = pos.iter_mut().zip(vel.iter_mut()).zip(force).zip(inv_mass);
-    for (((x, v), &f), &w) in nodes {
+    let nodes = pos.iter_mut().zip(vel.iter_mut());
+    let inputs = force.iter().zip(inv_mass).zip(mobility);
+    for ((x, v), ((&f, &w), &m)) in nodes.zip(inputs) {
+        if m == Mobility::Static {
+            continue;
+        }
         let dv = f * w * dt;
         if order == Order::PositionFirst {
             *x += *v * dt;
