@@ -11,7 +11,7 @@
 
 use springlock_sim::{
     Bracing, Fixed, Lattice, Pipeline, Scalar, Simulation, SpringForces, SpringParams,
-    SymplecticEuler, Vec3, World,
+    SymplecticEuler, Vec3, World, exact,
 };
 mod common;
 
@@ -50,9 +50,13 @@ fn lattice_sim<S: Scalar>(n: u32, threads: usize) -> Simulation<S> {
 
 /// A plain deterministic kernel, written as one would at first: Q32.32 from the `fixed` crate,
 /// one loop over springs, the exact integer square root of the squared length (an `f64`
-/// first guess, corrected), `fixed`'s own division for `1 / len`, one stiffness and damping
-/// for all springs, symplectic Euler. The reference for the engine's fixed path.
+/// first guess of the whole `u128`, corrected), `fixed`'s own division for `1 / len`, one
+/// stiffness and damping for all springs, symplectic Euler. With `tuned`, the same loop calls
+/// the engine's own root and reciprocal (`springlock_sim::exact`) instead, so the two ratios
+/// tell the primitives' share from the loop's. It computes what the engine computes: `main`
+/// checks that it gives the same bits.
 struct Plain {
+    tuned: bool,
     pos: Vec<[I32F32; 3]>,
     vel: Vec<[I32F32; 3]>,
     force: Vec<[I32F32; 3]>,
@@ -65,12 +69,13 @@ struct Plain {
 
 impl Plain {
     /// The same lattice, springs and wobble as `sim` (all nodes of mass 1).
-    fn of(sim: &Simulation<Fixed>) -> Self {
+    fn of(sim: &Simulation<Fixed>, tuned: bool) -> Self {
         let w = sim.world();
         let bits = |v: Vec3<Fixed>| [v.x, v.y, v.z].map(Fixed::to_fixed);
         let (n, s) = (w.nodes(), w.springs());
         let p = s.params()[0];
         Self {
+            tuned,
             pos: n.positions().iter().map(|&v| bits(v)).collect(),
             vel: n.velocities().iter().map(|&v| bits(v)).collect(),
             force: vec![[I32F32::ZERO; 3]; n.len()],
@@ -89,15 +94,21 @@ impl Plain {
             let (a, b) = (a as usize, b as usize);
             let d = sub(self.pos[b], self.pos[a]);
             let square: u128 = d.iter().map(|c| (c.to_bits() as i128).pow(2) as u128).sum();
-            let mut root = (square as f64).sqrt() as u128;
-            while root * root > square {
-                root -= 1;
-            }
-            while (root + 1) * (root + 1) <= square {
-                root += 1;
-            }
-            let len = I32F32::from_bits(root as i64);
-            let inv = I32F32::ONE.wrapping_div(len);
+            let (len, inv) = if self.tuned {
+                let len = exact::isqrt_u128(square) as i64;
+                (len, exact::recip_bits(len as u64) as i64)
+            } else {
+                let mut root = (square as f64).sqrt() as u128;
+                while root * root > square {
+                    root -= 1;
+                }
+                while (root + 1) * (root + 1) <= square {
+                    root += 1;
+                }
+                let len = I32F32::from_bits(root as i64);
+                (root as i64, I32F32::ONE.wrapping_div(len).to_bits())
+            };
+            let (len, inv) = (I32F32::from_bits(len), I32F32::from_bits(inv));
             let dir = d.map(|c| c.wrapping_mul(inv));
             let rel = sub(self.vel[b], self.vel[a]);
             let speed = (0..3).fold(I32F32::ZERO, |s, i| {
@@ -123,8 +134,8 @@ impl Plain {
 }
 
 /// The plain kernel's time per step on the lattice of side `n`.
-fn measure_plain(n: u32, quick: bool) -> (usize, Duration) {
-    let mut plain = Plain::of(&lattice_sim::<Fixed>(n, 1));
+fn measure_plain(n: u32, tuned: bool, quick: bool) -> (usize, Duration) {
+    let mut plain = Plain::of(&lattice_sim::<Fixed>(n, 1), tuned);
     let springs = plain.ends.len();
     let reps = (4_000_000 / springs as u32).clamp(1, 1000);
     plain.step();
@@ -154,8 +165,31 @@ fn measure<S: Scalar>(n: u32, threads: usize, quick: bool) -> Figures {
     }
 }
 
+/// The plain kernel and the engine, five steps from the same lattice: the same bits.
+fn check_plain_is_the_engine() {
+    let mut sim = lattice_sim::<Fixed>(6, 1);
+    let mut plain = [false, true].map(|tuned| Plain::of(&sim, tuned));
+    sim.run(5);
+    let engine: Vec<_> = sim
+        .world()
+        .nodes()
+        .positions()
+        .iter()
+        .map(|v| [v.x, v.y, v.z].map(Fixed::to_fixed))
+        .collect();
+    for p in &mut plain {
+        (0..5).for_each(|_| p.step());
+        assert!(
+            p.pos == engine,
+            "the plain kernel (tuned: {}) is not the engine",
+            p.tuned
+        );
+    }
+}
+
 fn main() {
     let quick = common::quick();
+    check_plain_is_the_engine();
     println!(
         "scalar  threads lattice   springs   step (ms)   M spring updates/s   hash (ms)   hash/step   traced/step"
     );
@@ -180,14 +214,21 @@ fn main() {
                 f.traced.as_secs_f64() / f.step.as_secs_f64(),
             );
         }
-        let (springs, step) = measure_plain(n, quick);
-        let plain = springs as f64 / step.as_secs_f64() / 1e6;
+        let mut plain = [0.0; 2];
+        for (rate, (name, tuned)) in plain.iter_mut().zip([("plain", false), ("plain+", true)]) {
+            let (springs, step) = measure_plain(n, tuned, quick);
+            *rate = springs as f64 / step.as_secs_f64() / 1e6;
+            println!(
+                "{name:<7} {:>7} {n:>2}^3 {springs:>12} {:>11.3} {rate:>20.1}",
+                1,
+                step.as_secs_f64() * 1e3,
+            );
+        }
         println!(
-            "plain   {:>7} {n:>2}^3 {springs:>12} {:>11.3} {plain:>20.1}",
-            1,
-            step.as_secs_f64() * 1e3,
+            "fixed/plain throughput at {n}^3: {:.2} (plain+, the engine's root and reciprocal: {:.2})",
+            rates[0] / plain[0],
+            rates[0] / plain[1]
         );
-        println!("fixed/plain throughput at {n}^3: {:.2}", rates[0] / plain);
         println!("fixed/f64 throughput at {n}^3: {:.2}", rates[0] / rates[1]);
         println!(
             "2 threads / 1 at {n}^3: fixed {:.2}, f64 {:.2}",
