@@ -14,6 +14,24 @@ fn fx(v: f64) -> Fixed {
     Fixed::from_f64(v)
 }
 
+/// A box of nodes `dims`, ½ apart, radius ¼ (neighbours just touch), of `mass` kg each,
+/// springs of stiffness `k` and damping `k / 100`.
+fn block(dims: [u32; 3], mass: i32, k: i32) -> Lattice<Fixed> {
+    let springs = SpringParams::new(Fixed::from_int(k), Fixed::from_int(k / 100));
+    Lattice::new(dims, fx(0.5), Fixed::from_int(mass), springs).radius(fx(0.25))
+}
+
+/// The standard pipeline under gravity `g` with contacts of stiffness `k` and damping
+/// `k / 100`.
+fn with_contacts(g: f64, k: i32) -> Pipeline<Fixed> {
+    let mut pipeline = Pipeline::standard(Vec3::new(Fixed::ZERO, fx(g), Fixed::ZERO));
+    let contacts = Collisions::new(Fixed::from_int(k), Fixed::from_int(k / 100));
+    pipeline
+        .insert_before("external-forces", Box::new(contacts))
+        .unwrap();
+    pipeline
+}
+
 /// Highest and lowest `y` of `nodes`.
 fn y_range(w: &World<Fixed>, nodes: &[NodeId]) -> (f64, f64) {
     nodes
@@ -50,45 +68,18 @@ fn kinematic_state(w: &World<Fixed>, nodes: &[NodeId]) -> Vec<(Vec3<Fixed>, Vec3
 /// of `ground` mobility and 50 kg nodes, under gravity, at the demo's time step.
 fn heavy_drop(ground: Mobility) -> (Simulation<Fixed>, LatticeNodes, LatticeNodes) {
     let mut world = World::new(Fixed::from_ratio(DT.0, DT.1)).unwrap();
-    let (half, quarter) = (fx(0.5), fx(0.25));
     let floor = world
-        .add_lattice(
-            &Lattice::new(
-                [12, 1, 12],
-                half,
-                Fixed::from_int(50),
-                SpringParams::new(Fixed::from_int(10_000), Fixed::from_int(100)),
-            )
-            .radius(quarter)
-            .mobility(ground),
-        )
+        .add_lattice(&block([12, 1, 12], 50, 10_000).mobility(ground))
         .unwrap();
+    let crate_at = Vec3::new(fx(1.75), fx(0.75), fx(1.75));
     let body = world
-        .add_lattice(
-            &Lattice::new(
-                [2, 2, 2],
-                half,
-                Fixed::from_int(15),
-                SpringParams::new(Fixed::from_int(10_000), Fixed::from_int(100)),
-            )
-            .at(Vec3::new(fx(1.75), fx(0.75), fx(1.75)))
-            .radius(quarter),
-        )
+        .add_lattice(&block([2, 2, 2], 15, 10_000).at(crate_at))
         .unwrap();
     world
         .add_velocity(body.nodes(), Vec3::new(Fixed::ZERO, fx(-14.0), Fixed::ZERO))
         .unwrap();
-    let mut pipeline = Pipeline::standard(Vec3::new(Fixed::ZERO, fx(-9.81), Fixed::ZERO));
-    pipeline
-        .insert_before(
-            "external-forces",
-            Box::new(Collisions::new(
-                Fixed::from_int(30_000),
-                Fixed::from_int(300),
-            )),
-        )
-        .unwrap();
-    (Simulation::new(world, pipeline).unwrap(), floor, body)
+    let sim = Simulation::new(world, with_contacts(-9.81, 30_000)).unwrap();
+    (sim, floor, body)
 }
 
 #[test]
@@ -150,44 +141,20 @@ fn the_same_body_keeps_falling_through_an_anchored_plate_of_50_kg_nodes() {
 /// just ahead of it, in zero gravity.
 fn paddle_scene() -> (Simulation<Fixed>, LatticeNodes, LatticeNodes) {
     let mut world = World::new(Fixed::from_ratio(DT.0, DT.1)).unwrap();
-    let (half, quarter) = (fx(0.5), fx(0.25));
     let paddle = world
-        .add_lattice(
-            &Lattice::new(
-                [1, 4, 4],
-                half,
-                Fixed::from_int(5),
-                SpringParams::new(Fixed::from_int(1000), Fixed::from_int(5)),
-            )
-            .radius(quarter)
-            .mobility(Mobility::Kinematic),
-        )
+        .add_lattice(&block([1, 4, 4], 5, 1000).mobility(Mobility::Kinematic))
         .unwrap();
     for &n in paddle.nodes() {
         world
             .set_velocity(n, Vec3::new(Fixed::from_int(2), Fixed::ZERO, Fixed::ZERO))
             .unwrap();
     }
+    let soft_at = Vec3::new(fx(0.75), fx(0.25), fx(0.25));
     let soft = world
-        .add_lattice(
-            &Lattice::new(
-                [3, 3, 3],
-                half,
-                Fixed::ONE,
-                SpringParams::new(Fixed::from_int(500), Fixed::from_int(5)),
-            )
-            .at(Vec3::new(fx(0.75), fx(0.25), fx(0.25)))
-            .radius(quarter),
-        )
+        .add_lattice(&block([3, 3, 3], 1, 500).at(soft_at))
         .unwrap();
-    let mut pipeline = Pipeline::standard(Vec3::ZERO);
-    pipeline
-        .insert_before(
-            "external-forces",
-            Box::new(Collisions::new(Fixed::from_int(4000), Fixed::from_int(40))),
-        )
-        .unwrap();
-    (Simulation::new(world, pipeline).unwrap(), paddle, soft)
+    let sim = Simulation::new(world, with_contacts(0.0, 4000)).unwrap();
+    (sim, paddle, soft)
 }
 
 #[test]
