@@ -192,11 +192,9 @@ impl<S: Scalar> World<S> {
     /// Sets a node's velocity: also how a game scripts a kinematic node between steps.
     /// Refuses to set a static node in motion.
     pub fn set_velocity(&mut self, id: NodeId, vel: Vec3<S>) -> Result<(), Error> {
-        let slot = self.node_slot(id)?;
-        if self.nodes.mobility[slot] == Mobility::Static && vel != Vec3::ZERO {
-            return Err(Error::StaticNode(id));
+        for slot in self.movable_slots_of(&[id], vel)? {
+            self.nodes.vel[slot] = vel;
         }
-        self.nodes.vel[slot] = vel;
         Ok(())
     }
     /// The structure a node belongs to.

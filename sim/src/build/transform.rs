@@ -59,8 +59,12 @@ impl<S: Scalar> World<S> {
         nodes.iter().map(|&id| self.node_slot(id)).collect()
     }
 
-    /// The slots of `nodes`, if none is static or the change `by` is zero.
-    fn movable_slots_of(&self, nodes: &[NodeId], by: Vec3<S>) -> Result<Vec<usize>, Error> {
+    /// The slots of `nodes`, if none is static or the motion `by` is zero.
+    pub(crate) fn movable_slots_of(
+        &self,
+        nodes: &[NodeId],
+        by: Vec3<S>,
+    ) -> Result<Vec<usize>, Error> {
         let slots = self.slots_of(nodes)?;
         let still = |&&s: &&usize| self.nodes.mobility[s] == Mobility::Static;
         match slots.iter().find(still).filter(|_| by != Vec3::ZERO) {
