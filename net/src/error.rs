@@ -23,4 +23,9 @@ pub enum Error {
     /// The transport failed.
     #[error("i/o: {0}")]
     Io(#[from] std::io::Error),
+    /// TLS refused the connection: the relay's certificate (expired, for another name, not
+    /// the pinned one, from an unknown authority), or the relay refused this client's TLS.
+    /// rustls's reason, for people.
+    #[error("tls: {0}")]
+    Tls(String),
 }

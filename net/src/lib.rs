@@ -8,11 +8,13 @@
 //! and checked by the relay, both with this crate.
 //!
 //! Features: `tokio-codec` makes [`Codec`] a tokio-util `Decoder`/`Encoder` (the relay uses
-//! it); a game needs none.
+//! it); `tls` adds TLS to the TCP transport (`TcpTransport::connect_tls`, `TlsClient`: a
+//! relay's certificate checked against roots, or pinned by its [`Fingerprint`]).
 
 mod codec;
 mod dump;
 mod error;
+mod fingerprint;
 mod force;
 mod history;
 mod ids;
@@ -26,6 +28,7 @@ mod transport;
 pub use codec::{Codec, DEFAULT_MAX_MESSAGE, Traffic, encoded_len, whole_messages};
 pub use dump::{Comparison, DesyncReport, Dump, DumpError, diff_dumps};
 pub use error::Error;
+pub use fingerprint::{BadFingerprint, Fingerprint};
 pub use force::Force;
 pub use history::KEYFRAME_EVERY;
 pub use ids::{NodeId, PlayerId, Tick};
@@ -39,6 +42,8 @@ pub use session::{Disconnect, Event, JoinRequest, Session};
 pub use token::{BadTokenText, Role, Token, TokenError};
 #[cfg(not(target_family = "wasm"))]
 pub use transport::TcpTransport;
+#[cfg(all(feature = "tls", not(target_family = "wasm")))]
+pub use transport::{TlsClient, TlsSetupError, tls_provider};
 #[cfg(all(target_family = "wasm", target_os = "unknown"))]
 pub use transport::WebSocketTransport;
 pub use transport::{MaybeSend, MemoryRelay, MemoryTransport, Transport};

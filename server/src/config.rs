@@ -70,6 +70,8 @@ pub struct ServerConfig {
     /// The WebSocket endpoint's socket (players and spectators in browsers), already bound;
     /// none if unset.
     pub websocket: Option<Arc<std::net::TcpListener>>,
+    /// TLS on the TCP listener (not on the WebSocket endpoint); plain TCP if unset.
+    pub tls: Option<crate::Tls>,
     /// Run as an Agones game server, talking to the SDK sidecar on this localhost port
     /// (needs the `agones` feature); off if unset.
     pub agones: Option<u16>,
@@ -103,6 +105,7 @@ impl ServerConfig {
             drain_timeout: Duration::ZERO,
             admin: None,
             websocket: None,
+            tls: None,
             agones: None,
         }
     }

@@ -29,6 +29,7 @@ mod settings;
 mod shards;
 mod spectators;
 mod stats;
+mod tls;
 mod websocket;
 
 pub use config::{Redacted, ServerConfig};
@@ -42,3 +43,4 @@ pub use replay::{
 pub use server::{run, run_signalled};
 pub use settings::{LogFormat, Overrides, Settings, SettingsError};
 pub use stats::{Reason, Stats};
+pub use tls::{Movable, Tls, TlsConfigError};

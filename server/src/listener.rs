@@ -13,7 +13,7 @@ use tokio::sync::mpsc;
 /// A connection's byte stream.
 pub trait Socket: AsyncRead + AsyncWrite + Send + Unpin + Sized + 'static {
     /// The socket between runtimes.
-    type Moving: Send + 'static;
+    type Moving: Send + Unpin + 'static;
     /// Takes the socket off this runtime.
     fn detach(self) -> std::io::Result<Self::Moving>;
     /// Puts it on the current runtime.

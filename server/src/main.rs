@@ -95,6 +95,12 @@ fn main() -> anyhow::Result<()> {
     let settings = serve.settings()?;
     let mut config = settings.to_config()?;
     logging(settings.log_format);
+    if let Some(tls) = config.tls.as_ref().filter(|t| t.is_self_signed()) {
+        tracing::info!(
+            fingerprint = %tls.fingerprint(),
+            "TLS with a certificate made for this run: clients pin its fingerprint"
+        );
+    }
     if let Some(addr) = &settings.admin_bind {
         let admin = std::net::TcpListener::bind(addr)
             .with_context(|| format!("binding the admin endpoint to {addr}"))?;

@@ -67,7 +67,8 @@ pub async fn run_signalled<L: Listener>(
     };
     tokio::pin!(signals);
     let (mut signals_open, mut drain_until) = (true, None);
-    info!(addr = ?listener.local_addr(), "serving");
+    let tls = registry.config.tls.as_ref().map(|t| t.fingerprint().to_string());
+    info!(addr = ?listener.local_addr(), tls_fingerprint = tls, "serving");
     loop {
         let (stream, peer) = tokio::select! {
             accepted = listener.accept() => match accepted {
@@ -98,7 +99,10 @@ pub async fn run_signalled<L: Listener>(
             }
             _ = drained(&registry, drain_until), if drain_until.is_some() => break,
         };
-        admit.connection(stream, peer);
+        match registry.config.tls.clone() {
+            Some(tls) => admit.encrypted(tls, stream, peer),
+            None => admit.connection(stream, peer),
+        }
     }
     info!(running = registry.running(), "shutting down");
     // Upgrades still waiting to hand over their connection give up, not wait for us.
@@ -125,12 +129,44 @@ struct Admit {
 
 impl Admit {
     fn connection<S: Socket>(&mut self, stream: S, peer: Option<SocketAddr>) {
-        let (registry, tracker) = (&self.registry, &self.registry.tracker);
+        let Some((conn, slot, span)) = self.slot(peer) else {
+            self.registry.tracker.spawn(refuse(stream, Refusal::Unavailable));
+            return;
+        };
+        let serve = connection::serve(stream, conn, self.registry.clone(), slot);
+        self.registry.tracker.spawn(serve.instrument(span));
+    }
+
+    /// A connection that must complete a TLS handshake first, within the handshake timeout
+    /// (and then its hello, within another). One that fails is closed without a word: it
+    /// cannot be told anything it could trust.
+    fn encrypted<S: Socket>(&mut self, tls: crate::Tls, stream: S, peer: Option<SocketAddr>) {
+        // Over the connection limit, the refusal cannot be read through TLS either.
+        let Some((conn, slot, span)) = self.slot(peer) else {
+            return;
+        };
+        let registry = self.registry.clone();
+        let serve = async move {
+            let timeout = registry.config.handshake_timeout;
+            let (why, cause) = match tokio::time::timeout(timeout, tls.accept(stream)).await {
+                Ok(Ok(stream)) => return connection::serve(stream, conn, registry, slot).await,
+                Ok(Err(e)) => ("tls_handshake", e.to_string()),
+                Err(_) => ("tls_timeout", "no handshake in time".into()),
+            };
+            tracing::debug!(%cause, "TLS handshake failed");
+            registry.stats.refuse(why);
+        };
+        self.registry.tracker.spawn(serve.instrument(span));
+    }
+
+    /// The next connection's number, its place under the limit and its span; `None` (and
+    /// counted as refused) over the limit.
+    fn slot(&mut self, peer: Option<SocketAddr>) -> Option<(ConnectionId, Slot, tracing::Span)> {
+        let registry = &self.registry;
         self.next_conn += 1;
         let Ok(permit) = self.permits.clone().try_acquire_owned() else {
             registry.stats.refusal(&Refusal::Unavailable);
-            tracker.spawn(refuse(stream, Refusal::Unavailable));
-            return;
+            return None;
         };
         let slot = Slot::new(permit, registry.stats.clone());
         let conn = ConnectionId(self.next_conn);
@@ -143,7 +179,7 @@ impl Admit {
             player = tracing::field::Empty,
         );
         span.in_scope(|| tracing::debug!(?peer, "connected"));
-        tracker.spawn(connection::serve(stream, conn, registry.clone(), slot).instrument(span));
+        Some((conn, slot, span))
     }
 }
 

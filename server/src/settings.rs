@@ -7,7 +7,7 @@
 //! `SPRINGLOCK_SECRET`, or `secret_file` naming a file that holds it. It never appears in
 //! [`Settings::to_toml`] or in logs.
 
-use crate::{DelayPolicy, MatchConfig, Redacted, ServerConfig};
+use crate::{DelayPolicy, MatchConfig, Redacted, ServerConfig, Tls, TlsConfigError};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -61,6 +61,16 @@ pub struct Settings {
     /// A file holding the secret (its content, without a final newline).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub secret_file: Option<PathBuf>,
+    /// TLS on the TCP listener: with `cert` and `key` the relay's certificate from them,
+    /// without, a self-signed one made at start (its fingerprint logged, for clients to
+    /// pin). The WebSocket endpoint stays plain.
+    pub tls: bool,
+    /// The relay's certificate chain, PEM (with `tls`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cert: Option<PathBuf>,
+    /// The certificate's private key, PEM (with `tls`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub key: Option<PathBuf>,
     /// Ticks per second (1 to 1000).
     pub tick_rate: u16,
     /// `"auto"` (chosen from the players' round trips, within the two bounds below, and
@@ -156,6 +166,9 @@ impl Default for Settings {
             ws_bind: None,
             secret: None,
             secret_file: None,
+            tls: false,
+            cert: None,
+            key: None,
             tick_rate: m.tick_rate,
             input_delay: "auto".into(),
             min_input_delay: min,
@@ -320,7 +333,32 @@ impl Settings {
         config.threads = usize::from(self.threads);
         config.ended_kept = self.ended_kept;
         config.drain_timeout = self.drain_timeout;
+        config.tls = self.tls()?;
         Ok(config)
+    }
+
+    /// The relay's TLS, if asked for: its certificate from files, or a self-signed one.
+    fn tls(&self) -> Result<Option<Tls>, SettingsError> {
+        let tls = match (self.tls, &self.cert, &self.key) {
+            (false, None, None) => return Ok(None),
+            (false, _, _) => return invalid("cert", "a certificate is used only with tls"),
+            (true, Some(cert), Some(key)) => Tls::from_files(cert, key),
+            (true, None, None) => {
+                let host = self.bind.rsplit_once(':').map_or("", |(host, _)| host);
+                let host = host.trim_start_matches('[').trim_end_matches(']');
+                let mut names = vec!["localhost".to_owned()];
+                if !host.is_empty() && host != "localhost" {
+                    names.push(host.to_owned());
+                }
+                Tls::self_signed(names)
+            }
+            (true, Some(_), None) => return invalid("key", "cert is given without key"),
+            (true, None, Some(_)) => return invalid("cert", "key is given without cert"),
+        };
+        tls.map(Some).map_err(|e| SettingsError::Invalid {
+            name: if matches!(e, TlsConfigError::Key(_)) { "key" } else { "cert" },
+            problem: e.to_string(),
+        })
     }
 }
 
@@ -374,6 +412,18 @@ pub struct Overrides {
     #[arg(long, env = "SPRINGLOCK_SECRET_FILE")]
     #[serde(skip_serializing_if = "Option::is_none")]
     secret_file: Option<PathBuf>,
+    /// TLS on the TCP listener (a self-signed certificate unless --cert and --key).
+    #[arg(long, env = "SPRINGLOCK_TLS", num_args = 0..=1, default_missing_value = "true")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    tls: Option<bool>,
+    /// The relay's certificate chain, PEM.
+    #[arg(long, env = "SPRINGLOCK_CERT")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    cert: Option<PathBuf>,
+    /// The certificate's private key, PEM.
+    #[arg(long, env = "SPRINGLOCK_KEY")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    key: Option<PathBuf>,
     /// Ticks per second.
     #[arg(long, env = "SPRINGLOCK_TICK_RATE")]
     #[serde(skip_serializing_if = "Option::is_none")]

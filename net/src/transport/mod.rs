@@ -4,12 +4,16 @@
 mod memory;
 #[cfg(not(target_family = "wasm"))]
 mod tcp;
+#[cfg(all(feature = "tls", not(target_family = "wasm")))]
+mod tls;
 #[cfg(all(target_family = "wasm", target_os = "unknown"))]
 mod websocket;
 
 pub use memory::{MemoryRelay, MemoryTransport};
 #[cfg(not(target_family = "wasm"))]
 pub use tcp::TcpTransport;
+#[cfg(all(feature = "tls", not(target_family = "wasm")))]
+pub use tls::{TlsClient, TlsSetupError, provider as tls_provider};
 #[cfg(all(target_family = "wasm", target_os = "unknown"))]
 pub use websocket::WebSocketTransport;
 

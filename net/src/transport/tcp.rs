@@ -1,4 +1,5 @@
-//! TCP on a non-blocking std socket: no async runtime in the game.
+//! TCP on a non-blocking std socket, with TLS over it if asked (feature `tls`): no async
+//! runtime in the game.
 
 use super::Transport;
 use crate::{ClientCodec, ClientMsg, Error, ServerMsg, Traffic};
@@ -14,7 +15,7 @@ const MAX_UNSENT: usize = springlock_sim::MAX_SNAPSHOT_BYTES + (4 << 20);
 /// TCP on a non-blocking std socket: no runtime needed, and nothing blocks, connecting
 /// included. What is sent before the connection is up waits in the transport.
 pub struct TcpTransport {
-    stream: TcpStream,
+    pipe: Pipe,
     connected: bool,
     codec: ClientCodec,
     read: BytesMut,
@@ -38,7 +39,11 @@ impl TcpTransport {
             Err(e) => return Err(e.into()),
         }
         Ok(Self {
-            stream: socket.into(),
+            pipe: Pipe {
+                stream: socket.into(),
+                #[cfg(feature = "tls")]
+                tls: None,
+            },
             connected: false,
             codec: ClientCodec::default(),
             read: BytesMut::new(),
@@ -47,13 +52,22 @@ impl TcpTransport {
         })
     }
 
+    /// As [`TcpTransport::connect`], with TLS over the connection, trusting the relay as
+    /// `tls` says. A certificate refused is [`Error::Tls`], from `send` or `try_recv`.
+    #[cfg(feature = "tls")]
+    pub fn connect_tls(addr: SocketAddr, tls: &super::TlsClient) -> Result<Self, Error> {
+        let mut transport = Self::connect(addr)?;
+        transport.pipe.tls = Some(Box::new(tls.connection(addr.ip())?));
+        Ok(transport)
+    }
+
     /// Whether the connection is up; an error if connecting failed.
     fn check_connected(&mut self) -> Result<bool, Error> {
         if !self.connected {
-            if let Some(e) = self.stream.take_error()? {
+            if let Some(e) = self.pipe.stream.take_error()? {
                 return Err(e.into());
             }
-            match self.stream.peer_addr() {
+            match self.pipe.stream.peer_addr() {
                 Ok(_) => self.connected = true,
                 Err(e) if e.kind() == ErrorKind::NotConnected => {}
                 Err(e) => return Err(e.into()),
@@ -72,7 +86,7 @@ impl TcpTransport {
             return Ok(());
         }
         while !self.unsent.is_empty() {
-            match self.stream.write(&self.unsent) {
+            match self.pipe.write(&self.unsent) {
                 Ok(0) => return Err(self.fail_writing(ErrorKind::WriteZero.into())),
                 Ok(n) => drop(self.unsent.split_to(n)),
                 Err(e) if e.kind() == ErrorKind::WouldBlock => break,
@@ -80,13 +94,16 @@ impl TcpTransport {
                 Err(e) => return Err(self.fail_writing(e)),
             }
         }
-        Ok(())
+        match self.pipe.send_pending() {
+            Ok(()) => Ok(()),
+            Err(e) => Err(self.fail_writing(e)),
+        }
     }
 
     fn fail_writing(&mut self, e: std::io::Error) -> Error {
         self.unsent.clear();
         self.write_failed = Some((e.kind(), e.to_string()));
-        e.into()
+        self.pipe.error(e)
     }
 
     fn write_error(&self) -> Option<Error> {
@@ -120,7 +137,7 @@ impl Transport for TcpTransport {
         }
         let mut chunk = [0u8; 16 * 1024];
         loop {
-            match self.stream.read(&mut chunk) {
+            match self.pipe.read(&mut chunk) {
                 Ok(0) => return Err(Error::Io(ErrorKind::UnexpectedEof.into())),
                 Ok(n) => {
                     self.read.extend_from_slice(&chunk[..n]);
@@ -130,13 +147,58 @@ impl Transport for TcpTransport {
                 }
                 Err(e) if e.kind() == ErrorKind::WouldBlock => return flushed.map(|()| None),
                 Err(e) if e.kind() == ErrorKind::Interrupted => {}
-                Err(e) => return Err(e.into()),
+                Err(e) => return Err(self.pipe.error(e)),
             }
         }
     }
 
     fn traffic(&self) -> Traffic {
         self.codec.traffic()
+    }
+}
+
+/// The socket, and the TLS connection over it if there is one.
+struct Pipe {
+    stream: TcpStream,
+    #[cfg(feature = "tls")]
+    tls: Option<Box<rustls::ClientConnection>>,
+}
+
+impl Pipe {
+    /// Writes some of `buf`, as a socket's `write`.
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        #[cfg(feature = "tls")]
+        if let Some(tls) = &mut self.tls {
+            return super::tls::write(tls, &mut self.stream, buf);
+        }
+        self.stream.write(buf)
+    }
+
+    /// Reads into `buf`, as a socket's `read`.
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        #[cfg(feature = "tls")]
+        if let Some(tls) = &mut self.tls {
+            return super::tls::read(tls, &mut self.stream, buf);
+        }
+        self.stream.read(buf)
+    }
+
+    /// Sends what TLS has ready to send even when no message is (its handshake).
+    fn send_pending(&mut self) -> std::io::Result<()> {
+        #[cfg(feature = "tls")]
+        if let Some(tls) = &mut self.tls {
+            return super::tls::send_records(tls, &mut self.stream);
+        }
+        Ok(())
+    }
+
+    /// The transport's error for a failed read or write.
+    fn error(&self, e: std::io::Error) -> Error {
+        #[cfg(feature = "tls")]
+        if self.tls.is_some() {
+            return super::tls::error(e);
+        }
+        Error::Io(e)
     }
 }
 

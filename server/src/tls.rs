@@ -1,0 +1,210 @@
+//! TLS on the TCP listener (`--tls`): the relay's certificate from PEM files, or one made at
+//! start for local use, self-signed, whose fingerprint clients pin.
+//!
+//! The handshake runs on the listener's runtime, before the hello; the encrypted stream then
+//! moves to its match's shard like a plain socket, its TLS state with it.
+
+use crate::listener::Socket;
+use rustls::pki_types::pem::PemObject;
+use rustls::pki_types::{CertificateDer, PrivateKeyDer};
+use springlock_net::Fingerprint;
+use std::path::{Path, PathBuf};
+use std::pin::Pin;
+use std::sync::Arc;
+use std::task::{Context, Poll};
+use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
+use tokio_rustls::TlsAcceptor;
+use tokio_rustls::server::TlsStream;
+
+/// The relay's TLS: its certificate and key, ready to accept connections.
+#[derive(Clone)]
+pub struct Tls {
+    acceptor: TlsAcceptor,
+    fingerprint: Fingerprint,
+    self_signed: bool,
+}
+
+/// Why the relay's TLS could not be set up; each says which file and what is wrong.
+#[derive(Debug, thiserror::Error)]
+pub enum TlsConfigError {
+    /// A certificate or key file could not be read.
+    #[error("reading {path}: {cause}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why not.
+        cause: std::io::Error,
+    },
+    /// The certificate file holds no PEM certificate, or a bad one.
+    #[error("the certificate is not a PEM certificate chain: {0}")]
+    Certificate(String),
+    /// The key file holds no PEM private key, or a bad one.
+    #[error("the key is not a PEM private key: {0}")]
+    Key(String),
+    /// rustls refused the pair (a key that is not the certificate's, say).
+    #[error("the certificate and key cannot be used: {0}")]
+    Refused(String),
+}
+
+impl Tls {
+    /// The certificate chain (the relay's first) and private key in the PEM files at
+    /// `cert` and `key`.
+    pub fn from_files(cert: &Path, key: &Path) -> Result<Self, TlsConfigError> {
+        let read = |path: &Path| {
+            std::fs::read(path).map_err(|cause| TlsConfigError::Read {
+                path: path.to_owned(),
+                cause,
+            })
+        };
+        Self::from_pem(&read(cert)?, &read(key)?)
+    }
+
+    /// A certificate chain and private key, as PEM.
+    pub fn from_pem(cert: &[u8], key: &[u8]) -> Result<Self, TlsConfigError> {
+        let chain = CertificateDer::pem_slice_iter(cert)
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| TlsConfigError::Certificate(e.to_string()))?;
+        if chain.is_empty() {
+            return Err(TlsConfigError::Certificate("none found".into()));
+        }
+        let key = PrivateKeyDer::from_pem_slice(key).map_err(|e| TlsConfigError::Key(e.to_string()))?;
+        Self::new(chain, key, false)
+    }
+
+    /// A new self-signed certificate for `names` (DNS names or IP addresses), for local use:
+    /// clients trust it by its [`Tls::fingerprint`], which changes at every start.
+    pub fn self_signed(names: Vec<String>) -> Result<Self, TlsConfigError> {
+        let made = rcgen::generate_simple_self_signed(names)
+            .map_err(|e| TlsConfigError::Refused(e.to_string()))?;
+        let key = PrivateKeyDer::try_from(made.signing_key.serialize_der())
+            .map_err(|e| TlsConfigError::Key(e.to_string()))?;
+        Self::new(vec![made.cert.der().clone()], key, true)
+    }
+
+    fn new(
+        chain: Vec<CertificateDer<'static>>,
+        key: PrivateKeyDer<'static>,
+        self_signed: bool,
+    ) -> Result<Self, TlsConfigError> {
+        let fingerprint = Fingerprint::of(&chain[0]);
+        let config = rustls::ServerConfig::builder_with_provider(springlock_net::tls_provider())
+            .with_safe_default_protocol_versions()
+            .and_then(|b| b.with_no_client_auth().with_single_cert(chain, key))
+            .map_err(|e| TlsConfigError::Refused(e.to_string()))?;
+        Ok(Self {
+            acceptor: TlsAcceptor::from(Arc::new(config)),
+            fingerprint,
+            self_signed,
+        })
+    }
+
+    /// The SHA-256 fingerprint of the relay's certificate: what a client pins.
+    pub fn fingerprint(&self) -> Fingerprint {
+        self.fingerprint
+    }
+
+    /// Whether the certificate was made at start (clients can only pin it).
+    pub fn is_self_signed(&self) -> bool {
+        self.self_signed
+    }
+
+    /// The TLS handshake on `stream`.
+    pub(crate) async fn accept<S: Socket>(
+        &self,
+        stream: S,
+    ) -> std::io::Result<TlsStream<Movable<S>>> {
+        self.acceptor.accept(Movable(Place::Here(stream))).await
+    }
+}
+
+impl std::fmt::Debug for Tls {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Tls")
+            .field("fingerprint", &self.fingerprint)
+            .field("self_signed", &self.self_signed)
+            .finish()
+    }
+}
+
+/// A socket under TLS that can leave its runtime while the TLS state stays around it.
+pub struct Movable<S: Socket>(Place<S>);
+
+enum Place<S: Socket> {
+    Here(S),
+    Moving(S::Moving),
+    /// Between the two (a failed move).
+    Gone,
+}
+
+impl<S: Socket> Movable<S> {
+    fn here(self: Pin<&mut Self>) -> std::io::Result<Pin<&mut S>> {
+        match &mut self.get_mut().0 {
+            Place::Here(socket) => Ok(Pin::new(socket)),
+            _ => Err(std::io::ErrorKind::NotConnected.into()),
+        }
+    }
+}
+
+impl<S: Socket> AsyncRead for Movable<S> {
+    fn poll_read(
+        self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &mut ReadBuf<'_>,
+    ) -> Poll<std::io::Result<()>> {
+        match self.here() {
+            Ok(socket) => socket.poll_read(cx, buf),
+            Err(e) => Poll::Ready(Err(e)),
+        }
+    }
+}
+
+impl<S: Socket> AsyncWrite for Movable<S> {
+    fn poll_write(
+        self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &[u8],
+    ) -> Poll<std::io::Result<usize>> {
+        match self.here() {
+            Ok(socket) => socket.poll_write(cx, buf),
+            Err(e) => Poll::Ready(Err(e)),
+        }
+    }
+
+    fn poll_flush(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<std::io::Result<()>> {
+        match self.here() {
+            Ok(socket) => socket.poll_flush(cx),
+            Err(e) => Poll::Ready(Err(e)),
+        }
+    }
+
+    fn poll_shutdown(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<std::io::Result<()>> {
+        match self.here() {
+            Ok(socket) => socket.poll_shutdown(cx),
+            Err(e) => Poll::Ready(Err(e)),
+        }
+    }
+}
+
+/// The TLS stream moves whole: its socket is taken off one runtime and put on the other
+/// inside it.
+impl<S: Socket> Socket for TlsStream<Movable<S>> {
+    type Moving = Self;
+
+    fn detach(mut self) -> std::io::Result<Self> {
+        let place = &mut self.get_mut().0.0;
+        *place = match std::mem::replace(place, Place::Gone) {
+            Place::Here(socket) => Place::Moving(socket.detach()?),
+            _ => return Err(std::io::ErrorKind::NotConnected.into()),
+        };
+        Ok(self)
+    }
+
+    fn attach(mut moving: Self) -> std::io::Result<Self> {
+        let place = &mut moving.get_mut().0.0;
+        *place = match std::mem::replace(place, Place::Gone) {
+            Place::Moving(socket) => Place::Here(S::attach(socket)?),
+            _ => return Err(std::io::ErrorKind::NotConnected.into()),
+        };
+        Ok(moving)
+    }
+}
