@@ -42,11 +42,11 @@ pub use session::{Disconnect, Event, JoinRequest, Session};
 pub use token::{BadTokenText, Role, Token, TokenError};
 #[cfg(not(target_family = "wasm"))]
 pub use transport::TcpTransport;
-#[cfg(all(feature = "tls", not(target_family = "wasm")))]
-pub use transport::{TlsClient, TlsSetupError, tls_provider};
 #[cfg(all(target_family = "wasm", target_os = "unknown"))]
 pub use transport::WebSocketTransport;
 pub use transport::{MaybeSend, MemoryRelay, MemoryTransport, Transport};
+#[cfg(all(feature = "tls", not(target_family = "wasm")))]
+pub use transport::{TlsClient, TlsSetupError, tls_provider};
 
 /// The relay's codec: reads client messages, writes server messages.
 pub type ServerCodec = Codec<ClientMsg, ServerMsg>;

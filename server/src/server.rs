@@ -67,7 +67,11 @@ pub async fn run_signalled<L: Listener>(
     };
     tokio::pin!(signals);
     let (mut signals_open, mut drain_until) = (true, None);
-    let tls = registry.config.tls.as_ref().map(|t| t.fingerprint().to_string());
+    let tls = registry
+        .config
+        .tls
+        .as_ref()
+        .map(|t| t.fingerprint().to_string());
     info!(addr = ?listener.local_addr(), tls_fingerprint = tls, "serving");
     loop {
         let (stream, peer) = tokio::select! {
@@ -130,7 +134,9 @@ struct Admit {
 impl Admit {
     fn connection<S: Socket>(&mut self, stream: S, peer: Option<SocketAddr>) {
         let Some((conn, slot, span)) = self.slot(peer) else {
-            self.registry.tracker.spawn(refuse(stream, Refusal::Unavailable));
+            self.registry
+                .tracker
+                .spawn(refuse(stream, Refusal::Unavailable));
             return;
         };
         let serve = connection::serve(stream, conn, self.registry.clone(), slot);

@@ -356,7 +356,11 @@ impl Settings {
             (true, None, Some(_)) => return invalid("cert", "key is given without cert"),
         };
         tls.map(Some).map_err(|e| SettingsError::Invalid {
-            name: if matches!(e, TlsConfigError::Key(_)) { "key" } else { "cert" },
+            name: if matches!(e, TlsConfigError::Key(_)) {
+                "key"
+            } else {
+                "cert"
+            },
             problem: e.to_string(),
         })
     }

@@ -67,7 +67,8 @@ impl Tls {
         if chain.is_empty() {
             return Err(TlsConfigError::Certificate("none found".into()));
         }
-        let key = PrivateKeyDer::from_pem_slice(key).map_err(|e| TlsConfigError::Key(e.to_string()))?;
+        let key =
+            PrivateKeyDer::from_pem_slice(key).map_err(|e| TlsConfigError::Key(e.to_string()))?;
         Self::new(chain, key, false)
     }
 

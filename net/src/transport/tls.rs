@@ -95,7 +95,10 @@ impl TlsClient {
 
     /// A client connection to the relay at `ip`, its hello queued.
     pub(super) fn connection(&self, ip: IpAddr) -> Result<ClientConnection, Error> {
-        let name = self.name.clone().unwrap_or(ServerName::IpAddress(ip.into()));
+        let name = self
+            .name
+            .clone()
+            .unwrap_or(ServerName::IpAddress(ip.into()));
         ClientConnection::new(self.config.clone(), name).map_err(tls_error)
     }
 }
@@ -250,7 +253,10 @@ pub(super) struct Refused(rustls::Error);
 
 /// The transport's error for `e`: [`Error::Tls`] if TLS refused, else [`Error::Io`].
 pub(super) fn error(e: std::io::Error) -> Error {
-    match e.get_ref().and_then(|inner| inner.downcast_ref::<Refused>()) {
+    match e
+        .get_ref()
+        .and_then(|inner| inner.downcast_ref::<Refused>())
+    {
         Some(Refused(refused)) => tls_error(refused.clone()),
         None => Error::Io(e),
     }

@@ -1,0 +1,329 @@
+//! TLS on the relay's TCP listener: players over TLS trusting it by a pinned fingerprint or
+//! by a certificate authority; wrong, expired and unknown certificates refused with a clear
+//! error; clients that do not speak TLS, or stop halfway, dropped and counted while a match
+//! over TLS goes on; the settings' errors.
+
+mod support;
+
+use rcgen::{BasicConstraints, CertificateParams, CertifiedIssuer, IsCa, KeyPair};
+use springlock_net::{
+    Event, Fingerprint, Force, JoinRequest, Lockstep, NodeId, Session, TcpTransport, TlsClient,
+};
+use springlock_server::{Settings, Tls};
+use springlock_sim::{Fixed, Lattice, Scalar, Simulation, SpringParams, Vec3, World};
+use std::collections::BTreeMap;
+use std::net::SocketAddr;
+use std::time::{Duration, Instant};
+use support::*;
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+
+fn tiny_world() -> Simulation<Fixed> {
+    let mut world = World::new(Fixed::from_ratio(1, 100)).unwrap();
+    let springs = SpringParams::new(Fixed::from_int(50), Fixed::ONE);
+    world
+        .add_lattice(&Lattice::new([2, 2, 2], Fixed::ONE, Fixed::ONE, springs))
+        .unwrap();
+    Simulation::standard(world, Vec3::ZERO).unwrap()
+}
+
+/// One player of `match_id` over TLS until tick `ticks`, pushing node 0 every tick: every
+/// applied tick's hash, or why it could not play (the session's words).
+fn play(
+    addr: SocketAddr,
+    tls: &TlsClient,
+    match_id: &str,
+    name: &str,
+    ticks: u64,
+) -> Result<BTreeMap<u64, u64>, String> {
+    let transport = TcpTransport::connect_tls(addr, tls).map_err(|e| e.to_string())?;
+    let request = JoinRequest {
+        match_id: match_id.into(),
+        token: token(match_id, name),
+        settings: vec![],
+        rejoin: None,
+    };
+    let mut session = Session::join(Box::new(transport), request, Duration::from_secs(10));
+    loop {
+        match session.poll().pop() {
+            Some(Event::Welcome(_)) => break,
+            Some(Event::Disconnected(why)) => return Err(why.to_string()),
+            Some(other) => return Err(format!("{other:?}")),
+            None => std::thread::sleep(Duration::from_millis(1)),
+        }
+    }
+    let mut game = Lockstep::new(session, tiny_world());
+    let mut hashes = BTreeMap::new();
+    let push = Force::new(NodeId(0), Vec3::new(Fixed::ONE, Fixed::ZERO, Fixed::ZERO));
+    let started = Instant::now();
+    while hashes.len() < ticks as usize {
+        for event in game.update(100) {
+            if let Event::Refused(_) | Event::Disconnected(_) | Event::Ended(_) = event {
+                return Err(format!("{event:?}"));
+            }
+        }
+        if let Some((tick, hash)) = game.last_hash() {
+            hashes.insert(tick.0, hash);
+        }
+        while game.wanted_input().is_some() {
+            game.push_input(vec![push]).unwrap();
+        }
+        if started.elapsed() > Duration::from_secs(30) {
+            return Err(format!("only {} ticks in 30 s", hashes.len()));
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    Ok(hashes)
+}
+
+/// Two players of `match_id` on their own threads; both must play `ticks` ticks.
+fn two_play(addr: SocketAddr, tls: &TlsClient, match_id: &'static str, ticks: u64) {
+    let players = ["ada", "bob"].map(|name| {
+        let tls = tls.clone();
+        std::thread::spawn(move || play(addr, &tls, match_id, name, ticks))
+    });
+    let [a, b] = players.map(|p| p.join().unwrap().expect("plays over TLS"));
+    let common: Vec<_> = a.keys().filter(|t| b.contains_key(t)).collect();
+    assert!(
+        common.len() as u64 >= ticks - 5,
+        "{} ticks in common",
+        common.len()
+    );
+    for tick in common {
+        assert_eq!(a[tick], b[tick], "hash at tick {tick}");
+    }
+}
+
+/// A relay with `tls` on a loopback port, on a runtime of its own (the players are threads).
+fn relay(tls: Tls) -> (tokio::runtime::Runtime, TestServer) {
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let mut cfg = config();
+    cfg.tls = Some(tls);
+    let server = runtime.block_on(start(cfg));
+    (runtime, server)
+}
+
+/// The first line of `refused`: the error a player saw.
+fn refused(addr: SocketAddr, tls: &TlsClient, match_id: &str) -> String {
+    play(addr, tls, match_id, "eve", 10).expect_err("refused")
+}
+
+#[test]
+fn players_pinning_the_relays_self_signed_certificate_play_in_step() {
+    let tls = Tls::self_signed(vec!["localhost".into()]).unwrap();
+    let pin = TlsClient::pinned(tls.fingerprint());
+    let (runtime, server) = relay(tls);
+    two_play(server.addr, &pin, "pinned", 200);
+    let stats = runtime.block_on(server.shutdown());
+    assert_eq!(stats.refused.get(), 0);
+}
+
+#[test]
+fn a_wrong_pin_is_refused_naming_both_fingerprints() {
+    let tls = Tls::self_signed(vec!["localhost".into()]).unwrap();
+    let real = tls.fingerprint();
+    let (_runtime, server) = relay(tls);
+    let wrong = Fingerprint([7; 32]);
+    let why = refused(server.addr, &TlsClient::pinned(wrong), "wrong-pin");
+    assert!(why.contains("tls:"), "{why}");
+    assert!(
+        why.contains(&real.to_string()) && why.contains(&wrong.to_string()),
+        "{why}"
+    );
+}
+
+/// A certificate authority, and a certificate it signs for `names`, valid from `from` to
+/// `until` (years): PEM of the authority, and the relay's `Tls`.
+fn issued(names: &[&str], from: i32, until: i32) -> (String, Tls) {
+    let mut ca = CertificateParams::new(vec![]).unwrap();
+    ca.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    // Its own name: by rcgen's default name it would pass for the issuer of any rcgen
+    // certificate (and fail on the signature instead).
+    ca.distinguished_name
+        .push(rcgen::DnType::CommonName, "springlock test authority");
+    let ca = CertifiedIssuer::self_signed(ca, KeyPair::generate().unwrap()).unwrap();
+    let mut leaf =
+        CertificateParams::new(names.iter().map(|n| n.to_string()).collect::<Vec<_>>()).unwrap();
+    leaf.not_before = rcgen::date_time_ymd(from, 1, 1);
+    leaf.not_after = rcgen::date_time_ymd(until, 1, 1);
+    let key = KeyPair::generate().unwrap();
+    let cert = leaf.signed_by(&key, &ca).unwrap();
+    let tls = Tls::from_pem(cert.pem().as_bytes(), key.serialize_pem().as_bytes()).unwrap();
+    (ca.pem(), tls)
+}
+
+#[test]
+fn a_certificate_from_the_trusted_authority_for_the_name_plays() {
+    let (ca, tls) = issued(&["localhost"], 2020, 2200);
+    let (runtime, server) = relay(tls);
+    let client = TlsClient::with_roots("localhost", ca.as_bytes()).unwrap();
+    two_play(server.addr, &client, "authority", 60);
+    runtime.block_on(server.shutdown());
+}
+
+#[test]
+fn expired_misnamed_and_unknown_certificates_are_refused_with_their_reason() {
+    let (ca, expired) = issued(&["localhost"], 2020, 2021);
+    let (_rt, server) = relay(expired);
+    let client = TlsClient::with_roots("localhost", ca.as_bytes()).unwrap();
+    let why = refused(server.addr, &client, "expired");
+    assert!(
+        why.contains("tls:") && why.contains("certificate expired"),
+        "{why}"
+    );
+
+    let (ca, other) = issued(&["relay.example.org"], 2020, 2200);
+    let (_rt, server) = relay(other);
+    let client = TlsClient::with_roots("localhost", ca.as_bytes()).unwrap();
+    let why = refused(server.addr, &client, "misnamed");
+    assert!(
+        why.contains("tls:") && why.contains("not valid for name"),
+        "{why}"
+    );
+
+    let (_rt, server) = relay(Tls::self_signed(vec!["localhost".into()]).unwrap());
+    let (ca, _) = issued(&["localhost"], 2020, 2200);
+    let client = TlsClient::with_roots("localhost", ca.as_bytes()).unwrap();
+    let why = refused(server.addr, &client, "unknown");
+    assert!(
+        why.contains("tls:") && why.contains("UnknownIssuer"),
+        "{why}"
+    );
+}
+
+#[test]
+fn a_tls_client_at_a_plain_relay_fails_with_a_tls_error() {
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let server = runtime.block_on(start(config()));
+    let client = TlsClient::pinned(Fingerprint([0; 32]));
+    let why = refused(server.addr, &client, "plain");
+    assert!(why.contains("tls:"), "{why}");
+}
+
+/// Reads until the relay closes `stream` (end or reset); fails after `within`.
+async fn closed(stream: &mut tokio::net::TcpStream, within: Duration) {
+    let mut sink = [0u8; 4096];
+    let read = async { while stream.read(&mut sink).await.is_ok_and(|n| n > 0) {} };
+    tokio::time::timeout(within, read)
+        .await
+        .expect("the relay closes the connection");
+}
+
+#[test]
+fn clients_without_tls_are_dropped_and_counted_while_a_match_over_tls_goes_on() {
+    let tls = Tls::self_signed(vec!["localhost".into()]).unwrap();
+    let pin = TlsClient::pinned(tls.fingerprint());
+    let (runtime, server) = relay(tls);
+    let addr = server.addr;
+    let match_over_tls = std::thread::spawn(move || two_play(addr, &pin, "bystanders", 150));
+    runtime.block_on(async {
+        // A plain hello, then garbage, then a megabyte of it: each ends the handshake.
+        let mut plain = tokio::net::TcpStream::connect(addr).await.unwrap();
+        let mut wire = bytes::BytesMut::new();
+        let mut codec = springlock_net::ClientCodec::default();
+        codec
+            .encode(hello("bystanders", "mallory", None), &mut wire)
+            .unwrap();
+        plain.write_all(&wire).await.unwrap();
+        closed(&mut plain, Duration::from_secs(5)).await;
+        for garbage in [vec![0xff; 64], vec![0x16; 1 << 20]] {
+            let mut stream = tokio::net::TcpStream::connect(addr).await.unwrap();
+            let _ = stream.write_all(&garbage).await;
+            closed(&mut stream, Duration::from_secs(5)).await;
+        }
+        // Silent: dropped at the handshake timeout (300 ms here).
+        let mut silent = tokio::net::TcpStream::connect(addr).await.unwrap();
+        let started = Instant::now();
+        closed(&mut silent, Duration::from_secs(5)).await;
+        assert!(started.elapsed() >= Duration::from_millis(250));
+    });
+    match_over_tls.join().expect("the match over TLS went on");
+    let stats = runtime.block_on(server.shutdown());
+    assert_eq!(stats.refused_for("tls_handshake"), 3);
+    assert_eq!(stats.refused_for("tls_timeout"), 1);
+}
+
+fn settings(tls: bool, cert: Option<&std::path::Path>, key: Option<&std::path::Path>) -> Settings {
+    Settings {
+        secret: Some(springlock_server::Redacted("s".into())),
+        tls,
+        cert: cert.map(Into::into),
+        key: key.map(Into::into),
+        ..Settings::default()
+    }
+}
+
+/// The error `settings` gives, as people read it.
+fn problem(settings: Settings) -> String {
+    settings.to_config().expect_err("refused").to_string()
+}
+
+#[test]
+fn settings_take_pem_files_and_say_what_is_wrong_with_them() {
+    let dir = std::env::temp_dir().join(format!("springlock-tls-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let made = rcgen::generate_simple_self_signed(vec!["localhost".to_owned()]).unwrap();
+    let other = KeyPair::generate().unwrap();
+    let write = |name: &str, text: &str| {
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        path
+    };
+    let cert = write("cert.pem", &made.cert.pem());
+    let key = write("key.pem", &made.signing_key.serialize_pem());
+    let wrong_key = write("other.pem", &other.serialize_pem());
+    let garbage = write(
+        "garbage.pem",
+        "-----BEGIN CERTIFICATE-----\nnot base64 !!\n",
+    );
+    let missing = dir.join("missing.pem");
+
+    let config = settings(true, Some(&cert), Some(&key)).to_config().unwrap();
+    let tls = config.tls.expect("tls");
+    assert_eq!(tls.fingerprint(), Fingerprint::of(made.cert.der()));
+    assert!(!tls.is_self_signed());
+    let made_at_start = settings(true, None, None).to_config().unwrap().tls.unwrap();
+    assert!(made_at_start.is_self_signed());
+    assert!(
+        settings(false, None, None)
+            .to_config()
+            .unwrap()
+            .tls
+            .is_none()
+    );
+
+    let cases = [
+        (
+            settings(true, Some(&cert), None),
+            "key: cert is given without key",
+        ),
+        (
+            settings(true, None, Some(&key)),
+            "cert: key is given without cert",
+        ),
+        (
+            settings(false, Some(&cert), Some(&key)),
+            "cert: a certificate is used only with tls",
+        ),
+        (settings(true, Some(&missing), Some(&key)), "missing.pem"),
+        (
+            settings(true, Some(&garbage), Some(&key)),
+            "cert: the certificate is not",
+        ),
+        (
+            settings(true, Some(&cert), Some(&garbage)),
+            "key: the key is not",
+        ),
+        (
+            settings(true, Some(&key), Some(&key)),
+            "cert: the certificate is not",
+        ),
+        (
+            settings(true, Some(&cert), Some(&wrong_key)),
+            "cert: the certificate and key cannot be used",
+        ),
+    ];
+    for (settings, expected) in cases {
+        let said = problem(settings);
+        assert!(said.contains(expected), "{said:?} should say {expected:?}");
+    }
+}
