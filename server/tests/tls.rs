@@ -327,3 +327,28 @@ fn settings_take_pem_files_and_say_what_is_wrong_with_them() {
         assert!(said.contains(expected), "{said:?} should say {expected:?}");
     }
 }
+
+#[test]
+fn a_client_is_told_what_is_wrong_with_its_trust() {
+    use springlock_net::TlsSetupError;
+    let (ca, _) = issued(&["localhost"], 2020, 2200);
+    for name in ["", "not a name!", "relay..example"] {
+        let made = TlsClient::with_roots(name, ca.as_bytes());
+        assert!(
+            matches!(made, Err(TlsSetupError::BadName(_))),
+            "{name:?}: {made:?}"
+        );
+    }
+    let made = TlsClient::with_roots("localhost", b"");
+    assert!(matches!(made, Err(TlsSetupError::NoRoots)), "{made:?}");
+    let garbage = b"-----BEGIN CERTIFICATE-----\n!!!\n-----END CERTIFICATE-----\n";
+    let made = TlsClient::with_roots("localhost", garbage);
+    assert!(matches!(made, Err(TlsSetupError::BadRoots(_))), "{made:?}");
+    let made = TlsClient::with_roots("localhost", &[0xff; 4096]);
+    assert!(matches!(made, Err(TlsSetupError::NoRoots)), "{made:?}");
+    assert!(TlsClient::public("relay.example.org").is_ok());
+    assert!(
+        TlsClient::with_roots("127.0.0.1", ca.as_bytes()).is_ok(),
+        "an IP address names it too"
+    );
+}
