@@ -4,8 +4,9 @@
 use crate::arena::Settings;
 use crate::bots::BotKind;
 use crate::peer::{self, PeerOptions, PeerReport, Status};
+use springlock_net::TlsClient;
 use springlock_net::{Role, Tick, Token};
-use springlock_server::{MatchConfig, ServerConfig};
+use springlock_server::{MatchConfig, ServerConfig, Tls};
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
@@ -41,6 +42,9 @@ pub struct LocalOptions {
     pub guests: u8,
     /// Where the relay also takes WebSocket connections (a browser's).
     pub websocket: Option<Arc<std::net::TcpListener>>,
+    /// TLS between the bots and the relay: a certificate made for the match, which the
+    /// bots pin by its fingerprint.
+    pub tls: bool,
     /// Set to make every peer leave (Ctrl-C).
     pub stop: Arc<AtomicBool>,
 }
@@ -62,6 +66,7 @@ impl LocalOptions {
             spectators: 0,
             guests: 0,
             websocket: None,
+            tls: false,
             stop: Arc::new(AtomicBool::new(false)),
         }
     }
@@ -127,6 +132,13 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
     config.replay_dir = o.replay_dir.clone();
     config.stats_every = None;
     config.websocket = o.websocket.clone();
+    if o.tls {
+        config.tls = Some(Tls::self_signed(vec!["localhost".into()])?);
+    }
+    let pinned = config
+        .tls
+        .as_ref()
+        .map(|t| TlsClient::pinned(t.fingerprint()));
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .thread_name("relay")
@@ -167,6 +179,7 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
             drop_at: o.drop.filter(|d| d.0 == i).map(|d| d.1),
             render: o.render.clone().filter(|_| i == 0),
             dump_dir: o.dump_dir.clone().filter(|_| i == 0),
+            tls: pinned.clone(),
         };
         let late = match watching {
             false => o.late.filter(|l| l.0 == i).map(|l| l.1),

@@ -58,6 +58,10 @@ struct Local {
     /// checkpoint), checking their hashes against the players'.
     #[arg(long, default_value_t = 0)]
     spectators: u8,
+    /// TLS between the bots and the relay (a certificate made for the match, pinned by the
+    /// bots).
+    #[arg(long)]
+    tls: bool,
 }
 
 /// Where a peer of a real relay's match goes, and for how long.
@@ -76,6 +80,35 @@ struct Remote {
     /// Ticks to play or watch.
     #[arg(long, default_value_t = 2000)]
     ticks: u64,
+    /// Connect over TLS, trusting only the relay certificate with this SHA-256 fingerprint
+    /// (a relay started with `--tls` and no certificate logs it).
+    #[arg(long, conflicts_with = "ca")]
+    pin: Option<springlock_net::Fingerprint>,
+    /// Connect over TLS, trusting certificates for the host of --server issued by the
+    /// authorities in this PEM file.
+    #[arg(long)]
+    ca: Option<PathBuf>,
+}
+
+impl Remote {
+    /// How to trust the relay over TLS, if at all.
+    fn tls(&self) -> anyhow::Result<Option<springlock_net::TlsClient>> {
+        use anyhow::Context;
+        use springlock_net::TlsClient;
+        if let Some(pin) = self.pin {
+            return Ok(Some(TlsClient::pinned(pin)));
+        }
+        let Some(ca) = &self.ca else {
+            return Ok(None);
+        };
+        let roots = std::fs::read(ca).with_context(|| format!("reading {}", ca.display()))?;
+        let host = self
+            .server
+            .rsplit_once(':')
+            .map_or(&*self.server, |(h, _)| h);
+        let host = host.trim_start_matches('[').trim_end_matches(']');
+        Ok(Some(TlsClient::with_roots(host, &roots)?))
+    }
 }
 
 #[derive(Subcommand)]
@@ -265,10 +298,12 @@ fn run_remote(
     json: bool,
 ) -> anyhow::Result<()> {
     let token: springlock_net::Token = remote.token.parse()?;
+    let tls = remote.tls()?;
     let match_id = remote
         .match_id
         .unwrap_or_else(|| token.match_id().to_owned());
     let options = PeerOptions {
+        tls,
         server: remote.server,
         match_id,
         token,
@@ -315,6 +350,7 @@ fn run_local(l: Local, json: bool) -> anyhow::Result<()> {
         render: l.render.map(|dir| (dir, l.render_every)),
         dump_dir: l.dump_dir,
         spectators: l.spectators,
+        tls: l.tls,
         ..LocalOptions::new()
     };
     if !json {

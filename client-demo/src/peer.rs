@@ -6,7 +6,7 @@ use crate::bots::{Bot, BotKind};
 use serde::Serialize;
 use springlock_net::{
     DesyncReport, Event, JoinRequest, Lockstep, PlayerId, Refusal, Session, TcpTransport, Tick,
-    Token,
+    TlsClient, Token,
 };
 use std::collections::BTreeMap;
 use std::net::ToSocketAddrs;
@@ -38,6 +38,8 @@ pub struct PeerOptions {
     pub render: Option<(PathBuf, u64)>,
     /// Write both sides' dumps of a desync into this folder, for `client-demo diff`.
     pub dump_dir: Option<PathBuf>,
+    /// Connect over TLS, trusting the relay as this says; plain TCP if unset.
+    pub tls: Option<TlsClient>,
 }
 
 /// What a peer saw, for the summary and `--json`.
@@ -102,7 +104,10 @@ pub struct PeerStatus {
 fn join(o: &PeerOptions, rejoin: Option<PlayerId>) -> anyhow::Result<Session> {
     let addr = o.server.to_socket_addrs()?.next();
     let addr = addr.ok_or_else(|| anyhow::anyhow!("{} names no address", o.server))?;
-    let transport = Box::new(TcpTransport::connect(addr)?);
+    let transport = Box::new(match &o.tls {
+        Some(tls) => TcpTransport::connect_tls(addr, tls)?,
+        None => TcpTransport::connect(addr)?,
+    });
     let request = JoinRequest {
         match_id: o.match_id.clone(),
         token: o.token.clone(),

@@ -253,3 +253,21 @@ fn the_default_local_match_breaks_a_ship_and_every_peer_sees_the_same_pieces() {
         assert_eq!(&r.pieces, pieces, "player {}", r.player);
     }
 }
+
+#[test]
+fn four_peers_over_tls_agree_tick_after_tick() {
+    let tls = LocalOptions {
+        tls: true,
+        ..options(300)
+    };
+    let mut agreements = 0;
+    let reports = local::run(&tls, |s| {
+        if let Some((_, agree)) = local::agreement(s) {
+            assert!(agree, "a tick where hashes differed");
+            agreements += 1;
+        }
+    })
+    .unwrap();
+    all_agree(&reports, 300);
+    assert!(agreements > 0, "progress saw the peers");
+}

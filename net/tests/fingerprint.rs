@@ -49,10 +49,31 @@ proptest! {
         prop_assert_eq!(fingerprint.to_string().parse(), Ok(fingerprint));
     }
 
+    /// Either written form with one character changed, dropped or added: read as what it
+    /// now says, or refused; never a panic.
     #[test]
-    fn any_text_is_read_or_refused(text in ".{0,200}") {
-        if let Ok(fingerprint) = text.parse::<Fingerprint>() {
-            prop_assert_eq!(fingerprint.to_string(), text.trim().replace(':', "").to_lowercase());
+    fn a_mangled_fingerprint_is_read_as_written_or_refused(
+        bytes in any::<[u8; 32]>(),
+        colons in any::<bool>(),
+        at in any::<prop::sample::Index>(),
+        edit in 0..3u8,
+        put in prop::sample::select(vec!['0', 'f', 'F', ':', 'g', ' ', 'é']),
+    ) {
+        let written = match colons {
+            false => Fingerprint(bytes).to_string(),
+            true => bytes.iter().map(|b| format!("{b:02X}")).collect::<Vec<_>>().join(":"),
+        };
+        let mut chars: Vec<char> = written.chars().collect();
+        let i = at.index(chars.len());
+        match edit {
+            0 => chars[i] = put,
+            1 => drop(chars.remove(i)),
+            _ => chars.insert(i, put),
+        }
+        let text: String = chars.into_iter().collect();
+        if let Ok(read) = text.parse::<Fingerprint>() {
+            let digits = text.trim().replace(':', "").to_lowercase();
+            prop_assert_eq!(read.to_string(), digits);
         }
     }
 }

@@ -154,8 +154,14 @@ impl Admit {
         let registry = self.registry.clone();
         let serve = async move {
             let timeout = registry.config.handshake_timeout;
-            let (why, cause) = match tokio::time::timeout(timeout, tls.accept(stream)).await {
+            let handshake = tokio::select! {
+                done = tokio::time::timeout(timeout, tls.accept(stream)) => done,
+                _ = registry.shutdown.cancelled() => return,
+            };
+            let (why, cause) = match handshake {
                 Ok(Ok(stream)) => return connection::serve(stream, conn, registry, slot).await,
+                // Gone before a word (a port probe, a health check): nobody refused.
+                Ok(Err(e)) if gone(&e) => return,
                 Ok(Err(e)) => ("tls_handshake", e.to_string()),
                 Err(_) => ("tls_timeout", "no handshake in time".into()),
             };
@@ -187,6 +193,15 @@ impl Admit {
         span.in_scope(|| tracing::debug!(?peer, "connected"));
         Some((conn, slot, span))
     }
+}
+
+/// Whether a handshake failed only because the connection went away.
+fn gone(e: &std::io::Error) -> bool {
+    use std::io::ErrorKind::*;
+    matches!(
+        e.kind(),
+        UnexpectedEof | ConnectionReset | ConnectionAborted | BrokenPipe
+    )
 }
 
 /// With [`ServerConfig::agones`] set, tells the Agones sidecar the server is ready and

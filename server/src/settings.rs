@@ -341,7 +341,8 @@ impl Settings {
     fn tls(&self) -> Result<Option<Tls>, SettingsError> {
         let tls = match (self.tls, &self.cert, &self.key) {
             (false, None, None) => return Ok(None),
-            (false, _, _) => return invalid("cert", "a certificate is used only with tls"),
+            (false, Some(_), _) => return invalid("cert", "a certificate is used only with tls"),
+            (false, None, Some(_)) => return invalid("key", "a key is used only with tls"),
             (true, Some(cert), Some(key)) => Tls::from_files(cert, key),
             (true, None, None) => {
                 let host = self.bind.rsplit_once(':').map_or("", |(host, _)| host);

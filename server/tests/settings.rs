@@ -245,3 +245,67 @@ fn json_logs_are_one_object_a_line_and_never_show_the_secret() {
     assert!(all.iter().any(|l| l.contains("serving")));
     assert!(all.iter().any(|l| l.contains("shutting down")));
 }
+
+#[test]
+fn with_tls_and_no_certificate_the_server_logs_the_fingerprint_clients_pin() {
+    use springlock_net::{Event, Fingerprint, JoinRequest, Session, TcpTransport, TlsClient};
+    let mut child = server()
+        .args(["--bind", "127.0.0.1:0", "--log-format", "json", "--tls"])
+        .args(["--drain-timeout", "0s"])
+        .env("SPRINGLOCK_SECRET", SECRET)
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let mut made = None;
+    let mut serving = None;
+    for line in lines {
+        let object: serde_json::Value = serde_json::from_str(&line.unwrap()).unwrap();
+        let fields = &object["fields"];
+        if let Some(fingerprint) = fields["fingerprint"].as_str() {
+            made = Some(fingerprint.parse::<Fingerprint>().unwrap());
+        }
+        if fields["message"] == "serving" {
+            serving = Some(fields.clone());
+            break;
+        }
+    }
+    let serving = serving.expect("a serving line");
+    let made = made.expect("the made certificate's fingerprint is logged before serving");
+    assert_eq!(
+        serving["tls_fingerprint"].as_str(),
+        Some(&*made.to_string())
+    );
+    let addr = serving["addr"].as_str().unwrap();
+    let addr = addr.trim_start_matches("Some(").trim_end_matches(')');
+    let transport = TcpTransport::connect_tls(addr.parse().unwrap(), &TlsClient::pinned(made));
+    let token = springlock_net::Token::mint_for(
+        SECRET.as_bytes(),
+        "pinned",
+        "ada",
+        Duration::from_secs(60),
+    );
+    let request = JoinRequest {
+        match_id: "pinned".into(),
+        token,
+        settings: vec![],
+        rejoin: None,
+    };
+    let mut session = Session::join(
+        Box::new(transport.unwrap()),
+        request,
+        Duration::from_secs(10),
+    );
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let welcomed = loop {
+        match session.poll().pop() {
+            Some(Event::Welcome(_)) => break true,
+            Some(other) => panic!("not welcomed: {other:?}"),
+            None if Instant::now() > deadline => break false,
+            None => std::thread::sleep(Duration::from_millis(5)),
+        }
+    };
+    let _ = child.kill();
+    let _ = child.wait();
+    assert!(welcomed, "welcomed over TLS within 10 s");
+}

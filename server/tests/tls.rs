@@ -95,9 +95,13 @@ fn two_play(addr: SocketAddr, tls: &TlsClient, match_id: &'static str, ticks: u6
 
 /// A relay with `tls` on a loopback port, on a runtime of its own (the players are threads).
 fn relay(tls: Tls) -> (tokio::runtime::Runtime, TestServer) {
-    let runtime = tokio::runtime::Runtime::new().unwrap();
     let mut cfg = config();
     cfg.tls = Some(tls);
+    relay_with(cfg)
+}
+
+fn relay_with(cfg: springlock_server::ServerConfig) -> (tokio::runtime::Runtime, TestServer) {
+    let runtime = tokio::runtime::Runtime::new().unwrap();
     let server = runtime.block_on(start(cfg));
     (runtime, server)
 }
@@ -212,7 +216,10 @@ async fn closed(stream: &mut tokio::net::TcpStream, within: Duration) {
 fn clients_without_tls_are_dropped_and_counted_while_a_match_over_tls_goes_on() {
     let tls = Tls::self_signed(vec!["localhost".into()]).unwrap();
     let pin = TlsClient::pinned(tls.fingerprint());
-    let (runtime, server) = relay(tls);
+    let mut cfg = config();
+    cfg.tls = Some(tls);
+    let admin = with_admin(&mut cfg);
+    let (runtime, server) = relay_with(cfg);
     let addr = server.addr;
     let match_over_tls = std::thread::spawn(move || two_play(addr, &pin, "bystanders", 150));
     runtime.block_on(async {
@@ -235,11 +242,186 @@ fn clients_without_tls_are_dropped_and_counted_while_a_match_over_tls_goes_on() 
         let started = Instant::now();
         closed(&mut silent, Duration::from_secs(5)).await;
         assert!(started.elapsed() >= Duration::from_millis(250));
+        // A port probe: connected and gone, never counted as refused.
+        drop(tokio::net::TcpStream::connect(addr).await.unwrap());
+        // Every failed handshake gave its place under the connection limit back.
+        let deadline = Instant::now() + Duration::from_secs(5);
+        loop {
+            let (_, metrics) = get(admin, "/metrics").await;
+            let open = sample(&metrics, "springlock_connections");
+            if open == Some(2.0) {
+                break;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "{open:?} connections open, not the 2 players"
+            );
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
     });
     match_over_tls.join().expect("the match over TLS went on");
     let stats = runtime.block_on(server.shutdown());
     assert_eq!(stats.refused_for("tls_handshake"), 3);
     assert_eq!(stats.refused_for("tls_timeout"), 1);
+    assert_eq!(stats.refused.get(), 4, "the probe is not a refusal");
+}
+
+/// A tokio TLS client trusting `ca` for "localhost", framed with the client's codec.
+async fn tls_wire(
+    addr: SocketAddr,
+    ca: &str,
+) -> tokio_util::codec::Framed<
+    tokio_rustls::client::TlsStream<tokio::net::TcpStream>,
+    springlock_net::ClientCodec,
+> {
+    use rustls::pki_types::pem::PemObject;
+    let mut roots = rustls::RootCertStore::empty();
+    let cert = rustls::pki_types::CertificateDer::from_pem_slice(ca.as_bytes()).unwrap();
+    roots.add(cert).unwrap();
+    let config = rustls::ClientConfig::builder_with_provider(springlock_net::tls_provider())
+        .with_safe_default_protocol_versions()
+        .unwrap()
+        .with_root_certificates(roots)
+        .with_no_client_auth();
+    let connector = tokio_rustls::TlsConnector::from(std::sync::Arc::new(config));
+    let tcp = tokio::net::TcpStream::connect(addr).await.unwrap();
+    let name = rustls::pki_types::ServerName::try_from("localhost").unwrap();
+    let stream = connector.connect(name, tcp).await.unwrap();
+    tokio_util::codec::Framed::new(stream, springlock_net::ClientCodec::default())
+}
+
+/// The next message through TLS, failing the test after two seconds.
+async fn next_over_tls<T: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin>(
+    wire: &mut tokio_util::codec::Framed<T, springlock_net::ClientCodec>,
+) -> Option<springlock_net::ServerMsg> {
+    use futures_util::StreamExt;
+    tokio::time::timeout(Duration::from_secs(2), wire.next())
+        .await
+        .expect("no message within 2 s")
+        .map(|r| r.expect("a readable stream"))
+}
+
+#[test]
+fn inside_tls_the_relay_refuses_as_over_plain_tcp_and_carries_big_messages() {
+    use futures_util::SinkExt;
+    use springlock_net::{ClientMsg, Refusal, ServerMsg};
+    let (ca, tls) = issued(&["localhost"], 2020, 2200);
+    let (runtime, server) = relay(tls);
+    let addr = server.addr;
+    runtime.block_on(async {
+        // Silent after the handshake: refused for its hello, in words it can read.
+        let mut silent = tls_wire(addr, &ca).await;
+        let said = next_over_tls(&mut silent).await;
+        assert!(
+            matches!(said, Some(ServerMsg::Refused(Refusal::HelloTimeout))),
+            "{said:?}"
+        );
+        // Garbage for a hello: refused as unreadable.
+        let mut garbage = tls_wire(addr, &ca).await;
+        garbage.get_mut().write_all(&[0xff; 16]).await.unwrap();
+        let said = next_over_tls(&mut garbage).await;
+        assert!(
+            matches!(said, Some(ServerMsg::Refused(Refusal::Unreadable { .. }))),
+            "{said:?}"
+        );
+        // A hello carrying 300 KiB of settings, echoed in the welcome: many TLS records
+        // each way, more than TLS buffers before its handshake ends.
+        let mut big = tls_wire(addr, &ca).await;
+        let settings: Vec<u8> = (0..300 << 10).map(|i| (i % 251) as u8).collect();
+        let hello = ClientMsg::Hello {
+            protocol: springlock_net::PROTOCOL_VERSION,
+            match_id: "big".into(),
+            token: token("big", "ada"),
+            settings: settings.clone(),
+            rejoin: None,
+        };
+        big.send(hello).await.unwrap();
+        match next_over_tls(&mut big).await {
+            Some(ServerMsg::Welcome(welcome)) => assert!(welcome.settings == settings),
+            other => panic!("expected a welcome, got {other:?}"),
+        }
+        // Garbage once the connection has moved to its match's thread: refused the same.
+        big.get_mut().write_all(&[0xff; 16]).await.unwrap();
+        loop {
+            match next_over_tls(&mut big).await {
+                Some(ServerMsg::Refused(Refusal::Unreadable { .. })) => break,
+                Some(ServerMsg::Refused(other)) => panic!("refused for {other:?}"),
+                Some(_) => {}
+                None => panic!("closed without a word"),
+            }
+        }
+    });
+    let stats = runtime.block_on(server.shutdown());
+    assert_eq!(stats.refused_for("hello_timeout"), 1);
+}
+
+/// A relay that accepts one connection and does `act` with it (on a thread of its own).
+fn fake_relay(act: impl FnOnce(std::net::TcpStream) + Send + 'static) -> SocketAddr {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = listener.local_addr().unwrap();
+    std::thread::spawn(move || {
+        if let Ok((stream, _)) = listener.accept() {
+            act(stream);
+        }
+    });
+    addr
+}
+
+/// What a session joining over TLS at `addr` ends with, within `timeout`.
+fn joined(addr: SocketAddr, timeout: Duration) -> Event {
+    let pin = TlsClient::pinned(Fingerprint([1; 32]));
+    let transport = TcpTransport::connect_tls(addr, &pin).unwrap();
+    let request = JoinRequest {
+        match_id: "fake".into(),
+        token: token("fake", "ada"),
+        settings: vec![],
+        rejoin: None,
+    };
+    let mut session = Session::join(Box::new(transport), request, timeout);
+    let deadline = Instant::now() + timeout + Duration::from_secs(5);
+    loop {
+        if let Some(event) = session.poll().pop() {
+            return event;
+        }
+        assert!(Instant::now() < deadline, "the session ends by its timeout");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+#[test]
+fn a_hostile_relay_cannot_hang_or_fool_a_tls_client() {
+    use springlock_net::Disconnect;
+    use std::io::{Read, Write};
+    let timeout = Duration::from_millis(500);
+    // Garbage, and a megabyte of it, for a server hello.
+    for garbage in [vec![0xffu8; 64], vec![0x16; 1 << 20]] {
+        let addr = fake_relay(move |mut s| {
+            let _ = s.write_all(&garbage);
+            std::thread::sleep(Duration::from_secs(1));
+        });
+        let event = joined(addr, timeout);
+        assert!(
+            matches!(&event, Event::Disconnected(Disconnect::Transport(why)) if why.contains("tls:")),
+            "{event:?}"
+        );
+    }
+    // Gone halfway through the handshake.
+    let addr = fake_relay(|mut s| {
+        let mut hello = [0u8; 64];
+        let _ = s.read(&mut hello);
+    });
+    let event = joined(addr, timeout);
+    assert!(
+        matches!(event, Event::Disconnected(Disconnect::Transport(_))),
+        "{event:?}"
+    );
+    // Silent: the join's own timeout.
+    let addr = fake_relay(|s| {
+        std::thread::sleep(Duration::from_secs(3));
+        drop(s);
+    });
+    let event = joined(addr, timeout);
+    assert_eq!(event, Event::Disconnected(Disconnect::NoWelcome(timeout)));
 }
 
 fn settings(tls: bool, cert: Option<&std::path::Path>, key: Option<&std::path::Path>) -> Settings {
@@ -262,6 +444,8 @@ fn settings_take_pem_files_and_say_what_is_wrong_with_them() {
     let dir = std::env::temp_dir().join(format!("springlock-tls-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let made = rcgen::generate_simple_self_signed(vec!["localhost".to_owned()]).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
     let other = KeyPair::generate().unwrap();
     let write = |name: &str, text: &str| {
         let path = dir.join(name);

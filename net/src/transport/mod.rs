@@ -25,7 +25,8 @@ pub trait Transport: MaybeSend {
     fn send(&mut self, msg: ClientMsg) -> Result<(), Error>;
     /// The next message received, if one is complete; an error means the pipe is gone.
     fn try_recv(&mut self) -> Result<Option<ServerMsg>, Error>;
-    /// Bytes sent and received so far, as they crossed (or would cross) the wire.
+    /// Bytes sent and received so far, as they crossed (or would cross) the wire: the
+    /// protocol's bytes, before any encryption the transport adds.
     fn traffic(&self) -> Traffic;
 }
 

@@ -53,7 +53,9 @@ impl TcpTransport {
     }
 
     /// As [`TcpTransport::connect`], with TLS over the connection, trusting the relay as
-    /// `tls` says. A certificate refused is [`Error::Tls`], from `send` or `try_recv`.
+    /// `tls` says. The handshake advances as the session polls (`try_recv`), which is also
+    /// where a refused certificate shows, as [`Error::Tls`]. The traffic counted is the
+    /// protocol's, before encryption (TLS 1.3 adds 22 bytes to each record).
     #[cfg(feature = "tls")]
     pub fn connect_tls(addr: SocketAddr, tls: &super::TlsClient) -> Result<Self, Error> {
         let mut transport = Self::connect(addr)?;
@@ -157,6 +159,13 @@ impl Transport for TcpTransport {
     }
 }
 
+/// Dropped, a TLS connection says goodbye (close_notify), as far as the socket takes it.
+impl Drop for TcpTransport {
+    fn drop(&mut self) {
+        self.pipe.close();
+    }
+}
+
 /// The socket, and the TLS connection over it if there is one.
 struct Pipe {
     stream: TcpStream,
@@ -190,6 +199,15 @@ impl Pipe {
             return super::tls::send_records(tls, &mut self.stream);
         }
         Ok(())
+    }
+
+    /// Ends TLS cleanly, if there is TLS.
+    fn close(&mut self) {
+        #[cfg(feature = "tls")]
+        if let Some(tls) = &mut self.tls {
+            tls.send_close_notify();
+            let _ = super::tls::send_records(tls, &mut self.stream);
+        }
     }
 
     /// The transport's error for a failed read or write.

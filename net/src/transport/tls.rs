@@ -193,8 +193,13 @@ pub(super) fn write(
     stream: &mut TcpStream,
     buf: &[u8],
 ) -> std::io::Result<usize> {
-    let taken = tls.writer().write(buf)?;
+    let mut taken = tls.writer().write(buf)?;
     send_records(tls, stream)?;
+    if taken == 0 {
+        // TLS's buffer was full; sending may have made room.
+        taken = tls.writer().write(buf)?;
+        send_records(tls, stream)?;
+    }
     if taken == 0 && !buf.is_empty() {
         return Err(ErrorKind::WouldBlock.into());
     }
