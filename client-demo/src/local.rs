@@ -3,7 +3,7 @@
 
 use crate::arena::Settings;
 use crate::bots::BotKind;
-use crate::peer::{self, PeerOptions, PeerReport, Status};
+use crate::peer::{self, Link, PeerOptions, PeerReport, Status};
 use springlock_net::TlsClient;
 use springlock_net::{Role, Tick, Token};
 use springlock_server::{MatchConfig, ServerConfig, Tls};
@@ -11,6 +11,18 @@ use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
+
+/// How the bots of the local match reach its relay.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Over {
+    /// Plain TCP.
+    #[default]
+    Tcp,
+    /// TLS over TCP.
+    Tls,
+    /// QUIC.
+    Quic,
+}
 
 /// How the local match runs.
 #[derive(Clone, Debug)]
@@ -42,9 +54,8 @@ pub struct LocalOptions {
     pub guests: u8,
     /// Where the relay also takes WebSocket connections (a browser's).
     pub websocket: Option<Arc<std::net::TcpListener>>,
-    /// TLS between the bots and the relay: a certificate made for the match, which the
-    /// bots pin by its fingerprint.
-    pub tls: bool,
+    /// How the bots reach the relay.
+    pub over: Over,
     /// Set to make every peer leave (Ctrl-C).
     pub stop: Arc<AtomicBool>,
 }
@@ -66,7 +77,7 @@ impl LocalOptions {
             spectators: 0,
             guests: 0,
             websocket: None,
-            tls: false,
+            over: Over::Tcp,
             stop: Arc::new(AtomicBool::new(false)),
         }
     }
@@ -132,20 +143,33 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
     config.replay_dir = o.replay_dir.clone();
     config.stats_every = None;
     config.websocket = o.websocket.clone();
-    if o.tls {
-        config.tls = Some(Tls::self_signed(vec!["localhost".into()])?);
-    }
-    let pinned = config
-        .tls
-        .as_ref()
-        .map(|t| TlsClient::pinned(t.fingerprint()));
+    // TLS and QUIC: a certificate made for the match, which the bots pin.
+    let made = match o.over {
+        Over::Tcp => None,
+        Over::Tls | Over::Quic => Some(Tls::self_signed(vec!["localhost".into()])?),
+    };
+    let pin = made.as_ref().map(|t| TlsClient::pinned(t.fingerprint()));
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .thread_name("relay")
         .enable_all()
         .build()?;
     let listener = runtime.block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))?;
-    let addr = listener.local_addr()?;
+    let mut addr = listener.local_addr()?;
+    let link = match (o.over, made, pin) {
+        (Over::Tls, Some(tls), Some(pin)) => {
+            config.tls = Some(tls);
+            Link::Tls(pin)
+        }
+        (Over::Quic, Some(tls), Some(pin)) => {
+            let socket = std::net::UdpSocket::bind("127.0.0.1:0")?;
+            addr = socket.local_addr()?;
+            let socket = Arc::new(socket);
+            config.quic = Some(springlock_server::Quic { socket, tls });
+            Link::Quic(pin)
+        }
+        _ => Link::Tcp,
+    };
     let (stop_server, stopped) = tokio::sync::oneshot::channel::<()>();
     let server = runtime.spawn(springlock_server::run(listener, config, async {
         let _ = stopped.await;
@@ -179,7 +203,7 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
             drop_at: o.drop.filter(|d| d.0 == i).map(|d| d.1),
             render: o.render.clone().filter(|_| i == 0),
             dump_dir: o.dump_dir.clone().filter(|_| i == 0),
-            tls: pinned.clone(),
+            link: link.clone(),
         };
         let late = match watching {
             false => o.late.filter(|l| l.0 == i).map(|l| l.1),

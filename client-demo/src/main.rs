@@ -58,10 +58,10 @@ struct Local {
     /// checkpoint), checking their hashes against the players'.
     #[arg(long, default_value_t = 0)]
     spectators: u8,
-    /// TLS between the bots and the relay (a certificate made for the match, pinned by the
-    /// bots).
-    #[arg(long)]
-    tls: bool,
+    /// How the bots reach the relay: plain TCP, TLS or QUIC (with a certificate made for
+    /// the match, which the bots pin).
+    #[arg(long, value_enum, default_value = "tcp")]
+    over: local::Over,
 }
 
 /// Where a peer of a real relay's match goes, and for how long.
@@ -88,9 +88,23 @@ struct Remote {
     /// authorities in this PEM file.
     #[arg(long)]
     ca: Option<PathBuf>,
+    /// Connect over QUIC to the relay's --quic-bind address (with --pin or --ca).
+    #[arg(long)]
+    quic: bool,
 }
 
 impl Remote {
+    /// How to reach the relay.
+    fn link(&self) -> anyhow::Result<client_demo::peer::Link> {
+        use client_demo::peer::Link;
+        match (self.tls()?, self.quic) {
+            (None, false) => Ok(Link::Tcp),
+            (Some(tls), false) => Ok(Link::Tls(tls)),
+            (Some(tls), true) => Ok(Link::Quic(tls)),
+            (None, true) => anyhow::bail!("--quic needs --pin or --ca: QUIC is always TLS"),
+        }
+    }
+
     /// How to trust the relay over TLS, if at all.
     fn tls(&self) -> anyhow::Result<Option<springlock_net::TlsClient>> {
         use anyhow::Context;
@@ -298,12 +312,12 @@ fn run_remote(
     json: bool,
 ) -> anyhow::Result<()> {
     let token: springlock_net::Token = remote.token.parse()?;
-    let tls = remote.tls()?;
+    let link = remote.link()?;
     let match_id = remote
         .match_id
         .unwrap_or_else(|| token.match_id().to_owned());
     let options = PeerOptions {
-        tls,
+        link,
         server: remote.server,
         match_id,
         token,
@@ -350,7 +364,7 @@ fn run_local(l: Local, json: bool) -> anyhow::Result<()> {
         render: l.render.map(|dir| (dir, l.render_every)),
         dump_dir: l.dump_dir,
         spectators: l.spectators,
-        tls: l.tls,
+        over: l.over,
         ..LocalOptions::new()
     };
     if !json {

@@ -5,8 +5,8 @@ use crate::arena::{self, Settings};
 use crate::bots::{Bot, BotKind};
 use serde::Serialize;
 use springlock_net::{
-    DesyncReport, Event, JoinRequest, Lockstep, PlayerId, Refusal, Session, TcpTransport, Tick,
-    TlsClient, Token,
+    DesyncReport, Event, JoinRequest, Lockstep, PlayerId, QuicTransport, Refusal, Session,
+    TcpTransport, Tick, TlsClient, Token, Transport,
 };
 use std::collections::BTreeMap;
 use std::net::ToSocketAddrs;
@@ -38,8 +38,21 @@ pub struct PeerOptions {
     pub render: Option<(PathBuf, u64)>,
     /// Write both sides' dumps of a desync into this folder, for `client-demo diff`.
     pub dump_dir: Option<PathBuf>,
-    /// Connect over TLS, trusting the relay as this says; plain TCP if unset.
-    pub tls: Option<TlsClient>,
+    /// How it reaches the relay.
+    pub link: Link,
+}
+
+/// How a peer reaches the relay: plain TCP, TLS over TCP, or QUIC (the last two trusting
+/// the relay as their `TlsClient` says).
+#[derive(Clone, Debug, Default)]
+pub enum Link {
+    /// Plain TCP.
+    #[default]
+    Tcp,
+    /// TLS over TCP.
+    Tls(TlsClient),
+    /// QUIC, to the relay's QUIC endpoint.
+    Quic(TlsClient),
 }
 
 /// What a peer saw, for the summary and `--json`.
@@ -104,10 +117,11 @@ pub struct PeerStatus {
 fn join(o: &PeerOptions, rejoin: Option<PlayerId>) -> anyhow::Result<Session> {
     let addr = o.server.to_socket_addrs()?.next();
     let addr = addr.ok_or_else(|| anyhow::anyhow!("{} names no address", o.server))?;
-    let transport = Box::new(match &o.tls {
-        Some(tls) => TcpTransport::connect_tls(addr, tls)?,
-        None => TcpTransport::connect(addr)?,
-    });
+    let transport: Box<dyn Transport> = match &o.link {
+        Link::Tcp => Box::new(TcpTransport::connect(addr)?),
+        Link::Tls(tls) => Box::new(TcpTransport::connect_tls(addr, tls)?),
+        Link::Quic(tls) => Box::new(QuicTransport::connect(addr, tls)?),
+    };
     let request = JoinRequest {
         match_id: o.match_id.clone(),
         token: o.token.clone(),

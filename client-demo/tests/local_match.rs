@@ -254,14 +254,14 @@ fn the_default_local_match_breaks_a_ship_and_every_peer_sees_the_same_pieces() {
     }
 }
 
-#[test]
-fn four_peers_over_tls_agree_tick_after_tick() {
-    let tls = LocalOptions {
-        tls: true,
+/// Four peers over `over` play 300 ticks, agreeing on every tick.
+fn four_over(over: local::Over) {
+    let options = LocalOptions {
+        over,
         ..options(300)
     };
     let mut agreements = 0;
-    let reports = local::run(&tls, |s| {
+    let reports = local::run(&options, |s| {
         if let Some((_, agree)) = local::agreement(s) {
             assert!(agree, "a tick where hashes differed");
             agreements += 1;
@@ -270,4 +270,14 @@ fn four_peers_over_tls_agree_tick_after_tick() {
     .unwrap();
     all_agree(&reports, 300);
     assert!(agreements > 0, "progress saw the peers");
+}
+
+#[test]
+fn four_peers_over_tls_agree_tick_after_tick() {
+    four_over(local::Over::Tls);
+}
+
+#[test]
+fn four_peers_over_quic_agree_tick_after_tick() {
+    four_over(local::Over::Quic);
 }

@@ -9,7 +9,8 @@
 //!
 //! Features: `tokio-codec` makes [`Codec`] a tokio-util `Decoder`/`Encoder` (the relay uses
 //! it); `tls` adds TLS to the TCP transport (`TcpTransport::connect_tls`, `TlsClient`: a
-//! relay's certificate checked against roots, or pinned by its [`Fingerprint`]).
+//! relay's certificate checked against roots, or pinned by its [`Fingerprint`]); `quic`
+//! adds `QuicTransport` (the protocol on a QUIC stream, driven by a thread of its own).
 
 mod codec;
 mod dump;
@@ -40,11 +41,13 @@ pub use message::{
 pub use parts::{Assembly, MAX_PART, Part, PartError, split};
 pub use session::{Disconnect, Event, JoinRequest, Session};
 pub use token::{BadTokenText, Role, Token, TokenError};
+#[cfg(all(feature = "quic", not(target_family = "wasm")))]
+pub use transport::QuicTransport;
 #[cfg(not(target_family = "wasm"))]
 pub use transport::TcpTransport;
 #[cfg(all(target_family = "wasm", target_os = "unknown"))]
 pub use transport::WebSocketTransport;
-pub use transport::{MaybeSend, MemoryRelay, MemoryTransport, Transport};
+pub use transport::{MaybeSend, MemoryRelay, MemoryTransport, QUIC_ALPN, Transport};
 #[cfg(all(feature = "tls", not(target_family = "wasm")))]
 pub use transport::{TlsClient, TlsSetupError, tls_provider};
 

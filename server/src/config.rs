@@ -70,8 +70,10 @@ pub struct ServerConfig {
     /// The WebSocket endpoint's socket (players and spectators in browsers), already bound;
     /// none if unset.
     pub websocket: Option<Arc<std::net::TcpListener>>,
-    /// TLS on the TCP listener (not on the WebSocket endpoint); plain TCP if unset.
+    /// TLS on the TCP listener and the WebSocket endpoint; plain if unset.
     pub tls: Option<crate::Tls>,
+    /// The QUIC endpoint (players over QUIC, in the same matches); none if unset.
+    pub quic: Option<crate::Quic>,
     /// Run as an Agones game server, talking to the SDK sidecar on this localhost port
     /// (needs the `agones` feature); off if unset.
     pub agones: Option<u16>,
@@ -106,6 +108,7 @@ impl ServerConfig {
             admin: None,
             websocket: None,
             tls: None,
+            quic: None,
             agones: None,
         }
     }

@@ -19,6 +19,7 @@ mod input_delay;
 mod listener;
 mod match_state;
 mod match_task;
+mod quic;
 mod rate_limit;
 mod registry;
 mod replay;
@@ -36,6 +37,7 @@ pub use config::{Redacted, ServerConfig};
 pub use input_delay::DelayPolicy;
 pub use listener::{Listener, Socket};
 pub use match_state::{Held, Match, MatchConfig, Out, Phase, To};
+pub use quic::{Quic, QuicStream};
 pub use replay::{
     Header, REPLAY_FORMAT, REPLAY_MAGIC, Record, Replay, ReplayError, ReplayWriter,
     replay_file_name,

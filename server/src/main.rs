@@ -95,11 +95,26 @@ fn main() -> anyhow::Result<()> {
     let settings = serve.settings()?;
     let mut config = settings.to_config()?;
     logging(settings.log_format);
-    if let Some(tls) = config.tls.as_ref().filter(|t| t.is_self_signed()) {
-        tracing::info!(
-            fingerprint = %tls.fingerprint(),
-            "TLS with a certificate made for this run: clients pin its fingerprint"
-        );
+    if let Some(addr) = &settings.quic_bind {
+        let socket = std::net::UdpSocket::bind(addr)
+            .with_context(|| format!("binding the QUIC endpoint to {addr}"))?;
+        let tls = match &config.tls {
+            Some(tls) => tls.clone(),
+            None => settings.certificate()?,
+        };
+        let socket = std::sync::Arc::new(socket);
+        config.quic = Some(springlock_server::Quic { socket, tls });
+    }
+    let made = [config.tls.as_ref(), config.quic.as_ref().map(|q| &q.tls)];
+    let mut logged = None;
+    for tls in made.into_iter().flatten().filter(|t| t.is_self_signed()) {
+        if logged != Some(tls.fingerprint()) {
+            logged = Some(tls.fingerprint());
+            tracing::info!(
+                fingerprint = %tls.fingerprint(),
+                "TLS with a certificate made for this run: clients pin its fingerprint"
+            );
+        }
     }
     if let Some(addr) = &settings.admin_bind {
         let admin = std::net::TcpListener::bind(addr)

@@ -60,6 +60,10 @@ pub async fn run_signalled<L: Listener>(
     if let Some(ws) = registry.config.websocket.clone() {
         tracker.spawn(crate::websocket::serve(ws, registry.clone(), websockets));
     }
+    let (quic_streams, mut opened) = mpsc::channel(16);
+    if let Some(quic) = registry.config.quic.clone() {
+        tracker.spawn(crate::quic::serve(quic, registry.clone(), quic_streams));
+    }
     let mut admit = Admit {
         registry: registry.clone(),
         permits: Arc::new(Semaphore::new(registry.config.max_connections)),
@@ -67,12 +71,18 @@ pub async fn run_signalled<L: Listener>(
     };
     tokio::pin!(signals);
     let (mut signals_open, mut drain_until) = (true, None);
-    let tls = registry
-        .config
-        .tls
-        .as_ref()
-        .map(|t| t.fingerprint().to_string());
-    info!(addr = ?listener.local_addr(), tls_fingerprint = tls, "serving");
+    let tls = registry.config.tls.as_ref();
+    let tls_fingerprint = tls.map(|t| t.fingerprint().to_string());
+    let quic = registry.config.quic.as_ref();
+    let quic_addr = quic.and_then(|q| q.socket.local_addr().ok());
+    let quic_fingerprint = quic.map(|q| q.tls.fingerprint().to_string());
+    info!(
+        addr = ?listener.local_addr(),
+        tls_fingerprint,
+        ?quic_addr,
+        quic_fingerprint,
+        "serving"
+    );
     loop {
         let (stream, peer) = tokio::select! {
             accepted = listener.accept() => match accepted {
@@ -101,6 +111,10 @@ pub async fn run_signalled<L: Listener>(
                 admit.connection(stream, Some(peer));
                 continue;
             }
+            Some((stream, peer)) = opened.recv() => {
+                admit.connection(stream, Some(peer));
+                continue;
+            }
             _ = drained(&registry, drain_until), if drain_until.is_some() => break,
         };
         match registry.config.tls.clone() {
@@ -111,6 +125,7 @@ pub async fn run_signalled<L: Listener>(
     info!(running = registry.running(), "shutting down");
     // Upgrades still waiting to hand over their connection give up, not wait for us.
     drop(upgraded);
+    drop(opened);
     registry.shutdown.cancel();
     tracker.close();
     tracker.wait().await;
@@ -154,19 +169,19 @@ impl Admit {
         let registry = self.registry.clone();
         let serve = async move {
             let timeout = registry.config.handshake_timeout;
+            let handshake = tls.accept(stream, &registry.stats);
             let handshake = tokio::select! {
-                done = tokio::time::timeout(timeout, tls.accept(stream)) => done,
+                done = tokio::time::timeout(timeout, handshake) => done,
                 _ = registry.shutdown.cancelled() => return,
             };
-            let (why, cause) = match handshake {
-                Ok(Ok(stream)) => return connection::serve(stream, conn, registry, slot).await,
-                // Gone before a word (a port probe, a health check): nobody refused.
-                Ok(Err(e)) if gone(&e) => return,
-                Ok(Err(e)) => ("tls_handshake", e.to_string()),
-                Err(_) => ("tls_timeout", "no handshake in time".into()),
-            };
-            tracing::debug!(%cause, "TLS handshake failed");
-            registry.stats.refuse(why);
+            match handshake {
+                Ok(Some(stream)) => connection::serve(stream, conn, registry, slot).await,
+                Ok(None) => {}
+                Err(_) => {
+                    tracing::debug!("no TLS handshake in time");
+                    registry.stats.refuse("tls_timeout");
+                }
+            }
         };
         self.registry.tracker.spawn(serve.instrument(span));
     }
@@ -193,15 +208,6 @@ impl Admit {
         span.in_scope(|| tracing::debug!(?peer, "connected"));
         Some((conn, slot, span))
     }
-}
-
-/// Whether a handshake failed only because the connection went away.
-fn gone(e: &std::io::Error) -> bool {
-    use std::io::ErrorKind::*;
-    matches!(
-        e.kind(),
-        UnexpectedEof | ConnectionReset | ConnectionAborted | BrokenPipe
-    )
 }
 
 /// With [`ServerConfig::agones`] set, tells the Agones sidecar the server is ready and

@@ -61,14 +61,18 @@ pub struct Settings {
     /// A file holding the secret (its content, without a final newline).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub secret_file: Option<PathBuf>,
-    /// TLS on the TCP listener: with `cert` and `key` the relay's certificate from them,
-    /// without, a self-signed one made at start (its fingerprint logged, for clients to
-    /// pin). The WebSocket endpoint stays plain.
+    /// TLS on the TCP listener and the WebSocket endpoint (`wss://`): with `cert` and `key`
+    /// the relay's certificate from them, without, a self-signed one made at start (its
+    /// fingerprint logged, for clients to pin; browsers cannot pin, so they need `cert`).
     pub tls: bool,
-    /// The relay's certificate chain, PEM (with `tls`).
+    /// Address of the QUIC endpoint (UDP; players over QUIC, TLS 1.3 with the relay's
+    /// certificate: `cert` and `key`, or a self-signed one); off if unset.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub quic_bind: Option<String>,
+    /// The relay's certificate chain, PEM (with `tls` or `quic_bind`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cert: Option<PathBuf>,
-    /// The certificate's private key, PEM (with `tls`).
+    /// The certificate's private key, PEM (with `tls` or `quic_bind`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub key: Option<PathBuf>,
     /// Ticks per second (1 to 1000).
@@ -167,6 +171,7 @@ impl Default for Settings {
             secret: None,
             secret_file: None,
             tls: false,
+            quic_bind: None,
             cert: None,
             key: None,
             tick_rate: m.tick_rate,
@@ -337,14 +342,25 @@ impl Settings {
         Ok(config)
     }
 
-    /// The relay's TLS, if asked for: its certificate from files, or a self-signed one.
+    /// The relay's TLS, if asked for.
     fn tls(&self) -> Result<Option<Tls>, SettingsError> {
-        let tls = match (self.tls, &self.cert, &self.key) {
-            (false, None, None) => return Ok(None),
-            (false, Some(_), _) => return invalid("cert", "a certificate is used only with tls"),
-            (false, None, Some(_)) => return invalid("key", "a key is used only with tls"),
-            (true, Some(cert), Some(key)) => Tls::from_files(cert, key),
-            (true, None, None) => {
+        let used = self.tls || self.quic_bind.is_some();
+        match (used, &self.cert, &self.key) {
+            (false, Some(_), _) => {
+                invalid("cert", "a certificate is used only with tls or quic_bind")
+            }
+            (false, None, Some(_)) => invalid("key", "a key is used only with tls or quic_bind"),
+            _ if !self.tls => Ok(None),
+            _ => self.certificate().map(Some),
+        }
+    }
+
+    /// The relay's certificate, for TLS and QUIC: from `cert` and `key`, or self-signed,
+    /// made now for `localhost` and the bind address's host.
+    pub fn certificate(&self) -> Result<Tls, SettingsError> {
+        let made = match (&self.cert, &self.key) {
+            (Some(cert), Some(key)) => Tls::from_files(cert, key),
+            (None, None) => {
                 let host = self.bind.rsplit_once(':').map_or("", |(host, _)| host);
                 let host = host.trim_start_matches('[').trim_end_matches(']');
                 let mut names = vec!["localhost".to_owned()];
@@ -353,10 +369,10 @@ impl Settings {
                 }
                 Tls::self_signed(names)
             }
-            (true, Some(_), None) => return invalid("key", "cert is given without key"),
-            (true, None, Some(_)) => return invalid("cert", "key is given without cert"),
+            (Some(_), None) => return invalid("key", "cert is given without key"),
+            (None, Some(_)) => return invalid("cert", "key is given without cert"),
         };
-        tls.map(Some).map_err(|e| SettingsError::Invalid {
+        made.map_err(|e| SettingsError::Invalid {
             name: if matches!(e, TlsConfigError::Key(_)) {
                 "key"
             } else {
@@ -417,10 +433,15 @@ pub struct Overrides {
     #[arg(long, env = "SPRINGLOCK_SECRET_FILE")]
     #[serde(skip_serializing_if = "Option::is_none")]
     secret_file: Option<PathBuf>,
-    /// TLS on the TCP listener (a self-signed certificate unless --cert and --key).
+    /// TLS on the TCP listener and the WebSocket endpoint (a self-signed certificate unless
+    /// --cert and --key).
     #[arg(long, env = "SPRINGLOCK_TLS", num_args = 0..=1, default_missing_value = "true")]
     #[serde(skip_serializing_if = "Option::is_none")]
     tls: Option<bool>,
+    /// Address of the QUIC endpoint (UDP).
+    #[arg(long, env = "SPRINGLOCK_QUIC_BIND")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    quic_bind: Option<String>,
     /// The relay's certificate chain, PEM.
     #[arg(long, env = "SPRINGLOCK_CERT")]
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -1,9 +1,11 @@
-//! TLS on the TCP listener (`--tls`): the relay's certificate from PEM files, or one made at
-//! start for local use, self-signed, whose fingerprint clients pin.
+//! TLS on the TCP listener and the WebSocket endpoint (`--tls`): the relay's certificate from
+//! PEM files, or one made at start for local use, self-signed, whose fingerprint clients pin.
 //!
-//! The handshake runs on the listener's runtime, before the hello; the encrypted stream then
-//! moves to its match's shard like a plain socket, its TLS state with it.
+//! The handshake runs on the listener's runtime, before the hello (or the WebSocket
+//! upgrade); an encrypted TCP stream then moves to its match's shard like a plain socket, its
+//! TLS state with it.
 
+use crate::Stats;
 use crate::listener::Socket;
 use rustls::pki_types::pem::PemObject;
 use rustls::pki_types::{CertificateDer, PrivateKeyDer};
@@ -20,6 +22,8 @@ use tokio_rustls::server::TlsStream;
 #[derive(Clone)]
 pub struct Tls {
     acceptor: TlsAcceptor,
+    /// The same certificate for QUIC: TLS 1.3 only, with the protocol's ALPN.
+    quic: Arc<rustls::ServerConfig>,
     fingerprint: Fingerprint,
     self_signed: bool,
 }
@@ -88,11 +92,23 @@ impl Tls {
         self_signed: bool,
     ) -> Result<Self, TlsConfigError> {
         let fingerprint = Fingerprint::of(&chain[0]);
-        let config = rustls::ServerConfig::builder_with_provider(springlock_net::tls_provider())
+        let refused = |e: rustls::Error| TlsConfigError::Refused(e.to_string());
+        let builder = rustls::ServerConfig::builder_with_provider(springlock_net::tls_provider());
+        let mut quic = builder
+            .clone()
+            .with_protocol_versions(&[&rustls::version::TLS13])
+            .and_then(|b| {
+                b.with_no_client_auth()
+                    .with_single_cert(chain.clone(), key.clone_key())
+            })
+            .map_err(refused)?;
+        quic.alpn_protocols = vec![springlock_net::QUIC_ALPN.to_vec()];
+        let config = builder
             .with_safe_default_protocol_versions()
             .and_then(|b| b.with_no_client_auth().with_single_cert(chain, key))
-            .map_err(|e| TlsConfigError::Refused(e.to_string()))?;
+            .map_err(refused)?;
         Ok(Self {
+            quic: Arc::new(quic),
             acceptor: TlsAcceptor::from(Arc::new(config)),
             fingerprint,
             self_signed,
@@ -104,17 +120,40 @@ impl Tls {
         self.fingerprint
     }
 
+    /// The rustls configuration QUIC uses.
+    pub(crate) fn quic(&self) -> Arc<rustls::ServerConfig> {
+        self.quic.clone()
+    }
+
     /// Whether the certificate was made at start (clients can only pin it).
     pub fn is_self_signed(&self) -> bool {
         self.self_signed
     }
 
-    /// The TLS handshake on `stream`.
+    /// The TLS handshake on `stream`; a failure is counted as refused (`tls_handshake`)
+    /// unless the client only went away before a word (a port probe, a health check).
     pub(crate) async fn accept<S: Socket>(
         &self,
         stream: S,
-    ) -> std::io::Result<TlsStream<Movable<S>>> {
-        self.acceptor.accept(Movable(Place::Here(stream))).await
+        stats: &Stats,
+    ) -> Option<TlsStream<Movable<S>>> {
+        use std::io::ErrorKind::*;
+        match self.acceptor.accept(Movable(Place::Here(stream))).await {
+            Ok(stream) => Some(stream),
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    UnexpectedEof | ConnectionReset | ConnectionAborted | BrokenPipe
+                ) =>
+            {
+                None
+            }
+            Err(e) => {
+                tracing::debug!(cause = %e, "TLS handshake failed");
+                stats.refuse("tls_handshake");
+                None
+            }
+        }
     }
 }
 

@@ -1,5 +1,5 @@
 //! WebSocket players (`--ws-bind`): browsers cannot open TCP sockets, so the relay also
-//! speaks the protocol in binary WebSocket messages.
+//! speaks the protocol in binary WebSocket messages; with `--tls`, over TLS (`wss://`).
 //!
 //! Each connection is upgraded here, on the listener's runtime, within the handshake timeout
 //! and under the connection limit, then bridged to an in-memory stream that the relay serves
@@ -10,6 +10,7 @@
 //! protocol and closes the connection (1003), as does a message beyond the message limit
 //! (1009).
 
+use crate::Movable;
 use crate::registry::Registry;
 use bytes::BytesMut;
 use futures_util::{SinkExt, StreamExt};
@@ -19,10 +20,12 @@ use std::time::Duration;
 use tokio::io::{AsyncReadExt, AsyncWriteExt, DuplexStream};
 use tokio::net::TcpStream;
 use tokio::sync::{Semaphore, mpsc};
+use tokio_rustls::server::TlsStream;
 use tokio_tungstenite::WebSocketStream;
 use tokio_tungstenite::tungstenite::protocol::frame::coding::CloseCode;
 use tokio_tungstenite::tungstenite::protocol::{CloseFrame, WebSocketConfig};
 use tokio_tungstenite::tungstenite::{Error as WsError, Message};
+use tokio_util::either::Either;
 use tracing::debug;
 
 /// Bytes the bridge's in-memory stream holds each way: what the relay sees as the socket's
@@ -89,12 +92,21 @@ pub(crate) async fn serve(
             let limits = WebSocketConfig::default()
                 .max_message_size(Some(largest))
                 .max_frame_size(Some(largest));
-            let upgrade = tokio_tungstenite::accept_async_with_config(stream, Some(limits));
+            // TLS first, if the relay has it, both within the handshake timeout.
+            let upgrade = async {
+                let stream = match &config.tls {
+                    Some(tls) => Either::Left(tls.accept(stream, &registry.stats).await?),
+                    None => Either::Right(stream),
+                };
+                let upgrade = tokio_tungstenite::accept_async_with_config(stream, Some(limits));
+                Some(upgrade.await)
+            };
             let upgrade = tokio::time::timeout(config.handshake_timeout, upgrade);
             let ws = tokio::select! {
                 upgraded = upgrade => match upgraded {
-                    Ok(Ok(ws)) => ws,
-                    Ok(Err(e)) => return debug!(?peer, cause = %e, "not a WebSocket"),
+                    Ok(Some(Ok(ws))) => ws,
+                    Ok(Some(Err(e))) => return debug!(?peer, cause = %e, "not a WebSocket"),
+                    Ok(None) => return,
                     Err(_) => return debug!(?peer, "WebSocket upgrade timed out"),
                 },
                 () = registry.shutdown.cancelled() => return,
@@ -109,9 +121,12 @@ pub(crate) async fn serve(
     }
 }
 
+/// A WebSocket's stream: over TLS, or plain TCP.
+type WsStream = Either<TlsStream<Movable<TcpStream>>, TcpStream>;
+
 /// Carries bytes between the client's WebSocket and the relay's end of `stream` until either
 /// side ends, then closes the WebSocket saying why.
-async fn bridge(ws: WebSocketStream<TcpStream>, stream: DuplexStream, registry: &Registry) {
+async fn bridge(ws: WebSocketStream<WsStream>, stream: DuplexStream, registry: &Registry) {
     let (mut to_client, mut from_client) = ws.split();
     let (mut from_relay, mut to_relay) = tokio::io::split(stream);
     let write_timeout = registry.config.write_timeout;

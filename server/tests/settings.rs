@@ -246,24 +246,56 @@ fn json_logs_are_one_object_a_line_and_never_show_the_secret() {
     assert!(all.iter().any(|l| l.contains("shutting down")));
 }
 
+/// A session joining `match_id` as `name` over `transport`: whether it was welcomed within
+/// ten seconds.
+fn welcomed(transport: Box<dyn springlock_net::Transport>, match_id: &str, name: &str) -> bool {
+    use springlock_net::{Event, JoinRequest, Session, Token};
+    let token = Token::mint_for(SECRET.as_bytes(), match_id, name, Duration::from_secs(60));
+    let request = JoinRequest {
+        match_id: match_id.into(),
+        token,
+        settings: vec![],
+        rejoin: None,
+    };
+    let mut session = Session::join(transport, request, Duration::from_secs(10));
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        match session.poll().pop() {
+            Some(Event::Welcome(_)) => return true,
+            Some(other) => panic!("not welcomed: {other:?}"),
+            None if Instant::now() > deadline => return false,
+            None => std::thread::sleep(Duration::from_millis(5)),
+        }
+    }
+}
+
+/// An address the server logged as `Some(ADDR)`.
+fn logged_addr(field: &serde_json::Value) -> std::net::SocketAddr {
+    let addr = field.as_str().expect("an address");
+    addr.trim_start_matches("Some(")
+        .trim_end_matches(')')
+        .parse()
+        .unwrap()
+}
+
 #[test]
 fn with_tls_and_no_certificate_the_server_logs_the_fingerprint_clients_pin() {
-    use springlock_net::{Event, Fingerprint, JoinRequest, Session, TcpTransport, TlsClient};
+    use springlock_net::{Fingerprint, QuicTransport, TcpTransport, TlsClient};
     let mut child = server()
         .args(["--bind", "127.0.0.1:0", "--log-format", "json", "--tls"])
-        .args(["--drain-timeout", "0s"])
+        .args(["--quic-bind", "127.0.0.1:0", "--drain-timeout", "0s"])
         .env("SPRINGLOCK_SECRET", SECRET)
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();
     let lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    let mut made = None;
+    let mut made = Vec::new();
     let mut serving = None;
     for line in lines {
         let object: serde_json::Value = serde_json::from_str(&line.unwrap()).unwrap();
         let fields = &object["fields"];
         if let Some(fingerprint) = fields["fingerprint"].as_str() {
-            made = Some(fingerprint.parse::<Fingerprint>().unwrap());
+            made.push(fingerprint.parse::<Fingerprint>().unwrap());
         }
         if fields["message"] == "serving" {
             serving = Some(fields.clone());
@@ -271,41 +303,24 @@ fn with_tls_and_no_certificate_the_server_logs_the_fingerprint_clients_pin() {
         }
     }
     let serving = serving.expect("a serving line");
-    let made = made.expect("the made certificate's fingerprint is logged before serving");
+    let [made] = made[..] else {
+        panic!("one certificate made, for TLS and QUIC alike: {made:?}");
+    };
     assert_eq!(
         serving["tls_fingerprint"].as_str(),
         Some(&*made.to_string())
     );
-    let addr = serving["addr"].as_str().unwrap();
-    let addr = addr.trim_start_matches("Some(").trim_end_matches(')');
-    let transport = TcpTransport::connect_tls(addr.parse().unwrap(), &TlsClient::pinned(made));
-    let token = springlock_net::Token::mint_for(
-        SECRET.as_bytes(),
-        "pinned",
-        "ada",
-        Duration::from_secs(60),
+    assert_eq!(
+        serving["quic_fingerprint"].as_str(),
+        Some(&*made.to_string())
     );
-    let request = JoinRequest {
-        match_id: "pinned".into(),
-        token,
-        settings: vec![],
-        rejoin: None,
-    };
-    let mut session = Session::join(
-        Box::new(transport.unwrap()),
-        request,
-        Duration::from_secs(10),
-    );
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let welcomed = loop {
-        match session.poll().pop() {
-            Some(Event::Welcome(_)) => break true,
-            Some(other) => panic!("not welcomed: {other:?}"),
-            None if Instant::now() > deadline => break false,
-            None => std::thread::sleep(Duration::from_millis(5)),
-        }
-    };
+    let pin = TlsClient::pinned(made);
+    let tcp = TcpTransport::connect_tls(logged_addr(&serving["addr"]), &pin).unwrap();
+    let over_tls = welcomed(Box::new(tcp), "pinned", "ada");
+    let quic = QuicTransport::connect(logged_addr(&serving["quic_addr"]), &pin).unwrap();
+    let over_quic = welcomed(Box::new(quic), "pinned", "bob");
     let _ = child.kill();
     let _ = child.wait();
-    assert!(welcomed, "welcomed over TLS within 10 s");
+    assert!(over_tls, "welcomed over TLS within 10 s");
+    assert!(over_quic, "welcomed over QUIC within 10 s");
 }

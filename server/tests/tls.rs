@@ -6,73 +6,29 @@
 mod support;
 
 use rcgen::{BasicConstraints, CertificateParams, CertifiedIssuer, IsCa, KeyPair};
-use springlock_net::{
-    Event, Fingerprint, Force, JoinRequest, Lockstep, NodeId, Session, TcpTransport, TlsClient,
-};
+use springlock_net::{Event, Fingerprint, JoinRequest, Session, TcpTransport, TlsClient};
 use springlock_server::{Settings, Tls};
-use springlock_sim::{Fixed, Lattice, Scalar, Simulation, SpringParams, Vec3, World};
-use std::collections::BTreeMap;
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
 use support::*;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 
-fn tiny_world() -> Simulation<Fixed> {
-    let mut world = World::new(Fixed::from_ratio(1, 100)).unwrap();
-    let springs = SpringParams::new(Fixed::from_int(50), Fixed::ONE);
-    world
-        .add_lattice(&Lattice::new([2, 2, 2], Fixed::ONE, Fixed::ONE, springs))
-        .unwrap();
-    Simulation::standard(world, Vec3::ZERO).unwrap()
-}
-
-/// One player of `match_id` over TLS until tick `ticks`, pushing node 0 every tick: every
-/// applied tick's hash, or why it could not play (the session's words).
+/// One player over TLS (see `players::play`).
 fn play(
     addr: SocketAddr,
     tls: &TlsClient,
     match_id: &str,
     name: &str,
     ticks: u64,
-) -> Result<BTreeMap<u64, u64>, String> {
+) -> Result<players::Played, String> {
     let transport = TcpTransport::connect_tls(addr, tls).map_err(|e| e.to_string())?;
-    let request = JoinRequest {
-        match_id: match_id.into(),
-        token: token(match_id, name),
-        settings: vec![],
-        rejoin: None,
-    };
-    let mut session = Session::join(Box::new(transport), request, Duration::from_secs(10));
-    loop {
-        match session.poll().pop() {
-            Some(Event::Welcome(_)) => break,
-            Some(Event::Disconnected(why)) => return Err(why.to_string()),
-            Some(other) => return Err(format!("{other:?}")),
-            None => std::thread::sleep(Duration::from_millis(1)),
-        }
-    }
-    let mut game = Lockstep::new(session, tiny_world());
-    let mut hashes = BTreeMap::new();
-    let push = Force::new(NodeId(0), Vec3::new(Fixed::ONE, Fixed::ZERO, Fixed::ZERO));
-    let started = Instant::now();
-    while hashes.len() < ticks as usize {
-        for event in game.update(100) {
-            if let Event::Refused(_) | Event::Disconnected(_) | Event::Ended(_) = event {
-                return Err(format!("{event:?}"));
-            }
-        }
-        if let Some((tick, hash)) = game.last_hash() {
-            hashes.insert(tick.0, hash);
-        }
-        while game.wanted_input().is_some() {
-            game.push_input(vec![push]).unwrap();
-        }
-        if started.elapsed() > Duration::from_secs(30) {
-            return Err(format!("only {} ticks in 30 s", hashes.len()));
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    Ok(hashes)
+    players::play(
+        Box::new(transport),
+        match_id,
+        name,
+        ticks,
+        Duration::from_secs(30),
+    )
 }
 
 /// Two players of `match_id` on their own threads; both must play `ticks` ticks.
@@ -81,16 +37,8 @@ fn two_play(addr: SocketAddr, tls: &TlsClient, match_id: &'static str, ticks: u6
         let tls = tls.clone();
         std::thread::spawn(move || play(addr, &tls, match_id, name, ticks))
     });
-    let [a, b] = players.map(|p| p.join().unwrap().expect("plays over TLS"));
-    let common: Vec<_> = a.keys().filter(|t| b.contains_key(t)).collect();
-    assert!(
-        common.len() as u64 >= ticks - 5,
-        "{} ticks in common",
-        common.len()
-    );
-    for tick in common {
-        assert_eq!(a[tick], b[tick], "hash at tick {tick}");
-    }
+    let played = players.map(|p| p.join().unwrap().expect("plays over TLS"));
+    players::agree(&played, ticks);
 }
 
 /// A relay with `tls` on a loopback port, on a runtime of its own (the players are threads).
@@ -266,14 +214,19 @@ fn clients_without_tls_are_dropped_and_counted_while_a_match_over_tls_goes_on() 
     assert_eq!(stats.refused.get(), 4, "the probe is not a refusal");
 }
 
+type TlsTcp = tokio_rustls::client::TlsStream<tokio::net::TcpStream>;
+
 /// A tokio TLS client trusting `ca` for "localhost", framed with the client's codec.
 async fn tls_wire(
     addr: SocketAddr,
     ca: &str,
-) -> tokio_util::codec::Framed<
-    tokio_rustls::client::TlsStream<tokio::net::TcpStream>,
-    springlock_net::ClientCodec,
-> {
+) -> tokio_util::codec::Framed<TlsTcp, springlock_net::ClientCodec> {
+    let stream = tls_connect(addr, ca).await;
+    tokio_util::codec::Framed::new(stream, springlock_net::ClientCodec::default())
+}
+
+/// A TLS connection to `addr`, trusting `ca` for "localhost".
+async fn tls_connect(addr: SocketAddr, ca: &str) -> TlsTcp {
     use rustls::pki_types::pem::PemObject;
     let mut roots = rustls::RootCertStore::empty();
     let cert = rustls::pki_types::CertificateDer::from_pem_slice(ca.as_bytes()).unwrap();
@@ -286,8 +239,45 @@ async fn tls_wire(
     let connector = tokio_rustls::TlsConnector::from(std::sync::Arc::new(config));
     let tcp = tokio::net::TcpStream::connect(addr).await.unwrap();
     let name = rustls::pki_types::ServerName::try_from("localhost").unwrap();
-    let stream = connector.connect(name, tcp).await.unwrap();
-    tokio_util::codec::Framed::new(stream, springlock_net::ClientCodec::default())
+    connector.connect(name, tcp).await.unwrap()
+}
+
+#[test]
+fn the_websocket_endpoint_speaks_wss_and_refuses_plain_ws() {
+    use futures_util::{SinkExt, StreamExt};
+    use tokio_tungstenite::tungstenite::Message;
+    let (ca, tls) = issued(&["localhost"], 2020, 2200);
+    let mut cfg = config();
+    cfg.tls = Some(tls);
+    let ws = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let ws_addr = ws.local_addr().unwrap();
+    cfg.websocket = Some(std::sync::Arc::new(ws));
+    let (runtime, server) = relay_with(cfg);
+    runtime.block_on(async {
+        let stream = tls_connect(ws_addr, &ca).await;
+        let (mut wss, _) = tokio_tungstenite::client_async("wss://localhost/", stream)
+            .await
+            .expect("a WebSocket over TLS");
+        let mut bytes = bytes::BytesMut::new();
+        let mut codec = springlock_net::ClientCodec::default();
+        codec.encode(hello("wss", "ada", None), &mut bytes).unwrap();
+        wss.send(Message::Binary(bytes.freeze())).await.unwrap();
+        let reply = tokio::time::timeout(Duration::from_secs(2), wss.next()).await;
+        let Ok(Some(Ok(Message::Binary(reply)))) = reply else {
+            panic!("no reply: {reply:?}");
+        };
+        let mut reply = bytes::BytesMut::from(&reply[..]);
+        let welcome = codec.decode(&mut reply).unwrap();
+        assert!(
+            matches!(welcome, Some(springlock_net::ServerMsg::Welcome(_))),
+            "{welcome:?}"
+        );
+        // A plain WebSocket at a TLS endpoint gets no upgrade.
+        let plain = tokio_tungstenite::connect_async(format!("ws://{ws_addr}/")).await;
+        assert!(plain.is_err(), "upgraded without TLS");
+    });
+    let stats = runtime.block_on(server.shutdown());
+    assert_eq!(stats.refused_for("tls_handshake"), 1);
 }
 
 /// The next message through TLS, failing the test after two seconds.

@@ -2,6 +2,8 @@
 //! blocking so it fits a game's own loop.
 
 mod memory;
+#[cfg(all(feature = "quic", not(target_family = "wasm")))]
+mod quic;
 #[cfg(not(target_family = "wasm"))]
 mod tcp;
 #[cfg(all(feature = "tls", not(target_family = "wasm")))]
@@ -10,6 +12,8 @@ mod tls;
 mod websocket;
 
 pub use memory::{MemoryRelay, MemoryTransport};
+#[cfg(all(feature = "quic", not(target_family = "wasm")))]
+pub use quic::QuicTransport;
 #[cfg(not(target_family = "wasm"))]
 pub use tcp::TcpTransport;
 #[cfg(all(feature = "tls", not(target_family = "wasm")))]
@@ -18,6 +22,14 @@ pub use tls::{TlsClient, TlsSetupError, provider as tls_provider};
 pub use websocket::WebSocketTransport;
 
 use crate::{ClientMsg, Error, ServerMsg, Traffic};
+
+/// Most bytes a transport buffers for a relay that does not read: room for the largest
+/// snapshot (a checkpoint upload queues whole) and a few megabytes of messages behind it.
+#[cfg(not(target_family = "wasm"))]
+const MAX_UNSENT: usize = springlock_sim::MAX_SNAPSHOT_BYTES + (4 << 20);
+
+/// The protocol's name in TLS's ALPN on QUIC, which QUIC requires both ends to agree on.
+pub const QUIC_ALPN: &[u8] = b"springlock/1";
 
 /// A message pipe to the relay. Neither call may block.
 pub trait Transport: MaybeSend {

@@ -1,16 +1,12 @@
 //! TCP on a non-blocking std socket, with TLS over it if asked (feature `tls`): no async
 //! runtime in the game.
 
-use super::Transport;
+use super::{MAX_UNSENT, Transport};
 use crate::{ClientCodec, ClientMsg, Error, ServerMsg, Traffic};
 use bytes::BytesMut;
 use socket2::{Domain, Protocol, Socket, Type};
 use std::io::{ErrorKind, Read, Write};
 use std::net::{SocketAddr, TcpStream};
-
-/// Most bytes a TCP transport buffers for a relay that does not read: room for the largest
-/// snapshot (a checkpoint upload queues whole) and a few megabytes of messages behind it.
-const MAX_UNSENT: usize = springlock_sim::MAX_SNAPSHOT_BYTES + (4 << 20);
 
 /// TCP on a non-blocking std socket: no runtime needed, and nothing blocks, connecting
 /// included. What is sent before the connection is up waits in the transport.

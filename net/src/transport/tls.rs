@@ -93,13 +93,20 @@ impl TlsClient {
         })
     }
 
+    /// The rustls configuration, for a client that does its own I/O (tokio-rustls, say).
+    pub fn rustls_config(&self) -> Arc<ClientConfig> {
+        self.config.clone()
+    }
+
+    /// The name to check the relay at `ip` by: the one given, or (pinned) the IP itself.
+    pub fn server_name(&self, ip: IpAddr) -> ServerName<'static> {
+        let ip = ServerName::IpAddress(ip.into());
+        self.name.clone().unwrap_or(ip)
+    }
+
     /// A client connection to the relay at `ip`, its hello queued.
     pub(super) fn connection(&self, ip: IpAddr) -> Result<ClientConnection, Error> {
-        let name = self
-            .name
-            .clone()
-            .unwrap_or(ServerName::IpAddress(ip.into()));
-        ClientConnection::new(self.config.clone(), name).map_err(tls_error)
+        ClientConnection::new(self.config.clone(), self.server_name(ip)).map_err(tls_error)
     }
 }
 

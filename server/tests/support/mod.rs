@@ -1,6 +1,9 @@
 //! A server on a loopback port, and clients that talk to it.
 #![allow(dead_code)]
 
+pub mod lossy;
+pub mod players;
+
 use futures_util::{SinkExt, StreamExt};
 use springlock_net::{
     ClientCodec, ClientMsg, Force, NodeId, PROTOCOL_VERSION, PlayerId, ServerMsg, Tick, Token,

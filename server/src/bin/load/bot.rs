@@ -17,6 +17,7 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio::time::Instant;
 use tokio_util::codec::Framed;
+use tokio_util::either::Either;
 use tokio_util::sync::CancellationToken;
 
 /// Who a bot is and how it behaves.
@@ -34,6 +35,8 @@ pub struct Bot {
     pub rate: u16,
     /// Mean seconds a connection stays before the bot leaves (none: it stays).
     pub churn: Option<f64>,
+    /// TLS to the relay, trusting it as this says; plain TCP if unset.
+    pub tls: Option<springlock_net::TlsClient>,
 }
 
 /// When a connection ends by the bot's choice, and how.
@@ -155,6 +158,15 @@ impl Bot {
             .await
             .map_err(|_| (rejoin, missed_from, "connect failed"))?;
         let _ = stream.set_nodelay(true);
+        let stream = match &self.tls {
+            Some(tls) => {
+                let connector = tokio_rustls::TlsConnector::from(tls.rustls_config());
+                let name = tls.server_name(self.addr.ip());
+                let encrypted = connector.connect(name, stream).await;
+                Either::Left(encrypted.map_err(|_| (rejoin, missed_from, "tls failed"))?)
+            }
+            None => Either::Right(stream),
+        };
         let mut wire = Framed::new(stream, ClientCodec::default());
         let name = format!("bot-{}", self.player);
         let hello = ClientMsg::Hello {

@@ -56,6 +56,10 @@ struct Args {
     /// The process id of the relay at `--server`, to read its CPU time.
     #[arg(long)]
     server_pid: Option<i32>,
+    /// The players connect over TLS, pinning the certificate of the relay at `--server`
+    /// with this SHA-256 fingerprint (a relay started with `--tls` logs it).
+    #[arg(long, requires = "server")]
+    pin: Option<springlock_net::Fingerprint>,
     /// Find the largest load whose p99 frame delay stays under this many milliseconds:
     /// rounds of `--matches`, twice that, three times, ... until one is over.
     #[arg(long)]
@@ -177,6 +181,7 @@ fn round(
     let stop = CancellationToken::new();
     let secret: Arc<[u8]> = secret.into();
     let mut tasks = Vec::new();
+    let tls = args.pin.map(springlock_net::TlsClient::pinned);
     for m in 0..matches {
         for p in 0..args.players {
             let bot = Bot {
@@ -186,6 +191,7 @@ fn round(
                 player: p,
                 rate: args.rate,
                 churn: args.churn,
+                tls: tls.clone(),
             };
             let seed = (m as u64) << 8 | u64::from(p);
             tasks.push(client_rt.spawn(bot.run(tally.clone(), stop.clone(), seed)));
