@@ -6,8 +6,10 @@
 //! Linux).
 //!
 //! The handshake and the opening of the stream run on the listener's runtime within the
-//! handshake timeout; the stream then moves to its match's shard (quinn's streams belong to
-//! no runtime: the endpoint's driver wakes whichever task polls them).
+//! handshake timeout; the stream then moves to its match's shard. quinn's streams belong to
+//! no runtime, but its endpoint and connection drivers (the packets' cryptography included)
+//! run on the listener's, one thread for every QUIC connection, and wake the shards' tasks
+//! across threads: a relay with many QUIC players wants that thread to itself.
 
 use crate::Tls;
 use crate::listener::Socket;
@@ -18,7 +20,7 @@ use std::sync::Arc;
 use std::task::{Context, Poll};
 use std::time::Duration;
 use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
-use tokio::sync::mpsc;
+use tokio::sync::{Semaphore, mpsc};
 use tracing::debug;
 
 /// How long a closed stream's last bytes (a refusal, the match's end) may take to be
@@ -34,26 +36,36 @@ pub struct Quic {
     pub tls: Tls,
 }
 
-/// Accepts QUIC connections until shutdown; each whose client opens its stream in time goes
-/// to `admitted`, with the client's address.
+/// How much a QUIC connection buffers each way, per stream and in all: about what a TCP
+/// socket's buffers hold, so that a client that stops reading blocks the relay's writes (and
+/// meets the write timeout) as over TCP, instead of quinn's default of megabytes.
+const WINDOW: u32 = 1 << 20;
+
+/// Accepts QUIC connections on `endpoint` until shutdown; each whose client opens its stream
+/// in time goes to `admitted`, with the client's address. At shutdown it waits (a few
+/// seconds at most) for the matches' goodbyes to be acknowledged before it closes what is
+/// left.
 pub(crate) async fn serve(
-    quic: Quic,
+    endpoint: quinn::Endpoint,
     registry: Arc<Registry>,
     admitted: mpsc::Sender<(QuicStream, SocketAddr)>,
 ) {
-    let endpoint = match endpoint(&quic, &registry) {
-        Ok(endpoint) => endpoint,
-        Err(e) => {
-            tracing::error!(cause = %e, "the QUIC endpoint cannot be used");
-            return;
-        }
-    };
+    // Handshakes under way have a limit as large as the connection limit, as WebSocket
+    // upgrades do: a crowd of half-open connections cannot hold unbounded memory.
+    let opening = Arc::new(Semaphore::new(registry.config.max_connections));
     loop {
         let incoming = tokio::select! {
             incoming = endpoint.accept() => incoming,
             () = registry.shutdown.cancelled() => break,
         };
         let Some(incoming) = incoming else { break };
+        let Ok(permit) = opening.clone().try_acquire_owned() else {
+            registry
+                .stats
+                .refusal(&springlock_net::Refusal::Unavailable);
+            incoming.refuse();
+            continue;
+        };
         let (registry, admitted) = (registry.clone(), admitted.clone());
         registry.tracker.clone().spawn(async move {
             let peer = incoming.remote_address();
@@ -66,7 +78,10 @@ pub(crate) async fn serve(
             let stream = tokio::select! {
                 opened = opened => match opened {
                     Ok(Ok(stream)) => stream,
-                    Ok(Err(e)) => return debug!(?peer, cause = %e, "QUIC connection failed"),
+                    Ok(Err(e)) => {
+                        registry.stats.refuse("quic_handshake");
+                        return debug!(?peer, cause = %e, "QUIC connection failed");
+                    }
                     Err(_) => {
                         registry.stats.refuse("quic_timeout");
                         return debug!(?peer, "no QUIC stream in time");
@@ -74,31 +89,30 @@ pub(crate) async fn serve(
                 },
                 () = registry.shutdown.cancelled() => return,
             };
+            drop(permit);
             let _ = admitted.send((stream, peer)).await;
         });
     }
-    // Connections still open were told by their matches; this tells the rest.
+    // Every match is ending now, its goodbye on its way: let those be read.
+    let goodbyes = registry.config.write_timeout + CLOSE_LINGER + Duration::from_secs(1);
+    let _ = tokio::time::timeout(goodbyes, async {
+        while endpoint.open_connections() > 0 {
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    })
+    .await;
     endpoint.close(0u32.into(), b"shutting down");
     let _ = tokio::time::timeout(CLOSE_LINGER, endpoint.wait_idle()).await;
 }
 
-/// The endpoint on the bound socket: one bidirectional stream per connection, none the other
-/// way, no unreliable datagrams (yet); idle connections time out as TCP keep-alives would.
-fn endpoint(quic: &Quic, registry: &Registry) -> std::io::Result<quinn::Endpoint> {
+/// The endpoint on the bound socket (made before the server starts, so that a socket it
+/// cannot use fails the start): one bidirectional stream per connection, none the other
+/// way, no unreliable datagrams (yet), TCP-sized windows; idle connections time out.
+pub(crate) fn endpoint(quic: &Quic) -> std::io::Result<quinn::Endpoint> {
     let crypto = quinn::crypto::rustls::QuicServerConfig::try_from(quic.tls.quic())
         .map_err(std::io::Error::other)?;
     let mut config = quinn::ServerConfig::with_crypto(Arc::new(crypto));
-    let mut transport = quinn::TransportConfig::default();
-    transport
-        .max_concurrent_bidi_streams(1u32.into())
-        .max_concurrent_uni_streams(0u32.into())
-        .datagram_receive_buffer_size(None)
-        .max_idle_timeout(Some(
-            quinn::IdleTimeout::try_from(Duration::from_secs(30)).expect("30 s is a QUIC timeout"),
-        ));
-    config.transport_config(Arc::new(transport));
-    // At most as many handshakes under way as connections allowed.
-    config.max_incoming(registry.config.max_connections);
+    config.transport_config(Arc::new(transport()));
     let socket = quic.socket.try_clone()?;
     let runtime = quinn::default_runtime().ok_or_else(|| std::io::Error::other("no runtime"))?;
     quinn::Endpoint::new(
@@ -107,6 +121,20 @@ fn endpoint(quic: &Quic, registry: &Registry) -> std::io::Result<quinn::Endpoint
         socket,
         runtime,
     )
+}
+
+fn transport() -> quinn::TransportConfig {
+    let mut transport = quinn::TransportConfig::default();
+    let idle = quinn::IdleTimeout::try_from(Duration::from_secs(30)).expect("a QUIC timeout");
+    transport
+        .max_concurrent_bidi_streams(1u32.into())
+        .max_concurrent_uni_streams(0u32.into())
+        .datagram_receive_buffer_size(None)
+        .stream_receive_window(WINDOW.into())
+        .receive_window(WINDOW.into())
+        .send_window(u64::from(WINDOW))
+        .max_idle_timeout(Some(idle));
+    transport
 }
 
 /// One QUIC connection's stream, read and written as a socket.

@@ -32,7 +32,8 @@ pub async fn run<L: Listener>(
 /// [`ServerConfig::drain_timeout`] passes; then, or at a second item, every match is ended
 /// (its players told, its replay flushed) and `run` waits for all tasks and for every replay
 /// to be written. Returns the metrics, for reports and tests; fails only if the replay thread
-/// cannot be started, the admin socket cannot be used, or `--agones` finds no sidecar.
+/// cannot be started, the admin or QUIC socket cannot be used, or `--agones` finds no
+/// sidecar.
 pub async fn run_signalled<L: Listener>(
     mut listener: L,
     config: ServerConfig,
@@ -48,6 +49,12 @@ pub async fn run_signalled<L: Listener>(
         .as_ref()
         .map(|a| a.try_clone())
         .transpose()?;
+    let quic = registry
+        .config
+        .quic
+        .as_ref()
+        .map(crate::quic::endpoint)
+        .transpose()?;
     let agones = agones(&registry).await?;
     if let Some(admin) = admin {
         tracker.spawn(crate::admin::serve(admin, registry.clone()));
@@ -61,8 +68,8 @@ pub async fn run_signalled<L: Listener>(
         tracker.spawn(crate::websocket::serve(ws, registry.clone(), websockets));
     }
     let (quic_streams, mut opened) = mpsc::channel(16);
-    if let Some(quic) = registry.config.quic.clone() {
-        tracker.spawn(crate::quic::serve(quic, registry.clone(), quic_streams));
+    if let Some(endpoint) = quic {
+        tracker.spawn(crate::quic::serve(endpoint, registry.clone(), quic_streams));
     }
     let mut admit = Admit {
         registry: registry.clone(),

@@ -24,6 +24,8 @@ fn relay(mut cfg: ServerConfig) -> (tokio::runtime::Runtime, TestServer, SocketA
         socket: Arc::new(socket),
         tls,
     });
+    // A QUIC handshake in a debug build on a loaded machine takes more than TCP's 300 ms.
+    cfg.handshake_timeout = cfg.handshake_timeout.max(Duration::from_secs(2));
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let server = runtime.block_on(start(cfg));
     (runtime, server, quic, pin)
@@ -155,7 +157,7 @@ fn hostile_quic_clients_are_dropped_while_a_quic_match_goes_on() {
             }
         }
         let client = hostile_client(&pin);
-        // Connected, and no stream ever opened: cut at the handshake timeout (300 ms).
+        // Connected, and no stream ever opened: cut at the handshake timeout (2 s).
         let idle = client.connect(quic, "localhost").unwrap().await.unwrap();
         let closed = tokio::time::timeout(Duration::from_secs(5), idle.closed()).await;
         assert!(
@@ -177,6 +179,24 @@ fn hostile_quic_clients_are_dropped_while_a_quic_match_goes_on() {
             matches!(said, Some(ServerMsg::Refused(Refusal::Unreadable { .. }))),
             "{said:?}"
         );
+        // A length prefix claiming 256 MiB: refused before any of it is read.
+        let conn = client.connect(quic, "localhost").unwrap().await.unwrap();
+        let (mut send, mut recv) = conn.open_bi().await.unwrap();
+        send.write_all(&[0xff, 0xff, 0xff, 0x7f]).await.unwrap();
+        let read = tokio::time::timeout(Duration::from_secs(5), recv.read_to_end(1 << 20));
+        let bytes = read.await.expect("the relay answers").expect("and ends the stream");
+        let mut bytes = bytes::BytesMut::from(&bytes[..]);
+        let said = ClientCodec::default().decode(&mut bytes).unwrap();
+        assert!(
+            matches!(&said, Some(ServerMsg::Refused(Refusal::Unreadable { reason })) if reason.contains("exceeds")),
+            "{said:?}"
+        );
+        // A second stream is more than the relay allows: it cannot even be opened.
+        let conn = client.connect(quic, "localhost").unwrap().await.unwrap();
+        let (mut first, _keep) = conn.open_bi().await.unwrap();
+        first.write_all(&[0]).await.unwrap();
+        let second = tokio::time::timeout(Duration::from_millis(500), conn.open_bi()).await;
+        assert!(second.is_err(), "the relay allowed a second stream");
     });
     // A wrong pin: the handshake fails, with TLS's reason.
     let wrong = TlsClient::pinned(Fingerprint([9; 32]));
@@ -195,4 +215,45 @@ fn hostile_quic_clients_are_dropped_while_a_quic_match_goes_on() {
     agree(&played, 200);
     let stats = runtime.block_on(server.shutdown());
     assert_eq!(stats.refused_for("quic_timeout"), 1);
+}
+
+#[test]
+fn a_quic_player_hears_the_servers_shutdown() {
+    use springlock_net::{EndReason, Event, JoinRequest, Session};
+    let (runtime, server, quic, pin) = relay(config());
+    let transport = QuicTransport::connect(quic, &pin).unwrap();
+    let request = JoinRequest {
+        match_id: "ending".into(),
+        token: token("ending", "ada"),
+        settings: vec![],
+        rejoin: None,
+    };
+    let mut session = Session::join(Box::new(transport), request, Duration::from_secs(10));
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    while !session
+        .poll()
+        .iter()
+        .any(|e| matches!(e, Event::Welcome(_)))
+    {
+        assert!(std::time::Instant::now() < deadline, "welcomed");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // The relay shuts down under the player: its goodbye still arrives over QUIC.
+    let stopping = runtime.spawn(server.shutdown());
+    let ended = loop {
+        let events = session.poll();
+        if let Some(why) = events.iter().find_map(|e| match e {
+            Event::Ended(why) => Some(*why),
+            _ => None,
+        }) {
+            break why;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no end heard: {events:?}"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    assert_eq!(ended, EndReason::ServerShutdown);
+    runtime.block_on(stopping).unwrap();
 }

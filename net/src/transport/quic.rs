@@ -9,12 +9,20 @@ use std::io::ErrorKind;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::mpsc::{Receiver, Sender, TryRecvError, channel};
 use std::time::Duration;
-use tokio::sync::mpsc::{UnboundedReceiver, UnboundedSender, unbounded_channel};
+use tokio::sync::mpsc::error::TryRecvError;
+use tokio::sync::mpsc::{Receiver, Sender, UnboundedReceiver, UnboundedSender, unbounded_channel};
+use tokio::sync::oneshot;
 
 /// How long a closing transport waits for the relay to acknowledge its last bytes.
 const CLOSE_LINGER: Duration = Duration::from_secs(2);
+
+/// Chunks of at most 64 KiB read ahead of a game that does not poll: then the thread stops
+/// reading, and QUIC's flow control makes the relay see a slow reader, as over TCP.
+const READ_AHEAD: usize = 64;
+
+/// What the connection buffers each way (per stream and in all), about a TCP socket's share.
+const WINDOW: u32 = 1 << 20;
 
 /// QUIC to the relay: TLS 1.3 with the trust of a [`TlsClient`] (a pinned fingerprint, or
 /// roots), one stream carrying the protocol. A lost packet costs about a round trip, where
@@ -31,6 +39,8 @@ pub struct QuicTransport {
     unsent: Arc<AtomicUsize>,
     /// Why the connection ended, once it has.
     ended: Option<(ErrorKind, String, bool)>,
+    /// Dropped with the transport: tells the thread to stop even while a write is blocked.
+    _alive: oneshot::Sender<()>,
 }
 
 impl QuicTransport {
@@ -43,14 +53,21 @@ impl QuicTransport {
             .map_err(|e| Error::Tls(e.to_string()))?;
         let mut config = quinn::ClientConfig::new(Arc::new(crypto));
         let mut transport = quinn::TransportConfig::default();
-        transport.keep_alive_interval(Some(Duration::from_secs(5)));
+        transport
+            .keep_alive_interval(Some(Duration::from_secs(5)))
+            .max_concurrent_bidi_streams(0u32.into())
+            .max_concurrent_uni_streams(0u32.into())
+            .stream_receive_window(WINDOW.into())
+            .receive_window(WINDOW.into())
+            .send_window(u64::from(WINDOW));
         config.transport_config(Arc::new(transport));
         let name = match tls.server_name(addr.ip()) {
             rustls::pki_types::ServerName::DnsName(name) => name.as_ref().to_owned(),
             _ => addr.ip().to_string(),
         };
         let (outgoing, to_send) = unbounded_channel();
-        let (received, incoming) = channel();
+        let (received, incoming) = tokio::sync::mpsc::channel(READ_AHEAD);
+        let (alive, dropped) = oneshot::channel();
         let unsent = Arc::new(AtomicUsize::new(0));
         let runtime = tokio::runtime::Builder::new_current_thread()
             .enable_all()
@@ -62,7 +79,7 @@ impl QuicTransport {
         };
         std::thread::Builder::new()
             .name("springlock-quic".into())
-            .spawn(move || runtime.block_on(link.run(addr, name, config)))?;
+            .spawn(move || runtime.block_on(link.run(addr, name, config, dropped)))?;
         Ok(Self {
             codec: ClientCodec::default(),
             read: BytesMut::new(),
@@ -70,6 +87,7 @@ impl QuicTransport {
             incoming,
             unsent,
             ended: None,
+            _alive: alive,
         })
     }
 
@@ -114,6 +132,7 @@ impl Transport for QuicTransport {
                 Ok(Err(e)) => {
                     self.ended = Some(match &e {
                         Error::Tls(why) => (ErrorKind::InvalidData, why.clone(), true),
+                        Error::Io(io) => (io.kind(), io.to_string(), false),
                         e => (ErrorKind::ConnectionAborted, e.to_string(), false),
                     });
                 }
@@ -139,12 +158,23 @@ struct Link {
 }
 
 impl Link {
-    async fn run(self, addr: SocketAddr, name: String, config: quinn::ClientConfig) {
-        // The endpoint lives as long as its one connection.
-        let (_endpoint, conn, mut send, mut recv) = match self.open(addr, &name, config).await {
+    async fn run(
+        self,
+        addr: SocketAddr,
+        name: String,
+        config: quinn::ClientConfig,
+        mut dropped: oneshot::Receiver<()>,
+    ) {
+        // The endpoint lives as long as its one connection. A relay that never answers is
+        // given up on when the transport is dropped.
+        let opened = tokio::select! {
+            opened = self.open(addr, &name, config) => opened,
+            _ = &mut dropped => return,
+        };
+        let (endpoint, conn, mut send, mut recv) = match opened {
             Ok(opened) => opened,
             Err(e) => {
-                let _ = self.received.send(Err(e));
+                let _ = self.received.send(Err(e)).await;
                 return;
             }
         };
@@ -154,7 +184,12 @@ impl Link {
         let mut to_send = self.to_send;
         let write = async move {
             while let Some(bytes) = to_send.recv().await {
-                let written = send.write_all(&bytes).await;
+                // A write the relay does not take is abandoned once the transport is gone.
+                let written = tokio::select! {
+                    biased;
+                    written = send.write_all(&bytes) => written,
+                    _ = &mut dropped => return,
+                };
                 unsent.fetch_sub(bytes.len(), Ordering::Relaxed);
                 if written.is_err() {
                     return;
@@ -169,16 +204,17 @@ impl Link {
             loop {
                 match recv.read_chunk(64 * 1024, true).await {
                     Ok(Some(chunk)) => {
-                        if received.send(Ok(chunk.bytes)).is_err() {
+                        if received.send(Ok(chunk.bytes)).await.is_err() {
                             return;
                         }
                     }
                     Ok(None) => {
-                        let _ = received.send(Err(Error::Io(ErrorKind::UnexpectedEof.into())));
+                        let eof = Error::Io(ErrorKind::UnexpectedEof.into());
+                        let _ = received.send(Err(eof)).await;
                         return;
                     }
                     Err(e) => {
-                        let _ = received.send(Err(read_error(e)));
+                        let _ = received.send(Err(read_error(e))).await;
                         return;
                     }
                 }
@@ -194,7 +230,9 @@ impl Link {
             () = write => {}
             () = read => {}
         }
+        // The close itself must reach the relay before the runtime ends with this thread.
         conn.close(0u32.into(), b"");
+        let _ = tokio::time::timeout(CLOSE_LINGER, endpoint.wait_idle()).await;
     }
 
     async fn open(
@@ -226,15 +264,23 @@ type Opened = (
 );
 
 /// A connection's end as the transport reports it: [`Error::Tls`] if the handshake's
-/// cryptography refused (a certificate, say), else an I/O error naming QUIC's reason.
+/// cryptography refused, on either side (a certificate, say), else an I/O error naming
+/// QUIC's reason.
 fn connection_error(e: quinn::ConnectionError) -> Error {
-    if let quinn::ConnectionError::TransportError(t) = &e {
-        // QUIC carries TLS alerts as the transport error codes 0x100 to 0x1ff.
-        if (0x100..0x200).contains(&u64::from(t.code)) {
+    // QUIC carries TLS alerts as the transport error codes 0x100 to 0x1ff.
+    let tls = |code: quinn::TransportErrorCode| (0x100..0x200).contains(&u64::from(code));
+    let kind = match &e {
+        quinn::ConnectionError::TransportError(t) if tls(t.code) => {
             return Error::Tls(t.to_string());
         }
-    }
-    Error::Io(std::io::Error::new(ErrorKind::ConnectionAborted, e))
+        quinn::ConnectionError::ConnectionClosed(c) if tls(c.error_code) => {
+            return Error::Tls(c.to_string());
+        }
+        quinn::ConnectionError::TimedOut => ErrorKind::TimedOut,
+        quinn::ConnectionError::Reset => ErrorKind::ConnectionReset,
+        _ => ErrorKind::ConnectionAborted,
+    };
+    Error::Io(std::io::Error::new(kind, e))
 }
 
 fn read_error(e: quinn::ReadError) -> Error {

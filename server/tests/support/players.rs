@@ -103,22 +103,18 @@ pub fn play(
     Ok(played)
 }
 
-/// Asserts that every player played at least `ticks - 5` ticks in common with the first and
-/// that every hash of them is equal.
+/// Asserts that every player applied each of ticks 0 to `ticks - 1`, with every hash equal
+/// to the first player's.
 pub fn agree(players: &[Played], ticks: u64) {
-    let first = &players[0].hashes;
-    for (i, other) in players.iter().enumerate().skip(1) {
-        let common: Vec<_> = first
-            .keys()
-            .filter(|t| other.hashes.contains_key(t))
-            .collect();
-        assert!(
-            common.len() as u64 >= ticks - 5,
-            "player {i}: {} ticks in common",
-            common.len()
-        );
-        for tick in common {
-            assert_eq!(first[tick], other.hashes[tick], "player {i}, tick {tick}");
+    for (i, player) in players.iter().enumerate() {
+        for tick in 0..ticks {
+            let hash = player.hashes.get(&tick);
+            assert!(hash.is_some(), "player {i} never applied tick {tick}");
+            assert_eq!(
+                hash,
+                players[0].hashes.get(&tick),
+                "player {i}, tick {tick}"
+            );
         }
     }
 }
