@@ -184,7 +184,7 @@ impl Socket for QuicStream {
 }
 
 /// Closing a QUIC connection discards what its peer has not acknowledged, so the
-/// connection is closed only once the stream's last bytes are (or after [`CLOSE_LINGER`]).
+/// connection is closed only once the stream's last bytes are (or after `CLOSE_LINGER`).
 impl Drop for QuicStream {
     fn drop(&mut self) {
         let _ = self.send.finish();
