@@ -30,16 +30,7 @@ fn all_agree(reports: &[PeerReport], ticks: u64) {
 
 #[test]
 fn four_peers_run_1000_ticks_with_every_hash_equal() {
-    let mut agreements = 0;
-    let reports = local::run(&options(1000), |s| {
-        if let Some((_, agree)) = local::agreement(s) {
-            assert!(agree, "a tick where hashes differed");
-            agreements += 1;
-        }
-    })
-    .unwrap();
-    all_agree(&reports, 1000);
-    assert!(agreements > 0, "progress saw the peers");
+    four_over(local::Over::Tcp, 1000);
 }
 
 #[test]
@@ -254,11 +245,11 @@ fn the_default_local_match_breaks_a_ship_and_every_peer_sees_the_same_pieces() {
     }
 }
 
-/// Four peers over `over` play 300 ticks, agreeing on every tick.
-fn four_over(over: local::Over) {
+/// Four peers over `over` play `ticks` ticks, agreeing on every tick.
+fn four_over(over: local::Over, ticks: u64) {
     let options = LocalOptions {
         over,
-        ..options(300)
+        ..options(ticks)
     };
     let mut agreements = 0;
     let reports = local::run(&options, |s| {
@@ -268,16 +259,16 @@ fn four_over(over: local::Over) {
         }
     })
     .unwrap();
-    all_agree(&reports, 300);
+    all_agree(&reports, ticks);
     assert!(agreements > 0, "progress saw the peers");
 }
 
 #[test]
 fn four_peers_over_tls_agree_tick_after_tick() {
-    four_over(local::Over::Tls);
+    four_over(local::Over::Tls, 300);
 }
 
 #[test]
 fn four_peers_over_quic_agree_tick_after_tick() {
-    four_over(local::Over::Quic);
+    four_over(local::Over::Quic, 300);
 }

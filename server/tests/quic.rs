@@ -219,15 +219,10 @@ fn hostile_quic_clients_are_dropped_while_a_quic_match_goes_on() {
 
 #[test]
 fn a_quic_player_hears_the_servers_shutdown() {
-    use springlock_net::{EndReason, Event, JoinRequest, Session};
+    use springlock_net::{EndReason, Event, Session};
     let (runtime, server, quic, pin) = relay(config());
     let transport = QuicTransport::connect(quic, &pin).unwrap();
-    let request = JoinRequest {
-        match_id: "ending".into(),
-        token: token("ending", "ada"),
-        settings: vec![],
-        rejoin: None,
-    };
+    let request = request("ending", "ada");
     let mut session = Session::join(Box::new(transport), request, Duration::from_secs(10));
     let deadline = std::time::Instant::now() + Duration::from_secs(20);
     while !session

@@ -6,7 +6,7 @@
 mod support;
 
 use rcgen::{BasicConstraints, CertificateParams, CertifiedIssuer, IsCa, KeyPair};
-use springlock_net::{Event, Fingerprint, JoinRequest, Session, TcpTransport, TlsClient};
+use springlock_net::{Event, Fingerprint, Session, TcpTransport, TlsClient};
 use springlock_server::{Settings, Tls};
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
@@ -361,12 +361,7 @@ fn fake_relay(act: impl FnOnce(std::net::TcpStream) + Send + 'static) -> SocketA
 fn joined(addr: SocketAddr, timeout: Duration) -> Event {
     let pin = TlsClient::pinned(Fingerprint([1; 32]));
     let transport = TcpTransport::connect_tls(addr, &pin).unwrap();
-    let request = JoinRequest {
-        match_id: "fake".into(),
-        token: token("fake", "ada"),
-        settings: vec![],
-        rejoin: None,
-    };
+    let request = request("fake", "ada");
     let mut session = Session::join(Box::new(transport), request, timeout);
     let deadline = Instant::now() + timeout + Duration::from_secs(5);
     loop {

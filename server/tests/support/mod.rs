@@ -141,6 +141,16 @@ pub fn hello(match_id: &str, name: &str, rejoin: Option<PlayerId>) -> ClientMsg 
     }
 }
 
+/// A real session's join of `match_id` as `name` (no settings, not a rejoin).
+pub fn request(match_id: &str, name: &str) -> springlock_net::JoinRequest {
+    springlock_net::JoinRequest {
+        match_id: match_id.into(),
+        token: token(match_id, name),
+        settings: vec![],
+        rejoin: None,
+    }
+}
+
 /// A token for `name` in `match_id`, valid for an hour.
 pub fn token(match_id: &str, name: &str) -> Token {
     Token::mint_for(SECRET, match_id, name, Duration::from_secs(3600))

@@ -1,8 +1,8 @@
 //! Real players (a `Session` and a `Lockstep` over any transport) on threads of their own,
 //! and what they saw: every tick's hash and when it was applied.
 
-use super::token;
-use springlock_net::{Event, Force, JoinRequest, Lockstep, NodeId, Session, Transport};
+use super::request;
+use springlock_net::{Event, Force, Lockstep, NodeId, Session, Transport};
 use springlock_sim::{Fixed, Lattice, Scalar, Simulation, SpringParams, Vec3, World};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -56,12 +56,7 @@ pub fn play(
     ticks: u64,
     within: Duration,
 ) -> Result<Played, String> {
-    let request = JoinRequest {
-        match_id: match_id.into(),
-        token: token(match_id, name),
-        settings: vec![],
-        rejoin: None,
-    };
+    let request = request(match_id, name);
     let mut session = Session::join(transport, request, Duration::from_secs(10));
     loop {
         match session.poll().pop() {
