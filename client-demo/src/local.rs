@@ -165,7 +165,12 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
             let socket = std::net::UdpSocket::bind("127.0.0.1:0")?;
             addr = socket.local_addr()?;
             let socket = Arc::new(socket);
-            config.quic = Some(springlock_server::Quic { socket, tls });
+            let datagrams = Some(springlock_net::datagram::DEFAULT_REDUNDANCY);
+            config.quic = Some(springlock_server::Quic {
+                socket,
+                tls,
+                datagrams,
+            });
             Link::Quic(pin)
         }
         _ => Link::Tcp,

@@ -15,7 +15,7 @@ use std::marker::PhantomData;
 pub const DEFAULT_MAX_MESSAGE: usize = 1 << 20;
 
 /// The one bincode configuration of the protocol: little-endian, varint integers.
-fn config() -> bincode::config::Configuration {
+pub(crate) fn config() -> bincode::config::Configuration {
     bincode::config::standard()
 }
 
@@ -66,7 +66,7 @@ impl<In, Out> Codec<In, Out> {
 }
 
 /// Reads a LEB128 length of at most four bytes: `Ok(None)` if more bytes are needed.
-fn read_length(src: &[u8]) -> Result<Option<(usize, usize)>, Error> {
+pub(crate) fn read_length(src: &[u8]) -> Result<Option<(usize, usize)>, Error> {
     let mut len = 0usize;
     for (i, &b) in src.iter().enumerate().take(4) {
         len |= usize::from(b & 0x7f) << (7 * i);
@@ -79,6 +79,13 @@ fn read_length(src: &[u8]) -> Result<Option<(usize, usize)>, Error> {
     } else {
         Ok(None)
     }
+}
+
+/// The length of the first message in `src`, its prefix included, once its prefix is
+/// complete; None before, or if the prefix is not one.
+pub fn framed_len(src: &[u8]) -> Option<usize> {
+    let (len, prefix) = read_length(src).ok()??;
+    prefix.checked_add(len)
 }
 
 /// How many bytes at the front of `src` are whole messages (each a LEB128 length and its

@@ -13,6 +13,7 @@
 //! adds `QuicTransport` (the protocol on a QUIC stream, driven by a thread of its own).
 
 mod codec;
+pub mod datagram;
 mod dump;
 mod error;
 mod fingerprint;
@@ -25,8 +26,9 @@ mod parts;
 mod session;
 mod token;
 mod transport;
+mod unacked;
 
-pub use codec::{Codec, DEFAULT_MAX_MESSAGE, Traffic, encoded_len, whole_messages};
+pub use codec::{Codec, DEFAULT_MAX_MESSAGE, Traffic, encoded_len, framed_len, whole_messages};
 pub use dump::{Comparison, DesyncReport, Dump, DumpError, diff_dumps};
 pub use error::Error;
 pub use fingerprint::{BadFingerprint, Fingerprint};
@@ -41,13 +43,13 @@ pub use message::{
 pub use parts::{Assembly, MAX_PART, Part, PartError, split};
 pub use session::{Disconnect, Event, JoinRequest, Session};
 pub use token::{BadTokenText, Role, Token, TokenError};
-#[cfg(all(feature = "quic", not(target_family = "wasm")))]
-pub use transport::QuicTransport;
 #[cfg(not(target_family = "wasm"))]
 pub use transport::TcpTransport;
 #[cfg(all(target_family = "wasm", target_os = "unknown"))]
 pub use transport::WebSocketTransport;
 pub use transport::{MaybeSend, MemoryRelay, MemoryTransport, QUIC_ALPN, Transport};
+#[cfg(all(feature = "quic", not(target_family = "wasm")))]
+pub use transport::{QuicOptions, QuicTransport, quic_transport_config};
 #[cfg(all(feature = "tls", not(target_family = "wasm")))]
 pub use transport::{TlsClient, TlsSetupError, tls_provider};
 

@@ -361,3 +361,25 @@ fn a_hostile_string_length_inside_a_message_does_not_allocate() {
         Err(Error::Malformed(_))
     ));
 }
+
+proptest! {
+    /// The relay's QUIC connections pick frames and barriers out of what they write by
+    /// their first bytes: the peek agrees with the message for every kind.
+    #[test]
+    fn a_peek_names_what_a_server_message_is(msg in server_msg()) {
+        use springlock_net::datagram::{Peek, peek};
+        let mut wire = BytesMut::new();
+        ServerCodec::default().encode(msg.clone(), &mut wire).unwrap();
+        let expected = match msg {
+            ServerMsg::Frame { tick, .. } => Peek::Frame(tick),
+            ServerMsg::Refused(_) | ServerMsg::MatchEnded(_) | ServerMsg::Fallback { .. } => {
+                Peek::Barrier
+            }
+            ServerMsg::Welcome(_) => Peek::Welcome,
+            _ => Peek::Other,
+        };
+        prop_assert_eq!(peek(&wire), Some(expected));
+        // A message cut short is not peeked at.
+        prop_assert_eq!(peek(&wire[..wire.len() - 1]), None);
+    }
+}

@@ -20,6 +20,7 @@ mod listener;
 mod match_state;
 mod match_task;
 mod quic;
+mod quic_stream;
 mod rate_limit;
 mod registry;
 mod replay;
@@ -37,7 +38,8 @@ pub use config::{Redacted, ServerConfig};
 pub use input_delay::DelayPolicy;
 pub use listener::{Listener, Socket};
 pub use match_state::{Held, Match, MatchConfig, Out, Phase, To};
-pub use quic::{Quic, QuicStream};
+pub use quic::Quic;
+pub use quic_stream::QuicStream;
 pub use replay::{
     Header, REPLAY_FORMAT, REPLAY_MAGIC, Record, Replay, ReplayError, ReplayWriter,
     replay_file_name,

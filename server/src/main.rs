@@ -103,7 +103,12 @@ fn main() -> anyhow::Result<()> {
             None => settings.certificate()?,
         };
         let socket = std::sync::Arc::new(socket);
-        config.quic = Some(springlock_server::Quic { socket, tls });
+        let datagrams = settings.quic_datagrams.then_some(settings.quic_redundancy);
+        config.quic = Some(springlock_server::Quic {
+            socket,
+            tls,
+            datagrams,
+        });
     }
     let made = [config.tls.as_ref(), config.quic.as_ref().map(|q| &q.tls)];
     let mut logged = None;

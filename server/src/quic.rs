@@ -12,20 +12,13 @@
 //! across threads: a relay with many QUIC players wants that thread to itself.
 
 use crate::Tls;
-use crate::listener::Socket;
+use crate::quic_stream::{CLOSE_LINGER, QuicStream};
 use crate::registry::Registry;
 use std::net::SocketAddr;
-use std::pin::Pin;
 use std::sync::Arc;
-use std::task::{Context, Poll};
 use std::time::Duration;
-use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
 use tokio::sync::{Semaphore, mpsc};
 use tracing::debug;
-
-/// How long a closed stream's last bytes (a refusal, the match's end) may take to be
-/// acknowledged before the connection is closed under them.
-const CLOSE_LINGER: Duration = Duration::from_secs(2);
 
 /// The QUIC endpoint: its UDP socket (already bound) and the certificate it presents.
 #[derive(Clone, Debug)]
@@ -34,12 +27,14 @@ pub struct Quic {
     pub socket: Arc<std::net::UdpSocket>,
     /// The relay's certificate: the same as TLS's when the relay has both.
     pub tls: Tls,
+    /// Inputs and frames by datagram, each repeating this many earlier unacknowledged
+    /// frames (clients choose their own for inputs); None: everything on the stream.
+    pub datagrams: Option<u8>,
 }
 
-/// How much a QUIC connection buffers each way, per stream and in all: about what a TCP
-/// socket's buffers hold, so that a client that stops reading blocks the relay's writes (and
-/// meets the write timeout) as over TCP, instead of quinn's default of megabytes.
-const WINDOW: u32 = 1 << 20;
+/// What a connection buffers of datagrams each way: a few dozen, so that a flood costs
+/// little; what does not fit is dropped, as the network might.
+const DATAGRAM_BUFFER: usize = 64 << 10;
 
 /// Accepts QUIC connections on `endpoint` until shutdown; each whose client opens its stream
 /// in time goes to `admitted`, with the client's address. At shutdown it waits (a few
@@ -53,6 +48,7 @@ pub(crate) async fn serve(
     // Handshakes under way have a limit as large as the connection limit, as WebSocket
     // upgrades do: a crowd of half-open connections cannot hold unbounded memory.
     let opening = Arc::new(Semaphore::new(registry.config.max_connections));
+    let datagrams = registry.config.quic.as_ref().and_then(|q| q.datagrams);
     loop {
         let incoming = tokio::select! {
             incoming = endpoint.accept() => incoming,
@@ -71,8 +67,9 @@ pub(crate) async fn serve(
             let peer = incoming.remote_address();
             let opened = async {
                 let conn = incoming.await?;
-                let (send, recv) = conn.accept_bi().await?;
-                Ok::<_, quinn::ConnectionError>(QuicStream { conn, send, recv })
+                let stream = conn.accept_bi().await?;
+                let stats = registry.stats.clone();
+                Ok::<_, quinn::ConnectionError>(QuicStream::new(conn, stream, stats, datagrams))
             };
             let opened = tokio::time::timeout(registry.config.handshake_timeout, opened);
             let stream = tokio::select! {
@@ -107,7 +104,8 @@ pub(crate) async fn serve(
 
 /// The endpoint on the bound socket (made before the server starts, so that a socket it
 /// cannot use fails the start): one bidirectional stream per connection, none the other
-/// way, no unreliable datagrams (yet), TCP-sized windows; idle connections time out.
+/// way, datagrams within small buffers, the windows and loss detection both ends share
+/// (`springlock_net::quic_transport_config`); idle connections time out.
 pub(crate) fn endpoint(quic: &Quic) -> std::io::Result<quinn::Endpoint> {
     let crypto = quinn::crypto::rustls::QuicServerConfig::try_from(quic.tls.quic())
         .map_err(std::io::Error::other)?;
@@ -124,78 +122,13 @@ pub(crate) fn endpoint(quic: &Quic) -> std::io::Result<quinn::Endpoint> {
 }
 
 fn transport() -> quinn::TransportConfig {
-    let mut transport = quinn::TransportConfig::default();
+    let mut transport = springlock_net::quic_transport_config();
     let idle = quinn::IdleTimeout::try_from(Duration::from_secs(30)).expect("a QUIC timeout");
     transport
         .max_concurrent_bidi_streams(1u32.into())
         .max_concurrent_uni_streams(0u32.into())
-        .datagram_receive_buffer_size(None)
-        .stream_receive_window(WINDOW.into())
-        .receive_window(WINDOW.into())
-        .send_window(u64::from(WINDOW))
+        .datagram_receive_buffer_size(Some(DATAGRAM_BUFFER))
+        .datagram_send_buffer_size(DATAGRAM_BUFFER)
         .max_idle_timeout(Some(idle));
     transport
-}
-
-/// One QUIC connection's stream, read and written as a socket.
-pub struct QuicStream {
-    conn: quinn::Connection,
-    send: quinn::SendStream,
-    recv: quinn::RecvStream,
-}
-
-impl AsyncRead for QuicStream {
-    fn poll_read(
-        self: Pin<&mut Self>,
-        cx: &mut Context<'_>,
-        buf: &mut ReadBuf<'_>,
-    ) -> Poll<std::io::Result<()>> {
-        AsyncRead::poll_read(Pin::new(&mut self.get_mut().recv), cx, buf)
-    }
-}
-
-impl AsyncWrite for QuicStream {
-    fn poll_write(
-        self: Pin<&mut Self>,
-        cx: &mut Context<'_>,
-        buf: &[u8],
-    ) -> Poll<std::io::Result<usize>> {
-        AsyncWrite::poll_write(Pin::new(&mut self.get_mut().send), cx, buf)
-    }
-
-    fn poll_flush(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<std::io::Result<()>> {
-        AsyncWrite::poll_flush(Pin::new(&mut self.get_mut().send), cx)
-    }
-
-    fn poll_shutdown(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<std::io::Result<()>> {
-        AsyncWrite::poll_shutdown(Pin::new(&mut self.get_mut().send), cx)
-    }
-}
-
-/// A QUIC stream moves between runtimes as it is.
-impl Socket for QuicStream {
-    type Moving = Self;
-    fn detach(self) -> std::io::Result<Self> {
-        Ok(self)
-    }
-    fn attach(moving: Self) -> std::io::Result<Self> {
-        Ok(moving)
-    }
-}
-
-/// Closing a QUIC connection discards what its peer has not acknowledged, so the
-/// connection is closed only once the stream's last bytes are (or after `CLOSE_LINGER`).
-impl Drop for QuicStream {
-    fn drop(&mut self) {
-        let _ = self.send.finish();
-        let (conn, acknowledged) = (self.conn.clone(), self.send.stopped());
-        let close = async move {
-            let _ = tokio::time::timeout(CLOSE_LINGER, acknowledged).await;
-            conn.close(0u32.into(), b"");
-        };
-        match tokio::runtime::Handle::try_current() {
-            Ok(runtime) => drop(runtime.spawn(close)),
-            Err(_) => self.conn.close(0u32.into(), b""),
-        }
-    }
 }

@@ -69,6 +69,11 @@ pub struct Settings {
     /// certificate: `cert` and `key`, or a self-signed one); off if unset.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub quic_bind: Option<String>,
+    /// QUIC players' inputs and frames as datagrams beside their stream; false keeps
+    /// everything on the stream.
+    pub quic_datagrams: bool,
+    /// How many earlier unacknowledged frames each frame datagram repeats (0 to 16).
+    pub quic_redundancy: u8,
     /// The relay's certificate chain, PEM (with `tls` or `quic_bind`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cert: Option<PathBuf>,
@@ -172,6 +177,8 @@ impl Default for Settings {
             secret_file: None,
             tls: false,
             quic_bind: None,
+            quic_datagrams: true,
+            quic_redundancy: springlock_net::datagram::DEFAULT_REDUNDANCY,
             cert: None,
             key: None,
             tick_rate: m.tick_rate,
@@ -293,6 +300,8 @@ impl Settings {
         in_range("outbox", self.outbox, 16..=u32::MAX)?;
         in_range("max_connections", self.max_connections, 1..=u32::MAX)?;
         in_range("threads", self.threads, 0..=1024)?;
+        let redundancy = springlock_net::datagram::MAX_REDUNDANCY;
+        in_range("quic_redundancy", self.quic_redundancy, 0..=redundancy)?;
         in_range(
             "min_input_delay",
             self.min_input_delay,
@@ -442,6 +451,14 @@ pub struct Overrides {
     #[arg(long, env = "SPRINGLOCK_QUIC_BIND")]
     #[serde(skip_serializing_if = "Option::is_none")]
     quic_bind: Option<String>,
+    /// QUIC players' inputs and frames as datagrams (true or false).
+    #[arg(long, env = "SPRINGLOCK_QUIC_DATAGRAMS")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    quic_datagrams: Option<bool>,
+    /// Earlier unacknowledged frames each frame datagram repeats.
+    #[arg(long, env = "SPRINGLOCK_QUIC_REDUNDANCY")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    quic_redundancy: Option<u8>,
     /// The relay's certificate chain, PEM.
     #[arg(long, env = "SPRINGLOCK_CERT")]
     #[serde(skip_serializing_if = "Option::is_none")]

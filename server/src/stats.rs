@@ -41,6 +41,14 @@ pub struct Stats {
     pub refusals: Family<Reason, Counter>,
     /// All of them, for the log line.
     pub refused: Counter,
+    /// QUIC datagrams dropped, by reason: `early` (before the welcome), `malformed`,
+    /// `other_player` (naming another slot than its connection's), `repeat` (bringing no
+    /// input not already received: replayed, or overtaken by a later one), `overflow`.
+    pub datagram_drops: Family<Reason, Counter>,
+    /// Frames sent by datagram to QUIC clients (each counted once, not its repeats).
+    pub datagram_frames: Counter,
+    /// Frames sent by datagram that went on the stream after all, unacknowledged in time.
+    pub frames_resent: Counter,
     /// 1 while Agones reports the server allocated (with `--agones`), else 0.
     pub allocated: Gauge,
     /// How late a match's tick ran after its scheduled time, in seconds.
@@ -64,6 +72,9 @@ impl Default for Stats {
             desyncs: Counter::default(),
             refusals: Family::default(),
             refused: Counter::default(),
+            datagram_drops: Family::default(),
+            datagram_frames: Counter::default(),
+            frames_resent: Counter::default(),
             allocated: Gauge::default(),
             frame_lateness: buckets(),
             tick_time: buckets(),
@@ -96,6 +107,20 @@ impl Stats {
             "Connections refused or closed, by reason",
             refusals,
         );
+        let drops = self.datagram_drops.clone();
+        r.register("datagram_drops", "QUIC datagrams dropped, by reason", drops);
+        let by_datagram = self.datagram_frames.clone();
+        r.register(
+            "datagram_frames",
+            "Frames sent by QUIC datagram",
+            by_datagram,
+        );
+        let resent = self.frames_resent.clone();
+        r.register(
+            "frames_resent",
+            "Frames resent on the stream, no datagram acknowledged in time",
+            resent,
+        );
         let allocated = self.allocated.clone();
         r.register(
             "agones_allocated",
@@ -126,6 +151,16 @@ impl Stats {
     /// Counts `refusal`.
     pub(crate) fn refusal(&self, refusal: &Refusal) {
         self.refuse(refusal.kind());
+    }
+
+    /// Counts a QUIC datagram dropped for `reason`.
+    pub(crate) fn datagram_dropped(&self, reason: &'static str) {
+        self.datagram_drops.get_or_create(&Reason { reason }).inc();
+    }
+
+    /// How many QUIC datagrams were dropped for `reason` so far.
+    pub fn datagrams_dropped_for(&self, reason: &'static str) -> u64 {
+        self.datagram_drops.get_or_create(&Reason { reason }).get()
     }
 
     /// How many were refused for `reason` so far.

@@ -5,7 +5,7 @@
 
 mod support;
 
-use springlock_net::{Fingerprint, QuicTransport, TcpTransport, TlsClient};
+use springlock_net::{Fingerprint, QuicOptions, QuicTransport, TcpTransport, TlsClient};
 use springlock_server::{Quic, ServerConfig, Tls};
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -23,6 +23,7 @@ fn relay(mut cfg: ServerConfig) -> (tokio::runtime::Runtime, TestServer, SocketA
     cfg.quic = Some(Quic {
         socket: Arc::new(socket),
         tls,
+        datagrams: Some(springlock_net::datagram::DEFAULT_REDUNDANCY),
     });
     // A QUIC handshake in a debug build on a loaded machine takes more than TCP's 300 ms.
     cfg.handshake_timeout = cfg.handshake_timeout.max(Duration::from_secs(2));
@@ -38,9 +39,21 @@ fn over_quic(
     name: &'static str,
     ticks: u64,
 ) -> std::thread::JoinHandle<Result<Played, String>> {
+    over_quic_with(addr, pin, match_id, name, ticks, QuicOptions::default())
+}
+
+fn over_quic_with(
+    addr: SocketAddr,
+    pin: &TlsClient,
+    match_id: &'static str,
+    name: &'static str,
+    ticks: u64,
+    options: QuicOptions,
+) -> std::thread::JoinHandle<Result<Played, String>> {
     let pin = pin.clone();
     std::thread::spawn(move || {
-        let transport = QuicTransport::connect(addr, &pin).map_err(|e| e.to_string())?;
+        let transport =
+            QuicTransport::connect_with(addr, &pin, options).map_err(|e| e.to_string())?;
         play(
             Box::new(transport),
             match_id,
@@ -76,6 +89,10 @@ fn a_quic_player_and_a_tcp_player_play_in_step() {
 /// way, 2 % duplicated) for 3000 ticks at 200 Hz: every peer applies every tick, every hash
 /// equal; prints how late frames were applied.
 fn four_through(loss: f64, seed: u64) {
+    four_through_with(loss, seed, QuicOptions::default());
+}
+
+fn four_through_with(loss: f64, seed: u64, options: QuicOptions) {
     let mut cfg = config();
     cfg.matches.tick_rate = 200;
     cfg.matches.start_players = 4;
@@ -92,8 +109,8 @@ fn four_through(loss: f64, seed: u64) {
     };
     let proxy = runtime.block_on(lossy::start(quic, link));
     let ticks = 3000;
-    let peers =
-        ["ada", "bob", "cyd", "dee"].map(|name| over_quic(proxy.addr, &pin, "lossy", name, ticks));
+    let peers = ["ada", "bob", "cyd", "dee"]
+        .map(|name| over_quic_with(proxy.addr, &pin, "lossy", name, ticks, options));
     let played = peers.map(|p| p.join().unwrap().expect("plays through the lossy link"));
     agree(&played, ticks);
     let mut late: Vec<Duration> = played.iter().flat_map(|p| p.lateness(200)).collect();
@@ -111,12 +128,31 @@ fn four_through(loss: f64, seed: u64) {
         late[late.len() - 1],
     );
     assert_eq!(lost > 0, loss > 0.0, "the link lost as it was told");
-    runtime.block_on(server.shutdown());
+    let stats = runtime.block_on(server.shutdown());
+    let (by_datagram, resent) = (stats.datagram_frames.get(), stats.frames_resent.get());
+    println!("{by_datagram} frames sent by datagram, {resent} of them resent on the stream");
+    match options.datagrams {
+        // Each peer's frames go by datagram once its first frame is acknowledged.
+        true => assert!(by_datagram > 4 * (ticks - 100), "{by_datagram} by datagram"),
+        false => assert_eq!(by_datagram, 0),
+    }
+    for reason in ["early", "malformed", "other_player", "overflow"] {
+        assert_eq!(stats.datagrams_dropped_for(reason), 0, "{reason}");
+    }
 }
 
 #[test]
 fn four_quic_peers_agree_through_a_link_that_loses_nothing() {
     four_through(0.0, 0);
+}
+
+#[test]
+fn four_quic_peers_agree_through_a_link_that_loses_nothing_on_the_stream_alone() {
+    let stream_only = QuicOptions {
+        datagrams: false,
+        ..QuicOptions::default()
+    };
+    four_through_with(0.0, 0, stream_only);
 }
 
 #[test]

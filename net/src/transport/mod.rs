@@ -1,9 +1,13 @@
 //! How a session reaches the relay: any message pipe behind [`Transport`], polled without
 //! blocking so it fits a game's own loop.
 
+#[cfg(all(feature = "quic", not(target_family = "wasm")))]
+mod frame_order;
 mod memory;
 #[cfg(all(feature = "quic", not(target_family = "wasm")))]
 mod quic;
+#[cfg(all(feature = "quic", not(target_family = "wasm")))]
+mod quic_config;
 #[cfg(not(target_family = "wasm"))]
 mod tcp;
 #[cfg(all(feature = "tls", not(target_family = "wasm")))]
@@ -13,7 +17,9 @@ mod websocket;
 
 pub use memory::{MemoryRelay, MemoryTransport};
 #[cfg(all(feature = "quic", not(target_family = "wasm")))]
-pub use quic::QuicTransport;
+pub use quic::{QuicOptions, QuicTransport};
+#[cfg(all(feature = "quic", not(target_family = "wasm")))]
+pub use quic_config::quic_transport_config;
 #[cfg(not(target_family = "wasm"))]
 pub use tcp::TcpTransport;
 #[cfg(all(feature = "tls", not(target_family = "wasm")))]

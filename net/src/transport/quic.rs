@@ -1,9 +1,16 @@
-//! QUIC (feature `quic`): the protocol on one QUIC stream, as over TCP, driven by a small
-//! thread the transport owns (a single-threaded tokio runtime), so that the game needs no
-//! async runtime and nothing it calls blocks.
+//! QUIC (feature `quic`): the protocol on one QUIC stream, as over TCP, with inputs and
+//! frames as datagrams beside it (see [`crate::datagram`]), driven by a small thread the
+//! transport owns (a single-threaded tokio runtime), so that the game needs no async runtime
+//! and nothing it calls blocks.
 
+use super::frame_order::FrameOrder;
 use super::{MAX_UNSENT, TlsClient, Transport};
-use crate::{ClientCodec, ClientMsg, Error, QUIC_ALPN, ServerMsg, Traffic};
+use crate::datagram::{
+    DEFAULT_REDUNDANCY, DatagramHeader, MAX_HEADER, MAX_REDUNDANCY, decode_datagram,
+    encode_datagram,
+};
+use crate::unacked::Unacked;
+use crate::{ClientCodec, ClientMsg, Error, PlayerId, QUIC_ALPN, ServerMsg, Tick, Traffic};
 use bytes::{Bytes, BytesMut};
 use std::io::ErrorKind;
 use std::net::SocketAddr;
@@ -13,6 +20,7 @@ use std::time::Duration;
 use tokio::sync::mpsc::error::TryRecvError;
 use tokio::sync::mpsc::{Receiver, Sender, UnboundedReceiver, UnboundedSender, unbounded_channel};
 use tokio::sync::oneshot;
+use web_time::Instant;
 
 /// How long a closing transport waits for the relay to acknowledge its last bytes.
 const CLOSE_LINGER: Duration = Duration::from_secs(2);
@@ -21,45 +29,107 @@ const CLOSE_LINGER: Duration = Duration::from_secs(2);
 /// reading, and QUIC's flow control makes the relay see a slow reader, as over TCP.
 const READ_AHEAD: usize = 64;
 
-/// What the connection buffers each way (per stream and in all), about a TCP socket's share.
-const WINDOW: u32 = 1 << 20;
+/// How a [`QuicTransport`] uses datagrams.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct QuicOptions {
+    /// Inputs and frames as datagrams beside the stream (the default); false keeps
+    /// everything on the stream.
+    pub datagrams: bool,
+    /// How many earlier unacknowledged inputs each input datagram repeats (at most
+    /// [`MAX_REDUNDANCY`]; the relay chooses its own for frames).
+    pub redundancy: u8,
+}
+
+impl Default for QuicOptions {
+    fn default() -> Self {
+        Self {
+            datagrams: true,
+            redundancy: DEFAULT_REDUNDANCY,
+        }
+    }
+}
+
+/// The most inputs kept for repeating: an input older than this behind the newest is late
+/// for its tick, and its acknowledgement could not name it.
+const MAX_UNACKED_INPUTS: u64 = 64;
 
 /// QUIC to the relay: TLS 1.3 with the trust of a [`TlsClient`] (a pinned fingerprint, or
-/// roots), one stream carrying the protocol. A lost packet costs about a round trip, where
-/// TCP may wait out its retransmission timeout. Its thread ends when the transport is
-/// dropped.
+/// roots), one stream carrying the protocol, and (with [`QuicOptions::datagrams`]) inputs and
+/// frames as datagrams, each repeating what the other end has not acknowledged: a lost
+/// datagram costs a tick's wait at most while the next arrives, where a lost packet on a
+/// stream costs about a round trip, and on TCP perhaps its retransmission timeout. Its thread
+/// ends when the transport is dropped.
+///
+/// Datagrams start once the stream has brought the welcome and a first frame: the transport
+/// acknowledges it by datagram, and the relay sends frames that way from then on; inputs go
+/// that way once a frame has come by datagram. An input is never sent both ways, so one
+/// whose every copy is lost is lost (the relay's frame goes out without it, the same for
+/// every peer); a frame whose datagrams are lost comes again on the stream.
 pub struct QuicTransport {
     codec: ClientCodec,
     read: BytesMut,
     /// Encoded messages, to the thread.
-    outgoing: UnboundedSender<Bytes>,
+    outgoing: UnboundedSender<Outgoing>,
     /// What the relay sent (or why the connection ended), from the thread.
-    incoming: Receiver<Result<Bytes, Error>>,
+    incoming: Receiver<Result<Incoming, Error>>,
     /// Bytes handed to the thread and not yet written to the stream.
     unsent: Arc<AtomicUsize>,
+    /// The largest datagram the connection takes now (0: none), as the thread last saw it.
+    max_datagram: Arc<AtomicUsize>,
     /// Why the connection ended, once it has.
     ended: Option<(ErrorKind, String, bool)>,
+    options: QuicOptions,
+    /// Frames in tick order, from either path.
+    frames: FrameOrder,
+    /// Inputs sent by datagram and not acknowledged.
+    inputs: Unacked,
+    /// This connection's slot, from the welcome: datagrams name it.
+    player: Option<PlayerId>,
+    /// Whether a frame came by datagram: then inputs go that way too.
+    relay_datagrams: bool,
+    /// An acknowledgement is owed: since this poll (false) or a poll before (true).
+    ack_owed: Option<bool>,
+    /// Bytes of the frames taken from datagrams (each once).
+    datagram_bytes: u64,
     /// Dropped with the transport: tells the thread to stop even while a write is blocked.
     _alive: oneshot::Sender<()>,
+}
+
+/// From the transport to its thread.
+enum Outgoing {
+    Stream(Bytes),
+    Datagram(Bytes),
+}
+
+/// From the thread to the transport.
+enum Incoming {
+    Stream(Bytes),
+    Datagram(Bytes),
 }
 
 impl QuicTransport {
     /// Starts connecting to the relay's QUIC endpoint at `addr` and returns at once; the
     /// connection completes (or fails, as an error of `try_recv`) in the transport's thread.
     pub fn connect(addr: SocketAddr, tls: &TlsClient) -> Result<Self, Error> {
+        Self::connect_with(addr, tls, QuicOptions::default())
+    }
+
+    /// [`QuicTransport::connect`], with datagrams as `options` say.
+    pub fn connect_with(
+        addr: SocketAddr,
+        tls: &TlsClient,
+        options: QuicOptions,
+    ) -> Result<Self, Error> {
         let mut crypto = (*tls.rustls_config()).clone();
         crypto.alpn_protocols = vec![QUIC_ALPN.to_vec()];
         let crypto = quinn::crypto::rustls::QuicClientConfig::try_from(crypto)
             .map_err(|e| Error::Tls(e.to_string()))?;
         let mut config = quinn::ClientConfig::new(Arc::new(crypto));
-        let mut transport = quinn::TransportConfig::default();
+        let mut transport = super::quic_transport_config();
         transport
             .keep_alive_interval(Some(Duration::from_secs(5)))
             .max_concurrent_bidi_streams(0u32.into())
-            .max_concurrent_uni_streams(0u32.into())
-            .stream_receive_window(WINDOW.into())
-            .receive_window(WINDOW.into())
-            .send_window(u64::from(WINDOW));
+            .max_concurrent_uni_streams(0u32.into());
         config.transport_config(Arc::new(transport));
         let name = match tls.server_name(addr.ip()) {
             rustls::pki_types::ServerName::DnsName(name) => name.as_ref().to_owned(),
@@ -69,6 +139,7 @@ impl QuicTransport {
         let (received, incoming) = tokio::sync::mpsc::channel(READ_AHEAD);
         let (alive, dropped) = oneshot::channel();
         let unsent = Arc::new(AtomicUsize::new(0));
+        let max_datagram = Arc::new(AtomicUsize::new(0));
         let runtime = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build()?;
@@ -76,6 +147,7 @@ impl QuicTransport {
             to_send,
             received,
             unsent: unsent.clone(),
+            max_datagram: max_datagram.clone(),
         };
         std::thread::Builder::new()
             .name("springlock-quic".into())
@@ -86,9 +158,93 @@ impl QuicTransport {
             outgoing,
             incoming,
             unsent,
+            max_datagram,
             ended: None,
+            options: QuicOptions {
+                redundancy: options.redundancy.min(MAX_REDUNDANCY),
+                ..options
+            },
+            frames: FrameOrder::default(),
+            inputs: Unacked::default(),
+            player: None,
+            relay_datagrams: false,
+            ack_owed: None,
+            datagram_bytes: 0,
             _alive: alive,
         })
+    }
+
+    /// Whether datagrams may go to the relay: asked for, welcomed, frames begun.
+    fn datagrams_on(&self) -> Option<PlayerId> {
+        let on = self.options.datagrams && self.frames.started();
+        self.player.filter(|_| on)
+    }
+
+    /// Sends `input` (of `tick`, framed) by datagram, with the inputs before it that the
+    /// relay has not acknowledged; false if it must go on the stream.
+    fn send_input_datagram(&mut self, tick: Tick, input: &BytesMut) -> bool {
+        let Some(player) = self.datagrams_on().filter(|_| self.relay_datagrams) else {
+            return false;
+        };
+        let max = self.max_datagram.load(Ordering::Relaxed);
+        if input.len() + MAX_HEADER > max {
+            return false;
+        }
+        self.inputs
+            .push(tick, Bytes::copy_from_slice(input), Instant::now());
+        self.inputs.forget_before(tick.minus(MAX_UNACKED_INPUTS));
+        let header = DatagramHeader {
+            player: Some(player),
+            ack: self.frames.ack(),
+        };
+        let repeats = usize::from(self.options.redundancy);
+        let Some(datagram) = self.inputs.datagram(&header, repeats, max) else {
+            return false;
+        };
+        self.ack_owed = None;
+        let _ = self.outgoing.send(Outgoing::Datagram(datagram.into()));
+        true
+    }
+
+    /// Takes in a datagram from the relay: its acknowledgement of inputs, its frames.
+    fn take_datagram(&mut self, datagram: &[u8]) {
+        let Ok((header, messages)) = decode_datagram(datagram) else {
+            return;
+        };
+        if let Some(ack) = header.ack {
+            self.inputs.acked(ack);
+        }
+        for message in messages {
+            let mut bytes = BytesMut::from(message);
+            let mut codec = ClientCodec::default();
+            if let Ok(Some(frame @ ServerMsg::Frame { tick, .. })) = codec.decode(&mut bytes)
+                && self.frames.from_datagram(tick, frame)
+            {
+                self.relay_datagrams = true;
+                self.datagram_bytes += message.len() as u64;
+                self.ack_owed.get_or_insert(false);
+            }
+        }
+    }
+
+    /// Acknowledges the frames by a datagram of its own, if no input has carried the
+    /// acknowledgement for a whole poll (a spectator's, a peer catching up).
+    fn ack_if_owed(&mut self) {
+        match self.ack_owed {
+            Some(true) => {}
+            Some(false) => return self.ack_owed = Some(true),
+            None => return,
+        }
+        self.ack_owed = None;
+        let Some(player) = self.datagrams_on() else {
+            return;
+        };
+        let header = DatagramHeader {
+            player: Some(player),
+            ack: self.frames.ack(),
+        };
+        let datagram = encode_datagram(&header, []);
+        let _ = self.outgoing.send(Outgoing::Datagram(datagram.into()));
     }
 
     fn ended_error(&self) -> Option<Error> {
@@ -105,10 +261,23 @@ impl Transport for QuicTransport {
         if let Some(e) = self.ended_error() {
             return Err(e);
         }
+        let input = match &msg {
+            ClientMsg::Input { tick, .. } => Some(*tick),
+            _ => None,
+        };
         let mut bytes = BytesMut::new();
         self.codec.encode(msg, &mut bytes)?;
+        if let Some(tick) = input
+            && self.send_input_datagram(tick, &bytes)
+        {
+            return Ok(());
+        }
         let queued = self.unsent.fetch_add(bytes.len(), Ordering::Relaxed) + bytes.len();
-        if self.outgoing.send(bytes.freeze()).is_err() {
+        if self
+            .outgoing
+            .send(Outgoing::Stream(bytes.freeze()))
+            .is_err()
+        {
             return Err(Error::Io(ErrorKind::NotConnected.into()));
         }
         if queued > MAX_UNSENT {
@@ -117,18 +286,30 @@ impl Transport for QuicTransport {
         Ok(())
     }
 
-    /// What the relay sent, in order; once the connection has ended, what arrived before is
-    /// read before the end is returned.
+    /// What the relay sent, in order (frames in tick order, whichever way they came); once
+    /// the connection has ended, what arrived before is read before the end is returned.
     fn try_recv(&mut self) -> Result<Option<ServerMsg>, Error> {
         loop {
+            if let Some(frame) = self.frames.ready() {
+                return Ok(Some(frame));
+            }
             if let Some(msg) = self.codec.decode(&mut self.read)? {
-                return Ok(Some(msg));
+                match &msg {
+                    ServerMsg::Welcome(welcome) => self.player = Some(welcome.player),
+                    ServerMsg::Frame { .. } => _ = self.ack_owed.get_or_insert(false),
+                    _ => {}
+                }
+                match self.frames.from_stream(msg) {
+                    Some(msg) => return Ok(Some(msg)),
+                    None => continue,
+                }
             }
             if let Some(e) = self.ended_error() {
                 return Err(e);
             }
             match self.incoming.try_recv() {
-                Ok(Ok(chunk)) => self.read.extend_from_slice(&chunk),
+                Ok(Ok(Incoming::Stream(chunk))) => self.read.extend_from_slice(&chunk),
+                Ok(Ok(Incoming::Datagram(datagram))) => self.take_datagram(&datagram),
                 Ok(Err(e)) => {
                     self.ended = Some(match &e {
                         Error::Tls(why) => (ErrorKind::InvalidData, why.clone(), true),
@@ -136,7 +317,10 @@ impl Transport for QuicTransport {
                         e => (ErrorKind::ConnectionAborted, e.to_string(), false),
                     });
                 }
-                Err(TryRecvError::Empty) => return Ok(None),
+                Err(TryRecvError::Empty) => {
+                    self.ack_if_owed();
+                    return Ok(None);
+                }
                 Err(TryRecvError::Disconnected) => {
                     let why = "the QUIC thread ended".to_owned();
                     self.ended = Some((ErrorKind::NotConnected, why, false));
@@ -145,16 +329,23 @@ impl Transport for QuicTransport {
         }
     }
 
+    /// The protocol's bytes: each input once, whichever way it went, and each frame once,
+    /// whichever way it came first (a datagram's headers and repeats not counted).
     fn traffic(&self) -> Traffic {
-        self.codec.traffic()
+        let traffic = self.codec.traffic();
+        Traffic {
+            received: traffic.received + self.datagram_bytes,
+            ..traffic
+        }
     }
 }
 
 /// The thread's side: the connection and its stream.
 struct Link {
-    to_send: UnboundedReceiver<Bytes>,
-    received: Sender<Result<Bytes, Error>>,
+    to_send: UnboundedReceiver<Outgoing>,
+    received: Sender<Result<Incoming, Error>>,
     unsent: Arc<AtomicUsize>,
+    max_datagram: Arc<AtomicUsize>,
 }
 
 impl Link {
@@ -181,9 +372,22 @@ impl Link {
         // Writing and reading go on side by side, so that a relay slow to read never stops
         // this side reading what it sends.
         let unsent = self.unsent.clone();
+        let max_datagram = self.max_datagram;
+        let datagram_size = |conn: &quinn::Connection| conn.max_datagram_size().unwrap_or(0);
+        max_datagram.store(datagram_size(&conn), Ordering::Relaxed);
         let mut to_send = self.to_send;
+        let datagram_conn = conn.clone();
         let write = async move {
-            while let Some(bytes) = to_send.recv().await {
+            while let Some(out) = to_send.recv().await {
+                let bytes = match out {
+                    Outgoing::Stream(bytes) => bytes,
+                    Outgoing::Datagram(datagram) => {
+                        // Too large now (the path's size shrank), or the buffer full: lost.
+                        let _ = datagram_conn.send_datagram(datagram);
+                        max_datagram.store(datagram_size(&datagram_conn), Ordering::Relaxed);
+                        continue;
+                    }
+                };
                 // A write the relay does not take is abandoned once the transport is gone.
                 let written = tokio::select! {
                     biased;
@@ -200,11 +404,22 @@ impl Link {
             let _ = tokio::time::timeout(CLOSE_LINGER, send.stopped()).await;
         };
         let received = self.received;
+        let datagrams = received.clone();
+        let datagram_conn = conn.clone();
+        let read_datagrams = async move {
+            // A game that does not poll loses datagrams, not the stream's bytes; their
+            // end (the connection's) is the stream's to report.
+            while let Ok(datagram) = datagram_conn.read_datagram().await {
+                let _ = datagrams.try_send(Ok(Incoming::Datagram(datagram)));
+            }
+            std::future::pending::<()>().await;
+        };
         let read = async move {
             loop {
                 match recv.read_chunk(64 * 1024, true).await {
                     Ok(Some(chunk)) => {
-                        if received.send(Ok(chunk.bytes)).await.is_err() {
+                        let chunk = Incoming::Stream(chunk.bytes);
+                        if received.send(Ok(chunk)).await.is_err() {
                             return;
                         }
                     }
@@ -229,6 +444,7 @@ impl Link {
         tokio::select! {
             () = write => {}
             () = read => {}
+            () = read_datagrams => {}
         }
         // The close itself must reach the relay before the runtime ends with this thread.
         conn.close(0u32.into(), b"");
