@@ -6,30 +6,16 @@
 mod support;
 
 use springlock_net::{Fingerprint, QuicOptions, QuicTransport, TcpTransport, TlsClient};
-use springlock_server::{Quic, ServerConfig, Tls};
+use springlock_server::ServerConfig;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
 use support::players::{Played, agree, play};
+use support::quic::{four_through as four_through_link, over_quic_with, relay_with};
 use support::*;
 
-/// A relay with a QUIC endpoint (its own self-signed certificate) and the pin for it, on a
-/// runtime of its own; `cfg` as given.
-fn relay(mut cfg: ServerConfig) -> (tokio::runtime::Runtime, TestServer, SocketAddr, TlsClient) {
-    let tls = Tls::self_signed(vec!["localhost".into()]).unwrap();
-    let pin = TlsClient::pinned(tls.fingerprint());
-    let socket = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
-    let quic = socket.local_addr().unwrap();
-    cfg.quic = Some(Quic {
-        socket: Arc::new(socket),
-        tls,
-        datagrams: Some(springlock_net::datagram::DEFAULT_REDUNDANCY),
-    });
-    // A QUIC handshake in a debug build on a loaded machine takes more than TCP's 300 ms.
-    cfg.handshake_timeout = cfg.handshake_timeout.max(Duration::from_secs(2));
-    let runtime = tokio::runtime::Runtime::new().unwrap();
-    let server = runtime.block_on(start(cfg));
-    (runtime, server, quic, pin)
+fn relay(cfg: ServerConfig) -> (tokio::runtime::Runtime, TestServer, SocketAddr, TlsClient) {
+    relay_with(cfg, Some(springlock_net::datagram::DEFAULT_REDUNDANCY))
 }
 
 fn over_quic(
@@ -40,28 +26,6 @@ fn over_quic(
     ticks: u64,
 ) -> std::thread::JoinHandle<Result<Played, String>> {
     over_quic_with(addr, pin, match_id, name, ticks, QuicOptions::default())
-}
-
-fn over_quic_with(
-    addr: SocketAddr,
-    pin: &TlsClient,
-    match_id: &'static str,
-    name: &'static str,
-    ticks: u64,
-    options: QuicOptions,
-) -> std::thread::JoinHandle<Result<Played, String>> {
-    let pin = pin.clone();
-    std::thread::spawn(move || {
-        let transport =
-            QuicTransport::connect_with(addr, &pin, options).map_err(|e| e.to_string())?;
-        play(
-            Box::new(transport),
-            match_id,
-            name,
-            ticks,
-            Duration::from_secs(60),
-        )
-    })
 }
 
 #[test]
@@ -85,50 +49,24 @@ fn a_quic_player_and_a_tcp_player_play_in_step() {
     assert_eq!(stats.refused.get(), 0);
 }
 
-/// Four QUIC peers through a link losing `loss` of its datagrams each way (40 ± 15 ms each
-/// way, 2 % duplicated) for 3000 ticks at 200 Hz: every peer applies every tick, every hash
-/// equal; prints how late frames were applied.
-fn four_through(loss: f64, seed: u64) {
-    four_through_with(loss, seed, QuicOptions::default());
-}
-
+/// Four QUIC peers through a link losing `loss` of its datagrams for 3000 ticks: every peer
+/// applies every tick, every hash equal; frames went by datagram if `options` asked, and no
+/// datagram was dropped but repeats. Prints how late frames were applied.
 fn four_through_with(loss: f64, seed: u64, options: QuicOptions) {
-    let mut cfg = config();
-    cfg.matches.tick_rate = 200;
-    cfg.matches.start_players = 4;
-    // The handshake crosses the lossy link too.
-    cfg.handshake_timeout = Duration::from_secs(10);
-    cfg.write_timeout = Duration::from_secs(10);
-    let (runtime, server, quic, pin) = relay(cfg);
-    let link = lossy::Link {
-        loss,
-        delay: Duration::from_millis(40),
-        jitter: Duration::from_millis(15),
-        duplicate: 0.02,
-        seed,
-    };
-    let proxy = runtime.block_on(lossy::start(quic, link));
     let ticks = 3000;
-    let peers = ["ada", "bob", "cyd", "dee"]
-        .map(|name| over_quic_with(proxy.addr, &pin, "lossy", name, ticks, options));
-    let played = peers.map(|p| p.join().unwrap().expect("plays through the lossy link"));
-    agree(&played, ticks);
-    let mut late: Vec<Duration> = played.iter().flat_map(|p| p.lateness(200)).collect();
-    late.sort();
-    let at = |q: f64| late[((late.len() - 1) as f64 * q) as usize];
-    let counts = &proxy.counts;
-    let lost = counts.lost.load(std::sync::atomic::Ordering::Relaxed);
-    let forwarded = counts.forwarded.load(std::sync::atomic::Ordering::Relaxed);
+    let k = Some(springlock_net::datagram::DEFAULT_REDUNDANCY);
+    let through = four_through_link(loss, seed, ticks, k, options);
     println!(
-        "loss {:.0} %: {lost} of {} datagrams lost; frames applied late by p50 {:?}, p99 {:?}, max {:?}",
+        "loss {:.0} %: {} of {} datagrams lost; frames applied late by p50 {:?}, p99 {:?}, max {:?}",
         loss * 100.0,
-        lost + forwarded,
-        at(0.5),
-        at(0.99),
-        late[late.len() - 1],
+        through.lost,
+        through.lost + through.forwarded,
+        through.late_at(0.5),
+        through.late_at(0.99),
+        through.late_at(1.0),
     );
-    assert_eq!(lost > 0, loss > 0.0, "the link lost as it was told");
-    let stats = runtime.block_on(server.shutdown());
+    assert_eq!(through.lost > 0, loss > 0.0, "the link lost as it was told");
+    let stats = &through.stats;
     let (by_datagram, resent) = (stats.datagram_frames.get(), stats.frames_resent.get());
     println!("{by_datagram} frames sent by datagram, {resent} of them resent on the stream");
     match options.datagrams {
@@ -139,6 +77,10 @@ fn four_through_with(loss: f64, seed: u64, options: QuicOptions) {
     for reason in ["early", "malformed", "other_player", "overflow"] {
         assert_eq!(stats.datagrams_dropped_for(reason), 0, "{reason}");
     }
+}
+
+fn four_through(loss: f64, seed: u64) {
+    four_through_with(loss, seed, QuicOptions::default());
 }
 
 #[test]
@@ -287,4 +229,142 @@ fn a_quic_player_hears_the_servers_shutdown() {
     };
     assert_eq!(ended, EndReason::ServerShutdown);
     runtime.block_on(stopping).unwrap();
+}
+
+/// A QUIC player of the test's own, speaking the protocol by hand on the stream and by
+/// datagram: what the relay sends on the stream, as messages.
+struct RawQuic {
+    conn: quinn::Connection,
+    send: quinn::SendStream,
+    recv: quinn::RecvStream,
+    read: bytes::BytesMut,
+}
+
+impl RawQuic {
+    async fn write(&mut self, msg: springlock_net::ClientMsg) {
+        let mut bytes = bytes::BytesMut::new();
+        springlock_net::ClientCodec::default()
+            .encode(msg, &mut bytes)
+            .unwrap();
+        self.send.write_all(&bytes).await.unwrap();
+    }
+
+    async fn next(&mut self) -> springlock_net::ServerMsg {
+        let mut codec = springlock_net::ClientCodec::default();
+        loop {
+            if let Some(msg) = codec.decode(&mut self.read).unwrap() {
+                return msg;
+            }
+            let chunk =
+                tokio::time::timeout(Duration::from_secs(10), self.recv.read_chunk(1 << 16, true));
+            let chunk = chunk
+                .await
+                .expect("the relay sends")
+                .unwrap()
+                .expect("more");
+            self.read.extend_from_slice(&chunk.bytes);
+        }
+    }
+
+    fn datagram(&self, player: springlock_net::PlayerId, inputs: &[springlock_net::ClientMsg]) {
+        use springlock_net::datagram::{DatagramHeader, encode_datagram};
+        let framed: Vec<bytes::BytesMut> = inputs
+            .iter()
+            .map(|msg| {
+                let mut bytes = bytes::BytesMut::new();
+                let codec = &mut springlock_net::ClientCodec::default();
+                codec.encode(msg.clone(), &mut bytes).unwrap();
+                bytes
+            })
+            .collect();
+        let header = DatagramHeader {
+            player: Some(player),
+            ack: None,
+        };
+        let datagram = encode_datagram(&header, framed.iter().map(|b| &b[..]));
+        self.conn.send_datagram(datagram.into()).unwrap();
+    }
+}
+
+#[test]
+fn hostile_datagrams_are_dropped_and_counted_while_the_match_goes_on() {
+    use springlock_net::{ClientMsg, Force, NodeId, PlayerId, ServerMsg};
+    use springlock_sim::{Fixed, Scalar, Vec3};
+    let (runtime, server, quic, pin) = relay(config());
+    let ada = over_quic(quic, &pin, "datagrams", "ada", 300);
+    runtime.block_on(async {
+        let client = hostile_client(&pin);
+        let conn = client.connect(quic, "localhost").unwrap().await.unwrap();
+        // Before any hello: nobody to take it from.
+        let (send, recv) = conn.open_bi().await.unwrap();
+        let mut eve = RawQuic {
+            conn,
+            send,
+            recv,
+            read: bytes::BytesMut::new(),
+        };
+        eve.datagram(PlayerId(0), &[]);
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        eve.write(hello("datagrams", "eve", None)).await;
+        let me = loop {
+            if let ServerMsg::Welcome(welcome) = eve.next().await {
+                break welcome.player;
+            }
+        };
+        let first = loop {
+            if let ServerMsg::Frame { tick, .. } = eve.next().await {
+                break tick;
+            }
+        };
+        // Garbage, and an input naming the other player's slot.
+        eve.conn.send_datagram(vec![0xff; 50].into()).unwrap();
+        let at = first.plus(30);
+        let push = |tick| ClientMsg::Input {
+            tick,
+            forces: vec![Force::new(
+                NodeId(0),
+                Vec3::new(Fixed::ONE, Fixed::ZERO, Fixed::ZERO),
+            )],
+            hash: None,
+        };
+        eve.datagram(PlayerId(me.0 ^ 1), &[push(at.plus(1))]);
+        // The same input twice: applied once.
+        eve.datagram(me, &[push(at)]);
+        eve.datagram(me, &[push(at)]);
+        // Eve acknowledges nothing: her frames come on the stream after all.
+        let frame = loop {
+            match eve.next().await {
+                ServerMsg::Frame { tick, inputs } if tick == at => break inputs,
+                ServerMsg::Frame { tick, .. } => assert!(tick < at, "tick {tick} came first"),
+                _ => {}
+            }
+        };
+        let mine: Vec<_> = frame.iter().filter(|(p, _)| *p == me).collect();
+        assert_eq!(mine.len(), 1, "{frame:?}");
+        assert_eq!(
+            mine[0].1.len(),
+            1,
+            "a repeated input applied twice: {frame:?}"
+        );
+        // The input under the other slot's name was not taken as Eve's (nor as anyone's).
+        let (tick, inputs) = loop {
+            if let ServerMsg::Frame { tick, inputs } = eve.next().await {
+                break (tick, inputs);
+            }
+        };
+        assert_eq!(tick, at.plus(1));
+        assert!(inputs.iter().all(|(p, _)| *p != me), "{inputs:?}");
+    });
+    let played = ada.join().unwrap().expect("the match goes on");
+    agree(&[played], 300);
+    let stats = runtime.block_on(server.shutdown());
+    for reason in ["early", "malformed", "other_player"] {
+        assert_eq!(stats.datagrams_dropped_for(reason), 1, "{reason}");
+    }
+    assert!(stats.datagrams_dropped_for("repeat") >= 1);
+    let resent = stats.frames_resent.get();
+    assert!(
+        resent > 0,
+        "Eve acknowledged nothing, yet no frame went on the stream"
+    );
 }

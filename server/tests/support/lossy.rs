@@ -31,6 +31,9 @@ pub struct Counts {
     pub forwarded: AtomicU64,
     pub lost: AtomicU64,
     pub duplicated: AtomicU64,
+    /// UDP payload bytes the clients sent (lost ones included), and the relay sent them.
+    pub bytes_up: AtomicU64,
+    pub bytes_down: AtomicU64,
 }
 
 /// A running proxy: clients send to `addr` instead of the target.
@@ -86,6 +89,11 @@ enum Send {
 
 /// Loses, delays or duplicates one datagram, as the schedule says.
 fn pass(data: &[u8], to: Send, link: Link, schedule: &Mutex<Xoshiro256PlusPlus>, counts: &Counts) {
+    let sent = match to {
+        Send::Connected(_) => &counts.bytes_up,
+        Send::To(..) => &counts.bytes_down,
+    };
+    sent.fetch_add(data.len() as u64, Ordering::Relaxed);
     let (lost, copies, delays) = {
         let mut rng = schedule.lock().unwrap();
         let lost = rng.random_bool(link.loss);

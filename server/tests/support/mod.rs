@@ -3,6 +3,7 @@
 
 pub mod lossy;
 pub mod players;
+pub mod quic;
 
 use futures_util::{SinkExt, StreamExt};
 use springlock_net::{
