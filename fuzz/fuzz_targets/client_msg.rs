@@ -1,6 +1,7 @@
 //! What the relay reads from a stranger: a stream of framed `ClientMsg`s (decoded as the
 //! connection does, in whatever pieces the bytes arrive), the token of every hello (checked
-//! as the handshake does), and tokens in their text form.
+//! as the handshake does), tokens in their text form, and QUIC datagrams (split, and their
+//! messages decoded, as a QUIC connection does).
 //!
 //! Invariants: no panic; decoding stops at the first error, as the connection does; every
 //! message decoded re-encodes to bytes that decode to the same message.
@@ -30,6 +31,14 @@ fuzz_target!(|data: &[u8]| {
                 rest = &[];
             }
             Ok(None) | Err(_) => break,
+        }
+    }
+    if let Ok((_, messages)) = springlock_net::datagram::decode_datagram(data) {
+        for message in messages {
+            let mut codec = ServerCodec::new(data.len());
+            if let Ok(Some(msg)) = codec.decode(&mut BytesMut::from(message)) {
+                check(msg);
+            }
         }
     }
     if let Ok(text) = std::str::from_utf8(stream) {

@@ -10,7 +10,8 @@
 //! Features: `tokio-codec` makes [`Codec`] a tokio-util `Decoder`/`Encoder` (the relay uses
 //! it); `tls` adds TLS to the TCP transport (`TcpTransport::connect_tls`, `TlsClient`: a
 //! relay's certificate checked against roots, or pinned by its [`Fingerprint`]); `quic`
-//! adds `QuicTransport` (the protocol on a QUIC stream, driven by a thread of its own).
+//! adds `QuicTransport` (the protocol on a QUIC stream, inputs and frames as datagrams beside
+//! it, the wire in [`datagram`]; driven by a thread of its own).
 
 mod codec;
 pub mod datagram;
