@@ -452,7 +452,7 @@ pub struct Overrides {
     #[serde(skip_serializing_if = "Option::is_none")]
     quic_bind: Option<String>,
     /// QUIC players' inputs and frames as datagrams (true or false).
-    #[arg(long, env = "SPRINGLOCK_QUIC_DATAGRAMS")]
+    #[arg(long, env = "SPRINGLOCK_QUIC_DATAGRAMS", num_args = 0..=1, default_missing_value = "true")]
     #[serde(skip_serializing_if = "Option::is_none")]
     quic_datagrams: Option<bool>,
     /// Earlier unacknowledged frames each frame datagram repeats.

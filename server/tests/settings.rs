@@ -53,8 +53,9 @@ fn the_file_the_environment_and_flags_override_in_that_order() {
     let output = server()
         .args(["config", "--print", "--config"])
         .arg(&config)
-        .args(["--outbox", "200"])
+        .args(["--outbox", "200", "--quic-redundancy", "5"])
         .env("SPRINGLOCK_SECRET", SECRET)
+        .env("SPRINGLOCK_QUIC_DATAGRAMS", "false")
         .env("SPRINGLOCK_TICK_RATE", "20")
         .env("SPRINGLOCK_OUTBOX", "100")
         .output()
@@ -78,6 +79,8 @@ fn the_file_the_environment_and_flags_override_in_that_order() {
     );
     assert_eq!(value(&printed, "max_players"), Some("4"));
     assert_eq!(value(&printed, "max_spectators"), Some("16"), "a default");
+    assert_eq!(value(&printed, "quic_redundancy"), Some("5"));
+    assert_eq!(value(&printed, "quic_datagrams"), Some("false"));
     assert_eq!(value(&printed, "secret"), None);
     assert!(
         printed.starts_with("# secret: set, not shown\n"),
@@ -126,6 +129,11 @@ fn bad_settings_are_errors_that_name_them() {
         ("input_delay = \"soon\"\n", "input_delay"),
         ("write_timeout = \"5 parsecs\"\n", "write_timeout"),
         ("log_format = \"xml\"\n", "log_format"),
+        (
+            "quic_redundancy = 17\n",
+            "quic_redundancy: 17 is not within 0 to 16",
+        ),
+        ("quic_datagrams = \"yes\"\n", "quic_datagrams"),
         ("not toml at all", "not.toml"),
     ];
     for (contents, named) in cases {

@@ -25,7 +25,7 @@ pub(crate) struct FrameOrder {
 impl FrameOrder {
     /// A message read from the stream: what to hand on now, if anything (not a repeat, not
     /// a frame ahead of a missing one).
-    pub(crate) fn from_stream(&mut self, msg: ServerMsg) -> Option<ServerMsg> {
+    pub(crate) fn take_streamed(&mut self, msg: ServerMsg) -> Option<ServerMsg> {
         match &msg {
             ServerMsg::Frame { tick, .. } => {
                 let tick = *tick;
@@ -54,7 +54,7 @@ impl FrameOrder {
 
     /// A frame from a datagram; false if it was not taken (a repeat, too early, or too far
     /// ahead).
-    pub(crate) fn from_datagram(&mut self, tick: Tick, frame: ServerMsg) -> bool {
+    pub(crate) fn take_datagram(&mut self, tick: Tick, frame: ServerMsg) -> bool {
         if self.closed_to_datagrams || self.next.is_none_or(|next| tick < next) {
             return false;
         }
@@ -87,5 +87,73 @@ impl FrameOrder {
     /// What to acknowledge to the relay.
     pub(crate) fn ack(&self) -> Option<Ack> {
         self.received.ack()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame(tick: u64) -> ServerMsg {
+        ServerMsg::Frame {
+            tick: Tick(tick),
+            inputs: Vec::new(),
+        }
+    }
+
+    fn ticks(order: &mut FrameOrder) -> Vec<u64> {
+        std::iter::from_fn(|| order.ready())
+            .map(|f| match f {
+                ServerMsg::Frame { tick, .. } => tick.0,
+                other => panic!("{other:?}"),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn frames_come_out_in_order_once_whichever_way_they_came() {
+        let mut order = FrameOrder::default();
+        assert!(
+            !order.take_datagram(Tick(5), frame(5)),
+            "before the stream's first"
+        );
+        assert_eq!(order.take_streamed(frame(3)), Some(frame(3)));
+        assert!(order.started());
+        assert!(order.take_datagram(Tick(5), frame(5)));
+        assert!(!order.take_datagram(Tick(5), frame(5)), "a repeat");
+        assert!(ticks(&mut order).is_empty(), "4 is missing");
+        // The missing one, resent on the stream, lets the held one out behind it.
+        assert_eq!(order.take_streamed(frame(4)), Some(frame(4)));
+        assert_eq!(ticks(&mut order), [5]);
+        assert_eq!(order.take_streamed(frame(5)), None, "already handed on");
+        assert!(!order.take_datagram(Tick(4), frame(4)), "already handed on");
+        let ack = order.ack().unwrap();
+        assert_eq!(ack.highest, Tick(5));
+        assert!((3..=5).all(|t| ack.covers(Tick(t))));
+        // Other messages pass as they come.
+        let ping = ServerMsg::Ping {
+            nonce: 1,
+            rtt_us: None,
+        };
+        assert_eq!(order.take_streamed(ping.clone()), Some(ping));
+    }
+
+    #[test]
+    fn a_fallback_starts_the_order_again_on_the_stream_alone() {
+        let mut order = FrameOrder::default();
+        order.take_streamed(frame(10));
+        assert!(order.take_datagram(Tick(12), frame(12)));
+        let fallback = ServerMsg::Fallback { checkpoint: None };
+        assert_eq!(order.take_streamed(fallback.clone()), Some(fallback));
+        assert!(!order.started());
+        assert_eq!(order.ack(), None);
+        // The earlier checkpoint's frames follow on the stream, from its tick on.
+        assert_eq!(order.take_streamed(frame(0)), Some(frame(0)));
+        assert!(
+            !order.take_datagram(Tick(1), frame(1)),
+            "no datagrams after a fallback"
+        );
+        assert_eq!(order.take_streamed(frame(1)), Some(frame(1)));
+        assert!(ticks(&mut order).is_empty());
     }
 }

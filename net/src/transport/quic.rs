@@ -218,7 +218,7 @@ impl QuicTransport {
             let mut bytes = BytesMut::from(message);
             let mut codec = ClientCodec::default();
             if let Ok(Some(frame @ ServerMsg::Frame { tick, .. })) = codec.decode(&mut bytes)
-                && self.frames.from_datagram(tick, frame)
+                && self.frames.take_datagram(tick, frame)
             {
                 self.relay_datagrams = true;
                 self.datagram_bytes += message.len() as u64;
@@ -299,7 +299,7 @@ impl Transport for QuicTransport {
                     ServerMsg::Frame { .. } => _ = self.ack_owed.get_or_insert(false),
                     _ => {}
                 }
-                match self.frames.from_stream(msg) {
+                match self.frames.take_streamed(msg) {
                     Some(msg) => return Ok(Some(msg)),
                     None => continue,
                 }
