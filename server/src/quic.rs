@@ -32,8 +32,8 @@ pub struct Quic {
     pub datagrams: Option<u8>,
 }
 
-/// What a connection buffers of datagrams each way: a few dozen, so that a flood costs
-/// little; what does not fit is dropped, as the network might.
+/// What a connection buffers of datagrams each way: a few hundred small ones, so that a
+/// flood costs little; what does not fit is dropped, as the network might.
 const DATAGRAM_BUFFER: usize = 64 << 10;
 
 /// Accepts QUIC connections on `endpoint` until shutdown; each whose client opens its stream
@@ -110,7 +110,7 @@ pub(crate) fn endpoint(quic: &Quic) -> std::io::Result<quinn::Endpoint> {
     let crypto = quinn::crypto::rustls::QuicServerConfig::try_from(quic.tls.quic())
         .map_err(std::io::Error::other)?;
     let mut config = quinn::ServerConfig::with_crypto(Arc::new(crypto));
-    config.transport_config(Arc::new(transport()));
+    config.transport_config(Arc::new(transport(quic.datagrams.is_some())));
     let socket = quic.socket.try_clone()?;
     let runtime = quinn::default_runtime().ok_or_else(|| std::io::Error::other("no runtime"))?;
     quinn::Endpoint::new(
@@ -121,13 +121,14 @@ pub(crate) fn endpoint(quic: &Quic) -> std::io::Result<quinn::Endpoint> {
     )
 }
 
-fn transport() -> quinn::TransportConfig {
+fn transport(datagrams: bool) -> quinn::TransportConfig {
     let mut transport = springlock_net::quic_transport_config();
     let idle = quinn::IdleTimeout::try_from(Duration::from_secs(30)).expect("a QUIC timeout");
     transport
         .max_concurrent_bidi_streams(1u32.into())
         .max_concurrent_uni_streams(0u32.into())
-        .datagram_receive_buffer_size(Some(DATAGRAM_BUFFER))
+        // Without datagrams, clients learn that the relay takes none, and send none.
+        .datagram_receive_buffer_size(datagrams.then_some(DATAGRAM_BUFFER))
         .datagram_send_buffer_size(DATAGRAM_BUFFER)
         .max_idle_timeout(Some(idle));
     transport

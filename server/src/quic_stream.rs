@@ -166,11 +166,12 @@ impl QuicStream {
         }
         let mut new = 0;
         for (tick, message) in inputs {
-            if self.inputs.insert(tick) != Arrival::New {
-                continue;
-            }
+            // Full: the rest is not marked received, so the client repeats it.
             if self.reading.inputs.len() >= MAX_PENDING_INPUTS {
                 return Err("overflow");
+            }
+            if self.inputs.insert(tick) != Arrival::New {
+                continue;
             }
             self.reading
                 .inputs

@@ -8,8 +8,8 @@ use crate::datagram::{Ack, Received};
 use crate::{ServerMsg, Tick};
 use std::collections::BTreeMap;
 
-/// Frames held ahead of a missing one, at most: about five seconds at 200 ticks a second.
-/// More are dropped unacknowledged, so the relay resends them on the stream.
+/// Frames from datagrams held ahead of a missing one, at most: about five seconds at 200
+/// ticks a second. More are dropped unacknowledged, so the relay resends them on the stream.
 const MAX_AHEAD: usize = 1024;
 
 #[derive(Debug, Default)]
@@ -58,11 +58,17 @@ impl FrameOrder {
         if self.closed_to_datagrams || self.next.is_none_or(|next| tick < next) {
             return false;
         }
+        // One refused stays unacknowledged, and comes again on the stream.
+        if self.ahead.len() >= MAX_AHEAD {
+            return false;
+        }
         self.hold(tick, frame)
     }
 
+    /// Holds a frame ahead of a missing one; false if it is a repeat. A stream's frame is
+    /// always held: the relay counts it delivered.
     fn hold(&mut self, tick: Tick, frame: ServerMsg) -> bool {
-        if self.ahead.contains_key(&tick) || self.ahead.len() >= MAX_AHEAD {
+        if self.ahead.contains_key(&tick) {
             return false;
         }
         // One too old for an acknowledgement is held all the same (the relay resends it).

@@ -62,9 +62,11 @@ const MAX_UNACKED_INPUTS: u64 = 64;
 ///
 /// Datagrams start once the stream has brought the welcome and a first frame: the transport
 /// acknowledges it by datagram, and the relay sends frames that way from then on; inputs go
-/// that way once a frame has come by datagram. An input is never sent both ways, so one
-/// whose every copy is lost is lost (the relay's frame goes out without it, the same for
-/// every peer); a frame whose datagrams are lost comes again on the stream.
+/// that way once a frame has come by datagram, each for a later tick than the last (the
+/// hash an input carries goes on the stream, as a one-hash `Hashes`). An input is never
+/// sent both ways, so one whose every copy is lost is lost (the relay's frame goes out
+/// without it, the same for every peer); a frame whose datagrams are lost comes again on
+/// the stream.
 pub struct QuicTransport {
     codec: ClientCodec,
     read: BytesMut,
@@ -87,6 +89,8 @@ pub struct QuicTransport {
     player: Option<PlayerId>,
     /// Whether a frame came by datagram: then inputs go that way too.
     relay_datagrams: bool,
+    /// The tick of the last input sent by datagram.
+    last_input: Option<Tick>,
     /// An acknowledgement is owed: since this poll (false) or a poll before (true).
     ack_owed: Option<bool>,
     /// Bytes of the frames taken from datagrams (each once).
@@ -168,28 +172,40 @@ impl QuicTransport {
             inputs: Unacked::default(),
             player: None,
             relay_datagrams: false,
+            last_input: None,
             ack_owed: None,
             datagram_bytes: 0,
             _alive: alive,
         })
     }
 
-    /// Whether datagrams may go to the relay: asked for, welcomed, frames begun.
+    /// Whether datagrams may go to the relay: asked for, taken by the relay, welcomed,
+    /// frames begun.
     fn datagrams_on(&self) -> Option<PlayerId> {
-        let on = self.options.datagrams && self.frames.started();
+        let taken = self.max_datagram.load(Ordering::Relaxed) > 0;
+        let on = self.options.datagrams && taken && self.frames.started();
         self.player.filter(|_| on)
+    }
+
+    /// Whether the input of `tick` goes by datagram: once the relay sends frames that way,
+    /// and only for a tick after the last one sent so (the relay drops a tick it has seen,
+    /// where the stream would add a second input of a tick to the first).
+    fn input_by_datagram(&self, tick: Tick) -> bool {
+        let after_last = self.last_input.is_none_or(|last| tick > last);
+        self.relay_datagrams && after_last && self.datagrams_on().is_some()
     }
 
     /// Sends `input` (of `tick`, framed) by datagram, with the inputs before it that the
     /// relay has not acknowledged; false if it must go on the stream.
     fn send_input_datagram(&mut self, tick: Tick, input: &BytesMut) -> bool {
-        let Some(player) = self.datagrams_on().filter(|_| self.relay_datagrams) else {
+        let Some(player) = self.datagrams_on() else {
             return false;
         };
         let max = self.max_datagram.load(Ordering::Relaxed);
         if input.len() + MAX_HEADER > max {
             return false;
         }
+        self.last_input = Some(tick);
         self.inputs
             .push(tick, Bytes::copy_from_slice(input), Instant::now());
         self.inputs.forget_before(tick.minus(MAX_UNACKED_INPUTS));
@@ -261,17 +277,29 @@ impl Transport for QuicTransport {
         if let Some(e) = self.ended_error() {
             return Err(e);
         }
-        let input = match &msg {
-            ClientMsg::Input { tick, .. } => Some(*tick),
-            _ => None,
+        let msg = match msg {
+            ClientMsg::Input { tick, forces, hash } if self.input_by_datagram(tick) => {
+                // The hash goes on the stream: every hash must reach the relay, in order.
+                if let Some((first, hash)) = hash {
+                    let hashes = vec![hash];
+                    self.send(ClientMsg::Hashes { first, hashes })?;
+                }
+                let input = ClientMsg::Input {
+                    tick,
+                    forces,
+                    hash: None,
+                };
+                let mut bytes = BytesMut::new();
+                self.codec.encode(input.clone(), &mut bytes)?;
+                if self.send_input_datagram(tick, &bytes) {
+                    return Ok(());
+                }
+                input
+            }
+            msg => msg,
         };
         let mut bytes = BytesMut::new();
         self.codec.encode(msg, &mut bytes)?;
-        if let Some(tick) = input
-            && self.send_input_datagram(tick, &bytes)
-        {
-            return Ok(());
-        }
         let queued = self.unsent.fetch_add(bytes.len(), Ordering::Relaxed) + bytes.len();
         if self
             .outgoing
