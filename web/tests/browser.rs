@@ -87,6 +87,9 @@ fn play_until(tab: &Tab, ticks: u64) {
 /// A new tab on the page, joining as `role` under `name`.
 fn open(browser: &Browser, http: SocketAddr, ws: SocketAddr, role: Role, name: &str) -> Arc<Tab> {
     let tab = browser.new_tab().unwrap();
+    // A loaded machine (a CI run building beside it) can take more than the default 20 s
+    // to load the page and its WebAssembly.
+    tab.set_default_timeout(Duration::from_secs(60));
     let token = local::token(role, name).to_text();
     tab.navigate_to(&format!("http://{http}/#ws=ws://{ws}/&token={token}"))
         .unwrap();
