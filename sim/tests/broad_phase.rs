@@ -91,6 +91,50 @@ proptest! {
     fn tiny_coordinates(c in cloud(64, 16, 150)) {
         agree(&c)?;
     }
+
+    /// Small clusters of small nodes up to 2^40 ulps apart: more than 2^21 cells along an
+    /// axis, too sparse for the grid's packed cell keys, so it takes its other path.
+    #[test]
+    fn sparse_clusters(centres in prop::collection::vec([-(1i64 << 40)..1 << 40, -(1i64 << 40)..1 << 40, -(1i64 << 40)..1 << 40], 1..6),
+                       c in cloud(1 << 12, 1 << 11, 150)) {
+        let (mut pos, radius) = c;
+        for (i, p) in pos.iter_mut().enumerate() {
+            let [x, y, z] = centres[i % centres.len()];
+            *p += Vec3::new(fx(x), fx(y), fx(z));
+        }
+        agree(&(pos, radius))?;
+    }
+}
+
+/// Nodes at both ends of the widest span the grid packs, and one cell beyond it: the packed
+/// keys' rows reach the cells just outside the occupied ones on every axis.
+#[test]
+fn spans_at_the_packing_limit() {
+    // The occupied cells run from -1 to `span` on x and y; the grid packs at most 2^21 - 2
+    // cells a side (2^21 - 3 between the first and the last).
+    let widest = (1 << 21) - 4;
+    for span in [widest, widest + 1] {
+        let mut pos = Vec::new();
+        for end in [0, span] {
+            for (dx, dy, dz) in [
+                (0, 0, 0),
+                (1, 0, 0),
+                (0, 1, 0),
+                (0, 0, 1),
+                (1, 1, -1),
+                (-1, 1, 1),
+            ] {
+                // Radius 1/2: cells of one unit; a node just off each corner of the cell.
+                let at = |c: i64, d: i64| fx(c * ONE + d * (ONE / 2 + 1));
+                pos.push(Vec3::new(at(end, dx), at(end, dy), at(end / 2, dz)));
+                pos.push(Vec3::new(at(end / 3, dz), at(end, dx), at(end, dy)));
+            }
+        }
+        let radius = vec![fx(ONE / 2); pos.len()];
+        let c = (pos, radius);
+        assert!(!pairs(&mut BruteForce, &c).is_empty(), "span {span}");
+        agree(&c).unwrap();
+    }
 }
 
 #[test]

@@ -1,81 +1,168 @@
 //! A uniform grid of sorted cell keys: the default broad phase.
 
-use super::{BroadPhase, cells};
+use super::{BroadPhase, cells, overlaps};
 use crate::{Scalar, Vec3};
 
 /// Sorts nodes by grid cell, then pairs each cell with itself and its 13 "forward"
 /// neighbours, so every neighbouring pair of cells is visited once. O(n log n) for the sort,
 /// linear after it; no hashing, so the order of work is a function of the positions alone.
-#[derive(Clone, Debug, Default)]
-pub struct UniformGrid {
+/// Only pairs whose spheres overlap are proposed: the grid tests them on copies of the
+/// positions in cell order, which it reads almost in sequence.
+#[derive(Clone, Debug)]
+pub struct UniformGrid<S = crate::Fixed> {
     cells: Vec<[i64; 3]>,
-    /// `(cell, slot)` sorted.
-    keys: Vec<([i64; 3], u32)>,
-    /// Each occupied cell and the range of `keys` it holds.
-    runs: Vec<([i64; 3], usize, usize)>,
+    /// The cells packed into one `u64` each, when the occupied cells' span allows (it nearly
+    /// always does: 2^21 cells a side); a single-word key sorts and compares several times
+    /// faster than three.
+    packed: Sorted<u64>,
+    /// The cells as they are, for worlds too sparse for the packing.
+    wide: Sorted<[i64; 3]>,
+    /// Positions and radii in the order of the sorted keys.
+    near: (Vec<Vec3<S>>, Vec<S>),
 }
 
-/// The neighbour offsets that come after `(0, 0, 0)` in lexicographic order: half of the 26.
-const FORWARD: [[i64; 3]; 13] = {
-    let mut out = [[0; 3]; 13];
-    let mut n = 0;
-    let mut i = 0;
-    while i < 27 {
-        let d = [i / 9 - 1, (i / 3) % 3 - 1, i % 3 - 1];
-        if d[0] > 0 || (d[0] == 0 && (d[1] > 0 || (d[1] == 0 && d[2] > 0))) {
-            out[n] = d;
-            n += 1;
+impl<S> Default for UniformGrid<S> {
+    fn default() -> Self {
+        Self {
+            cells: Vec::new(),
+            packed: Sorted::default(),
+            wide: Sorted::default(),
+            near: (Vec::new(), Vec::new()),
         }
-        i += 1;
     }
-    out
-};
+}
 
-impl<S: Scalar> BroadPhase<S> for UniformGrid {
+impl<S: Scalar> BroadPhase<S> for UniformGrid<S> {
     fn name(&self) -> &str {
         "grid"
+    }
+    fn exact(&self) -> bool {
+        true
     }
     fn candidates(&mut self, pos: &[Vec3<S>], radius: &[S], out: &mut Vec<(u32, u32)>) {
         if cells(pos, radius, &mut self.cells).is_none() {
             return;
         }
+        let (cells, near) = (&self.cells, &mut self.near);
+        match Packing::of(cells) {
+            Some(packing) => self
+                .packed
+                .sort(cells.iter().map(|&c| packing.key(c)))
+                .overlapping(pos, radius, near, out),
+            None => self
+                .wide
+                .sort(cells.iter().copied())
+                .overlapping(pos, radius, near, out),
+        }
+    }
+}
+
+/// A cell key: ordered as the cells are, lexicographically by x, y, z.
+trait CellKey: Copy + Ord {
+    /// The keys of the cells `(x + dx, y + dy, z + dz)` for `dz` in `dz_from..=1`, as the
+    /// range `(first, last)`, with `(x, y, z)` this key's cell; None where it leaves the key
+    /// space (then no node has those cells).
+    fn row(self, dx: i64, dy: i64, dz_from: i64) -> Option<(Self, Self)>;
+}
+
+impl CellKey for [i64; 3] {
+    fn row(self, dx: i64, dy: i64, dz_from: i64) -> Option<(Self, Self)> {
+        let [x, y, z] = self;
+        let (x, y) = (x.checked_add(dx)?, y.checked_add(dy)?);
+        Some(([x, y, z.checked_add(dz_from)?], [x, y, z.checked_add(1)?]))
+    }
+}
+
+impl CellKey for u64 {
+    fn row(self, dx: i64, dy: i64, dz_from: i64) -> Option<(Self, Self)> {
+        // Packing leaves a free cell at both ends of every axis, so no field over- or
+        // underflows into its neighbour here.
+        let here = self
+            .wrapping_add_signed(dx << (2 * Packing::BITS))
+            .wrapping_add_signed(dy << Packing::BITS);
+        Some((here.wrapping_add_signed(dz_from), here + 1))
+    }
+}
+
+/// The forward neighbours, as rows of cells along z: `(dx, dy, first dz)`, each row running
+/// to `dz = 1`. Together with the cell itself they are the 13 offsets that come after
+/// `(0, 0, 0)` in lexicographic order, half of the 26, so each neighbouring pair of cells is
+/// visited once.
+const ROWS: [(i64, i64, i64); 5] = [(0, 0, 1), (0, 1, -1), (1, -1, -1), (1, 0, -1), (1, 1, -1)];
+
+/// Nodes sorted by cell key, and the occupied cells.
+#[derive(Clone, Debug, Default)]
+struct Sorted<K> {
+    /// `(cell, slot)`, sorted.
+    keys: Vec<(K, u32)>,
+    /// Each occupied cell, in order, and the range of `keys` it holds.
+    runs: Vec<(K, u32, u32)>,
+}
+
+impl<K: CellKey> Sorted<K> {
+    /// Sorts `cells` (one per slot) and finds the runs.
+    fn sort(&mut self, cells: impl Iterator<Item = K>) -> &Self {
         self.keys.clear();
-        self.keys
-            .extend(self.cells.iter().zip(0..).map(|(&c, slot)| (c, slot)));
+        self.keys.extend(cells.zip(0..));
         self.keys.sort_unstable();
         self.runs.clear();
         let mut start = 0;
         for i in 1..=self.keys.len() {
             if i == self.keys.len() || self.keys[i].0 != self.keys[start].0 {
-                self.runs.push((self.keys[start].0, start, i));
+                self.runs.push((self.keys[start].0, start as u32, i as u32));
                 start = i;
             }
         }
-        let pair = |a: u32, b: u32| (a.min(b), a.max(b));
-        for &(_, start, end) in &self.runs {
-            let here = &self.keys[start..end];
-            for (k, &(_, a)) in here.iter().enumerate() {
-                out.extend(here[k + 1..].iter().map(|&(_, b)| pair(a, b)));
+        self
+    }
+
+    /// Adds to `out` the pairs of slots in the same or neighbouring cells whose spheres
+    /// overlap, testing them on `near`, the positions and radii copied into key order.
+    fn overlapping<S: Scalar>(
+        &self,
+        pos: &[Vec3<S>],
+        radius: &[S],
+        near: &mut (Vec<Vec3<S>>, Vec<S>),
+        out: &mut Vec<(u32, u32)>,
+    ) {
+        near.0.clear();
+        near.0
+            .extend(self.keys.iter().map(|&(_, slot)| pos[slot as usize]));
+        near.1.clear();
+        near.1
+            .extend(self.keys.iter().map(|&(_, slot)| radius[slot as usize]));
+        let (pos, radius) = (&near.0[..], &near.1[..]);
+        let slot = |i: u32| self.keys[i as usize].1;
+        let mut pair = |i: u32, j: u32| {
+            if overlaps(pos, radius, i as usize, j as usize) {
+                let (a, b) = (slot(i), slot(j));
+                out.push((a.min(b), a.max(b)));
             }
-        }
-        // Adding one offset to every cell keeps the cells in lexicographic order, so for each
-        // offset one forward walk through the runs finds every neighbour: linear, no searching.
-        for offset in FORWARD {
-            let mut j = 0;
-            for &(cell, start, end) in &self.runs {
-                let Some(target) = add(cell, offset) else {
+        };
+        // Each row's first cell only grows from one run to the next (adding an offset keeps
+        // the cells' order), so a cursor per row walks forward once through the runs: linear,
+        // no searching.
+        let mut cursors = [0; ROWS.len()];
+        for &(cell, start, end) in &self.runs {
+            for i in start..end {
+                for j in i + 1..end {
+                    pair(i, j);
+                }
+            }
+            for (&(dx, dy, dz_from), cursor) in ROWS.iter().zip(&mut cursors) {
+                let Some((first, last)) = cell.row(dx, dy, dz_from) else {
                     continue;
                 };
-                while j < self.runs.len() && self.runs[j].0 < target {
-                    j += 1;
+                while self.runs.get(*cursor).is_some_and(|r| r.0 < first) {
+                    *cursor += 1;
                 }
-                if j == self.runs.len() {
-                    break;
-                }
-                if self.runs[j].0 == target {
-                    let there = &self.keys[self.runs[j].1..self.runs[j].2];
-                    for &(_, a) in &self.keys[start..end] {
-                        out.extend(there.iter().map(|&(_, b)| pair(a, b)));
+                for &(_, there, there_end) in
+                    self.runs[*cursor..].iter().take_while(|r| r.0 <= last)
+                {
+                    for i in start..end {
+                        for j in there..there_end {
+                            pair(i, j);
+                        }
                     }
                 }
             }
@@ -83,10 +170,81 @@ impl<S: Scalar> BroadPhase<S> for UniformGrid {
     }
 }
 
-fn add(a: [i64; 3], d: [i64; 3]) -> Option<[i64; 3]> {
-    Some([
-        a[0].checked_add(d[0])?,
-        a[1].checked_add(d[1])?,
-        a[2].checked_add(d[2])?,
-    ])
+/// How cells pack into a `u64`: each axis's offset from just below its smallest occupied
+/// cell, in 21 bits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Packing {
+    /// One less than the smallest occupied cell on each axis.
+    base: [i64; 3],
+}
+
+impl Packing {
+    const BITS: u32 = 21;
+
+    /// The packing for these cells, if every axis spans few enough cells that the cells one
+    /// beyond either end still fit (and exist: not past `i64`'s ends).
+    fn of(cells: &[[i64; 3]]) -> Option<Self> {
+        let mut low = [i64::MAX; 3];
+        let mut high = [i64::MIN; 3];
+        for cell in cells {
+            for axis in 0..3 {
+                low[axis] = low[axis].min(cell[axis]);
+                high[axis] = high[axis].max(cell[axis]);
+            }
+        }
+        let fits = (0..3).all(|a| {
+            high[a].abs_diff(low[a]) < (1 << Self::BITS) - 2
+                && low[a] > i64::MIN
+                && high[a] < i64::MAX
+        });
+        fits.then(|| Self {
+            base: low.map(|l| l - 1),
+        })
+    }
+
+    fn key(self, cell: [i64; 3]) -> u64 {
+        let [x, y, z] = [0, 1, 2].map(|a| cell[a].abs_diff(self.base[a]));
+        (x << (2 * Self::BITS)) | (y << Self::BITS) | z
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LIMIT: i64 = (1 << Packing::BITS) - 3;
+
+    #[test]
+    fn packing_keeps_the_order_and_the_rows() {
+        let cells = [
+            [-5, 7, LIMIT - 9],
+            [0, 0, -9],
+            [3, -2, 0],
+            [3, -2, 1],
+            [-5, 8, -9],
+        ];
+        let packing = Packing::of(&cells).expect("a small span packs");
+        let mut by_cell = cells;
+        by_cell.sort();
+        let mut by_key = cells;
+        by_key.sort_by_key(|&c| packing.key(c));
+        assert_eq!(by_key, by_cell);
+        for &cell in &cells {
+            for &(dx, dy, dz_from) in &ROWS {
+                let (first, last) = cell.row(dx, dy, dz_from).unwrap();
+                let packed = packing.key(cell).row(dx, dy, dz_from).unwrap();
+                assert_eq!(packed, (packing.key(first), packing.key(last)));
+            }
+        }
+    }
+
+    #[test]
+    fn a_span_too_wide_is_not_packed() {
+        assert!(Packing::of(&[[0, 0, 0], [LIMIT, 0, 0]]).is_some());
+        assert!(Packing::of(&[[0, 0, 0], [LIMIT + 1, 0, 0]]).is_none());
+        assert!(Packing::of(&[[0, i64::MIN, 0], [0, i64::MAX, 0]]).is_none());
+        assert!(Packing::of(&[[i64::MAX; 3]]).is_none());
+        assert!(Packing::of(&[[i64::MIN; 3]]).is_none());
+        assert!(Packing::of(&[[i64::MIN + 1, 0, i64::MAX - 1]]).is_some());
+    }
 }

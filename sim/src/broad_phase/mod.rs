@@ -24,6 +24,11 @@ pub trait BroadPhase<S: Scalar>: Send {
     /// Adds to `out` pairs of slots `(i, j)` with `i < j`, at least every pair whose spheres
     /// overlap; extra or repeated pairs are allowed. Must be deterministic.
     fn candidates(&mut self, pos: &[Vec3<S>], radius: &[S], out: &mut Vec<(u32, u32)>);
+    /// Whether [`candidates`](Self::candidates) proposes only pairs that overlap (by the same
+    /// exact test), so that [`overlapping_pairs`] need not test them again.
+    fn exact(&self) -> bool {
+        false
+    }
 }
 
 /// The pairs of slots `(i, j)`, `i < j`, whose spheres overlap, sorted.
@@ -35,8 +40,11 @@ pub fn overlapping_pairs<S: Scalar>(
 ) {
     out.clear();
     broad_phase.candidates(pos, radius, out);
-    out.retain(|&(i, j)| overlaps(pos, radius, i as usize, j as usize));
-    out.sort_unstable();
+    if !broad_phase.exact() {
+        out.retain(|&(i, j)| overlaps(pos, radius, i as usize, j as usize));
+    }
+    // The order of (i, j) pairs, as one word: a single comparison sorts faster.
+    out.sort_unstable_by_key(|&(i, j)| (u64::from(i) << 32) | u64::from(j));
     out.dedup();
 }
 
