@@ -79,7 +79,8 @@ pub enum ClientMsg {
         /// The checkpoint's tick.
         tick: Tick,
     },
-    /// Ask for the dumps the server holds of a desynced tick.
+    /// Ask for the dumps the server holds of a desynced tick, and each one still to come.
+    /// Answered once per connection: asking again sends nothing.
     FetchDumps {
         /// The tick.
         tick: Tick,

@@ -160,6 +160,8 @@ pub struct Match {
     /// Dumps of the desynced tick, whole, and those still arriving.
     dumps: BTreeMap<PlayerId, Vec<u8>>,
     dump_uploads: BTreeMap<PlayerId, Assembly>,
+    /// The players asked for a dump of the desynced tick: only theirs are taken.
+    dump_requested: BTreeSet<PlayerId>,
     /// Players who asked for the dumps: each new one is sent to them as it completes.
     dump_watchers: BTreeSet<PlayerId>,
     delay: InputDelay,
@@ -190,6 +192,7 @@ impl Match {
             desync: None,
             dumps: BTreeMap::new(),
             dump_uploads: BTreeMap::new(),
+            dump_requested: BTreeSet::new(),
             dump_watchers: BTreeSet::new(),
             delay,
             now: Duration::ZERO,
@@ -604,6 +607,8 @@ impl Match {
         if p.presence != Presence::Connected {
             return Vec::new();
         }
+        // A rejoin is a new connection, which has none of the dumps.
+        self.dump_watchers.remove(&player);
         if !p.plays() {
             self.players.remove(&player);
             self.spectators.forget(player);
@@ -735,14 +740,16 @@ impl Match {
         let dump_from: Vec<PlayerId> = desync.groups.iter().take(2).map(|g| g[0]).collect();
         out.push(Out::Send(To::All, ServerMsg::Desync(desync)));
         for p in dump_from {
+            self.dump_requested.insert(p);
             out.push(send(p, ServerMsg::DumpRequest { tick }));
         }
         out
     }
 
-    /// A part of a state dump uploaded by `player`; kept only for the desynced tick.
+    /// A part of a state dump uploaded by `player`; kept only for the desynced tick, and only
+    /// from a player asked for it (so the dumps held are at most two).
     fn dump(&mut self, player: PlayerId, tick: Tick, part: Part) -> Vec<Out> {
-        if self.desync != Some(tick) {
+        if self.desync != Some(tick) || !self.dump_requested.contains(&player) {
             return vec![reject(player, Rejection::NoDumpRequested { tick })];
         }
         let mut slot = self.dump_uploads.remove(&player);
@@ -763,10 +770,12 @@ impl Match {
         out
     }
 
-    /// Sends `player` the dumps held for `tick`, in parts, and each one still to come.
+    /// Sends `player` the dumps held for `tick`, in parts, and each one still to come. Once
+    /// per connection: a watcher already has every dump, and asking again would only queue
+    /// copies of up to `max_snapshot_bytes` each.
     fn fetch_dumps(&mut self, player: PlayerId, tick: Tick) -> Vec<Out> {
-        if self.desync == Some(tick) {
-            self.dump_watchers.insert(player);
+        if self.desync != Some(tick) || !self.dump_watchers.insert(player) {
+            return Vec::new();
         }
         let dumps = self.dumps(tick);
         let out = dumps.flat_map(|(from, bytes)| dump_parts(To::One(player), from, tick, bytes));

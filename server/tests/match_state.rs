@@ -152,6 +152,43 @@ fn the_minority_is_named_on_a_desync_and_both_sides_are_asked_for_dumps() {
 }
 
 #[test]
+fn only_the_players_asked_upload_dumps_and_each_connection_fetches_them_once() {
+    let (mut state, p) = match_of(4);
+    for _ in 0..4 {
+        state.tick();
+    }
+    for (i, &player) in p.iter().enumerate() {
+        let hash = if i == 1 { 0xbad } else { 0x600d };
+        input(&mut state, player, Tick(4), vec![], Some((Tick(2), hash)));
+    }
+    // Dumps are asked of p0 (for the majority) and p1; p2 is in the majority too.
+    assert_eq!(state.desync(), Some(Tick(2)));
+    assert_eq!(
+        sent(&state.handle(p[2], dump(Tick(2), &[9])), To::One(p[2])),
+        [ServerMsg::Rejected(Rejection::NoDumpRequested {
+            tick: Tick(2)
+        })]
+    );
+    state.handle(p[0], dump(Tick(2), &[1, 2]));
+    state.handle(p[1], dump(Tick(2), &[3]));
+    let held: Vec<PlayerId> = state.dumps(Tick(2)).map(|(from, _)| from).collect();
+    assert_eq!(held, [p[0], p[1]], "p2's dump was not kept");
+    let fetch = || ClientMsg::FetchDumps { tick: Tick(2) };
+    assert_eq!(sent(&state.handle(p[3], fetch()), To::One(p[3])).len(), 2);
+    assert!(
+        sent(&state.handle(p[3], fetch()), To::One(p[3])).is_empty(),
+        "asking again queues no copies"
+    );
+    state.drop_player(p[3]);
+    state.join("p3".into(), Some(p[3])).unwrap();
+    assert_eq!(
+        sent(&state.handle(p[3], fetch()), To::One(p[3])).len(),
+        2,
+        "a rejoined connection fetches them again"
+    );
+}
+
+#[test]
 fn agreeing_hashes_raise_nothing() {
     let (mut state, p) = match_of(3);
     state.tick();
