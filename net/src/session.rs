@@ -120,7 +120,8 @@ pub struct Session {
     /// `None` until the welcome arrives.
     welcome: Option<Welcome>,
     /// When to give up waiting for the welcome, and the timeout that set it.
-    join_deadline: (Instant, Duration),
+    /// When to give up on a welcome (never, past what the clock can hold), and the timeout.
+    join_deadline: (Option<Instant>, Duration),
     /// The input delay from each tick on: the welcome's, then each change announced.
     delays: Vec<(Tick, u16)>,
     /// Our round trip to the relay, as the relay measured it.
@@ -149,12 +150,12 @@ const MAX_PAYLOAD: usize = springlock_sim::MAX_SNAPSHOT_BYTES;
 impl Session {
     /// Says hello and returns at once. [`Session::poll`] yields [`Event::Welcome`], or
     /// [`Event::Refused`], or [`Event::Disconnected`] if the transport fails or no welcome
-    /// comes within `timeout`.
+    /// comes within `timeout` (`Duration::MAX` waits for ever).
     pub fn join(transport: Box<dyn Transport>, request: JoinRequest, timeout: Duration) -> Self {
         let mut session = Self {
             transport,
             welcome: None,
-            join_deadline: (Instant::now() + timeout, timeout),
+            join_deadline: (Instant::now().checked_add(timeout), timeout),
             delays: Vec::new(),
             rtt: None,
             hashes: Vec::new(),
@@ -314,7 +315,8 @@ impl Session {
             events.push(Event::Disconnected(why));
         }
         let (deadline, timeout) = self.join_deadline;
-        if self.welcome.is_none() && !self.closed && Instant::now() >= deadline {
+        let late = deadline.is_some_and(|d| Instant::now() >= d);
+        if self.welcome.is_none() && !self.closed && late {
             self.closed = true;
             events.push(Event::Disconnected(Disconnect::NoWelcome(timeout)));
         }

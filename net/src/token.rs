@@ -77,6 +77,13 @@ fn unix_seconds(t: SystemTime) -> u64 {
     t.duration_since(UNIX_EPOCH).map_or(0, |d| d.as_secs())
 }
 
+/// The expiry `ttl` from now by the system clock; past what the clock can hold, never.
+fn seconds_from_now(ttl: Duration) -> u64 {
+    SystemTime::now()
+        .checked_add(ttl)
+        .map_or(u64::MAX, unix_seconds)
+}
+
 impl Token {
     /// The token admitting `player` to `match_id` until `expires`, as a player.
     pub fn mint(secret: &[u8], match_id: &str, player: &str, expires: SystemTime) -> Self {
@@ -91,7 +98,10 @@ impl Token {
         name: &str,
         expires: SystemTime,
     ) -> Self {
-        let expires = unix_seconds(expires);
+        Self::mint_until(role, secret, match_id, name, unix_seconds(expires))
+    }
+
+    fn mint_until(role: Role, secret: &[u8], match_id: &str, name: &str, expires: u64) -> Self {
         let mac = mac(secret, match_id, name, role, expires)
             .finalize()
             .into_bytes()
@@ -111,15 +121,25 @@ impl Token {
     /// there): tokens are minted by a backend, and a browser only parses them; [`Token::mint`]
     /// takes the expiry instead.
     pub fn mint_for(secret: &[u8], match_id: &str, player: &str, ttl: Duration) -> Self {
-        let expires = SystemTime::now().checked_add(ttl).unwrap_or(UNIX_EPOCH);
-        Self::mint(secret, match_id, player, expires)
+        Self::mint_until(
+            Role::Player,
+            secret,
+            match_id,
+            player,
+            seconds_from_now(ttl),
+        )
     }
 
     /// The token admitting spectator `name` to `match_id` for `ttl` from now (the system
     /// clock, as [`Token::mint_for`]).
     pub fn spectator_for(secret: &[u8], match_id: &str, name: &str, ttl: Duration) -> Self {
-        let expires = SystemTime::now().checked_add(ttl).unwrap_or(UNIX_EPOCH);
-        Self::mint_as(Role::Spectator, secret, match_id, name, expires)
+        Self::mint_until(
+            Role::Spectator,
+            secret,
+            match_id,
+            name,
+            seconds_from_now(ttl),
+        )
     }
 
     /// The match it is for.
@@ -134,9 +154,10 @@ impl Token {
     pub fn role(&self) -> Role {
         self.role
     }
-    /// When it stops admitting.
-    pub fn expires(&self) -> SystemTime {
-        UNIX_EPOCH + Duration::from_secs(self.expires)
+    /// When it stops admitting; None if that is past what the system clock can hold (a
+    /// token that never expires, or one whose sender claims so).
+    pub fn expires(&self) -> Option<SystemTime> {
+        UNIX_EPOCH.checked_add(Duration::from_secs(self.expires))
     }
 
     /// Whether it admits its player to `match_id` at `now`: the MAC (in constant time), then
@@ -243,6 +264,29 @@ mod tests {
                 Err(TokenError::Forged)
             );
         }
+    }
+
+    #[test]
+    fn a_ttl_past_the_clock_never_expires_and_any_claimed_expiry_reads_without_panic() {
+        let forever = Token::spectator_for(b"s", "m", "eve", Duration::MAX);
+        let far = SystemTime::now() + 1000 * 365 * 24 * HOUR;
+        assert_eq!(forever.check(b"s", "m", far), Ok(()));
+        assert_eq!(forever.expires(), None);
+        assert_eq!(
+            Token::mint_for(b"s", "m", "p", Duration::MAX).expires(),
+            None
+        );
+        // A sender may claim any expiry; reading it back does not panic.
+        let mut claimed = Token::mint_for(b"s", "m", "p", HOUR);
+        claimed.expires = u64::MAX;
+        let read: Token = claimed.to_text().parse().unwrap();
+        assert_eq!(read.expires(), None);
+        let soon = Token::mint_for(b"s", "m", "p", HOUR).expires().unwrap();
+        let off = soon.duration_since(SystemTime::now()).unwrap();
+        assert!(
+            off <= HOUR && off > HOUR - Duration::from_secs(2),
+            "{off:?}"
+        );
     }
 
     #[test]

@@ -138,6 +138,15 @@ fn a_refusal_a_silence_and_a_stray_message_end_the_join_as_events() {
     assert_eq!(s.poll(), [timeout]);
     assert!(s.is_closed());
 
+    let (t, _relay) = MemoryTransport::pair();
+    let mut s = Session::join(Box::new(t), request(), Duration::MAX);
+    std::thread::sleep(Duration::from_millis(30));
+    assert_eq!(
+        s.poll(),
+        [],
+        "a timeout past the clock's reach waits for ever"
+    );
+
     let (t, relay) = MemoryTransport::pair();
     let frame = ServerMsg::Frame {
         tick: Tick(0),
