@@ -179,7 +179,9 @@ pub enum Refusal {
         /// The limit.
         max_per_second: u32,
     },
-    /// The server is at its connection limit or shutting down.
+    /// The server is at its connection limit or shutting down; or the match cannot bring a
+    /// joiner up to date until its next checkpoint (every one held was disputed), or a
+    /// spectator reported its checkpoint bad: try again later.
     #[error("the server is unavailable")]
     Unavailable,
     /// The server is draining before it stops: its running matches go on, but it starts no
@@ -278,7 +280,9 @@ pub enum Rejection {
     /// A hello on a connection that has joined.
     #[error("already joined")]
     AlreadyJoined,
-    /// Forces from a spectator, or its dispute of a checkpoint: spectators only watch.
+    /// Forces, a start, a dump or a checkpoint from a spectator: spectators only watch (one
+    /// that disputes a checkpoint is refused [`Refusal::Unavailable`] instead, and comes back
+    /// later).
     #[error("spectators send no inputs")]
     Spectating,
 }
