@@ -97,9 +97,11 @@ pub struct Settings {
     pub start_players: u8,
     /// Largest force component accepted, in whole newtons (1 to 2 000 000 000).
     pub max_force: u32,
-    /// The most forces one player may send for one tick.
+    /// The most forces one player may send for one tick (at most what keeps a frame of
+    /// `max_players` within what clients read: 4 095 with 8 players, 127 with 255).
     pub max_forces_per_tick: u32,
-    /// How far ahead of the next frame an input may be, in ticks.
+    /// How far ahead of the next frame an input may be, in ticks (from the longest input
+    /// delay to 65 535).
     pub input_window: u64,
     /// End every match at this tick; never if unset.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -111,7 +113,7 @@ pub struct Settings {
     pub checkpoint_every: u64,
     /// Largest checkpoint or dump accepted, in MiB (1 to 256).
     pub max_snapshot_mib: u32,
-    /// Largest message accepted from a client, in KiB.
+    /// Largest message accepted from a client, in KiB (257, a checkpoint's part, to 262 144).
     pub max_message_kib: u32,
     /// Messages a client may send per tick on average, beyond `messages_per_second`.
     pub messages_per_tick: u32,
@@ -296,7 +298,20 @@ impl Settings {
         in_range("start_players", self.start_players, 1..=self.max_players)?;
         in_range("max_force", self.max_force, 1..=2_000_000_000)?;
         in_range("max_snapshot_mib", self.max_snapshot_mib, 1..=256)?;
-        in_range("max_message_kib", self.max_message_kib, 1..=256 << 10)?;
+        // A checkpoint's or a dump's part is MAX_PART bytes and a little more.
+        let smallest_kib = (springlock_net::MAX_PART >> 10) as u32 + 1;
+        in_range(
+            "max_message_kib",
+            self.max_message_kib,
+            smallest_kib..=256 << 10,
+        )?;
+        // Every client reads messages of up to DEFAULT_MAX_MESSAGE, and a frame holds every
+        // player's forces of its tick.
+        in_range(
+            "max_forces_per_tick",
+            self.max_forces_per_tick,
+            1..=most_forces_per_tick(self.max_players),
+        )?;
         in_range("outbox", self.outbox, 16..=u32::MAX)?;
         in_range("max_connections", self.max_connections, 1..=u32::MAX)?;
         in_range("threads", self.threads, 0..=1024)?;
@@ -318,6 +333,17 @@ impl Settings {
             Ok(fixed) => fixed,
             Err(problem) => return invalid("input_delay", problem),
         };
+        // Inputs come for the tick `delay` ahead, so the window must reach that far; inputs
+        // held for ticks ahead are memory, so it reaches no further than a delay can.
+        let longest_delay = match input_delay {
+            DelayPolicy::Fixed(ticks) => ticks,
+            DelayPolicy::Auto { max, .. } => max,
+        };
+        in_range(
+            "input_window",
+            self.input_window,
+            u64::from(longest_delay)..=u64::from(u16::MAX),
+        )?;
         let tick_rate = u64::from(self.tick_rate);
         let mut config = ServerConfig::new(self.secret()?);
         config.matches = MatchConfig {
@@ -351,7 +377,8 @@ impl Settings {
         Ok(config)
     }
 
-    /// The relay's TLS, if asked for.
+    /// The relay's TLS, if asked for. QUIC alone makes its certificate as it starts, but
+    /// its files are read now, so that `config` finds what serving would.
     fn tls(&self) -> Result<Option<Tls>, SettingsError> {
         let used = self.tls || self.quic_bind.is_some();
         match (used, &self.cert, &self.key) {
@@ -359,7 +386,8 @@ impl Settings {
                 invalid("cert", "a certificate is used only with tls or quic_bind")
             }
             (false, None, Some(_)) => invalid("key", "a key is used only with tls or quic_bind"),
-            _ if !self.tls => Ok(None),
+            (_, None, None) if !self.tls => Ok(None),
+            _ if !self.tls => self.certificate().map(|_| None),
             _ => self.certificate().map(Some),
         }
     }
@@ -402,6 +430,28 @@ fn invalid<T>(name: &'static str, problem: impl Into<String>) -> Result<T, Setti
         name,
         problem: problem.into(),
     })
+}
+
+/// The most forces a player may send a tick such that the largest frame `max_players` can
+/// make still fits in what every client reads (`DEFAULT_MAX_MESSAGE`).
+fn most_forces_per_tick(max_players: u8) -> u32 {
+    use springlock_net::{
+        DEFAULT_MAX_MESSAGE, Force, NodeId, PlayerId, ServerMsg, Tick, encoded_len,
+    };
+    let worst = Force {
+        node: NodeId(u32::MAX),
+        bits: [i64::MIN; 3],
+    };
+    let frame = |forces: usize| ServerMsg::Frame {
+        tick: Tick(u64::MAX),
+        inputs: vec![(PlayerId(u8::MAX), vec![worst; forces])],
+    };
+    // What one more force adds, and what a player's entry and the frame cost besides (an
+    // entry's length prefix grows to at most 5 bytes).
+    let per_force = encoded_len(&frame(2)) - encoded_len(&frame(1));
+    let per_player = encoded_len(&frame(0)) + 5;
+    let room = DEFAULT_MAX_MESSAGE / usize::from(max_players.max(1));
+    (room.saturating_sub(per_player) / per_force) as u32
 }
 
 fn in_range<T: PartialOrd + std::fmt::Display>(
@@ -583,4 +633,34 @@ pub struct Overrides {
     #[arg(long, env = "SPRINGLOCK_AGONES", num_args = 0..=1, default_missing_value = "true")]
     #[serde(skip_serializing_if = "Option::is_none")]
     agones: Option<bool>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::most_forces_per_tick;
+    use springlock_net::{DEFAULT_MAX_MESSAGE, Force, NodeId, PlayerId, ServerMsg, Tick};
+
+    #[test]
+    fn the_largest_frame_the_force_limit_allows_is_one_clients_read() {
+        let worst = Force {
+            node: NodeId(u32::MAX),
+            bits: [i64::MIN; 3],
+        };
+        for players in [1u8, 8, 255] {
+            let most = most_forces_per_tick(players) as usize;
+            let frame = ServerMsg::Frame {
+                tick: Tick(u64::MAX),
+                inputs: (0..players)
+                    .map(|p| (PlayerId(p), vec![worst; most]))
+                    .collect(),
+            };
+            let size = springlock_net::encoded_len(&frame);
+            assert!(size <= DEFAULT_MAX_MESSAGE, "{players} players: {size}");
+            // And not far below it: the bound is not needlessly tight.
+            assert!(
+                size > DEFAULT_MAX_MESSAGE * 9 / 10,
+                "{players} players: {size}"
+            );
+        }
+    }
 }

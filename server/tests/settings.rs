@@ -134,6 +134,34 @@ fn bad_settings_are_errors_that_name_them() {
             "quic_redundancy: 17 is not within 0 to 16",
         ),
         ("quic_datagrams = \"yes\"\n", "quic_datagrams"),
+        // Inputs come a delay ahead: a window shorter than the delay refuses them all.
+        (
+            "input_delay = \"12\"\ninput_window = 11\n",
+            "input_window: 11 is not within 12 to 65535",
+        ),
+        (
+            "max_input_delay = 40\ninput_window = 39\n",
+            "input_window: 39 is not within 40 to 65535",
+        ),
+        // A checkpoint's part is 256 KiB and a little more.
+        (
+            "max_message_kib = 256\n",
+            "max_message_kib: 256 is not within 257 to 262144",
+        ),
+        // Clients read frames of up to 1 MiB.
+        (
+            "max_players = 255\nmax_forces_per_tick = 128\n",
+            "max_forces_per_tick: 128 is not within 1 to 127",
+        ),
+        (
+            "max_forces_per_tick = 4096\n",
+            "max_forces_per_tick: 4096 is not within 1 to 4095",
+        ),
+        // QUIC alone still reads its certificate's files when the settings are checked.
+        (
+            "quic_bind = \"127.0.0.1:0\"\ncert = \"/no/such/cert.pem\"\nkey = \"/no/such/key.pem\"\n",
+            "/no/such/",
+        ),
         ("not toml at all", "not.toml"),
     ];
     for (contents, named) in cases {
