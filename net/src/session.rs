@@ -119,7 +119,6 @@ pub struct Session {
     transport: Box<dyn Transport>,
     /// `None` until the welcome arrives.
     welcome: Option<Welcome>,
-    /// When to give up waiting for the welcome, and the timeout that set it.
     /// When to give up on a welcome (never, past what the clock can hold), and the timeout.
     join_deadline: (Option<Instant>, Duration),
     /// The input delay from each tick on: the welcome's, then each change announced.

@@ -271,16 +271,15 @@ mod tests {
         let forever = Token::spectator_for(b"s", "m", "eve", Duration::MAX);
         let far = SystemTime::now() + 1000 * 365 * 24 * HOUR;
         assert_eq!(forever.check(b"s", "m", far), Ok(()));
-        assert_eq!(forever.expires(), None);
-        assert_eq!(
-            Token::mint_for(b"s", "m", "p", Duration::MAX).expires(),
-            None
-        );
+        // None where the clock cannot hold u64::MAX seconds (Linux's cannot: i64 seconds).
+        let never = |t: &Token| t.expires().is_none_or(|at| at > far);
+        assert!(never(&forever));
+        assert!(never(&Token::mint_for(b"s", "m", "p", Duration::MAX)));
         // A sender may claim any expiry; reading it back does not panic.
         let mut claimed = Token::mint_for(b"s", "m", "p", HOUR);
         claimed.expires = u64::MAX;
         let read: Token = claimed.to_text().parse().unwrap();
-        assert_eq!(read.expires(), None);
+        assert!(never(&read));
         let soon = Token::mint_for(b"s", "m", "p", HOUR).expires().unwrap();
         let off = soon.duration_since(SystemTime::now()).unwrap();
         assert!(

@@ -616,7 +616,12 @@ impl Match {
         }
         match presence {
             Some(presence) => p.presence = presence,
-            None => drop(self.players.remove(&player)),
+            None => {
+                // The slot may go to a newcomer, who was asked for nothing.
+                self.players.remove(&player);
+                self.dump_requested.remove(&player);
+                self.dump_uploads.remove(&player);
+            }
         }
         let mut out = vec![
             Out::Send(To::AllBut(player), ServerMsg::PlayerLeft(player)),

@@ -186,6 +186,24 @@ fn only_the_players_asked_upload_dumps_and_each_connection_fetches_them_once() {
         2,
         "a rejoined connection fetches them again"
     );
+    // An asked player who leaves for good frees its slot; a newcomer in it was asked nothing.
+    let (mut state, p) = match_of(2);
+    state.tick();
+    input(&mut state, p[0], Tick(1), vec![], Some((Tick(0), 1)));
+    input(&mut state, p[1], Tick(1), vec![], Some((Tick(0), 2)));
+    assert_eq!(state.desync(), Some(Tick(0)));
+    state.handle(p[1], ClientMsg::Leave);
+    let (newcomer, _) = state.join("later".into(), None).unwrap();
+    assert_eq!(newcomer, p[1], "the slot is reused");
+    assert_eq!(
+        sent(
+            &state.handle(newcomer, dump(Tick(0), &[7])),
+            To::One(newcomer)
+        ),
+        [ServerMsg::Rejected(Rejection::NoDumpRequested {
+            tick: Tick(0)
+        })]
+    );
 }
 
 #[test]

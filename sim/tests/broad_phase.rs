@@ -106,8 +106,9 @@ proptest! {
     }
 }
 
-/// Nodes at both ends of the widest span the grid packs, and one cell beyond it: the packed
-/// keys' rows reach the cells just outside the occupied ones on every axis.
+/// Nodes at both ends of the widest span the grid packs, and of one a cell wider, which it
+/// does not (its unit tests check that limit): either way, rows reach the cells at the ends
+/// of the occupied ones on every axis.
 #[test]
 fn spans_at_the_packing_limit() {
     // The occupied cells run from -1 to `span` on x and y; the grid packs at most 2^21 - 2
@@ -150,4 +151,22 @@ fn touching_is_not_overlapping() {
         pairs(&mut UniformGrid::default(), &(closer, radius)),
         [(0, 1)]
     );
+}
+
+/// Far out, float positions fall in cells that saturate at i64's ends: neighbours there are
+/// still found (rows along z stop at the end rather than vanish).
+#[test]
+fn float_cells_at_the_ends_of_i64() {
+    for z in [1e20, -1e20] {
+        let pos = vec![Vec3::<f64>::new(0.0, -0.05, z), Vec3::new(0.0, 0.9, z)];
+        let radius = vec![0.5; 2];
+        for bp in [
+            &mut UniformGrid::default() as &mut dyn BroadPhase<f64>,
+            &mut BruteForce,
+        ] {
+            let mut out = Vec::new();
+            overlapping_pairs(bp, &pos, &radius, &mut out);
+            assert_eq!(out, [(0, 1)], "{} at z = {z}", bp.name());
+        }
+    }
 }

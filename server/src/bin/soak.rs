@@ -75,7 +75,7 @@ fn main() -> anyhow::Result<()> {
         let path = dir.join(name);
         ensure!(
             path.exists(),
-            "{} is missing: cargo build --release -p springlock-server",
+            "{} is missing: build springlock-server's binaries (cargo build --release -p springlock-server)",
             path.display()
         );
         Ok(path)

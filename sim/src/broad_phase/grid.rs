@@ -12,8 +12,8 @@ use crate::{Scalar, Vec3};
 pub struct UniformGrid<S = crate::Fixed> {
     cells: Vec<[i64; 3]>,
     /// The cells packed into one `u64` each, when the occupied cells' span allows (it nearly
-    /// always does: 2^21 cells a side); a single-word key sorts and compares several times
-    /// faster than three.
+    /// always does: up to 2^21 - 2 cells a side); a single-word key sorts and compares several
+    /// times faster than three.
     packed: Sorted<u64>,
     /// The cells as they are, for worlds too sparse for the packing.
     wide: Sorted<[i64; 3]>,
@@ -60,8 +60,8 @@ impl<S: Scalar> BroadPhase<S> for UniformGrid<S> {
 /// A cell key: ordered as the cells are, lexicographically by x, y, z.
 trait CellKey: Copy + Ord {
     /// The keys of the cells `(x + dx, y + dy, z + dz)` for `dz` in `dz_from..=1`, as the
-    /// range `(first, last)`, with `(x, y, z)` this key's cell; None where it leaves the key
-    /// space (then no node has those cells).
+    /// range `(first, last)`, with `(x, y, z)` this key's cell; None where no such cell
+    /// exists (past the ends of the key space).
     fn row(self, dx: i64, dy: i64, dz_from: i64) -> Option<(Self, Self)>;
 }
 
@@ -69,7 +69,13 @@ impl CellKey for [i64; 3] {
     fn row(self, dx: i64, dy: i64, dz_from: i64) -> Option<(Self, Self)> {
         let [x, y, z] = self;
         let (x, y) = (x.checked_add(dx)?, y.checked_add(dy)?);
-        Some(([x, y, z.checked_add(dz_from)?], [x, y, z.checked_add(1)?]))
+        // Along z a row stops at i64's ends (cells saturate there, for floats); only a row
+        // that starts beyond the cell, (0, 0, 1), can lie wholly past them.
+        let first = match dz_from {
+            1.. => z.checked_add(dz_from)?,
+            _ => z.saturating_add(dz_from),
+        };
+        Some(([x, y, first], [x, y, z.saturating_add(1)]))
     }
 }
 
@@ -236,6 +242,34 @@ mod tests {
                 assert_eq!(packed, (packing.key(first), packing.key(last)));
             }
         }
+    }
+
+    #[test]
+    fn rows_of_wide_keys_stop_at_the_ends_of_i64() {
+        let (max, min) = (i64::MAX, i64::MIN);
+        assert_eq!(
+            [0, 0, max].row(0, 0, 1),
+            None,
+            "nothing lies beyond z = max"
+        );
+        assert_eq!(
+            [0, 0, max].row(0, 1, -1),
+            Some(([0, 1, max - 1], [0, 1, max]))
+        );
+        assert_eq!(
+            [0, 0, min].row(1, 0, -1),
+            Some(([1, 0, min], [1, 0, min + 1]))
+        );
+        assert_eq!(
+            [max, 0, 0].row(1, 0, -1),
+            None,
+            "nothing lies beyond x = max"
+        );
+        assert_eq!(
+            [0, min, 0].row(1, -1, -1),
+            None,
+            "nothing lies below y = min"
+        );
     }
 
     #[test]
