@@ -47,6 +47,14 @@ impl DelayPolicy {
             DelayPolicy::Auto { min, max } => START.clamp(min, max.max(min)),
         }
     }
+
+    /// The longest delay it can set.
+    pub fn longest(self) -> u16 {
+        match self {
+            DelayPolicy::Fixed(d) => d,
+            DelayPolicy::Auto { max, .. } => max,
+        }
+    }
 }
 
 impl std::str::FromStr for DelayPolicy {

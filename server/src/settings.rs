@@ -335,14 +335,10 @@ impl Settings {
         };
         // Inputs come for the tick `delay` ahead, so the window must reach that far; inputs
         // held for ticks ahead are memory, so it reaches no further than a delay can.
-        let longest_delay = match input_delay {
-            DelayPolicy::Fixed(ticks) => ticks,
-            DelayPolicy::Auto { max, .. } => max,
-        };
         in_range(
             "input_window",
             self.input_window,
-            u64::from(longest_delay)..=u64::from(u16::MAX),
+            u64::from(input_delay.longest())..=u64::from(u16::MAX),
         )?;
         let tick_rate = u64::from(self.tick_rate);
         let mut config = ServerConfig::new(self.secret()?);
@@ -435,23 +431,29 @@ fn invalid<T>(name: &'static str, problem: impl Into<String>) -> Result<T, Setti
 /// The most forces a player may send a tick such that the largest frame `max_players` can
 /// make still fits in what every client reads (`DEFAULT_MAX_MESSAGE`).
 fn most_forces_per_tick(max_players: u8) -> u32 {
-    use springlock_net::{
-        DEFAULT_MAX_MESSAGE, Force, NodeId, PlayerId, ServerMsg, Tick, encoded_len,
-    };
-    let worst = Force {
-        node: NodeId(u32::MAX),
-        bits: [i64::MIN; 3],
-    };
-    let frame = |forces: usize| ServerMsg::Frame {
-        tick: Tick(u64::MAX),
-        inputs: vec![(PlayerId(u8::MAX), vec![worst; forces])],
-    };
+    use springlock_net::{DEFAULT_MAX_MESSAGE, encoded_len};
     // What one more force adds, and what a player's entry and the frame cost besides (an
     // entry's length prefix grows to at most 5 bytes).
+    let frame = |forces| largest_frame(1, forces);
     let per_force = encoded_len(&frame(2)) - encoded_len(&frame(1));
     let per_player = encoded_len(&frame(0)) + 5;
     let room = DEFAULT_MAX_MESSAGE / usize::from(max_players.max(1));
     (room.saturating_sub(per_player) / per_force) as u32
+}
+
+/// The largest frame `players` players sending `forces` forces each can make.
+fn largest_frame(players: u8, forces: usize) -> springlock_net::ServerMsg {
+    use springlock_net::{Force, NodeId, PlayerId, ServerMsg, Tick};
+    let worst = Force {
+        node: NodeId(u32::MAX),
+        bits: [i64::MIN; 3],
+    };
+    ServerMsg::Frame {
+        tick: Tick(u64::MAX),
+        inputs: (0..players)
+            .map(|p| (PlayerId(p), vec![worst; forces]))
+            .collect(),
+    }
 }
 
 fn in_range<T: PartialOrd + std::fmt::Display>(
@@ -637,24 +639,14 @@ pub struct Overrides {
 
 #[cfg(test)]
 mod tests {
-    use super::most_forces_per_tick;
-    use springlock_net::{DEFAULT_MAX_MESSAGE, Force, NodeId, PlayerId, ServerMsg, Tick};
+    use super::{largest_frame, most_forces_per_tick};
+    use springlock_net::DEFAULT_MAX_MESSAGE;
 
     #[test]
     fn the_largest_frame_the_force_limit_allows_is_one_clients_read() {
-        let worst = Force {
-            node: NodeId(u32::MAX),
-            bits: [i64::MIN; 3],
-        };
         for players in [1u8, 8, 255] {
             let most = most_forces_per_tick(players) as usize;
-            let frame = ServerMsg::Frame {
-                tick: Tick(u64::MAX),
-                inputs: (0..players)
-                    .map(|p| (PlayerId(p), vec![worst; most]))
-                    .collect(),
-            };
-            let size = springlock_net::encoded_len(&frame);
+            let size = springlock_net::encoded_len(&largest_frame(players, most));
             assert!(size <= DEFAULT_MAX_MESSAGE, "{players} players: {size}");
             // And not far below it: the bound is not needlessly tight.
             assert!(
