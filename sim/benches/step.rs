@@ -18,7 +18,7 @@ mod common;
 use common::median;
 use fixed::types::I32F32;
 use std::hint::black_box;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 struct Figures {
     springs: usize,
@@ -165,6 +165,43 @@ fn measure<S: Scalar>(n: u32, threads: usize, quick: bool) -> Figures {
     }
 }
 
+/// The median times of one call of each of `fs`, over `batches` rounds that time a batch of
+/// `reps` calls of each in turn: alternating, so that a noisy machine's slow spells fall on
+/// all of them alike and their ratios stay fair.
+fn medians_alternating<const N: usize>(
+    batches: usize,
+    reps: u32,
+    mut fs: [&mut dyn FnMut(); N],
+) -> [Duration; N] {
+    let mut times = [(); N].map(|_| Vec::with_capacity(batches));
+    for _ in 0..batches {
+        for (f, times) in fs.iter_mut().zip(&mut times) {
+            let start = Instant::now();
+            for _ in 0..reps {
+                f();
+            }
+            times.push(start.elapsed() / reps);
+        }
+    }
+    times.map(|mut t| {
+        t.sort();
+        t[t.len() / 2]
+    })
+}
+
+/// How many times faster two threads step the lattice of side `n` than one, timed in
+/// alternating batches.
+fn two_threads_over_one<S: Scalar>(n: u32, quick: bool) -> f64 {
+    let [mut one, mut two] = [1, 2].map(|threads| lattice_sim::<S>(n, threads));
+    let reps = (4_000_000 / one.world().springs().len() as u32).clamp(1, 1000);
+    let [t1, t2] = medians_alternating(
+        if quick { 5 } else { 15 },
+        reps,
+        [&mut || one.step(), &mut || two.step()],
+    );
+    t1.as_secs_f64() / t2.as_secs_f64()
+}
+
 /// The plain kernel and the engine, five steps from the same lattice: the same bits.
 fn check_plain_is_the_engine() {
     let mut sim = lattice_sim::<Fixed>(6, 1);
@@ -231,9 +268,9 @@ fn main() {
         );
         println!("fixed/f64 throughput at {n}^3: {:.2}", rates[0] / rates[1]);
         println!(
-            "2 threads / 1 at {n}^3: fixed {:.2}, f64 {:.2}",
-            rates[3] / rates[0],
-            rates[4] / rates[1]
+            "2 threads / 1 at {n}^3, alternating batches: fixed {:.2}, f64 {:.2}",
+            two_threads_over_one::<Fixed>(n, quick),
+            two_threads_over_one::<f64>(n, quick)
         );
     }
 }

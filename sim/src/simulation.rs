@@ -1,6 +1,7 @@
 //! A world and the pipeline that steps it.
 
 use crate::error::check;
+use crate::parallel::Pool;
 use crate::{Effect, Error, Pipeline, Scalar, Snapshot, StepTrace, Vec3, World};
 use std::sync::Arc;
 
@@ -11,7 +12,7 @@ pub struct Simulation<S: Scalar> {
     world: World<S>,
     pipeline: Pipeline<S>,
     /// The threads a step runs on, when more than one ([`Simulation::with_threads`]).
-    pool: Option<Arc<rayon::ThreadPool>>,
+    pool: Option<Arc<Pool>>,
 }
 
 impl<S: Scalar> Simulation<S> {
@@ -33,8 +34,9 @@ impl<S: Scalar> Simulation<S> {
         Ok(self)
     }
 
-    /// Runs every step on a pool of `threads` threads (the caller waits for the step), started
-    /// here once and kept until the simulation is dropped or this is called again. With [`crate::Fixed`] a
+    /// Runs every step on `threads` threads: the caller's and `threads − 1` workers, started
+    /// here once and kept until the simulation is dropped or this is called again (between
+    /// steps they spin for 50 µs, then sleep). With [`crate::Fixed`] a
     /// step gives the same bits on any number of threads (wrapping sums do not depend on their
     /// order); with floats only on the same number. It pays for worlds of thousands of
     /// springs. `threads` must be at least 1 (1, the default: no pool). Fails on a platform
@@ -43,23 +45,17 @@ impl<S: Scalar> Simulation<S> {
         check(threads >= 1, "threads", threads, "must be at least 1")?;
         self.pool = match threads {
             1 => None,
-            n => Some(Arc::new(
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(n)
-                    .thread_name(|i| format!("springlock-sim-{i}"))
-                    .build()
-                    .map_err(|e| Error::Threads {
-                        threads,
-                        reason: e.to_string(),
-                    })?,
-            )),
+            n => Some(Arc::new(Pool::new(n).map_err(|e| Error::Threads {
+                threads,
+                reason: e.to_string(),
+            })?)),
         };
         Ok(())
     }
 
     /// The threads a step runs on.
     pub fn threads(&self) -> usize {
-        self.pool.as_ref().map_or(1, |p| p.current_num_threads())
+        self.pool.as_ref().map_or(1, |p| p.threads())
     }
 
     /// A world stepped by [`Pipeline::standard`] with gravity `g`.
@@ -120,14 +116,14 @@ impl<S: Scalar> Simulation<S> {
     /// are cleared, then after each effect with that effect; it only reads, so a traced step
     /// is the same step.
     #[inline(always)]
-    fn step_with(&mut self, observe: impl FnMut(Option<&dyn Effect<S>>, &World<S>) + Send) {
+    fn step_with(&mut self, observe: impl FnMut(Option<&dyn Effect<S>>, &World<S>)) {
         match self.pool.clone() {
             Some(pool) => crate::parallel::in_pool(&pool, || self.step_here(observe)),
             None => self.step_here(observe),
         }
     }
 
-    /// A step on this thread (and, inside the pool, on its threads too).
+    /// A step on this thread, its loops split over the pool's threads inside `in_pool`.
     #[inline(always)]
     fn step_here(&mut self, mut observe: impl FnMut(Option<&dyn Effect<S>>, &World<S>)) {
         self.world.events.clear();

@@ -2,7 +2,6 @@
 
 use super::{Effect, Stage};
 use crate::{Mobility, Scalar, Vec3, World, parallel};
-use rayon::prelude::*;
 
 /// The thesis's explicit Euler (`EffectEulerMove`): the position moves with the *old* velocity.
 ///
@@ -57,13 +56,12 @@ fn euler<S: Scalar>(world: &mut World<S>, order: Order) {
         return euler_part(k.pos, k.vel, (k.force, k.inv_mass, k.mobility), dt, order);
     }
     let chunk = parallel::part_len(len);
-    k.pos
-        .par_chunks_mut(chunk)
-        .zip(k.vel.par_chunks_mut(chunk))
-        .zip(k.force.par_chunks(chunk))
-        .zip(k.inv_mass.par_chunks(chunk))
-        .zip(k.mobility.par_chunks(chunk))
-        .for_each(|((((x, v), f), w), m)| euler_part(x, v, (f, w, m), dt, order));
+    let parts = k.pos.chunks_mut(chunk).zip(k.vel.chunks_mut(chunk));
+    let inputs = k.force.chunks(chunk).zip(k.inv_mass.chunks(chunk));
+    let parts = parts.zip(inputs).zip(k.mobility.chunks(chunk));
+    parallel::each(parts.collect(), |(((x, v), (f, w)), m)| {
+        euler_part(x, v, (f, w, m), dt, order)
+    });
 }
 
 /// One part of the nodes: each node on its own, so any split gives the same bits. Static

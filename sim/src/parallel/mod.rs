@@ -7,32 +7,63 @@
 //! so every bit of the step, is the same for any number of threads as for one. With floats a
 //! sum depends on its order, so their bits are the same only for the same number of threads.
 
+mod pool;
+
+pub(crate) use pool::Pool;
+
 use crate::{Scalar, Vec3};
-use rayon::prelude::*;
-use std::cell::Cell;
+use std::cell::RefCell;
 use std::ops::Range;
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
 thread_local! {
-    /// The threads of the simulation whose step this thread runs: 1 outside such a step, so a
-    /// simulation without a pool never borrows one it is called from (its float bits would
-    /// then follow that pool's size).
-    static STEP_THREADS: Cell<usize> = const { Cell::new(1) };
+    /// The pool of the simulation whose step this thread runs: none outside such a step, so
+    /// a simulation without a pool never borrows one (its float bits would then follow that
+    /// pool's size), and none inside a part, so a part's own loops stay on its thread.
+    static STEP_POOL: RefCell<Option<Arc<Pool>>> = const { RefCell::new(None) };
 }
 
-/// Runs `step` on `pool`, whose threads its loops are then split over.
-pub(crate) fn in_pool<R: Send>(pool: &rayon::ThreadPool, step: impl FnOnce() -> R + Send) -> R {
-    pool.install(|| {
-        let outer = STEP_THREADS.replace(pool.current_num_threads());
-        // Put back even if the step unwinds, so this pool thread forgets the step.
-        struct Restore(usize);
-        impl Drop for Restore {
-            fn drop(&mut self) {
-                STEP_THREADS.set(self.0);
-            }
-        }
-        let _restore = Restore(outer);
-        step()
-    })
+/// Runs `step` with its loops split over `pool`.
+pub(crate) fn in_pool<R>(pool: &Arc<Pool>, step: impl FnOnce() -> R) -> R {
+    let _restore = Replaced(STEP_POOL.replace(Some(pool.clone())));
+    step()
+}
+
+/// Puts back the pool it replaced when dropped, even if the step unwinds.
+struct Replaced(Option<Arc<Pool>>);
+
+impl Drop for Replaced {
+    fn drop(&mut self) {
+        STEP_POOL.set(self.0.take());
+    }
+}
+
+/// Runs `job(p)` for every part `p < parts` on the step's pool, or here, one after another,
+/// outside a step's pool.
+fn run(parts: usize, job: impl Fn(usize) + Sync) {
+    let pool = STEP_POOL.take();
+    let _restore = Replaced(pool.clone());
+    match pool {
+        Some(pool) => pool.run(parts, &job),
+        None => (0..parts).for_each(job),
+    }
+}
+
+/// Runs `f` on each item, each on a part of its own: items that borrow disjoint slices, such
+/// as the parts of [`part_len`] a loop over nodes is cut into.
+pub(crate) fn each<T: Send>(items: Vec<T>, f: impl Fn(T) + Sync) {
+    let slots: Vec<_> = items
+        .into_iter()
+        .map(|item| Mutex::new(Some(item)))
+        .collect();
+    run(slots.len(), |p| {
+        lock(&slots[p]).take().into_iter().for_each(&f)
+    });
+}
+
+/// Locks a mutex whether or not a panic poisoned it: a part's slot holds its value or none.
+fn lock<T>(mutex: &Mutex<T>) -> MutexGuard<'_, T> {
+    mutex.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
 /// The fewest items a part is worth: below it, waking a thread costs more than it saves.
@@ -41,7 +72,8 @@ const MIN_PER_PART: usize = 64;
 
 /// Into how many parts a loop over `len` items is split here.
 pub(crate) fn parts(len: usize) -> usize {
-    STEP_THREADS.get().min(len / MIN_PER_PART).max(1)
+    let threads = STEP_POOL.with_borrow(|pool| pool.as_ref().map_or(1, |p| p.threads()));
+    threads.min(len / MIN_PER_PART).max(1)
 }
 
 /// The length of each part when `len` items are split into `parts(len)` parts.
@@ -77,33 +109,37 @@ pub(crate) fn sum_forces<S: Scalar, R: Default + Send>(
     // (rounding every part up would leave the last ones past the end for many threads).
     let part = |p: usize| p * len / parts..(p + 1) * len / parts;
     // The first part adds straight into `force`; the others into buffers of their own.
-    let ((), others) = rayon::join(
-        || add(part(0), force, found),
-        || {
-            (1..parts)
-                .into_par_iter()
-                .map(|p| {
-                    let mut out = vec![Vec3::<S>::ZERO; nodes];
-                    let mut found = R::default();
-                    add(part(p), &mut out, &mut found);
-                    (out, found)
-                })
-                .collect::<Vec<_>>()
-        },
-    );
-    let (outs, found): (Vec<_>, Vec<_>) = others.into_iter().unzip();
+    let first = Mutex::new(Some((&mut *force, found)));
+    let others: Vec<_> = (1..parts).map(|_| Mutex::new(None)).collect();
+    run(parts, |p| {
+        if p == 0 {
+            if let Some((force, found)) = lock(&first).take() {
+                add(part(0), force, found);
+            }
+            return;
+        }
+        let mut out = vec![Vec3::<S>::ZERO; nodes];
+        let mut found = R::default();
+        add(part(p), &mut out, &mut found);
+        *lock(&others[p - 1]) = Some((out, found));
+    });
+    let (outs, found): (Vec<_>, Vec<_>) = others
+        .into_iter()
+        .map(|slot| slot.into_inner().unwrap_or_else(PoisonError::into_inner))
+        .map(|part| part.expect("every part ran"))
+        .unzip();
     let chunk = part_len(nodes);
-    force
-        .par_chunks_mut(chunk)
-        .enumerate()
-        .for_each(|(c, sums)| {
+    each(
+        force.chunks_mut(chunk).enumerate().collect(),
+        |(c, sums)| {
             let start = c * chunk;
             for out in &outs {
                 for (sum, f) in sums.iter_mut().zip(&out[start..]) {
                     *sum += *f;
                 }
             }
-        });
+        },
+    );
     found
 }
 
@@ -112,25 +148,25 @@ mod tests {
     use super::*;
     use crate::Fixed;
 
-    fn pool(threads: usize) -> rayon::ThreadPool {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
+    fn pool(threads: usize) -> Arc<Pool> {
+        Arc::new(Pool::new(threads).unwrap())
     }
 
     #[test]
-    fn loops_are_split_inside_a_simulation_pool_only() {
+    fn loops_are_split_inside_a_step_only() {
         assert_eq!(parts(100_000), 1);
         let pool = pool(3);
-        // Another pool's thread, not a step of ours: not split.
-        assert_eq!(pool.install(|| parts(100_000)), 1);
         in_pool(&pool, || {
             assert_eq!(parts(100_000), 3);
             assert_eq!(parts(130), 2);
             assert_eq!(parts(63), 1);
+            // A part's own loops stay on its thread, the caller's as the workers'.
+            let inner: Vec<_> = (0..3).map(|_| Mutex::new(0)).collect();
+            run(3, |p| *lock(&inner[p]) = parts(100_000));
+            assert!(inner.iter().all(|n| *lock(n) == 1));
+            assert_eq!(parts(100_000), 3, "the step's pool is back after a loop");
         });
-        assert_eq!(pool.install(|| parts(100_000)), 1, "the step is forgotten");
+        assert_eq!(parts(100_000), 1, "the step is forgotten");
     }
 
     #[test]
