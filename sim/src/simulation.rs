@@ -117,10 +117,7 @@ impl<S: Scalar> Simulation<S> {
     /// is the same step.
     #[inline(always)]
     fn step_with(&mut self, observe: impl FnMut(Option<&dyn Effect<S>>, &World<S>)) {
-        match self.pool.clone() {
-            Some(pool) => crate::parallel::in_pool(&pool, || self.step_here(observe)),
-            None => self.step_here(observe),
-        }
+        crate::parallel::in_pool(self.pool.clone(), || self.step_here(observe))
     }
 
     /// A step on this thread, its loops split over the pool's threads inside `in_pool`.

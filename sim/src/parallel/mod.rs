@@ -23,9 +23,10 @@ thread_local! {
     static STEP_POOL: RefCell<Option<Arc<Pool>>> = const { RefCell::new(None) };
 }
 
-/// Runs `step` with its loops split over `pool`.
-pub(crate) fn in_pool<R>(pool: &Arc<Pool>, step: impl FnOnce() -> R) -> R {
-    let _restore = Replaced(STEP_POOL.replace(Some(pool.clone())));
+/// Runs `step` with its loops split over `pool`, or on this thread alone without one (even
+/// inside another simulation's step).
+pub(crate) fn in_pool<R>(pool: Option<Arc<Pool>>, step: impl FnOnce() -> R) -> R {
+    let _restore = Replaced(STEP_POOL.replace(pool));
     step()
 }
 
@@ -156,7 +157,7 @@ mod tests {
     fn loops_are_split_inside_a_step_only() {
         assert_eq!(parts(100_000), 1);
         let pool = pool(3);
-        in_pool(&pool, || {
+        in_pool(Some(pool.clone()), || {
             assert_eq!(parts(100_000), 3);
             assert_eq!(parts(130), 2);
             assert_eq!(parts(63), 1);
@@ -165,13 +166,16 @@ mod tests {
             run(3, |p| *lock(&inner[p]) = parts(100_000));
             assert!(inner.iter().all(|n| *lock(n) == 1));
             assert_eq!(parts(100_000), 3, "the step's pool is back after a loop");
+            // A simulation without a pool, stepped inside this step, borrows none.
+            assert_eq!(in_pool(None, || parts(100_000)), 1);
+            assert_eq!(parts(100_000), 3);
         });
         assert_eq!(parts(100_000), 1, "the step is forgotten");
     }
 
     #[test]
     fn a_sum_of_few_items_into_many_nodes_is_not_split() {
-        in_pool(&pool(4), || {
+        in_pool(Some(pool(4)), || {
             assert_eq!(sum_parts(100_000, 10_000), 4);
             assert_eq!(sum_parts(2_500, 10_000), 2);
             assert_eq!(sum_parts(1_000, 10_000), 1);
@@ -214,7 +218,7 @@ mod tests {
         for threads in [2, 3, 4, 7, 67] {
             let mut force = vec![Vec3::ZERO; nodes];
             let mut ranges = Vec::new();
-            let others = in_pool(&pool(threads), || {
+            let others = in_pool(Some(pool(threads)), || {
                 sum_forces(&mut force, items.len(), &mut ranges, add)
             });
             ranges.extend(others.into_iter().flatten());

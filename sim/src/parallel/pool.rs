@@ -49,8 +49,9 @@ struct Shared {
     call: Mutex<Call>,
     /// Workers not yet done with the current call.
     pending: AtomicUsize,
-    /// The first panic of a worker in the current call, raised again on the caller.
-    panic: Mutex<Option<Box<dyn Any + Send>>>,
+    /// The panics of the workers in the current call: the caller raises the first again and
+    /// drops the others (on its own thread, so a payload whose drop panics stops no worker).
+    panics: Mutex<Vec<Box<dyn Any + Send>>>,
     /// Wakes the caller when the last worker is done.
     caller: Unparker,
     stop: AtomicBool,
@@ -75,7 +76,7 @@ impl Pool {
                 job: None,
             }),
             pending: AtomicUsize::new(0),
-            panic: Mutex::new(None),
+            panics: Mutex::new(Vec::new()),
             caller: parker.unparker().clone(),
             stop: AtomicBool::new(false),
         });
@@ -102,28 +103,26 @@ impl Pool {
         self.workers.len() + 1
     }
 
-    /// Runs `job(p)` for every part `p < parts` (at most [`Pool::threads`]): part 0 on this
+    /// Runs `job(p)` for every part `p < parts`, at most [`Pool::threads`]: part 0 on this
     /// thread, part `p` on worker `p`. Returns when all are done; a panic in any part is
     /// raised here once all are done.
     pub(crate) fn run(&self, parts: usize, job: &Job<'_>) {
-        let parts = parts.min(self.threads());
+        assert!(
+            parts <= self.threads(),
+            "{parts} parts on {} threads",
+            self.threads()
+        );
         if parts <= 1 {
             return (0..parts).for_each(job);
         }
         let parker = lock(&self.caller);
-        *lock(&self.shared.panic) = None;
+        lock(&self.shared.panics).clear();
         self.shared.pending.store(parts - 1, Ordering::Relaxed);
         // SAFETY: only the lifetime changes. The pointer is published in `call` until `Wait`
         // has seen every worker finish, which it does before this function returns or
         // unwinds; a worker calls the job only between reading `call` and finishing.
         let erased = unsafe { std::mem::transmute::<*const Job<'_>, *const Job<'static>>(job) };
-        let epoch = {
-            let mut call = lock(&self.shared.call);
-            call.epoch += 1;
-            call.job = Some((erased, parts));
-            call.epoch
-        };
-        self.shared.epoch.store(epoch, Ordering::Release);
+        self.shared.publish(Some((erased, parts)));
         for (worker, _) in &self.workers[..parts - 1] {
             worker.unpark();
         }
@@ -133,21 +132,29 @@ impl Pool {
         };
         job(0);
         drop(wait);
-        if let Some(payload) = lock(&self.shared.panic).take() {
-            panic::resume_unwind(payload);
+        let mut panics = std::mem::take(&mut *lock(&self.shared.panics)).into_iter();
+        if let Some(first) = panics.next() {
+            drop(panics);
+            panic::resume_unwind(first);
         }
+    }
+}
+
+impl Shared {
+    /// Makes `job` the next call, under a new number: in the lock, so a worker that reads
+    /// the call has seen its number, and never takes it for a later one.
+    fn publish(&self, job: Option<(*const Job<'static>, usize)>) {
+        let mut call = lock(&self.call);
+        call.epoch += 1;
+        call.job = job;
+        self.epoch.store(call.epoch, Ordering::Release);
     }
 }
 
 impl Drop for Pool {
     fn drop(&mut self) {
         self.shared.stop.store(true, Ordering::Release);
-        let epoch = {
-            let mut call = lock(&self.shared.call);
-            call.epoch += 1;
-            call.epoch
-        };
-        self.shared.epoch.store(epoch, Ordering::Release);
+        self.shared.publish(None);
         for (worker, handle) in self.workers.drain(..) {
             worker.unpark();
             // A worker catches its jobs' panics, so it ends only by stopping.
@@ -166,7 +173,9 @@ struct Wait<'a> {
 impl Drop for Wait<'_> {
     fn drop(&mut self) {
         let pending = &self.shared.pending;
-        wait_until(self.parker, || pending.load(Ordering::Acquire) == 0);
+        wait_until(self.parker, Instant::now(), || {
+            pending.load(Ordering::Acquire) == 0
+        });
         lock(&self.shared.call).job = None;
     }
 }
@@ -174,8 +183,11 @@ impl Drop for Wait<'_> {
 /// A worker: runs its part of every call that has one for it, until the pool stops.
 fn work(shared: &Shared, index: usize, parker: &Parker) {
     let mut last = 0;
+    // Since when this worker has had nothing to do: calls without a part for it do not
+    // restart its spinning, so a worker left out sleeps instead of taking a core.
+    let mut idle = Instant::now();
     loop {
-        wait_until(parker, || shared.epoch.load(Ordering::Acquire) != last);
+        wait_until(parker, idle, || shared.epoch.load(Ordering::Acquire) > last);
         if shared.stop.load(Ordering::Acquire) {
             return;
         }
@@ -188,19 +200,21 @@ fn work(shared: &Shared, index: usize, parker: &Parker) {
         // still waiting and the job is alive.
         let job = unsafe { &*job };
         if let Err(payload) = panic::catch_unwind(AssertUnwindSafe(|| job(index))) {
-            lock(&shared.panic).get_or_insert(payload);
+            lock(&shared.panics).push(payload);
         }
         // The caller may return once this reaches zero: no use of the job after it.
-        if shared.pending.fetch_sub(1, Ordering::AcqRel) == 1 {
+        let pending = shared.pending.fetch_sub(1, Ordering::AcqRel);
+        debug_assert!(pending > 0, "a part finished twice");
+        if pending == 1 {
             shared.caller.unpark();
         }
+        idle = Instant::now();
     }
 }
 
 /// Spins until `done`, yielding now and then, and sleeps on `parker` once it has spun for
-/// [`SPIN`]; whoever makes `done` true unparks it after.
-fn wait_until(parker: &Parker, done: impl Fn() -> bool) {
-    let start = Instant::now();
+/// [`SPIN`] since `start`; whoever makes `done` true unparks it after.
+fn wait_until(parker: &Parker, start: Instant, done: impl Fn() -> bool) {
     loop {
         for _ in 0..64 {
             if done() {
@@ -226,22 +240,27 @@ mod tests {
     #[test]
     fn every_part_runs_once_on_its_own_thread_the_first_on_the_caller() {
         let pool = Pool::new(4).unwrap();
-        for parts in [4, 3, 2, 1, 0, 9] {
+        for parts in [4, 3, 2, 1, 0] {
             let ran = Mutex::new(Vec::new());
             pool.run(parts, &|p| lock(&ran).push((p, thread::current().id())));
             let mut ran = ran.into_inner().unwrap();
             ran.sort_by_key(|&(p, _)| p);
-            let expected = parts.min(4);
             assert_eq!(
                 ran.iter().map(|&(p, _)| p).collect::<Vec<_>>(),
-                (0..expected).collect::<Vec<_>>()
+                (0..parts).collect::<Vec<_>>()
             );
             let threads: HashSet<_> = ran.iter().map(|&(_, t)| t).collect();
-            assert_eq!(threads.len(), expected, "{parts} parts");
-            if expected > 0 {
+            assert_eq!(threads.len(), parts, "{parts} parts");
+            if parts > 0 {
                 assert_eq!(ran[0].1, thread::current().id());
             }
         }
+    }
+
+    #[test]
+    #[should_panic(expected = "5 parts on 4 threads")]
+    fn more_parts_than_threads_are_refused() {
+        Pool::new(4).unwrap().run(5, &|_| {});
     }
 
     #[test]
