@@ -1,7 +1,8 @@
 //! A uniform grid of sorted cell keys: the default broad phase.
 
-use super::{BroadPhase, cells, overlaps};
+use super::{BroadPhase, cells};
 use crate::{Scalar, Vec3};
+use std::ops::Range;
 
 /// Sorts nodes by grid cell, then pairs each cell with itself and its 13 "forward"
 /// neighbours, so every neighbouring pair of cells is visited once. O(n log n) for the sort,
@@ -139,21 +140,25 @@ impl<K: CellKey> Sorted<K> {
             .extend(self.keys.iter().map(|&(_, slot)| radius[slot as usize]));
         let (pos, radius) = (&near.0[..], &near.1[..]);
         let slot = |i: u32| self.keys[i as usize].1;
-        let mut pair = |i: u32, j: u32| {
-            if overlaps(pos, radius, i as usize, j as usize) {
-                let (a, b) = (slot(i), slot(j));
-                out.push((a.min(b), a.max(b)));
+        // The pairs of `i` with each of `js`, tested as `overlaps` does, `i`'s part read once.
+        let mut pairs_of = |i: u32, js: Range<u32>| {
+            let (p, r, a) = (pos[i as usize], radius[i as usize], slot(i));
+            for j in js {
+                let d = pos[j as usize] - p;
+                if S::cmp_hypot3(d.x, d.y, d.z, r + radius[j as usize]).is_lt() {
+                    let b = slot(j);
+                    out.push((a.min(b), a.max(b)));
+                }
             }
         };
         // Each row's first cell only grows from one run to the next (adding an offset keeps
         // the cells' order), so a cursor per row walks forward once through the runs: linear,
-        // no searching.
+        // no searching. A row's cells are neighbours in that order, so its nodes are one
+        // range of the keys.
         let mut cursors = [0; ROWS.len()];
         for &(cell, start, end) in &self.runs {
             for i in start..end {
-                for j in i + 1..end {
-                    pair(i, j);
-                }
+                pairs_of(i, i + 1..end);
             }
             for (&(dx, dy, dz_from), cursor) in ROWS.iter().zip(&mut cursors) {
                 let Some((first, last)) = cell.row(dx, dy, dz_from) else {
@@ -162,13 +167,12 @@ impl<K: CellKey> Sorted<K> {
                 while self.runs.get(*cursor).is_some_and(|r| r.0 < first) {
                     *cursor += 1;
                 }
-                for &(_, there, there_end) in
-                    self.runs[*cursor..].iter().take_while(|r| r.0 <= last)
-                {
+                let row = &self.runs[*cursor..];
+                let cells = row.iter().take_while(|r| r.0 <= last).count();
+                if let (Some(head), Some(tail)) = (row.first(), cells.checked_sub(1)) {
+                    let js = head.1..row[tail].2;
                     for i in start..end {
-                        for j in there..there_end {
-                            pair(i, j);
-                        }
+                        pairs_of(i, js.clone());
                     }
                 }
             }

@@ -197,7 +197,10 @@ impl Scalar for Fixed {
         if limit < Self::ZERO {
             return core::cmp::Ordering::Greater;
         }
-        let square = |v: i64| u128::from(v.unsigned_abs()).pow(2);
+        // A signed 64 x 64 -> 128 multiply: no absolute value first, which compilers were
+        // seen to route through vector registers. Every square fits (at most 2^126), and so
+        // does the sum of three.
+        let square = |v: i64| (i128::from(v) * i128::from(v)) as u128;
         let n = square(x.to_bits()) + square(y.to_bits()) + square(z.to_bits());
         n.cmp(&square(limit.to_bits()))
     }
