@@ -142,3 +142,20 @@ fn serialises_as_raw_bits() {
     let (back, _): (Fixed, usize) = bincode::serde::decode_from_slice(&bytes, config).unwrap();
     assert_eq!(back, x);
 }
+
+#[test]
+fn distance_comparison_is_exact_at_the_ends_of_i64() {
+    use std::cmp::Ordering::{Equal, Greater, Less};
+    let (min, max, zero) = (fx(i64::MIN), fx(i64::MAX), Fixed::ZERO);
+    // (2^63)^2 against (2^63 - 1)^2: the largest square, just past the largest limit.
+    assert_eq!(Fixed::cmp_hypot3(min, zero, zero, max), Greater);
+    assert_eq!(Fixed::cmp_hypot3(min, min, min, max), Greater);
+    assert_eq!(Fixed::cmp_hypot3(max, zero, zero, max), Equal);
+    assert_eq!(Fixed::cmp_hypot3(zero, -max, zero, max), Equal);
+    assert_eq!(
+        Fixed::cmp_hypot3(fx(-1), fx(-1), fx(i64::MIN + 1), max),
+        Greater
+    );
+    assert_eq!(Fixed::cmp_hypot3(zero, zero, fx(i64::MIN + 1), max), Equal);
+    assert_eq!(Fixed::cmp_hypot3(fx(-3), fx(-4), zero, fx(6)), Less);
+}
