@@ -165,14 +165,14 @@ fn measure<S: Scalar>(n: u32, threads: usize, quick: bool) -> Figures {
     }
 }
 
-/// The median times of one call of each of `fs`, over `batches` rounds that time a batch of
+/// The sorted times of one call of each of `fs`, over `batches` rounds that time a batch of
 /// `reps` calls of each in turn: alternating, so that a noisy machine's slow spells fall on
-/// all of them alike and their ratios stay fair.
-fn medians_alternating<const N: usize>(
+/// all of them alike.
+fn alternating<const N: usize>(
     batches: usize,
     reps: u32,
     mut fs: [&mut dyn FnMut(); N],
-) -> [Duration; N] {
+) -> [Vec<Duration>; N] {
     let mut times = [(); N].map(|_| Vec::with_capacity(batches));
     for _ in 0..batches {
         for (f, times) in fs.iter_mut().zip(&mut times) {
@@ -185,21 +185,24 @@ fn medians_alternating<const N: usize>(
     }
     times.map(|mut t| {
         t.sort();
-        t[t.len() / 2]
+        t
     })
 }
 
 /// How many times faster two threads step the lattice of side `n` than one, timed in
-/// alternating batches.
-fn two_threads_over_one<S: Scalar>(n: u32, quick: bool) -> f64 {
+/// alternating batches: from the median batches, and from the fastest. A slow spell of the
+/// machine's second core slows only the two-thread batches, so the fastest tell what the
+/// code does when both cores are there.
+fn two_threads_over_one<S: Scalar>(n: u32, quick: bool) -> (f64, f64) {
     let [mut one, mut two] = [1, 2].map(|threads| lattice_sim::<S>(n, threads));
     let reps = (4_000_000 / one.world().springs().len() as u32).clamp(1, 1000);
-    let [t1, t2] = medians_alternating(
+    let [t1, t2] = alternating(
         if quick { 5 } else { 15 },
         reps,
         [&mut || one.step(), &mut || two.step()],
     );
-    t1.as_secs_f64() / t2.as_secs_f64()
+    let ratio = |i: usize| t1[i].as_secs_f64() / t2[i].as_secs_f64();
+    (ratio(t1.len() / 2), ratio(0))
 }
 
 /// The plain kernel and the engine, five steps from the same lattice: the same bits.
@@ -267,10 +270,14 @@ fn main() {
             rates[0] / plain[1]
         );
         println!("fixed/f64 throughput at {n}^3: {:.2}", rates[0] / rates[1]);
-        println!(
-            "2 threads / 1 at {n}^3, alternating batches: fixed {:.2}, f64 {:.2}",
+        let (fixed, f64) = (
             two_threads_over_one::<Fixed>(n, quick),
-            two_threads_over_one::<f64>(n, quick)
+            two_threads_over_one::<f64>(n, quick),
+        );
+        println!(
+            "2 threads / 1 at {n}^3, alternating batches: fixed {:.2} (fastest batches {:.2}), \
+             f64 {:.2} (fastest {:.2})",
+            fixed.0, fixed.1, f64.0, f64.1
         );
     }
 }
