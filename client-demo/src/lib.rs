@@ -5,6 +5,7 @@
 //! Without the default `native` feature only [`arena`], [`bots`] and [`view`] are built: the game
 //! itself, which needs no threads, sockets or files, for the browser client and for the
 //! cross-target runs.
+#![forbid(unsafe_code)]
 
 pub mod arena;
 pub mod bots;

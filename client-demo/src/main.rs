@@ -1,5 +1,6 @@
 //! `client-demo`: a local match of bots (the default), or one peer against a real relay,
 //! or checking a replay, or comparing two state dumps.
+#![forbid(unsafe_code)]
 
 use clap::{Parser, Subcommand};
 use client_demo::arena::Settings;

@@ -12,6 +12,7 @@
 //! relay's certificate checked against roots, or pinned by its [`Fingerprint`]); `quic`
 //! adds `QuicTransport` (the protocol on a QUIC stream, inputs and frames as datagrams beside
 //! it, the wire in [`datagram`]; driven by a thread of its own).
+#![forbid(unsafe_code)]
 
 mod codec;
 pub mod datagram;
@@ -38,8 +39,8 @@ pub use history::KEYFRAME_EVERY;
 pub use ids::{NodeId, PlayerId, Tick};
 pub use lockstep::{DEFAULT_HISTORY, InputError, Lockstep};
 pub use message::{
-    ClientMsg, Desync, EndReason, MAX_HASHES_PER_MESSAGE, MAX_NAME_LEN, PROTOCOL_VERSION, Refusal,
-    Rejection, ServerMsg, Welcome,
+    ClientMsg, Desync, EndReason, MAX_HASHES_PER_MESSAGE, MAX_NAME_LEN, MAX_SETTINGS_LEN,
+    PROTOCOL_VERSION, Refusal, Rejection, ServerMsg, Welcome,
 };
 pub use parts::{Assembly, MAX_PART, Part, PartError, split};
 pub use session::{Disconnect, Event, JoinRequest, Session};

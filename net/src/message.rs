@@ -9,14 +9,21 @@ use serde::{Deserialize, Serialize};
 
 /// The protocol version; a peer of another version is refused with both versions named.
 /// (2: rejections, refusals and the end of a match are typed; 3: ticks are 64-bit, the relay
-/// pings and may change the input delay mid-match; 4: a draining server refuses new matches.)
-pub const PROTOCOL_VERSION: u32 = 4;
+/// pings and may change the input delay mid-match; 4: a draining server refuses new matches;
+/// 5: a hello's settings are bounded, [`Refusal::SettingsTooLarge`].)
+pub const PROTOCOL_VERSION: u32 = 5;
 
 /// The most hashes one [`ClientMsg::Hashes`] may carry.
 pub const MAX_HASHES_PER_MESSAGE: usize = 512;
 
 /// Longest match id and player name accepted, in bytes.
 pub const MAX_NAME_LEN: usize = 64;
+
+/// The largest settings a hello may carry, in bytes. Every welcome repeats the match's
+/// settings, so they must leave room in the message every client reads
+/// ([`crate::DEFAULT_MAX_MESSAGE`], 1 MiB) for the rest of the welcome, its roster of up to
+/// 255 players included.
+pub const MAX_SETTINGS_LEN: usize = 64 * 1024;
 
 /// What a client sends.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -188,6 +195,12 @@ pub enum Refusal {
     /// new one (a game's backend sends new matches to another server).
     #[error("the server is draining and starts no new match")]
     Draining,
+    /// The hello's settings are longer than [`MAX_SETTINGS_LEN`].
+    #[error("the settings must be at most {max_len} bytes")]
+    SettingsTooLarge {
+        /// The longest accepted, in bytes.
+        max_len: usize,
+    },
 }
 
 impl Refusal {
@@ -211,6 +224,7 @@ impl Refusal {
             Refusal::MessageRate { .. } => "message_rate",
             Refusal::Unavailable => "unavailable",
             Refusal::Draining => "draining",
+            Refusal::SettingsTooLarge { .. } => "settings_too_large",
         }
     }
 }

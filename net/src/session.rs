@@ -20,7 +20,8 @@ pub struct JoinRequest {
     pub match_id: String,
     /// The join token from the game's backend; the player plays under the name it names.
     pub token: Token,
-    /// The match settings, for the match's first join.
+    /// The match settings, for the match's first join: at most [`crate::MAX_SETTINGS_LEN`]
+    /// bytes (the relay refuses more).
     pub settings: Vec<u8>,
     /// The slot to take back, after a drop.
     pub rejoin: Option<PlayerId>,

@@ -16,8 +16,8 @@ use crate::{ServerConfig, Stats};
 use bytes::{Bytes, BytesMut};
 use futures_util::{SinkExt, StreamExt};
 use springlock_net::{
-    ClientMsg, MAX_NAME_LEN, PROTOCOL_VERSION, PlayerId, Refusal, ServerCodec, ServerMsg,
-    TokenError, Traffic,
+    ClientMsg, MAX_NAME_LEN, MAX_SETTINGS_LEN, PROTOCOL_VERSION, PlayerId, Refusal, ServerCodec,
+    ServerMsg, TokenError, Traffic,
 };
 use std::sync::Arc;
 use std::task::Poll;
@@ -133,6 +133,10 @@ async fn admit(
     if match_id.is_empty() || match_id.len() > MAX_NAME_LEN {
         let max_len = MAX_NAME_LEN;
         return Err(Refusal::BadName { max_len });
+    }
+    if settings.len() > MAX_SETTINGS_LEN {
+        let max_len = MAX_SETTINGS_LEN;
+        return Err(Refusal::SettingsTooLarge { max_len });
     }
     Span::current().record("match_id", match_id.as_str());
     let checked = token.check(&registry.config.secret.0, &match_id, SystemTime::now());

@@ -5,6 +5,7 @@
 //! per match owns one and runs its clock; a task per connection does the handshake and relays
 //! between the socket and the match; [`run`] accepts connections under a limit and shuts
 //! everything down cleanly. [`ReplayWriter`] and [`Replay`] write and read replay files.
+#![forbid(unsafe_code)]
 
 mod admin;
 #[cfg(feature = "agones")]

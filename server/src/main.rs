@@ -1,4 +1,5 @@
 //! `springlock-server`: run the relay, or mint a join token.
+#![forbid(unsafe_code)]
 
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};

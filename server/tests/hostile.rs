@@ -4,7 +4,9 @@
 mod support;
 
 use futures_util::SinkExt;
-use springlock_net::{ClientMsg, EndReason, Force, NodeId, Refusal, Rejection, ServerMsg, Tick};
+use springlock_net::{
+    ClientMsg, EndReason, Force, MAX_SETTINGS_LEN, NodeId, Refusal, Rejection, ServerMsg, Tick,
+};
 use std::time::{Duration, Instant};
 use support::*;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
@@ -117,6 +119,56 @@ async fn a_first_message_that_is_not_a_hello_is_refused() {
         next(&mut wire).await,
         Some(ServerMsg::Refused(Refusal::BadName { max_len: 64 }))
     );
+    server.shutdown().await;
+}
+
+/// A hello with `settings` for `match_id`.
+fn hello_with(match_id: &str, name: &str, settings: Vec<u8>) -> ClientMsg {
+    match hello(match_id, name, None) {
+        ClientMsg::Hello {
+            protocol,
+            match_id,
+            token,
+            rejoin,
+            ..
+        } => ClientMsg::Hello {
+            protocol,
+            match_id,
+            token,
+            settings,
+            rejoin,
+        },
+        _ => unreachable!("hello builds a hello"),
+    }
+}
+
+/// Settings past the bound are refused; at the bound, every joiner's welcome (which repeats
+/// them) is still a message a client reads with the default limit, as `connect`'s does.
+#[tokio::test]
+async fn settings_past_their_bound_are_refused_and_at_it_every_welcome_is_readable() {
+    let server = start(config()).await;
+    let mut wire = connect(server.addr).await;
+    let too_long = vec![7; MAX_SETTINGS_LEN + 1];
+    wire.send(hello_with("settings", "a", too_long))
+        .await
+        .unwrap();
+    assert_eq!(
+        next(&mut wire).await,
+        Some(ServerMsg::Refused(Refusal::SettingsTooLarge {
+            max_len: MAX_SETTINGS_LEN
+        }))
+    );
+    let longest = vec![7; MAX_SETTINGS_LEN];
+    for (name, settings) in [("a", longest.clone()), ("b", Vec::new())] {
+        let mut wire = connect(server.addr).await;
+        wire.send(hello_with("settings", name, settings))
+            .await
+            .unwrap();
+        match next(&mut wire).await {
+            Some(ServerMsg::Welcome(w)) => assert_eq!(w.settings, longest, "{name}"),
+            other => panic!("expected a welcome for {name}, got {other:?}"),
+        }
+    }
     server.shutdown().await;
 }
 

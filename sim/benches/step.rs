@@ -7,7 +7,8 @@
 //! and symplectic Euler, on one thread and on two (`Simulation::with_threads`: the same bits
 //! in fixed point). Beside them, in the same run, a plain deterministic kernel on the same
 //! lattice ([`Plain`]) is the reference the fixed path is measured against. Figures are the
-//! median of several timed batches.
+//! median of several timed batches; two threads against one are also timed in alternating
+//! batches, and their ratio given from the median and from the fastest.
 
 use springlock_sim::{
     Bracing, Fixed, Lattice, Pipeline, Scalar, Simulation, SpringForces, SpringParams,

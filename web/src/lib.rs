@@ -6,6 +6,7 @@
 //!
 //! Built by `web/build.sh` into `web/pkg`; `client-demo web` serves it beside a relay and
 //! three bots.
+#![forbid(unsafe_code)]
 
 pub mod keys;
 pub mod play;

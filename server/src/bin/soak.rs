@@ -11,6 +11,7 @@
 //! unless: no frame was lost, no connection dropped, no desync, every hostile client was
 //! closed (each kind at least once), and memory in the second half of the run stayed within
 //! 10 % of its mean.
+#![forbid(unsafe_code)]
 
 use anyhow::{Context, bail, ensure};
 use clap::Parser;

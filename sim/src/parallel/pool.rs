@@ -50,7 +50,8 @@ struct Shared {
     /// Workers not yet done with the current call.
     pending: AtomicUsize,
     /// The panics of the workers in the current call: the caller raises the first again and
-    /// drops the others (on its own thread, so a payload whose drop panics stops no worker).
+    /// drops the others, or, when its own part panicked, drops them all at its next call; on
+    /// its own thread either way, so a payload whose drop panics stops no worker.
     panics: Mutex<Vec<Box<dyn Any + Send>>>,
     /// Wakes the caller when the last worker is done.
     caller: Unparker,
@@ -122,14 +123,15 @@ impl Pool {
         // has seen every worker finish, which it does before this function returns or
         // unwinds; a worker calls the job only between reading `call` and finishing.
         let erased = unsafe { std::mem::transmute::<*const Job<'_>, *const Job<'static>>(job) };
-        self.shared.publish(Some((erased, parts)));
-        for (worker, _) in &self.workers[..parts - 1] {
-            worker.unpark();
-        }
+        // From here on, returning or unwinding waits for the workers.
         let wait = Wait {
             shared: &self.shared,
             parker: &parker,
         };
+        self.shared.publish(Some((erased, parts)));
+        for (worker, _) in &self.workers[..parts - 1] {
+            worker.unpark();
+        }
         job(0);
         drop(wait);
         let mut panics = std::mem::take(&mut *lock(&self.shared.panics)).into_iter();

@@ -9,6 +9,7 @@
 //!
 //! A tick's scheduled time is estimated per client as the earliest arrival minus its ticks'
 //! periods: the delay reported is how much later than the best case a frame arrived.
+#![forbid(unsafe_code)]
 
 mod bot;
 mod cpu;
