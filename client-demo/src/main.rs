@@ -117,11 +117,7 @@ impl Remote {
             return Ok(None);
         };
         let roots = std::fs::read(ca).with_context(|| format!("reading {}", ca.display()))?;
-        let host = self
-            .server
-            .rsplit_once(':')
-            .map_or(&*self.server, |(h, _)| h);
-        let host = host.trim_start_matches('[').trim_end_matches(']');
+        let host = springlock_net::certificate_host(&self.server);
         Ok(Some(TlsClient::with_roots(host, &roots)?))
     }
 }

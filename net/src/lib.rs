@@ -53,7 +53,7 @@ pub use transport::{MaybeSend, MemoryRelay, MemoryTransport, QUIC_ALPN, Transpor
 #[cfg(all(feature = "quic", not(target_family = "wasm")))]
 pub use transport::{QuicOptions, QuicTransport, quic_transport_config};
 #[cfg(all(feature = "tls", not(target_family = "wasm")))]
-pub use transport::{TlsClient, TlsSetupError, tls_provider};
+pub use transport::{TlsClient, TlsSetupError, certificate_host, tls_provider};
 
 /// The relay's codec: reads client messages, writes server messages.
 pub type ServerCodec = Codec<ClientMsg, ServerMsg>;

@@ -394,8 +394,7 @@ impl Settings {
         let made = match (&self.cert, &self.key) {
             (Some(cert), Some(key)) => Tls::from_files(cert, key),
             (None, None) => {
-                let host = self.bind.rsplit_once(':').map_or("", |(host, _)| host);
-                let host = host.trim_start_matches('[').trim_end_matches(']');
+                let host = springlock_net::certificate_host(&self.bind);
                 let mut names = vec!["localhost".to_owned()];
                 if !host.is_empty() && host != "localhost" {
                     names.push(host.to_owned());

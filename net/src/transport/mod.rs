@@ -23,7 +23,7 @@ pub use quic_config::quic_transport_config;
 #[cfg(not(target_family = "wasm"))]
 pub use tcp::TcpTransport;
 #[cfg(all(feature = "tls", not(target_family = "wasm")))]
-pub use tls::{TlsClient, TlsSetupError, provider as tls_provider};
+pub use tls::{TlsClient, TlsSetupError, certificate_host, provider as tls_provider};
 #[cfg(all(target_family = "wasm", target_os = "unknown"))]
 pub use websocket::WebSocketTransport;
 

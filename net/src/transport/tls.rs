@@ -128,6 +128,19 @@ pub fn provider() -> Arc<CryptoProvider> {
     Arc::new(rustls::crypto::ring::default_provider())
 }
 
+/// The host of an address written `host:port`, for a certificate's name: `[::1]:7777` and
+/// `::1` give `::1`, `example.com:7777` and `example.com` give `example.com`. Only a
+/// bracketed IPv6 address carries a port after its colons; a bare one is all host.
+pub fn certificate_host(address: &str) -> &str {
+    if let Some(rest) = address.strip_prefix('[') {
+        return rest.split_once(']').map_or(rest, |(host, _)| host);
+    }
+    match address.split_once(':') {
+        Some((host, port)) if !port.contains(':') => host,
+        _ => address,
+    }
+}
+
 fn tls_error(e: rustls::Error) -> Error {
     Error::Tls(e.to_string())
 }
@@ -271,5 +284,28 @@ pub(super) fn error(e: std::io::Error) -> Error {
     {
         Some(Refused(refused)) => tls_error(refused.clone()),
         None => Error::Io(e),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::certificate_host;
+
+    #[test]
+    fn the_host_of_an_address_drops_its_port_and_brackets_only() {
+        for (address, host) in [
+            ("example.com:7777", "example.com"),
+            ("example.com", "example.com"),
+            ("127.0.0.1:7777", "127.0.0.1"),
+            ("[::1]:7777", "::1"),
+            ("[::1]", "::1"),
+            ("::1", "::1"),
+            ("fe80::1:2", "fe80::1:2"),
+            ("[fe80::1", "fe80::1"),
+            (":7777", ""),
+            ("", ""),
+        ] {
+            assert_eq!(certificate_host(address), host, "{address}");
+        }
     }
 }
