@@ -314,10 +314,12 @@ fn inside_tls_the_relay_refuses_as_over_plain_tcp_and_carries_big_messages() {
             matches!(said, Some(ServerMsg::Refused(Refusal::Unreadable { .. }))),
             "{said:?}"
         );
-        // A hello carrying 300 KiB of settings, echoed in the welcome: many TLS records
-        // each way, more than TLS buffers before its handshake ends.
+        // A hello carrying the longest settings (64 KiB), echoed in the welcome: several TLS
+        // records each way, more than TLS buffers (64 KiB) before its handshake ends.
         let mut big = tls_wire(addr, &ca).await;
-        let settings: Vec<u8> = (0..300 << 10).map(|i| (i % 251) as u8).collect();
+        let settings: Vec<u8> = (0..springlock_net::MAX_SETTINGS_LEN)
+            .map(|i| (i % 251) as u8)
+            .collect();
         let hello = ClientMsg::Hello {
             protocol: springlock_net::PROTOCOL_VERSION,
             match_id: "big".into(),
