@@ -1,6 +1,6 @@
 //! A uniform grid of sorted cell keys: the default broad phase.
 
-use super::{BroadPhase, cells};
+use super::{BroadPhase, cells, spheres_overlap};
 use crate::{Scalar, Vec3};
 use std::ops::Range;
 
@@ -140,12 +140,11 @@ impl<K: CellKey> Sorted<K> {
             .extend(self.keys.iter().map(|&(_, slot)| radius[slot as usize]));
         let (pos, radius) = (&near.0[..], &near.1[..]);
         let slot = |i: u32| self.keys[i as usize].1;
-        // The pairs of `i` with each of `js`, tested as `overlaps` does, `i`'s part read once.
+        // The pairs of `i` with each of `js`, `i`'s sphere read once.
         let mut pairs_of = |i: u32, js: Range<u32>| {
-            let (p, r, a) = (pos[i as usize], radius[i as usize], slot(i));
+            let (mine, a) = ((pos[i as usize], radius[i as usize]), slot(i));
             for j in js {
-                let d = pos[j as usize] - p;
-                if S::cmp_hypot3(d.x, d.y, d.z, r + radius[j as usize]).is_lt() {
+                if spheres_overlap(mine, (pos[j as usize], radius[j as usize])) {
                     let b = slot(j);
                     out.push((a.min(b), a.max(b)));
                 }

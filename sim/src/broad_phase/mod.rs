@@ -51,8 +51,14 @@ pub fn overlapping_pairs<S: Scalar>(
 /// Whether the spheres of slots `i` and `j` overlap.
 #[inline]
 pub(crate) fn overlaps<S: Scalar>(pos: &[Vec3<S>], radius: &[S], i: usize, j: usize) -> bool {
-    let d = pos[j] - pos[i];
-    S::cmp_hypot3(d.x, d.y, d.z, radius[i] + radius[j]).is_lt()
+    spheres_overlap((pos[i], radius[i]), (pos[j], radius[j]))
+}
+
+/// Whether sphere `b` overlaps sphere `a` (centre, radius): the one test of every broad phase.
+#[inline(always)]
+pub(crate) fn spheres_overlap<S: Scalar>((p, r): (Vec3<S>, S), (q, s): (Vec3<S>, S)) -> bool {
+    let d = q - p;
+    S::cmp_hypot3(d.x, d.y, d.z, r + s).is_lt()
 }
 
 /// Every node's grid cell, for cells just large enough that overlapping nodes are neighbours;

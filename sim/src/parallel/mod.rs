@@ -42,9 +42,9 @@ impl Drop for Replaced {
 /// Runs `job(p)` for every part `p < parts` on the step's pool, or here, one after another,
 /// outside a step's pool.
 fn run(parts: usize, job: impl Fn(usize) + Sync) {
-    let pool = STEP_POOL.take();
-    let _restore = Replaced(pool.clone());
-    match pool {
+    // Taken for the loop, so the parts' own loops stay on their threads; put back after.
+    let pool = Replaced(STEP_POOL.take());
+    match &pool.0 {
         Some(pool) => pool.run(parts, &job),
         None => (0..parts).for_each(job),
     }
