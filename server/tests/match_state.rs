@@ -105,15 +105,28 @@ fn a_late_input_moves_to_the_next_open_tick_and_the_sender_is_told() {
     );
 }
 
-#[test]
-fn the_minority_is_named_on_a_desync_and_both_sides_are_asked_for_dumps() {
-    let (mut state, p) = match_of(3);
+/// A match of `n` players at tick 4 in which each has reported its hash of tick 2, p1's
+/// unlike the others'; with what each report returned, in player order.
+fn desync_at_tick_2(n: u8) -> (Match, Vec<PlayerId>, Vec<Vec<Out>>) {
+    let (mut state, p) = match_of(n);
     for _ in 0..4 {
         state.tick();
     }
-    for (i, &player) in p.iter().enumerate() {
-        let hash = if i == 1 { 0xbad } else { 0x600d };
-        let out = input(&mut state, player, Tick(4), vec![], Some((Tick(2), hash)));
+    let outs = p
+        .iter()
+        .enumerate()
+        .map(|(i, &player)| {
+            let hash = if i == 1 { 0xbad } else { 0x600d };
+            input(&mut state, player, Tick(4), vec![], Some((Tick(2), hash)))
+        })
+        .collect();
+    (state, p, outs)
+}
+
+#[test]
+fn the_minority_is_named_on_a_desync_and_both_sides_are_asked_for_dumps() {
+    let (mut state, p, outs) = desync_at_tick_2(3);
+    for (i, out) in outs.into_iter().enumerate() {
         if i < 2 {
             assert!(sent(&out, To::All).is_empty(), "not every hash is in yet");
         } else {
@@ -153,14 +166,7 @@ fn the_minority_is_named_on_a_desync_and_both_sides_are_asked_for_dumps() {
 
 #[test]
 fn only_the_players_asked_upload_dumps_and_each_connection_fetches_them_once() {
-    let (mut state, p) = match_of(4);
-    for _ in 0..4 {
-        state.tick();
-    }
-    for (i, &player) in p.iter().enumerate() {
-        let hash = if i == 1 { 0xbad } else { 0x600d };
-        input(&mut state, player, Tick(4), vec![], Some((Tick(2), hash)));
-    }
+    let (mut state, p, _) = desync_at_tick_2(4);
     // Dumps are asked of p0 (for the majority) and p1; p2 is in the majority too.
     assert_eq!(state.desync(), Some(Tick(2)));
     assert_eq!(
