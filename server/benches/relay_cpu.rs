@@ -1,11 +1,13 @@
-//! CPU per player-tick of `springlock-server` against a plain reference relay, each in its
-//! own process, driven by `springlock-load --server` in a third, at 250, 500 and 750 matches
-//! of 4 players at 30 Hz, alternating the two relays in one sweep: every figure is a ratio
-//! measured in the same run on the same machine.
+//! CPU per player-tick of `springlock-server` against a plain reference relay and against a
+//! floor (about the least a TCP relay of this protocol can do), each in its own process,
+//! driven by `springlock-load --server` in another, at 250, 500 and 750 matches of 4 players
+//! at 30 Hz, the three taking turns in one sweep: every figure is a ratio measured in the
+//! same run on the same machine. CPU is split into user space and the kernel's share.
 //!
 //! `cargo bench -p springlock-server --bench relay_cpu [-- SECONDS [MATCHES...]]`
 //! (default 15 s windows). Linux: CPU time is read from /proc.
 
+mod floor;
 mod plain;
 
 use std::process::{Child, Command, Stdio};
@@ -20,6 +22,19 @@ const SECRET: &str = "bench";
 enum Relay {
     Springlock,
     Plain,
+    Floor,
+}
+
+impl Relay {
+    const ALL: [Relay; 3] = [Relay::Springlock, Relay::Plain, Relay::Floor];
+
+    fn name(self) -> &'static str {
+        match self {
+            Relay::Springlock => "springlock",
+            Relay::Plain => "plain",
+            Relay::Floor => "floor",
+        }
+    }
 }
 
 /// What a run measured, as `springlock-load` printed it.
@@ -27,17 +42,24 @@ enum Relay {
 struct Run {
     server_cpu_percent: f64,
     server_us_per_player_tick: f64,
+    user_us: f64,
+    system_us: f64,
     p99_ms: f64,
     lost: u64,
 }
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    if let [flag, addr] = &args[..]
-        && flag == "--plain-relay"
-    {
-        plain::serve(addr, TICK_RATE, PLAYERS).expect("the plain relay runs");
-        return;
+    if let [flag, addr] = &args[..] {
+        let served = match flag.as_str() {
+            "--plain-relay" => Some(plain::serve(addr, TICK_RATE, PLAYERS)),
+            "--floor-relay" => Some(floor::serve(addr, TICK_RATE, PLAYERS)),
+            _ => None,
+        };
+        if let Some(served) = served {
+            served.expect("the relay runs");
+            return;
+        }
     }
     // `cargo bench` passes `--bench`; numbers are ours.
     let numbers: Vec<u64> = args.iter().filter_map(|a| a.parse().ok()).collect();
@@ -46,27 +68,30 @@ fn main() {
         Some(more) if !more.is_empty() => more.to_vec(),
         _ => vec![250, 500, 750],
     };
-    println!("matches x {PLAYERS} @ {TICK_RATE} Hz, {seconds} s windows, relays alternating");
+    println!("matches x {PLAYERS} @ {TICK_RATE} Hz, {seconds} s windows, relays taking turns");
     println!(
-        "| load | springlock CPU | plain CPU | springlock us/player-tick | plain us/player-tick | ratio | springlock p99 | plain p99 | lost |"
+        "| load | relay | CPU | us/player-tick | user | system | x plain | p99 | lost frames |"
     );
     println!("|---|---|---|---|---|---|---|---|---|");
     for (i, &matches) in loads.iter().enumerate() {
-        let port = 7600 + 2 * i as u16;
-        let ours = measure(Relay::Springlock, port, matches, seconds);
-        let plain = measure(Relay::Plain, port + 1, matches, seconds);
-        println!(
-            "| {matches} | {:.0}% | {:.0}% | {:.2} | {:.2} | {:.2}x | {:.2} ms | {:.2} ms | {} / {} |",
-            ours.server_cpu_percent,
-            plain.server_cpu_percent,
-            ours.server_us_per_player_tick,
-            plain.server_us_per_player_tick,
-            ours.server_us_per_player_tick / plain.server_us_per_player_tick,
-            ours.p99_ms,
-            plain.p99_ms,
-            ours.lost,
-            plain.lost,
-        );
+        let runs = Relay::ALL.map(|relay| {
+            let port = 7600 + (Relay::ALL.len() * i) as u16 + relay as u16;
+            (relay, measure(relay, port, matches, seconds))
+        });
+        let plain = runs[Relay::Plain as usize].1.server_us_per_player_tick;
+        for (relay, run) in &runs {
+            println!(
+                "| {matches} | {} | {:.0}% | {:.2} | {:.2} | {:.2} | {:.2}x | {:.2} ms | {} |",
+                relay.name(),
+                run.server_cpu_percent,
+                run.server_us_per_player_tick,
+                run.user_us,
+                run.system_us,
+                run.server_us_per_player_tick / plain,
+                run.p99_ms,
+                run.lost,
+            );
+        }
     }
 }
 
@@ -105,9 +130,13 @@ fn start(relay: Relay, addr: &str) -> Child {
                 .args(["--max-connections", "100000", "--input-delay", "3"]);
             c
         }
-        Relay::Plain => {
+        Relay::Plain | Relay::Floor => {
             let mut c = Command::new(std::env::current_exe().expect("this bench's path"));
-            c.args(["--plain-relay", addr]);
+            let flag = match relay {
+                Relay::Plain => "--plain-relay",
+                _ => "--floor-relay",
+            };
+            c.args([flag, addr]);
             c
         }
     };
@@ -132,6 +161,8 @@ fn parse(text: &str) -> Option<Run> {
     Some(Run {
         server_cpu_percent: number_after(cpu, "CPU: ")?,
         server_us_per_player_tick: number_after(cpu, "s), ")?,
+        user_us: number_after(cpu, "(user ")?,
+        system_us: number_after(cpu, "system ")?,
         p99_ms: number_after(delay, "p99 ")?,
         lost: number_after(delay, "lost frames: ")? as u64,
     })

@@ -63,6 +63,20 @@ pub fn serve(addr: &str, tick_rate: u16, players: u8) -> std::io::Result<()> {
     })
 }
 
+/// The welcome of a bench relay: no settings, no roster, no checkpoint, a delay of 3 ticks.
+pub fn welcome(player: PlayerId, tick_rate: u16, next_tick: Tick) -> ServerMsg {
+    ServerMsg::Welcome(Welcome {
+        player,
+        role: Role::Player,
+        tick_rate,
+        input_delay: 3,
+        settings: Vec::new(),
+        roster: Vec::new(),
+        next_tick,
+        checkpoint: None,
+    })
+}
+
 /// A player id: unique enough for a benchmark's matches of a few players.
 fn rand_slot() -> u8 {
     use std::sync::atomic::{AtomicU8, Ordering};
@@ -88,17 +102,8 @@ fn start_match(tick_rate: u16, players: u8) -> mpsc::UnboundedSender<Said> {
             tokio::select! {
                 said = rx.recv() => match said {
                     Some(Said::Joined(player, out)) => {
-                        let welcome = Welcome {
-                            player,
-                            role: Role::Player,
-                            tick_rate,
-                            input_delay: 3,
-                            settings: Vec::new(),
-                            roster: Vec::new(),
-                            next_tick: Tick(tick),
-                            checkpoint: None,
-                        };
-                        let _ = out.send(encode(&mut codec, ServerMsg::Welcome(welcome)));
+                        let welcome = welcome(player, tick_rate, Tick(tick));
+                        let _ = out.send(encode(&mut codec, welcome));
                         outboxes.push(out);
                     }
                     Some(Said::Input(player, forces)) => {

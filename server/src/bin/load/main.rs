@@ -18,7 +18,7 @@ mod tally;
 
 use bot::Bot;
 use clap::Parser;
-use cpu::{process_cpu, threads_cpu};
+use cpu::{Cpu, process_cpu, threads_cpu};
 use hostile::Hostile;
 use springlock_net::{ClientMsg, ServerMsg, Tick, encoded_len};
 use springlock_server::{MatchConfig, ServerConfig, Stats};
@@ -95,8 +95,8 @@ enum Relay {
 }
 
 impl Relay {
-    /// CPU seconds the relay has used so far, if they can be read.
-    fn cpu(&self) -> Option<f64> {
+    /// CPU time the relay has used so far, if it can be read.
+    fn cpu(&self) -> Option<Cpu> {
         match self {
             Relay::Here { .. } => threads_cpu("relay-worker").ok(),
             Relay::There { pid } => process_cpu((*pid)?).ok(),
@@ -240,7 +240,7 @@ fn round(
 }
 
 /// Prints what a round saw (and, with `--json`, the same as one line of JSON).
-fn report(args: &Args, tally: &Tally, elapsed: f64, cpu: Option<f64>, own: Option<f64>) {
+fn report(args: &Args, tally: &Tally, elapsed: f64, cpu: Option<Cpu>, own: Option<Cpu>) {
     let get = Tally::get;
     let frames = get(&tally.frames);
     let idle_up = encoded_len(&ClientMsg::Input {
@@ -284,9 +284,12 @@ fn report(args: &Args, tally: &Tally, elapsed: f64, cpu: Option<f64>, own: Optio
     for (who, cpu) in [("server", cpu), ("load generator", own)] {
         match cpu {
             Some(cpu) => println!(
-                "{who} CPU: {:.0}% of one core ({cpu:.2} s over {elapsed:.1} s), {:.2} us per player-tick",
-                100.0 * cpu / elapsed,
-                per_player_tick(cpu)
+                "{who} CPU: {:.0}% of one core ({:.2} s over {elapsed:.1} s), {:.2} us per player-tick (user {:.2}, system {:.2})",
+                100.0 * cpu.total() / elapsed,
+                cpu.total(),
+                per_player_tick(cpu.total()),
+                per_player_tick(cpu.user),
+                per_player_tick(cpu.system),
             ),
             None => {
                 println!("{who} CPU: not measured (Linux, and --server-pid for a server elsewhere)")
@@ -310,7 +313,9 @@ fn report(args: &Args, tally: &Tally, elapsed: f64, cpu: Option<f64>, own: Optio
             "p50_ms": tally.delay_ms(0.50),
             "p99_ms": tally.delay_ms(0.99),
             "max_ms": max,
-            "load_cpu_s": own,
+            "load_cpu_s": own.map(Cpu::total),
+            "server_user_s": cpu.map(|c| c.user),
+            "server_system_s": cpu.map(|c| c.system),
         });
         println!("json: {json}");
     }
