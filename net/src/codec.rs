@@ -129,9 +129,11 @@ impl<In: DeserializeOwned, Out> Codec<In, Out> {
             return Ok(None);
         }
         src.advance(prefix);
-        let body = src.split_to(len);
-        let (msg, used) = springlock_sim::decode_bounded(&body, config())
-            .map_err(|e| Error::Malformed(e.to_string()))?;
+        // Decoded in place, then skipped: splitting the body off would make the buffer shared
+        // (an allocation, then atomic counts on every message).
+        let decoded = springlock_sim::decode_bounded(&src[..len], config());
+        src.advance(len);
+        let (msg, used) = decoded.map_err(|e| Error::Malformed(e.to_string()))?;
         if used != len {
             return Err(Error::Malformed(format!(
                 "{} bytes after the message",
