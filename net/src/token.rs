@@ -29,8 +29,16 @@ pub enum Role {
 }
 
 /// Proof that a player (or spectator) may take part in a match, until a time.
+///
+/// Its claims are boxed: a token rides in every hello, and the hello is the largest of the
+/// client's messages, whose enum a relay moves for every input (the wire form is the same).
 #[derive(Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub struct Token {
+#[serde(transparent)]
+pub struct Token(Box<Claims>);
+
+/// What a token says, and the MAC over it.
+#[derive(Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+struct Claims {
     match_id: String,
     player: String,
     role: Role,
@@ -106,13 +114,13 @@ impl Token {
             .finalize()
             .into_bytes()
             .into();
-        Self {
+        Self(Box::new(Claims {
             match_id: match_id.to_owned(),
             player: name.to_owned(),
             role,
             expires,
             mac,
-        }
+        }))
     }
 
     /// The token admitting `player` to `match_id` for `ttl` from now, as a player.
@@ -144,20 +152,20 @@ impl Token {
 
     /// The match it is for.
     pub fn match_id(&self) -> &str {
-        &self.match_id
+        &self.0.match_id
     }
     /// The player it names: the name the player plays (or watches) under.
     pub fn player(&self) -> &str {
-        &self.player
+        &self.0.player
     }
     /// What it admits its holder as.
     pub fn role(&self) -> Role {
-        self.role
+        self.0.role
     }
     /// When it stops admitting; None if that is past what the system clock can hold (a
     /// token that never expires, or one whose sender claims so).
     pub fn expires(&self) -> Option<SystemTime> {
-        UNIX_EPOCH.checked_add(Duration::from_secs(self.expires))
+        UNIX_EPOCH.checked_add(Duration::from_secs(self.0.expires))
     }
 
     /// Whether it admits its player to `match_id` at `now`: the MAC (in constant time), then
@@ -165,17 +173,17 @@ impl Token {
     pub fn check(&self, secret: &[u8], match_id: &str, now: SystemTime) -> Result<(), TokenError> {
         mac(
             secret,
-            &self.match_id,
-            &self.player,
-            self.role,
-            self.expires,
+            &self.0.match_id,
+            &self.0.player,
+            self.0.role,
+            self.0.expires,
         )
-        .verify_slice(&self.mac)
+        .verify_slice(&self.0.mac)
         .map_err(|_| TokenError::Forged)?;
-        if self.match_id != match_id {
+        if self.0.match_id != match_id {
             return Err(TokenError::OtherMatch);
         }
-        if unix_seconds(now) >= self.expires {
+        if unix_seconds(now) >= self.0.expires {
             return Err(TokenError::Expired);
         }
         Ok(())
@@ -202,7 +210,8 @@ impl std::str::FromStr for Token {
         let config = bincode::config::standard().with_limit::<{ MAX_TEXT_LEN / 2 }>();
         let (token, used): (Token, usize) =
             bincode::serde::decode_from_slice(&bytes, config).map_err(|_| BadTokenText)?;
-        let names_fit = token.match_id.len() <= MAX_NAME_LEN && token.player.len() <= MAX_NAME_LEN;
+        let names_fit =
+            token.0.match_id.len() <= MAX_NAME_LEN && token.0.player.len() <= MAX_NAME_LEN;
         if used != bytes.len() || !names_fit {
             return Err(BadTokenText);
         }
@@ -213,10 +222,10 @@ impl std::str::FromStr for Token {
 impl std::fmt::Debug for Token {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Token")
-            .field("match_id", &self.match_id)
-            .field("player", &self.player)
-            .field("role", &self.role)
-            .field("expires", &self.expires)
+            .field("match_id", &self.0.match_id)
+            .field("player", &self.0.player)
+            .field("role", &self.0.role)
+            .field("expires", &self.0.expires)
             .finish_non_exhaustive()
     }
 }
@@ -249,15 +258,15 @@ mod tests {
         let now = SystemTime::now();
         let t = Token::mint(b"secret", "arena", "ada", now + HOUR);
         let mut bob = t.clone();
-        bob.player = "bob".into();
+        bob.0.player = "bob".into();
         let mut later = t.clone();
-        later.expires += 3600;
+        later.0.expires += 3600;
         let mut watching = t.clone();
-        watching.role = Role::Spectator;
+        watching.0.role = Role::Spectator;
         let mut shifted = t.clone();
         // "arena" + "ada" must not equal "aren" + "aada".
-        shifted.match_id = "aren".into();
-        shifted.player = "aada".into();
+        shifted.0.match_id = "aren".into();
+        shifted.0.player = "aada".into();
         for forged in [bob, later, watching, shifted] {
             assert_eq!(
                 forged.check(b"secret", forged.match_id(), now),
@@ -277,7 +286,7 @@ mod tests {
         assert!(never(&Token::mint_for(b"s", "m", "p", Duration::MAX)));
         // A sender may claim any expiry; reading it back does not panic.
         let mut claimed = Token::mint_for(b"s", "m", "p", HOUR);
-        claimed.expires = u64::MAX;
+        claimed.0.expires = u64::MAX;
         let read: Token = claimed.to_text().parse().unwrap();
         assert!(never(&read));
         let soon = Token::mint_for(b"s", "m", "p", HOUR).expires().unwrap();
