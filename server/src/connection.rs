@@ -6,6 +6,9 @@
 //! What the match sends arrives already encoded (one encoding per message, shared by every
 //! recipient); everything queued is written with one write, and only a write the socket
 //! cannot take at once runs against the write timeout.
+//!
+//! Once joined, the connection's task no longer enters its span: entering it on every poll
+//! costs more than relaying a message. Its events name the span as their parent instead.
 
 use crate::listener::Socket;
 use crate::match_task::ToMatch;
@@ -27,7 +30,7 @@ use tokio::runtime::Handle;
 use tokio::sync::{mpsc, oneshot};
 use tokio::time::Instant;
 use tokio_util::codec::{Framed, FramedParts};
-use tracing::{Instrument, Span, debug, info};
+use tracing::{Span, debug, info};
 
 /// A connection's number, unique within a server's run: tells a player's current connection
 /// from one it has replaced by rejoining.
@@ -65,7 +68,7 @@ pub(crate) async fn serve<S: Socket>(
         Err(refusal) => {
             debug!(?refusal, "refused");
             registry.stats.refusal(&refusal);
-            let mut link = Link::new(wire, &registry);
+            let mut link = Link::new(wire, &registry, Span::current());
             link.send(ServerMsg::Refused(refusal)).await;
             link.linger().await;
             return;
@@ -81,6 +84,7 @@ pub(crate) async fn serve<S: Socket>(
     };
     let (codec, read_buf, write_buf) = (parts.codec, parts.read_buf, parts.write_buf);
     let moved = registry.clone();
+    let span = Span::current();
     let relay = async move {
         let _slot = slot;
         let Ok(io) = S::attach(socket) else {
@@ -88,15 +92,13 @@ pub(crate) async fn serve<S: Socket>(
         };
         let mut parts = FramedParts::new::<ServerMsg>(io, codec);
         (parts.read_buf, parts.write_buf) = (read_buf, write_buf);
-        let mut link = Link::new(Framed::from_parts(parts), &moved);
+        let mut link = Link::new(Framed::from_parts(parts), &moved, span);
         // From here the match ends the connection, on shutdown too: it says so, then closes.
         link.relay(player, conn, &queue, outbox).await;
         let _ = queue.send(ToMatch::Gone { player, conn }).await;
         link.linger().await;
     };
-    registry
-        .tracker
-        .spawn_on(relay.instrument(Span::current()), &shard);
+    registry.tracker.spawn_on(relay, &shard);
 }
 
 /// Checks the hello and joins the match (creating it on its first valid join).
@@ -178,6 +180,8 @@ struct Link<'a, T> {
     written: u64,
     /// What is written next: every message queued, in one buffer.
     batch: BytesMut,
+    /// The connection's span, the parent of what it logs.
+    span: Span,
 }
 
 /// How long a closing connection keeps reading what its client still sends.
@@ -187,7 +191,7 @@ const LINGER: std::time::Duration = std::time::Duration::from_secs(1);
 const MAX_BATCH: usize = 256 << 10;
 
 impl<'a, T> Link<'a, T> {
-    fn new(wire: Wire<T>, registry: &'a Registry) -> Self {
+    fn new(wire: Wire<T>, registry: &'a Registry, span: Span) -> Self {
         Self {
             wire,
             config: &registry.config,
@@ -195,6 +199,7 @@ impl<'a, T> Link<'a, T> {
             counted: Traffic::default(),
             written: 0,
             batch: BytesMut::new(),
+            span,
         }
     }
 }
@@ -214,18 +219,30 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
         let burst = rate * f64::from(self.config.message_burst_seconds.max(1));
         let mut bucket = TokenBucket::new(rate, burst, Instant::now());
         loop {
+            // In a fixed order, which spares drawing a random one every turn: what the match
+            // sends goes out before more is read.
             tokio::select! {
+                biased;
+                // The match closes the outbox after its goodbye (a refusal or the end).
+                out = outbox.recv() => match out {
+                    Some(first) => {
+                        if !self.write_queued(first, &mut outbox).await {
+                            return;
+                        }
+                    }
+                    None => return,
+                },
                 incoming = self.wire.next() => {
                     self.count();
                     let msg = match incoming {
                         Some(Ok(msg)) => msg,
                         // The connection is gone (reset): nobody to tell.
                         Some(Err(springlock_net::Error::Io(e))) => {
-                            debug!(cause = %e, "connection lost");
+                            debug!(parent: &self.span, cause = %e, "connection lost");
                             return;
                         }
                         Some(Err(e)) => {
-                            debug!(cause = %e, "unreadable stream");
+                            debug!(parent: &self.span, cause = %e, "unreadable stream");
                             let reason = e.to_string();
                             self.refuse(Refusal::Unreadable { reason }).await;
                             return;
@@ -246,15 +263,6 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
                         return;
                     }
                 }
-                // The match closes the outbox after its goodbye (a refusal or the end).
-                out = outbox.recv() => match out {
-                    Some(first) => {
-                        if !self.write_queued(first, &mut outbox).await {
-                            return;
-                        }
-                    }
-                    None => return,
-                },
             }
         }
     }

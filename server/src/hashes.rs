@@ -20,10 +20,10 @@ pub(crate) enum Verdict {
     },
 }
 
-/// Hashes reported for ticks not yet complete.
+/// Hashes reported for ticks not yet complete: per tick, the reports sorted by player.
 #[derive(Debug, Default)]
 pub(crate) struct HashVotes {
-    reports: BTreeMap<Tick, BTreeMap<PlayerId, u64>>,
+    reports: BTreeMap<Tick, Vec<(PlayerId, u64)>>,
 }
 
 impl HashVotes {
@@ -38,20 +38,31 @@ impl HashVotes {
         mut required: impl Iterator<Item = PlayerId>,
     ) -> Verdict {
         let reports = self.reports.entry(tick).or_default();
-        reports.insert(player, hash);
-        if !required.all(|id| reports.contains_key(&id)) {
+        let find = |reports: &[(PlayerId, u64)], id| reports.binary_search_by_key(&id, |r| r.0);
+        match find(reports, player) {
+            Ok(at) => reports[at].1 = hash,
+            Err(at) => reports.insert(at, (player, hash)),
+        }
+        if !required.all(|id| find(reports, id).is_ok()) {
             return Verdict::Pending;
         }
         let reports = self.reports.remove(&tick).unwrap_or_default();
-        self.reports.retain(|&t, _| t > tick);
+        while self
+            .reports
+            .first_key_value()
+            .is_some_and(|(&t, _)| t < tick)
+        {
+            self.reports.pop_first();
+        }
+        let first = reports[0].1;
+        if reports.iter().all(|&(_, h)| h == first) {
+            return Verdict::Agree(first);
+        }
         let mut groups: BTreeMap<u64, Vec<PlayerId>> = BTreeMap::new();
-        for (&p, &h) in &reports {
+        for &(p, h) in &reports {
             groups.entry(h).or_default().push(p);
         }
         let mut groups: Vec<(u64, Vec<PlayerId>)> = groups.into_iter().collect();
-        if let [(hash, _)] = groups[..] {
-            return Verdict::Agree(hash);
-        }
         groups.sort_by(|a, b| b.1.len().cmp(&a.1.len()).then(a.1[0].cmp(&b.1[0])));
         let majority = (groups[0].1.len() > groups[1].1.len()).then_some(groups[0].0);
         let groups = groups.into_iter().map(|(_, g)| g).collect();
@@ -100,6 +111,20 @@ mod tests {
             majority: None,
         };
         assert_eq!(verdict, tie, "a tie: no majority, the smallest id first");
+    }
+
+    #[test]
+    fn a_second_report_replaces_the_first_and_every_reporter_is_judged() {
+        let mut votes = HashVotes::default();
+        let two = [PlayerId(2), PlayerId(0)];
+        votes.report(Tick(3), PlayerId(2), 1, two.into_iter());
+        votes.report(Tick(3), PlayerId(2), 8, two.into_iter());
+        // Player 1 is not required (it joined later) but has reported: it is judged too.
+        votes.report(Tick(3), PlayerId(1), 9, two.into_iter());
+        let verdict = votes.report(Tick(3), PlayerId(0), 8, two.into_iter());
+        let groups = vec![vec![PlayerId(0), PlayerId(2)], vec![PlayerId(1)]];
+        let majority = Some(8);
+        assert_eq!(verdict, Verdict::Disagree { groups, majority });
     }
 
     #[test]

@@ -172,6 +172,8 @@ pub struct Match {
     spectators: SpectatorChecks,
     /// While waiting: since when nobody has been connected.
     empty_since: Option<Duration>,
+    /// Whether [`Out::Record`]s are made: not when no replay keeps them.
+    recording: bool,
 }
 
 impl Match {
@@ -199,7 +201,19 @@ impl Match {
             next_ping: 0,
             spectators: SpectatorChecks::default(),
             empty_since: None,
+            recording: true,
         }
+    }
+
+    /// Whether the match makes [`Out::Record`]s (it does unless told otherwise): a driver
+    /// that keeps no replay spares their making.
+    pub fn set_recording(&mut self, on: bool) {
+        self.recording = on;
+    }
+
+    /// `record()` as an [`Out`], if records are made.
+    fn record(&self, record: impl FnOnce() -> Record) -> Option<Out> {
+        self.recording.then(|| Out::Record(record()))
     }
 
     /// Sets the match's clock: the driver's time, before it hands over messages or ticks.
@@ -307,7 +321,7 @@ impl Match {
             }
         };
         let name = self.players[&player].name.clone();
-        out.push(Out::Record(Record::Joined(player, name)));
+        out.extend(self.record(|| Record::Joined(player, name)));
         out.extend(self.welcome(player, Role::Player));
         if self.phase == Phase::Waiting
             && self.connected() >= usize::from(self.config.start_players)
@@ -527,16 +541,15 @@ impl Match {
             .unwrap_or_default()
             .into_iter()
             .collect();
-        let frame = ServerMsg::Frame {
-            tick,
-            inputs: inputs.clone(),
-        };
+        // The record goes first: it is in the file before the frame is sent.
+        let mut out: Vec<Out> = self
+            .record(|| Record::Frame(tick, inputs.clone()))
+            .into_iter()
+            .collect();
+        let frame = ServerMsg::Frame { tick, inputs };
         self.frames.push(frame.clone());
         self.next_tick = tick.plus(1);
-        let mut out = vec![
-            Out::Record(Record::Frame(tick, inputs)),
-            Out::Send(To::All, frame),
-        ];
+        out.push(Out::Send(To::All, frame));
         out.extend(self.ping_and_pace(tick));
         if self.checkpoints.due(tick) {
             let candidates = self.connected_ids();
@@ -585,7 +598,7 @@ impl Match {
         let estimates = connected.filter_map(|p| p.rtt.estimate());
         if let Some((from, delay)) = self.delay.evaluate(self.next_tick, estimates) {
             out.push(Out::Send(To::All, ServerMsg::InputDelay { from, delay }));
-            out.push(Out::Record(Record::InputDelay(from, delay)));
+            out.extend(self.record(|| Record::InputDelay(from, delay)));
         }
         out
     }
@@ -623,10 +636,8 @@ impl Match {
                 self.dump_uploads.remove(&player);
             }
         }
-        let mut out = vec![
-            Out::Send(To::AllBut(player), ServerMsg::PlayerLeft(player)),
-            Out::Record(Record::Left(player)),
-        ];
+        let mut out = vec![Out::Send(To::AllBut(player), ServerMsg::PlayerLeft(player))];
+        out.extend(self.record(|| Record::Left(player)));
         if self.phase == Phase::Running && self.connected() == 0 {
             out.extend(self.end(EndReason::EveryoneLeft));
         }
@@ -718,7 +729,10 @@ impl Match {
         if self.desync.is_some_and(|d| d < tick) {
             return Vec::new();
         }
-        let mut out = vec![Out::Record(Record::Hash(tick, player, hash))];
+        let mut out: Vec<Out> = self
+            .record(|| Record::Hash(tick, player, hash))
+            .into_iter()
+            .collect();
         // Those who joined from a later checkpoint never report this tick.
         let players = self.players.iter();
         let required = players
@@ -740,7 +754,7 @@ impl Match {
         }
         self.desync = Some(tick);
         let desync = Desync { tick, groups };
-        out.push(Out::Record(Record::Desync(tick, desync.disagreeing())));
+        out.extend(self.record(|| Record::Desync(tick, desync.disagreeing())));
         // A dump from each of the two largest groups: what most computed, and the nearest rival.
         let dump_from: Vec<PlayerId> = desync.groups.iter().take(2).map(|g| g[0]).collect();
         out.push(Out::Send(To::All, ServerMsg::Desync(desync)));

@@ -1,6 +1,9 @@
 //! The task that owns one match: it runs the clock, hands the players' messages to the
 //! [`Match`], carries out what the match says (sending to the players' connections, closing
 //! them) and appends records to the replay.
+//!
+//! Its events name the match's span as their parent rather than the task entering the span:
+//! entering it on every poll costs more than relaying a message.
 
 use crate::connection::ConnectionId;
 use crate::replay::{Header, Record};
@@ -15,7 +18,7 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::{mpsc, oneshot};
 use tokio_util::sync::CancellationToken;
-use tracing::{info, warn};
+use tracing::{Span, info, warn};
 
 /// A player admitted: its slot, and the queue of what is sent to it, encoded.
 pub(crate) type Admission = (PlayerId, mpsc::Receiver<Bytes>);
@@ -73,6 +76,8 @@ pub(crate) struct MatchTask {
     codec: ServerCodec,
     /// Where messages are encoded: each one is split off as shared bytes.
     encoded: BytesMut,
+    /// Names the match in every line it logs (not the connection whose join created it).
+    span: Span,
 }
 
 impl MatchTask {
@@ -85,7 +90,8 @@ impl MatchTask {
         stats: Arc<Stats>,
         replay: impl FnOnce(Header) -> Option<ReplayFile>,
     ) -> Self {
-        let state = Match::new(config.matches.clone(), settings.clone());
+        let span = tracing::info_span!(parent: None, "match", match_id = %id);
+        let mut state = Match::new(config.matches.clone(), settings.clone());
         let replay = replay(Header {
             protocol: PROTOCOL_VERSION,
             match_id: id,
@@ -93,7 +99,9 @@ impl MatchTask {
             tick_rate: config.matches.tick_rate,
             input_delay: config.matches.input_delay.start(),
         });
+        state.set_recording(replay.is_some());
         Self {
+            span,
             state,
             outboxes: BTreeMap::new(),
             replay,
@@ -110,7 +118,7 @@ impl MatchTask {
         shutdown: CancellationToken,
     ) {
         self.stats.matches.inc();
-        info!("match created");
+        info!(parent: &self.span, "match created");
         let rate = self.config.matches.tick_rate.max(1);
         let period = Duration::from_secs_f64(1.0 / f64::from(rate));
         let mut clock = tokio::time::interval(period);
@@ -121,7 +129,11 @@ impl MatchTask {
         tokio::pin!(shutting_down);
         let mut shut = false;
         loop {
+            // In a fixed order, which spares drawing a random one every turn: the clock (so a
+            // busy queue cannot delay a tick), the queue, and the shutdown, which is then
+            // looked at only once a turn finds nothing else to do.
             tokio::select! {
+                biased;
                 scheduled = clock.tick() => {
                     let now = tokio::time::Instant::now();
                     self.stats.frame_lateness.observe((now - scheduled).as_secs_f64());
@@ -154,7 +166,7 @@ impl MatchTask {
         self.replay = None;
         self.stats.matches.dec();
         let ticks = self.state.next_tick().0;
-        info!(ticks, "match over");
+        info!(parent: &self.span, ticks, "match over");
     }
 
     async fn handle(&mut self, msg: ToMatch) {
@@ -257,7 +269,8 @@ impl MatchTask {
                         match outbox.tx.try_send(bytes.clone()) {
                             Ok(()) => {}
                             Err(mpsc::error::TrySendError::Full(_)) => {
-                                warn!(player = p.0, "dropping a player that does not keep up");
+                                let span = &self.span;
+                                warn!(parent: span, player = p.0, "dropping a player that does not keep up");
                                 self.stats.refuse("too_slow");
                                 behind.push(p);
                             }
@@ -288,7 +301,7 @@ impl MatchTask {
         }
         let start = self.encoded.len();
         if let Err(e) = self.codec.encode(msg, &mut self.encoded) {
-            warn!(cause = %e, "a message could not be encoded");
+            warn!(parent: &self.span, cause = %e, "a message could not be encoded");
             self.encoded.truncate(start);
         }
     }

@@ -17,7 +17,6 @@ use std::time::Instant;
 use tokio::sync::mpsc;
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
-use tracing::Instrument;
 
 /// How many messages from connections a match's task queues before senders wait.
 const MATCH_QUEUE: usize = 1024;
@@ -155,9 +154,7 @@ impl Registry {
         matches.created += 1;
         let number = matches.created;
         let (directory, ended) = (self.matches.clone(), id.to_owned());
-        // Every line the match logs names it (not the connection whose join created it).
-        let span = tracing::info_span!(parent: None, "match", match_id = %id);
-        let run = task.run(rx, self.shutdown.clone()).instrument(span);
+        let run = task.run(rx, self.shutdown.clone());
         self.tracker.spawn_on(
             async move {
                 run.await;

@@ -227,6 +227,37 @@ fn agreeing_hashes_raise_nothing() {
 }
 
 #[test]
+fn a_match_told_to_keep_no_records_makes_none_and_plays_the_same() {
+    let play = |recording: bool| {
+        let (mut state, p) = match_of(2);
+        state.set_recording(recording);
+        let mut out = state.tick();
+        out.extend(input(
+            &mut state,
+            p[0],
+            Tick(2),
+            vec![push(1, 2)],
+            Some((Tick(0), 5)),
+        ));
+        out.extend(input(&mut state, p[1], Tick(2), vec![], Some((Tick(0), 6))));
+        out.extend(state.tick());
+        out.extend(state.tick());
+        out.extend(state.handle(p[1], ClientMsg::Leave));
+        out
+    };
+    let (kept, spared) = (play(true), play(false));
+    let is_record = |o: &Out| matches!(o, Out::Record(_));
+    assert_eq!(
+        kept.iter().filter(|o| is_record(o)).count(),
+        3 + 2 + 1 + 1,
+        "frames, hashes, the desync and the departure: {kept:?}"
+    );
+    assert!(!spared.iter().any(is_record), "{spared:?}");
+    let sends: Vec<&Out> = kept.iter().filter(|o| !is_record(o)).collect();
+    assert_eq!(sends, spared.iter().collect::<Vec<_>>());
+}
+
+#[test]
 fn a_dropped_player_rejoins_its_slot_within_the_grace_period_and_catches_up() {
     let (mut state, p) = match_of(2);
     state.tick();
