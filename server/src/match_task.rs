@@ -129,13 +129,28 @@ impl MatchTask {
         tokio::pin!(shutting_down);
         let mut shut = false;
         loop {
-            // In a fixed order, which spares drawing a random one every turn: the clock (so a
-            // busy queue cannot delay a tick), the queue, and the shutdown, which is then
-            // looked at only once a turn finds nothing else to do.
+            // In a fixed order, which spares drawing a random one every turn. The queue
+            // first, so that a clock behind by several ticks (a burst) does not send their
+            // frames before the inputs that have already arrived for them; it cannot starve
+            // the clock, as each connection is held to the message rate. The shutdown last:
+            // its wait takes the server-wide token's lock, so it is polled only once a turn
+            // finds nothing else to do.
             tokio::select! {
                 biased;
+                msg = queue.recv() => match msg {
+                    Some(msg) => {
+                        self.state.set_now(started.elapsed());
+                        self.handle(msg).await
+                    }
+                    None => break,
+                },
                 scheduled = clock.tick() => {
                     let now = tokio::time::Instant::now();
+                    // Behind, the clock is ready every turn: look for the shutdown here too.
+                    if !shut && now - scheduled >= period && shutdown.is_cancelled() {
+                        shut = true;
+                        self.shut_down().await;
+                    }
                     self.stats.frame_lateness.observe((now - scheduled).as_secs_f64());
                     self.state.set_now(now - started);
                     let out = self.state.tick();
@@ -145,17 +160,9 @@ impl MatchTask {
                     self.carry_out(out).await;
                     self.stats.tick_time.observe(now.elapsed().as_secs_f64());
                 }
-                msg = queue.recv() => match msg {
-                    Some(msg) => {
-                        self.state.set_now(started.elapsed());
-                        self.handle(msg).await
-                    }
-                    None => break,
-                },
                 _ = &mut shutting_down, if !shut => {
                     shut = true;
-                    let out = self.state.shut_down();
-                    self.carry_out(out).await;
+                    self.shut_down().await;
                 }
             }
             if self.state.phase() == crate::Phase::Ended {
@@ -167,6 +174,12 @@ impl MatchTask {
         self.stats.matches.dec();
         let ticks = self.state.next_tick().0;
         info!(parent: &self.span, ticks, "match over");
+    }
+
+    /// Tells the match the server is shutting down, and carries out what it says.
+    async fn shut_down(&mut self) {
+        let out = self.state.shut_down();
+        self.carry_out(out).await;
     }
 
     async fn handle(&mut self, msg: ToMatch) {

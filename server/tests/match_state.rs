@@ -229,9 +229,16 @@ fn agreeing_hashes_raise_nothing() {
 #[test]
 fn a_match_told_to_keep_no_records_makes_none_and_plays_the_same() {
     let play = |recording: bool| {
-        let (mut state, p) = match_of(2);
+        let mut state = Match::new(config(2), vec![]);
         state.set_recording(recording);
-        let mut out = state.tick();
+        let mut out = Vec::new();
+        let mut p = Vec::new();
+        for name in ["a", "b"] {
+            let (id, joined) = state.join(name.into(), None).unwrap();
+            p.push(id);
+            out.extend(joined);
+        }
+        out.extend(state.tick());
         out.extend(input(
             &mut state,
             p[0],
@@ -249,8 +256,8 @@ fn a_match_told_to_keep_no_records_makes_none_and_plays_the_same() {
     let is_record = |o: &Out| matches!(o, Out::Record(_));
     assert_eq!(
         kept.iter().filter(|o| is_record(o)).count(),
-        3 + 2 + 1 + 1,
-        "frames, hashes, the desync and the departure: {kept:?}"
+        2 + 3 + 2 + 1 + 1,
+        "joins, frames, hashes, the desync and the departure: {kept:?}"
     );
     assert!(!spared.iter().any(is_record), "{spared:?}");
     let sends: Vec<&Out> = kept.iter().filter(|o| !is_record(o)).collect();

@@ -53,11 +53,18 @@ pub fn serve(addr: &str, tick_rate: u16, players: u8) -> std::io::Result<()> {
         let timeout = due
             .peek()
             .map(|Reverse((at, _))| at.saturating_duration_since(Instant::now()));
-        poll.poll(&mut events, timeout)?;
+        match poll.poll(&mut events, timeout) {
+            Err(e) if e.kind() == ErrorKind::Interrupted => continue,
+            polled => polled?,
+        }
         for event in &events {
             if event.token() == LISTENER {
+                // Until it would block; on another error (out of descriptors), until the next
+                // arrival.
                 while let Ok((stream, _)) = listener.accept() {
-                    stream.set_nodelay(true)?;
+                    if stream.set_nodelay(true).is_err() {
+                        continue;
+                    }
                     let mut conn = Conn {
                         stream,
                         read: BytesMut::new(),
