@@ -47,13 +47,7 @@ impl HashVotes {
             return Verdict::Pending;
         }
         let reports = self.reports.remove(&tick).unwrap_or_default();
-        while self
-            .reports
-            .first_key_value()
-            .is_some_and(|(&t, _)| t < tick)
-        {
-            self.reports.pop_first();
-        }
+        self.reports.retain(|&t, _| t > tick);
         let first = reports[0].1;
         if reports.iter().all(|&(_, h)| h == first) {
             return Verdict::Agree(first);

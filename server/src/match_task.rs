@@ -282,8 +282,11 @@ impl MatchTask {
                         match outbox.tx.try_send(bytes.clone()) {
                             Ok(()) => {}
                             Err(mpsc::error::TrySendError::Full(_)) => {
-                                let span = &self.span;
-                                warn!(parent: span, player = p.0, "dropping a player that does not keep up");
+                                warn!(
+                                    parent: &self.span,
+                                    player = p.0,
+                                    "dropping a player that does not keep up"
+                                );
                                 self.stats.refuse("too_slow");
                                 behind.push(p);
                             }
