@@ -601,7 +601,7 @@ impl Harness {
                     }
                 }
                 Out::Record(r) => self.records.push(r),
-                Out::Close(_) => {}
+                Out::Close(_) | Out::Silent(_) => {}
             }
         }
     }

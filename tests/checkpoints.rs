@@ -126,3 +126,22 @@ fn without_checkpoints_every_frame_is_held_and_a_joiner_replays_from_tick_zero()
     assert_eq!(restored_checkpoint(&h, late), None);
     assert!(h.all_agree());
 }
+
+#[test]
+fn a_forged_first_checkpoint_is_survived_the_joiner_starting_from_tick_zero() {
+    let mut h = Harness::new(options(2, 100), vec![], build);
+    let peers: Vec<usize> = (0..2).map(|_| h.add_peer(pusher())).collect();
+    // The first checkpoint (tick 99) is uploaded by the first player.
+    h.forge_checkpoints(peers[0]);
+    h.run_until_tick(130);
+    assert_eq!(h.checkpoint(), Some(Tick(99)));
+    let late = h.add_peer(pusher());
+    h.run_until_tick(260);
+    assert!(
+        h.events(late).contains(&Event::Fallback(None)),
+        "the joiner started again from tick 0: {:?}",
+        h.events(late)
+    );
+    assert!(h.desyncs().is_empty(), "{:?}", h.desyncs());
+    assert!(h.all_agree(), "the joiner agrees with everyone");
+}

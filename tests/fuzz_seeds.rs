@@ -186,7 +186,7 @@ fn played() -> (Vec<ServerMsg>, Vec<springlock_server::Record>) {
         match o {
             Out::Send(_, msg) => sent.push(msg),
             Out::Record(r) => records.push(r),
-            Out::Close(_) => {}
+            Out::Close(_) | Out::Silent(_) => {}
         }
     }
     (sent, records)

@@ -7,8 +7,12 @@
 //! - frames go out in strict tick order, one per tick, and only while the match runs;
 //! - a frame's inputs are sorted by player, one entry per player, each from a player (not a
 //!   spectator) who sent forces for that tick or an earlier one, within the force limits;
+//! - a connection the match closes leaves no ghost: its player is no longer connected;
 //! - the memory the match holds stays within a bound set by its limits and the ticks played
 //!   (counted by a counting allocator, so nothing the match keeps escapes it).
+//!
+//! Disputes name any tick, players rejoin and dispute again, fall silent, and report after a
+//! desync; spectators take players' names.
 
 #![no_main]
 
@@ -64,6 +68,7 @@ fn config() -> MatchConfig {
         checkpoint_every: 8,
         max_snapshot_bytes: MAX_SNAPSHOT,
         max_spectators: SPECTATORS,
+        hash_silence: 20,
     }
 }
 
@@ -136,6 +141,9 @@ impl Watcher {
         // Catch-up frames (to one joiner) are ticks already played, in order.
         let mut catch_up: Option<Tick> = None;
         for o in out {
+            if let Out::Close(p) = o {
+                assert!(!state.is_connected(*p), "{p:?} closed but still connected");
+            }
             let Out::Send(to, ServerMsg::Frame { tick, inputs }) = o else {
                 continue;
             };
@@ -242,7 +250,7 @@ fuzz_target!(|events: Vec<Event>| {
                     Err(_) => continue,
                 }
             }
-            Event::Watch { name } => match state.watch(format!("s{}", name % 3)) {
+            Event::Watch { name } => match state.watch(format!("p{}", name % 8)) {
                 Ok((spectator, out)) => {
                     watcher.spectators.push(spectator);
                     out

@@ -4,7 +4,7 @@
 //! itself and may dispute a checkpoint; the previous one is kept for that fallback.
 
 use springlock_net::{Assembly, Part, PlayerId, Rejection, Tick};
-use std::collections::VecDeque;
+use std::collections::{BTreeSet, VecDeque};
 
 /// How many accepted checkpoints are kept: the newest, and the one to fall back to.
 const KEPT: usize = 2;
@@ -42,8 +42,8 @@ struct Upload {
 pub(crate) enum Outcome {
     /// Nothing decided yet.
     Pending,
-    /// A new checkpoint is kept; frames up to `keep_after` are no longer needed.
-    Accepted { keep_after: Tick },
+    /// A new checkpoint is kept; frames up to `keep_after`, if any, are no longer needed.
+    Accepted { keep_after: Option<Tick> },
     /// The upload was refused; tell its uploader.
     Refused(PlayerId, Rejection),
 }
@@ -57,6 +57,8 @@ pub(crate) struct Checkpoints {
     kept: VecDeque<Checkpoint>,
     upload: Option<Upload>,
     last_uploader: Option<PlayerId>,
+    /// Uploaders of disputed checkpoints: asked again only when no one else can be.
+    distrusted: BTreeSet<PlayerId>,
 }
 
 impl Checkpoints {
@@ -68,6 +70,7 @@ impl Checkpoints {
             kept: VecDeque::new(),
             upload: None,
             last_uploader: None,
+            distrusted: BTreeSet::new(),
         }
     }
 
@@ -88,10 +91,21 @@ impl Checkpoints {
 
     /// After emitting `tick`'s frame: asks the next of `candidates` (round robin, so two
     /// checkpoints in a row come from different players) for its snapshot, if one is due.
+    /// The uploader of a disputed checkpoint is passed over while anyone else can be asked.
     pub(crate) fn request(&mut self, tick: Tick, candidates: &[PlayerId]) -> Option<PlayerId> {
         if !self.due(tick) {
             return None;
         }
+        let trusted: Vec<PlayerId> = candidates
+            .iter()
+            .copied()
+            .filter(|p| !self.distrusted.contains(p))
+            .collect();
+        let candidates = if trusted.is_empty() {
+            candidates
+        } else {
+            &trusted
+        };
         let after = |p: &&PlayerId| self.last_uploader.is_none_or(|last| **p > last);
         let player = *candidates.iter().find(after).or(candidates.first())?;
         self.last_uploader = Some(player);
@@ -172,15 +186,19 @@ impl Checkpoints {
         while self.kept.len() > KEPT {
             self.kept.pop_front();
         }
-        let keep_after = self.kept.front().map_or(tick, |c| c.tick);
+        // Until two are kept, every frame stays: a joiner who disputes the only checkpoint
+        // (a forged first one) can still start from tick 0.
+        let keep_after = (self.kept.len() == KEPT).then(|| self.kept[0].tick);
         Outcome::Accepted { keep_after }
     }
 
-    /// A joiner found the checkpoint of `tick` wrong: it is discarded (and any newer one,
-    /// which the joiner never saw). Returns it, if it was kept.
+    /// A joiner found the checkpoint of `tick` wrong: it alone is discarded, and its
+    /// uploader is not asked again while others can be. Returns it, if it was kept.
     pub(crate) fn dispute(&mut self, tick: Tick) -> Option<Checkpoint> {
         let at = self.kept.iter().position(|c| c.tick == tick)?;
-        self.kept.drain(at..).next()
+        let gone = self.kept.remove(at)?;
+        self.distrusted.insert(gone.uploader);
+        Some(gone)
     }
 }
 
@@ -215,12 +233,8 @@ mod tests {
             Outcome::Pending
         );
         let accepted = c.confirm(Tick(9), Some(77));
-        assert_eq!(
-            accepted,
-            Outcome::Accepted {
-                keep_after: Tick(9)
-            }
-        );
+        let keep_all = Outcome::Accepted { keep_after: None };
+        assert_eq!(accepted, keep_all, "every frame stays while one is kept");
         assert_eq!(c.request(Tick(19), &P), Some(P[1]), "round robin");
         assert_eq!(
             c.confirm(Tick(19), Some(5)),
@@ -231,7 +245,7 @@ mod tests {
         assert_eq!(
             accepted,
             Outcome::Accepted {
-                keep_after: Tick(9)
+                keep_after: Some(Tick(9))
             }
         );
         c.request(Tick(29), &P);
@@ -240,7 +254,7 @@ mod tests {
         assert_eq!(
             accepted,
             Outcome::Accepted {
-                keep_after: Tick(19)
+                keep_after: Some(Tick(19))
             },
             "the oldest goes"
         );
@@ -287,5 +301,31 @@ mod tests {
         assert_eq!((gone.tick, gone.uploader), (Tick(19), P[1]));
         assert_eq!(c.newest().map(|n| n.tick), Some(Tick(9)));
         assert!(c.dispute(Tick(19)).is_none(), "only once");
+    }
+
+    #[test]
+    fn disputing_the_older_checkpoint_keeps_the_newer_and_the_uploader_is_passed_over() {
+        let mut c = Checkpoints::new(10, 1 << 20);
+        for (i, tick) in [Tick(9), Tick(19)].into_iter().enumerate() {
+            let player = c.request(tick, &P).expect("due");
+            upload(&mut c, player, tick, i as u64, b"s");
+            c.confirm(tick, Some(i as u64));
+        }
+        let gone = c.dispute(Tick(9)).expect("kept");
+        assert_eq!((gone.tick, gone.uploader), (Tick(9), P[0]));
+        assert_eq!(
+            c.newest().map(|n| n.tick),
+            Some(Tick(19)),
+            "the newer stays"
+        );
+        assert_eq!(c.bytes(), 1);
+        // Round robin would ask P[2], then P[0]: P[0] is passed over while others can be.
+        assert_eq!(c.request(Tick(29), &P), Some(P[2]));
+        assert_eq!(c.request(Tick(39), &P), Some(P[1]));
+        assert_eq!(
+            c.request(Tick(49), &[P[0]]),
+            Some(P[0]),
+            "if no one else can"
+        );
     }
 }

@@ -24,28 +24,39 @@ pub(crate) enum Verdict {
 #[derive(Debug, Default)]
 pub(crate) struct HashVotes {
     reports: BTreeMap<Tick, Vec<(PlayerId, u64)>>,
+    /// The newest tick judged: it and every older tick take no more reports.
+    judged: Option<Tick>,
 }
 
 impl HashVotes {
-    /// Files `player`'s hash of `tick`; `required` are the players whose reports the tick
-    /// needs. A complete tick is judged and forgotten, with every older tick: those never
-    /// completed and now will not.
+    /// Files `player`'s hash of `tick`, if it is its first of a tick not yet judged (`None`:
+    /// ignored); `required` are the players whose reports the tick needs. A complete tick is
+    /// judged and forgotten, with every older tick: those never completed and now will not.
     pub(crate) fn report(
         &mut self,
         tick: Tick,
         player: PlayerId,
         hash: u64,
         mut required: impl Iterator<Item = PlayerId>,
-    ) -> Verdict {
+    ) -> Option<Verdict> {
+        if self.judged.is_some_and(|judged| tick <= judged) {
+            return None;
+        }
         let reports = self.reports.entry(tick).or_default();
         let find = |reports: &[(PlayerId, u64)], id| reports.binary_search_by_key(&id, |r| r.0);
         match find(reports, player) {
-            Ok(at) => reports[at].1 = hash,
+            Ok(_) => return None,
             Err(at) => reports.insert(at, (player, hash)),
         }
         if !required.all(|id| find(reports, id).is_ok()) {
-            return Verdict::Pending;
+            return Some(Verdict::Pending);
         }
+        Some(self.judge(tick))
+    }
+
+    /// The verdict of `tick`, whose reports are complete; it and every older tick are done.
+    fn judge(&mut self, tick: Tick) -> Verdict {
+        self.judged = Some(tick);
         let reports = self.reports.remove(&tick).unwrap_or_default();
         self.reports.retain(|&t, _| t > tick);
         let first = reports[0].1;
@@ -75,15 +86,15 @@ mod tests {
         let mut votes = HashVotes::default();
         assert_eq!(
             votes.report(Tick(4), PlayerId(0), 7, ALL.into_iter()),
-            Verdict::Pending
+            Some(Verdict::Pending)
         );
         assert_eq!(
             votes.report(Tick(4), PlayerId(2), 7, ALL.into_iter()),
-            Verdict::Pending
+            Some(Verdict::Pending)
         );
         assert_eq!(
             votes.report(Tick(4), PlayerId(1), 7, ALL.into_iter()),
-            Verdict::Agree(7)
+            Some(Verdict::Agree(7))
         );
     }
 
@@ -95,7 +106,7 @@ mod tests {
         let verdict = votes.report(Tick(1), PlayerId(2), 5, ALL.into_iter());
         let groups = vec![vec![PlayerId(0), PlayerId(2)], vec![PlayerId(1)]];
         let majority = Some(5);
-        assert_eq!(verdict, Verdict::Disagree { groups, majority });
+        assert_eq!(verdict, Some(Verdict::Disagree { groups, majority }));
         let two = [PlayerId(0), PlayerId(1)];
         votes.report(Tick(2), PlayerId(1), 1, two.into_iter());
         let verdict = votes.report(Tick(2), PlayerId(0), 2, two.into_iter());
@@ -104,21 +115,28 @@ mod tests {
             groups,
             majority: None,
         };
-        assert_eq!(verdict, tie, "a tie: no majority, the smallest id first");
+        assert_eq!(
+            verdict,
+            Some(tie),
+            "a tie: no majority, the smallest id first"
+        );
     }
 
     #[test]
-    fn a_second_report_replaces_the_first_and_every_reporter_is_judged() {
+    fn a_repeated_report_is_ignored_and_every_reporter_is_judged() {
         let mut votes = HashVotes::default();
         let two = [PlayerId(2), PlayerId(0)];
-        votes.report(Tick(3), PlayerId(2), 1, two.into_iter());
         votes.report(Tick(3), PlayerId(2), 8, two.into_iter());
+        let repeat = votes.report(Tick(3), PlayerId(2), 1, two.into_iter());
+        assert_eq!(repeat, None, "the first report counts");
         // Player 1 is not required (it joined later) but has reported: it is judged too.
         votes.report(Tick(3), PlayerId(1), 9, two.into_iter());
         let verdict = votes.report(Tick(3), PlayerId(0), 8, two.into_iter());
         let groups = vec![vec![PlayerId(0), PlayerId(2)], vec![PlayerId(1)]];
         let majority = Some(8);
-        assert_eq!(verdict, Verdict::Disagree { groups, majority });
+        assert_eq!(verdict, Some(Verdict::Disagree { groups, majority }));
+        let late = votes.report(Tick(3), PlayerId(1), 8, two.into_iter());
+        assert_eq!(late, None, "a judged tick takes no more reports");
     }
 
     #[test]
@@ -128,10 +146,11 @@ mod tests {
         for p in ALL {
             votes.report(Tick(2), p, 9, ALL.into_iter());
         }
-        // Tick 1 was forgotten: reporting the rest of it starts a new, incomplete vote.
+        // Tick 1 was forgotten, and is older than a judged tick: its reports are ignored.
+        assert_eq!(votes.report(Tick(1), PlayerId(1), 5, ALL.into_iter()), None);
         assert_eq!(
-            votes.report(Tick(1), PlayerId(1), 5, ALL.into_iter()),
-            Verdict::Pending
+            votes.report(Tick(3), PlayerId(1), 5, ALL.into_iter()),
+            Some(Verdict::Pending)
         );
     }
 }

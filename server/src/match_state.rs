@@ -45,6 +45,10 @@ pub struct MatchConfig {
     /// Spectators a match admits at once (their ids follow the players' slots, so
     /// `max_players + max_spectators` is at most 256).
     pub max_spectators: u8,
+    /// A connected player from whom no hash report has arrived for this many ticks is no
+    /// longer waited for: the ticks it has not reported are judged without it (and
+    /// checkpoints confirmed) until it reports again.
+    pub hash_silence: u64,
 }
 
 impl Default for MatchConfig {
@@ -62,6 +66,7 @@ impl Default for MatchConfig {
             checkpoint_every: 300,
             max_snapshot_bytes: 64 << 20,
             max_spectators: 16,
+            hash_silence: 10 * 30,
         }
     }
 }
@@ -97,6 +102,9 @@ pub enum Out {
     Record(Record),
     /// Close this player's connection (after what was sent to it).
     Close(PlayerId),
+    /// This player has reported no hash for [`MatchConfig::hash_silence`] ticks: the
+    /// match no longer waits for its hashes (until it reports again). For the logs.
+    Silent(PlayerId),
 }
 
 /// Whether a player in a slot is here. A player gone for good has no slot.
@@ -115,8 +123,14 @@ struct Player {
     presence: Presence,
     /// The first tick whose hash it will report: it was sent the checkpoint before it.
     from: Tick,
-    /// Whether it has disputed a checkpoint since it joined (once is all it may).
-    disputed: bool,
+    /// The checkpoint it was sent as it joined or fell back: the only one it may dispute.
+    checkpoint_sent: Option<Tick>,
+    /// The match's next tick when its last hash report arrived (or it joined).
+    heard: Tick,
+    /// Whether it has been silent for too long: its hashes are not waited for.
+    silent: bool,
+    /// Whether its hashes were in a minority since it joined: they no longer count.
+    desynced: bool,
     /// Its round trip, measured by pings.
     rtt: Rtt,
     role: Role,
@@ -174,6 +188,9 @@ pub struct Match {
     empty_since: Option<Duration>,
     /// Whether [`Out::Record`]s are made: not when no replay keeps them.
     recording: bool,
+    /// The names that have disputed a checkpoint: each may once in a match, so that a
+    /// player cannot discard checkpoints by rejoining and disputing again.
+    disputers: BTreeSet<String>,
 }
 
 impl Match {
@@ -202,6 +219,7 @@ impl Match {
             spectators: SpectatorChecks::default(),
             empty_since: None,
             recording: true,
+            disputers: BTreeSet::new(),
         }
     }
 
@@ -371,8 +389,9 @@ impl Match {
             out.push(send(player, ServerMsg::InputDelay { from, delay }));
         }
         out.extend(self.catch_up(player));
+        let heard = self.next_tick;
         if let Some(p) = self.players.get_mut(&player) {
-            p.disputed = false;
+            (p.heard, p.silent, p.desynced) = (heard, false, false);
         }
         out
     }
@@ -398,6 +417,7 @@ impl Match {
         out.extend(self.frames.after(after).map(|f| send(player, f.clone())));
         if let Some(p) = self.players.get_mut(&player) {
             p.from = after.map_or(Tick(0), |t| t.plus(1));
+            p.checkpoint_sent = after;
         }
         out
     }
@@ -471,9 +491,7 @@ impl Match {
             ClientMsg::Pong { nonce } => self.pong(spectator, nonce),
             ClientMsg::FetchDumps { tick } => out.extend(self.fetch_dumps(spectator, tick)),
             ClientMsg::BadCheckpoint { .. } => {
-                out.push(send(spectator, ServerMsg::Refused(Refusal::Unavailable)));
-                out.push(Out::Close(spectator));
-                out.extend(self.depart(spectator, None));
+                out.extend(self.send_away(spectator, Refusal::Unavailable));
             }
             ClientMsg::Leave => {
                 out.extend(self.depart(spectator, None));
@@ -592,6 +610,14 @@ impl Match {
                 .map(|e| e.mean.as_micros().min(u32::MAX.into()) as u32);
             out.push(send(id, ServerMsg::Ping { nonce, rtt_us }));
             p.rtt.sent(nonce, now);
+        }
+        let silence = self.config.hash_silence;
+        let next = self.next_tick;
+        for (&id, p) in &mut self.players {
+            if p.counted() && next.since(p.heard) > silence {
+                p.silent = true;
+                out.push(Out::Silent(id));
+            }
         }
         let players = self.players.values();
         let connected = players.filter(|p| p.plays() && p.presence == Presence::Connected);
@@ -716,29 +742,40 @@ impl Match {
             .collect()
     }
 
-    /// A player's state hash of `tick`. The first disagreement is announced with who computed
-    /// what (a majority, or none), and one player of each of the two largest groups is asked
-    /// for a state dump. A spectator's goes to the spectators' checks instead.
+    /// A player's state hash of `tick`. Each player's first report of a tick counts (and is
+    /// recorded); repeats, and ticks already judged, are ignored. A tick is judged once every
+    /// connected player who can report it has (not those silent for too long, nor those
+    /// whose hashes were in a minority: judging, and checkpoints, go on without them). The
+    /// first disagreement is announced with who computed what (a majority, or none), and one
+    /// player of each of the two largest groups is asked for a state dump. A spectator's goes
+    /// to the spectators' checks instead.
     fn hash(&mut self, player: PlayerId, tick: Tick, hash: u64) -> Vec<Out> {
         if tick >= self.next_tick {
             return Vec::new();
         }
-        if !self.players.get(&player).is_some_and(Player::plays) {
+        let next_tick = self.next_tick;
+        let Some(p) = self.players.get_mut(&player) else {
+            return Vec::new();
+        };
+        if !p.plays() {
             return self.spectator_hash(player, tick, hash);
         }
-        if self.desync.is_some_and(|d| d < tick) {
+        (p.heard, p.silent) = (next_tick, false);
+        if p.desynced {
             return Vec::new();
         }
+        // Those who joined from a later checkpoint never report this tick.
+        let players = self.players.iter();
+        let required = players.filter(|(_, p)| p.counted() && p.from <= tick);
+        let required = required.map(|(&id, _)| id);
+        let Some(verdict) = self.hashes.report(tick, player, hash, required) else {
+            return Vec::new();
+        };
         let mut out: Vec<Out> = self
             .record(|| Record::Hash(tick, player, hash))
             .into_iter()
             .collect();
-        // Those who joined from a later checkpoint never report this tick.
-        let players = self.players.iter();
-        let required = players
-            .filter(|(_, p)| p.plays() && p.presence == Presence::Connected && p.from <= tick);
-        let required = required.map(|(&id, _)| id);
-        let (groups, majority) = match self.hashes.report(tick, player, hash, required) {
+        let (groups, majority) = match verdict {
             Verdict::Pending => return out,
             Verdict::Agree(hash) => (Vec::new(), Some(hash)),
             Verdict::Disagree { groups, majority } => (groups, majority),
@@ -748,13 +785,22 @@ impl Match {
         if let Some(hash) = majority {
             let wrong = self.spectators.decided(tick, hash);
             out.extend(wrong.into_iter().map(|s| self.spectator_desync(s, tick)));
+            // The minority's hashes no longer count: the majority goes on without them.
+            for &id in groups.iter().skip(1).flatten() {
+                if let Some(p) = self.players.get_mut(&id) {
+                    p.desynced = true;
+                }
+            }
         }
-        if groups.is_empty() || self.desync.is_some() {
+        if groups.is_empty() {
+            return out;
+        }
+        let desync = Desync { tick, groups };
+        out.extend(self.record(|| Record::Desync(tick, desync.disagreeing())));
+        if self.desync.is_some() {
             return out;
         }
         self.desync = Some(tick);
-        let desync = Desync { tick, groups };
-        out.extend(self.record(|| Record::Desync(tick, desync.disagreeing())));
         // A dump from each of the two largest groups: what most computed, and the nearest rival.
         let dump_from: Vec<PlayerId> = desync.groups.iter().take(2).map(|g| g[0]).collect();
         out.push(Out::Send(To::All, ServerMsg::Desync(desync)));
@@ -806,7 +852,9 @@ impl Match {
         match outcome {
             Outcome::Pending => Vec::new(),
             Outcome::Accepted { keep_after } => {
-                self.frames.forget_through(keep_after);
+                if let Some(tick) = keep_after {
+                    self.frames.forget_through(tick);
+                }
                 Vec::new()
             }
             Outcome::Refused(uploader, rejection) => vec![reject(uploader, rejection)],
@@ -814,13 +862,20 @@ impl Match {
     }
 
     /// `reporter` restored the checkpoint of `tick` and found the wrong hash: it is
-    /// discarded, everyone hears who uploaded and who reported it, and the reporter starts
-    /// again from the previous checkpoint (or tick 0). A player may dispute once per join.
+    /// discarded (that one alone), everyone hears who uploaded and who reported it, its
+    /// uploader is asked for no more checkpoints while others can be, and the reporter starts
+    /// again from the checkpoint left (or tick 0). Only the checkpoint the reporter was sent
+    /// may be disputed, and only once by each name in a match; any other dispute, or one that
+    /// leaves nothing to start from, sends the reporter away (it may rejoin later).
     fn dispute(&mut self, reporter: PlayerId, tick: Tick) -> Vec<Out> {
-        let Some(p) = self.players.get_mut(&reporter).filter(|p| !p.disputed) else {
+        let Some(p) = self.players.get_mut(&reporter) else {
             return Vec::new();
         };
-        p.disputed = true;
+        if p.checkpoint_sent != Some(tick) || self.disputers.contains(&p.name) {
+            return self.send_away(reporter, Refusal::Unavailable);
+        }
+        p.checkpoint_sent = None;
+        self.disputers.insert(p.name.clone());
         let mut out = Vec::new();
         if let Some(gone) = self.checkpoints.dispute(tick) {
             let uploader = gone.uploader;
@@ -832,13 +887,23 @@ impl Match {
             out.push(Out::Send(To::All, disputed));
         }
         if !self.can_catch_up() {
-            out.push(send(reporter, ServerMsg::Refused(Refusal::Unavailable)));
-            out.push(Out::Close(reporter));
+            out.extend(self.send_away(reporter, Refusal::Unavailable));
             return out;
         }
         let checkpoint = self.checkpoint();
         out.push(send(reporter, ServerMsg::Fallback { checkpoint }));
         out.extend(self.catch_up(reporter));
+        out
+    }
+
+    /// Refuses a connected player and closes its connection; it departs as if its connection
+    /// were lost (a player's slot waits for its rejoin).
+    fn send_away(&mut self, player: PlayerId, refusal: Refusal) -> Vec<Out> {
+        let mut out = vec![
+            send(player, ServerMsg::Refused(refusal)),
+            Out::Close(player),
+        ];
+        out.extend(self.drop_player(player));
         out
     }
 
@@ -877,7 +942,10 @@ impl Player {
             name: name.to_owned(),
             presence: Presence::Connected,
             from: Tick(0),
-            disputed: false,
+            checkpoint_sent: None,
+            heard: Tick(0),
+            silent: false,
+            desynced: false,
             rtt: Rtt::default(),
             role,
         }
@@ -886,6 +954,12 @@ impl Player {
     /// Whether it plays (rather than watches).
     fn plays(&self) -> bool {
         self.role == Role::Player
+    }
+
+    /// Whether its hashes are waited for: a connected player, neither silent for too long
+    /// nor in a minority since it joined.
+    fn counted(&self) -> bool {
+        self.plays() && self.presence == Presence::Connected && !self.silent && !self.desynced
     }
 }
 

@@ -300,6 +300,9 @@ impl MatchTask {
                 }
                 Out::Record(record) => records.push(record),
                 Out::Close(p) => self.close(p),
+                Out::Silent(p) => {
+                    warn!(parent: &self.span, player = p.0, "no hash reports: no longer waited for");
+                }
             }
         }
         self.write_replay(records).await;

@@ -355,6 +355,8 @@ impl Settings {
             rejoin_grace: (self.rejoin_grace.as_millis() as u64).saturating_mul(tick_rate) / 1000,
             checkpoint_every: self.checkpoint_every,
             max_snapshot_bytes: (self.max_snapshot_mib as usize) << 20,
+            // Ten seconds: far longer than a catching-up joiner goes between reports.
+            hash_silence: 10 * tick_rate,
         };
         config.max_message = (self.max_message_kib as usize) << 10;
         config.messages_per_tick = self.messages_per_tick;

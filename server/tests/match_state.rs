@@ -732,3 +732,202 @@ fn an_input_refused_for_too_many_forces_leaves_nothing_in_the_frame() {
         (Tick(0), vec![(ids[1], vec![push(1, 1)])])
     );
 }
+
+/// A match of `n` players that takes a checkpoint every 10 ticks.
+fn checkpointing_match_of(n: u8) -> (Match, Vec<PlayerId>) {
+    let config = MatchConfig {
+        checkpoint_every: 10,
+        ..config(n)
+    };
+    let mut state = Match::new(config, b"scenario".to_vec());
+    let ids = (0..n)
+        .map(|i| state.join(format!("p{i}"), None).unwrap().0)
+        .collect();
+    (state, ids)
+}
+
+/// Ticks to the next due checkpoint, has its uploader send it, and `voters` report its hash:
+/// the checkpoint is then kept (with the hash the tick's number gives it).
+fn take_checkpoint(state: &mut Match, voters: &[PlayerId]) -> Tick {
+    let (tick, uploader) = loop {
+        let out = state.tick();
+        let asked = out.iter().find_map(|o| match o {
+            Out::Send(To::One(p), ServerMsg::CheckpointRequest { tick }) => Some((*tick, *p)),
+            _ => None,
+        });
+        if let Some(asked) = asked {
+            break asked;
+        }
+    };
+    let hash = 1000 + tick.0;
+    let part = springlock_net::split(b"snapshot").remove(0);
+    state.handle(uploader, ClientMsg::Checkpoint { tick, hash, part });
+    for &p in voters {
+        state.handle(
+            p,
+            ClientMsg::Hashes {
+                first: tick,
+                hashes: vec![hash],
+            },
+        );
+    }
+    assert_eq!(state.checkpoint(), Some(tick), "the checkpoint was kept");
+    tick
+}
+
+/// The tick of the checkpoint sent in `out` to `player`, if any.
+fn checkpoint_sent(out: &[Out], player: PlayerId) -> Option<Tick> {
+    sent(out, To::One(player)).iter().find_map(|m| match m {
+        ServerMsg::Checkpoint { tick, .. } => Some(*tick),
+        _ => None,
+    })
+}
+
+fn refused_and_closed(out: &[Out], player: PlayerId) -> bool {
+    let refused = sent(out, To::One(player)).contains(&ServerMsg::Refused(Refusal::Unavailable));
+    refused && out.contains(&Out::Close(player))
+}
+
+#[test]
+fn a_dispute_of_a_checkpoint_never_sent_sends_the_reporter_away_and_discards_nothing() {
+    let (mut state, p) = checkpointing_match_of(2);
+    take_checkpoint(&mut state, &p);
+    let newest = take_checkpoint(&mut state, &p);
+    let (hostile, out) = state.join("hostile".into(), None).unwrap();
+    assert_eq!(checkpoint_sent(&out, hostile), Some(newest));
+    // It names the older checkpoint, which it was never sent.
+    let out = state.handle(hostile, ClientMsg::BadCheckpoint { tick: Tick(9) });
+    assert!(refused_and_closed(&out, hostile), "{out:?}");
+    assert!(
+        !out.iter()
+            .any(|o| matches!(o, Out::Send(To::All, ServerMsg::CheckpointDisputed { .. }))),
+        "nothing was discarded: {out:?}"
+    );
+    assert_eq!(
+        sent(&out, To::AllBut(hostile)),
+        [ServerMsg::PlayerLeft(hostile)]
+    );
+    assert!(
+        !state.is_connected(hostile),
+        "it left the match, not only its connection"
+    );
+    assert_eq!(state.checkpoint(), Some(newest));
+    // No ghost: an honest joiner is admitted, and the next checkpoint needs only the
+    // players who are there.
+    let (honest, out) = state.join("honest".into(), None).unwrap();
+    assert_eq!(checkpoint_sent(&out, honest), Some(newest));
+    let next = take_checkpoint(&mut state, &[p[0], p[1], honest]);
+    assert!(next > newest);
+}
+
+#[test]
+fn a_name_disputes_once_per_match_and_only_the_checkpoint_it_was_sent() {
+    let (mut state, p) = checkpointing_match_of(2);
+    let older = take_checkpoint(&mut state, &p);
+    let newest = take_checkpoint(&mut state, &p);
+    let (joiner, _) = state.join("joiner".into(), None).unwrap();
+    let out = state.handle(joiner, ClientMsg::BadCheckpoint { tick: newest });
+    let to_joiner = sent(&out, To::One(joiner));
+    assert_eq!(
+        to_joiner[0],
+        ServerMsg::Fallback {
+            checkpoint: Some(older)
+        }
+    );
+    assert_eq!(checkpoint_sent(&out, joiner), Some(older));
+    assert_eq!(state.checkpoint(), Some(older));
+    // Rejoining does not buy another dispute.
+    state.drop_player(joiner);
+    let (again, out) = state.join("joiner".into(), Some(joiner)).unwrap();
+    assert_eq!(checkpoint_sent(&out, again), Some(older));
+    let out = state.handle(again, ClientMsg::BadCheckpoint { tick: older });
+    assert!(refused_and_closed(&out, again), "{out:?}");
+    assert_eq!(
+        state.checkpoint(),
+        Some(older),
+        "the older checkpoint stays"
+    );
+}
+
+#[test]
+fn a_disputed_only_checkpoint_falls_back_to_tick_zero() {
+    let (mut state, p) = checkpointing_match_of(2);
+    let first = take_checkpoint(&mut state, &p);
+    let (joiner, _) = state.join("joiner".into(), None).unwrap();
+    let out = state.handle(joiner, ClientMsg::BadCheckpoint { tick: first });
+    let to_joiner = sent(&out, To::One(joiner));
+    assert_eq!(to_joiner[0], ServerMsg::Fallback { checkpoint: None });
+    let frames = to_joiner
+        .iter()
+        .filter(|m| matches!(m, ServerMsg::Frame { .. }))
+        .count();
+    assert_eq!(
+        frames as u64,
+        state.next_tick().0,
+        "every frame from tick 0"
+    );
+    assert!(state.is_connected(joiner));
+}
+
+#[test]
+fn judging_and_checkpoints_go_on_after_a_desync_without_the_minority() {
+    let (mut state, p) = checkpointing_match_of(3);
+    for _ in 0..4 {
+        state.tick();
+    }
+    for (i, &player) in p.iter().enumerate() {
+        let hash = if i == 1 { 0xbad } else { 0x600d };
+        state.handle(
+            player,
+            ClientMsg::Hashes {
+                first: Tick(2),
+                hashes: vec![hash],
+            },
+        );
+    }
+    assert_eq!(state.desync(), Some(Tick(2)));
+    // p1's hashes no longer count: the majority confirms the next checkpoint alone.
+    let tick = take_checkpoint(&mut state, &[p[0], p[2]]);
+    assert_eq!(tick, Tick(9));
+    let out = state.handle(
+        p[1],
+        ClientMsg::Hashes {
+            first: Tick(9),
+            hashes: vec![1],
+        },
+    );
+    assert!(
+        out.is_empty(),
+        "a desynced player's reports are not judged: {out:?}"
+    );
+}
+
+#[test]
+fn a_player_who_reports_no_hashes_stops_being_waited_for_and_is_named() {
+    let config = MatchConfig {
+        checkpoint_every: 10,
+        hash_silence: 20,
+        ..config(2)
+    };
+    let mut state = Match::new(config, vec![]);
+    let (a, _) = state.join("a".into(), None).unwrap();
+    let (quiet, _) = state.join("quiet".into(), None).unwrap();
+    let mut silent = Vec::new();
+    for _ in 0..35 {
+        let out = state.tick();
+        silent.extend(out.iter().filter_map(|o| match o {
+            Out::Silent(p) => Some(*p),
+            _ => None,
+        }));
+        let last = Tick(state.next_tick().0 - 1);
+        state.handle(
+            a,
+            ClientMsg::Hashes {
+                first: last,
+                hashes: vec![7],
+            },
+        );
+    }
+    assert_eq!(silent, [quiet], "named once, and only the silent one");
+    take_checkpoint(&mut state, &[a]);
+}
