@@ -103,6 +103,9 @@ pub fn whole_messages(src: &[u8]) -> usize {
     at
 }
 
+/// The most a message still arriving reserves in the read buffer at a time.
+const GROWTH_STEP: usize = 64 << 10;
+
 /// Bytes of the LEB128 prefix of a body of `len` bytes.
 fn prefix_len(len: usize) -> usize {
     let mut prefix = 1;
@@ -125,7 +128,10 @@ impl<In: DeserializeOwned, Out> Codec<In, Out> {
             });
         }
         if src.len() < prefix + len {
-            src.reserve(prefix + len - src.len());
+            // Room for what is still to come, but no more than a step of it at once: the
+            // claimed length is only a claim, and a stranger's claims must not reserve
+            // memory before the bytes arrive.
+            src.reserve((prefix + len - src.len()).min(GROWTH_STEP));
             return Ok(None);
         }
         src.advance(prefix);

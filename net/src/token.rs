@@ -59,6 +59,10 @@ pub enum TokenError {
     /// A valid token whose time is up.
     #[error("the token has expired")]
     Expired,
+    /// Its match id or name is longer than [`MAX_NAME_LEN`]: not checked further, so a
+    /// stranger's long fields cost no hashing.
+    #[error("the token's match id or name is longer than {MAX_NAME_LEN} bytes")]
+    TooLong,
 }
 
 /// Text that is not a token.
@@ -168,9 +172,12 @@ impl Token {
         UNIX_EPOCH.checked_add(Duration::from_secs(self.0.expires))
     }
 
-    /// Whether it admits its player to `match_id` at `now`: the MAC (in constant time), then
-    /// the match, then the time.
+    /// Whether it admits its player to `match_id` at `now`: the lengths of its fields, the
+    /// MAC (in constant time), then the match, then the time.
     pub fn check(&self, secret: &[u8], match_id: &str, now: SystemTime) -> Result<(), TokenError> {
+        if self.0.match_id.len() > MAX_NAME_LEN || self.0.player.len() > MAX_NAME_LEN {
+            return Err(TokenError::TooLong);
+        }
         mac(
             secret,
             &self.0.match_id,
@@ -233,6 +240,25 @@ impl std::fmt::Debug for Token {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fields_longer_than_a_name_are_refused_before_the_mac_is_computed() {
+        let now = SystemTime::now();
+        let long = "x".repeat(MAX_NAME_LEN + 1);
+        let minted = Token::mint(b"secret", &long, "ada", now + HOUR);
+        assert_eq!(
+            minted.check(b"secret", &long, now),
+            Err(TokenError::TooLong)
+        );
+        let minted = Token::mint(b"secret", "arena", &long, now + HOUR);
+        assert_eq!(
+            minted.check(b"secret", "arena", now),
+            Err(TokenError::TooLong)
+        );
+        let longest = "x".repeat(MAX_NAME_LEN);
+        let minted = Token::mint(b"secret", "arena", &longest, now + HOUR);
+        assert_eq!(minted.check(b"secret", "arena", now), Ok(()));
+    }
 
     const HOUR: Duration = Duration::from_secs(3600);
 

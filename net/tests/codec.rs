@@ -214,6 +214,33 @@ fn a_message_over_the_limit_is_refused_before_it_arrives() {
     );
 }
 
+/// The claimed length of a message within the limit is a claim: the buffer grows as its
+/// bytes arrive, not all at once when its prefix does.
+#[test]
+fn a_message_within_the_limit_reserves_only_as_its_bytes_arrive() {
+    let max = 64 << 20;
+    let mut codec: Codec<ClientMsg, ServerMsg> = Codec::new(max);
+    let mut stream = BytesMut::new();
+    let mut prefix = Vec::new();
+    let mut len = max;
+    while len >= 0x80 {
+        prefix.push((len as u8 & 0x7f) | 0x80);
+        len >>= 7;
+    }
+    prefix.push(len as u8);
+    stream.extend_from_slice(&prefix);
+    assert!(matches!(codec.decode(&mut stream), Ok(None)));
+    assert!(
+        stream.capacity() <= 1 << 20,
+        "{} bytes reserved for a claim of {max}",
+        stream.capacity()
+    );
+    // A megabyte of it arrives: still no more than a step beyond what is here.
+    stream.extend_from_slice(&vec![0; 1 << 20]);
+    assert!(matches!(codec.decode(&mut stream), Ok(None)));
+    assert!(stream.capacity() <= 3 << 20, "{}", stream.capacity());
+}
+
 #[test]
 fn a_length_prefix_past_four_bytes_is_refused() {
     let mut stream = BytesMut::from(&[0xff, 0xff, 0xff, 0xff, 0x01][..]);

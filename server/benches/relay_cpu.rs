@@ -15,7 +15,7 @@ use std::time::Duration;
 
 const TICK_RATE: u16 = 30;
 const PLAYERS: u8 = 4;
-const SECRET: &str = "bench";
+const SECRET: &str = "the relay bench secret, 32 bytes or more";
 
 /// One relay under test, started as its own process.
 #[derive(Clone, Copy, Debug)]

@@ -146,6 +146,9 @@ async fn admit(
         TokenError::Forged => Refusal::BadToken,
         TokenError::OtherMatch => Refusal::TokenForOtherMatch,
         TokenError::Expired => Refusal::TokenExpired,
+        TokenError::TooLong => Refusal::BadName {
+            max_len: MAX_NAME_LEN,
+        },
     })?;
     let name = token.player().to_owned();
     // A match that has ended (or is ending: its queue is closed) is over.
@@ -290,22 +293,41 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
     }
 
     /// Writes `first` and whatever else is queued behind it with one write; false if the
-    /// client does not take it within the write timeout (it stopped reading). Most writes
-    /// complete at once and never start a timer.
+    /// client does not take it within the write timeout (it stopped reading). A piece of
+    /// [`MAX_BATCH`] or more (a catch-up, a checkpoint, a dump) is written as it is, shared
+    /// with every other recipient: copied into the batch, it would grow the batch to its
+    /// size for the connection's life.
     async fn write_queued(&mut self, first: Bytes, outbox: &mut mpsc::Receiver<Bytes>) -> bool {
-        self.batch.clear();
-        self.batch.extend_from_slice(&first);
-        while self.batch.len() < MAX_BATCH {
-            match outbox.try_recv() {
-                Ok(more) => self.batch.extend_from_slice(&more),
-                Err(_) => break,
+        let mut batch = std::mem::take(&mut self.batch);
+        batch.clear();
+        let mut large = None;
+        let mut next = Some(first);
+        while let Some(piece) = next.take() {
+            if piece.len() >= MAX_BATCH {
+                large = Some(piece);
+                break;
+            }
+            batch.extend_from_slice(&piece);
+            if batch.len() < MAX_BATCH {
+                next = outbox.try_recv().ok();
             }
         }
-        self.written += self.batch.len() as u64;
+        let written = self.write(&batch).await && self.write(large.as_deref().unwrap_or(&[])).await;
+        self.batch = batch;
+        written
+    }
+
+    /// Writes `bytes` whole, false if the client does not take them within the write
+    /// timeout. Most writes complete at once and never start a timer.
+    async fn write(&mut self, bytes: &[u8]) -> bool {
+        if bytes.is_empty() {
+            return true;
+        }
+        self.written += bytes.len() as u64;
         self.count();
-        let (stream, batch) = (self.wire.get_mut(), &self.batch);
+        let stream = self.wire.get_mut();
         let write = async {
-            stream.write_all(batch).await?;
+            stream.write_all(bytes).await?;
             stream.flush().await
         };
         tokio::pin!(write);
@@ -364,5 +386,51 @@ impl<T> Link<'_, T> {
 impl<T> Drop for Link<'_, T> {
     fn drop(&mut self) {
         self.flush_count();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tokio_util::task::TaskTracker;
+
+    /// Found by review: a connection's batch kept the size of the largest catch-up it ever
+    /// wrote (a whole checkpoint copied into it) for the rest of its life.
+    #[tokio::test]
+    async fn a_large_piece_is_written_without_growing_the_batch() {
+        let mut config = ServerConfig::new(b"a secret of at least thirty-two bytes".to_vec());
+        config.same_runtime = true;
+        let registry = Registry::new(config, TaskTracker::new()).unwrap();
+        let (ours, mut theirs) = tokio::io::duplex(64 << 10);
+        let wire = Framed::new(ours, ServerCodec::new(1 << 20));
+        let mut link = Link::new(wire, &registry, Span::none());
+        let (tx, mut outbox) = mpsc::channel(8);
+        let large = Bytes::from(vec![7u8; 4 << 20]);
+        for piece in [
+            Bytes::from_static(b"abc"),
+            large.clone(),
+            Bytes::from_static(b"after"),
+        ] {
+            tx.send(piece).await.unwrap();
+        }
+        let read = tokio::spawn(async move {
+            let mut got = vec![0u8; (4 << 20) + 3 + 5];
+            theirs.read_exact(&mut got).await.map(|_| got)
+        });
+        while let Ok(first) = outbox.try_recv() {
+            assert!(link.write_queued(first, &mut outbox).await);
+        }
+        let got = read.await.unwrap().unwrap();
+        assert_eq!(&got[..3], b"abc");
+        assert!(
+            got[3..3 + (4 << 20)] == large[..],
+            "the large piece, whole and in order"
+        );
+        assert_eq!(&got[3 + (4 << 20)..], b"after");
+        assert!(
+            link.batch.capacity() < 2 * MAX_BATCH,
+            "the batch holds {} bytes",
+            link.batch.capacity()
+        );
     }
 }

@@ -46,6 +46,6 @@ pub use replay::{
     replay_file_name,
 };
 pub use server::{run, run_signalled};
-pub use settings::{LogFormat, Overrides, Settings, SettingsError};
+pub use settings::{LogFormat, MIN_SECRET_LEN, Overrides, Settings, SettingsError};
 pub use stats::{Reason, Stats};
 pub use tls::{Movable, Tls, TlsConfigError};

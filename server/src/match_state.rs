@@ -314,14 +314,22 @@ impl Match {
         if !self.can_catch_up() {
             return Err(Refusal::Unavailable);
         }
-        let own_slot = self.players.iter().find(|(_, p)| p.name == name);
+        // Names are unique across roles, and a player's comes first: a spectator watching
+        // under it is sent away rather than locking the player out.
+        let mut out = Vec::new();
+        let mut spectators = self.players.iter();
+        let watching = spectators.find(|(_, p)| !p.plays() && p.name == name);
+        if let Some((&spectator, _)) = watching {
+            out.extend(self.send_away(spectator, Refusal::NameTaken));
+        }
+        let mut players = self.players.iter();
+        let own_slot = players.find(|(_, p)| p.name == name);
         let rejoin = match (rejoin, own_slot.map(|(&id, p)| (id, p.presence))) {
             (_, Some((_, Presence::Connected))) => return Err(Refusal::NameTaken),
             (Some(id), _) => Some(id),
             (None, Some((id, Presence::Dropped { .. }))) => Some(id),
             (None, None) => None,
         };
-        let mut out = Vec::new();
         let player = match rejoin {
             Some(id) => {
                 self.take_back(id, &name)?;
@@ -907,14 +915,14 @@ impl Match {
         out
     }
 
-    /// A match that has not started ends once nobody has been connected to it for the rejoin
-    /// grace (at least a second): otherwise players who left before it started, or a join
-    /// that was refused, would leave it waiting, and held, for ever.
+    /// A match that has not started ends once no player has been connected to it for the
+    /// rejoin grace (at least a second): otherwise players who left before it started, a
+    /// join that was refused, or a spectator alone would leave it waiting, and held, for ever.
     fn wait(&mut self) -> Vec<Out> {
         let anyone = self
             .players
             .values()
-            .any(|p| p.presence == Presence::Connected);
+            .any(|p| p.plays() && p.presence == Presence::Connected);
         if anyone {
             self.empty_since = None;
             return Vec::new();

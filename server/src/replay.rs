@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use sha2::Digest;
 use springlock_net::{Codec, Error as WireError, Force, PlayerId, Tick};
 use std::io::{Read, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// The file's first bytes.
 pub const REPLAY_MAGIC: &[u8; 16] = b"SPRINGLOCK-RPLY\n";
@@ -108,13 +108,32 @@ pub struct ReplayWriter<W: Write = std::io::BufWriter<std::fs::File>> {
     buf: BytesMut,
 }
 
+/// How many numbered names [`ReplayWriter::create`] tries beside the first.
+const NUMBERED: u32 = 9999;
+
 impl ReplayWriter {
-    /// Creates (or truncates) `path` and writes the header.
-    pub fn create(path: &Path, header: Header) -> std::io::Result<Self> {
-        Self::new(
-            std::io::BufWriter::new(std::fs::File::create(path)?),
-            header,
-        )
+    /// Creates a new file at `path` and writes the header, never over an existing file:
+    /// when `path` is taken (a match id used again after its end was forgotten), the first
+    /// free of `NAME.1.replay`, `NAME.2.replay`, and so on. Returns the path written.
+    pub fn create(path: &Path, header: Header) -> std::io::Result<(Self, PathBuf)> {
+        let mut open = std::fs::OpenOptions::new();
+        open.write(true).create_new(true);
+        let names = (0..=NUMBERED).map(|n| match n {
+            0 => path.to_owned(),
+            n => path.with_extension(format!("{n}.replay")),
+        });
+        for name in names {
+            match open.open(&name) {
+                Ok(file) => return Ok((Self::new(std::io::BufWriter::new(file), header)?, name)),
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+                Err(e) => return Err(e),
+            }
+        }
+        let taken = std::io::ErrorKind::AlreadyExists;
+        Err(std::io::Error::new(
+            taken,
+            "every numbered replay name is taken",
+        ))
     }
 }
 

@@ -112,7 +112,13 @@ fn run(queue: mpsc::Receiver<Job>) {
         for job in batch {
             match job {
                 Job::Open { file, path, header } => match ReplayWriter::create(&path, header) {
-                    Ok(writer) => drop(files.insert(file, writer)),
+                    Ok((writer, written)) => {
+                        if written != path {
+                            let name = written.display();
+                            warn!(path = %path.display(), %name, "replay name taken: numbered");
+                        }
+                        files.insert(file, writer);
+                    }
                     Err(e) => warn!(path = %path.display(), cause = %e, "cannot write replay"),
                 },
                 Job::Write {

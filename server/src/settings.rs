@@ -12,6 +12,9 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+/// The shortest secret accepted, in bytes: tokens are HMACs under it, and a short one can be
+/// guessed offline from any one token.
+pub const MIN_SECRET_LEN: usize = 32;
 /// Why settings were not accepted; each names the setting (and the file, for what is wrong
 /// in the file).
 #[derive(Debug, thiserror::Error)]
@@ -267,7 +270,8 @@ impl Settings {
         }
     }
 
-    /// The secret: given directly, or read from `secret_file`.
+    /// The secret: given directly, or read from `secret_file`; at least [`MIN_SECRET_LEN`]
+    /// bytes.
     fn secret(&self) -> Result<Vec<u8>, SettingsError> {
         let secret = match (&self.secret, &self.secret_file) {
             (Some(secret), _) => secret.0.clone().into_bytes(),
@@ -285,8 +289,13 @@ impl Settings {
                 return invalid("secret", "none given: set SPRINGLOCK_SECRET or secret_file");
             }
         };
-        if secret.is_empty() {
-            return invalid("secret", "it is empty");
+        if secret.len() < MIN_SECRET_LEN {
+            let len = secret.len();
+            let problem = format!(
+                "it is {len} bytes, and must be at least {MIN_SECRET_LEN} (guessable tokens \
+                 are anyone's): `openssl rand -hex 32` makes one"
+            );
+            return invalid("secret", problem);
         }
         Ok(secret)
     }

@@ -931,3 +931,31 @@ fn a_player_who_reports_no_hashes_stops_being_waited_for_and_is_named() {
     assert_eq!(silent, [quiet], "named once, and only the silent one");
     take_checkpoint(&mut state, &[a]);
 }
+
+#[test]
+fn a_spectator_locks_no_player_out_and_keeps_no_unstarted_match_alive() {
+    let mut state = Match::new(config(2), vec![]);
+    let (watcher, _) = state.watch("alice".into()).unwrap();
+    let (alice, out) = state
+        .join("alice".into(), None)
+        .expect("a player's name is hers");
+    assert_eq!(
+        sent(&out, To::One(watcher)),
+        [ServerMsg::Refused(Refusal::NameTaken)],
+        "the spectator under her name is sent away"
+    );
+    assert!(out.contains(&Out::Close(watcher)) && !state.is_connected(watcher));
+    assert!(state.is_connected(alice));
+    assert_eq!(state.watch("alice".into()).unwrap_err(), Refusal::NameTaken);
+    state.watch("bob".into()).unwrap();
+    state.handle(alice, ClientMsg::Leave);
+    // Only a spectator is left: the match still ends after the grace (one second here).
+    state.set_now(std::time::Duration::ZERO);
+    assert!(state.tick().is_empty());
+    state.set_now(std::time::Duration::from_millis(1000));
+    let out = state.tick();
+    assert_eq!(
+        sent(&out, To::All),
+        [ServerMsg::MatchEnded(EndReason::EveryoneLeft)]
+    );
+}

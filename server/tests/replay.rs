@@ -38,7 +38,7 @@ fn written() -> Vec<u8> {
     let n = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let path =
         std::env::temp_dir().join(format!("springlock-replay-test-{}-{n}", std::process::id()));
-    let mut w = ReplayWriter::create(&path, header()).unwrap();
+    let (mut w, path) = ReplayWriter::create(&path, header()).unwrap();
     for r in records() {
         w.append(r).unwrap();
     }
@@ -59,6 +59,32 @@ fn a_hostile_length_inside_a_replay_does_not_allocate() {
         0x00, 0x29, 0x37, 0x37, 0xc3, 0x35, 0x00, 0x00, 0x00, 0x0a,
     ]);
     assert!(matches!(Replay::parse(&file), Err(ReplayError::Corrupt(_))));
+}
+
+/// A match id used again once its end is forgotten starts a new replay beside the old one.
+#[test]
+fn a_replay_never_overwrites_another() {
+    let dir = std::env::temp_dir().join(format!("springlock-replays-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(replay_file_name("again"));
+    let (mut first, at) = ReplayWriter::create(&path, header()).unwrap();
+    assert_eq!(at, path);
+    first.append(Record::Left(PlayerId(3))).unwrap();
+    first.flush().unwrap();
+    let before = std::fs::read(&path).unwrap();
+    let (mut second, numbered) = ReplayWriter::create(&path, header()).unwrap();
+    second.flush().unwrap();
+    let (_, third) = ReplayWriter::create(&path, header()).unwrap();
+    assert_eq!(
+        std::fs::read(&path).unwrap(),
+        before,
+        "the first replay is intact"
+    );
+    let name = |p: &std::path::Path| p.file_name().unwrap().to_string_lossy().into_owned();
+    let stem = name(&path).trim_end_matches(".replay").to_owned();
+    assert_eq!(name(&numbered), format!("{stem}.1.replay"));
+    assert_eq!(name(&third), format!("{stem}.2.replay"));
+    std::fs::remove_dir_all(dir).unwrap();
 }
 
 #[test]

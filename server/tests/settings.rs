@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-const SECRET: &str = "hunter2-do-not-show";
+const SECRET: &str = "hunter2-do-not-show-hunter2-do-not-show";
 
 /// The server binary with no `SPRINGLOCK_*` variable of the test's own environment.
 fn server() -> Command {
@@ -196,7 +196,7 @@ fn bad_settings_are_errors_that_name_them() {
 }
 
 #[test]
-fn the_secret_comes_from_a_file_and_must_not_be_empty() {
+fn the_secret_comes_from_a_file_and_must_be_at_least_32_bytes() {
     let secret = file("secret", &format!("{SECRET}\n"));
     let ok = server()
         .args(["config", "--print", "--secret-file"])
@@ -211,12 +211,19 @@ fn the_secret_comes_from_a_file_and_must_not_be_empty() {
         .arg(&empty)
         .output()
         .unwrap();
-    assert!(failed(&output).contains("secret: it is empty"));
+    assert!(failed(&output).contains("secret: it is 0 bytes, and must be at least 32"));
+    let short = file("short-secret", &"s".repeat(31));
+    let output = server()
+        .args(["config", "--secret-file"])
+        .arg(&short)
+        .output()
+        .unwrap();
+    assert!(failed(&output).contains("secret: it is 31 bytes, and must be at least 32"));
     let none = server().args(["config"]).output().unwrap();
     assert!(failed(&none).contains("SPRINGLOCK_SECRET"));
     // A secret file named by a flag wins over a secret in the configuration file (here it
     // is empty, which shows which one was taken).
-    let config = file("with-secret.toml", "secret = \"from the file\"\n");
+    let config = file("with-secret.toml", &format!("secret = \"{SECRET}\"\n"));
     let output = server()
         .args(["config", "--config"])
         .arg(&config)
@@ -224,7 +231,7 @@ fn the_secret_comes_from_a_file_and_must_not_be_empty() {
         .arg(&empty)
         .output()
         .unwrap();
-    assert!(failed(&output).contains("secret: it is empty"));
+    assert!(failed(&output).contains("secret: it is 0 bytes"));
 }
 
 /// A loopback address nothing listens on now.

@@ -413,7 +413,9 @@ fn a_hostile_relay_cannot_hang_or_fool_a_tls_client() {
 
 fn settings(tls: bool, cert: Option<&std::path::Path>, key: Option<&std::path::Path>) -> Settings {
     Settings {
-        secret: Some(springlock_server::Redacted("s".into())),
+        secret: Some(springlock_server::Redacted(
+            "a secret of at least thirty-two bytes".into(),
+        )),
         tls,
         cert: cert.map(Into::into),
         key: key.map(Into::into),

@@ -81,7 +81,7 @@ fn main() -> anyhow::Result<()> {
         );
         Ok(path)
     };
-    let secret = "soak secret";
+    let secret = "the soak secret, at least 32 bytes long";
     let port = std::net::TcpListener::bind("127.0.0.1:0")?
         .local_addr()?
         .port();
