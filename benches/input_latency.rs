@@ -55,7 +55,7 @@ fn run(tick_rate: u16, one_way_ms: u32, jitter_ms: u32) {
         "{tick_rate} Hz, round trip {} ms (+ up to {} ms jitter each way): delay {} ticks; input to frame p50 {} ms ({:.1} ticks), p99 {} ms ({:.1} ticks); {} inputs, {late} late; hashes agree: {}",
         2 * one_way_ms,
         jitter_ms,
-        h.input_delay(Tick(h.tick_of(0))),
+        h.input_delay(0, Tick(h.tick_of(0))),
         at(0.5),
         at(0.5) as f64 / tick_ms,
         at(0.99),

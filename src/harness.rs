@@ -484,10 +484,10 @@ impl Harness {
         let _ = self.state();
         &self.records
     }
-    /// The input delay the relay has set for the frame of `tick` (as far as announced;
-    /// [`Stack::Match`] only).
-    pub fn input_delay(&self, tick: Tick) -> u16 {
-        self.state().input_delay(tick)
+    /// The input delay the relay has set for `peer`'s input for the frame of `tick` (as far
+    /// as announced; [`Stack::Match`] only).
+    pub fn input_delay(&self, peer: usize, tick: Tick) -> u16 {
+        self.state().input_delay(self.player(peer), tick)
     }
 
     /// Joins (or rejoins) the relay as peer `index`; with [`Stack::Match`], panics if the

@@ -1,5 +1,6 @@
-//! The input delay chosen from measured round trips: on a steady link no input arrives late,
-//! a delay raised mid-match keeps every hash equal, and the replay's records replay it.
+//! Each player's input delay chosen from its measured round trip: on a steady link no input
+//! arrives late, a slow peer holds back no other, a delay raised mid-match keeps every hash
+//! equal, and the replay's records replay it.
 
 use springlock::harness::{BuildFn, Harness, InputFn, Link, Options, Record};
 use springlock::net::{Event, Force, Tick};
@@ -92,13 +93,21 @@ fn peers_at_20_and_200_ms_get_a_delay_under_which_no_input_is_late() {
     // so the delay starts high and comes down as the link proves steady.
     h.run_ms(10_000);
     let settled: Vec<usize> = (0..3).map(|p| late(&h, p)).collect();
-    let delay = h.input_delay(Tick(h.tick_of(0)));
-    assert!((10..=12).contains(&delay), "chosen delay {delay}");
+    let now = Tick(h.tick_of(0));
+    let delay = h.input_delay(1, now);
+    assert!((10..=12).contains(&delay), "the slow peer's delay {delay}");
+    for fast in [0, 2] {
+        let own = h.input_delay(fast, now);
+        assert!(
+            own <= 3,
+            "peer {fast} is not held back by the slow one: {own}"
+        );
+    }
     h.run_ms(20_000);
     for (peer, &before) in settled.iter().enumerate() {
         assert_eq!(late(&h, peer), before, "peer {peer}: an input arrived late");
     }
-    let last = h.input_delay(Tick(h.tick_of(0)));
+    let last = h.input_delay(1, Tick(h.tick_of(0)));
     assert!(
         (10..=delay).contains(&last),
         "lowered at most to the need: {last}"
@@ -110,7 +119,7 @@ fn peers_at_20_and_200_ms_get_a_delay_under_which_no_input_is_late() {
 fn a_delay_raised_mid_match_keeps_every_hash_equal_and_the_replay_replays_it() {
     let mut h = harness(&[25, 25, 25]);
     h.run_ms(4000);
-    let before = h.input_delay(Tick(h.tick_of(0)));
+    let before = h.input_delay(1, Tick(h.tick_of(0)));
     assert!(
         before <= 4,
         "50 ms round trips need about 3 ticks: {before}"
@@ -118,8 +127,11 @@ fn a_delay_raised_mid_match_keeps_every_hash_equal_and_the_replay_replays_it() {
     // Peer 1's link slows to a 400 ms round trip.
     h.set_link(1, steady(200));
     h.run_ms(6000);
-    let after = h.input_delay(Tick(h.tick_of(0)));
+    let now = Tick(h.tick_of(0));
+    let after = h.input_delay(1, now);
     assert!(after >= 20, "raised for 400 ms: {after}");
+    let others = [0, 2].map(|peer| h.input_delay(peer, now));
+    assert!(others.iter().all(|&d| d <= 4), "only peer 1's: {others:?}");
     let settled = late(&h, 1);
     h.run_ms(10_000);
     assert_eq!(late(&h, 1), settled, "no input late once raised");

@@ -44,7 +44,7 @@ pub use message::{
 };
 pub use parts::{Assembly, MAX_PART, Part, PartError, split};
 pub use session::{Disconnect, Event, JoinRequest, Session};
-pub use token::{BadTokenText, Role, Token, TokenError};
+pub use token::{BadTokenText, Role, Token, TokenError, settings_digest};
 #[cfg(not(target_family = "wasm"))]
 pub use transport::TcpTransport;
 #[cfg(all(target_family = "wasm", target_os = "unknown"))]

@@ -10,8 +10,10 @@ use serde::{Deserialize, Serialize};
 /// The protocol version; a peer of another version is refused with both versions named.
 /// (2: rejections, refusals and the end of a match are typed; 3: ticks are 64-bit, the relay
 /// pings and may change the input delay mid-match; 4: a draining server refuses new matches;
-/// 5: a hello's settings are bounded, [`Refusal::SettingsTooLarge`].)
-pub const PROTOCOL_VERSION: u32 = 5;
+/// 5: a hello's settings are bounded, [`Refusal::SettingsTooLarge`]; 6: a token may bind the
+/// match settings, [`Refusal::SettingsMismatch`], and a spectator starts no match,
+/// [`Refusal::NoSuchMatch`].)
+pub const PROTOCOL_VERSION: u32 = 6;
 
 /// The most hashes one [`ClientMsg::Hashes`] may carry.
 pub const MAX_HASHES_PER_MESSAGE: usize = 512;
@@ -201,6 +203,13 @@ pub enum Refusal {
         /// The longest accepted, in bytes.
         max_len: usize,
     },
+    /// A spectator's hello for a match that is not running: spectators never start one.
+    #[error("no such match is running (a spectator starts none)")]
+    NoSuchMatch,
+    /// The token names the match's settings (their digest) and the hello's, or the match's,
+    /// are other ones.
+    #[error("the settings are not the ones the token was minted for")]
+    SettingsMismatch,
 }
 
 impl Refusal {
@@ -225,6 +234,8 @@ impl Refusal {
             Refusal::Unavailable => "unavailable",
             Refusal::Draining => "draining",
             Refusal::SettingsTooLarge { .. } => "settings_too_large",
+            Refusal::NoSuchMatch => "no_such_match",
+            Refusal::SettingsMismatch => "settings_mismatch",
         }
     }
 }
@@ -428,8 +439,9 @@ pub enum ServerMsg {
         /// This player's smoothed round trip as the relay measured it so far, in microseconds.
         rtt_us: Option<u32>,
     },
-    /// From the frame of `from` on, a peer owes its input `delay` ticks ahead. Announced
-    /// ahead of `from`, so that every peer switches at the same tick.
+    /// From the frame of `from` on, this peer owes its input `delay` ticks ahead. Each
+    /// player's delay follows its own round trip; announced ahead of `from`, so that the
+    /// switch lines up with the frames.
     InputDelay {
         /// The first tick the delay applies to.
         from: Tick,

@@ -8,14 +8,14 @@
 use crate::MAX_NAME_LEN;
 use hmac::{Hmac, Mac};
 use serde::{Deserialize, Serialize};
-use sha2::Sha256;
+use sha2::{Digest, Sha256};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 /// Tells tokens of this protocol apart from other uses of the same secret.
-const CONTEXT: &[u8] = b"springlock-player-token-v3\0";
+const CONTEXT: &[u8] = b"springlock-player-token-v4\0";
 
 /// Longest token text accepted: the hex of the largest token there can be.
-const MAX_TEXT_LEN: usize = 2 * (3 * 10 + 1 + 2 * MAX_NAME_LEN + 32);
+const MAX_TEXT_LEN: usize = 2 * (3 * 10 + 1 + 2 * MAX_NAME_LEN + 33 + 32);
 
 /// What a token admits its holder as.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -44,6 +44,9 @@ struct Claims {
     role: Role,
     /// Seconds since the Unix epoch after which the token admits nobody.
     expires: u64,
+    /// The SHA-256 of the match settings the backend chose, if it binds them: the relay
+    /// then admits the holder only with those settings.
+    settings: Option<[u8; 32]>,
     mac: [u8; 32],
 }
 
@@ -70,18 +73,31 @@ pub enum TokenError {
 #[error("not a springlock token (hex of at most {MAX_TEXT_LEN} digits)")]
 pub struct BadTokenText;
 
-fn mac(secret: &[u8], match_id: &str, player: &str, role: Role, expires: u64) -> Hmac<Sha256> {
+/// The MAC over every claim, to finalize (minting) or verify (checking).
+fn mac(secret: &[u8], claims: &Claims) -> Hmac<Sha256> {
     // HMAC takes keys of any length, so this cannot fail.
     let mut mac = Hmac::<Sha256>::new_from_slice(secret).expect("any key length");
     mac.update(CONTEXT);
     // Lengths first, so that no two claims share their bytes.
-    for part in [match_id.as_bytes(), player.as_bytes()] {
+    for part in [claims.match_id.as_bytes(), claims.player.as_bytes()] {
         mac.update(&(part.len() as u64).to_le_bytes());
         mac.update(part);
     }
-    mac.update(&[role as u8]);
-    mac.update(&expires.to_le_bytes());
+    mac.update(&[claims.role as u8]);
+    mac.update(&claims.expires.to_le_bytes());
+    match &claims.settings {
+        Some(digest) => {
+            mac.update(&[1]);
+            mac.update(digest);
+        }
+        None => mac.update(&[0]),
+    }
     mac
+}
+
+/// The digest a token binds settings by.
+pub fn settings_digest(settings: &[u8]) -> [u8; 32] {
+    Sha256::digest(settings).into()
 }
 
 /// Seconds since the Unix epoch (0 before it).
@@ -114,17 +130,25 @@ impl Token {
     }
 
     fn mint_until(role: Role, secret: &[u8], match_id: &str, name: &str, expires: u64) -> Self {
-        let mac = mac(secret, match_id, name, role, expires)
-            .finalize()
-            .into_bytes()
-            .into();
-        Self(Box::new(Claims {
+        let mut claims = Claims {
             match_id: match_id.to_owned(),
             player: name.to_owned(),
             role,
             expires,
-            mac,
-        }))
+            settings: None,
+            mac: [0; 32],
+        };
+        claims.mac = mac(secret, &claims).finalize().into_bytes().into();
+        Self(Box::new(claims))
+    }
+
+    /// This token, bound to the match settings `settings` (minted again under `secret`):
+    /// the relay admits its holder only to a match with exactly these settings, so that
+    /// whoever joins first cannot choose others.
+    pub fn with_settings(mut self, secret: &[u8], settings: &[u8]) -> Self {
+        self.0.settings = Some(settings_digest(settings));
+        self.0.mac = mac(secret, &self.0).finalize().into_bytes().into();
+        self
     }
 
     /// The token admitting `player` to `match_id` for `ttl` from now, as a player.
@@ -166,6 +190,10 @@ impl Token {
     pub fn role(&self) -> Role {
         self.0.role
     }
+    /// The digest of the settings it binds ([`settings_digest`]), if it binds any.
+    pub fn settings(&self) -> Option<&[u8; 32]> {
+        self.0.settings.as_ref()
+    }
     /// When it stops admitting; None if that is past what the system clock can hold (a
     /// token that never expires, or one whose sender claims so).
     pub fn expires(&self) -> Option<SystemTime> {
@@ -178,15 +206,9 @@ impl Token {
         if self.0.match_id.len() > MAX_NAME_LEN || self.0.player.len() > MAX_NAME_LEN {
             return Err(TokenError::TooLong);
         }
-        mac(
-            secret,
-            &self.0.match_id,
-            &self.0.player,
-            self.0.role,
-            self.0.expires,
-        )
-        .verify_slice(&self.0.mac)
-        .map_err(|_| TokenError::Forged)?;
+        mac(secret, &self.0)
+            .verify_slice(&self.0.mac)
+            .map_err(|_| TokenError::Forged)?;
         if self.0.match_id != match_id {
             return Err(TokenError::OtherMatch);
         }
@@ -233,6 +255,7 @@ impl std::fmt::Debug for Token {
             .field("player", &self.0.player)
             .field("role", &self.0.role)
             .field("expires", &self.0.expires)
+            .field("settings", &self.0.settings.map(hex::encode))
             .finish_non_exhaustive()
     }
 }

@@ -19,8 +19,8 @@ use crate::{ServerConfig, Stats};
 use bytes::{Bytes, BytesMut};
 use futures_util::{SinkExt, StreamExt};
 use springlock_net::{
-    ClientMsg, MAX_NAME_LEN, MAX_SETTINGS_LEN, PROTOCOL_VERSION, PlayerId, Refusal, ServerCodec,
-    ServerMsg, TokenError, Traffic,
+    ClientMsg, MAX_NAME_LEN, MAX_SETTINGS_LEN, PROTOCOL_VERSION, PlayerId, Refusal, Role,
+    ServerCodec, ServerMsg, TokenError, Traffic, settings_digest,
 };
 use std::sync::Arc;
 use std::task::Poll;
@@ -150,14 +150,23 @@ async fn admit(
             max_len: MAX_NAME_LEN,
         },
     })?;
+    // A token that binds settings admits only a hello with those (and, in the match, only
+    // a match started with them).
+    let bound = token.settings().copied();
+    if bound.is_some_and(|digest| digest != settings_digest(&settings)) {
+        return Err(Refusal::SettingsMismatch);
+    }
     let name = token.player().to_owned();
-    // A match that has ended (or is ending: its queue is closed) is over.
-    let queue = registry.find_or_create(&match_id, &settings)?;
+    let role = token.role();
+    // A match that has ended (or is ending: its queue is closed) is over; a spectator
+    // starts none.
+    let queue = registry.find_or_create(&match_id, &settings, role == Role::Player)?;
     let (reply, answer) = oneshot::channel();
     let join = ToMatch::Join {
         name,
         rejoin,
-        role: token.role(),
+        role,
+        settings: bound,
         conn,
         reply,
     };

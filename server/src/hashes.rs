@@ -54,6 +54,13 @@ impl HashVotes {
         Some(self.judge(tick))
     }
 
+    /// Forgets `player`'s reports of the ticks not yet judged: they no longer count.
+    pub(crate) fn forget(&mut self, player: PlayerId) {
+        for reports in self.reports.values_mut() {
+            reports.retain(|&(p, _)| p != player);
+        }
+    }
+
     /// The verdict of `tick`, whose reports are complete; it and every older tick are done.
     fn judge(&mut self, tick: Tick) -> Verdict {
         self.judged = Some(tick);
@@ -137,6 +144,17 @@ mod tests {
         assert_eq!(verdict, Some(Verdict::Disagree { groups, majority }));
         let late = votes.report(Tick(3), PlayerId(1), 8, two.into_iter());
         assert_eq!(late, None, "a judged tick takes no more reports");
+    }
+
+    #[test]
+    fn a_forgotten_players_pending_reports_no_longer_count() {
+        let mut votes = HashVotes::default();
+        let two = [PlayerId(0), PlayerId(2)];
+        votes.report(Tick(5), PlayerId(1), 3, two.into_iter());
+        votes.forget(PlayerId(1));
+        votes.report(Tick(5), PlayerId(0), 9, two.into_iter());
+        let verdict = votes.report(Tick(5), PlayerId(2), 9, two.into_iter());
+        assert_eq!(verdict, Some(Verdict::Agree(9)));
     }
 
     #[test]

@@ -1,12 +1,14 @@
-//! The match's input delay: fixed, or chosen from the players' measured round trips.
+//! A player's input delay: fixed, or chosen from its measured round trip.
 //!
 //! A peer sends its input for tick `t + 1 + d` as soon as it has applied frame `t`, so the
 //! input arrives one round trip after that frame went out, and must arrive before the relay
-//! closes its tick `1 + d` ticks after that frame: `d` ticks must cover the slowest player's
-//! round trip (its mean plus four deviations). Raising the delay is urgent (inputs are late
+//! closes its tick `1 + d` ticks after that frame: `d` ticks must cover the player's round
+//! trip (its mean plus four deviations). Each player has its own: the relay's clock closes
+//! the ticks, so a slow link (or one that delays its pongs on purpose) delays only the
+//! inputs that cross it. Raising the delay is urgent (inputs are late
 //! until it happens), lowering it is not, so it is lowered only once a lower delay has been
-//! enough for a while. Every change is announced for a tick ahead, so every peer makes it at
-//! the same tick.
+//! enough for a while. Every change is announced ahead of the tick it applies from, so the
+//! peer switches at that tick.
 
 use crate::rtt::Estimate;
 use springlock_net::Tick;

@@ -3,7 +3,7 @@
 
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
-use springlock_net::{MAX_NAME_LEN, Token};
+use springlock_net::{MAX_NAME_LEN, MAX_SETTINGS_LEN, Token};
 use springlock_server::{LogFormat, Overrides, Settings};
 use std::path::PathBuf;
 use std::time::Duration;
@@ -38,6 +38,10 @@ enum Command {
         /// A spectator's token: it watches, sends no inputs and is never counted.
         #[arg(long)]
         spectator: bool,
+        /// Bind the token to the match settings in this file: the relay then admits it only
+        /// to a match with exactly these settings.
+        #[arg(long)]
+        settings_file: Option<std::path::PathBuf>,
     },
     /// Ask a server's admin endpoint whether it is healthy (for container health checks):
     /// exits 0 if `/healthz` answers 200 within two seconds.
@@ -81,7 +85,17 @@ fn main() -> anyhow::Result<()> {
             player,
             ttl,
             spectator,
-        }) => return print_token(&secret, &match_id, &player, ttl, spectator),
+            settings_file,
+        }) => {
+            let settings = match settings_file {
+                Some(path) => Some(
+                    std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?,
+                ),
+                None => None,
+            };
+            let settings = settings.as_deref();
+            return print_token(&secret, &match_id, &player, ttl, spectator, settings);
+        }
         Some(Command::Health { admin }) => return health(&admin),
         Some(Command::Config { print, serve }) => {
             let settings = serve.settings()?;
@@ -189,22 +203,32 @@ fn health(admin: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Prints a join token, bound to `settings` if given.
 fn print_token(
     secret: &str,
     match_id: &str,
     player: &str,
     ttl: Duration,
     spectator: bool,
+    settings: Option<&[u8]>,
 ) -> anyhow::Result<()> {
     anyhow::ensure!(
         !match_id.is_empty() && match_id.len() <= MAX_NAME_LEN && player.len() <= MAX_NAME_LEN,
         "--match must be 1 to {MAX_NAME_LEN} bytes, --player at most {MAX_NAME_LEN}"
     );
-    let token = if spectator {
-        Token::spectator_for(secret.as_bytes(), match_id, player, ttl)
+    anyhow::ensure!(
+        settings.is_none_or(|s| s.len() <= MAX_SETTINGS_LEN),
+        "the settings must be at most {MAX_SETTINGS_LEN} bytes"
+    );
+    let secret = secret.as_bytes();
+    let mut token = if spectator {
+        Token::spectator_for(secret, match_id, player, ttl)
     } else {
-        Token::mint_for(secret.as_bytes(), match_id, player, ttl)
+        Token::mint_for(secret, match_id, player, ttl)
     };
+    if let Some(settings) = settings {
+        token = token.with_settings(secret, settings);
+    }
     println!("{}", token.to_text());
     Ok(())
 }

@@ -72,7 +72,7 @@ impl Default for MatchConfig {
 }
 
 /// Who a message is for.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub enum To {
     /// One player.
     One(PlayerId),
@@ -80,15 +80,18 @@ pub enum To {
     All,
     /// Every connected player but one.
     AllBut(PlayerId),
+    /// These players (sorted): a message for several, encoded once for them all.
+    Some(Vec<PlayerId>),
 }
 
 impl To {
     /// Whether `player` (if connected) is among the recipients.
-    pub fn includes(self, player: PlayerId) -> bool {
+    pub fn includes(&self, player: PlayerId) -> bool {
         match self {
-            To::One(p) => p == player,
+            To::One(p) => *p == player,
             To::All => true,
-            To::AllBut(p) => p != player,
+            To::AllBut(p) => *p != player,
+            To::Some(players) => players.binary_search(&player).is_ok(),
         }
     }
 }
@@ -133,6 +136,9 @@ struct Player {
     desynced: bool,
     /// Its round trip, measured by pings.
     rtt: Rtt,
+    /// Its own input delay: its round trip's, so that a slow (or lying) link delays only
+    /// the inputs that cross it.
+    delay: InputDelay,
     role: Role,
 }
 
@@ -178,7 +184,6 @@ pub struct Match {
     dump_requested: BTreeSet<PlayerId>,
     /// Players who asked for the dumps: each new one is sent to them as it completes.
     dump_watchers: BTreeSet<PlayerId>,
-    delay: InputDelay,
     /// The driver's clock, as last set.
     now: Duration,
     /// The nonce of the next round of pings.
@@ -197,7 +202,6 @@ impl Match {
     /// A match with the settings of its first join.
     pub fn new(config: MatchConfig, settings: Vec<u8>) -> Self {
         let checkpoints = Checkpoints::new(config.checkpoint_every, config.max_snapshot_bytes);
-        let delay = InputDelay::new(config.input_delay, config.tick_rate);
         Self {
             config,
             settings,
@@ -213,7 +217,6 @@ impl Match {
             dump_uploads: BTreeMap::new(),
             dump_requested: BTreeSet::new(),
             dump_watchers: BTreeSet::new(),
-            delay,
             now: Duration::ZERO,
             next_ping: 0,
             spectators: SpectatorChecks::default(),
@@ -268,9 +271,12 @@ impl Match {
             .get(&player)
             .is_some_and(|p| p.presence == Presence::Connected)
     }
-    /// The input delay in effect for the frame of `tick` (as far as announced).
-    pub fn input_delay(&self, tick: Tick) -> u16 {
-        self.delay.at(tick)
+    /// The input delay in effect for `player`'s input for the frame of `tick` (as far as
+    /// announced): each player's follows its own round trip. The policy's start for a
+    /// player not in the match.
+    pub fn input_delay(&self, player: PlayerId, tick: Tick) -> u16 {
+        let delay = self.players.get(&player).map(|p| p.delay.at(tick));
+        delay.unwrap_or(self.config.input_delay.start())
     }
     /// The first tick whose hashes disagreed, if any.
     pub fn desync(&self) -> Option<Tick> {
@@ -341,7 +347,8 @@ impl Match {
                     .map(PlayerId)
                     .find(|id| !self.players.contains_key(id))
                     .ok_or(Refusal::MatchFull)?;
-                self.players.insert(id, Player::new(&name, Role::Player));
+                let player = Player::new(&name, Role::Player, &self.config);
+                self.players.insert(id, player);
                 out.push(Out::Send(To::AllBut(id), ServerMsg::PlayerJoined(id, name)));
                 id
             }
@@ -375,25 +382,28 @@ impl Match {
             .map(|i| PlayerId(i as u8))
             .find(|id| !self.players.contains_key(id))
             .ok_or(Refusal::SpectatorsFull)?;
-        self.players.insert(id, Player::new(&name, Role::Spectator));
+        let spectator = Player::new(&name, Role::Spectator, &self.config);
+        self.players.insert(id, spectator);
         Ok((id, self.welcome(id, Role::Spectator)))
     }
 
     /// The welcome of a joiner and what brings it up to date.
     fn welcome(&mut self, player: PlayerId, role: Role) -> Vec<Out> {
         let players = self.players.iter().filter(|(_, p)| p.plays());
+        let delay = self.players.get(&player).map(|p| &p.delay);
         let welcome = Welcome {
             player,
             role,
             tick_rate: self.config.tick_rate,
-            input_delay: self.delay.at(self.next_tick),
+            input_delay: self.input_delay(player, self.next_tick),
             settings: self.settings.clone(),
             roster: players.map(|(&id, p)| (id, p.name.clone())).collect(),
             next_tick: self.next_tick,
             checkpoint: self.checkpoint(),
         };
+        let pending = delay.and_then(|d| d.pending(self.next_tick));
         let mut out = vec![send(player, ServerMsg::Welcome(welcome))];
-        if let Some((from, delay)) = self.delay.pending(self.next_tick) {
+        if let Some((from, delay)) = pending {
             out.push(send(player, ServerMsg::InputDelay { from, delay }));
         }
         out.extend(self.catch_up(player));
@@ -598,7 +608,7 @@ impl Match {
     }
 
     /// Twice a second: pings every connected player (telling it its round trip so far), and
-    /// lets the input delay follow the round trips.
+    /// lets each player's input delay follow its own round trip, announced to it alone.
     fn ping_and_pace(&mut self, tick: Tick) -> Vec<Out> {
         let every = u64::from(self.config.tick_rate / 2).max(1);
         if !tick.0.is_multiple_of(every) {
@@ -607,32 +617,28 @@ impl Match {
         let mut out = Vec::new();
         let nonce = self.next_ping;
         self.next_ping += 1;
-        let now = self.now;
+        let (now, next, silence) = (self.now, self.next_tick, self.config.hash_silence);
         for (&id, p) in &mut self.players {
             if p.presence != Presence::Connected {
                 continue;
             }
-            let rtt_us = p
-                .rtt
-                .estimate()
-                .map(|e| e.mean.as_micros().min(u32::MAX.into()) as u32);
+            let estimate = p.rtt.estimate();
+            let rtt_us = estimate.map(|e| e.mean.as_micros().min(u32::MAX.into()) as u32);
             out.push(send(id, ServerMsg::Ping { nonce, rtt_us }));
             p.rtt.sent(nonce, now);
-        }
-        let silence = self.config.hash_silence;
-        let next = self.next_tick;
-        for (&id, p) in &mut self.players {
+            if !p.plays() {
+                continue;
+            }
+            if let Some((from, delay)) = p.delay.evaluate(next, estimate.into_iter()) {
+                out.push(send(id, ServerMsg::InputDelay { from, delay }));
+                if self.recording {
+                    out.push(Out::Record(Record::InputDelay(id, from, delay)));
+                }
+            }
             if p.counted() && next.since(p.heard) > silence {
                 p.silent = true;
                 out.push(Out::Silent(id));
             }
-        }
-        let players = self.players.values();
-        let connected = players.filter(|p| p.plays() && p.presence == Presence::Connected);
-        let estimates = connected.filter_map(|p| p.rtt.estimate());
-        if let Some((from, delay)) = self.delay.evaluate(self.next_tick, estimates) {
-            out.push(Out::Send(To::All, ServerMsg::InputDelay { from, delay }));
-            out.extend(self.record(|| Record::InputDelay(from, delay)));
         }
         out
     }
@@ -793,10 +799,12 @@ impl Match {
         if let Some(hash) = majority {
             let wrong = self.spectators.decided(tick, hash);
             out.extend(wrong.into_iter().map(|s| self.spectator_desync(s, tick)));
-            // The minority's hashes no longer count: the majority goes on without them.
+            // The minority's hashes no longer count (those already in for later ticks
+            // neither): the majority goes on without them.
             for &id in groups.iter().skip(1).flatten() {
                 if let Some(p) = self.players.get_mut(&id) {
                     p.desynced = true;
+                    self.hashes.forget(id);
                 }
             }
         }
@@ -835,10 +843,12 @@ impl Match {
             Ok(_) => return Vec::new(),
             Err(error) => return vec![reject(player, Rejection::BadPart { tick, error })],
         };
-        let watchers = self.dump_watchers.iter().map(|&w| To::One(w));
-        let out = watchers
-            .flat_map(|to| dump_parts(to, player, tick, &bytes))
-            .collect();
+        // One message for every watcher: encoded once, the same bytes in every outbox.
+        let watchers: Vec<PlayerId> = self.dump_watchers.iter().copied().collect();
+        let out = match watchers.is_empty() {
+            true => Vec::new(),
+            false => dump_parts(To::Some(watchers), player, tick, &bytes),
+        };
         self.dumps.insert(player, bytes);
         out
     }
@@ -945,7 +955,7 @@ impl Match {
 }
 
 impl Player {
-    fn new(name: &str, role: Role) -> Self {
+    fn new(name: &str, role: Role, config: &MatchConfig) -> Self {
         Self {
             name: name.to_owned(),
             presence: Presence::Connected,
@@ -955,6 +965,7 @@ impl Player {
             silent: false,
             desynced: false,
             rtt: Rtt::default(),
+            delay: InputDelay::new(config.input_delay, config.tick_rate),
             role,
         }
     }
@@ -979,7 +990,9 @@ fn dump_parts(to: To, from: PlayerId, tick: Tick, bytes: &[u8]) -> Vec<Out> {
         tick,
         part,
     };
-    parts.map(|part| Out::Send(to, dump(part))).collect()
+    parts
+        .map(|part| Out::Send(to.clone(), dump(part)))
+        .collect()
 }
 
 /// A message for one player.

@@ -8,10 +8,10 @@
 use crate::connection::ConnectionId;
 use crate::replay::{Header, Record};
 use crate::replay_thread::ReplayFile;
-use crate::{Match, Out, ServerConfig, Stats, To};
+use crate::{Match, Out, ServerConfig, Stats};
 use bytes::{Bytes, BytesMut};
 use springlock_net::{
-    ClientMsg, PROTOCOL_VERSION, PlayerId, Refusal, Role, ServerCodec, ServerMsg,
+    ClientMsg, PROTOCOL_VERSION, PlayerId, Refusal, Role, ServerCodec, ServerMsg, settings_digest,
 };
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
@@ -35,6 +35,8 @@ pub(crate) enum ToMatch {
         rejoin: Option<PlayerId>,
         /// Playing or watching, as its token says.
         role: Role,
+        /// The digest of the settings its token binds, if it binds any.
+        settings: Option<[u8; 32]>,
         /// The connection asking.
         conn: ConnectionId,
         /// Where the match answers: the slot and the outbox, or why not.
@@ -78,6 +80,8 @@ pub(crate) struct MatchTask {
     encoded: BytesMut,
     /// Names the match in every line it logs (not the connection whose join created it).
     span: Span,
+    /// The digest of the match's settings, for tokens that bind them.
+    settings_digest: [u8; 32],
 }
 
 impl MatchTask {
@@ -101,6 +105,7 @@ impl MatchTask {
         });
         state.set_recording(replay.is_some());
         Self {
+            settings_digest: settings_digest(state.settings()),
             span,
             state,
             outboxes: BTreeMap::new(),
@@ -188,9 +193,10 @@ impl MatchTask {
                 name,
                 rejoin,
                 role,
+                settings,
                 conn,
                 reply,
-            } => match self.admit(name, rejoin, role) {
+            } => match self.admit(name, rejoin, role, settings) {
                 Ok((player, out)) => {
                     // The welcome and the catch-up that follow are one piece (`carry_out`).
                     let (tx, rx) = mpsc::channel(self.config.outbox.max(1));
@@ -219,13 +225,18 @@ impl MatchTask {
         self.carry_out(out).await;
     }
 
-    /// Seats a joiner as its role says.
+    /// Seats a joiner as its role says, if the settings its token binds (if any) are the
+    /// match's.
     fn admit(
         &mut self,
         name: String,
         rejoin: Option<PlayerId>,
         role: Role,
+        settings: Option<[u8; 32]>,
     ) -> Result<(PlayerId, Vec<Out>), Refusal> {
+        if settings.is_some_and(|digest| digest != self.settings_digest) {
+            return Err(Refusal::SettingsMismatch);
+        }
         match role {
             Role::Player => self.state.join(name, rejoin),
             Role::Spectator => self.state.watch(name),
@@ -261,13 +272,12 @@ impl MatchTask {
             match o {
                 Out::Send(to, msg) => {
                     self.encode(msg);
-                    // A run of messages for one player (a joiner's catch-up: its welcome, a
-                    // checkpoint's parts, hundreds of frames) is one piece in its outbox.
-                    if let To::One(p) = to {
-                        while matches!(queue.front(), Some(Out::Send(To::One(q), _)) if *q == p) {
-                            if let Some(Out::Send(_, msg)) = queue.pop_front() {
-                                self.encode(msg);
-                            }
+                    // A run of messages for the same recipients (a joiner's catch-up: its
+                    // welcome, a checkpoint's parts, hundreds of frames; a dump's parts for
+                    // its watchers) is one piece in each of their outboxes.
+                    while matches!(queue.front(), Some(Out::Send(next, _)) if *next == to) {
+                        if let Some(Out::Send(_, msg)) = queue.pop_front() {
+                            self.encode(msg);
                         }
                     }
                     if self.encoded.is_empty() {

@@ -125,12 +125,14 @@ impl Registry {
         running.filter(|e| matches!(e, Entry::Running(..))).count()
     }
 
-    /// The match's queue, starting the match if it does not exist; refused if it has ended
-    /// (or is ending) or if it would be new while the server drains.
+    /// The match's queue, starting the match if it does not exist and `create` says so;
+    /// refused if it has ended (or is ending), if it does not exist and may not be created,
+    /// or if it would be new while the server drains.
     pub(crate) fn find_or_create(
         &self,
         id: &str,
         settings: &[u8],
+        create: bool,
     ) -> Result<mpsc::Sender<ToMatch>, Refusal> {
         let mut matches = self.matches.lock().unwrap_or_else(|e| e.into_inner());
         matches.forget_older(self.config.ended_kept);
@@ -138,6 +140,7 @@ impl Registry {
             // A closed queue: the task is ending.
             Some(Entry::Running(_, tx)) if !tx.is_closed() => return Ok(tx.clone()),
             Some(_) => return Err(Refusal::MatchOver),
+            None if !create => return Err(Refusal::NoSuchMatch),
             None if self.draining() => return Err(Refusal::Draining),
             None => {}
         }

@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 /// The file's first bytes.
 pub const REPLAY_MAGIC: &[u8; 16] = b"SPRINGLOCK-RPLY\n";
 /// The layout version this build writes and reads.
-pub const REPLAY_FORMAT: u32 = 2;
+pub const REPLAY_FORMAT: u32 = 3;
 /// The largest record accepted when reading.
 const MAX_RECORD: usize = 16 << 20;
 
@@ -34,8 +34,8 @@ pub enum Record {
     /// Hashes of this tick disagreed; these players differed from the majority (every
     /// reporter, when there was none).
     Desync(Tick, Vec<PlayerId>),
-    /// From this tick's frame on, the input delay is this many ticks.
-    InputDelay(Tick, u16),
+    /// From this tick's frame on, this player's input delay is this many ticks.
+    InputDelay(PlayerId, Tick, u16),
 }
 
 /// A file name for a match's replay that any match id maps to safely: the id's safe

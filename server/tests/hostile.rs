@@ -431,3 +431,77 @@ async fn a_slow_reader_gets_a_thousand_queued_frames_in_order_without_loss() {
     }
     server.shutdown().await;
 }
+
+/// A hello with `token` (and the given settings) for `match_id`.
+fn hello_holding(match_id: &str, token: springlock_net::Token, settings: &[u8]) -> ClientMsg {
+    ClientMsg::Hello {
+        protocol: springlock_net::PROTOCOL_VERSION,
+        match_id: match_id.into(),
+        token,
+        settings: settings.to_vec(),
+        rejoin: None,
+    }
+}
+
+/// The first message a hello is answered with.
+async fn answer(server: &TestServer, hello: ClientMsg) -> Option<ServerMsg> {
+    let mut wire = connect(server.addr).await;
+    wire.send(hello).await.unwrap();
+    next(&mut wire).await
+}
+
+/// Found by review: whoever joined first chose the match's settings, a spectator's token
+/// included; a token may now bind them, and a spectator starts no match.
+#[tokio::test]
+async fn tokens_bind_the_settings_and_a_spectator_starts_no_match() {
+    let server = start(config()).await;
+    let mut bystander = Bystander::new(server.addr).await;
+    let hour = Duration::from_secs(3600);
+    let spectator = springlock_net::Token::spectator_for(SECRET, "bound", "watcher", hour);
+    let refused = answer(&server, hello_holding("bound", spectator.clone(), b"")).await;
+    assert_eq!(refused, Some(ServerMsg::Refused(Refusal::NoSuchMatch)));
+    let chosen = b"the backend's settings";
+    let bound = |name: &str| token("bound", name).with_settings(SECRET, chosen);
+    let other = answer(&server, hello_holding("bound", bound("a"), b"mine instead")).await;
+    assert_eq!(other, Some(ServerMsg::Refused(Refusal::SettingsMismatch)));
+    // An unbound token starts the match with settings of its choosing ...
+    let (_first, welcome) = {
+        let mut wire = connect(server.addr).await;
+        wire.send(hello_holding("bound", token("bound", "b"), b"forged"))
+            .await
+            .unwrap();
+        match next(&mut wire).await {
+            Some(ServerMsg::Welcome(w)) => (wire, w),
+            other => panic!("{other:?}"),
+        }
+    };
+    assert_eq!(welcome.settings, b"forged");
+    // ... which no token bound to the backend's settings then joins.
+    let late = answer(&server, hello_holding("bound", bound("c"), chosen)).await;
+    assert_eq!(late, Some(ServerMsg::Refused(Refusal::SettingsMismatch)));
+    // A bound token with the backend's settings starts its own match; a spectator may
+    // then watch it.
+    let (_a, welcome) = {
+        let mut wire = connect(server.addr).await;
+        wire.send(hello_holding(
+            "bound-2",
+            token("bound-2", "a").with_settings(SECRET, chosen),
+            chosen,
+        ))
+        .await
+        .unwrap();
+        match next(&mut wire).await {
+            Some(ServerMsg::Welcome(w)) => (wire, w),
+            other => panic!("{other:?}"),
+        }
+    };
+    assert_eq!(welcome.settings, chosen);
+    let watcher = springlock_net::Token::spectator_for(SECRET, "bound-2", "watcher", hour);
+    let watching = answer(&server, hello_holding("bound-2", watcher, b"")).await;
+    assert!(
+        matches!(watching, Some(ServerMsg::Welcome(_))),
+        "{watching:?}"
+    );
+    bystander.still_ticking().await;
+    server.shutdown().await;
+}

@@ -482,16 +482,22 @@ fn pings_measure_round_trips_and_tell_each_player_its_own() {
 }
 
 #[test]
-fn the_auto_delay_rises_with_the_slowest_round_trip_announced_ahead_and_recorded() {
+fn each_players_auto_delay_follows_its_own_round_trip_announced_ahead_and_recorded() {
     let (mut state, p) = match_of(2);
     let ms = std::time::Duration::from_millis;
-    assert_eq!(state.input_delay(Tick(0)), 3);
+    assert_eq!(state.input_delay(p[1], Tick(0)), 3);
     let mut now = ms(0);
     let mut announced = Vec::new();
     for round in 0..6u64 {
         state.set_now(now);
         let out = ticks(&mut state, 15);
-        let said: Vec<(Tick, u16)> = sent(&out, To::All)
+        assert!(
+            !sent(&out, To::All)
+                .iter()
+                .any(|m| matches!(m, ServerMsg::InputDelay { .. })),
+            "a player's delay is its own"
+        );
+        let said: Vec<(Tick, u16)> = sent(&out, To::One(p[1]))
             .into_iter()
             .filter_map(|m| match m {
                 ServerMsg::InputDelay { from, delay } => Some((from, delay)),
@@ -501,7 +507,9 @@ fn the_auto_delay_rises_with_the_slowest_round_trip_announced_ahead_and_recorded
         let recorded: Vec<(Tick, u16)> = out
             .iter()
             .filter_map(|o| match o {
-                Out::Record(Record::InputDelay(from, delay)) => Some((*from, *delay)),
+                Out::Record(Record::InputDelay(who, from, delay)) if *who == p[1] => {
+                    Some((*from, *delay))
+                }
                 _ => None,
             })
             .collect();
@@ -518,7 +526,9 @@ fn the_auto_delay_rises_with_the_slowest_round_trip_announced_ahead_and_recorded
     let (from, delay) = *announced.last().expect("a change was announced");
     assert!((9..=30).contains(&delay), "{announced:?}");
     assert!(from > Tick(15), "announced for a later tick: {announced:?}");
-    assert_eq!(state.input_delay(from), delay);
+    assert_eq!(state.input_delay(p[1], from), delay);
+    let fast = state.input_delay(p[0], from);
+    assert!(fast <= 3, "the fast player is not held back: {fast}");
     assert!(
         announced.windows(2).all(|w| w[0].0 < w[1].0),
         "{announced:?}"
@@ -958,4 +968,34 @@ fn a_spectator_locks_no_player_out_and_keeps_no_unstarted_match_alive() {
         sent(&out, To::All),
         [ServerMsg::MatchEnded(EndReason::EveryoneLeft)]
     );
+}
+
+#[test]
+fn a_dump_goes_to_all_its_watchers_as_one_message_per_part() {
+    let (mut state, p, _) = desync_at_tick_2(4);
+    let fetch = ClientMsg::FetchDumps { tick: Tick(2) };
+    for &watcher in &p[1..] {
+        assert!(
+            state.handle(watcher, fetch.clone()).is_empty(),
+            "no dump yet"
+        );
+    }
+    let big = vec![5u8; 3 * springlock_net::MAX_PART];
+    let mut out = Vec::new();
+    for part in springlock_net::split(&big) {
+        out.extend(state.handle(
+            p[0],
+            ClientMsg::Dump {
+                tick: Tick(2),
+                part,
+            },
+        ));
+    }
+    let watchers = To::Some(p[1..].to_vec());
+    assert_eq!(out.len(), 3, "{out:?}");
+    assert!(
+        out.iter()
+            .all(|o| matches!(o, Out::Send(to, ServerMsg::Dump { .. }) if *to == watchers))
+    );
+    assert!(watchers.includes(p[2]) && !watchers.includes(p[0]));
 }
