@@ -20,6 +20,9 @@ use tokio::sync::{mpsc, oneshot};
 use tokio_util::sync::CancellationToken;
 use tracing::{Span, info, warn};
 
+/// The longest a frame waits for its record to be in the replay file.
+const REPLAY_WAIT: Duration = Duration::from_millis(500);
+
 /// A player admitted: its slot, and the queue of what is sent to it, encoded.
 pub(crate) type Admission = (PlayerId, mpsc::Receiver<Bytes>);
 
@@ -312,6 +315,7 @@ impl MatchTask {
                 Out::Close(p) => self.close(p),
                 Out::Silent(p) => {
                     warn!(parent: &self.span, player = p.0, "no hash reports: no longer waited for");
+                    self.stats.silent_players.inc();
                 }
             }
         }
@@ -336,18 +340,82 @@ impl MatchTask {
     }
 
     /// Hands records to the replay thread: waits for them to be in the file if a frame is
-    /// among them (it is about to be sent), else goes on at once.
-    async fn write_replay(&self, records: Vec<Record>) {
+    /// among them (it is about to be sent), else goes on at once. A replay that takes longer
+    /// than [`REPLAY_WAIT`] (a slow disk, a thread behind) stops, logged: the match goes on
+    /// without it rather than holding its frames, and the records it queues stay bounded.
+    async fn write_replay(&mut self, records: Vec<Record>) {
         let Some(replay) = &self.replay else {
             return;
         };
         if records.is_empty() {
             return;
         }
-        if records.iter().any(|r| matches!(r, Record::Frame(..))) {
-            replay.write(records).await;
-        } else {
+        if !records.iter().any(|r| matches!(r, Record::Frame(..))) {
             replay.append(records);
+            return;
         }
+        if tokio::time::timeout(REPLAY_WAIT, replay.write(records))
+            .await
+            .is_err()
+        {
+            warn!(parent: &self.span, "the replay fell behind: this match's recording stops");
+            self.stats.replays_stopped.inc();
+            self.replay = None;
+            self.state.set_recording(false);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::connection::ConnectionId;
+    use springlock_net::ClientCodec;
+
+    /// Found by review: every frame waited for its record to be written, for as long as
+    /// that took; a disk that hangs held the match (and, behind the one replay thread,
+    /// every match) for ever.
+    #[tokio::test]
+    async fn a_replay_that_falls_behind_stops_and_the_match_plays_on() {
+        let mut config = ServerConfig::new(b"a secret of at least thirty-two bytes".to_vec());
+        config.matches.start_players = 1;
+        let stats = Arc::new(Stats::default());
+        let (file, _queue) = ReplayFile::stalled();
+        let task = MatchTask::new(
+            "m".into(),
+            Vec::new(),
+            Arc::new(config),
+            stats.clone(),
+            |_| Some(file),
+        );
+        let (tx, rx) = mpsc::channel(16);
+        let run = tokio::spawn(task.run(rx, CancellationToken::new()));
+        let (reply, answer) = oneshot::channel();
+        let join = ToMatch::Join {
+            name: "a".into(),
+            rejoin: None,
+            role: Role::Player,
+            settings: None,
+            conn: ConnectionId(1),
+            reply,
+        };
+        tx.send(join).await.unwrap();
+        let (_, mut outbox) = answer.await.unwrap().unwrap();
+        let mut codec = ClientCodec::default();
+        let mut frames = 0;
+        let deadline = tokio::time::Instant::now() + Duration::from_secs(5);
+        while frames < 30 {
+            let bytes = tokio::time::timeout_at(deadline, outbox.recv())
+                .await
+                .expect("frames within 5 s")
+                .expect("the match runs");
+            let mut bytes = BytesMut::from(&bytes[..]);
+            while let Some(msg) = codec.decode(&mut bytes).unwrap() {
+                frames += usize::from(matches!(msg, ServerMsg::Frame { .. }));
+            }
+        }
+        assert_eq!(stats.replays_stopped.get(), 1);
+        drop(tx);
+        run.await.unwrap();
     }
 }

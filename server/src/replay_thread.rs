@@ -96,6 +96,16 @@ impl ReplayFile {
     }
 }
 
+#[cfg(test)]
+impl ReplayFile {
+    /// A replay whose thread never writes (a disk that hangs); the queue returned with it
+    /// keeps it open.
+    pub(crate) fn stalled() -> (Self, impl Sized) {
+        let (jobs, queue) = mpsc::channel();
+        (Self { jobs, file: 0 }, queue)
+    }
+}
+
 impl Drop for ReplayFile {
     fn drop(&mut self) {
         let _ = self.jobs.send(Job::Close { file: self.file });

@@ -37,6 +37,10 @@ pub struct Stats {
     pub bytes_out: Counter,
     /// Desyncs detected.
     pub desyncs: Counter,
+    /// Matches whose replay stopped because it fell behind (a slow disk).
+    pub replays_stopped: Counter,
+    /// Players no longer waited for because they reported no hashes for too long.
+    pub silent_players: Counter,
     /// Connections refused or closed for a reason, by reason.
     pub refusals: Family<Reason, Counter>,
     /// All of them, for the log line.
@@ -70,6 +74,8 @@ impl Default for Stats {
             bytes_in: Counter::default(),
             bytes_out: Counter::default(),
             desyncs: Counter::default(),
+            replays_stopped: Counter::default(),
+            silent_players: Counter::default(),
             refusals: Family::default(),
             refused: Counter::default(),
             datagram_drops: Family::default(),
@@ -101,6 +107,18 @@ impl Stats {
         let bytes_out = self.bytes_out.clone();
         r.register_with_unit("sent", "Bytes written to clients", Unit::Bytes, bytes_out);
         r.register("desyncs", "Desyncs detected", self.desyncs.clone());
+        let stopped = self.replays_stopped.clone();
+        r.register(
+            "replays_stopped",
+            "Replays stopped for falling behind",
+            stopped,
+        );
+        let silent = self.silent_players.clone();
+        r.register(
+            "silent_players",
+            "Players not waited for: no hash reports",
+            silent,
+        );
         let refusals = self.refusals.clone();
         r.register(
             "refusals",
