@@ -35,6 +35,9 @@ pub struct ServerConfig {
     pub replay_dir: Option<PathBuf>,
     /// Connections held at once; more are refused.
     pub max_connections: usize,
+    /// Connections one address may have in their handshake (TLS, QUIC, the hello) at once;
+    /// more are refused (0: no limit). Behind a proxy, every client has the proxy's address.
+    pub handshakes_per_address: usize,
     /// Time a connection has to complete its hello.
     pub handshake_timeout: Duration,
     /// Time a write to a client may take before the client is dropped as not reading.
@@ -93,6 +96,7 @@ impl ServerConfig {
             matches: MatchConfig::default(),
             replay_dir: None,
             max_connections: 10_000,
+            handshakes_per_address: 64,
             handshake_timeout: Duration::from_secs(5),
             write_timeout: Duration::from_secs(5),
             max_message: springlock_net::DEFAULT_MAX_MESSAGE,

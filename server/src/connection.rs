@@ -46,7 +46,7 @@ pub(crate) async fn serve<S: Socket>(
     stream: S,
     conn: ConnectionId,
     registry: Arc<Registry>,
-    slot: Slot,
+    mut slot: Slot,
 ) {
     let config = &registry.config;
     let mut wire = Framed::new(stream, ServerCodec::new(config.max_message));
@@ -54,6 +54,7 @@ pub(crate) async fn serve<S: Socket>(
         hello = tokio::time::timeout(config.handshake_timeout, wire.next()) => hello,
         _ = registry.shutdown.cancelled() => return,
     };
+    slot.handshake_over();
     let joined = match hello {
         Ok(Some(Ok(hello))) => admit(hello, conn, &registry).await,
         // The connection is gone (reset): nobody to tell.

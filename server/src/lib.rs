@@ -14,6 +14,7 @@ mod checkpoints;
 mod config;
 mod connection;
 mod frames;
+mod handshakes;
 mod hashes;
 pub mod http;
 mod input_delay;

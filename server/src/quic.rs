@@ -12,6 +12,7 @@
 //! across threads: a relay with many QUIC players wants that thread to itself.
 
 use crate::Tls;
+use crate::handshakes::Handshakes;
 use crate::quic_stream::{CLOSE_LINGER, QuicStream};
 use crate::registry::Registry;
 use std::net::SocketAddr;
@@ -32,6 +33,10 @@ pub struct Quic {
     pub datagrams: Option<u8>,
 }
 
+/// Unvalidated QUIC handshakes are retried once more than a `1 / RETRY_WHEN` share of the
+/// handshake limit is under way.
+const RETRY_WHEN: usize = 4;
+
 /// What a connection buffers of datagrams each way: a few hundred small ones, so that a
 /// flood costs little; what does not fit is dropped, as the network might.
 const DATAGRAM_BUFFER: usize = 64 << 10;
@@ -43,11 +48,13 @@ const DATAGRAM_BUFFER: usize = 64 << 10;
 pub(crate) async fn serve(
     endpoint: quinn::Endpoint,
     registry: Arc<Registry>,
+    handshakes: Arc<Handshakes>,
     admitted: mpsc::Sender<(QuicStream, SocketAddr)>,
 ) {
     // Handshakes under way have a limit as large as the connection limit, as WebSocket
     // upgrades do: a crowd of half-open connections cannot hold unbounded memory.
-    let opening = Arc::new(Semaphore::new(registry.config.max_connections));
+    let most = registry.config.max_connections;
+    let opening = Arc::new(Semaphore::new(most));
     let datagrams = registry.config.quic.as_ref().and_then(|q| q.datagrams);
     loop {
         let incoming = tokio::select! {
@@ -55,6 +62,22 @@ pub(crate) async fn serve(
             () = registry.shutdown.cancelled() => break,
         };
         let Some(incoming) = incoming else { break };
+        // A UDP source address can be forged: it is counted against its address's limit
+        // only once validated, and while many handshakes are under way an unvalidated one
+        // is asked to prove it (a Retry, one round trip) before it costs any cryptography.
+        let crowded = opening.available_permits() < most - most / RETRY_WHEN;
+        if crowded && !incoming.remote_address_validated() && incoming.may_retry() {
+            registry.stats.quic_retries.inc();
+            let _ = incoming.retry();
+            continue;
+        }
+        let peer = incoming.remote_address();
+        let validated = incoming.remote_address_validated().then_some(peer);
+        let Some(handshake) = handshakes.begin(validated) else {
+            registry.stats.refuse("handshakes_per_address");
+            incoming.refuse();
+            continue;
+        };
         let Ok(permit) = opening.clone().try_acquire_owned() else {
             registry
                 .stats
@@ -64,7 +87,6 @@ pub(crate) async fn serve(
         };
         let (registry, admitted) = (registry.clone(), admitted.clone());
         registry.tracker.clone().spawn(async move {
-            let peer = incoming.remote_address();
             let opened = async {
                 let conn = incoming.await?;
                 let stream = conn.accept_bi().await?;
@@ -86,7 +108,7 @@ pub(crate) async fn serve(
                 },
                 () = registry.shutdown.cancelled() => return,
             };
-            drop(permit);
+            drop((permit, handshake));
             let _ = admitted.send((stream, peer)).await;
         });
     }

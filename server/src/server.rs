@@ -2,6 +2,7 @@
 //! first signal and shuts everything down cleanly.
 
 use crate::connection::{self, ConnectionId};
+use crate::handshakes::{Handshake, Handshakes};
 use crate::listener::{Listener, Socket};
 use crate::registry::Registry;
 use crate::{ServerConfig, Stats};
@@ -67,13 +68,17 @@ pub async fn run_signalled<L: Listener>(
     if let Some(ws) = registry.config.websocket.clone() {
         tracker.spawn(crate::websocket::serve(ws, registry.clone(), websockets));
     }
+    let handshakes = Handshakes::new(registry.config.handshakes_per_address);
     let (quic_streams, mut opened) = mpsc::channel(16);
     if let Some(endpoint) = quic {
-        tracker.spawn(crate::quic::serve(endpoint, registry.clone(), quic_streams));
+        let serve =
+            crate::quic::serve(endpoint, registry.clone(), handshakes.clone(), quic_streams);
+        tracker.spawn(serve);
     }
     let mut admit = Admit {
         registry: registry.clone(),
         permits: Arc::new(Semaphore::new(registry.config.max_connections)),
+        handshakes,
         next_conn: 0,
     };
     tokio::pin!(signals);
@@ -146,10 +151,12 @@ pub async fn run_signalled<L: Listener>(
     Ok(stats)
 }
 
-/// Hands each connection, TCP or WebSocket, to its own task under the connection limit.
+/// Hands each connection, TCP or WebSocket, to its own task under the connection limit and
+/// the limit on handshakes per address.
 struct Admit {
     registry: Arc<Registry>,
     permits: Arc<Semaphore>,
+    handshakes: Arc<Handshakes>,
     next_conn: u64,
 }
 
@@ -193,16 +200,20 @@ impl Admit {
         self.registry.tracker.spawn(serve.instrument(span));
     }
 
-    /// The next connection's number, its place under the limit and its span; `None` (and
-    /// counted as refused) over the limit.
+    /// The next connection's number, its place under the limits and its span; `None` (and
+    /// counted as refused) over either.
     fn slot(&mut self, peer: Option<SocketAddr>) -> Option<(ConnectionId, Slot, tracing::Span)> {
         let registry = &self.registry;
         self.next_conn += 1;
+        let Some(handshake) = self.handshakes.begin(peer) else {
+            registry.stats.refuse("handshakes_per_address");
+            return None;
+        };
         let Ok(permit) = self.permits.clone().try_acquire_owned() else {
             registry.stats.refusal(&Refusal::Unavailable);
             return None;
         };
-        let slot = Slot::new(permit, registry.stats.clone());
+        let slot = Slot::new(permit, handshake, registry.stats.clone());
         let conn = ConnectionId(self.next_conn);
         // Its lines name the connection, and once known its match and player.
         let span = tracing::info_span!(
@@ -251,19 +262,27 @@ async fn drained(registry: &Registry, until: Option<Instant>) {
     }
 }
 
-/// A connection's place under the connection limit, counted as open while it lives.
+/// A connection's place under the connection limit, counted as open while it lives, and
+/// under its address's limit on handshakes until its hello is read.
 pub(crate) struct Slot {
     _permit: OwnedSemaphorePermit,
+    handshake: Option<Handshake>,
     stats: Arc<Stats>,
 }
 
 impl Slot {
-    fn new(permit: OwnedSemaphorePermit, stats: Arc<Stats>) -> Self {
+    fn new(permit: OwnedSemaphorePermit, handshake: Handshake, stats: Arc<Stats>) -> Self {
         stats.connections.inc();
         Self {
             _permit: permit,
+            handshake: Some(handshake),
             stats,
         }
+    }
+
+    /// The hello is in: the connection no longer counts as a handshake of its address.
+    pub(crate) fn handshake_over(&mut self) {
+        self.handshake = None;
     }
 }
 

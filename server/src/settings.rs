@@ -137,6 +137,9 @@ pub struct Settings {
     pub replay_dir: Option<PathBuf>,
     /// Connections held at once.
     pub max_connections: u32,
+    /// Connections one address may have in their handshake at once (0: no limit; behind a
+    /// proxy every client has the proxy's address).
+    pub handshakes_per_address: u32,
     /// Time between statistics lines in the log (0s: never).
     #[serde(with = "humantime_serde")]
     pub stats_every: Duration,
@@ -209,6 +212,7 @@ impl Default for Settings {
             handshake_timeout: server.handshake_timeout,
             replay_dir: None,
             max_connections: u32::try_from(server.max_connections).unwrap_or(u32::MAX),
+            handshakes_per_address: server.handshakes_per_address as u32,
             stats_every: server.stats_every.unwrap_or_default(),
             threads: 0,
             ended_kept: server.ended_kept,
@@ -376,6 +380,7 @@ impl Settings {
         config.handshake_timeout = self.handshake_timeout;
         config.replay_dir = self.replay_dir.clone();
         config.max_connections = self.max_connections as usize;
+        config.handshakes_per_address = self.handshakes_per_address as usize;
         config.stats_every = (!self.stats_every.is_zero()).then_some(self.stats_every);
         config.threads = usize::from(self.threads);
         config.ended_kept = self.ended_kept;
@@ -621,6 +626,10 @@ pub struct Overrides {
     #[arg(long, env = "SPRINGLOCK_MAX_CONNECTIONS")]
     #[serde(skip_serializing_if = "Option::is_none")]
     max_connections: Option<u32>,
+    /// Connections one address may have in their handshake at once; 0: no limit.
+    #[arg(long, env = "SPRINGLOCK_HANDSHAKES_PER_ADDRESS")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    handshakes_per_address: Option<u32>,
     /// Time between statistics lines in the log; 0s: never.
     #[arg(long, env = "SPRINGLOCK_STATS_EVERY", value_parser = humantime::parse_duration)]
     #[serde(skip_serializing_if = "Option::is_none", with = "humantime_serde")]

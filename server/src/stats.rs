@@ -49,6 +49,9 @@ pub struct Stats {
     /// `other_player` (naming another slot than its connection's), `repeat` (bringing no
     /// input not already received: replayed, or overtaken by a later one), `overflow`.
     pub datagram_drops: Family<Reason, Counter>,
+    /// QUIC handshakes asked to validate their address first (a Retry), as many were under
+    /// way.
+    pub quic_retries: Counter,
     /// Frames sent by datagram to QUIC clients (each counted once, not its repeats).
     pub datagram_frames: Counter,
     /// Frames sent by datagram that went on the stream after all, unacknowledged in time.
@@ -80,6 +83,7 @@ impl Default for Stats {
             refused: Counter::default(),
             datagram_drops: Family::default(),
             datagram_frames: Counter::default(),
+            quic_retries: Counter::default(),
             frames_resent: Counter::default(),
             allocated: Gauge::default(),
             frame_lateness: buckets(),
@@ -124,6 +128,12 @@ impl Stats {
             "refusals",
             "Connections refused or closed, by reason",
             refusals,
+        );
+        let retries = self.quic_retries.clone();
+        r.register(
+            "quic_retries",
+            "QUIC handshakes asked to validate first",
+            retries,
         );
         let drops = self.datagram_drops.clone();
         r.register("datagram_drops", "QUIC datagrams dropped, by reason", drops);

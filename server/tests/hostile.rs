@@ -505,3 +505,30 @@ async fn tokens_bind_the_settings_and_a_spectator_starts_no_match() {
     bystander.still_ticking().await;
     server.shutdown().await;
 }
+
+/// Found by review: any number of connections from one address could sit in their
+/// handshake, up to the server's whole connection limit.
+#[tokio::test]
+async fn one_address_holds_only_so_many_connections_in_their_handshake() {
+    let mut cfg = config();
+    cfg.handshakes_per_address = 2;
+    let server = start(cfg).await;
+    let mut bystander = Bystander::new(server.addr).await;
+    let silent = [
+        tokio::net::TcpStream::connect(server.addr).await.unwrap(),
+        tokio::net::TcpStream::connect(server.addr).await.unwrap(),
+    ];
+    // Both are accepted before the third (the listener takes them in order).
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let mut third = connect(server.addr).await;
+    assert_eq!(
+        next(&mut third).await,
+        Some(ServerMsg::Refused(Refusal::Unavailable))
+    );
+    drop(silent);
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    join(server.addr, "after-the-silent", "a").await;
+    bystander.still_ticking().await;
+    let stats = server.shutdown().await;
+    assert_eq!(stats.refused_for("handshakes_per_address"), 1);
+}

@@ -368,3 +368,33 @@ fn hostile_datagrams_are_dropped_and_counted_while_the_match_goes_on() {
         "Eve acknowledged nothing, yet no frame went on the stream"
     );
 }
+
+/// Found by review: a crowd of QUIC handshakes from forged addresses cost the relay its
+/// cryptography for each. Once a share of the handshake limit is in use, an unvalidated
+/// client is asked to prove its address first (a Retry), and a real client still connects.
+#[test]
+fn crowded_quic_handshakes_are_retried_and_real_clients_still_connect() {
+    let mut cfg = config();
+    cfg.max_connections = 4;
+    let (runtime, server, quic, pin) = relay(cfg);
+    let bystanders = [
+        over_quic(quic, &pin, "bystanders", "ada", 200),
+        over_quic(quic, &pin, "bystanders", "bob", 200),
+    ];
+    let played = bystanders.map(|p| p.join().unwrap().expect("the match went on"));
+    agree(&played, 200);
+    runtime.block_on(async {
+        let client = hostile_client(&pin);
+        // Two connections that open no stream hold their handshakes (until the 2 s timeout).
+        let idle = [
+            client.connect(quic, "localhost").unwrap().await.unwrap(),
+            client.connect(quic, "localhost").unwrap().await.unwrap(),
+        ];
+        // A third is retried, proves its address, and connects.
+        let third = client.connect(quic, "localhost").unwrap().await;
+        assert!(third.is_ok(), "{third:?}");
+        drop(idle);
+    });
+    let stats = runtime.block_on(server.shutdown());
+    assert!(stats.quic_retries.get() >= 1, "no Retry was asked for");
+}
