@@ -11,10 +11,10 @@
 //! costs more than relaying a message. Its events name the span as their parent instead.
 
 use crate::listener::Socket;
-use crate::match_task::ToMatch;
 use crate::rate_limit::TokenBucket;
 use crate::registry::Registry;
-use crate::server::Slot;
+use crate::slot::Slot;
+use crate::to_match::{ConnectionId, ToMatch};
 use crate::{ServerConfig, Stats};
 use bytes::{Bytes, BytesMut};
 use futures_util::{SinkExt, StreamExt};
@@ -31,11 +31,6 @@ use tokio::sync::{mpsc, oneshot};
 use tokio::time::Instant;
 use tokio_util::codec::{Framed, FramedParts};
 use tracing::{Span, debug, info};
-
-/// A connection's number, unique within a server's run: tells a player's current connection
-/// from one it has replaced by rejoining.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
-pub(crate) struct ConnectionId(pub(crate) u64);
 
 type Wire<T> = Framed<T, ServerCodec>;
 

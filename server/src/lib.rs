@@ -31,9 +31,11 @@ mod rtt;
 mod server;
 mod settings;
 mod shards;
+mod slot;
 mod spectators;
 mod stats;
 mod tls;
+mod to_match;
 mod websocket;
 
 pub use config::{Redacted, ServerConfig};

@@ -5,63 +5,23 @@
 //! Its events name the match's span as their parent rather than the task entering the span:
 //! entering it on every poll costs more than relaying a message.
 
-use crate::connection::ConnectionId;
 use crate::replay::{Header, Record};
 use crate::replay_thread::ReplayFile;
+use crate::to_match::{ConnectionId, ToMatch};
 use crate::{Match, Out, ServerConfig, Stats};
 use bytes::{Bytes, BytesMut};
 use springlock_net::{
-    ClientMsg, PROTOCOL_VERSION, PlayerId, Refusal, Role, ServerCodec, ServerMsg, settings_digest,
+    PROTOCOL_VERSION, PlayerId, Refusal, Role, ServerCodec, ServerMsg, settings_digest,
 };
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
 use std::time::Duration;
-use tokio::sync::{mpsc, oneshot};
+use tokio::sync::mpsc;
 use tokio_util::sync::CancellationToken;
 use tracing::{Span, info, warn};
 
 /// The longest a frame waits for its record to be in the replay file.
 const REPLAY_WAIT: Duration = Duration::from_millis(500);
-
-/// A player admitted: its slot, and the queue of what is sent to it, encoded.
-pub(crate) type Admission = (PlayerId, mpsc::Receiver<Bytes>);
-
-/// What a connection tells its match. `conn` says which connection speaks, so that what a
-/// replaced or closed connection still had in flight is ignored.
-#[derive(Debug)]
-pub(crate) enum ToMatch {
-    /// A hello that passed the connection's checks (version, name, token).
-    Join {
-        /// The player's name.
-        name: String,
-        /// The slot to take back, if any.
-        rejoin: Option<PlayerId>,
-        /// Playing or watching, as its token says.
-        role: Role,
-        /// The digest of the settings its token binds, if it binds any.
-        settings: Option<[u8; 32]>,
-        /// The connection asking.
-        conn: ConnectionId,
-        /// Where the match answers: the slot and the outbox, or why not.
-        reply: oneshot::Sender<Result<Admission, Refusal>>,
-    },
-    /// A joined player's message, for [`Match::handle`].
-    Message {
-        /// Whose.
-        player: PlayerId,
-        /// Through which connection.
-        conn: ConnectionId,
-        /// What it said.
-        msg: ClientMsg,
-    },
-    /// The connection is gone (closed, unreadable, or too slow).
-    Gone {
-        /// Whose.
-        player: PlayerId,
-        /// Which connection.
-        conn: ConnectionId,
-    },
-}
 
 /// One connected player's outbox, and which connection it belongs to.
 struct Outbox {
@@ -369,8 +329,8 @@ impl MatchTask {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::connection::ConnectionId;
     use springlock_net::ClientCodec;
+    use tokio::sync::oneshot;
 
     /// Found by review: every frame waited for its record to be written, for as long as
     /// that took; a disk that hangs held the match (and, behind the one replay thread,

@@ -4,10 +4,11 @@
 //! over, so a player rejoining late learns that the match ended instead of starting a new,
 //! empty one under the old id (and overwriting its replay).
 
-use crate::match_task::{MatchTask, ToMatch};
+use crate::match_task::MatchTask;
 use crate::replay::replay_file_name;
 use crate::replay_thread::ReplayThread;
 use crate::shards::Shards;
+use crate::to_match::ToMatch;
 use crate::{ServerConfig, Stats};
 use springlock_net::Refusal;
 use std::collections::{BTreeMap, VecDeque};

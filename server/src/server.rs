@@ -1,10 +1,12 @@
 //! The listener: accepts connections under a limit, hands each to its own task, drains on the
 //! first signal and shuts everything down cleanly.
 
-use crate::connection::{self, ConnectionId};
-use crate::handshakes::{Handshake, Handshakes};
+use crate::connection;
+use crate::handshakes::Handshakes;
 use crate::listener::{Listener, Socket};
 use crate::registry::Registry;
+use crate::slot::Slot;
+use crate::to_match::ConnectionId;
 use crate::{ServerConfig, Stats};
 use futures_util::{Stream, StreamExt};
 use springlock_net::{Refusal, ServerCodec, ServerMsg};
@@ -12,7 +14,7 @@ use std::future::Future;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
-use tokio::sync::{OwnedSemaphorePermit, Semaphore, mpsc};
+use tokio::sync::{Semaphore, mpsc};
 use tokio::time::Instant;
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
@@ -259,36 +261,6 @@ async fn drained(registry: &Registry, until: Option<Instant>) {
             _ = poll.tick() => if registry.running() == 0 { return },
             _ = tokio::time::sleep_until(until) => return,
         }
-    }
-}
-
-/// A connection's place under the connection limit, counted as open while it lives, and
-/// under its address's limit on handshakes until its hello is read.
-pub(crate) struct Slot {
-    _permit: OwnedSemaphorePermit,
-    handshake: Option<Handshake>,
-    stats: Arc<Stats>,
-}
-
-impl Slot {
-    fn new(permit: OwnedSemaphorePermit, handshake: Handshake, stats: Arc<Stats>) -> Self {
-        stats.connections.inc();
-        Self {
-            _permit: permit,
-            handshake: Some(handshake),
-            stats,
-        }
-    }
-
-    /// The hello is in: the connection no longer counts as a handshake of its address.
-    pub(crate) fn handshake_over(&mut self) {
-        self.handshake = None;
-    }
-}
-
-impl Drop for Slot {
-    fn drop(&mut self) {
-        self.stats.connections.dec();
     }
 }
 
