@@ -89,7 +89,8 @@ pub enum ClientMsg {
         tick: Tick,
     },
     /// Ask for the dumps the server holds of a desynced tick, and each one still to come.
-    /// Answered once per connection: asking again sends nothing.
+    /// Answered once per name in a match: asking again, from this connection or a rejoin,
+    /// sends nothing.
     FetchDumps {
         /// The tick.
         tick: Tick,

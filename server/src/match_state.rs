@@ -184,6 +184,8 @@ pub struct Match {
     dump_requested: BTreeSet<PlayerId>,
     /// Players who asked for the dumps: each new one is sent to them as it completes.
     dump_watchers: BTreeSet<PlayerId>,
+    /// The names that have asked for the dumps (each may once).
+    dump_fetchers: BTreeSet<String>,
     /// The driver's clock, as last set.
     now: Duration,
     /// The nonce of the next round of pings.
@@ -217,6 +219,7 @@ impl Match {
             dump_uploads: BTreeMap::new(),
             dump_requested: BTreeSet::new(),
             dump_watchers: BTreeSet::new(),
+            dump_fetchers: BTreeSet::new(),
             now: Duration::ZERO,
             next_ping: 0,
             spectators: SpectatorChecks::default(),
@@ -660,7 +663,7 @@ impl Match {
         if p.presence != Presence::Connected {
             return Vec::new();
         }
-        // A rejoin is a new connection, which has none of the dumps.
+        // A connection gone takes no more dumps (nor does its rejoin: its name fetched them).
         self.dump_watchers.remove(&player);
         if !p.plays() {
             self.players.remove(&player);
@@ -854,12 +857,17 @@ impl Match {
     }
 
     /// Sends `player` the dumps held for `tick`, in parts, and each one still to come. Once
-    /// per connection: a watcher already has every dump, and asking again would only queue
-    /// copies of up to `max_snapshot_bytes` each.
+    /// per name in a match: each fetch queues a copy of up to `max_snapshot_bytes` per dump
+    /// for that connection, and a name rejoining to fetch again would queue one per rejoin.
     fn fetch_dumps(&mut self, player: PlayerId, tick: Tick) -> Vec<Out> {
-        if self.desync != Some(tick) || !self.dump_watchers.insert(player) {
+        let Some(name) = self.players.get(&player).map(|p| &p.name) else {
+            return Vec::new();
+        };
+        if self.desync != Some(tick) || self.dump_fetchers.contains(name) {
             return Vec::new();
         }
+        self.dump_fetchers.insert(name.clone());
+        self.dump_watchers.insert(player);
         let dumps = self.dumps(tick);
         let out = dumps.flat_map(|(from, bytes)| dump_parts(To::One(player), from, tick, bytes));
         out.collect()

@@ -165,7 +165,7 @@ fn the_minority_is_named_on_a_desync_and_both_sides_are_asked_for_dumps() {
 }
 
 #[test]
-fn only_the_players_asked_upload_dumps_and_each_connection_fetches_them_once() {
+fn only_the_players_asked_upload_dumps_and_each_name_fetches_them_once() {
     let (mut state, p, _) = desync_at_tick_2(4);
     // Dumps are asked of p0 (for the majority) and p1; p2 is in the majority too.
     assert_eq!(state.desync(), Some(Tick(2)));
@@ -187,10 +187,9 @@ fn only_the_players_asked_upload_dumps_and_each_connection_fetches_them_once() {
     );
     state.drop_player(p[3]);
     state.join("p3".into(), Some(p[3])).unwrap();
-    assert_eq!(
-        sent(&state.handle(p[3], fetch()), To::One(p[3])).len(),
-        2,
-        "a rejoined connection fetches them again"
+    assert!(
+        sent(&state.handle(p[3], fetch()), To::One(p[3])).is_empty(),
+        "rejoining buys no copies either"
     );
     // An asked player who leaves for good frees its slot; a newcomer in it was asked nothing.
     let (mut state, p) = match_of(2);
