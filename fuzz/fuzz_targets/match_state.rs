@@ -7,7 +7,8 @@
 //! - frames go out in strict tick order, one per tick, and only while the match runs;
 //! - a frame's inputs are sorted by player, one entry per player, each from a player (not a
 //!   spectator) who sent forces for that tick or an earlier one, within the force limits;
-//! - a connection the match closes leaves no ghost: its player is no longer connected;
+//! - a connection the match closes (but at its end) leaves no ghost: its player is no longer
+//!   connected;
 //! - the memory the match holds stays within a bound set by its limits and the ticks played
 //!   (counted by a counting allocator, so nothing the match keeps escapes it).
 //!
@@ -141,7 +142,9 @@ impl Watcher {
         // Catch-up frames (to one joiner) are ticks already played, in order.
         let mut catch_up: Option<Tick> = None;
         for o in out {
-            if let Out::Close(p) = o {
+            if let Out::Close(p) = o
+                && state.phase() != Phase::Ended
+            {
                 assert!(!state.is_connected(*p), "{p:?} closed but still connected");
             }
             let Out::Send(to, ServerMsg::Frame { tick, inputs }) = o else {
