@@ -21,6 +21,7 @@ mod input_delay;
 mod listener;
 mod match_state;
 mod match_task;
+mod payloads;
 mod quic;
 mod quic_stream;
 mod rate_limit;

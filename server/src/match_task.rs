@@ -5,10 +5,11 @@
 //! Its events name the match's span as their parent rather than the task entering the span:
 //! entering it on every poll costs more than relaying a message.
 
+use crate::payloads::{Payload, SharedPayloads};
 use crate::replay::{Header, Record};
 use crate::replay_thread::ReplayFile;
 use crate::to_match::{ConnectionId, ToMatch};
-use crate::{Match, Out, ServerConfig, Stats};
+use crate::{Match, Out, ServerConfig, Stats, To};
 use bytes::{Bytes, BytesMut};
 use springlock_net::{
     PROTOCOL_VERSION, PlayerId, Refusal, Role, ServerCodec, ServerMsg, settings_digest,
@@ -41,6 +42,8 @@ pub(crate) struct MatchTask {
     codec: ServerCodec,
     /// Where messages are encoded: each one is split off as shared bytes.
     encoded: BytesMut,
+    /// Checkpoints and dumps as encoded, while some recipient holds them.
+    payloads: SharedPayloads,
     /// Names the match in every line it logs (not the connection whose join created it).
     span: Span,
     /// The digest of the match's settings, for tokens that bind them.
@@ -77,6 +80,7 @@ impl MatchTask {
             stats,
             codec: ServerCodec::new(usize::MAX),
             encoded: BytesMut::new(),
+            payloads: SharedPayloads::default(),
         }
     }
 
@@ -121,6 +125,7 @@ impl MatchTask {
                     }
                     self.stats.frame_lateness.observe((now - scheduled).as_secs_f64());
                     self.state.set_now(now - started);
+                    self.payloads.forget_unheld();
                     let out = self.state.tick();
                     if !out.is_empty() {
                         self.stats.frames.inc();
@@ -234,25 +239,16 @@ impl MatchTask {
             }
             match o {
                 Out::Send(to, msg) => {
-                    self.encode(msg);
-                    // A run of messages for the same recipients (a joiner's catch-up: its
-                    // welcome, a checkpoint's parts, hundreds of frames; a dump's parts for
-                    // its watchers) is one piece in each of their outboxes.
-                    while matches!(queue.front(), Some(Out::Send(next, _)) if *next == to) {
-                        if let Some(Out::Send(_, msg)) = queue.pop_front() {
-                            self.encode(msg);
-                        }
-                    }
-                    if self.encoded.is_empty() {
-                        continue;
-                    }
-                    let bytes = self.encoded.split().freeze();
+                    let pieces = self.pieces(&to, msg, &mut queue);
                     let mut behind = Vec::new();
                     for (&p, outbox) in &self.outboxes {
                         if !to.includes(p) {
                             continue;
                         }
-                        match outbox.tx.try_send(bytes.clone()) {
+                        let sent = pieces
+                            .iter()
+                            .try_for_each(|b| outbox.tx.try_send(b.clone()));
+                        match sent {
                             Ok(()) => {}
                             Err(mpsc::error::TrySendError::Full(_)) => {
                                 warn!(
@@ -280,6 +276,59 @@ impl MatchTask {
             }
         }
         self.write_replay(records).await;
+    }
+
+    /// `first` and the run of messages after it in `queue` for the same recipients (a
+    /// joiner's catch-up: its welcome, a checkpoint's parts, hundreds of frames; a dump's
+    /// parts for its watchers), encoded: as few pieces as there can be, each shared by every
+    /// recipient, a checkpoint's or dump's parts as the one encoding every recipient of that
+    /// payload shares.
+    fn pieces(&mut self, to: &To, first: ServerMsg, queue: &mut VecDeque<Out>) -> Vec<Bytes> {
+        let mut pieces = Vec::new();
+        let mut next = Some(first);
+        while let Some(msg) = next.take() {
+            match Payload::of(&msg) {
+                Some(payload) => {
+                    if !self.encoded.is_empty() {
+                        pieces.push(self.encoded.split().freeze());
+                    }
+                    let mut parts = vec![msg];
+                    while let Some(Out::Send(t, m)) = queue.front()
+                        && t == to
+                        && Payload::of(m) == Some(payload)
+                    {
+                        if let Some(Out::Send(_, part)) = queue.pop_front() {
+                            parts.push(part);
+                        }
+                    }
+                    pieces.push(self.shared(payload, parts));
+                }
+                None => self.encode(msg),
+            }
+            if matches!(queue.front(), Some(Out::Send(t, _)) if t == to)
+                && let Some(Out::Send(_, msg)) = queue.pop_front()
+            {
+                next = Some(msg);
+            }
+        }
+        if !self.encoded.is_empty() {
+            pieces.push(self.encoded.split().freeze());
+        }
+        pieces
+    }
+
+    /// The encoding of all of `payload`'s `parts`: the one some recipient still holds, or
+    /// made now and kept for the next.
+    fn shared(&mut self, payload: Payload, parts: Vec<ServerMsg>) -> Bytes {
+        if let Some(bytes) = self.payloads.get(payload) {
+            return bytes;
+        }
+        for part in parts {
+            self.encode(part);
+        }
+        let bytes = self.encoded.split().freeze();
+        self.payloads.keep(payload, bytes.clone());
+        bytes
     }
 
     /// Appends `msg`, framed as on the wire, to the bytes being prepared for its recipients
@@ -329,7 +378,8 @@ impl MatchTask {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use springlock_net::ClientCodec;
+    use crate::to_match::Admission;
+    use springlock_net::{ClientCodec, ClientMsg};
     use tokio::sync::oneshot;
 
     /// Found by review: every frame waited for its record to be written, for as long as
@@ -375,6 +425,111 @@ mod tests {
             }
         }
         assert_eq!(stats.replays_stopped.get(), 1);
+        drop(tx);
+        run.await.unwrap();
+    }
+
+    /// The messages of one piece of an outbox.
+    fn messages(piece: &Bytes) -> Vec<ServerMsg> {
+        let (mut codec, mut bytes) = (ClientCodec::default(), BytesMut::from(&piece[..]));
+        std::iter::from_fn(|| codec.decode(&mut bytes).unwrap()).collect()
+    }
+
+    /// Joins `name` to the match behind `tx`, with connection number `conn`.
+    async fn join(tx: &mpsc::Sender<ToMatch>, name: &str, conn: u64) -> Admission {
+        let (reply, answer) = oneshot::channel();
+        let join = ToMatch::Join {
+            name: name.into(),
+            rejoin: None,
+            role: Role::Player,
+            settings: None,
+            conn: ConnectionId(conn),
+            reply,
+        };
+        tx.send(join).await.unwrap();
+        answer.await.unwrap().unwrap()
+    }
+
+    /// Found by review: every joiner's catch-up encoded the checkpoint anew, so joiners at
+    /// once held a copy each; now they share one encoding.
+    #[tokio::test]
+    async fn joiners_at_once_share_one_encoding_of_the_checkpoint() {
+        let mut config = ServerConfig::new(b"a secret of at least thirty-two bytes".to_vec());
+        config.matches.checkpoint_every = 4;
+        config.stats_every = None;
+        let stats = Arc::new(Stats::default());
+        let task = MatchTask::new("m".into(), Vec::new(), Arc::new(config), stats, |_| None);
+        let (tx, rx) = mpsc::channel(64);
+        let run = tokio::spawn(task.run(rx, CancellationToken::new()));
+        let players = [join(&tx, "a", 1).await, join(&tx, "b", 2).await];
+        // Whoever is asked uploads a snapshot of two parts; both vouch for its hash.
+        let snapshot = vec![3u8; springlock_net::MAX_PART + 10];
+        let (mut outboxes, mut asked) = (Vec::new(), None);
+        for (player, outbox) in players {
+            outboxes.push((player, outbox));
+        }
+        while asked.is_none() {
+            for (player, outbox) in &mut outboxes {
+                while let Ok(piece) = outbox.try_recv() {
+                    for msg in messages(&piece) {
+                        if let ServerMsg::CheckpointRequest { tick } = msg {
+                            asked = Some((*player, tick));
+                        }
+                    }
+                }
+            }
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+        let (uploader, tick) = asked.unwrap();
+        let say = |player, conn, msg| ToMatch::Message {
+            player,
+            conn: ConnectionId(conn),
+            msg,
+        };
+        for part in springlock_net::split(&snapshot) {
+            let upload = ClientMsg::Checkpoint {
+                tick,
+                hash: 5,
+                part,
+            };
+            tx.send(say(uploader, 1 + u64::from(uploader.0), upload))
+                .await
+                .unwrap();
+        }
+        for (conn, (player, _)) in (1..).zip(&outboxes) {
+            let hashes = ClientMsg::Hashes {
+                first: tick,
+                hashes: vec![5],
+            };
+            tx.send(say(*player, conn, hashes)).await.unwrap();
+        }
+        // Two joiners, one after the other: their checkpoint pieces are the same bytes.
+        let mut pieces = Vec::new();
+        for (conn, name) in [(3, "c"), (4, "d")] {
+            let (_, mut outbox) = join(&tx, name, conn).await;
+            let mut checkpoint = None;
+            while checkpoint.is_none() {
+                let piece = outbox.recv().await.expect("the catch-up");
+                let parts = messages(&piece);
+                if parts
+                    .iter()
+                    .any(|m| matches!(m, ServerMsg::Checkpoint { .. }))
+                {
+                    assert_eq!(
+                        parts.len(),
+                        2,
+                        "the checkpoint's parts, alone in their piece"
+                    );
+                    checkpoint = Some(piece);
+                }
+            }
+            pieces.push(checkpoint.unwrap());
+        }
+        assert_eq!(
+            pieces[0].as_ptr(),
+            pieces[1].as_ptr(),
+            "one encoding, shared"
+        );
         drop(tx);
         run.await.unwrap();
     }
