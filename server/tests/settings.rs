@@ -367,3 +367,64 @@ fn with_tls_and_no_certificate_the_server_logs_the_fingerprint_clients_pin() {
     assert!(over_tls, "welcomed over TLS within 10 s");
     assert!(over_quic, "welcomed over QUIC within 10 s");
 }
+
+#[test]
+fn a_minted_token_binds_the_settings_file_it_is_given() {
+    let settings = file("match-settings", "ships = 4\n");
+    let minted = server()
+        .args([
+            "token",
+            "--match",
+            "m",
+            "--player",
+            "ada",
+            "--settings-file",
+        ])
+        .arg(&settings)
+        .env("SPRINGLOCK_SECRET", SECRET)
+        .output()
+        .unwrap();
+    assert!(minted.status.success(), "{}", text(&minted.stderr));
+    let token: springlock_net::Token = text(&minted.stdout).parse().expect("a token");
+    let digest = springlock_net::settings_digest(b"ships = 4\n");
+    assert_eq!(token.settings(), Some(&digest));
+    let unbound = server()
+        .args(["token", "--match", "m", "--player", "ada"])
+        .env("SPRINGLOCK_SECRET", SECRET)
+        .output()
+        .unwrap();
+    let token: springlock_net::Token = text(&unbound.stdout).parse().expect("a token");
+    assert_eq!(token.settings(), None);
+    let too_long = file(
+        "long-settings",
+        &"x".repeat(springlock_net::MAX_SETTINGS_LEN + 1),
+    );
+    let refused = server()
+        .args([
+            "token",
+            "--match",
+            "m",
+            "--player",
+            "ada",
+            "--settings-file",
+        ])
+        .arg(&too_long)
+        .env("SPRINGLOCK_SECRET", SECRET)
+        .output()
+        .unwrap();
+    assert!(failed(&refused).contains("at most 65536 bytes"));
+    let missing = server()
+        .args([
+            "token",
+            "--match",
+            "m",
+            "--player",
+            "ada",
+            "--settings-file",
+            "/no/such",
+        ])
+        .env("SPRINGLOCK_SECRET", SECRET)
+        .output()
+        .unwrap();
+    assert!(failed(&missing).contains("/no/such"));
+}
