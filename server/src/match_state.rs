@@ -324,21 +324,19 @@ impl Match {
             return Err(Refusal::Unavailable);
         }
         // Names are unique across roles, and a player's comes first: a spectator watching
-        // under it is sent away rather than locking the player out.
-        let mut out = Vec::new();
+        // under it is sent away (once the player is seated) rather than locking it out.
         let mut spectators = self.players.iter();
         let watching = spectators.find(|(_, p)| !p.plays() && p.name == name);
-        if let Some((&spectator, _)) = watching {
-            out.extend(self.send_away(spectator, Refusal::NameTaken));
-        }
+        let watching = watching.map(|(&id, _)| id);
         let mut players = self.players.iter();
-        let own_slot = players.find(|(_, p)| p.name == name);
+        let own_slot = players.find(|(_, p)| p.plays() && p.name == name);
         let rejoin = match (rejoin, own_slot.map(|(&id, p)| (id, p.presence))) {
             (_, Some((_, Presence::Connected))) => return Err(Refusal::NameTaken),
             (Some(id), _) => Some(id),
             (None, Some((id, Presence::Dropped { .. }))) => Some(id),
             (None, None) => None,
         };
+        let mut out = Vec::new();
         let player = match rejoin {
             Some(id) => {
                 self.take_back(id, &name)?;
@@ -356,6 +354,9 @@ impl Match {
                 id
             }
         };
+        if let Some(spectator) = watching {
+            out.extend(self.send_away(spectator, Refusal::NameTaken));
+        }
         let name = self.players[&player].name.clone();
         out.extend(self.record(|| Record::Joined(player, name)));
         out.extend(self.welcome(player, Role::Player));
@@ -815,10 +816,15 @@ impl Match {
             return out;
         }
         let desync = Desync { tick, groups };
-        out.extend(self.record(|| Record::Desync(tick, desync.disagreeing())));
         if self.desync.is_some() {
+            // A later minority is recorded (it counts no more); a tie, as the first
+            // desync's was, would be recorded again every tick.
+            if majority.is_some() {
+                out.extend(self.record(|| Record::Desync(tick, desync.disagreeing())));
+            }
             return out;
         }
+        out.extend(self.record(|| Record::Desync(tick, desync.disagreeing())));
         self.desync = Some(tick);
         // A dump from each of the two largest groups: what most computed, and the nearest rival.
         let dump_from: Vec<PlayerId> = desync.groups.iter().take(2).map(|g| g[0]).collect();

@@ -998,3 +998,46 @@ fn a_dump_goes_to_all_its_watchers_as_one_message_per_part() {
     );
     assert!(watchers.includes(p[2]) && !watchers.includes(p[0]));
 }
+
+/// Found by review: a join that sent away the spectator under its name and was then refused
+/// (the match full) left the spectator's connection open with no seat behind it.
+#[test]
+fn a_refused_join_leaves_the_spectator_under_its_name_watching() {
+    let (mut state, _) = match_of(2);
+    let (watcher, _) = state.watch("late".into()).unwrap();
+    for i in 2..8 {
+        state.join(format!("p{i}"), None).unwrap();
+    }
+    assert_eq!(
+        state.join("late".into(), None).unwrap_err(),
+        Refusal::MatchFull
+    );
+    assert!(state.is_connected(watcher), "the spectator still watches");
+}
+
+#[test]
+fn a_tie_after_the_first_desync_is_not_recorded_again_every_tick() {
+    let (mut state, p) = match_of(2);
+    for _ in 0..6 {
+        state.tick();
+    }
+    let mut desyncs = 0;
+    for tick in 0..5 {
+        for (i, &player) in p.iter().enumerate() {
+            let hashes = vec![i as u64];
+            let out = state.handle(
+                player,
+                ClientMsg::Hashes {
+                    first: Tick(tick),
+                    hashes,
+                },
+            );
+            let recorded = out
+                .iter()
+                .filter(|o| matches!(o, Out::Record(Record::Desync(..))));
+            desyncs += recorded.count();
+        }
+    }
+    assert_eq!(state.desync(), Some(Tick(0)));
+    assert_eq!(desyncs, 1, "the tie recorded once");
+}
