@@ -127,7 +127,9 @@ fn start(relay: Relay, addr: &str) -> Child {
                 .args(["--tick-rate", &TICK_RATE.to_string()])
                 .args(["--start-players", &PLAYERS.to_string()])
                 .args(["--max-players", &PLAYERS.to_string()])
-                .args(["--max-connections", "100000", "--input-delay", "3"]);
+                .args(["--max-connections", "100000", "--input-delay", "3"])
+                // Every client here has the one loopback address, as behind a proxy.
+                .args(["--handshakes-per-address", "0"]);
             c
         }
         Relay::Plain | Relay::Floor => {

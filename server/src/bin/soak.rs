@@ -4,12 +4,22 @@
 //! It starts `springlock-server` (beside this binary) and `--clients` processes of
 //! `springlock-load --server`, which play `--matches` matches of `--players` bots at `--rate`
 //! Hz: bots leave and come back (`--churn`), matches end at `--match-seconds` and the next
-//! begins, and `--hostile` clients send garbage, oversized lengths, nothing, floods, or stop
-//! reading. Every 10 s it samples the relay's resident memory and open descriptors. At the end
-//! it prints frames lost, connections dropped, false desyncs, refusals by kind, hostile
-//! outcomes, frame delay, and memory over time (with a plot and a CSV in `--out`), and fails
-//! unless: no frame was lost, no connection dropped, no desync, every hostile client was
-//! closed (each kind at least once), and memory in the second half of the run stayed within
+//! begins. `--hostile` clients run in one more load process of their own (so that every kind
+//! runs whatever the number of processes, and the bots' delays are not measured beside the
+//! hostile clients' own work): each takes every kind of misbehaviour in turn, from its own on,
+//! an attempt at a time, each in a match of its own. Some break the protocol (garbage,
+//! oversized lengths, nothing, floods, a reader that stops); the others hold valid tokens and
+//! send well-formed messages in a hostile order (disputes of checkpoints they were not sent,
+//! the largest dumps fanned out to twenty slow watchers, no hash reports, the same hashes
+//! again and again, late pongs, a spectator under a player's name). The relay checkpoints
+//! every 2 s (so that matches of a few seconds have checkpoints to dispute) and takes
+//! snapshots up to 1 MiB (a dump of the default 64 MiB to twenty watchers is the
+//! `hostile_memory` bench's business). Every 10 s it samples the relay's resident memory and
+//! open descriptors. At the end it prints frames lost, connections dropped, false desyncs,
+//! refusals by kind, hostile outcomes, frame delay, and memory over time (with a plot and a
+//! CSV in `--out`), and fails unless: no frame was lost, no connection dropped, no desync,
+//! every hostile attempt ended as its kind should (see `HOSTILE`), each kind a hostile
+//! client starts with at least once, and memory in the second half of the run stayed within
 //! 10 % of its mean.
 #![forbid(unsafe_code)]
 
@@ -44,7 +54,7 @@ struct Args {
     /// Seconds a match lasts before it ends and its players start the next.
     #[arg(long, default_value_t = 120)]
     match_seconds: u64,
-    /// Hostile clients, spread over the load processes.
+    /// Hostile clients, in a load process of their own, each taking every kind in turn.
     #[arg(long, default_value_t = 10)]
     hostile: usize,
     /// Relay worker threads.
@@ -96,10 +106,19 @@ fn main() -> anyhow::Result<()> {
             &(args.match_seconds * u64::from(args.rate)).to_string(),
         ])
         .args([
+            "--checkpoint-every",
+            &(2 * u64::from(args.rate)).to_string(),
+            "--max-snapshot-mib",
+            "1",
+        ])
+        .args([
             "--threads",
             &args.threads.to_string(),
             "--max-connections",
             "100000",
+            // Every client here has the one loopback address, as behind a proxy.
+            "--handshakes-per-address",
+            "0",
             // Its load has gone when it is stopped: nothing to drain.
             "--drain-timeout",
             "0s",
@@ -156,12 +175,23 @@ fn soak(
                 "--churn",
                 &args.churn.to_string(),
             ])
+            .args(["--prefix", &format!("soak{i}"), "--json"])
+            .env("SPRINGLOCK_SECRET", secret)
+            .stdout(Stdio::piped())
+            .spawn()?;
+        clients.push(child);
+    }
+    if args.hostile > 0 {
+        let child = Command::new(load)
+            .args(["--server", addr, "--matches", "0"])
             .args([
-                "--hostile",
-                &share(args.hostile).to_string(),
-                "--prefix",
-                &format!("soak{i}"),
+                "--players",
+                &args.players.to_string(),
+                "--rate",
+                &args.rate.to_string(),
             ])
+            .args(["--seconds", &args.seconds.to_string()])
+            .args(["--hostile", &args.hostile.to_string(), "--prefix", "soakh"])
             .arg("--json")
             .env("SPRINGLOCK_SECRET", secret)
             .stdout(Stdio::piped())
@@ -309,24 +339,80 @@ fn verdict(args: &Args, reports: &[serde_json::Value], samples: &[Sample]) -> an
     if spread > 0.10 {
         failures.push(format!("RSS varied by {:.1} %", 100.0 * spread));
     }
-    if hostile.keys().any(|k| k.ends_with("tolerated")) {
-        failures.push("a hostile client was tolerated".into());
-    }
-    let kinds = ["Garbage", "Oversized", "Silent", "Flood", "StalledReader"];
-    for kind in kinds.iter().take(args.hostile) {
-        let closed = hostile.iter().any(|(k, n)| {
-            k.starts_with(&format!("{kind} ")) && !k.ends_with("tolerated") && *n > 0
-        });
-        if !closed {
-            failures.push(format!("no {kind} client was closed"));
-        }
-    }
+    failures.extend(hostile_failures(&hostile, args.hostile));
     if failures.is_empty() {
         println!("soak passed");
         Ok(())
     } else {
         bail!("soak failed: {}", failures.join("; "))
     }
+}
+
+/// The hostile kinds, in the order the load generator takes them (`Hostile::ALL`), with the
+/// outcomes that pass: one of these, or one of them followed by more ("refused" covers every
+/// refusal). "match over" (its match ended before the attempt could finish) passes as
+/// inconclusive; any other outcome fails the soak ("tolerated" for a kind that breaks the
+/// protocol; "stalled", "desync", "locked out", "hung", or a situation that could not be set
+/// up, for the others). Counts under `KIND/...` (how each of a dump's watchers fared, the input
+/// delays of a slow ponger and of its companion, whether a silent player's match had a
+/// checkpoint for a joiner) are reported, not judged.
+const HOSTILE: [(&str, &[&str]); 11] = [
+    ("Garbage", &["closed", "refused"]),
+    ("Oversized", &["closed", "refused"]),
+    ("Silent", &["closed", "refused"]),
+    ("Flood", &["closed", "refused"]),
+    ("StalledReader", &["closed", "refused"]),
+    // Sent away for each dispute of a checkpoint it may not dispute; its match goes on.
+    ("Disputer", &["refused Unavailable"]),
+    // The relay takes both dumps, and the dumpers' match goes on.
+    ("DumpFanout", &["tolerated"]),
+    // The relay may put up with these or close them; their matches go on, without a desync.
+    ("SilentHashes", &["tolerated", "closed", "refused"]),
+    ("HashSpam", &["tolerated", "closed", "refused"]),
+    ("SlowPongs", &["tolerated", "closed", "refused"]),
+    // The player is admitted under its name; the spectator who had it is sent away.
+    ("NameThief", &["refused NameTaken"]),
+];
+
+/// What is wrong with the hostile outcomes (`KIND OUTCOME` -> attempts) of `clients` hostile
+/// clients: attempts that ended as their kind should not, and kinds a client started with
+/// that never ended as they should.
+fn hostile_failures(
+    outcomes: &std::collections::BTreeMap<String, u64>,
+    clients: usize,
+) -> Vec<String> {
+    let passes = |passing: &[&str], outcome: &str| {
+        outcome == "match over"
+            || passing
+                .iter()
+                .any(|p| outcome == *p || outcome.starts_with(&format!("{p} ")))
+    };
+    let passing_of = |kind: &str| HOSTILE.iter().find(|(k, _)| *k == kind).map(|(_, p)| *p);
+    let mut failures = Vec::new();
+    for (key, n) in outcomes {
+        let Some((kind, outcome)) = key.split_once(' ') else {
+            continue;
+        };
+        if let Some(passing) = passing_of(kind)
+            && !passes(passing, outcome)
+        {
+            failures.push(format!("{n} {kind} attempts ended {outcome}"));
+        }
+    }
+    // Each client starts with the next kind; the first `clients` kinds must each have passed
+    // (the others, reached later, may not have been in a short run).
+    for (kind, passing) in HOSTILE.iter().take(clients) {
+        let passed = outcomes.iter().any(|(key, &n)| {
+            key.split_once(' ').is_some_and(|(k, outcome)| {
+                k == *kind && outcome != "match over" && passes(passing, outcome)
+            }) && n > 0
+        });
+        if !passed {
+            let expected = passing.join(" or ");
+            failures.push(format!("no {kind} attempt ended as expected ({expected})"));
+        }
+    }
+    failures
 }
 
 /// The relay's memory over time, as a CSV and a plot.

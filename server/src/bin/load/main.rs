@@ -70,8 +70,10 @@ struct Args {
     /// rejoining their slot), and joins the next match when one ends.
     #[arg(long)]
     churn: Option<f64>,
-    /// Hostile clients beside the players, cycling through garbage, oversized, silent,
-    /// flooding and stalled-reader connections.
+    /// Hostile clients beside the players, each taking every kind in turn: garbage,
+    /// oversized, silent, flooding and stalled-reader connections, then clients with valid
+    /// tokens (disputes, dump fan-outs, no hashes, repeated hashes, late pongs, a spectator
+    /// under a player's name).
     #[arg(long, default_value_t = 0)]
     hostile: usize,
     /// Match ids start with this (so that several load processes share a relay).
@@ -338,6 +340,8 @@ fn start_here(args: &Args, secret: &[u8]) -> anyhow::Result<(std::net::SocketAdd
     };
     config.stats_every = None;
     config.max_connections = args.matches * usize::from(args.players) + 16;
+    // Every client here has the one loopback address, as behind a proxy.
+    config.handshakes_per_address = 0;
     let listener = runtime.block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))?;
     let addr = listener.local_addr()?;
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
