@@ -322,12 +322,21 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
         written
     }
 
+    /// Writes `bytes` whole, in steps of at most [`MAX_BATCH`], false if the client does
+    /// not take a step within the write timeout: a slow reader taking a large catch-up is
+    /// not dropped while it keeps reading, one that stops is.
+    async fn write(&mut self, bytes: &[u8]) -> bool {
+        for step in bytes.chunks(MAX_BATCH) {
+            if !self.write_step(step).await {
+                return false;
+            }
+        }
+        true
+    }
+
     /// Writes `bytes` whole, false if the client does not take them within the write
     /// timeout. Most writes complete at once and never start a timer.
-    async fn write(&mut self, bytes: &[u8]) -> bool {
-        if bytes.is_empty() {
-            return true;
-        }
+    async fn write_step(&mut self, bytes: &[u8]) -> bool {
         self.written += bytes.len() as u64;
         self.count();
         let stream = self.wire.get_mut();
@@ -437,5 +446,34 @@ mod tests {
             "the batch holds {} bytes",
             link.batch.capacity()
         );
+    }
+
+    /// Found by review: a whole catch-up or dump was one write under the write timeout, so
+    /// a reader taking 64 MiB at a steady, honest pace was dropped after 5 s of it.
+    #[tokio::test]
+    async fn a_slow_reader_that_keeps_reading_takes_a_large_piece_whole() {
+        let mut config = ServerConfig::new(b"a secret of at least thirty-two bytes".to_vec());
+        config.same_runtime = true;
+        config.write_timeout = std::time::Duration::from_millis(200);
+        let registry = Registry::new(config, TaskTracker::new()).unwrap();
+        let (ours, mut theirs) = tokio::io::duplex(64 << 10);
+        let wire = Framed::new(ours, ServerCodec::new(1 << 20));
+        let mut link = Link::new(wire, &registry, Span::none());
+        let (_tx, mut outbox) = mpsc::channel(1);
+        let large = Bytes::from(vec![9u8; 4 << 20]);
+        // 64 KiB every 20 ms: 1.3 s for the whole piece, 80 ms for each step of it.
+        let read = tokio::spawn(async move {
+            let (mut got, mut buf) = (0, vec![0u8; 64 << 10]);
+            while got < 4 << 20 {
+                got += theirs.read(&mut buf).await.unwrap();
+                tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+            }
+            got
+        });
+        assert!(
+            link.write_queued(large, &mut outbox).await,
+            "dropped while reading"
+        );
+        assert_eq!(read.await.unwrap(), 4 << 20);
     }
 }
