@@ -19,8 +19,8 @@
 //! refusals by kind, hostile outcomes, frame delay, and memory over time (with a plot and a
 //! CSV in `--out`), and fails unless: no frame was lost, no connection dropped, no desync,
 //! every hostile attempt ended as its kind should (see `HOSTILE`), each kind a hostile
-//! client starts with at least once, and memory in the second half of the run stayed within
-//! 10 % of its mean.
+//! client starts with at least once, and memory did not grow in the second half of the run
+//! (the mean of its later samples within 10 % above that of its earlier ones).
 #![forbid(unsafe_code)]
 
 use anyhow::{Context, bail, ensure};
@@ -312,18 +312,29 @@ fn verdict(args: &Args, reports: &[serde_json::Value], samples: &[Sample]) -> an
         .filter(|s| s.at >= warm_up)
         .collect();
     ensure!(!steady.is_empty(), "no samples after the warm-up");
-    let mean = steady.iter().map(|s| s.rss_mib).sum::<f64>() / steady.len() as f64;
+    let mean_of = |samples: &[Sample]| {
+        samples.iter().map(|s| s.rss_mib).sum::<f64>() / samples.len().max(1) as f64
+    };
+    let mean = mean_of(&steady);
     let spread = steady
         .iter()
         .map(|s| (s.rss_mib - mean).abs() / mean)
         .fold(0.0, f64::max);
+    // A leak grows: the later half of those samples against the earlier. Hostile dump
+    // fan-outs hold megabytes for a few seconds each, which a sample may catch or miss.
+    let (earlier, later) = steady.split_at(steady.len() / 2);
+    let growth = match earlier.is_empty() {
+        true => 0.0,
+        false => mean_of(later) / mean_of(earlier) - 1.0,
+    };
     let fd_range = (
         steady.iter().map(|s| s.fds).min(),
         steady.iter().map(|s| s.fds).max(),
     );
     println!(
-        "relay RSS after warm-up: mean {mean:.1} MiB, within {:.1} % of it; descriptors {:?}",
+        "relay RSS after warm-up: mean {mean:.1} MiB, within {:.1} % of it, the later half {:+.1} % on the earlier; descriptors {:?}",
         100.0 * spread,
+        100.0 * growth,
         fd_range
     );
     let mut failures = Vec::new();
@@ -336,8 +347,8 @@ fn verdict(args: &Args, reports: &[serde_json::Value], samples: &[Sample]) -> an
     if desyncs > 0 {
         failures.push(format!("{desyncs} false desyncs"));
     }
-    if spread > 0.10 {
-        failures.push(format!("RSS varied by {:.1} %", 100.0 * spread));
+    if growth > 0.10 {
+        failures.push(format!("RSS grew by {:.1} %", 100.0 * growth));
     }
     failures.extend(hostile_failures(&hostile, args.hostile));
     if failures.is_empty() {
