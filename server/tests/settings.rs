@@ -368,63 +368,30 @@ fn with_tls_and_no_certificate_the_server_logs_the_fingerprint_clients_pin() {
     assert!(over_quic, "welcomed over QUIC within 10 s");
 }
 
+/// `springlock-server token` for ada in match m, bound to the settings file `settings`.
+fn mint(settings: Option<&std::path::Path>) -> Output {
+    let mut command = server();
+    command.args(["token", "--match", "m", "--player", "ada"]);
+    if let Some(path) = settings {
+        command.arg("--settings-file").arg(path);
+    }
+    command.env("SPRINGLOCK_SECRET", SECRET).output().unwrap()
+}
+
 #[test]
 fn a_minted_token_binds_the_settings_file_it_is_given() {
     let settings = file("match-settings", "ships = 4\n");
-    let minted = server()
-        .args([
-            "token",
-            "--match",
-            "m",
-            "--player",
-            "ada",
-            "--settings-file",
-        ])
-        .arg(&settings)
-        .env("SPRINGLOCK_SECRET", SECRET)
-        .output()
-        .unwrap();
+    let minted = mint(Some(&settings));
     assert!(minted.status.success(), "{}", text(&minted.stderr));
     let token: springlock_net::Token = text(&minted.stdout).parse().expect("a token");
     let digest = springlock_net::settings_digest(b"ships = 4\n");
     assert_eq!(token.settings(), Some(&digest));
-    let unbound = server()
-        .args(["token", "--match", "m", "--player", "ada"])
-        .env("SPRINGLOCK_SECRET", SECRET)
-        .output()
-        .unwrap();
+    let unbound = mint(None);
     let token: springlock_net::Token = text(&unbound.stdout).parse().expect("a token");
     assert_eq!(token.settings(), None);
-    let too_long = file(
-        "long-settings",
-        &"x".repeat(springlock_net::MAX_SETTINGS_LEN + 1),
-    );
-    let refused = server()
-        .args([
-            "token",
-            "--match",
-            "m",
-            "--player",
-            "ada",
-            "--settings-file",
-        ])
-        .arg(&too_long)
-        .env("SPRINGLOCK_SECRET", SECRET)
-        .output()
-        .unwrap();
+    let too_long = "x".repeat(springlock_net::MAX_SETTINGS_LEN + 1);
+    let refused = mint(Some(&file("long-settings", &too_long)));
     assert!(failed(&refused).contains("at most 65536 bytes"));
-    let missing = server()
-        .args([
-            "token",
-            "--match",
-            "m",
-            "--player",
-            "ada",
-            "--settings-file",
-            "/no/such",
-        ])
-        .env("SPRINGLOCK_SECRET", SECRET)
-        .output()
-        .unwrap();
+    let missing = mint(Some(std::path::Path::new("/no/such")));
     assert!(failed(&missing).contains("/no/such"));
 }
