@@ -289,14 +289,20 @@ mod tests {
         assert!(c.newest().is_none());
     }
 
-    #[test]
-    fn a_disputed_checkpoint_leaves_the_previous_one() {
+    /// Checkpoints of ticks 9 (by P[0]) and 19 (by P[1]), both kept.
+    fn two_kept() -> Checkpoints {
         let mut c = Checkpoints::new(10, 1 << 20);
         for (i, tick) in [Tick(9), Tick(19)].into_iter().enumerate() {
             let player = c.request(tick, &P).expect("due");
             upload(&mut c, player, tick, i as u64, b"s");
             c.confirm(tick, Some(i as u64));
         }
+        c
+    }
+
+    #[test]
+    fn a_disputed_checkpoint_leaves_the_previous_one() {
+        let mut c = two_kept();
         let gone = c.dispute(Tick(19)).expect("kept");
         assert_eq!((gone.tick, gone.uploader), (Tick(19), P[1]));
         assert_eq!(c.newest().map(|n| n.tick), Some(Tick(9)));
@@ -305,12 +311,7 @@ mod tests {
 
     #[test]
     fn disputing_the_older_checkpoint_keeps_the_newer_and_the_uploader_is_passed_over() {
-        let mut c = Checkpoints::new(10, 1 << 20);
-        for (i, tick) in [Tick(9), Tick(19)].into_iter().enumerate() {
-            let player = c.request(tick, &P).expect("due");
-            upload(&mut c, player, tick, i as u64, b"s");
-            c.confirm(tick, Some(i as u64));
-        }
+        let mut c = two_kept();
         let gone = c.dispute(Tick(9)).expect("kept");
         assert_eq!((gone.tick, gone.uploader), (Tick(9), P[0]));
         assert_eq!(

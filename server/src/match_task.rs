@@ -44,6 +44,8 @@ pub(crate) struct MatchTask {
     encoded: BytesMut,
     /// Checkpoints and dumps as encoded, while some recipient holds them.
     payloads: SharedPayloads,
+    /// The pieces of the run being sent: kept, so that a frame's send allocates no list.
+    pieces: Vec<Bytes>,
     /// Names the match in every line it logs (not the connection whose join created it).
     span: Span,
     /// The digest of the match's settings, for tokens that bind them.
@@ -81,6 +83,7 @@ impl MatchTask {
             codec: ServerCodec::new(usize::MAX),
             encoded: BytesMut::new(),
             payloads: SharedPayloads::default(),
+            pieces: Vec::new(),
         }
     }
 
@@ -239,7 +242,8 @@ impl MatchTask {
             }
             match o {
                 Out::Send(to, msg) => {
-                    let pieces = self.pieces(&to, msg, &mut queue);
+                    let mut pieces = std::mem::take(&mut self.pieces);
+                    self.encode_run(&to, msg, &mut queue, &mut pieces);
                     let mut behind = Vec::new();
                     for (&p, outbox) in &self.outboxes {
                         if !to.includes(p) {
@@ -263,6 +267,8 @@ impl MatchTask {
                             Err(mpsc::error::TrySendError::Closed(_)) => behind.push(p),
                         }
                     }
+                    pieces.clear();
+                    self.pieces = pieces;
                     for p in behind {
                         queue.extend(self.drop_player(p));
                     }
@@ -282,9 +288,14 @@ impl MatchTask {
     /// joiner's catch-up: its welcome, a checkpoint's parts, hundreds of frames; a dump's
     /// parts for its watchers), encoded: as few pieces as there can be, each shared by every
     /// recipient, a checkpoint's or dump's parts as the one encoding every recipient of that
-    /// payload shares.
-    fn pieces(&mut self, to: &To, first: ServerMsg, queue: &mut VecDeque<Out>) -> Vec<Bytes> {
-        let mut pieces = Vec::new();
+    /// payload shares. Into `pieces`, which is empty.
+    fn encode_run(
+        &mut self,
+        to: &To,
+        first: ServerMsg,
+        queue: &mut VecDeque<Out>,
+        pieces: &mut Vec<Bytes>,
+    ) {
         let mut next = Some(first);
         while let Some(msg) = next.take() {
             match Payload::of(&msg) {
@@ -314,7 +325,6 @@ impl MatchTask {
         if !self.encoded.is_empty() {
             pieces.push(self.encoded.split().freeze());
         }
-        pieces
     }
 
     /// The encoding of all of `payload`'s `parts`: the one some recipient still holds, or
