@@ -786,7 +786,7 @@ fn forge(peer: &mut Peer, settings: &[u8], sent: Vec<ClientMsg>) -> Vec<ClientMs
             }
             _ => bytes,
         };
-        let parts = springlock_net::split(&forged).into_iter();
+        let parts = springlock_net::split(forged.into()).into_iter();
         out.extend(parts.map(|part| ClientMsg::Checkpoint { tick, hash, part }));
     }
     out

@@ -42,7 +42,7 @@ fn variant(msg: &impl std::fmt::Debug) -> String {
 fn client_messages() -> Vec<ClientMsg> {
     let expires = SystemTime::UNIX_EPOCH + Duration::from_secs(2_000_000_000);
     let token = Token::mint(b"secret", "seed-match", "alice", expires);
-    let part = split(b"a small snapshot").remove(0);
+    let part = split(bytes::Bytes::from_static(b"a small snapshot")).remove(0);
     let push = Force {
         node: NodeId(3),
         bits: [1 << 32, -(1 << 31), 0],
@@ -129,7 +129,7 @@ fn played() -> (Vec<ServerMsg>, Vec<springlock_server::Record>) {
             _ => None,
         });
         if let Some(tick) = asked.filter(|_| state.checkpoint().is_none()) {
-            for part in split(b"checkpoint bytes") {
+            for part in split(bytes::Bytes::from_static(b"checkpoint bytes")) {
                 let msg = ClientMsg::Checkpoint {
                     tick,
                     hash: tick.0,
@@ -154,7 +154,7 @@ fn played() -> (Vec<ServerMsg>, Vec<springlock_server::Record>) {
         let dumps: Vec<_> = dumps.collect();
         for (p, tick) in dumps {
             if state.dumps(tick).all(|(q, _)| q != p) {
-                for part in split(b"dump bytes") {
+                for part in split(bytes::Bytes::from_static(b"dump bytes")) {
                     out.extend(state.handle(p, ClientMsg::Dump { tick, part }));
                 }
             }

@@ -18,7 +18,9 @@ const MAX_MESSAGE: usize = 4096;
 
 fuzz_target!(|data: &[u8]| {
     // The first byte cuts the stream into two reads, as a socket may deliver it.
-    let (cut, stream) = data.split_first().map_or((0, data), |(c, s)| (*c as usize, s));
+    let (cut, stream) = data
+        .split_first()
+        .map_or((0, data), |(c, s)| (*c as usize, s));
     let cut = cut.min(stream.len());
     let mut codec = ServerCodec::new(MAX_MESSAGE);
     let mut buf = BytesMut::from(&stream[..cut]);
@@ -49,7 +51,10 @@ fuzz_target!(|data: &[u8]| {
 });
 
 fn check(msg: ClientMsg) {
-    if let ClientMsg::Hello { token, match_id, .. } = &msg {
+    if let ClientMsg::Hello {
+        token, match_id, ..
+    } = &msg
+    {
         let now = SystemTime::UNIX_EPOCH + Duration::from_secs(1_800_000_000);
         // A forged token never passes: the fuzzer cannot know the secret.
         assert!(token.check(b"fuzz secret", match_id, now).is_err());

@@ -20,7 +20,7 @@
 use arbitrary::Arbitrary;
 use libfuzzer_sys::fuzz_target;
 use springlock_net::{ClientMsg, Force, NodeId, Part, PlayerId, ServerMsg, Tick};
-use springlock_server::{DelayPolicy, Match, MatchConfig, Out, Phase, To};
+use springlock_server::{DelayPolicy, Match, MatchConfig, Out, PayloadBudget, Phase, To};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -53,6 +53,8 @@ const SPECTATORS: u8 = 2;
 const MAX_FORCES: u32 = 4;
 const MAX_FORCE_BITS: i64 = 1 << 40;
 const MAX_SNAPSHOT: usize = 2048;
+/// Room for two of the largest snapshots (each counted twice), so that some uploads find none.
+const BUDGET: usize = 2 * 2 * MAX_SNAPSHOT;
 const TICK_RATE: u16 = 30;
 
 fn config() -> MatchConfig {
@@ -103,27 +105,69 @@ impl Piece {
         Part {
             total: u32::from(self.total),
             offset: u32::from(self.offset),
-            bytes: vec![self.fill; usize::from(self.len) * 8],
+            bytes: vec![self.fill; usize::from(self.len) * 8].into(),
         }
     }
 }
 
 #[derive(Arbitrary, Debug)]
 enum Event {
-    Join { name: u8, rejoin: Option<u8> },
-    Watch { name: u8 },
-    Input { who: u8, when: When, forces: Vec<(u32, i64)>, hash: Option<(When, u8)> },
-    Hashes { who: u8, first: When, hashes: Vec<u8> },
-    Start { who: u8 },
-    Dump { who: u8, when: When, piece: Piece },
-    Checkpoint { who: u8, when: When, hash: u8, piece: Piece },
-    BadCheckpoint { who: u8, when: When },
-    FetchDumps { who: u8, when: When },
-    Pong { who: u8, nonce: u8 },
-    Hello { who: u8 },
-    Leave { who: u8 },
-    Drop { who: u8 },
-    Tick { ms: u8 },
+    Join {
+        name: u8,
+        rejoin: Option<u8>,
+    },
+    Watch {
+        name: u8,
+    },
+    Input {
+        who: u8,
+        when: When,
+        forces: Vec<(u32, i64)>,
+        hash: Option<(When, u8)>,
+    },
+    Hashes {
+        who: u8,
+        first: When,
+        hashes: Vec<u8>,
+    },
+    Start {
+        who: u8,
+    },
+    Dump {
+        who: u8,
+        when: When,
+        piece: Piece,
+    },
+    Checkpoint {
+        who: u8,
+        when: When,
+        hash: u8,
+        piece: Piece,
+    },
+    BadCheckpoint {
+        who: u8,
+        when: When,
+    },
+    FetchDumps {
+        who: u8,
+        when: When,
+    },
+    Pong {
+        who: u8,
+        nonce: u8,
+    },
+    Hello {
+        who: u8,
+    },
+    Leave {
+        who: u8,
+    },
+    Drop {
+        who: u8,
+    },
+    Tick {
+        ms: u8,
+    },
 }
 
 /// What the checks remember between events.
@@ -151,26 +195,45 @@ impl Watcher {
                 continue;
             };
             if let To::One(_) = to {
-                assert!(self.last_frame.is_some_and(|last| *tick <= last), "a frame not played");
-                assert!(catch_up.is_none_or(|c| *tick == c.plus(1)), "catch-up out of order");
+                assert!(
+                    self.last_frame.is_some_and(|last| *tick <= last),
+                    "a frame not played"
+                );
+                assert!(
+                    catch_up.is_none_or(|c| *tick == c.plus(1)),
+                    "catch-up out of order"
+                );
                 catch_up = Some(*tick);
             } else {
                 assert_eq!(*to, To::All, "a live frame goes to everyone");
-                assert!(state.phase() != Phase::Waiting, "frames only once the match runs");
+                assert!(
+                    state.phase() != Phase::Waiting,
+                    "frames only once the match runs"
+                );
                 if let Some(last) = self.last_frame {
                     assert_eq!(*tick, last.plus(1), "frames in strict tick order");
                 }
                 self.last_frame = Some(*tick);
                 self.frames += 1;
             }
-            assert!(inputs.is_sorted_by(|a, b| a.0 < b.0), "sorted, one per player");
+            assert!(
+                inputs.is_sorted_by(|a, b| a.0 < b.0),
+                "sorted, one per player"
+            );
             for (player, forces) in inputs {
                 assert!(!self.spectators.contains(player), "a spectator's forces");
                 let from = self.forces_from.get(player);
-                assert!(from.is_some_and(|f| f <= tick), "forces {player:?} never sent");
+                assert!(
+                    from.is_some_and(|f| f <= tick),
+                    "forces {player:?} never sent"
+                );
                 assert!(!forces.is_empty() && forces.len() <= MAX_FORCES as usize);
                 for f in forces {
-                    assert!(f.bits.iter().all(|b| b.unsigned_abs() <= MAX_FORCE_BITS as u64));
+                    assert!(
+                        f.bits
+                            .iter()
+                            .all(|b| b.unsigned_abs() <= MAX_FORCE_BITS as u64)
+                    );
                 }
             }
         }
@@ -192,11 +255,19 @@ fn id(who: u8) -> PlayerId {
 
 fn message(event: &Event, next: Tick, watcher: &mut Watcher) -> Option<(PlayerId, ClientMsg)> {
     let msg = match event {
-        Event::Input { who, when, forces, hash } => {
+        Event::Input {
+            who,
+            when,
+            forces,
+            hash,
+        } => {
             let tick = when.at(next);
             let forces: Vec<Force> = forces
                 .iter()
-                .map(|&(node, x)| Force { node: NodeId(node % 64), bits: [x, x.wrapping_neg(), x / 3] })
+                .map(|&(node, x)| Force {
+                    node: NodeId(node % 64),
+                    bits: [x, x.wrapping_neg(), x / 3],
+                })
                 .collect();
             if !forces.is_empty() {
                 let from = watcher.forces_from.entry(id(*who)).or_insert(tick);
@@ -207,21 +278,49 @@ fn message(event: &Event, next: Tick, watcher: &mut Watcher) -> Option<(PlayerId
         }
         Event::Hashes { who, first, hashes } => {
             let hashes = hashes.iter().map(|&h| u64::from(h % 4)).collect();
-            (*who, ClientMsg::Hashes { first: first.at(next), hashes })
+            (
+                *who,
+                ClientMsg::Hashes {
+                    first: first.at(next),
+                    hashes,
+                },
+            )
         }
         Event::Start { who } => (*who, ClientMsg::Start),
-        Event::Dump { who, when, piece } => {
-            (*who, ClientMsg::Dump { tick: when.at(next), part: piece.part() })
-        }
-        Event::Checkpoint { who, when, hash, piece } => {
+        Event::Dump { who, when, piece } => (
+            *who,
+            ClientMsg::Dump {
+                tick: when.at(next),
+                part: piece.part(),
+            },
+        ),
+        Event::Checkpoint {
+            who,
+            when,
+            hash,
+            piece,
+        } => {
             let (tick, hash, part) = (when.at(next), u64::from(hash % 4), piece.part());
             (*who, ClientMsg::Checkpoint { tick, hash, part })
         }
-        Event::BadCheckpoint { who, when } => {
-            (*who, ClientMsg::BadCheckpoint { tick: when.at(next) })
-        }
-        Event::FetchDumps { who, when } => (*who, ClientMsg::FetchDumps { tick: when.at(next) }),
-        Event::Pong { who, nonce } => (*who, ClientMsg::Pong { nonce: u64::from(*nonce) }),
+        Event::BadCheckpoint { who, when } => (
+            *who,
+            ClientMsg::BadCheckpoint {
+                tick: when.at(next),
+            },
+        ),
+        Event::FetchDumps { who, when } => (
+            *who,
+            ClientMsg::FetchDumps {
+                tick: when.at(next),
+            },
+        ),
+        Event::Pong { who, nonce } => (
+            *who,
+            ClientMsg::Pong {
+                nonce: u64::from(*nonce),
+            },
+        ),
         Event::Hello { who } => {
             let token = springlock_net::Token::mint_for(b"s", "m", "x", Duration::from_secs(9));
             let hello = ClientMsg::Hello {
@@ -241,7 +340,8 @@ fn message(event: &Event, next: Tick, watcher: &mut Watcher) -> Option<(PlayerId
 
 fuzz_target!(|events: Vec<Event>| {
     let base = LIVE.load(Ordering::Relaxed);
-    let mut state = Match::new(config(), b"fuzz".to_vec());
+    let budget = PayloadBudget::new(BUDGET);
+    let mut state = Match::with_budget(config(), b"fuzz".to_vec(), budget.clone());
     let mut watcher = Watcher::default();
     let mut now = Duration::ZERO;
     for event in &events {
@@ -275,7 +375,10 @@ fuzz_target!(|events: Vec<Event>| {
         drop(out);
         let held = LIVE.load(Ordering::Relaxed).saturating_sub(base);
         assert!(held <= watcher.bound(), "the match holds {held} bytes");
+        assert!(budget.held() <= BUDGET as i64, "past the budget");
     }
     let out = state.shut_down();
     watcher.check(&state, &out);
+    drop(state);
+    assert_eq!(budget.held(), 0, "a match gone holds no room");
 });

@@ -19,5 +19,8 @@ fuzz_target!(|data: &[u8]| {
     }
     drop(writer);
     let reread = Replay::parse(&again).expect("what was written parses");
-    assert_eq!((reread.header, reread.records), (replay.header, replay.records));
+    assert_eq!(
+        (reread.header, reread.records),
+        (replay.header, replay.records)
+    );
 });

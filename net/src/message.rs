@@ -12,8 +12,9 @@ use serde::{Deserialize, Serialize};
 /// pings and may change the input delay mid-match; 4: a draining server refuses new matches;
 /// 5: a hello's settings are bounded, [`Refusal::SettingsTooLarge`]; 6: a token may bind the
 /// match settings, [`Refusal::SettingsMismatch`], and a spectator starts no match,
-/// [`Refusal::NoSuchMatch`].)
-pub const PROTOCOL_VERSION: u32 = 6;
+/// [`Refusal::NoSuchMatch`]; 7: an upload may be refused for want of room,
+/// [`Rejection::NoRoom`].)
+pub const PROTOCOL_VERSION: u32 = 7;
 
 /// The most hashes one [`ClientMsg::Hashes`] may carry.
 pub const MAX_HASHES_PER_MESSAGE: usize = 512;
@@ -311,6 +312,16 @@ pub enum Rejection {
     /// later).
     #[error("spectators send no inputs")]
     Spectating,
+    /// An upload (a checkpoint or a dump) the relay has no room for now: the checkpoints and
+    /// dumps of all its matches fill its budget. The match goes on; a checkpoint is asked for
+    /// again at the next interval.
+    #[error("upload of {tick}: the relay has no room for {total} bytes now")]
+    NoRoom {
+        /// The tick of the upload.
+        tick: Tick,
+        /// The upload's announced size.
+        total: u32,
+    },
 }
 
 /// Why a match ended.

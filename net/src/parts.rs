@@ -1,6 +1,7 @@
 //! Large payloads (checkpoints, state dumps) in parts: no single message is larger than
 //! [`MAX_PART`], and the receiver bounds the whole before it keeps anything.
 
+use bytes::Bytes;
 use serde::{Deserialize, Serialize};
 
 /// The most payload bytes one part carries: well under the codec's message limit.
@@ -13,10 +14,9 @@ pub struct Part {
     pub total: u32,
     /// Where this piece starts.
     pub offset: u32,
-    /// The piece (encoded as one run of bytes, not element by element: the same bytes on
-    /// the wire, much less work).
-    #[serde(with = "serde_bytes")]
-    pub bytes: Vec<u8>,
+    /// The piece: a view of the payload's bytes, so that cutting a payload into parts (for
+    /// every joiner, every fetcher) copies nothing. Encoded as one run of bytes.
+    pub bytes: Bytes,
 }
 
 impl std::fmt::Debug for Part {
@@ -47,24 +47,24 @@ pub enum PartError {
     },
 }
 
-/// Cuts `bytes` into parts; an empty payload is one empty part.
-pub fn split(bytes: &[u8]) -> Vec<Part> {
+/// Cuts `bytes` into parts, each a view of them (nothing is copied); an empty payload is
+/// one empty part.
+pub fn split(bytes: Bytes) -> Vec<Part> {
     let total = bytes.len() as u32;
     if bytes.is_empty() {
-        let bytes = Vec::new();
         return vec![Part {
             total,
             offset: 0,
             bytes,
         }];
     }
-    let chunks = bytes.chunks(MAX_PART).enumerate();
-    let part = |(i, chunk): (usize, &[u8])| Part {
+    let starts = (0..bytes.len()).step_by(MAX_PART);
+    let part = |start: usize| Part {
         total,
-        offset: (i * MAX_PART) as u32,
-        bytes: chunk.to_vec(),
+        offset: start as u32,
+        bytes: bytes.slice(start..bytes.len().min(start + MAX_PART)),
     };
-    chunks.map(part).collect()
+    starts.map(part).collect()
 }
 
 /// A payload being received, part after part, in order.
@@ -155,7 +155,7 @@ mod tests {
             3 * MAX_PART + 17,
         ] {
             let bytes: Vec<u8> = (0..len).map(|i| (i * 7 % 251) as u8).collect();
-            let parts = split(&bytes);
+            let parts = split(Bytes::from(bytes.clone()));
             assert_eq!(parts.len(), len.div_ceil(MAX_PART).max(1));
             assert!(parts.iter().all(|p| p.bytes.len() <= MAX_PART));
             assert_eq!(assemble(parts, 1 << 30), Ok(Some(bytes)), "{len}");
@@ -163,9 +163,19 @@ mod tests {
     }
 
     #[test]
+    fn parts_are_views_of_the_payload() {
+        let payload = Bytes::from(vec![5u8; 2 * MAX_PART + 1]);
+        let parts = split(payload.clone());
+        let offset = |p: &Part| p.bytes.as_ptr() as usize - payload.as_ptr() as usize;
+        assert_eq!(
+            parts.iter().map(offset).collect::<Vec<_>>(),
+            [0, MAX_PART, 2 * MAX_PART]
+        );
+    }
+
+    #[test]
     fn oversized_misplaced_and_inconsistent_parts_are_refused() {
-        let bytes = vec![1u8; 2 * MAX_PART + 5];
-        let parts = split(&bytes);
+        let parts = split(Bytes::from(vec![1u8; 2 * MAX_PART + 5]));
         let too_large = assemble(parts.clone(), MAX_PART);
         assert!(matches!(too_large, Err(PartError::TooLarge { .. })));
         let mut skipped = parts.clone();
@@ -178,7 +188,7 @@ mod tests {
         other_total[1].total += 1;
         assert!(assemble(other_total, 1 << 30).is_err());
         let mut overlong = parts;
-        overlong[2].bytes.extend_from_slice(&[0; 10]);
+        overlong[2].bytes = Bytes::from(vec![0; 15]);
         assert!(
             assemble(overlong, 1 << 30).is_err(),
             "past the announced end"
@@ -186,7 +196,7 @@ mod tests {
         let huge_claim = Part {
             total: u32::MAX,
             offset: 0,
-            bytes: vec![0; 3],
+            bytes: Bytes::from_static(&[0; 3]),
         };
         let (assembly, done) = Assembly::start(huge_claim, usize::MAX).expect("a claim only");
         assert!(done.is_none());

@@ -8,6 +8,7 @@ use crate::{
     Assembly, ClientMsg, Desync, EndReason, Error, Force, MAX_HASHES_PER_MESSAGE, PROTOCOL_VERSION,
     Part, PlayerId, Refusal, Rejection, ServerMsg, Tick, Token, Traffic, Transport, Welcome, split,
 };
+use bytes::Bytes;
 use std::collections::BTreeMap;
 use std::time::Duration;
 // The browser has no monotonic clock behind `std::time::Instant`; web-time is std's on native.
@@ -238,7 +239,7 @@ impl Session {
 
     /// Uploads our state dump of `tick`, in parts.
     pub fn upload_dump(&mut self, tick: Tick, bytes: &[u8]) {
-        for part in split(bytes) {
+        for part in split(Bytes::copy_from_slice(bytes)) {
             self.send(ClientMsg::Dump { tick, part });
         }
     }
@@ -246,7 +247,7 @@ impl Session {
     /// Uploads our snapshot after `tick`'s frame as the match's checkpoint, in parts, with
     /// the hash we computed for it.
     pub fn upload_checkpoint(&mut self, tick: Tick, hash: u64, bytes: &[u8]) {
-        for part in split(bytes) {
+        for part in split(Bytes::copy_from_slice(bytes)) {
             self.send(ClientMsg::Checkpoint { tick, hash, part });
         }
     }

@@ -78,7 +78,7 @@ fn part() -> impl Strategy<Value = Part> {
         .prop_map(|(total, offset, bytes)| Part {
             total,
             offset,
-            bytes,
+            bytes: bytes.into(),
         })
 }
 
@@ -327,7 +327,7 @@ fn the_codec_counts_the_bytes_it_moves_and_encoded_len_agrees() {
         ClientMsg::Start,
         ClientMsg::Dump {
             tick: Tick(9),
-            part: springlock_net::split(&[7; 300]).remove(0),
+            part: springlock_net::split(vec![7; 300].into()).remove(0),
         },
         ClientMsg::Input {
             tick: Tick(70_000),

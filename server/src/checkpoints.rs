@@ -1,8 +1,11 @@
 //! A match's checkpoints: every so many ticks one player is asked for its snapshot, and the
 //! upload is kept only once the hash its uploader claims equals the tick's majority hash. The
 //! relay cannot read a snapshot (it never simulates), so a joiner checks the restored hash
-//! itself and may dispute a checkpoint; the previous one is kept for that fallback.
+//! itself and may dispute a checkpoint; the previous one is kept for that fallback. Every
+//! upload, kept or arriving, holds its room in the relay's [`PayloadBudget`].
 
+use crate::payload_budget::{PayloadBudget, Reserved};
+use bytes::Bytes;
 use springlock_net::{Assembly, Part, PlayerId, Rejection, Tick};
 use std::collections::{BTreeSet, VecDeque};
 
@@ -10,16 +13,18 @@ use std::collections::{BTreeSet, VecDeque};
 const KEPT: usize = 2;
 
 /// A snapshot the majority's hash vouches for.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub(crate) struct Checkpoint {
     /// The snapshot is of the world after this tick's frame.
     pub(crate) tick: Tick,
     /// The majority-confirmed state hash of that tick.
     pub(crate) hash: u64,
     /// The snapshot, as uploaded.
-    pub(crate) bytes: Vec<u8>,
+    pub(crate) bytes: Bytes,
     /// Who uploaded it.
     pub(crate) uploader: PlayerId,
+    /// Its room in the budget, held while it is kept.
+    _room: Reserved,
 }
 
 /// The checkpoint being asked for.
@@ -31,8 +36,10 @@ struct Upload {
     claimed: Option<u64>,
     /// The parts received so far.
     receiving: Option<Assembly>,
+    /// Its room in the budget, from its first part on.
+    room: Option<Reserved>,
     /// The whole snapshot, once every part is in.
-    received: Option<Vec<u8>>,
+    received: Option<Bytes>,
     /// The tick's majority hash, once the hashes are in.
     confirmed: Option<u64>,
 }
@@ -53,6 +60,7 @@ pub(crate) enum Outcome {
 pub(crate) struct Checkpoints {
     every: u64,
     max_bytes: usize,
+    budget: PayloadBudget,
     /// Accepted checkpoints, oldest first.
     kept: VecDeque<Checkpoint>,
     upload: Option<Upload>,
@@ -62,11 +70,13 @@ pub(crate) struct Checkpoints {
 }
 
 impl Checkpoints {
-    /// Checkpoints every `every` ticks (never if 0), of snapshots up to `max_bytes`.
-    pub(crate) fn new(every: u64, max_bytes: usize) -> Self {
+    /// Checkpoints every `every` ticks (never if 0), of snapshots up to `max_bytes`, held
+    /// within `budget`.
+    pub(crate) fn new(every: u64, max_bytes: usize, budget: PayloadBudget) -> Self {
         Self {
             every,
             max_bytes,
+            budget,
             kept: VecDeque::new(),
             upload: None,
             last_uploader: None,
@@ -114,6 +124,7 @@ impl Checkpoints {
             player,
             claimed: None,
             receiving: None,
+            room: None,
             received: None,
             confirmed: None,
         });
@@ -135,8 +146,18 @@ impl Checkpoints {
             self.upload = None;
             return Outcome::Refused(player, Rejection::WrongCheckpointHash { tick });
         }
+        if upload.room.is_none() {
+            let total = part.total;
+            // Past `max`, the assembly refuses it: no more is reserved.
+            match self.budget.reserve((total as usize).min(max)) {
+                Some(room) => upload.room = Some(room),
+                // The rest of an upload refused at its first part: refused once.
+                None if part.offset != 0 => return Outcome::Pending,
+                None => return Outcome::Refused(player, Rejection::NoRoom { tick, total }),
+            }
+        }
         match Assembly::receive(&mut upload.receiving, part, max) {
-            Ok(Some(bytes)) => upload.received = Some(bytes),
+            Ok(Some(bytes)) => upload.received = Some(Bytes::from(bytes)),
             Ok(None) => {}
             Err(error) => {
                 self.upload = None;
@@ -176,12 +197,13 @@ impl Checkpoints {
             return Outcome::Refused(player, Rejection::WrongCheckpointHash { tick });
         }
         let bytes = upload.received.expect("just matched");
-        let uploader = player;
+        let room = upload.room.expect("reserved with the first part");
         self.kept.push_back(Checkpoint {
             tick,
             hash,
             bytes,
-            uploader,
+            uploader: player,
+            _room: room,
         });
         while self.kept.len() > KEPT {
             self.kept.pop_front();
@@ -217,7 +239,7 @@ mod tests {
         bytes: &[u8],
     ) -> Outcome {
         let mut last = Outcome::Pending;
-        for part in split(bytes) {
+        for part in split(Bytes::copy_from_slice(bytes)) {
             last = c.part(player, tick, hash, part);
         }
         last
@@ -225,7 +247,7 @@ mod tests {
 
     #[test]
     fn an_upload_is_kept_once_its_claim_is_the_majoritys_and_two_are_kept() {
-        let mut c = Checkpoints::new(10, 1 << 20);
+        let mut c = Checkpoints::new(10, 1 << 20, PayloadBudget::unlimited());
         assert_eq!(c.request(Tick(4), &P), None, "not due");
         assert_eq!(c.request(Tick(9), &P), Some(P[0]));
         assert_eq!(
@@ -264,7 +286,7 @@ mod tests {
 
     #[test]
     fn wrong_claims_strangers_and_oversized_uploads_are_refused() {
-        let mut c = Checkpoints::new(10, 100);
+        let mut c = Checkpoints::new(10, 100, PayloadBudget::unlimited());
         c.request(Tick(9), &P);
         let stranger = upload(&mut c, P[1], Tick(9), 1, b"x");
         let refused = Rejection::NoCheckpointRequested { tick: Tick(9) };
@@ -289,9 +311,35 @@ mod tests {
         assert!(c.newest().is_none());
     }
 
+    #[test]
+    fn uploads_hold_their_room_in_the_budget_while_kept() {
+        let budget = PayloadBudget::new(1000);
+        let mut c = Checkpoints::new(10, 1 << 20, budget.clone());
+        c.request(Tick(9), &P);
+        upload(&mut c, P[0], Tick(9), 1, &[0; 300]);
+        assert_eq!(budget.held(), 600, "as received, and its encoding");
+        c.confirm(Tick(9), Some(1));
+        c.request(Tick(19), &P);
+        let full = upload(&mut c, P[1], Tick(19), 2, &[0; 201]);
+        let no_room = Rejection::NoRoom {
+            tick: Tick(19),
+            total: 201,
+        };
+        assert_eq!(full, Outcome::Refused(P[1], no_room));
+        assert_eq!(budget.held(), 600, "a refused upload holds nothing");
+        for (player, tick, hash) in [(P[2], Tick(29), 3), (P[0], Tick(39), 4)] {
+            c.request(tick, &P);
+            upload(&mut c, player, tick, hash, &[0; 100]);
+            c.confirm(tick, Some(hash));
+        }
+        assert_eq!(budget.held(), 400, "the first checkpoint let go");
+        c.dispute(Tick(39));
+        assert_eq!(budget.held(), 200, "a disputed one too");
+    }
+
     /// Checkpoints of ticks 9 (by P[0]) and 19 (by P[1]), both kept.
     fn two_kept() -> Checkpoints {
-        let mut c = Checkpoints::new(10, 1 << 20);
+        let mut c = Checkpoints::new(10, 1 << 20, PayloadBudget::unlimited());
         for (i, tick) in [Tick(9), Tick(19)].into_iter().enumerate() {
             let player = c.request(tick, &P).expect("due");
             upload(&mut c, player, tick, i as u64, b"s");

@@ -44,6 +44,10 @@ pub struct ServerConfig {
     pub write_timeout: Duration,
     /// Largest message accepted from a client, in bytes.
     pub max_message: usize,
+    /// Bytes the relay may hold in checkpoints and dumps across all its matches, each
+    /// counted twice (as received, and the encoding its recipients share); an upload that
+    /// does not fit is refused [`springlock_net::Rejection::NoRoom`].
+    pub payload_budget: usize,
     /// Messages a client may send per tick of the match's clock, on average; with
     /// [`ServerConfig::messages_per_second`] on top, this is the rate of its token bucket, so
     /// the limit follows the tick rate. More closes the connection.
@@ -100,6 +104,7 @@ impl ServerConfig {
             handshake_timeout: Duration::from_secs(5),
             write_timeout: Duration::from_secs(5),
             max_message: springlock_net::DEFAULT_MAX_MESSAGE,
+            payload_budget: 1 << 30,
             messages_per_tick: 4,
             messages_per_second: 32,
             message_burst_seconds: 2,

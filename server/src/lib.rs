@@ -21,6 +21,7 @@ mod input_delay;
 mod listener;
 mod match_state;
 mod match_task;
+mod payload_budget;
 mod payloads;
 mod quic;
 mod quic_stream;
@@ -43,6 +44,7 @@ pub use config::{Redacted, ServerConfig};
 pub use input_delay::DelayPolicy;
 pub use listener::{Listener, Socket};
 pub use match_state::{Held, Match, MatchConfig, Out, Phase, To};
+pub use payload_budget::PayloadBudget;
 pub use quic::Quic;
 pub use quic_stream::QuicStream;
 pub use replay::{

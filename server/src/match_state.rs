@@ -7,9 +7,11 @@ use crate::checkpoints::{Checkpoints, Outcome};
 use crate::frames::FrameLog;
 use crate::hashes::{HashVotes, Verdict};
 use crate::input_delay::{DelayPolicy, InputDelay};
+use crate::payload_budget::{PayloadBudget, Reserved};
 use crate::replay::Record;
 use crate::rtt::Rtt;
 use crate::spectators::SpectatorChecks;
+use bytes::Bytes;
 use springlock_net::{
     Assembly, ClientMsg, Desync, EndReason, Force, MAX_HASHES_PER_MESSAGE, Part, PlayerId, Refusal,
     Rejection, Role, ServerMsg, Tick, Welcome, split,
@@ -177,9 +179,12 @@ pub struct Match {
     checkpoints: Checkpoints,
     hashes: HashVotes,
     desync: Option<Tick>,
-    /// Dumps of the desynced tick, whole, and those still arriving.
-    dumps: BTreeMap<PlayerId, Vec<u8>>,
-    dump_uploads: BTreeMap<PlayerId, Assembly>,
+    /// Dumps of the desynced tick, whole, and those still arriving, each with its room in
+    /// the budget.
+    dumps: BTreeMap<PlayerId, (Bytes, Reserved)>,
+    dump_uploads: BTreeMap<PlayerId, (Assembly, Reserved)>,
+    /// The relay's room for checkpoints and dumps, shared with its other matches.
+    budget: PayloadBudget,
     /// The players asked for a dump of the desynced tick: only theirs are taken.
     dump_requested: BTreeSet<PlayerId>,
     /// Players who asked for the dumps: each new one is sent to them as it completes.
@@ -201,9 +206,17 @@ pub struct Match {
 }
 
 impl Match {
-    /// A match with the settings of its first join.
+    /// A match with the settings of its first join, its checkpoints and dumps unbounded but
+    /// by its own config.
     pub fn new(config: MatchConfig, settings: Vec<u8>) -> Self {
-        let checkpoints = Checkpoints::new(config.checkpoint_every, config.max_snapshot_bytes);
+        Self::with_budget(config, settings, PayloadBudget::unlimited())
+    }
+
+    /// A match whose checkpoints and dumps are held within `budget`, shared with the
+    /// relay's other matches: an upload beyond it is refused [`Rejection::NoRoom`].
+    pub fn with_budget(config: MatchConfig, settings: Vec<u8>, budget: PayloadBudget) -> Self {
+        let (every, max) = (config.checkpoint_every, config.max_snapshot_bytes);
+        let checkpoints = Checkpoints::new(every, max, budget.clone());
         Self {
             config,
             settings,
@@ -217,6 +230,7 @@ impl Match {
             desync: None,
             dumps: BTreeMap::new(),
             dump_uploads: BTreeMap::new(),
+            budget,
             dump_requested: BTreeSet::new(),
             dump_watchers: BTreeSet::new(),
             dump_fetchers: BTreeSet::new(),
@@ -289,7 +303,7 @@ impl Match {
     pub fn dumps(&self, tick: Tick) -> impl Iterator<Item = (PlayerId, &[u8])> {
         let of_tick = (self.desync == Some(tick)).then_some(&self.dumps);
         let dumps = of_tick.into_iter().flatten();
-        dumps.map(|(&p, bytes)| (p, bytes.as_slice()))
+        dumps.map(|(&p, (bytes, _))| (p, bytes.as_ref()))
     }
     /// The tick of the newest accepted checkpoint.
     pub fn checkpoint(&self) -> Option<Tick> {
@@ -432,7 +446,7 @@ impl Match {
         let mut out = Vec::new();
         if let Some(c) = newest {
             let (tick, hash) = (c.tick, c.hash);
-            let parts = split(&c.bytes).into_iter();
+            let parts = split(c.bytes.clone()).into_iter();
             out.extend(parts.map(|part| send(player, ServerMsg::Checkpoint { tick, hash, part })));
         }
         let after = newest.map(|c| c.tick);
@@ -842,14 +856,30 @@ impl Match {
         if self.desync != Some(tick) || !self.dump_requested.contains(&player) {
             return vec![reject(player, Rejection::NoDumpRequested { tick })];
         }
-        let mut slot = self.dump_uploads.remove(&player);
-        let received = Assembly::receive(&mut slot, part, self.config.max_snapshot_bytes);
-        if let Some(assembly) = slot {
-            self.dump_uploads.insert(player, assembly);
+        if self.dumps.contains_key(&player) {
+            return Vec::new();
         }
-        let bytes = match received {
-            Ok(Some(bytes)) if !self.dumps.contains_key(&player) => bytes,
-            Ok(_) => return Vec::new(),
+        let max = self.config.max_snapshot_bytes;
+        let (mut slot, room) = match self.dump_uploads.remove(&player) {
+            Some((assembly, room)) => (Some(assembly), room),
+            // Past `max`, the assembly refuses it: no more is reserved.
+            None => match self.budget.reserve((part.total as usize).min(max)) {
+                Some(room) => (None, room),
+                // The rest of an upload refused at its first part: refused once.
+                None if part.offset != 0 => return Vec::new(),
+                None => {
+                    let total = part.total;
+                    return vec![reject(player, Rejection::NoRoom { tick, total })];
+                }
+            },
+        };
+        let bytes = match Assembly::receive(&mut slot, part, max) {
+            Ok(Some(bytes)) => Bytes::from(bytes),
+            Ok(None) => {
+                let assembly = slot.expect("an incomplete payload stays in its slot");
+                self.dump_uploads.insert(player, (assembly, room));
+                return Vec::new();
+            }
             Err(error) => return vec![reject(player, Rejection::BadPart { tick, error })],
         };
         // One message for every watcher: encoded once, the same bytes in every outbox.
@@ -858,7 +888,7 @@ impl Match {
             true => Vec::new(),
             false => dump_parts(To::Some(watchers), player, tick, &bytes),
         };
-        self.dumps.insert(player, bytes);
+        self.dumps.insert(player, (bytes, room));
         out
     }
 
@@ -874,8 +904,9 @@ impl Match {
         }
         self.dump_fetchers.insert(name.clone());
         self.dump_watchers.insert(player);
-        let dumps = self.dumps(tick);
-        let out = dumps.flat_map(|(from, bytes)| dump_parts(To::One(player), from, tick, bytes));
+        let dumps = self.dumps.iter();
+        let out =
+            dumps.flat_map(|(&from, (bytes, _))| dump_parts(To::One(player), from, tick, bytes));
         out.collect()
     }
 
@@ -996,9 +1027,9 @@ impl Player {
     }
 }
 
-/// A dump of `from`'s, in parts, for `to`.
-fn dump_parts(to: To, from: PlayerId, tick: Tick, bytes: &[u8]) -> Vec<Out> {
-    let parts = split(bytes).into_iter();
+/// A dump of `from`'s, in parts (views of it), for `to`.
+fn dump_parts(to: To, from: PlayerId, tick: Tick, bytes: &Bytes) -> Vec<Out> {
+    let parts = split(bytes.clone()).into_iter();
     let dump = |part| ServerMsg::Dump {
         player: from,
         tick,

@@ -5,6 +5,7 @@
 //! Its events name the match's span as their parent rather than the task entering the span:
 //! entering it on every poll costs more than relaying a message.
 
+use crate::payload_budget::PayloadBudget;
 use crate::payloads::{Payload, SharedPayloads};
 use crate::replay::{Header, Record};
 use crate::replay_thread::ReplayFile;
@@ -12,7 +13,7 @@ use crate::to_match::{ConnectionId, ToMatch};
 use crate::{Match, Out, ServerConfig, Stats, To};
 use bytes::{Bytes, BytesMut};
 use springlock_net::{
-    PROTOCOL_VERSION, PlayerId, Refusal, Role, ServerCodec, ServerMsg, settings_digest,
+    PROTOCOL_VERSION, PlayerId, Refusal, Rejection, Role, ServerCodec, ServerMsg, settings_digest,
 };
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
@@ -63,7 +64,9 @@ impl MatchTask {
         replay: impl FnOnce(Header) -> Option<ReplayFile>,
     ) -> Self {
         let span = tracing::info_span!(parent: None, "match", match_id = %id);
-        let mut state = Match::new(config.matches.clone(), settings.clone());
+        // Every match's budget counts in the one gauge: together, the relay's budget.
+        let budget = PayloadBudget::counted_in(config.payload_budget, stats.payload_bytes.clone());
+        let mut state = Match::with_budget(config.matches.clone(), settings.clone(), budget);
         let replay = replay(Header {
             protocol: PROTOCOL_VERSION,
             match_id: id,
@@ -345,9 +348,15 @@ impl MatchTask {
     /// (encoded once, shared by all); drops it (logged) if it cannot be encoded, which no
     /// message of the relay's own should be.
     fn encode(&mut self, msg: ServerMsg) {
-        if matches!(msg, ServerMsg::Desync(_)) {
-            self.stats.desyncs.inc();
-        }
+        match msg {
+            ServerMsg::Desync(_) => self.stats.desyncs.inc(),
+            ServerMsg::Rejected(Rejection::NoRoom { tick, total }) => {
+                let held = self.stats.payload_bytes.get();
+                warn!(parent: &self.span, %tick, total, held, "an upload refused: no room");
+                self.stats.uploads_refused.inc()
+            }
+            _ => 0,
+        };
         if self.encoded.capacity() - self.encoded.len() < 4096 {
             self.encoded.reserve(64 << 10);
         }
@@ -496,7 +505,7 @@ mod tests {
             conn: ConnectionId(conn),
             msg,
         };
-        for part in springlock_net::split(&snapshot) {
+        for part in springlock_net::split(Bytes::from(snapshot.clone())) {
             let upload = ClientMsg::Checkpoint {
                 tick,
                 hash: 5,

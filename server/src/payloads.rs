@@ -57,7 +57,7 @@ mod tests {
 
     #[test]
     fn an_encoding_is_kept_while_a_recipient_holds_it() {
-        let part = split(b"snapshot").remove(0);
+        let part = split(Bytes::from_static(b"snapshot")).remove(0);
         let msg = ServerMsg::Checkpoint {
             tick: Tick(9),
             hash: 7,

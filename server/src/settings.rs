@@ -116,6 +116,10 @@ pub struct Settings {
     pub checkpoint_every: u64,
     /// Largest checkpoint or dump accepted, in MiB (1 to 256).
     pub max_snapshot_mib: u32,
+    /// MiB the relay may hold in checkpoints and dumps across all its matches, each counted
+    /// twice (as received, and its shared encoding); an upload beyond it is refused (at
+    /// least twice `max_snapshot_mib`).
+    pub payload_budget_mib: u32,
     /// Largest message accepted from a client, in KiB (257, a checkpoint's part, to 262 144).
     pub max_message_kib: u32,
     /// Messages a client may send per tick on average, beyond `messages_per_second`.
@@ -203,6 +207,7 @@ impl Default for Settings {
             rejoin_grace: Duration::from_secs(m.rejoin_grace / u64::from(m.tick_rate)),
             checkpoint_every: m.checkpoint_every,
             max_snapshot_mib: (m.max_snapshot_bytes >> 20) as u32,
+            payload_budget_mib: u32::try_from(server.payload_budget >> 20).unwrap_or(u32::MAX),
             max_message_kib: (server.max_message >> 10) as u32,
             messages_per_tick: server.messages_per_tick,
             messages_per_second: server.messages_per_second,
@@ -311,6 +316,13 @@ impl Settings {
         in_range("start_players", self.start_players, 1..=self.max_players)?;
         in_range("max_force", self.max_force, 1..=2_000_000_000)?;
         in_range("max_snapshot_mib", self.max_snapshot_mib, 1..=256)?;
+        // Room for one upload of the largest size, as received and encoded.
+        let smallest_budget = 2 * self.max_snapshot_mib;
+        in_range(
+            "payload_budget_mib",
+            self.payload_budget_mib,
+            smallest_budget..=u32::MAX,
+        )?;
         // A checkpoint's or a dump's part is MAX_PART bytes and a little more.
         let smallest_kib = (springlock_net::MAX_PART >> 10) as u32 + 1;
         in_range(
@@ -381,6 +393,7 @@ impl Settings {
         config.replay_dir = self.replay_dir.clone();
         config.max_connections = self.max_connections as usize;
         config.handshakes_per_address = self.handshakes_per_address as usize;
+        config.payload_budget = (self.payload_budget_mib as usize) << 20;
         config.stats_every = (!self.stats_every.is_zero()).then_some(self.stats_every);
         config.threads = usize::from(self.threads);
         config.ended_kept = self.ended_kept;
@@ -590,6 +603,10 @@ pub struct Overrides {
     #[arg(long, env = "SPRINGLOCK_MAX_SNAPSHOT_MIB")]
     #[serde(skip_serializing_if = "Option::is_none")]
     max_snapshot_mib: Option<u32>,
+    /// MiB held in checkpoints and dumps across all matches (each counted twice).
+    #[arg(long, env = "SPRINGLOCK_PAYLOAD_BUDGET_MIB")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    payload_budget_mib: Option<u32>,
     /// Largest message accepted from a client, in KiB.
     #[arg(long, env = "SPRINGLOCK_MAX_MESSAGE_KIB")]
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -41,6 +41,11 @@ pub struct Stats {
     pub replays_stopped: Counter,
     /// Players no longer waited for because they reported no hashes for too long.
     pub silent_players: Counter,
+    /// Bytes held in checkpoints and dumps by all matches, as their budget counts them
+    /// (each twice: as received, and its shared encoding).
+    pub payload_bytes: Gauge,
+    /// Checkpoint and dump uploads refused because that budget was full.
+    pub uploads_refused: Counter,
     /// Connections refused or closed for a reason, by reason.
     pub refusals: Family<Reason, Counter>,
     /// All of them, for the log line.
@@ -79,6 +84,8 @@ impl Default for Stats {
             desyncs: Counter::default(),
             replays_stopped: Counter::default(),
             silent_players: Counter::default(),
+            payload_bytes: Gauge::default(),
+            uploads_refused: Counter::default(),
             refusals: Family::default(),
             refused: Counter::default(),
             datagram_drops: Family::default(),
@@ -122,6 +129,19 @@ impl Stats {
             "silent_players",
             "Players not waited for: no hash reports",
             silent,
+        );
+        let payloads = self.payload_bytes.clone();
+        r.register_with_unit(
+            "payloads",
+            "Bytes held in checkpoints and dumps, each counted twice",
+            Unit::Bytes,
+            payloads,
+        );
+        let no_room = self.uploads_refused.clone();
+        r.register(
+            "uploads_refused",
+            "Checkpoint and dump uploads refused: no room in the budget",
+            no_room,
         );
         let refusals = self.refusals.clone();
         r.register(

@@ -1,5 +1,6 @@
 //! The match state machine, driven directly: frames, late inputs, desyncs, rejoins, limits.
 
+use bytes::Bytes;
 use springlock_net::{
     ClientMsg, Desync, EndReason, Force, NodeId, PlayerId, Refusal, Rejection, ServerMsg, Tick,
 };
@@ -40,7 +41,7 @@ fn frame(out: &[Out]) -> (Tick, Vec<(PlayerId, Vec<Force>)>) {
 
 /// A whole dump of `tick` in one part.
 fn dump(tick: Tick, bytes: &[u8]) -> ClientMsg {
-    let part = springlock_net::split(bytes).remove(0);
+    let part = springlock_net::split(Bytes::copy_from_slice(bytes)).remove(0);
     ClientMsg::Dump { tick, part }
 }
 
@@ -769,7 +770,7 @@ fn take_checkpoint(state: &mut Match, voters: &[PlayerId]) -> Tick {
         }
     };
     let hash = 1000 + tick.0;
-    let part = springlock_net::split(b"snapshot").remove(0);
+    let part = springlock_net::split(Bytes::from_static(b"snapshot")).remove(0);
     state.handle(uploader, ClientMsg::Checkpoint { tick, hash, part });
     for &p in voters {
         state.handle(
@@ -981,7 +982,7 @@ fn a_dump_goes_to_all_its_watchers_as_one_message_per_part() {
     }
     let big = vec![5u8; 3 * springlock_net::MAX_PART];
     let mut out = Vec::new();
-    for part in springlock_net::split(&big) {
+    for part in springlock_net::split(Bytes::from(big)) {
         out.extend(state.handle(
             p[0],
             ClientMsg::Dump {

@@ -5,6 +5,7 @@
 //! match ends it joins the next one.
 
 use crate::tally::{Tally, kind};
+use bytes::Bytes;
 use futures_util::{SinkExt, StreamExt};
 use rand::Rng;
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -278,7 +279,7 @@ impl Bot {
                     None
                 }
                 ServerMsg::CheckpointRequest { tick } => {
-                    for part in split(b"a bot's checkpoint") {
+                    for part in split(Bytes::from_static(b"a bot's checkpoint")) {
                         let msg = ClientMsg::Checkpoint {
                             tick,
                             hash: tick.0,

@@ -18,6 +18,7 @@
 //! own under `KIND/...`.
 
 use crate::tally::{Tally, kind};
+use bytes::Bytes;
 use futures_util::{SinkExt, StreamExt};
 use springlock_net::{
     ClientCodec, ClientMsg, Force, MAX_HASHES_PER_MESSAGE, MAX_PART, NodeId, PROTOCOL_VERSION,

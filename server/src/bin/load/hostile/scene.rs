@@ -284,7 +284,7 @@ pub(super) async fn playing(
                     .lock()
                     .expect("not poisoned")
                     .push(tick);
-                for part in split(b"a hostile client's checkpoint") {
+                for part in split(Bytes::from_static(b"a hostile client's checkpoint")) {
                     let hash = tick.0;
                     let msg = ClientMsg::Checkpoint { tick, hash, part };
                     wire.feed(msg).await.map_err(closed)?;
@@ -305,7 +305,7 @@ pub(super) async fn playing(
                 let part = Part {
                     total: u32::MAX,
                     offset: 0,
-                    bytes: Vec::new(),
+                    bytes: Bytes::new(),
                 };
                 wire.send(ClientMsg::Dump { tick, part })
                     .await
@@ -352,7 +352,7 @@ pub(super) async fn upload_dump(
         let part = Part {
             total,
             offset,
-            bytes: vec![0x5d; len as usize],
+            bytes: Bytes::from(vec![0x5d; len as usize]),
         };
         wire.feed(ClientMsg::Dump { tick, part }).await?;
         offset += len;
