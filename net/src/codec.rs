@@ -5,8 +5,8 @@
 //! decoded, so nobody serialises a message a second time to learn its size. With the
 //! `tokio-codec` feature it is also a tokio-util `Decoder`/`Encoder`.
 
-use crate::Error;
-use bytes::{Buf, BufMut, BytesMut};
+use crate::{Error, ServerMsg};
+use bytes::{Buf, BufMut, Bytes, BytesMut};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 use std::marker::PhantomData;
@@ -106,6 +106,19 @@ pub fn whole_messages(src: &[u8]) -> usize {
 /// The most a message still arriving reserves in the read buffer at a time.
 const GROWTH_STEP: usize = 64 << 10;
 
+/// Appends `len` as a LEB128 length prefix.
+fn put_length(dst: &mut BytesMut, mut len: usize) {
+    loop {
+        let byte = (len & 0x7f) as u8;
+        len >>= 7;
+        if len == 0 {
+            dst.put_u8(byte);
+            return;
+        }
+        dst.put_u8(byte | 0x80);
+    }
+}
+
 /// Bytes of the LEB128 prefix of a body of `len` bytes.
 fn prefix_len(len: usize) -> usize {
     let mut prefix = 1;
@@ -162,17 +175,8 @@ impl<In, Out: Serialize> Codec<In, Out> {
                 max: self.max_message,
             });
         }
-        let mut len = body.len();
         dst.reserve(body.len() + 4);
-        loop {
-            let byte = (len & 0x7f) as u8;
-            len >>= 7;
-            if len == 0 {
-                dst.put_u8(byte);
-                break;
-            }
-            dst.put_u8(byte | 0x80);
-        }
+        put_length(dst, body.len());
         dst.extend_from_slice(&body);
         self.traffic.sent += (prefix_len(body.len()) + body.len()) as u64;
         Ok(())
@@ -205,4 +209,26 @@ pub fn encoded_len<M: Serialize>(msg: &M) -> usize {
     let body = bincode::serde::encode_into_writer(msg, &mut size, config())
         .map_or(0, |()| size.bytes_written);
     prefix_len(body) + body
+}
+
+/// A message carrying a payload's part, framed as on the wire without copying the part's
+/// bytes: the head (the length prefix and every byte before the part's bytes) and those
+/// bytes, to be written one after the other. A relay sends a payload to many this way, every
+/// recipient's parts views of the one payload. None for other messages.
+pub fn framed_part(msg: &ServerMsg) -> Option<(Bytes, Bytes)> {
+    let mut hollow = msg.clone();
+    let (ServerMsg::Checkpoint { part, .. } | ServerMsg::Dump { part, .. }) = &mut hollow else {
+        return None;
+    };
+    let bytes = std::mem::take(&mut part.bytes);
+    // The part's bytes are the message's last field: a hollow part ends in their length,
+    // 0, one byte, which the real length replaces.
+    let mut head = bincode::serde::encode_to_vec(&hollow, config()).ok()?;
+    head.pop();
+    let len = bincode::serde::encode_to_vec(bytes.len() as u64, config()).ok()?;
+    head.extend_from_slice(&len);
+    let mut framed = BytesMut::with_capacity(head.len() + 4);
+    put_length(&mut framed, head.len() + bytes.len());
+    framed.extend_from_slice(&head);
+    Some((framed.freeze(), bytes))
 }

@@ -30,7 +30,9 @@ mod token;
 mod transport;
 mod unacked;
 
-pub use codec::{Codec, DEFAULT_MAX_MESSAGE, Traffic, encoded_len, framed_len, whole_messages};
+pub use codec::{
+    Codec, DEFAULT_MAX_MESSAGE, Traffic, encoded_len, framed_len, framed_part, whole_messages,
+};
 pub use dump::{Comparison, DesyncReport, Dump, DumpError, diff_dumps};
 pub use error::Error;
 pub use fingerprint::{BadFingerprint, Fingerprint};

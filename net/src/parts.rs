@@ -124,7 +124,11 @@ impl Assembly {
         }
         self.bytes.extend_from_slice(&part.bytes);
         if self.bytes.len() as u32 == self.total {
-            return Ok(Some(std::mem::take(&mut self.bytes)));
+            // Grown by doubling, it may hold up to twice the payload: held for long (a
+            // checkpoint, a dump), it keeps only what it needs.
+            let mut whole = std::mem::take(&mut self.bytes);
+            whole.shrink_to_fit();
+            return Ok(Some(whole));
         }
         Ok(None)
     }

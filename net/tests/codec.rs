@@ -5,7 +5,8 @@ use bytes::BytesMut;
 use proptest::prelude::*;
 use springlock_net::{
     ClientCodec, ClientMsg, Codec, Desync, EndReason, Error, Force, NodeId, Part, PlayerId,
-    Refusal, Rejection, ServerCodec, ServerMsg, Tick, Token, encoded_len, whole_messages,
+    Refusal, Rejection, ServerCodec, ServerMsg, Tick, Token, encoded_len, framed_part,
+    whole_messages,
 };
 
 fn force() -> impl Strategy<Value = Force> {
@@ -317,6 +318,38 @@ fn the_common_messages_are_tiny() {
         28,
         "one player pushing one node: 22 bytes more"
     );
+}
+
+proptest! {
+    /// A part framed head and bytes apart is the codec's framing of it, byte for byte (at
+    /// every width of bincode's varint length and of the frame's LEB128 prefix), and its bytes
+    /// are the part's own, not a copy.
+    #[test]
+    fn a_part_framed_without_copying_is_the_codecs_framing(
+        len in prop_oneof![0usize..300, 60_000usize..70_000, Just(springlock_net::MAX_PART)],
+        total in any::<u32>(),
+        offset in any::<u32>(),
+        tick in any::<u64>(),
+        hash in any::<u64>(),
+        player in any::<u8>(),
+    ) {
+        let bytes = bytes::Bytes::from(vec![0xa5; len]);
+        let part = Part { total, offset, bytes: bytes.clone() };
+        let (tick, player) = (Tick(tick), PlayerId(player));
+        for msg in [
+            ServerMsg::Checkpoint { tick, hash, part: part.clone() },
+            ServerMsg::Dump { player, tick, part: part.clone() },
+        ] {
+            let (head, body) = framed_part(&msg).expect("a part");
+            prop_assert_eq!(body.as_ptr(), bytes.as_ptr());
+            let mut wire = BytesMut::new();
+            ServerCodec::new(usize::MAX).encode(msg, &mut wire).unwrap();
+            prop_assert_eq!(&wire[..head.len()], &head[..]);
+            prop_assert_eq!(&wire[head.len()..], &body[..]);
+        }
+        let other = ServerMsg::DumpRequest { tick };
+        prop_assert!(framed_part(&other).is_none(), "not a part");
+    }
 }
 
 #[test]

@@ -313,11 +313,11 @@ mod tests {
 
     #[test]
     fn uploads_hold_their_room_in_the_budget_while_kept() {
-        let budget = PayloadBudget::new(1000);
+        let budget = PayloadBudget::new(500);
         let mut c = Checkpoints::new(10, 1 << 20, budget.clone());
         c.request(Tick(9), &P);
         upload(&mut c, P[0], Tick(9), 1, &[0; 300]);
-        assert_eq!(budget.held(), 600, "as received, and its encoding");
+        assert_eq!(budget.held(), 300);
         c.confirm(Tick(9), Some(1));
         c.request(Tick(19), &P);
         let full = upload(&mut c, P[1], Tick(19), 2, &[0; 201]);
@@ -326,15 +326,15 @@ mod tests {
             total: 201,
         };
         assert_eq!(full, Outcome::Refused(P[1], no_room));
-        assert_eq!(budget.held(), 600, "a refused upload holds nothing");
+        assert_eq!(budget.held(), 300, "a refused upload holds nothing");
         for (player, tick, hash) in [(P[2], Tick(29), 3), (P[0], Tick(39), 4)] {
             c.request(tick, &P);
             upload(&mut c, player, tick, hash, &[0; 100]);
             c.confirm(tick, Some(hash));
         }
-        assert_eq!(budget.held(), 400, "the first checkpoint let go");
+        assert_eq!(budget.held(), 200, "the first checkpoint let go");
         c.dispute(Tick(39));
-        assert_eq!(budget.held(), 200, "a disputed one too");
+        assert_eq!(budget.held(), 100, "a disputed one too");
     }
 
     /// Checkpoints of ticks 9 (by P[0]) and 19 (by P[1]), both kept.

@@ -14,9 +14,9 @@ use crate::listener::Socket;
 use crate::rate_limit::TokenBucket;
 use crate::registry::Registry;
 use crate::slot::Slot;
-use crate::to_match::{ConnectionId, ToMatch};
+use crate::to_match::{ConnectionId, Piece, ToMatch};
 use crate::{ServerConfig, Stats};
-use bytes::{Bytes, BytesMut};
+use bytes::BytesMut;
 use futures_util::{SinkExt, StreamExt};
 use springlock_net::{
     ClientMsg, MAX_NAME_LEN, MAX_SETTINGS_LEN, PROTOCOL_VERSION, PlayerId, Refusal, Role,
@@ -106,7 +106,7 @@ async fn admit(
     (
         PlayerId,
         mpsc::Sender<ToMatch>,
-        mpsc::Receiver<Bytes>,
+        mpsc::Receiver<Piece>,
         Handle,
     ),
     Refusal,
@@ -220,7 +220,7 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
         player: PlayerId,
         conn: ConnectionId,
         queue: &mpsc::Sender<ToMatch>,
-        mut outbox: mpsc::Receiver<Bytes>,
+        mut outbox: mpsc::Receiver<Piece>,
     ) {
         let max_per_second = self.config.message_rate();
         let rate = f64::from(max_per_second);
@@ -298,26 +298,34 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
     }
 
     /// Writes `first` and whatever else is queued behind it with one write; false if the
-    /// client does not take it within the write timeout (it stopped reading). A piece of
-    /// [`MAX_BATCH`] or more (a catch-up, a checkpoint, a dump) is written as it is, shared
-    /// with every other recipient: copied into the batch, it would grow the batch to its
-    /// size for the connection's life.
-    async fn write_queued(&mut self, first: Bytes, outbox: &mut mpsc::Receiver<Bytes>) -> bool {
+    /// client does not take it within the write timeout (it stopped reading). A chunk of
+    /// [`MAX_BATCH`] or more (a catch-up, a payload's part) is written as it is, shared with
+    /// every other recipient: copied into the batch, it would grow the batch to its size for
+    /// the connection's life.
+    async fn write_queued(&mut self, first: Piece, outbox: &mut mpsc::Receiver<Piece>) -> bool {
         let mut batch = std::mem::take(&mut self.batch);
         batch.clear();
-        let mut large = None;
+        let (mut written, mut wrote_large) = (true, false);
         let mut next = Some(first);
         while let Some(piece) = next.take() {
-            if piece.len() >= MAX_BATCH {
-                large = Some(piece);
-                break;
+            for chunk in piece.chunks() {
+                if chunk.len() < MAX_BATCH {
+                    batch.extend_from_slice(chunk);
+                    continue;
+                }
+                written = self.write(&batch).await && self.write(chunk).await;
+                batch.clear();
+                wrote_large = true;
+                if !written {
+                    break;
+                }
             }
-            batch.extend_from_slice(&piece);
-            if batch.len() < MAX_BATCH {
+            // After a large write, the client's messages get their turn before more is sent.
+            if written && !wrote_large && batch.len() < MAX_BATCH {
                 next = outbox.try_recv().ok();
             }
         }
-        let written = self.write(&batch).await && self.write(large.as_deref().unwrap_or(&[])).await;
+        written = written && self.write(&batch).await;
         self.batch = batch;
         written
     }
@@ -406,6 +414,7 @@ impl<T> Drop for Link<'_, T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use bytes::Bytes;
     use tokio_util::task::TaskTracker;
 
     /// Found by review: a connection's batch kept the size of the largest catch-up it ever
@@ -420,27 +429,27 @@ mod tests {
         let mut link = Link::new(wire, &registry, Span::none());
         let (tx, mut outbox) = mpsc::channel(8);
         let large = Bytes::from(vec![7u8; 4 << 20]);
+        let small = |b: &'static [u8]| Bytes::from_static(b);
+        let parts = [small(b"head"), large.clone(), small(b"tail")];
         for piece in [
-            Bytes::from_static(b"abc"),
-            large.clone(),
-            Bytes::from_static(b"after"),
+            Piece::One(small(b"abc")),
+            Piece::Chunks(parts.into()),
+            Piece::One(small(b"after")),
         ] {
             tx.send(piece).await.unwrap();
         }
         let read = tokio::spawn(async move {
-            let mut got = vec![0u8; (4 << 20) + 3 + 5];
+            let mut got = vec![0u8; (4 << 20) + 3 + 4 + 4 + 5];
             theirs.read_exact(&mut got).await.map(|_| got)
         });
         while let Ok(first) = outbox.try_recv() {
             assert!(link.write_queued(first, &mut outbox).await);
         }
         let got = read.await.unwrap().unwrap();
-        assert_eq!(&got[..3], b"abc");
-        assert!(
-            got[3..3 + (4 << 20)] == large[..],
-            "the large piece, whole and in order"
-        );
-        assert_eq!(&got[3 + (4 << 20)..], b"after");
+        assert_eq!(&got[..7], b"abchead");
+        let (middle, end) = got[7..].split_at(4 << 20);
+        assert!(middle == &large[..], "the large chunk, whole and in order");
+        assert_eq!(end, b"tailafter");
         assert!(
             link.batch.capacity() < 2 * MAX_BATCH,
             "the batch holds {} bytes",
@@ -471,7 +480,7 @@ mod tests {
             got
         });
         assert!(
-            link.write_queued(large, &mut outbox).await,
+            link.write_queued(Piece::One(large), &mut outbox).await,
             "dropped while reading"
         );
         assert_eq!(read.await.unwrap(), 4 << 20);

@@ -22,7 +22,6 @@ mod listener;
 mod match_state;
 mod match_task;
 mod payload_budget;
-mod payloads;
 mod quic;
 mod quic_stream;
 mod rate_limit;

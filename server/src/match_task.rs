@@ -6,12 +6,11 @@
 //! entering it on every poll costs more than relaying a message.
 
 use crate::payload_budget::PayloadBudget;
-use crate::payloads::{Payload, SharedPayloads};
 use crate::replay::{Header, Record};
 use crate::replay_thread::ReplayFile;
-use crate::to_match::{ConnectionId, ToMatch};
+use crate::to_match::{ConnectionId, Piece, ToMatch};
 use crate::{Match, Out, ServerConfig, Stats, To};
-use bytes::{Bytes, BytesMut};
+use bytes::BytesMut;
 use springlock_net::{
     PROTOCOL_VERSION, PlayerId, Refusal, Rejection, Role, ServerCodec, ServerMsg, settings_digest,
 };
@@ -28,7 +27,7 @@ const REPLAY_WAIT: Duration = Duration::from_millis(500);
 /// One connected player's outbox, and which connection it belongs to.
 struct Outbox {
     conn: ConnectionId,
-    tx: mpsc::Sender<Bytes>,
+    tx: mpsc::Sender<Piece>,
 }
 
 /// One match's task: the match's state, the outboxes of its connected players, and its
@@ -43,10 +42,6 @@ pub(crate) struct MatchTask {
     codec: ServerCodec,
     /// Where messages are encoded: each one is split off as shared bytes.
     encoded: BytesMut,
-    /// Checkpoints and dumps as encoded, while some recipient holds them.
-    payloads: SharedPayloads,
-    /// The pieces of the run being sent: kept, so that a frame's send allocates no list.
-    pieces: Vec<Bytes>,
     /// Names the match in every line it logs (not the connection whose join created it).
     span: Span,
     /// The digest of the match's settings, for tokens that bind them.
@@ -85,8 +80,6 @@ impl MatchTask {
             stats,
             codec: ServerCodec::new(usize::MAX),
             encoded: BytesMut::new(),
-            payloads: SharedPayloads::default(),
-            pieces: Vec::new(),
         }
     }
 
@@ -131,7 +124,6 @@ impl MatchTask {
                     }
                     self.stats.frame_lateness.observe((now - scheduled).as_secs_f64());
                     self.state.set_now(now - started);
-                    self.payloads.forget_unheld();
                     let out = self.state.tick();
                     if !out.is_empty() {
                         self.stats.frames.inc();
@@ -245,17 +237,13 @@ impl MatchTask {
             }
             match o {
                 Out::Send(to, msg) => {
-                    let mut pieces = std::mem::take(&mut self.pieces);
-                    self.encode_run(&to, msg, &mut queue, &mut pieces);
+                    let piece = self.encode_run(&to, msg, &mut queue);
                     let mut behind = Vec::new();
                     for (&p, outbox) in &self.outboxes {
                         if !to.includes(p) {
                             continue;
                         }
-                        let sent = pieces
-                            .iter()
-                            .try_for_each(|b| outbox.tx.try_send(b.clone()));
-                        match sent {
+                        match outbox.tx.try_send(piece.clone()) {
                             Ok(()) => {}
                             Err(mpsc::error::TrySendError::Full(_)) => {
                                 warn!(
@@ -270,8 +258,6 @@ impl MatchTask {
                             Err(mpsc::error::TrySendError::Closed(_)) => behind.push(p),
                         }
                     }
-                    pieces.clear();
-                    self.pieces = pieces;
                     for p in behind {
                         queue.extend(self.drop_player(p));
                     }
@@ -289,33 +275,19 @@ impl MatchTask {
 
     /// `first` and the run of messages after it in `queue` for the same recipients (a
     /// joiner's catch-up: its welcome, a checkpoint's parts, hundreds of frames; a dump's
-    /// parts for its watchers), encoded: as few pieces as there can be, each shared by every
-    /// recipient, a checkpoint's or dump's parts as the one encoding every recipient of that
-    /// payload shares. Into `pieces`, which is empty.
-    fn encode_run(
-        &mut self,
-        to: &To,
-        first: ServerMsg,
-        queue: &mut VecDeque<Out>,
-        pieces: &mut Vec<Bytes>,
-    ) {
+    /// parts for its watchers), encoded once for all of them: one run of bytes, or, with
+    /// parts in it, chunks in which each part's bytes are a view of the payload the match
+    /// holds, never a copy.
+    fn encode_run(&mut self, to: &To, first: ServerMsg, queue: &mut VecDeque<Out>) -> Piece {
+        let mut chunks = Vec::new();
         let mut next = Some(first);
         while let Some(msg) = next.take() {
-            match Payload::of(&msg) {
-                Some(payload) => {
+            match springlock_net::framed_part(&msg) {
+                Some((head, bytes)) => {
                     if !self.encoded.is_empty() {
-                        pieces.push(self.encoded.split().freeze());
+                        chunks.push(self.encoded.split().freeze());
                     }
-                    let mut parts = vec![msg];
-                    while let Some(Out::Send(t, m)) = queue.front()
-                        && t == to
-                        && Payload::of(m) == Some(payload)
-                    {
-                        if let Some(Out::Send(_, part)) = queue.pop_front() {
-                            parts.push(part);
-                        }
-                    }
-                    pieces.push(self.shared(payload, parts));
+                    chunks.extend([head, bytes]);
                 }
                 None => self.encode(msg),
             }
@@ -325,23 +297,14 @@ impl MatchTask {
                 next = Some(msg);
             }
         }
-        if !self.encoded.is_empty() {
-            pieces.push(self.encoded.split().freeze());
+        let rest = self.encoded.split().freeze();
+        if chunks.is_empty() {
+            return Piece::One(rest);
         }
-    }
-
-    /// The encoding of all of `payload`'s `parts`: the one some recipient still holds, or
-    /// made now and kept for the next.
-    fn shared(&mut self, payload: Payload, parts: Vec<ServerMsg>) -> Bytes {
-        if let Some(bytes) = self.payloads.get(payload) {
-            return bytes;
+        if !rest.is_empty() {
+            chunks.push(rest);
         }
-        for part in parts {
-            self.encode(part);
-        }
-        let bytes = self.encoded.split().freeze();
-        self.payloads.keep(payload, bytes.clone());
-        bytes
+        Piece::Chunks(chunks.into())
     }
 
     /// Appends `msg`, framed as on the wire, to the bytes being prepared for its recipients
@@ -398,6 +361,7 @@ impl MatchTask {
 mod tests {
     use super::*;
     use crate::to_match::Admission;
+    use bytes::Bytes;
     use springlock_net::{ClientCodec, ClientMsg};
     use tokio::sync::oneshot;
 
@@ -430,18 +394,18 @@ mod tests {
         };
         tx.send(join).await.unwrap();
         let (_, mut outbox) = answer.await.unwrap().unwrap();
-        let mut codec = ClientCodec::default();
         let mut frames = 0;
         let deadline = tokio::time::Instant::now() + Duration::from_secs(5);
         while frames < 30 {
-            let bytes = tokio::time::timeout_at(deadline, outbox.recv())
+            let piece = tokio::time::timeout_at(deadline, outbox.recv())
                 .await
                 .expect("frames within 5 s")
                 .expect("the match runs");
-            let mut bytes = BytesMut::from(&bytes[..]);
-            while let Some(msg) = codec.decode(&mut bytes).unwrap() {
-                frames += usize::from(matches!(msg, ServerMsg::Frame { .. }));
-            }
+            let msgs = messages(&piece);
+            frames += msgs
+                .iter()
+                .filter(|m| matches!(m, ServerMsg::Frame { .. }))
+                .count();
         }
         assert_eq!(stats.replays_stopped.get(), 1);
         drop(tx);
@@ -449,8 +413,12 @@ mod tests {
     }
 
     /// The messages of one piece of an outbox.
-    fn messages(piece: &Bytes) -> Vec<ServerMsg> {
-        let (mut codec, mut bytes) = (ClientCodec::default(), BytesMut::from(&piece[..]));
+    fn messages(piece: &Piece) -> Vec<ServerMsg> {
+        let (mut codec, mut bytes) = (ClientCodec::default(), BytesMut::new());
+        piece
+            .chunks()
+            .iter()
+            .for_each(|c| bytes.extend_from_slice(c));
         std::iter::from_fn(|| codec.decode(&mut bytes).unwrap()).collect()
     }
 
@@ -470,9 +438,9 @@ mod tests {
     }
 
     /// Found by review: every joiner's catch-up encoded the checkpoint anew, so joiners at
-    /// once held a copy each; now they share one encoding.
+    /// once held a copy each; now every joiner's parts are views of the one checkpoint.
     #[tokio::test]
-    async fn joiners_at_once_share_one_encoding_of_the_checkpoint() {
+    async fn joiners_at_once_share_the_checkpoints_bytes() {
         let mut config = ServerConfig::new(b"a secret of at least thirty-two bytes".to_vec());
         config.matches.checkpoint_every = 4;
         config.stats_every = None;
@@ -522,7 +490,7 @@ mod tests {
             };
             tx.send(say(*player, conn, hashes)).await.unwrap();
         }
-        // Two joiners, one after the other: their checkpoint pieces are the same bytes.
+        // Two joiners, one after the other: their parts are views of the same bytes.
         let mut pieces = Vec::new();
         for (conn, name) in [(3, "c"), (4, "d")] {
             let (_, mut outbox) = join(&tx, name, conn).await;
@@ -534,20 +502,22 @@ mod tests {
                     .iter()
                     .any(|m| matches!(m, ServerMsg::Checkpoint { .. }))
                 {
-                    assert_eq!(
-                        parts.len(),
-                        2,
-                        "the checkpoint's parts, alone in their piece"
-                    );
+                    let count = |m: &&ServerMsg| matches!(m, ServerMsg::Checkpoint { .. });
+                    assert_eq!(parts.iter().filter(count).count(), 2, "both parts");
                     checkpoint = Some(piece);
                 }
             }
             pieces.push(checkpoint.unwrap());
         }
+        let payload = |piece: &Piece| {
+            let mut chunks = piece.chunks().iter();
+            let first_part = chunks.find(|c| c.len() == springlock_net::MAX_PART);
+            first_part.expect("the first part, as it is").as_ptr()
+        };
         assert_eq!(
-            pieces[0].as_ptr(),
-            pieces[1].as_ptr(),
-            "one encoding, shared"
+            payload(&pieces[0]),
+            payload(&pieces[1]),
+            "one payload, shared"
         );
         drop(tx);
         run.await.unwrap();

@@ -1,9 +1,9 @@
 //! The relay's budget for checkpoints and dumps, shared by every match. Each match holds at
 //! most a few of them (two checkpoints and one upload; two dumps), but a relay holds many
 //! matches: without a bound across them, hostile pairs in matches of their own add up to
-//! whatever the machine has. An upload reserves its whole size when its first part arrives,
-//! twice over (as received, and the one encoding its recipients share), and gives it back
-//! when the match lets it go; an upload that does not fit is refused.
+//! whatever the machine has. An upload reserves its whole size when its first part arrives
+//! and gives it back when the match lets it go; an upload that does not fit is refused. That
+//! is all a payload costs: its recipients' parts are views of it, not copies.
 
 use prometheus_client::metrics::gauge::Gauge;
 use std::sync::atomic::Ordering;
@@ -46,9 +46,9 @@ impl PayloadBudget {
         self.held.get()
     }
 
-    /// Reserves room for a payload of `len` bytes (and its shared encoding), if it fits.
+    /// Reserves room for a payload of `len` bytes, if it fits.
     pub(crate) fn reserve(&self, len: usize) -> Option<Reserved> {
-        let bytes = i64::try_from(len).ok()?.checked_mul(2)?;
+        let bytes = i64::try_from(len).ok()?;
         let fits = |held: i64| held.checked_add(bytes).filter(|&after| after <= self.limit);
         let atomic = self.held.inner();
         atomic
@@ -72,10 +72,10 @@ mod tests {
     #[test]
     fn a_reservation_fits_or_is_refused_and_is_given_back() {
         let budget = PayloadBudget::new(100);
-        let first = budget.reserve(30).expect("60 of 100");
+        let first = budget.reserve(60).expect("60 of 100");
         assert_eq!(budget.held(), 60);
-        assert!(budget.reserve(21).is_none(), "42 more would be 102");
-        let second = budget.reserve(20).expect("exactly 100");
+        assert!(budget.reserve(41).is_none(), "41 more would be 101");
+        let second = budget.reserve(40).expect("exactly 100");
         assert_eq!(budget.clone().held(), 100, "clones share the count");
         drop(first);
         assert_eq!(budget.held(), 40);

@@ -116,9 +116,8 @@ pub struct Settings {
     pub checkpoint_every: u64,
     /// Largest checkpoint or dump accepted, in MiB (1 to 256).
     pub max_snapshot_mib: u32,
-    /// MiB the relay may hold in checkpoints and dumps across all its matches, each counted
-    /// twice (as received, and its shared encoding); an upload beyond it is refused (at
-    /// least twice `max_snapshot_mib`).
+    /// MiB the relay may hold in checkpoints and dumps across all its matches; an upload
+    /// beyond it is refused (at least `max_snapshot_mib`).
     pub payload_budget_mib: u32,
     /// Largest message accepted from a client, in KiB (257, a checkpoint's part, to 262 144).
     pub max_message_kib: u32,
@@ -316,12 +315,12 @@ impl Settings {
         in_range("start_players", self.start_players, 1..=self.max_players)?;
         in_range("max_force", self.max_force, 1..=2_000_000_000)?;
         in_range("max_snapshot_mib", self.max_snapshot_mib, 1..=256)?;
-        // Room for one upload of the largest size, as received and encoded.
-        let smallest_budget = 2 * self.max_snapshot_mib;
+        // Room for one upload of the largest size.
+        let smallest = self.max_snapshot_mib;
         in_range(
             "payload_budget_mib",
             self.payload_budget_mib,
-            smallest_budget..=u32::MAX,
+            smallest..=u32::MAX,
         )?;
         // A checkpoint's or a dump's part is MAX_PART bytes and a little more.
         let smallest_kib = (springlock_net::MAX_PART >> 10) as u32 + 1;
@@ -603,7 +602,7 @@ pub struct Overrides {
     #[arg(long, env = "SPRINGLOCK_MAX_SNAPSHOT_MIB")]
     #[serde(skip_serializing_if = "Option::is_none")]
     max_snapshot_mib: Option<u32>,
-    /// MiB held in checkpoints and dumps across all matches (each counted twice).
+    /// MiB held in checkpoints and dumps across all matches.
     #[arg(long, env = "SPRINGLOCK_PAYLOAD_BUDGET_MIB")]
     #[serde(skip_serializing_if = "Option::is_none")]
     payload_budget_mib: Option<u32>,

@@ -41,8 +41,7 @@ pub struct Stats {
     pub replays_stopped: Counter,
     /// Players no longer waited for because they reported no hashes for too long.
     pub silent_players: Counter,
-    /// Bytes held in checkpoints and dumps by all matches, as their budget counts them
-    /// (each twice: as received, and its shared encoding).
+    /// Bytes held in checkpoints and dumps by all matches, as their budget counts them.
     pub payload_bytes: Gauge,
     /// Checkpoint and dump uploads refused because that budget was full.
     pub uploads_refused: Counter,
@@ -133,7 +132,7 @@ impl Stats {
         let payloads = self.payload_bytes.clone();
         r.register_with_unit(
             "payloads",
-            "Bytes held in checkpoints and dumps, each counted twice",
+            "Bytes held in checkpoints and dumps",
             Unit::Bytes,
             payloads,
         );

@@ -3,6 +3,7 @@
 
 use bytes::Bytes;
 use springlock_net::{ClientMsg, PlayerId, Refusal, Role};
+use std::sync::Arc;
 use tokio::sync::{mpsc, oneshot};
 
 /// A connection's number, unique within a server's run: tells a player's current connection
@@ -11,7 +12,29 @@ use tokio::sync::{mpsc, oneshot};
 pub(crate) struct ConnectionId(pub(crate) u64);
 
 /// A player admitted: its slot, and the queue of what is sent to it, encoded.
-pub(crate) type Admission = (PlayerId, mpsc::Receiver<Bytes>);
+pub(crate) type Admission = (PlayerId, mpsc::Receiver<Piece>);
+
+/// What a match queues for a connection: messages encoded as on the wire, shared with every
+/// other recipient. A run holding a payload's parts (a catch-up's checkpoint, dumps) is
+/// several chunks, written one after the other: the messages around the parts, and each
+/// part as its head and a view of the payload, so that no recipient's parts copy it.
+#[derive(Clone, Debug)]
+pub(crate) enum Piece {
+    /// Messages in one run of bytes (a frame, most of the time).
+    One(Bytes),
+    /// A run in chunks.
+    Chunks(Arc<[Bytes]>),
+}
+
+impl Piece {
+    /// Its bytes, chunk after chunk.
+    pub(crate) fn chunks(&self) -> &[Bytes] {
+        match self {
+            Piece::One(bytes) => std::slice::from_ref(bytes),
+            Piece::Chunks(chunks) => chunks,
+        }
+    }
+}
 
 /// What a connection tells its match. `conn` says which connection speaks, so that what a
 /// replaced or closed connection still had in flight is ignored.

@@ -81,8 +81,8 @@ async fn holds(admin: std::net::SocketAddr, bytes: usize) {
 #[tokio::test]
 async fn uploads_beyond_the_relays_budget_are_refused_until_a_match_lets_go() {
     let mut config = config();
-    // Two dumps, each counted as received and as encoded.
-    config.payload_budget = 2 * 2 * DUMP;
+    // Room for two dumps.
+    config.payload_budget = 2 * DUMP;
     let admin = with_admin(&mut config);
     let server = start(config).await;
     let mut bystander = Bystander::new(server.addr).await;
@@ -91,7 +91,7 @@ async fn uploads_beyond_the_relays_budget_are_refused_until_a_match_lets_go() {
     upload(&mut a1).await;
     upload(&mut b1).await;
     assert_eq!(fetched(&mut a1).await, 2, "the first match's dumps fit");
-    holds(admin, 4 * DUMP).await;
+    holds(admin, 2 * DUMP).await;
 
     let [mut a2, mut b2] = desynced_pair(server.addr, "second").await;
     for wire in [&mut a2, &mut b2] {
