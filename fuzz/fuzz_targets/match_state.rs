@@ -53,7 +53,7 @@ const SPECTATORS: u8 = 2;
 const MAX_FORCES: u32 = 4;
 const MAX_FORCE_BITS: i64 = 1 << 40;
 const MAX_SNAPSHOT: usize = 2048;
-/// Room for two of the largest snapshots, so that some uploads find none.
+/// Room for two of the largest snapshots (one dump), so that some uploads find none.
 const BUDGET: usize = 2 * MAX_SNAPSHOT;
 const TICK_RATE: u16 = 30;
 

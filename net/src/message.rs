@@ -313,8 +313,8 @@ pub enum Rejection {
     #[error("spectators send no inputs")]
     Spectating,
     /// An upload (a checkpoint or a dump) the relay has no room for now: the checkpoints and
-    /// dumps of all its matches fill its budget. The match goes on; a checkpoint is asked for
-    /// again at the next interval.
+    /// dumps of all its matches fill its budget (dumps may fill half of it). The match goes
+    /// on; a checkpoint is asked for again at the next interval.
     #[error("upload of {tick}: the relay has no room for {total} bytes now")]
     NoRoom {
         /// The tick of the upload.

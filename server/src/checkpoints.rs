@@ -4,7 +4,7 @@
 //! itself and may dispute a checkpoint; the previous one is kept for that fallback. Every
 //! upload, kept or arriving, holds its room in the relay's [`PayloadBudget`].
 
-use crate::payload_budget::{PayloadBudget, Reserved};
+use crate::payload_budget::{PayloadBudget, Reserved, Use};
 use bytes::Bytes;
 use springlock_net::{Assembly, Part, PlayerId, Rejection, Tick};
 use std::collections::{BTreeSet, VecDeque};
@@ -149,7 +149,10 @@ impl Checkpoints {
         if upload.room.is_none() {
             let total = part.total;
             // Past `max`, the assembly refuses it: no more is reserved.
-            match self.budget.reserve((total as usize).min(max)) {
+            match self
+                .budget
+                .reserve((total as usize).min(max), Use::Checkpoint)
+            {
                 Some(room) => upload.room = Some(room),
                 // The rest of an upload refused at its first part: refused once.
                 None if part.offset != 0 => return Outcome::Pending,

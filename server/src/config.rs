@@ -44,8 +44,9 @@ pub struct ServerConfig {
     pub write_timeout: Duration,
     /// Largest message accepted from a client, in bytes.
     pub max_message: usize,
-    /// Bytes the relay may hold in checkpoints and dumps across all its matches; an upload
-    /// that does not fit is refused [`springlock_net::Rejection::NoRoom`].
+    /// Bytes the relay may hold in checkpoints and dumps across all its matches, dumps in at
+    /// most half of it; an upload that does not fit is refused
+    /// [`springlock_net::Rejection::NoRoom`].
     pub payload_budget: usize,
     /// Messages a client may send per tick of the match's clock, on average; with
     /// [`ServerConfig::messages_per_second`] on top, this is the rate of its token bucket, so

@@ -7,7 +7,7 @@ use crate::checkpoints::{Checkpoints, Outcome};
 use crate::frames::FrameLog;
 use crate::hashes::{HashVotes, Verdict};
 use crate::input_delay::{DelayPolicy, InputDelay};
-use crate::payload_budget::{PayloadBudget, Reserved};
+use crate::payload_budget::{PayloadBudget, Reserved, Use};
 use crate::replay::Record;
 use crate::rtt::Rtt;
 use crate::spectators::SpectatorChecks;
@@ -863,7 +863,10 @@ impl Match {
         let (mut slot, room) = match self.dump_uploads.remove(&player) {
             Some((assembly, room)) => (Some(assembly), room),
             // Past `max`, the assembly refuses it: no more is reserved.
-            None => match self.budget.reserve((part.total as usize).min(max)) {
+            None => match self
+                .budget
+                .reserve((part.total as usize).min(max), Use::Dump)
+            {
                 Some(room) => (None, room),
                 // The rest of an upload refused at its first part: refused once.
                 None if part.offset != 0 => return Vec::new(),

@@ -116,8 +116,8 @@ pub struct Settings {
     pub checkpoint_every: u64,
     /// Largest checkpoint or dump accepted, in MiB (1 to 256).
     pub max_snapshot_mib: u32,
-    /// MiB the relay may hold in checkpoints and dumps across all its matches; an upload
-    /// beyond it is refused (at least `max_snapshot_mib`).
+    /// MiB the relay may hold in checkpoints and dumps across all its matches, dumps in at
+    /// most half of it; an upload beyond it is refused (at least twice `max_snapshot_mib`).
     pub payload_budget_mib: u32,
     /// Largest message accepted from a client, in KiB (257, a checkpoint's part, to 262 144).
     pub max_message_kib: u32,
@@ -315,8 +315,8 @@ impl Settings {
         in_range("start_players", self.start_players, 1..=self.max_players)?;
         in_range("max_force", self.max_force, 1..=2_000_000_000)?;
         in_range("max_snapshot_mib", self.max_snapshot_mib, 1..=256)?;
-        // Room for one upload of the largest size.
-        let smallest = self.max_snapshot_mib;
+        // Room for a dump of the largest size in its half.
+        let smallest = 2 * self.max_snapshot_mib;
         in_range(
             "payload_budget_mib",
             self.payload_budget_mib,

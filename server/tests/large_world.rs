@@ -48,7 +48,9 @@ fn peer(
     let mut game = Lockstep::new(session, big_world()).with_history(4);
     let mut last = None;
     while !stop.load(Ordering::Relaxed) {
-        for event in game.update(100) {
+        // One tick at a time, so that every applied tick's hash is seen (a peer behind
+        // applies several in one update, and the last hash would hide the others').
+        for event in game.update(1) {
             use springlock_net::Event;
             if let Event::Refused(_) | Event::Disconnected(_) | Event::Ended(_) = event {
                 panic!("{name}: {event:?}");

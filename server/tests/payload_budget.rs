@@ -81,8 +81,8 @@ async fn holds(admin: std::net::SocketAddr, bytes: usize) {
 #[tokio::test]
 async fn uploads_beyond_the_relays_budget_are_refused_until_a_match_lets_go() {
     let mut config = config();
-    // Room for two dumps.
-    config.payload_budget = 2 * DUMP;
+    // Room for two dumps: dumps may fill half the budget.
+    config.payload_budget = 4 * DUMP;
     let admin = with_admin(&mut config);
     let server = start(config).await;
     let mut bystander = Bystander::new(server.addr).await;
