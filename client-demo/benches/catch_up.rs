@@ -110,6 +110,10 @@ fn catch_up(settings: &Settings, frames: &[ServerMsg]) -> f64 {
         tick_rate: 60,
         input_delay: 3,
         settings: settings.to_bytes(),
+        limits: springlock_net::InputLimits {
+            max_forces_per_tick: 64,
+            max_force_bits: i64::MAX,
+        },
         roster: vec![],
         next_tick: Tick(TICKS),
         checkpoint: None,

@@ -22,6 +22,7 @@ mod fingerprint;
 mod force;
 mod history;
 mod ids;
+mod input_limits;
 mod lockstep;
 mod message;
 mod parts;
@@ -39,6 +40,7 @@ pub use fingerprint::{BadFingerprint, Fingerprint};
 pub use force::Force;
 pub use history::KEYFRAME_EVERY;
 pub use ids::{NodeId, PlayerId, Tick};
+pub use input_limits::InputLimits;
 pub use lockstep::{DEFAULT_HISTORY, InputError, Lockstep};
 pub use message::{
     ClientMsg, Desync, EndReason, MAX_HASHES_PER_MESSAGE, MAX_NAME_LEN, MAX_SETTINGS_LEN,

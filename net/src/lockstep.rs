@@ -48,8 +48,16 @@ struct Investigation {
 }
 
 /// Why [`Lockstep::push_input`] sent nothing.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum InputError {
+    /// The connection is closed (the match ended, or the link is gone): nothing can be sent
+    /// until a rejoin.
+    #[error("the connection is closed")]
+    Closed,
+    /// The relay would reject these forces ([`crate::Welcome::limits`]); nothing was sent, and
+    /// the tick's input is still owed.
+    #[error("the relay would reject this input: {0}")]
+    OverLimit(crate::Rejection),
     /// Still joining, restoring a checkpoint or re-simulating: the match's present has not
     /// been reached, so there is no tick to play yet.
     #[error("catching up: no input is wanted yet")]
@@ -141,7 +149,8 @@ impl Lockstep {
     /// sees `None` between frames; one that runs slower owes several, oldest first:
     /// `while let Some(tick) = lockstep.wanted_input() { lockstep.push_input(decide(tick))?; }`
     /// Inputs for ticks before the next frame are no longer owed (the relay would only move
-    /// them later), and none is ever owed twice, across a rejoin too.
+    /// them later), and none is ever owed twice, across a rejoin too. None is owed while the
+    /// connection is closed.
     pub fn wanted_input(&self) -> Option<Tick> {
         let last = self.last_wanted()?;
         let next = self.next_input.map_or(last, |n| n.max(self.next_tick()));
@@ -150,8 +159,12 @@ impl Lockstep {
 
     /// Sends our input for [`Lockstep::wanted_input`]'s tick and returns that tick. Pushing
     /// when no input is wanted sends nothing: while catching up, or a second time for a tick
-    /// (the relay would add both to the frame).
+    /// (the relay would add both to the frame). Nor is anything sent while the connection is
+    /// closed, or forces past the relay's limits, which it would reject.
     pub fn push_input(&mut self, forces: Vec<Force>) -> Result<Tick, InputError> {
+        if self.session.is_closed() {
+            return Err(InputError::Closed);
+        }
         let Some(tick) = self.wanted_input() else {
             if self.spectating() {
                 return Err(InputError::Spectating);
@@ -161,6 +174,10 @@ impl Lockstep {
                 _ => InputError::CatchingUp,
             });
         };
+        if let Some(welcome) = self.session.welcome() {
+            let checked = welcome.limits.check(tick, &forces);
+            checked.map_err(InputError::OverLimit)?;
+        }
         self.session.send_input(tick, forces);
         self.next_input = Some(tick.plus(1));
         Ok(tick)
@@ -173,9 +190,10 @@ impl Lockstep {
             .is_some_and(|w| w.role == Role::Spectator)
     }
 
-    /// The latest tick an input is owed for: the input delay after the next frame.
+    /// The latest tick an input is owed for: the input delay after the next frame. None while
+    /// the connection is closed: nothing could be sent.
     fn last_wanted(&self) -> Option<Tick> {
-        if self.catching_up() || self.spectating() {
+        if self.catching_up() || self.spectating() || self.session.is_closed() {
             return None;
         }
         let next = self.next_tick();

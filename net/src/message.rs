@@ -4,7 +4,7 @@
 //! are varint-encoded by the codec, so the common message, an empty input with a hash, is a
 //! handful of bytes.
 
-use crate::{Force, NodeId, Part, PartError, PlayerId, Role, Tick, Token};
+use crate::{Force, InputLimits, NodeId, Part, PartError, PlayerId, Role, Tick, Token};
 use serde::{Deserialize, Serialize};
 
 /// The protocol version; a peer of another version is refused with both versions named.
@@ -13,8 +13,8 @@ use serde::{Deserialize, Serialize};
 /// 5: a hello's settings are bounded, [`Refusal::SettingsTooLarge`]; 6: a token may bind the
 /// match settings, [`Refusal::SettingsMismatch`], and a spectator starts no match,
 /// [`Refusal::NoSuchMatch`]; 7: an upload may be refused for want of room,
-/// [`Rejection::NoRoom`].)
-pub const PROTOCOL_VERSION: u32 = 7;
+/// [`Rejection::NoRoom`]; 8: the welcome carries the input limits, [`Welcome::limits`].)
+pub const PROTOCOL_VERSION: u32 = 8;
 
 /// The most hashes one [`ClientMsg::Hashes`] may carry.
 pub const MAX_HASHES_PER_MESSAGE: usize = 512;
@@ -119,6 +119,8 @@ pub struct Welcome {
     pub input_delay: u16,
     /// The match's settings (its first join's).
     pub settings: Vec<u8>,
+    /// What one input may push: past it, the relay rejects the input's forces.
+    pub limits: InputLimits,
     /// Every player in the match, this one included (spectators are not listed).
     pub roster: Vec<(PlayerId, String)>,
     /// The tick of the next frame (0 before the match starts).

@@ -197,6 +197,10 @@ fn a_welcome_is_peeked_at_as_one() {
         tick_rate: 30,
         input_delay: 3,
         settings: vec![1, 2, 3],
+        limits: springlock_net::InputLimits {
+            max_forces_per_tick: 64,
+            max_force_bits: i64::MAX,
+        },
         roster: vec![(PlayerId(2), "ada".into())],
         next_tick: Tick(0),
         checkpoint: None,

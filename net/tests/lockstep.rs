@@ -2,13 +2,21 @@
 //! still applies every frame sent before the end, and hears of the end after the last one.
 
 use springlock_net::{
-    EndReason, Event, JoinRequest, Lockstep, MemoryTransport, PlayerId, Role, ServerMsg, Session,
-    Tick, Token, Welcome,
+    ClientMsg, EndReason, Event, Force, InputError, InputLimits, JoinRequest, Lockstep,
+    MemoryTransport, NodeId, PlayerId, Rejection, Role, ServerMsg, Session, Tick, Token, Welcome,
 };
 use springlock_sim::{Fixed, Scalar, Simulation, Vec3, World};
 use std::time::Duration;
 
 fn joined() -> (Lockstep, springlock_net::MemoryRelay) {
+    joined_with(InputLimits {
+        max_forces_per_tick: 64,
+        max_force_bits: i64::MAX,
+    })
+}
+
+/// A player welcomed by the in-memory relay under `limits`.
+fn joined_with(limits: InputLimits) -> (Lockstep, springlock_net::MemoryRelay) {
     let (transport, relay) = MemoryTransport::pair();
     relay
         .to_client
@@ -18,6 +26,7 @@ fn joined() -> (Lockstep, springlock_net::MemoryRelay) {
             tick_rate: 60,
             input_delay: 1,
             settings: vec![],
+            limits,
             roster: vec![(PlayerId(0), "n".into())],
             next_tick: Tick(0),
             checkpoint: None,
@@ -81,4 +90,48 @@ fn an_end_with_a_frame_missing_before_it_is_not_held_back() {
         "{events:?}"
     );
     assert_eq!(lockstep.next_tick(), Tick(2));
+}
+
+/// Found by review: `push_input` said `Ok` to forces the relay would reject (the loss showed
+/// up a round trip later as a rejection) and to anything while the connection was closed.
+#[test]
+fn push_input_refuses_what_the_relay_would_reject_and_anything_once_closed() {
+    let limits = InputLimits {
+        max_forces_per_tick: 2,
+        max_force_bits: 1 << 32,
+    };
+    let (mut lockstep, relay) = joined_with(limits);
+    relay.to_client.send(frame(0)).unwrap();
+    lockstep.update(1);
+    let tick = lockstep.wanted_input().expect("an input is owed");
+    let push = |n: u32, newtons: i32| -> Vec<Force> {
+        let force = |i| Force::new(NodeId(i), Vec3::from_int(newtons, 0, 0));
+        (0..n).map(force).collect()
+    };
+    let many = Rejection::TooManyForces { tick, max: 2 };
+    assert_eq!(
+        lockstep.push_input(push(3, 1)),
+        Err(InputError::OverLimit(many))
+    );
+    let (node, max_bits) = (NodeId(0), 1 << 32);
+    let strong = Rejection::ForceTooLarge { node, max_bits };
+    assert_eq!(
+        lockstep.push_input(push(1, -2)),
+        Err(InputError::OverLimit(strong))
+    );
+    assert_eq!(lockstep.wanted_input(), Some(tick), "still owed");
+    assert_eq!(lockstep.push_input(push(2, 1)), Ok(tick), "at the limits");
+    let sent: Vec<ClientMsg> = std::iter::from_fn(|| relay.from_client.try_recv().ok()).collect();
+    let inputs = sent.iter().filter(|m| matches!(m, ClientMsg::Input { .. }));
+    assert_eq!(
+        inputs.count(),
+        1,
+        "only the input within the limits: {sent:?}"
+    );
+
+    let ended = ServerMsg::MatchEnded(EndReason::TickLimit);
+    relay.to_client.send(ended).unwrap();
+    lockstep.update(10);
+    assert!(lockstep.session().is_closed());
+    assert_eq!(lockstep.push_input(Vec::new()), Err(InputError::Closed));
 }

@@ -17,6 +17,10 @@ fn welcome() -> ServerMsg {
         tick_rate: 30,
         input_delay: 1,
         settings: vec![],
+        limits: springlock_net::InputLimits {
+            max_forces_per_tick: 64,
+            max_force_bits: i64::MAX,
+        },
         roster: vec![(PlayerId(0), "n".into())],
         next_tick: Tick(0),
         checkpoint: None,

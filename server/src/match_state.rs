@@ -13,8 +13,8 @@ use crate::rtt::Rtt;
 use crate::spectators::SpectatorChecks;
 use bytes::Bytes;
 use springlock_net::{
-    Assembly, ClientMsg, Desync, EndReason, Force, MAX_HASHES_PER_MESSAGE, Part, PlayerId, Refusal,
-    Rejection, Role, ServerMsg, Tick, Welcome, split,
+    Assembly, ClientMsg, Desync, EndReason, Force, InputLimits, MAX_HASHES_PER_MESSAGE, Part,
+    PlayerId, Refusal, Rejection, Role, ServerMsg, Tick, Welcome, split,
 };
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Duration;
@@ -51,6 +51,16 @@ pub struct MatchConfig {
     /// longer waited for: the ticks it has not reported are judged without it (and
     /// checkpoints confirmed) until it reports again.
     pub hash_silence: u64,
+}
+
+impl MatchConfig {
+    /// What one player's input may push, as told in the welcome.
+    pub fn limits(&self) -> InputLimits {
+        InputLimits {
+            max_forces_per_tick: self.max_forces_per_tick,
+            max_force_bits: self.max_force_bits,
+        }
+    }
 }
 
 impl Default for MatchConfig {
@@ -415,6 +425,7 @@ impl Match {
             tick_rate: self.config.tick_rate,
             input_delay: self.input_delay(player, self.next_tick),
             settings: self.settings.clone(),
+            limits: self.config.limits(),
             roster: players.map(|(&id, p)| (id, p.name.clone())).collect(),
             next_tick: self.next_tick,
             checkpoint: self.checkpoint(),
@@ -717,13 +728,9 @@ impl Match {
         if forces.is_empty() {
             return out;
         }
-        let max_bits = self.config.max_force_bits;
-        if let Some(f) = forces
-            .iter()
-            .find(|f| f.max_component_bits() > max_bits as u64)
-        {
-            let node = f.node;
-            out.push(reject(player, Rejection::ForceTooLarge { node, max_bits }));
+        let scheduled = tick.max(self.next_tick);
+        if let Err(rejection) = self.config.limits().check(scheduled, &forces) {
+            out.push(reject(player, rejection));
             return out;
         }
         let window = self.config.input_window;
@@ -737,7 +744,7 @@ impl Match {
             out.push(reject(player, beyond));
             return out;
         }
-        let scheduled = tick.max(self.next_tick);
+        // With what it sent for that tick already (a late input moved onto it).
         let queued = self.pending.get(&scheduled).and_then(|p| p.get(&player));
         let max = self.config.max_forces_per_tick;
         if queued.map_or(0, Vec::len) + forces.len() > max as usize {

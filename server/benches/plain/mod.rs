@@ -71,6 +71,10 @@ pub fn welcome(player: PlayerId, tick_rate: u16, next_tick: Tick) -> ServerMsg {
         tick_rate,
         input_delay: 3,
         settings: Vec::new(),
+        limits: springlock_net::InputLimits {
+            max_forces_per_tick: 64,
+            max_force_bits: i64::MAX,
+        },
         roster: Vec::new(),
         next_tick,
         checkpoint: None,
