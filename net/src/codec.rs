@@ -216,6 +216,10 @@ pub fn encoded_len<M: Serialize>(msg: &M) -> usize {
 /// bytes, to be written one after the other. A relay sends a payload to many this way, every
 /// recipient's parts views of the one payload. None for other messages.
 pub fn framed_part(msg: &ServerMsg) -> Option<(Bytes, Bytes)> {
+    // Asked of every message the relay sends: a frame is not cloned to learn it is no part.
+    if !matches!(msg, ServerMsg::Checkpoint { .. } | ServerMsg::Dump { .. }) {
+        return None;
+    }
     let mut hollow = msg.clone();
     let (ServerMsg::Checkpoint { part, .. } | ServerMsg::Dump { part, .. }) = &mut hollow else {
         return None;
