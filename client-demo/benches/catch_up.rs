@@ -39,7 +39,7 @@ fn main() {
             std::hint::black_box(a.sim.snapshot());
             key_time += s.elapsed();
         }
-        push(&mut a.sim, &inputs);
+        springlock_net::apply_frame(a.sim.world_mut(), &inputs);
         let s = Instant::now();
         a.sim.step();
         step_time += s.elapsed();
@@ -73,7 +73,7 @@ fn main() {
         let start = Instant::now();
         for f in &frames {
             if let ServerMsg::Frame { inputs, .. } = f {
-                push(&mut sim, inputs);
+                springlock_net::apply_frame(sim.world_mut(), inputs);
                 sim.step();
             }
         }
@@ -89,16 +89,6 @@ fn main() {
         "catch-up through Lockstep: {rate:.0} ticks/s = {:.0}x real time at 60 Hz",
         rate / 60.0
     );
-}
-
-/// Adds a frame's pushes to the next step.
-fn push(
-    sim: &mut springlock_sim::Simulation<springlock_sim::Fixed>,
-    inputs: &[(PlayerId, Vec<springlock_net::Force>)],
-) {
-    for f in inputs.iter().flat_map(|(_, f)| f) {
-        let _ = sim.world_mut().apply_force(f.node, f.vector());
-    }
 }
 
 /// Seconds a fresh peer takes to apply `frames` through [`Lockstep`].

@@ -6,6 +6,7 @@
 use rand_xoshiro::SplitMix64;
 use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 use serde::{Deserialize, Serialize};
+use springlock_net::{Owners, PlayerId};
 use springlock_sim::{
     Bracing, Collisions, Destruction, Fixed, Lattice, NodeId, Pipeline, Scalar, Simulation,
     SpringParams, StructureId, Vec3, World,
@@ -40,7 +41,8 @@ impl Settings {
 /// One player's ship.
 #[derive(Clone, Debug)]
 pub struct Ship {
-    /// The hull's structure id (the part that keeps it, should the ship break).
+    /// The hull's structure id (the part that keeps it, should the ship break); its player
+    /// owns it, and every piece it breaks into.
     pub structure: StructureId,
     /// Every node it was built with.
     pub nodes: Vec<NodeId>,
@@ -74,6 +76,8 @@ pub fn build(settings: &Settings, tick_rate: u16) -> anyhow::Result<Arena> {
     let half = Fixed::from_ratio(1, 2);
     let quarter = Fixed::from_ratio(1, 4);
     let hull_springs = SpringParams::new(fx(60), fx(1)).breaking_at(Fixed::from_ratio(7, 5));
+    // Ship i is player i's: the only structure that player's forces may move.
+    let owners = Owners::attach(&mut world)?;
     let mut ships = Vec::new();
     for i in 0..i32::from(settings.ships) {
         // Ships start on a ring of slots around the centre, noses inward.
@@ -111,6 +115,7 @@ pub fn build(settings: &Settings, tick_rate: u16) -> anyhow::Result<Arena> {
             .flat_map(|y| (0..2).map(move |z| (y, z)))
             .filter_map(|(y, z)| hull.at(0, y, z))
             .collect();
+        owners.set(&mut world, hull.structure, Some(PlayerId(i as u8)))?;
         let nodes = world.nodes_of(hull.structure)?;
         ships.push(Ship {
             structure: hull.structure,

@@ -23,6 +23,9 @@ pub enum BotKind {
     Chaser,
     /// Wanders between random points.
     Drifter,
+    /// A cheat: drags the nearest other ship towards itself by pushing that ship's thrusters.
+    /// The ship is not its player's, so every peer drops those pushes (see `arena`'s owners).
+    Pirate,
 }
 
 /// One bot flying one ship.
@@ -47,16 +50,26 @@ impl Bot {
         let Some(here) = centre(world, &ships[me].nodes) else {
             return Vec::new();
         };
+        let nearest = ships
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| i != me)
+            .filter_map(|(i, s)| Some((i, centre(world, &s.nodes)?)))
+            .min_by(|a, b| dist(a.1, here).total_cmp(&dist(b.1, here)));
+        if self.kind == BotKind::Pirate {
+            let Some((victim, there)) = nearest else {
+                return Vec::new();
+            };
+            let d = [0, 1, 2].map(|k| here[k] - there[k]);
+            let len = dist(here, there).max(1e-6);
+            return thrust(world, &ships[victim], d.map(|c| THRUST * c / len));
+        }
         if world.tick().0.is_multiple_of(30) || self.goal == [0.0; 3] {
             self.goal = match self.kind {
-                BotKind::Chaser => ships
-                    .iter()
-                    .enumerate()
-                    .filter(|&(i, _)| i != me)
-                    .filter_map(|(_, s)| centre(world, &s.nodes))
-                    .min_by(|a, b| dist(*a, here).total_cmp(&dist(*b, here)))
-                    .unwrap_or([0.0; 3]),
-                BotKind::Drifter => [0; 3].map(|_| f64::from(draw(&mut self.rng, -10, 10))),
+                BotKind::Chaser => nearest.map_or([0.0; 3], |(_, c)| c),
+                BotKind::Drifter | BotKind::Pirate => {
+                    [0; 3].map(|_| f64::from(draw(&mut self.rng, -10, 10)))
+                }
             };
         }
         let d = [

@@ -56,6 +56,8 @@ pub struct LocalOptions {
     pub websocket: Option<Arc<std::net::TcpListener>>,
     /// How the bots reach the relay.
     pub over: Over,
+    /// How every bot flies (by default chasers and drifters in turn).
+    pub bot: Option<BotKind>,
     /// Set to make every peer leave (Ctrl-C).
     pub stop: Arc<AtomicBool>,
 }
@@ -78,6 +80,7 @@ impl LocalOptions {
             guests: 0,
             websocket: None,
             over: Over::Tcp,
+            bot: None,
             stop: Arc::new(AtomicBool::new(false)),
         }
     }
@@ -197,11 +200,11 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
             server: addr.to_string(),
             match_id: MATCH_ID.into(),
             token,
-            bot: if i % 2 == 0 {
+            bot: o.bot.unwrap_or(if i % 2 == 0 {
                 BotKind::Chaser
             } else {
                 BotKind::Drifter
-            },
+            }),
             ticks: o.ticks,
             settings,
             corrupt_at: o.corrupt.filter(|c| c.0 == i).map(|c| c.1),

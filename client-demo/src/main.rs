@@ -63,6 +63,10 @@ struct Local {
     /// the match, which the bots pin).
     #[arg(long, value_enum, default_value = "tcp")]
     over: local::Over,
+    /// How every bot flies (default: chasers and drifters in turn); `pirate` pushes other
+    /// players' ships, which ownership stops (`--json` counts the drops per peer).
+    #[arg(long, value_enum)]
+    bot: Option<BotKind>,
 }
 
 /// Where a peer of a real relay's match goes, and for how long.
@@ -362,6 +366,7 @@ fn run_local(l: Local, json: bool) -> anyhow::Result<()> {
         dump_dir: l.dump_dir,
         spectators: l.spectators,
         over: l.over,
+        bot: l.bot,
         ..LocalOptions::new()
     };
     if !json {

@@ -91,6 +91,9 @@ pub struct PeerReport {
     pub reconnects: u32,
     /// What is left of each ship at the end: its pieces' sizes ([`arena::pieces`]).
     pub pieces: Vec<Vec<usize>>,
+    /// What became of every player's pushes in the frames it applied: a pirate's are all
+    /// `foreign_forces_dropped`, on every peer alike.
+    pub inputs: springlock_net::InputStats,
 }
 
 /// What the progress display reads while peers run.
@@ -289,8 +292,12 @@ pub fn run(
             crate::render::write_image(lockstep.sim().world(), dir)?;
         }
         while lockstep.wanted_input().is_some() {
-            let ship = usize::from(player.0) % arena.ships.len();
-            let forces = bot.decide(lockstep.sim().world(), ship, &arena.ships);
+            // A player past the arena's ships owns none, and has nothing to push.
+            let ship = usize::from(player.0);
+            let forces = match ship < arena.ships.len() {
+                true => bot.decide(lockstep.sim().world(), ship, &arena.ships),
+                false => Vec::new(),
+            };
             lockstep.push_input(forces)?;
         }
         if let (Some(status), Some((tick, hash))) = (&status, lockstep.last_hash()) {
@@ -319,5 +326,6 @@ pub fn run(
     let traffic = lockstep.session().traffic();
     report.bytes = (traffic.sent, traffic.received);
     report.pieces = arena::pieces(lockstep.sim().world(), &arena.ships);
+    report.inputs = lockstep.input_stats();
     Ok(report)
 }

@@ -55,9 +55,7 @@ pub fn verify(path: &Path) -> anyhow::Result<Verification> {
         let Record::Frame(tick, inputs) = r else {
             continue;
         };
-        for f in inputs.iter().flat_map(|(_, forces)| forces) {
-            let _ = sim.world_mut().apply_force(f.node, f.vector());
-        }
+        springlock_net::apply_frame(sim.world_mut(), inputs);
         sim.step();
         v.frames += 1;
         let hash = sim.state_hash();

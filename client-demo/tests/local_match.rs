@@ -1,6 +1,8 @@
 //! Whole matches over loopback TCP: peers agree tick after tick, a dropped peer and a late
 //! joiner catch up, the server's replay verifies, and a corrupted peer is caught on the tick.
 
+use client_demo::arena::Settings;
+use client_demo::bots::BotKind;
 use client_demo::local::{self, LocalOptions};
 use client_demo::peer::PeerReport;
 
@@ -235,6 +237,10 @@ fn the_default_local_match_breaks_a_ship_and_every_peer_sees_the_same_pieces() {
     )
     .unwrap();
     all_agree(&reports, demo.ticks);
+    for r in &reports {
+        assert!(r.inputs.forces_applied > 0, "player {}", r.player);
+        assert_eq!(r.inputs.foreign_forces_dropped, 0, "player {}", r.player);
+    }
     let pieces = &reports[0].pieces;
     assert!(
         pieces.iter().any(|p| p.len() > 1),
@@ -242,6 +248,41 @@ fn the_default_local_match_breaks_a_ship_and_every_peer_sees_the_same_pieces() {
     );
     for r in &reports {
         assert_eq!(&r.pieces, pieces, "player {}", r.player);
+    }
+}
+
+#[test]
+fn pirates_pushing_each_others_ships_over_tcp_move_nothing_and_every_peer_counts_the_drops() {
+    let ticks = 400;
+    let o = LocalOptions {
+        bot: Some(BotKind::Pirate),
+        ..options(ticks)
+    };
+    let reports = local::run(&o, |_| {}).unwrap();
+    all_agree(&reports, ticks);
+    // Every push was on another player's ship, so the world is the one nobody pushed.
+    let settings = Settings {
+        seed: o.seed,
+        ships: o.peers,
+    };
+    let mut untouched = client_demo::arena::build(&settings, o.tick_rate)
+        .unwrap()
+        .sim;
+    for _ in 0..ticks {
+        untouched.step();
+    }
+    let hash = format!("{:016x}", untouched.state_hash());
+    let drops = reports[0].inputs.foreign_forces_dropped;
+    // Four pirates, four thrusters each, on most ticks (none before the input delay).
+    assert!(drops > 4 * 4 * (ticks - 40), "{drops} dropped");
+    for r in &reports {
+        assert_eq!(r.final_hash, hash, "player {}'s world moved", r.player);
+        assert_eq!(r.inputs.forces_applied, 0, "player {}", r.player);
+        assert_eq!(
+            r.inputs.foreign_forces_dropped, drops,
+            "player {}",
+            r.player
+        );
     }
 }
 

@@ -25,6 +25,7 @@ mod ids;
 mod input_limits;
 mod lockstep;
 mod message;
+mod ownership;
 mod parts;
 mod session;
 mod token;
@@ -46,6 +47,7 @@ pub use message::{
     ClientMsg, Desync, EndReason, MAX_HASHES_PER_MESSAGE, MAX_NAME_LEN, MAX_SETTINGS_LEN,
     PROTOCOL_VERSION, Refusal, Rejection, ServerMsg, Welcome,
 };
+pub use ownership::{InputStats, OWNER_COLUMN, Owners, apply_frame};
 pub use parts::{Assembly, MAX_PART, Part, PartError, split};
 pub use session::{Disconnect, Event, JoinRequest, Session};
 pub use token::{BadTokenText, Role, Token, TokenError, settings_digest};

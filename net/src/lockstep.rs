@@ -8,6 +8,7 @@
 //! desync into one report from both sides' dumps, and passes every other event on.
 
 use crate::history::{Applied, History};
+use crate::ownership::{InputStats, apply_frame};
 use crate::{DesyncReport, Dump, Event, Force, PlayerId, Role, Session, Tick};
 use springlock_sim::{Fixed, Simulation, Snapshot, StepTrace};
 use std::collections::BTreeMap;
@@ -38,6 +39,8 @@ pub struct Lockstep {
     investigation: Option<Investigation>,
     /// The match's end, held back until the frames the relay sent before it are applied.
     ended: Option<Event>,
+    /// What became of the forces of the frames applied.
+    inputs: InputStats,
 }
 
 /// A desync whose dumps are being collected.
@@ -88,6 +91,7 @@ impl Lockstep {
             next_input: None,
             investigation: None,
             ended: None,
+            inputs: InputStats::default(),
         };
         lockstep.welcome_if_welcomed();
         lockstep
@@ -138,6 +142,12 @@ impl Lockstep {
             return true;
         };
         self.awaiting.is_some() || self.next_tick() < welcome.next_tick
+    }
+    /// What became of the forces in the frames this peer applied (since it was made; frames
+    /// before a checkpoint it joined from are not among them): applied, dropped by the
+    /// ownership rule ([`crate::Owners`]), or void.
+    pub fn input_stats(&self) -> InputStats {
+        self.inputs
     }
     /// The hash after the last applied frame.
     pub fn last_hash(&self) -> Option<(Tick, u64)> {
@@ -377,10 +387,10 @@ impl Lockstep {
         self.sim.restore(replay.keyframe).ok()?;
         let (last, before) = replay.frames.split_last()?;
         for applied in before {
-            push_forces(&mut self.sim, &applied.inputs);
+            apply_frame(self.sim.world_mut(), &applied.inputs);
             self.sim.step();
         }
-        push_forces(&mut self.sim, &last.inputs);
+        apply_frame(self.sim.world_mut(), &last.inputs);
         let trace: StepTrace = self.sim.step_traced();
         let snapshot = self.sim.snapshot();
         self.sim
@@ -394,7 +404,7 @@ impl Lockstep {
         if self.history.wants_keyframe(tick) {
             self.history.keyframe(self.sim.snapshot());
         }
-        push_forces(&mut self.sim, &inputs);
+        self.inputs.add(apply_frame(self.sim.world_mut(), &inputs));
         self.sim.step();
         self.built = None;
         let hash = self.sim.state_hash();
@@ -406,16 +416,5 @@ impl Lockstep {
             self.session.upload_checkpoint(tick, hash, &bytes);
         }
         self.history.push(Applied { tick, inputs, hash });
-    }
-}
-
-/// Adds a frame's pushes to the next step.
-fn push_forces(sim: &mut Simulation<Fixed>, inputs: &[(PlayerId, Vec<Force>)]) {
-    let world = sim.world_mut();
-    for (_, forces) in inputs {
-        for f in forces {
-            // A push on a node that broke off and was removed is void on every peer alike.
-            let _ = world.apply_force(f.node, f.vector());
-        }
     }
 }

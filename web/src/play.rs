@@ -52,10 +52,11 @@ pub struct Game {
 }
 
 impl Game {
-    /// The ship this peer flies, if it plays.
+    /// The ship this peer flies, if it plays and the arena has one for its slot (the only
+    /// ship its pushes move).
     pub fn own_ship(&self) -> Option<&Ship> {
-        (!self.lockstep.spectating())
-            .then(|| &self.ships[usize::from(self.player.0) % self.ships.len()])
+        let ship = self.ships.get(usize::from(self.player.0))?;
+        (!self.lockstep.spectating()).then_some(ship)
     }
 }
 
