@@ -58,6 +58,7 @@ fn client_messages() -> Vec<ClientMsg> {
         ClientMsg::Input {
             tick: Tick(40),
             forces: vec![push],
+            command: Vec::new(),
             hash: Some((Tick(37), 0x1234_5678_9abc_def0)),
         },
         ClientMsg::Hashes {
@@ -109,7 +110,15 @@ fn played() -> (Vec<ServerMsg>, Vec<springlock_server::Record>) {
                 .checked_sub(1)
                 .map(|h| (Tick(h), h + u64::from(p == b && h == 9)));
             let tick = Tick(if p == a && t == 3 { 1 } else { t + 1 });
-            out.extend(state.handle(p, ClientMsg::Input { tick, forces, hash }));
+            out.extend(state.handle(
+                p,
+                ClientMsg::Input {
+                    tick,
+                    forces,
+                    command: Vec::new(),
+                    hash,
+                },
+            ));
         }
         now += Duration::from_millis(100);
         state.set_now(now);

@@ -3,7 +3,7 @@
 //! equal, and the replay's records replay it.
 
 use springlock::harness::{BuildFn, Harness, InputFn, Link, Options, Record};
-use springlock::net::{Event, Force, Tick};
+use springlock::net::{Event, Force, Tick, apply_frame, ignore_commands};
 use springlock::sim::{Fixed, NodeId, Simulation, Vec3};
 use std::collections::BTreeMap;
 
@@ -71,11 +71,8 @@ fn replay_checks(h: &Harness) -> usize {
             continue;
         };
         assert_eq!(sim.world().tick(), *tick, "frames in order, none missing");
-        for (_, forces) in inputs {
-            for f in forces {
-                sim.world_mut().apply_force(f.node, f.vector()).unwrap();
-            }
-        }
+        let applied = apply_frame(sim.world_mut(), inputs, ignore_commands);
+        assert_eq!(applied.void_forces, 0, "{tick}");
         sim.step();
         for &hash in hashes.get(tick).into_iter().flatten() {
             assert_eq!(hash, sim.state_hash(), "{tick}");

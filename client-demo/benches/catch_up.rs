@@ -7,6 +7,7 @@
 
 use client_demo::arena::{self, Settings};
 use client_demo::bots::{Bot, BotKind};
+use client_demo::brace;
 use springlock_net::{
     JoinRequest, KEYFRAME_EVERY, Lockstep, MemoryTransport, PlayerId, Role, ServerMsg, Session,
     Tick, Token, Welcome,
@@ -26,7 +27,7 @@ fn main() {
     let (mut step_time, mut hash_time, mut key_time) =
         (Duration::ZERO, Duration::ZERO, Duration::ZERO);
     for t in 0..TICKS {
-        let inputs: Vec<(PlayerId, Vec<springlock_net::Force>)> = (0..4)
+        let inputs: Vec<(PlayerId, springlock_net::Input)> = (0..4)
             .map(|p| {
                 (
                     PlayerId(p as u8),
@@ -39,7 +40,7 @@ fn main() {
             std::hint::black_box(a.sim.snapshot());
             key_time += s.elapsed();
         }
-        springlock_net::apply_frame(a.sim.world_mut(), &inputs);
+        springlock_net::apply_frame(a.sim.world_mut(), &inputs, brace::command);
         let s = Instant::now();
         a.sim.step();
         step_time += s.elapsed();
@@ -73,7 +74,7 @@ fn main() {
         let start = Instant::now();
         for f in &frames {
             if let ServerMsg::Frame { inputs, .. } = f {
-                springlock_net::apply_frame(sim.world_mut(), inputs);
+                springlock_net::apply_frame(sim.world_mut(), inputs, brace::command);
                 sim.step();
             }
         }
@@ -103,6 +104,7 @@ fn catch_up(settings: &Settings, frames: &[ServerMsg]) -> f64 {
         limits: springlock_net::InputLimits {
             max_forces_per_tick: 64,
             max_force_bits: i64::MAX,
+            max_command_bytes: 64,
         },
         roster: vec![],
         next_tick: Tick(TICKS),
@@ -119,7 +121,8 @@ fn catch_up(settings: &Settings, frames: &[ServerMsg]) -> f64 {
         rejoin: None,
     };
     let session = Session::join(Box::new(transport), request, Duration::from_secs(1));
-    let mut lockstep = Lockstep::new(session, arena::build(settings, 60).unwrap().sim);
+    let sim = arena::build(settings, 60).unwrap().sim;
+    let mut lockstep = Lockstep::new(session, sim).with_commands(brace::command);
     let start = Instant::now();
     while lockstep.next_tick().0 < TICKS {
         lockstep.update(usize::MAX);

@@ -68,7 +68,7 @@ fn fx(n: i32) -> Fixed {
     Fixed::from_int(n)
 }
 
-/// Builds the arena of `settings`, stepping `1 / tick_rate` seconds per tick: the relay's
+/// Builds the arena of `settings` (whose commands [`crate::brace::command`] carries out), stepping `1 / tick_rate` seconds per tick: the relay's
 /// tick rate, so that the world keeps time with the clock.
 pub fn build(settings: &Settings, tick_rate: u16) -> anyhow::Result<Arena> {
     anyhow::ensure!(tick_rate > 0, "a tick rate of 0");
@@ -78,6 +78,7 @@ pub fn build(settings: &Settings, tick_rate: u16) -> anyhow::Result<Arena> {
     let hull_springs = SpringParams::new(fx(60), fx(1)).breaking_at(Fixed::from_ratio(7, 5));
     // Ship i is player i's: the only structure that player's forces may move.
     let owners = Owners::attach(&mut world)?;
+    crate::brace::attach(&mut world)?;
     let mut ships = Vec::new();
     for i in 0..i32::from(settings.ships) {
         // Ships start on a ring of slots around the centre, noses inward.
@@ -142,6 +143,7 @@ pub fn build(settings: &Settings, tick_rate: u16) -> anyhow::Result<Arena> {
         "external-forces",
         Box::new(Collisions::stiffer_than(hull_springs)),
     )?;
+    pipeline.insert_before("external-forces", Box::new(crate::brace::Bracing))?;
     pipeline.push(Box::new(Destruction))?;
     Ok(Arena {
         sim: Simulation::new(world, pipeline)?,

@@ -7,7 +7,7 @@
 use crate::arena::{Ship, draw};
 use rand_xoshiro::SplitMix64;
 use rand_xoshiro::rand_core::SeedableRng;
-use springlock_net::Force;
+use springlock_net::{Force, Input};
 use springlock_sim::{Fixed, Vec3, World};
 
 /// Newtons on each live thruster node (a ship has four, and 26 kg): a chaser rams at 3 to 4
@@ -15,11 +15,14 @@ use springlock_sim::{Fixed, Vec3, World};
 /// At a third of this, ships only bump.
 pub const THRUST: f64 = 6.0;
 
+/// Metres between ship centres at which a chaser braces.
+const BRACE_RANGE: f64 = 5.0;
+
 /// How a bot flies.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[cfg_attr(feature = "native", derive(clap::ValueEnum))]
 pub enum BotKind {
-    /// Rams the nearest other ship.
+    /// Rams the nearest other ship, bracing as it closes in.
     Chaser,
     /// Wanders between random points.
     Drifter,
@@ -45,10 +48,10 @@ impl Bot {
         }
     }
 
-    /// This tick's pushes for `me`, from the world as it stands.
-    pub fn decide(&mut self, world: &World<Fixed>, me: usize, ships: &[Ship]) -> Vec<Force> {
+    /// This tick's input for `me`, from the world as it stands.
+    pub fn decide(&mut self, world: &World<Fixed>, me: usize, ships: &[Ship]) -> Input {
         let Some(here) = centre(world, &ships[me].nodes) else {
-            return Vec::new();
+            return Input::default();
         };
         let nearest = ships
             .iter()
@@ -58,11 +61,11 @@ impl Bot {
             .min_by(|a, b| dist(a.1, here).total_cmp(&dist(b.1, here)));
         if self.kind == BotKind::Pirate {
             let Some((victim, there)) = nearest else {
-                return Vec::new();
+                return Input::default();
             };
             let d = [0, 1, 2].map(|k| here[k] - there[k]);
             let len = dist(here, there).max(1e-6);
-            return thrust(world, &ships[victim], d.map(|c| THRUST * c / len));
+            return thrust(world, &ships[victim], d.map(|c| THRUST * c / len)).into();
         }
         if world.tick().0.is_multiple_of(30) || self.goal == [0.0; 3] {
             self.goal = match self.kind {
@@ -84,7 +87,18 @@ impl Bot {
             THRUST * d[1] / len,
             THRUST * d[2] / len - wobble,
         ];
-        thrust(world, &ships[me], push)
+        let forces = thrust(world, &ships[me], push);
+        // A chaser braces for the impact once its target is this close.
+        let closing = nearest.is_some_and(|(_, there)| dist(there, here) < BRACE_RANGE);
+        let brace = self.kind == BotKind::Chaser
+            && closing
+            && !crate::brace::braced(world, ships[me].structure);
+        let command = if brace {
+            crate::brace::BRACE.to_vec()
+        } else {
+            Vec::new()
+        };
+        Input { forces, command }
     }
 }
 

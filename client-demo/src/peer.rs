@@ -5,7 +5,7 @@ use crate::arena::{self, Settings};
 use crate::bots::{Bot, BotKind};
 use serde::Serialize;
 use springlock_net::{
-    DesyncReport, Event, JoinRequest, Lockstep, PlayerId, QuicTransport, Refusal, Session,
+    DesyncReport, Event, Input, JoinRequest, Lockstep, PlayerId, QuicTransport, Refusal, Session,
     TcpTransport, Tick, TlsClient, Token, Transport,
 };
 use std::collections::BTreeMap;
@@ -211,7 +211,7 @@ pub fn run(
         }))?;
     }
     let mut bot = Bot::new(o.bot, settings.seed, player.0);
-    let mut lockstep = Lockstep::new(session, arena.sim);
+    let mut lockstep = Lockstep::new(session, arena.sim).with_commands(crate::brace::command);
     let mut report = PeerReport {
         player: player.0,
         spectator: welcome.role == springlock_net::Role::Spectator,
@@ -294,11 +294,11 @@ pub fn run(
         while lockstep.wanted_input().is_some() {
             // A player past the arena's ships owns none, and has nothing to push.
             let ship = usize::from(player.0);
-            let forces = match ship < arena.ships.len() {
+            let input = match ship < arena.ships.len() {
                 true => bot.decide(lockstep.sim().world(), ship, &arena.ships),
-                false => Vec::new(),
+                false => Input::default(),
             };
-            lockstep.push_input(forces)?;
+            lockstep.push_input(input)?;
         }
         if let (Some(status), Some((tick, hash))) = (&status, lockstep.last_hash()) {
             let mut s = status.lock().unwrap_or_else(|e| e.into_inner());

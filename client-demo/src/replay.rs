@@ -55,7 +55,7 @@ pub fn verify(path: &Path) -> anyhow::Result<Verification> {
         let Record::Frame(tick, inputs) = r else {
             continue;
         };
-        springlock_net::apply_frame(sim.world_mut(), inputs);
+        springlock_net::apply_frame(sim.world_mut(), inputs, crate::brace::command);
         sim.step();
         v.frames += 1;
         let hash = sim.state_hash();

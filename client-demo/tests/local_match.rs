@@ -222,24 +222,32 @@ fn spectators_watch_the_local_match_and_end_on_the_players_hash() {
     }
 }
 
+/// The default match, whose chasers brace as they close in: the braces go through the relay
+/// to every peer alike, and the replay, re-simulated with them, verifies.
 #[test]
-fn the_default_local_match_breaks_a_ship_and_every_peer_sees_the_same_pieces() {
+fn the_default_local_match_breaks_a_ship_braces_and_every_peer_sees_the_same_pieces() {
     let demo = local::DEMO;
+    let dir = std::env::temp_dir().join(format!("client-demo-default-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
     let reports = local::run(
         &LocalOptions {
             peers: demo.peers,
             ticks: demo.ticks,
             tick_rate: demo.tick_rate,
             seed: demo.seed,
+            replay_dir: Some(dir.clone()),
             ..options(demo.ticks)
         },
         |_| {},
     )
     .unwrap();
     all_agree(&reports, demo.ticks);
+    let braces = reports[0].inputs.commands;
+    assert!(braces > 0, "nobody braced");
     for r in &reports {
         assert!(r.inputs.forces_applied > 0, "player {}", r.player);
         assert_eq!(r.inputs.foreign_forces_dropped, 0, "player {}", r.player);
+        assert_eq!(r.inputs.commands, braces, "player {}", r.player);
     }
     let pieces = &reports[0].pieces;
     assert!(
@@ -249,6 +257,11 @@ fn the_default_local_match_breaks_a_ship_and_every_peer_sees_the_same_pieces() {
     for r in &reports {
         assert_eq!(&r.pieces, pieces, "player {}", r.player);
     }
+    let file = std::fs::read_dir(&dir).unwrap().next().unwrap().unwrap();
+    let v = client_demo::replay::verify(&file.path()).unwrap();
+    assert_eq!(v.first_mismatch, None);
+    assert!(v.hashes_checked >= 4 * (demo.ticks - 40), "{v:?}");
+    let _ = std::fs::remove_dir_all(dir);
 }
 
 #[test]

@@ -56,6 +56,8 @@ const MAX_SNAPSHOT: usize = 2048;
 /// Room for two of the largest snapshots (one dump), so that some uploads find none.
 const BUDGET: usize = 2 * MAX_SNAPSHOT;
 const TICK_RATE: u16 = 30;
+/// Short, so that some commands are too long.
+const MAX_COMMAND: u16 = 4;
 
 fn config() -> MatchConfig {
     MatchConfig {
@@ -65,6 +67,7 @@ fn config() -> MatchConfig {
         start_players: 2,
         max_force_bits: MAX_FORCE_BITS,
         max_forces_per_tick: MAX_FORCES,
+        max_command_bytes: MAX_COMMAND,
         input_window: 16,
         rejoin_grace: 10,
         tick_limit: Some(400),
@@ -123,6 +126,7 @@ enum Event {
         who: u8,
         when: When,
         forces: Vec<(u32, i64)>,
+        command: Vec<u8>,
         hash: Option<(When, u8)>,
     },
     Hashes {
@@ -176,7 +180,7 @@ struct Watcher {
     /// The tick of the last frame sent.
     last_frame: Option<Tick>,
     frames: u64,
-    /// Per player, the earliest tick it sent forces for.
+    /// Per player, the earliest tick it sent an input (forces or a command) for.
     forces_from: BTreeMap<PlayerId, Tick>,
     spectators: Vec<PlayerId>,
 }
@@ -220,14 +224,16 @@ impl Watcher {
                 inputs.is_sorted_by(|a, b| a.0 < b.0),
                 "sorted, one per player"
             );
-            for (player, forces) in inputs {
-                assert!(!self.spectators.contains(player), "a spectator's forces");
+            for (player, input) in inputs {
+                assert!(!self.spectators.contains(player), "a spectator's input");
                 let from = self.forces_from.get(player);
                 assert!(
                     from.is_some_and(|f| f <= tick),
-                    "forces {player:?} never sent"
+                    "input {player:?} never sent"
                 );
-                assert!(!forces.is_empty() && forces.len() <= MAX_FORCES as usize);
+                let forces = &input.forces;
+                assert!(!input.is_empty() && forces.len() <= MAX_FORCES as usize);
+                assert!(input.command.len() <= usize::from(MAX_COMMAND));
                 for f in forces {
                     assert!(
                         f.bits
@@ -259,6 +265,7 @@ fn message(event: &Event, next: Tick, watcher: &mut Watcher) -> Option<(PlayerId
             who,
             when,
             forces,
+            command,
             hash,
         } => {
             let tick = when.at(next);
@@ -269,12 +276,19 @@ fn message(event: &Event, next: Tick, watcher: &mut Watcher) -> Option<(PlayerId
                     bits: [x, x.wrapping_neg(), x / 3],
                 })
                 .collect();
-            if !forces.is_empty() {
+            if !forces.is_empty() || !command.is_empty() {
                 let from = watcher.forces_from.entry(id(*who)).or_insert(tick);
                 *from = (*from).min(tick);
             }
             let hash = hash.map(|(w, h)| (w.at(next), u64::from(h % 4)));
-            (*who, ClientMsg::Input { tick, forces, hash })
+            let command = command.clone();
+            let msg = ClientMsg::Input {
+                tick,
+                forces,
+                command,
+                hash,
+            };
+            (*who, msg)
         }
         Event::Hashes { who, first, hashes } => {
             let hashes = hashes.iter().map(|&h| u64::from(h % 4)).collect();

@@ -5,7 +5,7 @@
 //! frames are a few bytes, so any kept tick is re-simulated on request from the keyframe
 //! before it, which lockstep makes exact.
 
-use crate::{Force, PlayerId, Tick};
+use crate::{Input, PlayerId, Tick};
 use springlock_sim::{Fixed, Snapshot};
 use std::collections::VecDeque;
 
@@ -16,7 +16,7 @@ pub const KEYFRAME_EVERY: u64 = 32;
 #[derive(Clone, Debug)]
 pub(crate) struct Applied {
     pub(crate) tick: Tick,
-    pub(crate) inputs: Vec<(PlayerId, Vec<Force>)>,
+    pub(crate) inputs: Vec<(PlayerId, Input)>,
     pub(crate) hash: u64,
 }
 

@@ -14,6 +14,7 @@
 //! it, the wire in [`datagram`]; driven by a thread of its own).
 #![forbid(unsafe_code)]
 
+mod apply;
 mod codec;
 pub mod datagram;
 mod dump;
@@ -22,6 +23,7 @@ mod fingerprint;
 mod force;
 mod history;
 mod ids;
+mod input;
 mod input_limits;
 mod lockstep;
 mod message;
@@ -32,6 +34,7 @@ mod token;
 mod transport;
 mod unacked;
 
+pub use apply::{InputStats, apply_frame};
 pub use codec::{
     Codec, DEFAULT_MAX_MESSAGE, Traffic, encoded_len, framed_len, framed_part, whole_messages,
 };
@@ -41,13 +44,14 @@ pub use fingerprint::{BadFingerprint, Fingerprint};
 pub use force::Force;
 pub use history::KEYFRAME_EVERY;
 pub use ids::{NodeId, PlayerId, Tick};
+pub use input::{CommandRule, Input, ignore_commands};
 pub use input_limits::InputLimits;
 pub use lockstep::{DEFAULT_HISTORY, InputError, Lockstep};
 pub use message::{
     ClientMsg, Desync, EndReason, MAX_HASHES_PER_MESSAGE, MAX_NAME_LEN, MAX_SETTINGS_LEN,
     PROTOCOL_VERSION, Refusal, Rejection, ServerMsg, Welcome,
 };
-pub use ownership::{InputStats, OWNER_COLUMN, Owners, apply_frame};
+pub use ownership::{OWNER_COLUMN, Owners};
 pub use parts::{Assembly, MAX_PART, Part, PartError, split};
 pub use session::{Disconnect, Event, JoinRequest, Session};
 pub use token::{BadTokenText, Role, Token, TokenError, settings_digest};

@@ -7,9 +7,9 @@
 //! can answer the relay's dump and checkpoint requests by re-simulating, turns the match's
 //! desync into one report from both sides' dumps, and passes every other event on.
 
+use crate::apply::{InputStats, apply_frame};
 use crate::history::{Applied, History};
-use crate::ownership::{InputStats, apply_frame};
-use crate::{DesyncReport, Dump, Event, Force, PlayerId, Role, Session, Tick};
+use crate::{CommandRule, DesyncReport, Dump, Event, Input, PlayerId, Role, Session, Tick};
 use springlock_sim::{Fixed, Simulation, Snapshot, StepTrace};
 use std::collections::BTreeMap;
 
@@ -22,7 +22,7 @@ pub struct Lockstep {
     session: Session,
     sim: Simulation<Fixed>,
     /// Frames received but not yet applied, by tick.
-    queued: BTreeMap<Tick, Vec<(PlayerId, Vec<Force>)>>,
+    queued: BTreeMap<Tick, Vec<(PlayerId, Input)>>,
     history: History,
     last_hash: Option<(Tick, u64)>,
     /// Whether the welcome (and so where the match stands) has been seen.
@@ -39,8 +39,10 @@ pub struct Lockstep {
     investigation: Option<Investigation>,
     /// The match's end, held back until the frames the relay sent before it are applied.
     ended: Option<Event>,
-    /// What became of the forces of the frames applied.
+    /// What became of the inputs of the frames applied.
     inputs: InputStats,
+    /// The game's rule for its players' commands.
+    commands: CommandRule,
 }
 
 /// A desync whose dumps are being collected.
@@ -92,6 +94,7 @@ impl Lockstep {
             investigation: None,
             ended: None,
             inputs: InputStats::default(),
+            commands: crate::ignore_commands,
         };
         lockstep.welcome_if_welcomed();
         lockstep
@@ -103,6 +106,15 @@ impl Lockstep {
     #[must_use]
     pub fn with_history(mut self, ticks: usize) -> Self {
         self.history = History::new(ticks);
+        self
+    }
+
+    /// Hands every player's command to `rule` before each step (by default commands change
+    /// nothing): the game's own deterministic code, the same on every peer and in every
+    /// re-simulation. Set it before the first frame is applied.
+    #[must_use]
+    pub fn with_commands(mut self, rule: CommandRule) -> Self {
+        self.commands = rule;
         self
     }
 
@@ -171,7 +183,8 @@ impl Lockstep {
     /// when no input is wanted sends nothing: while catching up, or a second time for a tick
     /// (the relay would add both to the frame). Nor is anything sent while the connection is
     /// closed, or forces past the relay's limits, which it would reject.
-    pub fn push_input(&mut self, forces: Vec<Force>) -> Result<Tick, InputError> {
+    pub fn push_input(&mut self, input: impl Into<Input>) -> Result<Tick, InputError> {
+        let input = input.into();
         if self.session.is_closed() {
             return Err(InputError::Closed);
         }
@@ -185,10 +198,10 @@ impl Lockstep {
             });
         };
         if let Some(welcome) = self.session.welcome() {
-            let checked = welcome.limits.check(tick, &forces);
+            let checked = welcome.limits.check(tick, &input);
             checked.map_err(InputError::OverLimit)?;
         }
-        self.session.send_input(tick, forces);
+        self.session.send_input(tick, input);
         self.next_input = Some(tick.plus(1));
         Ok(tick)
     }
@@ -387,10 +400,10 @@ impl Lockstep {
         self.sim.restore(replay.keyframe).ok()?;
         let (last, before) = replay.frames.split_last()?;
         for applied in before {
-            apply_frame(self.sim.world_mut(), &applied.inputs);
+            apply_frame(self.sim.world_mut(), &applied.inputs, self.commands);
             self.sim.step();
         }
-        apply_frame(self.sim.world_mut(), &last.inputs);
+        apply_frame(self.sim.world_mut(), &last.inputs, self.commands);
         let trace: StepTrace = self.sim.step_traced();
         let snapshot = self.sim.snapshot();
         self.sim
@@ -400,11 +413,12 @@ impl Lockstep {
         Some(Dump { snapshot, trace })
     }
 
-    fn apply(&mut self, tick: Tick, inputs: Vec<(PlayerId, Vec<Force>)>) {
+    fn apply(&mut self, tick: Tick, inputs: Vec<(PlayerId, Input)>) {
         if self.history.wants_keyframe(tick) {
             self.history.keyframe(self.sim.snapshot());
         }
-        self.inputs.add(apply_frame(self.sim.world_mut(), &inputs));
+        self.inputs
+            .add(apply_frame(self.sim.world_mut(), &inputs, self.commands));
         self.sim.step();
         self.built = None;
         let hash = self.sim.state_hash();

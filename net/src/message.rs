@@ -4,7 +4,7 @@
 //! are varint-encoded by the codec, so the common message, an empty input with a hash, is a
 //! handful of bytes.
 
-use crate::{Force, InputLimits, NodeId, Part, PartError, PlayerId, Role, Tick, Token};
+use crate::{Force, Input, InputLimits, NodeId, Part, PartError, PlayerId, Role, Tick, Token};
 use serde::{Deserialize, Serialize};
 
 /// The protocol version; a peer of another version is refused with both versions named.
@@ -13,8 +13,9 @@ use serde::{Deserialize, Serialize};
 /// 5: a hello's settings are bounded, [`Refusal::SettingsTooLarge`]; 6: a token may bind the
 /// match settings, [`Refusal::SettingsMismatch`], and a spectator starts no match,
 /// [`Refusal::NoSuchMatch`]; 7: an upload may be refused for want of room,
-/// [`Rejection::NoRoom`]; 8: the welcome carries the input limits, [`Welcome::limits`].)
-pub const PROTOCOL_VERSION: u32 = 8;
+/// [`Rejection::NoRoom`]; 8: the welcome carries the input limits, [`Welcome::limits`]; 9: an
+/// input carries a command beside its forces, [`Input`].)
+pub const PROTOCOL_VERSION: u32 = 9;
 
 /// The most hashes one [`ClientMsg::Hashes`] may carry.
 pub const MAX_HASHES_PER_MESSAGE: usize = 512;
@@ -51,6 +52,8 @@ pub enum ClientMsg {
         tick: Tick,
         /// The pushes; usually none.
         forces: Vec<Force>,
+        /// The game's command for the tick, opaque to the relay; usually empty.
+        command: Vec<u8>,
         /// `(tick, hash)` of a tick this client has simulated.
         hash: Option<(Tick, u64)>,
     },
@@ -247,8 +250,8 @@ impl Refusal {
 /// Why the relay rejected one message; the connection goes on.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, thiserror::Error)]
 pub enum Rejection {
-    /// A force component exceeds the match's bound; the input's forces were dropped (a hash
-    /// riding along still counts).
+    /// A force component exceeds the match's bound; the input was dropped (a hash riding
+    /// along still counts).
     #[error("force on {node} exceeds the bound of {max_bits} bits")]
     ForceTooLarge {
         /// The node pushed.
@@ -256,7 +259,7 @@ pub enum Rejection {
         /// The largest component accepted, in Q32.32 bits.
         max_bits: i64,
     },
-    /// An input for a tick too far ahead; its forces were dropped.
+    /// An input for a tick too far ahead; it was dropped.
     #[error("input for {tick} is beyond the window of {window} ticks after {next_tick}")]
     BeyondWindow {
         /// The tick it was for.
@@ -266,7 +269,7 @@ pub enum Rejection {
         /// How far ahead an input may be.
         window: u64,
     },
-    /// More forces for one tick than a player may send; the input's forces were dropped.
+    /// More forces for one tick than a player may send; the input was dropped.
     #[error("more than {max} forces for {tick}")]
     TooManyForces {
         /// The tick the forces were for.
@@ -324,6 +327,23 @@ pub enum Rejection {
         /// The upload's announced size.
         total: u32,
     },
+    /// A command longer than [`InputLimits::max_command_bytes`]; the input was dropped.
+    #[error("a command of {len} bytes for {tick}, over the limit of {max}")]
+    CommandTooLong {
+        /// The tick the input was for.
+        tick: Tick,
+        /// The command's length.
+        len: usize,
+        /// The longest command accepted.
+        max: u16,
+    },
+    /// A second command for one tick (a late input moved onto a tick that holds one): one
+    /// command per player per tick; the input was dropped.
+    #[error("{tick} holds this player's command already")]
+    CommandTaken {
+        /// The tick that holds it.
+        tick: Tick,
+    },
 }
 
 /// Why a match ended.
@@ -380,7 +400,7 @@ pub enum ServerMsg {
         /// The tick.
         tick: Tick,
         /// Inputs, by player id; players with no input are absent.
-        inputs: Vec<(PlayerId, Vec<Force>)>,
+        inputs: Vec<(PlayerId, Input)>,
     },
     /// Your input for `requested` arrived late and was scheduled for `scheduled`.
     InputMoved {

@@ -5,7 +5,7 @@
 //! (which rides along with the next input, so an idle tick is one small message).
 
 use crate::{
-    Assembly, ClientMsg, Desync, EndReason, Error, Force, MAX_HASHES_PER_MESSAGE, PROTOCOL_VERSION,
+    Assembly, ClientMsg, Desync, EndReason, Error, Input, MAX_HASHES_PER_MESSAGE, PROTOCOL_VERSION,
     Part, PlayerId, Refusal, Rejection, ServerMsg, Tick, Token, Traffic, Transport, Welcome, split,
 };
 use bytes::Bytes;
@@ -50,7 +50,7 @@ pub enum Event {
     /// before the first frame arrives.
     Welcome(Welcome),
     /// Every player's input for a tick: apply, then step.
-    Frame(Tick, Vec<(PlayerId, Vec<Force>)>),
+    Frame(Tick, Vec<(PlayerId, Input)>),
     /// A player joined.
     PlayerJoined(PlayerId, String),
     /// A player left or dropped.
@@ -206,12 +206,18 @@ impl Session {
 
     /// Sends our input for `tick`, with the latest reported hash (a longer run of hashes
     /// goes just before it, in one message).
-    pub fn send_input(&mut self, tick: Tick, forces: Vec<Force>) {
+    pub fn send_input(&mut self, tick: Tick, input: impl Into<Input>) {
         if self.hashes.len() > 1 {
             self.flush_hashes();
         }
         let hash = self.hashes.pop();
-        let msg = ClientMsg::Input { tick, forces, hash };
+        let Input { forces, command } = input.into();
+        let msg = ClientMsg::Input {
+            tick,
+            forces,
+            command,
+            hash,
+        };
         self.send(msg);
         self.sent_this_poll = true;
     }

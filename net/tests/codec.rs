@@ -4,7 +4,7 @@
 use bytes::BytesMut;
 use proptest::prelude::*;
 use springlock_net::{
-    ClientCodec, ClientMsg, Codec, Desync, EndReason, Error, Force, NodeId, Part, PlayerId,
+    ClientCodec, ClientMsg, Codec, Desync, EndReason, Error, Force, Input, NodeId, Part, PlayerId,
     Refusal, Rejection, ServerCodec, ServerMsg, Tick, Token, encoded_len, framed_part,
     whole_messages,
 };
@@ -14,6 +14,14 @@ fn force() -> impl Strategy<Value = Force> {
         node: NodeId(n),
         bits,
     })
+}
+
+fn input() -> impl Strategy<Value = Input> {
+    (
+        prop::collection::vec(force(), 0..8),
+        prop::collection::vec(any::<u8>(), 0..80),
+    )
+        .prop_map(|(forces, command)| Input { forces, command })
 }
 
 fn client_msg() -> impl Strategy<Value = ClientMsg> {
@@ -36,16 +44,14 @@ fn client_msg() -> impl Strategy<Value = ClientMsg> {
                     rejoin: rejoin.map(PlayerId),
                 }
             }),
-        (
-            any::<u64>(),
-            prop::collection::vec(force(), 0..8),
-            any::<Option<(u64, u64)>>()
-        )
-            .prop_map(|(tick, forces, hash)| ClientMsg::Input {
+        (any::<u64>(), input(), any::<Option<(u64, u64)>>()).prop_map(|(tick, input, hash)| {
+            ClientMsg::Input {
                 tick: Tick(tick),
-                forces,
-                hash: hash.map(|(t, h)| (Tick(t), h))
-            }),
+                forces: input.forces,
+                command: input.command,
+                hash: hash.map(|(t, h)| (Tick(t), h)),
+            }
+        }),
         Just(ClientMsg::Start),
         (any::<u64>(), prop::collection::vec(any::<u64>(), 0..600)).prop_map(|(t, hashes)| {
             ClientMsg::Hashes {
@@ -87,11 +93,11 @@ fn server_msg() -> impl Strategy<Value = ServerMsg> {
     prop_oneof![
         (
             any::<u64>(),
-            prop::collection::vec((any::<u8>(), prop::collection::vec(force(), 0..4)), 0..8)
+            prop::collection::vec((any::<u8>(), input()), 0..8)
         )
             .prop_map(|(t, inputs)| ServerMsg::Frame {
                 tick: Tick(t),
-                inputs: inputs.into_iter().map(|(p, f)| (PlayerId(p), f)).collect(),
+                inputs: inputs.into_iter().map(|(p, i)| (PlayerId(p), i)).collect(),
             }),
         (
             any::<u64>(),
@@ -286,12 +292,13 @@ fn the_common_messages_are_tiny() {
     let idle = ClientMsg::Input {
         tick: Tick(1234),
         forces: vec![],
+        command: Vec::new(),
         hash: Some((Tick(1230), u64::MAX)),
     };
-    // 1 length + 1 variant + 3 tick + 1 no forces + 1 some + 3 tick + 9 hash.
+    // 1 length + 1 variant + 3 tick + 1 no forces + 1 no command + 1 some + 3 tick + 9 hash.
     assert_eq!(
         encoded_len(&idle),
-        19,
+        20,
         "an idle tick: input for a tick plus the hash of an earlier one"
     );
     let empty = ServerMsg::Frame {
@@ -307,16 +314,19 @@ fn the_common_messages_are_tiny() {
         tick: Tick(1234),
         inputs: vec![(
             PlayerId(2),
-            vec![Force {
-                node: NodeId(40),
-                bits: [1 << 34, 0, -(1 << 33)],
-            }],
+            Input {
+                forces: vec![Force {
+                    node: NodeId(40),
+                    bits: [1 << 34, 0, -(1 << 33)],
+                }],
+                command: vec![7, 0, 255],
+            },
         )],
     };
     assert_eq!(
         encoded_len(&one),
-        28,
-        "one player pushing one node: 22 bytes more"
+        32,
+        "one player pushing one node, with a 3-byte command: 26 bytes more"
     );
 }
 
@@ -368,6 +378,7 @@ fn the_codec_counts_the_bytes_it_moves_and_encoded_len_agrees() {
                 NodeId(5),
                 springlock_sim::Vec3::from_int(1, -2, 3),
             )],
+            command: Vec::new(),
             hash: Some((Tick(69_997), u64::MAX)),
         },
     ];

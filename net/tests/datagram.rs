@@ -73,6 +73,7 @@ fn input(tick: u64) -> Bytes {
     let msg = ClientMsg::Input {
         tick: Tick(tick),
         forces: Vec::new(),
+        command: Vec::new(),
         hash: Some((Tick(tick), tick)),
     };
     ClientCodec::default().encode(msg, &mut bytes).unwrap();
@@ -200,6 +201,7 @@ fn a_welcome_is_peeked_at_as_one() {
         limits: springlock_net::InputLimits {
             max_forces_per_tick: 64,
             max_force_bits: i64::MAX,
+            max_command_bytes: 64,
         },
         roster: vec![(PlayerId(2), "ada".into())],
         next_tick: Tick(0),

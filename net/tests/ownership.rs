@@ -1,7 +1,7 @@
 //! Ownership: a player's forces move only the structures that player owns, on every peer
 //! alike; the owners are state (hashed, in snapshots) and pass to the pieces of a break.
 
-use springlock_net::{Force, InputStats, Owners, PlayerId, apply_frame};
+use springlock_net::{Force, Input, InputStats, Owners, PlayerId, apply_frame, ignore_commands};
 use springlock_sim::{
     Destruction, Fixed, Node, NodeId, Pipeline, Scalar, Simulation, SpringParams, StructureId,
     Vec3, World,
@@ -32,7 +32,9 @@ fn push(node: NodeId) -> Force {
 /// Steps `w` with `inputs` applied under the rule, once; returns what became of them.
 fn step(w: World<Fixed>, inputs: &[(PlayerId, Vec<Force>)]) -> (Simulation<Fixed>, InputStats) {
     let mut sim = Simulation::new(w, Pipeline::standard(Vec3::ZERO)).unwrap();
-    let stats = apply_frame(sim.world_mut(), inputs);
+    let inputs: Vec<(PlayerId, Input)> =
+        inputs.iter().map(|(p, f)| (*p, f.clone().into())).collect();
+    let stats = apply_frame(sim.world_mut(), &inputs, ignore_commands);
     sim.step();
     (sim, stats)
 }
@@ -55,6 +57,7 @@ fn a_players_pushes_on_what_it_does_not_own_are_dropped_and_counted() {
             forces_applied: 1,
             foreign_forces_dropped: 3,
             void_forces: 1,
+            commands: 0,
         }
     );
     assert_eq!(sim.world().position(b).unwrap(), start_b, "b did not move");
@@ -124,7 +127,11 @@ fn the_pieces_of_a_broken_structure_keep_its_owner() {
             Force::new(a, Vec3::from_int(-20, 0, 0)),
             Force::new(b, Vec3::from_int(20, 0, 0)),
         ];
-        let stats = apply_frame(sim.world_mut(), &[(PlayerId(4), pull)]);
+        let stats = apply_frame(
+            sim.world_mut(),
+            &[(PlayerId(4), pull.into())],
+            ignore_commands,
+        );
         assert_eq!(stats.forces_applied, 2);
         sim.step();
     }

@@ -35,6 +35,7 @@ fn welcome() -> ServerMsg {
         limits: springlock_net::InputLimits {
             max_forces_per_tick: 64,
             max_force_bits: i64::MAX,
+            max_command_bytes: 64,
         },
         roster: vec![(PlayerId(2), "n".into())],
         next_tick: Tick(0),
@@ -275,6 +276,7 @@ fn a_hash_rides_with_the_next_input_or_goes_alone_at_the_next_poll() {
         [ClientMsg::Input {
             tick: Tick(8),
             forces: vec![],
+            command: Vec::new(),
             hash: Some((Tick(4), 44))
         }]
     );
@@ -322,6 +324,7 @@ fn a_run_of_hashes_travels_in_few_messages() {
     let input = ClientMsg::Input {
         tick: Tick(2010),
         forces: vec![],
+        command: Vec::new(),
         hash: Some((Tick(2005), 5)),
     };
     assert_eq!(relay.drain(), [run, input]);

@@ -20,6 +20,7 @@ fn welcome() -> ServerMsg {
         limits: springlock_net::InputLimits {
             max_forces_per_tick: 64,
             max_force_bits: i64::MAX,
+            max_command_bytes: 64,
         },
         roster: vec![(PlayerId(0), "n".into())],
         next_tick: Tick(0),

@@ -13,7 +13,7 @@ use crate::rtt::Rtt;
 use crate::spectators::SpectatorChecks;
 use bytes::Bytes;
 use springlock_net::{
-    Assembly, ClientMsg, Desync, EndReason, Force, InputLimits, MAX_HASHES_PER_MESSAGE, Part,
+    Assembly, ClientMsg, Desync, EndReason, Input, InputLimits, MAX_HASHES_PER_MESSAGE, Part,
     PlayerId, Refusal, Rejection, Role, ServerMsg, Tick, Welcome, split,
 };
 use std::collections::{BTreeMap, BTreeSet};
@@ -34,6 +34,8 @@ pub struct MatchConfig {
     pub max_force_bits: i64,
     /// The most forces one player may send for one tick.
     pub max_forces_per_tick: u32,
+    /// The longest command one player may send for one tick, in bytes.
+    pub max_command_bytes: u16,
     /// How far ahead of the next frame an input may be, in ticks.
     pub input_window: u64,
     /// How long a dropped player's slot is kept for a rejoin, in ticks.
@@ -59,6 +61,7 @@ impl MatchConfig {
         InputLimits {
             max_forces_per_tick: self.max_forces_per_tick,
             max_force_bits: self.max_force_bits,
+            max_command_bytes: self.max_command_bytes,
         }
     }
 }
@@ -72,6 +75,7 @@ impl Default for MatchConfig {
             start_players: 2,
             max_force_bits: 1_000_000 << 32,
             max_forces_per_tick: 64,
+            max_command_bytes: 64,
             input_window: 300,
             rejoin_grace: 30 * 30,
             tick_limit: None,
@@ -183,7 +187,7 @@ pub struct Match {
     phase: Phase,
     next_tick: Tick,
     /// Inputs received for ticks whose frame is not out yet.
-    pending: BTreeMap<Tick, BTreeMap<PlayerId, Vec<Force>>>,
+    pending: BTreeMap<Tick, BTreeMap<PlayerId, Input>>,
     /// The frames a joiner may need.
     frames: FrameLog,
     checkpoints: Checkpoints,
@@ -495,7 +499,12 @@ impl Match {
             return self.handle_spectator(player, msg);
         }
         match msg {
-            ClientMsg::Input { tick, forces, hash } => self.input(player, tick, forces, hash),
+            ClientMsg::Input {
+                tick,
+                forces,
+                command,
+                hash,
+            } => self.input(player, tick, Input { forces, command }, hash),
             ClientMsg::Hashes { first, hashes } => self.hashes(player, first, &hashes),
             ClientMsg::Start => self.start(),
             ClientMsg::Dump { tick, part } => self.dump(player, tick, part),
@@ -600,7 +609,7 @@ impl Match {
             return Vec::new();
         }
         let tick = self.next_tick;
-        let inputs: Vec<(PlayerId, Vec<Force>)> = self
+        let inputs: Vec<(PlayerId, Input)> = self
             .pending
             .remove(&tick)
             .unwrap_or_default()
@@ -718,18 +727,18 @@ impl Match {
         &mut self,
         player: PlayerId,
         tick: Tick,
-        forces: Vec<Force>,
+        input: Input,
         hash: Option<(Tick, u64)>,
     ) -> Vec<Out> {
         let mut out = Vec::new();
         if let Some((t, h)) = hash {
             out.extend(self.hash(player, t, h));
         }
-        if forces.is_empty() {
+        if input.is_empty() {
             return out;
         }
         let scheduled = tick.max(self.next_tick);
-        if let Err(rejection) = self.config.limits().check(scheduled, &forces) {
+        if let Err(rejection) = self.config.limits().check(scheduled, &input) {
             out.push(reject(player, rejection));
             return out;
         }
@@ -744,16 +753,26 @@ impl Match {
             out.push(reject(player, beyond));
             return out;
         }
-        // With what it sent for that tick already (a late input moved onto it).
+        // With what it sent for that tick already (a late input moved onto it): the forces
+        // add up under the one limit, and the tick holds one command.
         let queued = self.pending.get(&scheduled).and_then(|p| p.get(&player));
         let max = self.config.max_forces_per_tick;
-        if queued.map_or(0, Vec::len) + forces.len() > max as usize {
+        if queued.map_or(0, |q| q.forces.len()) + input.forces.len() > max as usize {
             let tick = scheduled;
             out.push(reject(player, Rejection::TooManyForces { tick, max }));
             return out;
         }
+        if queued.is_some_and(|q| !q.command.is_empty()) && !input.command.is_empty() {
+            let tick = scheduled;
+            out.push(reject(player, Rejection::CommandTaken { tick }));
+            return out;
+        }
         let slot = self.pending.entry(scheduled).or_default();
-        slot.entry(player).or_default().extend(forces);
+        let queued = slot.entry(player).or_default();
+        queued.forces.extend(input.forces);
+        if !input.command.is_empty() {
+            queued.command = input.command;
+        }
         if scheduled != tick {
             let requested = tick;
             out.push(send(

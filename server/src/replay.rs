@@ -1,6 +1,6 @@
 //! Replay files: everything needed to re-simulate a match and check its hashes.
 //!
-//! Layout (format 2): the 16 bytes `SPRINGLOCK-RPLY\n`, a little-endian `u32` format number,
+//! Layout (format 4; 4 added commands to the frames' inputs): the 16 bytes `SPRINGLOCK-RPLY\n`, a little-endian `u32` format number,
 //! then records, each framed like a wire message (varint length, bincode body). The first
 //! record is the [`Header`]; then [`Record`]s in the order they happened. The server flushes
 //! before it sends each frame, so a crash loses nothing a client has seen, and a reader stops
@@ -9,14 +9,14 @@
 use bytes::BytesMut;
 use serde::{Deserialize, Serialize};
 use sha2::Digest;
-use springlock_net::{Codec, Error as WireError, Force, PlayerId, Tick};
+use springlock_net::{Codec, Error as WireError, Input, PlayerId, Tick};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
 /// The file's first bytes.
 pub const REPLAY_MAGIC: &[u8; 16] = b"SPRINGLOCK-RPLY\n";
 /// The layout version this build writes and reads.
-pub const REPLAY_FORMAT: u32 = 3;
+pub const REPLAY_FORMAT: u32 = 4;
 /// The largest record accepted when reading.
 const MAX_RECORD: usize = 16 << 20;
 
@@ -28,7 +28,7 @@ pub enum Record {
     /// A player left or dropped.
     Left(PlayerId),
     /// The frame of a tick, as sent.
-    Frame(Tick, Vec<(PlayerId, Vec<Force>)>),
+    Frame(Tick, Vec<(PlayerId, Input)>),
     /// A player's state hash of a tick.
     Hash(Tick, PlayerId, u64),
     /// Hashes of this tick disagreed; these players differed from the majority (every

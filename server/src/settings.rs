@@ -103,6 +103,9 @@ pub struct Settings {
     /// The most forces one player may send for one tick (at most what keeps a frame of
     /// `max_players` within what clients read: 4 095 with 8 players, 127 with 255).
     pub max_forces_per_tick: u32,
+    /// The longest command one player may send for one tick, in bytes (0 to 1 024; 0: the
+    /// match takes none). A frame holds every player's command, beside its forces.
+    pub max_command_bytes: u16,
     /// How far ahead of the next frame an input may be, in ticks (from the longest input
     /// delay to 65 535).
     pub input_window: u64,
@@ -201,6 +204,7 @@ impl Default for Settings {
             start_players: m.start_players,
             max_force: (m.max_force_bits >> 32) as u32,
             max_forces_per_tick: m.max_forces_per_tick,
+            max_command_bytes: m.max_command_bytes,
             input_window: m.input_window,
             tick_limit: m.tick_limit,
             rejoin_grace: Duration::from_secs(m.rejoin_grace / u64::from(m.tick_rate)),
@@ -330,11 +334,12 @@ impl Settings {
             smallest_kib..=256 << 10,
         )?;
         // Every client reads messages of up to DEFAULT_MAX_MESSAGE, and a frame holds every
-        // player's forces of its tick.
+        // player's forces and command of its tick.
+        in_range("max_command_bytes", self.max_command_bytes, 0..=1024)?;
         in_range(
             "max_forces_per_tick",
             self.max_forces_per_tick,
-            1..=most_forces_per_tick(self.max_players),
+            1..=most_forces_per_tick(self.max_players, self.max_command_bytes),
         )?;
         in_range("outbox", self.outbox, 16..=u32::MAX)?;
         in_range("max_connections", self.max_connections, 1..=u32::MAX)?;
@@ -374,6 +379,7 @@ impl Settings {
             start_players: self.start_players,
             max_force_bits: i64::from(self.max_force) << 32,
             max_forces_per_tick: self.max_forces_per_tick,
+            max_command_bytes: self.max_command_bytes,
             input_window: self.input_window,
             tick_limit: self.tick_limit,
             rejoin_grace: (self.rejoin_grace.as_millis() as u64).saturating_mul(tick_rate) / 1000,
@@ -455,22 +461,24 @@ fn invalid<T>(name: &'static str, problem: impl Into<String>) -> Result<T, Setti
     })
 }
 
-/// The most forces a player may send a tick such that the largest frame `max_players` can
-/// make still fits in what every client reads (`DEFAULT_MAX_MESSAGE`).
-fn most_forces_per_tick(max_players: u8) -> u32 {
+/// The most forces a player may send a tick, beside a command of `command_bytes`, such that
+/// the largest frame `max_players` can make still fits in what every client reads
+/// (`DEFAULT_MAX_MESSAGE`).
+fn most_forces_per_tick(max_players: u8, command_bytes: u16) -> u32 {
     use springlock_net::{DEFAULT_MAX_MESSAGE, encoded_len};
     // What one more force adds, and what a player's entry and the frame cost besides (an
     // entry's length prefix grows to at most 5 bytes).
-    let frame = |forces| largest_frame(1, forces);
+    let frame = |forces| largest_frame(1, forces, command_bytes);
     let per_force = encoded_len(&frame(2)) - encoded_len(&frame(1));
     let per_player = encoded_len(&frame(0)) + 5;
     let room = DEFAULT_MAX_MESSAGE / usize::from(max_players.max(1));
     (room.saturating_sub(per_player) / per_force) as u32
 }
 
-/// The largest frame `players` players sending `forces` forces each can make.
-fn largest_frame(players: u8, forces: usize) -> springlock_net::ServerMsg {
-    use springlock_net::{Force, NodeId, PlayerId, ServerMsg, Tick};
+/// The largest frame `players` players sending `forces` forces and a command of
+/// `command_bytes` each can make.
+fn largest_frame(players: u8, forces: usize, command_bytes: u16) -> springlock_net::ServerMsg {
+    use springlock_net::{Force, Input, NodeId, PlayerId, ServerMsg, Tick};
     let worst = Force {
         node: NodeId(u32::MAX),
         bits: [i64::MIN; 3],
@@ -478,7 +486,13 @@ fn largest_frame(players: u8, forces: usize) -> springlock_net::ServerMsg {
     ServerMsg::Frame {
         tick: Tick(u64::MAX),
         inputs: (0..players)
-            .map(|p| (PlayerId(p), vec![worst; forces]))
+            .map(|p| {
+                let input = Input {
+                    forces: vec![worst; forces],
+                    command: vec![u8::MAX; usize::from(command_bytes)],
+                };
+                (PlayerId(p), input)
+            })
             .collect(),
     }
 }
@@ -582,6 +596,10 @@ pub struct Overrides {
     #[arg(long, env = "SPRINGLOCK_MAX_FORCES_PER_TICK")]
     #[serde(skip_serializing_if = "Option::is_none")]
     max_forces_per_tick: Option<u32>,
+    /// The longest command one player may send for one tick, in bytes.
+    #[arg(long, env = "SPRINGLOCK_MAX_COMMAND_BYTES")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    max_command_bytes: Option<u16>,
     /// How far ahead of the next frame an input may be, in ticks.
     #[arg(long, env = "SPRINGLOCK_INPUT_WINDOW", value_parser = ticks())]
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -679,9 +697,9 @@ mod tests {
 
     #[test]
     fn the_largest_frame_the_force_limit_allows_is_one_clients_read() {
-        for players in [1u8, 8, 255] {
-            let most = most_forces_per_tick(players) as usize;
-            let size = springlock_net::encoded_len(&largest_frame(players, most));
+        for (players, command) in [(1u8, 0), (8, 64), (8, 1024), (255, 0), (255, 1024)] {
+            let most = most_forces_per_tick(players, command) as usize;
+            let size = springlock_net::encoded_len(&largest_frame(players, most, command));
             assert!(size <= DEFAULT_MAX_MESSAGE, "{players} players: {size}");
             // And not far below it: the bound is not needlessly tight.
             assert!(

@@ -185,6 +185,7 @@ async fn bad_inputs_get_errors_and_the_match_goes_on() {
     a.send(ClientMsg::Input {
         tick: Tick(40),
         forces: vec![huge],
+        command: Vec::new(),
         hash: None,
     })
     .await
@@ -206,6 +207,7 @@ async fn bad_inputs_get_errors_and_the_match_goes_on() {
     a.send(ClientMsg::Input {
         tick: Tick(40),
         forces: many,
+        command: Vec::new(),
         hash: None,
     })
     .await
@@ -224,6 +226,7 @@ async fn bad_inputs_get_errors_and_the_match_goes_on() {
     a.send(ClientMsg::Input {
         tick: Tick(4_000_000),
         forces: vec![fine],
+        command: Vec::new(),
         hash: None,
     })
     .await
@@ -239,13 +242,14 @@ async fn bad_inputs_get_errors_and_the_match_goes_on() {
     a.send(ClientMsg::Input {
         tick: Tick(40),
         forces: vec![fine],
+        command: Vec::new(),
         hash: None,
     })
     .await
     .unwrap();
     assert_eq!(
         frame_at_least(&mut a, 40).await,
-        (Tick(40), vec![(wa.player, vec![fine])]),
+        (Tick(40), vec![(wa.player, vec![fine].into())]),
         "only the valid input"
     );
     bystander.still_ticking().await;

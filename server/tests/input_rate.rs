@@ -27,7 +27,7 @@ fn deliver(out: Vec<Out>, player: PlayerId, relay: &MemoryRelay) -> Vec<(Tick, u
             Out::Send(to, msg) if to.includes(player) => relay.to_client.send(msg).unwrap(),
             Out::Record(Record::Frame(tick, inputs)) => {
                 let forces = inputs.iter().filter(|(p, _)| *p == player);
-                frames.push((tick, forces.map(|(_, f)| f.len()).sum()));
+                frames.push((tick, forces.map(|(_, f)| f.forces.len()).sum()));
             }
             _ => {}
         }

@@ -29,6 +29,7 @@ async fn two_players_get_every_frame_with_their_inputs() {
     a.send(ClientMsg::Input {
         tick: Tick(20),
         forces: vec![push(1)],
+        command: Vec::new(),
         hash: None,
     })
     .await
@@ -36,6 +37,7 @@ async fn two_players_get_every_frame_with_their_inputs() {
     b.send(ClientMsg::Input {
         tick: Tick(20),
         forces: vec![push(2)],
+        command: Vec::new(),
         hash: None,
     })
     .await
@@ -45,7 +47,10 @@ async fn two_players_get_every_frame_with_their_inputs() {
         assert_eq!(tick, Tick(20));
         assert_eq!(
             inputs,
-            vec![(wa.player, vec![push(1)]), (wb.player, vec![push(2)])]
+            vec![
+                (wa.player, vec![push(1)].into()),
+                (wb.player, vec![push(2)].into())
+            ]
         );
     }
     server.shutdown().await;
@@ -144,6 +149,7 @@ async fn a_late_input_is_moved_to_the_next_open_tick() {
     a.send(ClientMsg::Input {
         tick: Tick(2),
         forces: vec![push(9)],
+        command: Vec::new(),
         hash: None,
     })
     .await
@@ -164,7 +170,7 @@ async fn a_late_input_is_moved_to_the_next_open_tick() {
     let (tick, inputs) = frame_at_least(&mut a, scheduled.0).await;
     assert_eq!(
         (tick, inputs),
-        (scheduled, vec![(wa.player, vec![push(9)])])
+        (scheduled, vec![(wa.player, vec![push(9)].into())])
     );
     server.shutdown().await;
 }
@@ -187,6 +193,7 @@ async fn three_players_and_one_disagrees_names_it() {
         w.send(ClientMsg::Input {
             tick: Tick(30),
             forces: vec![],
+            command: Vec::new(),
             hash: Some((Tick(3), hash)),
         })
         .await
@@ -324,13 +331,14 @@ async fn two_matches_do_not_see_each_other() {
     a1.send(ClientMsg::Input {
         tick: Tick(15),
         forces: vec![push(5)],
+        command: Vec::new(),
         hash: None,
     })
     .await
     .unwrap();
     assert_eq!(
         frame_at_least(&mut a1, 15).await,
-        (Tick(15), vec![(w1.player, vec![push(5)])])
+        (Tick(15), vec![(w1.player, vec![push(5)].into())])
     );
     assert_eq!(
         frame_at_least(&mut b1, 15).await,
@@ -352,6 +360,7 @@ async fn the_replay_holds_frames_and_hashes_and_reads_while_being_written() {
     a.send(ClientMsg::Input {
         tick: Tick(8),
         forces: vec![push(3)],
+        command: Vec::new(),
         hash: None,
     })
     .await
@@ -360,6 +369,7 @@ async fn the_replay_holds_frames_and_hashes_and_reads_while_being_written() {
     a.send(ClientMsg::Input {
         tick: Tick(30),
         forces: vec![],
+        command: Vec::new(),
         hash: Some((Tick(5), 77)),
     })
     .await
@@ -376,11 +386,10 @@ async fn the_replay_holds_frames_and_hashes_and_reads_while_being_written() {
         .filter(|r| matches!(r, Record::Frame(..)))
         .collect();
     assert!(frames.len() >= 20, "{} frames", frames.len());
-    assert!(
-        replay
-            .records
-            .contains(&Record::Frame(Tick(8), vec![(wa.player, vec![push(3)])]))
-    );
+    assert!(replay.records.contains(&Record::Frame(
+        Tick(8),
+        vec![(wa.player, vec![push(3)].into())]
+    )));
     assert!(
         replay
             .records
@@ -409,6 +418,7 @@ fn the_replay_survives_the_server_being_killed_mid_match() {
         a.send(ClientMsg::Input {
             tick: Tick(6),
             forces: vec![push(1)],
+            command: Vec::new(),
             hash: None,
         })
         .await
@@ -437,11 +447,10 @@ fn the_replay_survives_the_server_being_killed_mid_match() {
         ticks.iter().enumerate().all(|(i, t)| t.0 == i as u64),
         "no gaps"
     );
-    assert!(
-        replay
-            .records
-            .contains(&Record::Frame(Tick(6), vec![(player, vec![push(1)])]))
-    );
+    assert!(replay.records.contains(&Record::Frame(
+        Tick(6),
+        vec![(player, vec![push(1)].into())]
+    )));
     drop(client_rt);
     let _ = std::fs::remove_dir_all(dir);
 }
@@ -467,6 +476,7 @@ async fn a_spectator_token_watches_over_tcp_and_its_forces_are_refused() {
     s.send(ClientMsg::Input {
         tick: Tick(30),
         forces: vec![push(9)],
+        command: Vec::new(),
         hash: None,
     })
     .await
@@ -479,6 +489,7 @@ async fn a_spectator_token_watches_over_tcp_and_its_forces_are_refused() {
     a.send(ClientMsg::Input {
         tick: Tick(30),
         forces: vec![push(1)],
+        command: Vec::new(),
         hash: None,
     })
     .await
@@ -494,7 +505,7 @@ async fn a_spectator_token_watches_over_tcp_and_its_forces_are_refused() {
     };
     assert_eq!(
         inputs,
-        vec![(wa.player, vec![push(1)])],
+        vec![(wa.player, vec![push(1)].into())],
         "nothing of the spectator's"
     );
     server.shutdown().await;

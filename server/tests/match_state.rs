@@ -2,7 +2,8 @@
 
 use bytes::Bytes;
 use springlock_net::{
-    ClientMsg, Desync, EndReason, Force, NodeId, PlayerId, Refusal, Rejection, ServerMsg, Tick,
+    ClientMsg, Desync, EndReason, Force, Input, NodeId, PlayerId, Refusal, Rejection, ServerMsg,
+    Tick,
 };
 use springlock_server::{Match, MatchConfig, Out, Phase, Record, To};
 
@@ -32,7 +33,7 @@ fn sent(out: &[Out], to: To) -> Vec<ServerMsg> {
         .collect()
 }
 
-fn frame(out: &[Out]) -> (Tick, Vec<(PlayerId, Vec<Force>)>) {
+fn frame(out: &[Out]) -> (Tick, Vec<(PlayerId, Input)>) {
     match &sent(out, To::All)[..] {
         [ServerMsg::Frame { tick, inputs }, ..] => (*tick, inputs.clone()),
         other => panic!("no frame in {other:?}"),
@@ -52,7 +53,15 @@ fn input(
     forces: Vec<Force>,
     hash: Option<(Tick, u64)>,
 ) -> Vec<Out> {
-    state.handle(player, ClientMsg::Input { tick, forces, hash })
+    state.handle(
+        player,
+        ClientMsg::Input {
+            tick,
+            forces,
+            command: Vec::new(),
+            hash,
+        },
+    )
 }
 
 fn match_of(n: u8) -> (Match, Vec<PlayerId>) {
@@ -82,7 +91,10 @@ fn the_match_starts_when_enough_players_join_and_frames_carry_sorted_inputs() {
     assert_eq!(frame(&state.tick()), (Tick(0), vec![]));
     assert_eq!(
         frame(&state.tick()),
-        (Tick(1), vec![(a, vec![push(3, -5)]), (b, vec![push(7, 5)])])
+        (
+            Tick(1),
+            vec![(a, vec![push(3, -5)].into()), (b, vec![push(7, 5)].into())]
+        )
     );
 }
 
@@ -102,7 +114,73 @@ fn a_late_input_moves_to_the_next_open_tick_and_the_sender_is_told() {
     );
     assert_eq!(
         frame(&state.tick()),
-        (Tick(5), vec![(p[1], vec![push(1, 1)])])
+        (Tick(5), vec![(p[1], vec![push(1, 1)].into())])
+    );
+}
+
+/// A player's command travels in the frame beside its forces, one per player per tick: a
+/// second one moved onto a tick that holds one is rejected, and so is one over the limit.
+#[test]
+fn commands_ride_in_frames_one_per_player_per_tick_within_the_limit() {
+    let (mut state, p) = match_of(2);
+    let command = |player, tick, bytes: &[u8], forces| {
+        let command = bytes.to_vec();
+        let msg = ClientMsg::Input {
+            tick,
+            forces,
+            command,
+            hash: None,
+        };
+        (player, msg)
+    };
+    for _ in 0..5 {
+        state.tick();
+    }
+    // A command alone is an input; a late one moves like forces do.
+    let (who, msg) = command(p[0], Tick(6), b"fire", vec![]);
+    assert!(state.handle(who, msg).is_empty());
+    let (who, msg) = command(p[1], Tick(3), b"brace", vec![push(1, 1)]);
+    let moved = state.handle(who, msg);
+    assert!(matches!(
+        &sent(&moved, To::One(p[1]))[..],
+        [ServerMsg::InputMoved { .. }]
+    ));
+    // p1's second command for tick 5 is refused whole; forces alone still add up.
+    let (who, msg) = command(p[1], Tick(2), b"again", vec![push(2, 2)]);
+    let taken = state.handle(who, msg);
+    let tick = Tick(5);
+    assert_eq!(
+        sent(&taken, To::One(p[1])),
+        [ServerMsg::Rejected(Rejection::CommandTaken { tick })]
+    );
+    let (who, msg) = command(p[1], Tick(5), b"", vec![push(3, 3)]);
+    assert!(state.handle(who, msg).is_empty());
+    let long = vec![0; 65];
+    let (who, msg) = command(p[0], Tick(7), &long, vec![]);
+    let refused = state.handle(who, msg);
+    let (len, max, tick) = (65, 64, Tick(7));
+    assert_eq!(
+        sent(&refused, To::One(p[0])),
+        [ServerMsg::Rejected(Rejection::CommandTooLong {
+            tick,
+            len,
+            max
+        })]
+    );
+    let brace = Input {
+        forces: vec![push(1, 1), push(3, 3)],
+        command: b"brace".to_vec(),
+    };
+    assert_eq!(frame(&state.tick()), (Tick(5), vec![(p[1], brace)]));
+    let fire = Input {
+        forces: vec![],
+        command: b"fire".to_vec(),
+    };
+    assert_eq!(frame(&state.tick()), (Tick(6), vec![(p[0], fire)]));
+    assert_eq!(
+        frame(&state.tick()),
+        (Tick(7), vec![]),
+        "the long one dropped"
     );
 }
 
@@ -389,7 +467,7 @@ fn hostile_inputs_are_refused_and_the_match_goes_on() {
     input(&mut state, p[1], Tick(0), vec![push(2, 2)], None);
     assert_eq!(
         frame(&state.tick()),
-        (Tick(0), vec![(p[1], vec![push(2, 2)])]),
+        (Tick(0), vec![(p[1], vec![push(2, 2)].into())]),
         "only the valid input"
     );
 }
@@ -739,7 +817,7 @@ fn an_input_refused_for_too_many_forces_leaves_nothing_in_the_frame() {
     input(&mut state, ids[1], Tick(0), vec![push(1, 1)], None);
     assert_eq!(
         frame(&state.tick()),
-        (Tick(0), vec![(ids[1], vec![push(1, 1)])])
+        (Tick(0), vec![(ids[1], vec![push(1, 1)].into())])
     );
 }
 

@@ -325,6 +325,7 @@ fn hostile_datagrams_are_dropped_and_counted_while_the_match_goes_on() {
                 NodeId(0),
                 Vec3::new(Fixed::ONE, Fixed::ZERO, Fixed::ZERO),
             )],
+            command: Vec::new(),
             hash: None,
         };
         eve.datagram(PlayerId(me.0 ^ 1), &[push(at.plus(1))]);
@@ -342,7 +343,7 @@ fn hostile_datagrams_are_dropped_and_counted_while_the_match_goes_on() {
         let mine: Vec<_> = frame.iter().filter(|(p, _)| *p == me).collect();
         assert_eq!(mine.len(), 1, "{frame:?}");
         assert_eq!(
-            mine[0].1.len(),
+            mine[0].1.forces.len(),
             1,
             "a repeated input applied twice: {frame:?}"
         );

@@ -1,7 +1,7 @@
 //! Replay files read back exactly, and a file cut anywhere (a crash mid-write) reads up to
 //! its last whole record.
 
-use springlock_net::{Force, NodeId, PlayerId, Tick};
+use springlock_net::{Force, Input, NodeId, PlayerId, Tick};
 use springlock_server::{
     Header, REPLAY_FORMAT, REPLAY_MAGIC, Record, Replay, ReplayError, ReplayWriter,
     replay_file_name,
@@ -25,7 +25,17 @@ fn records() -> Vec<Record> {
     vec![
         Record::Joined(PlayerId(0), "a".into()),
         Record::Frame(Tick(0), vec![]),
-        Record::Frame(Tick(1), vec![(PlayerId(0), vec![push])]),
+        Record::Frame(Tick(1), vec![(PlayerId(0), vec![push].into())]),
+        Record::Frame(
+            Tick(2),
+            vec![(
+                PlayerId(1),
+                Input {
+                    forces: vec![],
+                    command: b"brace".to_vec(),
+                },
+            )],
+        ),
         Record::Hash(Tick(0), PlayerId(0), 0xfeed),
         Record::Desync(Tick(0), vec![PlayerId(1)]),
         Record::Left(PlayerId(0)),

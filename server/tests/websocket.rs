@@ -136,6 +136,7 @@ async fn a_websocket_player_and_a_tcp_player_share_a_match() {
     let input = |node| ClientMsg::Input {
         tick: Tick(40),
         forces: push(node),
+        command: Vec::new(),
         hash: None,
     };
     tcp.send(input(1)).await.unwrap();
@@ -154,8 +155,8 @@ async fn a_websocket_player_and_a_tcp_player_share_a_match() {
     };
     assert_eq!(on_tcp, on_web);
     assert_eq!(on_tcp.len(), 2, "{on_tcp:?}");
-    assert!(on_tcp.contains(&(wt.player, push(1))));
-    assert!(on_tcp.contains(&(ww.player, push(2))));
+    assert!(on_tcp.contains(&(wt.player, push(1).into())));
+    assert!(on_tcp.contains(&(ww.player, push(2).into())));
     server.shutdown().await;
 }
 

@@ -1,4 +1,5 @@
-//! The keyboard as a thruster: the held arrow or WASD keys give a direction in the top view.
+//! The keyboard as a thruster: the held arrow or WASD keys give a direction in the top view,
+//! and the space bar braces the ship.
 
 use client_demo::bots::THRUST;
 
@@ -9,6 +10,8 @@ pub struct Keys {
     right: bool,
     up: bool,
     down: bool,
+    /// The space bar went down since the last [`Keys::take_brace`].
+    brace: bool,
 }
 
 impl Keys {
@@ -19,6 +22,10 @@ impl Keys {
             "ArrowRight" | "KeyD" => &mut self.right,
             "ArrowUp" | "KeyW" => &mut self.up,
             "ArrowDown" | "KeyS" => &mut self.down,
+            "Space" => {
+                self.brace |= down;
+                return true;
+            }
             _ => return false,
         };
         *key = down;
@@ -28,6 +35,11 @@ impl Keys {
     /// Lets go of every key: the window lost focus, and the keys' ups will not come.
     pub fn release_all(&mut self) {
         *self = Self::default();
+    }
+
+    /// Whether a brace was asked for since the last call.
+    pub fn take_brace(&mut self) -> bool {
+        std::mem::take(&mut self.brace)
     }
 
     /// Newtons on each thruster node: full thrust towards the held direction (diagonals
@@ -57,9 +69,20 @@ mod tests {
         assert_eq!(keys.thrust(), Some([THRUST, 0.0, 0.0]));
         keys.set("KeyD", false);
         assert_eq!(keys.thrust(), None, "opposite keys cancel");
-        assert!(!keys.set("Space", true));
+        assert!(!keys.set("KeyQ", true));
         keys.set("KeyD", true);
         keys.release_all();
         assert_eq!(keys.thrust(), None);
+    }
+
+    #[test]
+    fn the_space_bar_asks_for_one_brace() {
+        let mut keys = Keys::default();
+        assert!(!keys.take_brace());
+        assert!(keys.set("Space", true));
+        assert!(keys.set("Space", false));
+        assert_eq!(keys.thrust(), None, "bracing is no thrust");
+        assert!(keys.take_brace());
+        assert!(!keys.take_brace(), "once");
     }
 }

@@ -47,7 +47,7 @@ impl Page {
         })
     }
 
-    /// A key went down or up (`KeyboardEvent.code`); whether it steers the ship.
+    /// A key went down or up (`KeyboardEvent.code`); whether it steers or braces the ship.
     pub fn key(&mut self, code: &str, down: bool) -> bool {
         self.keys.set(code, down)
     }
@@ -62,7 +62,8 @@ impl Page {
         let clock = self.clock.clone();
         let now = move || clock.now();
         let start = now();
-        self.peer.frame(self.keys.thrust(), &now);
+        let brace = self.keys.take_brace();
+        self.peer.frame(self.keys.thrust(), brace, &now);
         if let Some(game) = self.peer.game() {
             let size = f64::from(self.canvas.width());
             let world = game.lockstep.sim().world();
@@ -121,7 +122,7 @@ impl Page {
             Some(_) => {
                 let _ = write!(
                     hud,
-                    "you: player {} (ringed) · arrows or WASD to thrust",
+                    "you: player {} (ringed) · arrows or WASD to thrust, space to brace",
                     game.player.0
                 );
             }

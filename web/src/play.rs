@@ -5,7 +5,9 @@
 
 use client_demo::arena::{self, Settings, Ship};
 use client_demo::bots;
-use springlock_net::{Event, JoinRequest, Lockstep, PlayerId, Session, Tick, Token, Transport};
+use springlock_net::{
+    Event, Input, JoinRequest, Lockstep, PlayerId, Session, Tick, Token, Transport,
+};
 use std::collections::BTreeSet;
 use std::time::Duration;
 
@@ -70,6 +72,8 @@ pub struct Peer {
     desync: Option<String>,
     over: Option<String>,
     step: Timing,
+    /// A brace asked for and not yet sent: it goes with the next input.
+    brace: bool,
 }
 
 impl Peer {
@@ -90,13 +94,16 @@ impl Peer {
             desync: None,
             over: None,
             step: Timing::default(),
+            brace: false,
         }
     }
 
     /// One animation frame: take in what arrived, apply the frames that are ready (within a
-    /// time budget), and send this player's `thrust` for each tick an input is owed for.
-    /// `now` reads a clock in milliseconds.
-    pub fn frame(&mut self, thrust: Option<[f64; 3]>, now: &dyn Fn() -> f64) {
+    /// time budget), and send this player's `thrust` for each tick an input is owed for, the
+    /// first with a brace if `brace` (or an earlier one not sent yet) asks for it. `now` reads
+    /// a clock in milliseconds.
+    pub fn frame(&mut self, thrust: Option<[f64; 3]>, brace: bool, now: &dyn Fn() -> f64) {
+        self.brace |= brace;
         if let Some(session) = &mut self.joining {
             let events = session.poll();
             if let Err(why) = self.welcomed(events) {
@@ -133,9 +140,14 @@ impl Peer {
                 }
                 _ => Vec::new(),
             };
-            if game.lockstep.push_input(forces).is_err() {
+            let command = match self.brace {
+                true => client_demo::brace::BRACE.to_vec(),
+                false => Vec::new(),
+            };
+            if game.lockstep.push_input(Input { forces, command }).is_err() {
                 break;
             }
+            self.brace = false;
         }
     }
 
@@ -151,7 +163,8 @@ impl Peer {
                         arena::build(&settings, welcome.tick_rate).map_err(|e| e.to_string())?;
                     self.roster = welcome.roster.iter().map(|(p, _)| *p).collect();
                     self.game = Some(Game {
-                        lockstep: Lockstep::new(session, arena.sim),
+                        lockstep: Lockstep::new(session, arena.sim)
+                            .with_commands(client_demo::brace::command),
                         ships: arena.ships,
                         player: welcome.player,
                     });

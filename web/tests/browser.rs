@@ -169,6 +169,11 @@ fn the_page_plays_600_ticks_in_chromium_and_agrees_with_the_native_bots_at_every
     play_until(&tab, 30);
     // The browser's player steers: up the picture, towards the rocks at the centre, held.
     eval(&tab, "springlockPage.key('ArrowUp', true)");
+    // And braces once, with the space bar.
+    eval(
+        &tab,
+        "springlockPage.key('Space', true); springlockPage.key('Space', false)",
+    );
     // A second page watches with a spectator's token, in a browser of its own: a tab in the
     // background gets no animation frames.
     let second = launch();
@@ -240,10 +245,22 @@ fn the_page_plays_600_ticks_in_chromium_and_agrees_with_the_native_bots_at_every
             "the watcher at {tick}"
         );
     }
-    let pushed = replay.records.iter().any(|r| {
-        matches!(r, Record::Frame(_, inputs) if inputs.iter().any(|(p, f)| *p == guest && !f.is_empty()))
-    });
-    assert!(pushed, "the page's thrust reached the frames");
+    let guests = |r: &Record| match r {
+        Record::Frame(_, inputs) => inputs
+            .iter()
+            .find(|(p, _)| *p == guest)
+            .map(|(_, i)| i.clone()),
+        _ => None,
+    };
+    let inputs: Vec<_> = replay.records.iter().filter_map(guests).collect();
+    assert!(
+        inputs.iter().any(|i| !i.forces.is_empty()),
+        "the page's thrust reached the frames"
+    );
+    let braces = inputs
+        .iter()
+        .filter(|i| i.command == client_demo::brace::BRACE);
+    assert_eq!(braces.count(), 1, "the page's one brace reached the frames");
     for r in &reports {
         assert!(r.desyncs.is_empty(), "bot {} saw {:?}", r.player, r.desyncs);
     }

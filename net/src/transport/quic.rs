@@ -278,7 +278,12 @@ impl Transport for QuicTransport {
             return Err(e);
         }
         let msg = match msg {
-            ClientMsg::Input { tick, forces, hash } if self.input_by_datagram(tick) => {
+            ClientMsg::Input {
+                tick,
+                forces,
+                command,
+                hash,
+            } if self.input_by_datagram(tick) => {
                 // The hash goes on the stream: every hash must reach the relay, in order.
                 if let Some((first, hash)) = hash {
                     let hashes = vec![hash];
@@ -287,6 +292,7 @@ impl Transport for QuicTransport {
                 let input = ClientMsg::Input {
                     tick,
                     forces,
+                    command,
                     hash: None,
                 };
                 let mut bytes = BytesMut::new();

@@ -7,7 +7,7 @@
 use bytes::BytesMut;
 use mio::net::{TcpListener, TcpStream};
 use mio::{Events, Interest, Poll, Token};
-use springlock_net::{ClientMsg, Force, PlayerId, ServerCodec, ServerMsg, Tick};
+use springlock_net::{ClientMsg, Input, PlayerId, ServerCodec, ServerMsg, Tick};
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap};
 use std::io::{ErrorKind, Read, Write};
@@ -28,7 +28,7 @@ struct Conn {
 #[derive(Default)]
 struct Match {
     players: Vec<usize>,
-    inputs: Vec<(PlayerId, Vec<Force>)>,
+    inputs: Vec<(PlayerId, Input)>,
     tick: u64,
 }
 
@@ -108,11 +108,14 @@ pub fn serve(addr: &str, tick_rate: u16, players: u8) -> std::io::Result<()> {
                             due.push(Reverse((Instant::now(), m)));
                         }
                     }
-                    Ok(Some(ClientMsg::Input { forces, .. })) => {
+                    Ok(Some(ClientMsg::Input {
+                        forces, command, ..
+                    })) => {
+                        let input = Input { forces, command };
                         if let Some((m, player)) = conn.seat
-                            && !forces.is_empty()
+                            && !input.is_empty()
                         {
-                            matches[m].inputs.push((player, forces));
+                            matches[m].inputs.push((player, input));
                         }
                     }
                     Ok(Some(_)) => {}

@@ -6,7 +6,7 @@
 
 use bytes::{Bytes, BytesMut};
 use futures_util::StreamExt;
-use springlock_net::{ClientMsg, Force, PlayerId, Role, ServerCodec, ServerMsg, Tick, Welcome};
+use springlock_net::{ClientMsg, Input, PlayerId, Role, ServerCodec, ServerMsg, Tick, Welcome};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -18,7 +18,7 @@ use tokio_util::codec::FramedRead;
 /// What a connection's reader tells its match.
 enum Said {
     Joined(PlayerId, mpsc::UnboundedSender<Bytes>),
-    Input(PlayerId, Vec<Force>),
+    Input(PlayerId, Input),
 }
 
 /// Serves matches of `players` at `tick_rate` on `addr` until the process is killed.
@@ -54,8 +54,12 @@ pub fn serve(addr: &str, tick_rate: u16, players: u8) -> std::io::Result<()> {
                     }
                 });
                 while let Some(Ok(msg)) = reader.next().await {
-                    if let ClientMsg::Input { forces, .. } = msg {
-                        let _ = to_match.send(Said::Input(player, forces));
+                    if let ClientMsg::Input {
+                        forces, command, ..
+                    } = msg
+                    {
+                        let input = Input { forces, command };
+                        let _ = to_match.send(Said::Input(player, input));
                     }
                 }
             });
@@ -74,6 +78,7 @@ pub fn welcome(player: PlayerId, tick_rate: u16, next_tick: Tick) -> ServerMsg {
         limits: springlock_net::InputLimits {
             max_forces_per_tick: 64,
             max_force_bits: i64::MAX,
+            max_command_bytes: 64,
         },
         roster: Vec::new(),
         next_tick,
@@ -99,7 +104,7 @@ fn start_match(tick_rate: u16, players: u8) -> mpsc::UnboundedSender<Said> {
             buf.freeze()
         };
         let mut outboxes: Vec<mpsc::UnboundedSender<Bytes>> = Vec::new();
-        let mut inputs: Vec<(PlayerId, Vec<Force>)> = Vec::new();
+        let mut inputs: Vec<(PlayerId, Input)> = Vec::new();
         let mut clock = tokio::time::interval(Duration::from_secs(1) / u32::from(tick_rate));
         let mut tick = 0u64;
         loop {
@@ -110,9 +115,9 @@ fn start_match(tick_rate: u16, players: u8) -> mpsc::UnboundedSender<Said> {
                         let _ = out.send(encode(&mut codec, welcome));
                         outboxes.push(out);
                     }
-                    Some(Said::Input(player, forces)) => {
-                        if !forces.is_empty() {
-                            inputs.push((player, forces));
+                    Some(Said::Input(player, input)) => {
+                        if !input.is_empty() {
+                            inputs.push((player, input));
                         }
                     }
                     None => return,

@@ -198,7 +198,7 @@ pub async fn until(wire: &mut Wire, what: &str, pick: impl Fn(&ServerMsg) -> boo
 pub async fn frame_at_least(
     wire: &mut Wire,
     tick: u64,
-) -> (Tick, Vec<(PlayerId, Vec<springlock_net::Force>)>) {
+) -> (Tick, Vec<(PlayerId, springlock_net::Input)>) {
     match until(
         wire,
         &format!("tick {tick}"),
@@ -252,6 +252,7 @@ pub async fn push_until_dropped(a: &mut Wire, player: PlayerId) -> (bool, u64) {
                     let input = ClientMsg::Input {
                         tick: Tick(tick),
                         forces: forces.clone(),
+                        command: Vec::new(),
                         hash: None,
                     };
                     a.send(input).await.unwrap();

@@ -269,6 +269,7 @@ impl Bot {
                         Some(ClientMsg::Input {
                             tick: tick.plus(1 + delay),
                             forces: vec![],
+                            command: Vec::new(),
                             hash: Some((tick, tick.0)),
                         })
                     }

@@ -248,6 +248,7 @@ fn report(args: &Args, tally: &Tally, elapsed: f64, cpu: Option<Cpu>, own: Optio
     let idle_up = encoded_len(&ClientMsg::Input {
         tick: Tick(1000),
         forces: vec![],
+        command: Vec::new(),
         hash: Some((Tick(997), u64::MAX)),
     });
     let idle_down = encoded_len(&ServerMsg::Frame {

@@ -236,6 +236,7 @@ impl Hostile {
                     let input = ClientMsg::Input {
                         tick: Tick(t),
                         forces: vec![push; 64],
+                        command: Vec::new(),
                         hash: None,
                     };
                     if wire.send(input).await.is_err() {

@@ -268,6 +268,7 @@ pub(super) async fn playing(
                 let input = ClientMsg::Input {
                     tick: tick.plus(1 + delay),
                     forces: vec![],
+                    command: Vec::new(),
                     hash,
                 };
                 wire.send(input).await.map_err(closed)?;
