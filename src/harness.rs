@@ -506,7 +506,9 @@ impl Harness {
             rejoin,
         };
         let (transport, relay) = MemoryTransport::pair();
-        let session = Session::join(Box::new(transport), request, Duration::from_secs(1));
+        // The relay's pings keep virtual time here, so no real-time silence means anything.
+        let session = Session::join(Box::new(transport), request, Duration::from_secs(1))
+            .with_silence_timeout(None);
         let hello = relay.drain();
         let sim = (self.peers[index].build)(&self.settings);
         let mut others = Vec::new();

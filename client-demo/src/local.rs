@@ -7,6 +7,7 @@ use crate::peer::{self, Link, PeerOptions, PeerReport, Status};
 use springlock_net::TlsClient;
 use springlock_net::{Role, Tick, Token};
 use springlock_server::{MatchConfig, ServerConfig, Tls};
+use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
@@ -22,6 +23,16 @@ pub enum Over {
     Tls,
     /// QUIC.
     Quic,
+}
+
+/// Where peer `i` connects, given the relay's address: a test's proxy, say.
+#[derive(Clone)]
+pub struct Route(pub Arc<dyn Fn(u8, SocketAddr) -> SocketAddr + Send + Sync>);
+
+impl std::fmt::Debug for Route {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Route")
+    }
 }
 
 /// How the local match runs.
@@ -58,6 +69,9 @@ pub struct LocalOptions {
     pub over: Over,
     /// How every bot flies (by default chasers and drifters in turn).
     pub bot: Option<BotKind>,
+    /// Where each peer connects instead of the relay's address (a proxy in between, for
+    /// fault tests).
+    pub route: Option<Route>,
     /// Set to make every peer leave (Ctrl-C).
     pub stop: Arc<AtomicBool>,
 }
@@ -81,6 +95,7 @@ impl LocalOptions {
             websocket: None,
             over: Over::Tcp,
             bot: None,
+            route: None,
             stop: Arc::new(AtomicBool::new(false)),
         }
     }
@@ -196,8 +211,9 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
             false => token(Role::Player, &format!("bot-{i}")),
             true => token(Role::Spectator, &format!("watcher-{i}")),
         };
+        let server = o.route.as_ref().map_or(addr, |route| (route.0)(i, addr));
         let options = PeerOptions {
-            server: addr.to_string(),
+            server: server.to_string(),
             match_id: MATCH_ID.into(),
             token,
             bot: o.bot.unwrap_or(if i % 2 == 0 {

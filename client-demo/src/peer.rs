@@ -89,6 +89,8 @@ pub struct PeerReport {
     pub corrupted_node: Option<u32>,
     /// Times the connection was re-established.
     pub reconnects: u32,
+    /// Why each connection ended before the match did (the session's or the relay's words).
+    pub disconnects: Vec<String>,
     /// What is left of each ship at the end: its pieces' sizes ([`arena::pieces`]).
     pub pieces: Vec<Vec<usize>>,
     /// What became of every player's pushes in the frames it applied: a pirate's are all
@@ -263,6 +265,11 @@ pub fn run(
                 Event::Ended(_) | Event::Refused(Refusal::MatchOver) => ended = true,
                 Event::Disconnected(_) | Event::Refused(_) => {
                     tracing::info!(player = player.0, ?event, "disconnected; rejoining");
+                    report.disconnects.push(match &event {
+                        Event::Disconnected(why) => why.to_string(),
+                        Event::Refused(why) => format!("refused: {why}"),
+                        _ => unreachable!("matched above"),
+                    });
                     match &mut rejoin {
                         None => {
                             rejoin = Some(Rejoin::start());

@@ -53,15 +53,15 @@ pub use message::{
 };
 pub use ownership::{OWNER_COLUMN, Owners};
 pub use parts::{Assembly, MAX_PART, Part, PartError, split};
-pub use session::{Disconnect, Event, JoinRequest, Session};
+pub use session::{DEFAULT_SILENCE_TIMEOUT, Disconnect, Event, JoinRequest, Session};
 pub use token::{BadTokenText, Role, Token, TokenError, settings_digest};
-#[cfg(not(target_family = "wasm"))]
-pub use transport::TcpTransport;
 #[cfg(all(target_family = "wasm", target_os = "unknown"))]
 pub use transport::WebSocketTransport;
 pub use transport::{MaybeSend, MemoryRelay, MemoryTransport, QUIC_ALPN, Transport};
 #[cfg(all(feature = "quic", not(target_family = "wasm")))]
 pub use transport::{QuicOptions, QuicTransport, quic_transport_config};
+#[cfg(not(target_family = "wasm"))]
+pub use transport::{TcpTransport, tcp_keepalive};
 #[cfg(all(feature = "tls", not(target_family = "wasm")))]
 pub use transport::{TlsClient, TlsSetupError, certificate_host, tls_provider};
 

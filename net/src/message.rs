@@ -14,7 +14,8 @@ use serde::{Deserialize, Serialize};
 /// match settings, [`Refusal::SettingsMismatch`], and a spectator starts no match,
 /// [`Refusal::NoSuchMatch`]; 7: an upload may be refused for want of room,
 /// [`Rejection::NoRoom`]; 8: the welcome carries the input limits, [`Welcome::limits`]; 9: an
-/// input carries a command beside its forces, [`Input`].)
+/// input carries a command beside its forces, [`Input`], and the relay drops an idle
+/// connection, [`Refusal::Idle`].)
 pub const PROTOCOL_VERSION: u32 = 9;
 
 /// The most hashes one [`ClientMsg::Hashes`] may carry.
@@ -217,6 +218,13 @@ pub enum Refusal {
     /// are other ones.
     #[error("the settings are not the ones the token was minted for")]
     SettingsMismatch,
+    /// Nothing arrived from this connection for `seconds`, though the relay pings it twice a
+    /// second: it counts as dropped (a player's slot waits for its rejoin).
+    #[error("nothing heard for {seconds} s")]
+    Idle {
+        /// The relay's idle timeout.
+        seconds: u32,
+    },
 }
 
 impl Refusal {
@@ -243,6 +251,7 @@ impl Refusal {
             Refusal::SettingsTooLarge { .. } => "settings_too_large",
             Refusal::NoSuchMatch => "no_such_match",
             Refusal::SettingsMismatch => "settings_mismatch",
+            Refusal::Idle { .. } => "idle",
         }
     }
 }

@@ -40,6 +40,11 @@ pub enum Disconnect {
     /// The relay sent something else before its welcome.
     #[error("the relay spoke before its welcome")]
     Unexpected,
+    /// Nothing arrived for this long after the welcome, though the relay pings twice a
+    /// second: the link is dead (a half-open connection the kernel has not noticed), and it
+    /// is dropped so that the game can rejoin.
+    #[error("nothing heard from the relay for {0:?}")]
+    Silent(Duration),
 }
 
 /// What happened, as the game sees it.
@@ -136,7 +141,15 @@ pub struct Session {
     broken: Option<Disconnect>,
     /// Dumps and the checkpoint being received, part by part.
     incoming: BTreeMap<Incoming, Assembly>,
+    /// How long the relay may be silent after the welcome before the link counts as dead.
+    silence: Option<Duration>,
+    /// When the relay was last heard from.
+    heard: Instant,
 }
+
+/// How long a welcomed session waits without a message before it counts its link as dead
+/// ([`Disconnect::Silent`]): ten of the relay's pings.
+pub const DEFAULT_SILENCE_TIMEOUT: Duration = Duration::from_secs(5);
 
 /// A payload being received.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
@@ -164,6 +177,8 @@ impl Session {
             closed: false,
             broken: None,
             incoming: BTreeMap::new(),
+            silence: Some(DEFAULT_SILENCE_TIMEOUT),
+            heard: Instant::now(),
         };
         session.send(ClientMsg::Hello {
             protocol: PROTOCOL_VERSION,
@@ -173,6 +188,15 @@ impl Session {
             rejoin: request.rejoin,
         });
         session
+    }
+
+    /// Counts the link as dead once nothing has arrived for `timeout` after the welcome
+    /// (default [`DEFAULT_SILENCE_TIMEOUT`]); `None` never does (a simulation on a virtual
+    /// clock, whose relay's pings keep no real time).
+    #[must_use]
+    pub fn with_silence_timeout(mut self, timeout: Option<Duration>) -> Self {
+        self.silence = timeout;
+        self
     }
 
     /// The welcome, once it has come: slot, tick rate, settings, roster, where the match stood.
@@ -291,9 +315,13 @@ impl Session {
         }
         self.sent_this_poll = false;
         let mut events = Vec::new();
+        let mut heard = false;
         while !self.closed {
             let msg = match self.transport.try_recv() {
-                Ok(Some(msg)) => msg,
+                Ok(Some(msg)) => {
+                    heard = true;
+                    msg
+                }
                 Ok(None) => break,
                 Err(e) => {
                     self.closed = true;
@@ -321,11 +349,23 @@ impl Session {
             self.closed = true;
             events.push(Event::Disconnected(why));
         }
+        let now = Instant::now();
+        if heard {
+            self.heard = now;
+        }
         let (deadline, timeout) = self.join_deadline;
-        let late = deadline.is_some_and(|d| Instant::now() >= d);
+        let late = deadline.is_some_and(|d| now >= d);
         if self.welcome.is_none() && !self.closed && late {
             self.closed = true;
             events.push(Event::Disconnected(Disconnect::NoWelcome(timeout)));
+        }
+        if let Some(silence) = self.silence
+            && self.welcome.is_some()
+            && !self.closed
+            && now.saturating_duration_since(self.heard) > silence
+        {
+            self.drop_connection();
+            events.push(Event::Disconnected(Disconnect::Silent(silence)));
         }
         events
     }
@@ -336,6 +376,7 @@ impl Session {
             ServerMsg::Welcome(welcome) => {
                 self.delays = vec![(Tick(0), welcome.input_delay)];
                 self.welcome = Some(welcome.clone());
+                self.heard = Instant::now();
                 Event::Welcome(welcome)
             }
             ServerMsg::Refused(r) => {

@@ -365,3 +365,40 @@ fn a_failed_send_is_reported_after_what_had_already_arrived() {
     assert!(s.is_closed());
     assert!(s.poll().is_empty());
 }
+
+/// After the welcome, a relay silent for the silence timeout (it pings twice a second) means
+/// a dead link: the session says so once and closes; anything heard restarts the count, and
+/// a session without the timer waits for ever.
+#[test]
+fn a_silent_relay_after_the_welcome_is_a_dead_link() {
+    let timeout = Duration::from_millis(500);
+    let (t, relay) = MemoryTransport::pair();
+    relay.to_client.send(welcome()).unwrap();
+    let mut s = Session::join(Box::new(t), request(), Duration::from_secs(1))
+        .with_silence_timeout(Some(timeout));
+    assert!(matches!(&s.poll()[..], [Event::Welcome(_)]));
+    for nonce in 0..4 {
+        std::thread::sleep(timeout / 5);
+        relay
+            .to_client
+            .send(ServerMsg::Ping {
+                nonce,
+                rtt_us: None,
+            })
+            .unwrap();
+        assert!(s.poll().is_empty(), "heard from in time");
+    }
+    std::thread::sleep(timeout + Duration::from_millis(50));
+    assert_eq!(s.poll(), [Event::Disconnected(Disconnect::Silent(timeout))]);
+    assert!(s.is_closed());
+    assert!(s.poll().is_empty(), "said once");
+
+    let (t, relay) = MemoryTransport::pair();
+    relay.to_client.send(welcome()).unwrap();
+    let mut patient =
+        Session::join(Box::new(t), request(), Duration::from_secs(1)).with_silence_timeout(None);
+    assert!(matches!(&patient.poll()[..], [Event::Welcome(_)]));
+    std::thread::sleep(timeout + Duration::from_millis(50));
+    assert!(patient.poll().is_empty());
+    assert!(!patient.is_closed());
+}

@@ -40,6 +40,10 @@ pub struct ServerConfig {
     pub handshakes_per_address: usize,
     /// Time a connection has to complete its hello.
     pub handshake_timeout: Duration,
+    /// Time a joined connection may send nothing before it is dropped ([`Refusal::Idle`]).
+    ///
+    /// [`Refusal::Idle`]: springlock_net::Refusal::Idle
+    pub idle_timeout: Duration,
     /// Time a write to a client may take before the client is dropped as not reading.
     pub write_timeout: Duration,
     /// Largest message accepted from a client, in bytes.
@@ -102,6 +106,7 @@ impl ServerConfig {
             max_connections: 10_000,
             handshakes_per_address: 64,
             handshake_timeout: Duration::from_secs(5),
+            idle_timeout: Duration::from_secs(10),
             write_timeout: Duration::from_secs(5),
             max_message: springlock_net::DEFAULT_MAX_MESSAGE,
             payload_budget: 1 << 30,

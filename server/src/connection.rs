@@ -226,6 +226,16 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
         let rate = f64::from(max_per_second);
         let burst = rate * f64::from(self.config.message_burst_seconds.max(1));
         let mut bucket = TokenBucket::new(rate, burst, Instant::now());
+        // The idle check: every half timeout, whether anything came since the last one; two
+        // quiet checks running (at least the timeout without a message) drop the connection.
+        // A flag per message, not a timer reset per message.
+        let idle = self
+            .config
+            .idle_timeout
+            .max(std::time::Duration::from_millis(2));
+        let mut checks = tokio::time::interval_at(tokio::time::Instant::now() + idle / 2, idle / 2);
+        checks.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        let (mut heard, mut quiet) = (false, 0);
         loop {
             // In a fixed order, which spares drawing a random one every turn: what the match
             // sends goes out before more is read.
@@ -257,6 +267,7 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
                         }
                         None => return,
                     };
+                    heard = true;
                     if !bucket.take(1.0, Instant::now()) {
                         self.refuse(Refusal::MessageRate { max_per_second }).await;
                         return;
@@ -268,6 +279,15 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
                                 return;
                             }
                         }
+                        return;
+                    }
+                }
+                _ = checks.tick() => {
+                    quiet = if std::mem::take(&mut heard) { 0 } else { quiet + 1 };
+                    if quiet >= 2 {
+                        debug!(parent: &self.span, "nothing heard: dropped as idle");
+                        let seconds = idle.as_secs().try_into().unwrap_or(u32::MAX);
+                        self.refuse(Refusal::Idle { seconds }).await;
                         return;
                     }
                 }

@@ -46,7 +46,7 @@ impl Listener for TcpListener {
     type Socket = TcpStream;
     async fn accept(&mut self) -> std::io::Result<(TcpStream, Option<SocketAddr>)> {
         let (stream, peer) = TcpListener::accept(self).await?;
-        let _ = stream.set_nodelay(true);
+        tune(&stream);
         Ok((stream, Some(peer)))
     }
     fn local_addr(&self) -> Option<SocketAddr> {
@@ -77,4 +77,12 @@ impl Listener for mpsc::UnboundedReceiver<DuplexStream> {
     fn local_addr(&self) -> Option<SocketAddr> {
         None
     }
+}
+
+/// What every accepted TCP stream is set to: no delay (frames are small and urgent), and
+/// keepalive as clients set it ([`springlock_net::tcp_keepalive`]).
+pub(crate) fn tune(stream: &TcpStream) {
+    let _ = stream.set_nodelay(true);
+    let keepalive = springlock_net::tcp_keepalive();
+    let _ = socket2::SockRef::from(stream).set_tcp_keepalive(&keepalive);
 }

@@ -209,6 +209,8 @@ pub struct Match {
     now: Duration,
     /// The nonce of the next round of pings.
     next_ping: u64,
+    /// Clock ticks spent waiting for the match to start: when to ping meanwhile.
+    waited: u64,
     spectators: SpectatorChecks,
     /// While waiting: since when nobody has been connected.
     empty_since: Option<Duration>,
@@ -250,6 +252,7 @@ impl Match {
             dump_fetchers: BTreeSet::new(),
             now: Duration::ZERO,
             next_ping: 0,
+            waited: 0,
             spectators: SpectatorChecks::default(),
             empty_since: None,
             recording: true,
@@ -339,7 +342,9 @@ impl Match {
     }
 
     /// Admits the player `name` (as its token names it) and catches it up: into its own
-    /// slot if it dropped and `rejoin` names that slot (or names none), else into a free slot.
+    /// slot if it dropped and `rejoin` names that slot (or names none), or if `rejoin` names
+    /// it while its old connection is still held (which that replaces), else into a free
+    /// slot.
     pub fn join(
         &mut self,
         name: String,
@@ -359,6 +364,10 @@ impl Match {
         let mut players = self.players.iter();
         let own_slot = players.find(|(_, p)| p.plays() && p.name == name);
         let rejoin = match (rejoin, own_slot.map(|(&id, p)| (id, p.presence))) {
+            (Some(id), Some((own, Presence::Connected))) if id == own => {
+                self.replace_connection(own);
+                Some(id)
+            }
             (_, Some((_, Presence::Connected))) => return Err(Refusal::NameTaken),
             (Some(id), _) => Some(id),
             (None, Some((id, Presence::Dropped { .. }))) => Some(id),
@@ -474,6 +483,17 @@ impl Match {
     }
 
     /// Gives a dropped slot back to the player it belongs to, within the grace period.
+    /// A rejoin, with the player's token, naming the slot whose connection the relay still
+    /// holds: to the player that link is dead (half-open: its silence timer saw nothing
+    /// arrive), so the newer connection takes the slot over, as from a drop this tick, and
+    /// the old one is closed as its outbox is replaced. Nobody else is told it left.
+    fn replace_connection(&mut self, id: PlayerId) {
+        self.dump_watchers.remove(&id);
+        if let Some(p) = self.players.get_mut(&id) {
+            p.presence = Presence::Dropped { at: self.next_tick };
+        }
+    }
+
     fn take_back(&mut self, id: PlayerId, name: &str) -> Result<(), Refusal> {
         let grace = self.config.rejoin_grace;
         let now = self.next_tick;
@@ -603,7 +623,12 @@ impl Match {
     /// The clock: emits the next frame if the match is running, and ends it at the limit.
     pub fn tick(&mut self) -> Vec<Out> {
         if self.phase == Phase::Waiting {
-            return self.wait();
+            self.waited += 1;
+            let mut out = self.wait();
+            if self.phase == Phase::Waiting && self.waited.is_multiple_of(self.ping_every()) {
+                out.extend(self.ping());
+            }
+            return out;
         }
         if self.phase != Phase::Running {
             return Vec::new();
@@ -648,25 +673,16 @@ impl Match {
     /// Twice a second: pings every connected player (telling it its round trip so far), and
     /// lets each player's input delay follow its own round trip, announced to it alone.
     fn ping_and_pace(&mut self, tick: Tick) -> Vec<Out> {
-        let every = u64::from(self.config.tick_rate / 2).max(1);
-        if !tick.0.is_multiple_of(every) {
+        if !tick.0.is_multiple_of(self.ping_every()) {
             return Vec::new();
         }
-        let mut out = Vec::new();
-        let nonce = self.next_ping;
-        self.next_ping += 1;
-        let (now, next, silence) = (self.now, self.next_tick, self.config.hash_silence);
+        let mut out = self.ping();
+        let (next, silence) = (self.next_tick, self.config.hash_silence);
         for (&id, p) in &mut self.players {
-            if p.presence != Presence::Connected {
+            if p.presence != Presence::Connected || !p.plays() {
                 continue;
             }
             let estimate = p.rtt.estimate();
-            let rtt_us = estimate.map(|e| e.mean.as_micros().min(u32::MAX.into()) as u32);
-            out.push(send(id, ServerMsg::Ping { nonce, rtt_us }));
-            p.rtt.sent(nonce, now);
-            if !p.plays() {
-                continue;
-            }
             if let Some((from, delay)) = p.delay.evaluate(next, estimate.into_iter()) {
                 out.push(send(id, ServerMsg::InputDelay { from, delay }));
                 if self.recording {
@@ -677,6 +693,29 @@ impl Match {
                 p.silent = true;
                 out.push(Out::Silent(id));
             }
+        }
+        out
+    }
+
+    /// Clock ticks between pings: two a second.
+    fn ping_every(&self) -> u64 {
+        u64::from(self.config.tick_rate / 2).max(1)
+    }
+
+    /// Pings every connected player and spectator: their round trips, and what keeps their
+    /// silence timers quiet (while the match waits to start, too).
+    fn ping(&mut self) -> Vec<Out> {
+        let nonce = self.next_ping;
+        self.next_ping += 1;
+        let mut out = Vec::new();
+        for (&id, p) in &mut self.players {
+            if p.presence != Presence::Connected {
+                continue;
+            }
+            let rtt = p.rtt.estimate().map(|e| e.mean.as_micros());
+            let rtt_us = rtt.map(|us| us.min(u32::MAX.into()) as u32);
+            out.push(send(id, ServerMsg::Ping { nonce, rtt_us }));
+            p.rtt.sent(nonce, self.now);
         }
         out
     }

@@ -170,8 +170,10 @@ impl MatchTask {
                         self.state.drop_player(player);
                         return;
                     }
-                    self.outboxes.insert(player, Outbox { conn, tx });
-                    self.stats.players.inc();
+                    // A connection taken over ends as its outbox closes here.
+                    if self.outboxes.insert(player, Outbox { conn, tx }).is_none() {
+                        self.stats.players.inc();
+                    }
                     out
                 }
                 Err(refusal) => {

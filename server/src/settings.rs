@@ -138,6 +138,10 @@ pub struct Settings {
     /// How long a new connection has to send its hello.
     #[serde(with = "humantime_serde")]
     pub handshake_timeout: Duration,
+    /// How long a joined connection may send nothing before it counts as dropped (1 s to
+    /// 1 h): a client answers the relay's pings twice a second.
+    #[serde(with = "humantime_serde")]
+    pub idle_timeout: Duration,
     /// Directory for replay files, one per match; none kept if unset.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub replay_dir: Option<PathBuf>,
@@ -218,6 +222,7 @@ impl Default for Settings {
             outbox: server.outbox as u32,
             write_timeout: server.write_timeout,
             handshake_timeout: server.handshake_timeout,
+            idle_timeout: server.idle_timeout,
             replay_dir: None,
             max_connections: u32::try_from(server.max_connections).unwrap_or(u32::MAX),
             handshakes_per_address: server.handshakes_per_address as u32,
@@ -342,6 +347,7 @@ impl Settings {
             1..=most_forces_per_tick(self.max_players, self.max_command_bytes),
         )?;
         in_range("outbox", self.outbox, 16..=u32::MAX)?;
+        in_range("idle_timeout (s)", self.idle_timeout.as_secs(), 1..=3600)?;
         in_range("max_connections", self.max_connections, 1..=u32::MAX)?;
         in_range("threads", self.threads, 0..=1024)?;
         let redundancy = springlock_net::datagram::MAX_REDUNDANCY;
@@ -395,6 +401,7 @@ impl Settings {
         config.outbox = self.outbox as usize;
         config.write_timeout = self.write_timeout;
         config.handshake_timeout = self.handshake_timeout;
+        config.idle_timeout = self.idle_timeout;
         config.replay_dir = self.replay_dir.clone();
         config.max_connections = self.max_connections as usize;
         config.handshakes_per_address = self.handshakes_per_address as usize;
@@ -652,6 +659,10 @@ pub struct Overrides {
     #[arg(long, env = "SPRINGLOCK_HANDSHAKE_TIMEOUT", value_parser = humantime::parse_duration)]
     #[serde(skip_serializing_if = "Option::is_none", with = "humantime_serde")]
     handshake_timeout: Option<Duration>,
+    /// How long a joined connection may send nothing before it counts as dropped, e.g. 10s.
+    #[arg(long, env = "SPRINGLOCK_IDLE_TIMEOUT", value_parser = humantime::parse_duration)]
+    #[serde(skip_serializing_if = "Option::is_none", with = "humantime_serde")]
+    idle_timeout: Option<Duration>,
     /// Directory for replay files, one per match.
     #[arg(long, env = "SPRINGLOCK_REPLAY_DIR")]
     #[serde(skip_serializing_if = "Option::is_none")]

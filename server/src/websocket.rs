@@ -83,7 +83,7 @@ pub(crate) async fn serve(
         let Ok(permit) = upgrading.clone().try_acquire_owned() else {
             continue;
         };
-        let _ = stream.set_nodelay(true);
+        crate::listener::tune(&stream);
         let (registry, admitted) = (registry.clone(), admitted.clone());
         registry.tracker.clone().spawn(async move {
             let config = &registry.config;

@@ -536,3 +536,53 @@ async fn one_address_holds_only_so_many_connections_in_their_handshake() {
     let stats = server.shutdown().await;
     assert_eq!(stats.refused_for("handshakes_per_address"), 1);
 }
+
+/// A joined connection that reads but never says anything (a half-open link, or a client
+/// hung) is dropped once the idle timeout passes, told why if it still listens; the match
+/// goes on, and the slot waits for a rejoin.
+#[tokio::test]
+async fn a_connection_that_sends_nothing_is_dropped_as_idle_and_its_slot_kept() {
+    let mut cfg = config();
+    cfg.idle_timeout = Duration::from_secs(1);
+    let server = start(cfg).await;
+    let (mut talker, _) = join(server.addr, "idle", "talker").await;
+    let (mut mute, wm) = join(server.addr, "idle", "mute").await;
+    let started = Instant::now();
+    // The talker answers pings, as any client does; the mute one reads and never writes.
+    let answering = tokio::spawn(async move {
+        loop {
+            match futures_util::StreamExt::next(&mut talker).await {
+                Some(Ok(ServerMsg::Ping { nonce, .. })) => {
+                    talker.send(ClientMsg::Pong { nonce }).await.unwrap();
+                }
+                Some(Ok(ServerMsg::PlayerLeft(p))) => return (talker, p),
+                Some(Ok(_)) => {}
+                other => panic!("the talker's connection ended: {other:?}"),
+            }
+        }
+    });
+    assert_eq!(refusal(&mut mute).await, Refusal::Idle { seconds: 1 });
+    let idle_for = started.elapsed();
+    assert!(
+        idle_for >= Duration::from_secs(1) && idle_for < Duration::from_millis(2500),
+        "dropped after {idle_for:?}"
+    );
+    closed(&mut mute).await;
+    let (mut talker, left) = answering.await.unwrap();
+    assert_eq!(left, wm.player);
+    // The slot waits: the mute player takes it back.
+    let mut back = connect(server.addr).await;
+    back.send(hello("idle", "mute", Some(wm.player)))
+        .await
+        .unwrap();
+    match next(&mut back).await {
+        Some(ServerMsg::Welcome(w)) => assert_eq!(w.player, wm.player),
+        other => panic!("expected a welcome, got {other:?}"),
+    }
+    until(&mut talker, "the rejoin", |m| {
+        *m == ServerMsg::PlayerRejoined(wm.player)
+    })
+    .await;
+    let stats = server.shutdown().await;
+    assert_eq!(stats.refused_for("idle"), 1);
+}

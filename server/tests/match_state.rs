@@ -352,7 +352,7 @@ fn a_dropped_player_rejoins_its_slot_within_the_grace_period_and_catches_up() {
         state.tick();
     }
     assert_eq!(
-        state.join("p0".into(), Some(p[0])).unwrap_err(),
+        state.join("p0".into(), None).unwrap_err(),
         Refusal::NameTaken,
         "p0 never left"
     );
@@ -1119,4 +1119,46 @@ fn a_tie_after_the_first_desync_is_not_recorded_again_every_tick() {
     }
     assert_eq!(state.desync(), Some(Tick(0)));
     assert_eq!(desyncs, 1, "the tie recorded once");
+}
+
+/// A rejoin naming its own slot while the relay still holds that player's connection (a
+/// half-open link the player gave up on) takes the slot over: welcomed again, the others
+/// told of a rejoin, and the match goes on, even when that player is the only one.
+#[test]
+fn a_rejoin_naming_its_own_held_slot_takes_it_over() {
+    let (mut state, p) = match_of(1);
+    state.tick();
+    state.tick();
+    let (id, out) = state.join("p0".into(), Some(p[0])).unwrap();
+    assert_eq!(id, p[0]);
+    let to_it = sent(&out, To::One(p[0]));
+    assert!(
+        matches!(to_it.first(), Some(ServerMsg::Welcome(_))),
+        "{to_it:?}"
+    );
+    assert_eq!(
+        sent(&out, To::AllBut(p[0])),
+        [ServerMsg::PlayerRejoined(p[0])]
+    );
+    assert_eq!(state.phase(), Phase::Running);
+    assert_eq!(frame(&state.tick()).0, Tick(2));
+    assert_eq!(
+        state.join("p0".into(), None).unwrap_err(),
+        Refusal::NameTaken,
+        "without naming its slot, a second connection is refused"
+    );
+}
+
+/// While a match waits for its players, the relay pings those present twice a second, as
+/// it does once the match runs: what keeps their silence timers quiet.
+#[test]
+fn players_waiting_for_the_start_are_pinged() {
+    let mut state = Match::new(config(3), b"scenario".to_vec());
+    let (a, _) = state.join("a".into(), None).unwrap();
+    let pings = (0..30)
+        .flat_map(|_| state.tick())
+        .filter(|o| matches!(o, Out::Send(To::One(p), ServerMsg::Ping { .. }) if *p == a))
+        .count();
+    assert_eq!(state.phase(), Phase::Waiting);
+    assert_eq!(pings, 2, "30 ticks at 30 Hz: a second");
 }

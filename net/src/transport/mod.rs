@@ -21,7 +21,7 @@ pub use quic::{QuicOptions, QuicTransport};
 #[cfg(all(feature = "quic", not(target_family = "wasm")))]
 pub use quic_config::quic_transport_config;
 #[cfg(not(target_family = "wasm"))]
-pub use tcp::TcpTransport;
+pub use tcp::{TcpTransport, tcp_keepalive};
 #[cfg(all(feature = "tls", not(target_family = "wasm")))]
 pub use tls::{TlsClient, TlsSetupError, certificate_host, provider as tls_provider};
 #[cfg(all(target_family = "wasm", target_os = "unknown"))]

@@ -4,7 +4,7 @@
 use super::{MAX_UNSENT, Transport};
 use crate::{ClientCodec, ClientMsg, Error, ServerMsg, Traffic};
 use bytes::BytesMut;
-use socket2::{Domain, Protocol, Socket, Type};
+use socket2::{Domain, Protocol, Socket, TcpKeepalive, Type};
 use std::io::{ErrorKind, Read, Write};
 use std::net::{SocketAddr, TcpStream};
 
@@ -21,6 +21,24 @@ pub struct TcpTransport {
     write_failed: Option<(ErrorKind, String)>,
 }
 
+/// TCP keepalive, as both ends set it: probes after 10 s without traffic, 2 s apart where
+/// the platform lets that be said. It keeps NAT mappings open and lets the kernel find a dead
+/// peer at last; a session's silence timer ([`crate::DEFAULT_SILENCE_TIMEOUT`]) finds one
+/// sooner.
+pub fn tcp_keepalive() -> TcpKeepalive {
+    let keepalive = TcpKeepalive::new().with_time(std::time::Duration::from_secs(10));
+    #[cfg(any(
+        target_os = "android",
+        target_os = "freebsd",
+        target_os = "ios",
+        target_os = "linux",
+        target_os = "macos",
+        target_os = "windows"
+    ))]
+    let keepalive = keepalive.with_interval(std::time::Duration::from_secs(2));
+    keepalive
+}
+
 impl TcpTransport {
     /// Starts connecting to `addr` and returns at once; the connection completes (or fails,
     /// as an error of `send` or `try_recv`) while the session is polled. Resolving a host
@@ -29,6 +47,7 @@ impl TcpTransport {
         let socket = Socket::new(Domain::for_address(addr), Type::STREAM, Some(Protocol::TCP))?;
         socket.set_nonblocking(true)?;
         socket.set_tcp_nodelay(true)?;
+        socket.set_tcp_keepalive(&tcp_keepalive())?;
         match socket.connect(&addr.into()) {
             Ok(()) => {}
             Err(e) if in_progress(&e) => {}

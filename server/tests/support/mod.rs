@@ -63,6 +63,8 @@ pub fn config() -> ServerConfig {
     };
     c.handshake_timeout = Duration::from_millis(300);
     c.write_timeout = Duration::from_millis(500);
+    // The raw clients of these tests answer no pings; the idle test sets its own.
+    c.idle_timeout = Duration::from_secs(60);
     c.stats_every = None;
     c
 }
