@@ -92,6 +92,11 @@ pub struct Options {
     pub checkpoint_every: u64,
     /// What plays the relay.
     pub stack: Stack,
+    /// Whether the harness keeps what it saw for the assertions: every peer's hashes,
+    /// events and input latencies, and the replay's records. Off, it keeps of them only the
+    /// events a match has a few of however long it runs (welcomes, desyncs and their
+    /// reports, the end), so that the process's memory is what the relay and the peers hold.
+    pub keep_log: bool,
 }
 
 /// What plays the relay.
@@ -115,6 +120,7 @@ impl Default for Options {
             link: Link::default(),
             checkpoint_every: 300,
             stack: Stack::Match,
+            keep_log: true,
         }
     }
 }
@@ -214,6 +220,20 @@ impl Server {
             }
         });
     }
+}
+
+/// Whether a match has only a few events like `e` however long it runs: what a lean
+/// harness keeps.
+fn few_per_match(e: &Event) -> bool {
+    matches!(
+        e,
+        Event::Welcome(_)
+            | Event::Desync(_)
+            | Event::DesyncReport(_)
+            | Event::Ended(_)
+            | Event::Refused(_)
+            | Event::Disconnected(_)
+    )
 }
 
 /// The secret the harness's relay mints and checks tokens with.
@@ -602,7 +622,8 @@ impl Harness {
                         }
                     }
                 }
-                Out::Record(r) => self.records.push(r),
+                Out::Record(r) if self.options.keep_log => self.records.push(r),
+                Out::Record(_) => {}
                 Out::Close(_) | Out::Silent(_) => {}
             }
         }
@@ -661,7 +682,7 @@ impl Harness {
                 self.route(out);
             }
             // Deliver what reached the peer, and let it run.
-            let now = self.now_ms;
+            let (now, keep) = (self.now_ms, self.options.keep_log);
             let p = &mut self.peers[i];
             let Some((lockstep, relay)) = &mut p.live else {
                 continue;
@@ -675,13 +696,16 @@ impl Harness {
             let after = lockstep.next_tick();
             if let Some((t, h)) = lockstep.last_hash()
                 && after > before
+                && keep
             {
                 p.hashes.insert(t, h);
             }
             let applied: Vec<Tick> = p.pushed.range(..after).map(|(&t, _)| t).collect();
             for t in applied {
                 let at = p.pushed.remove(&t).expect("just seen");
-                p.latencies.push(now - at);
+                if keep {
+                    p.latencies.push(now - at);
+                }
             }
             while let Some(tick) = lockstep.wanted_input() {
                 let forces = (p.input)(lockstep.sim().world(), p.player, tick.0);
@@ -689,7 +713,8 @@ impl Harness {
                 debug_assert_eq!(pushed, Ok(tick), "the wanted tick is the one pushed");
                 p.pushed.insert(tick, now);
             }
-            p.events.extend(events);
+            let kept = events.into_iter().filter(|e| keep || few_per_match(e));
+            p.events.extend(kept);
             let mut sent: Vec<ClientMsg> = relay.drain().into_iter().collect();
             if let Some(player) = lockstep.session().player() {
                 p.player = player;

@@ -315,7 +315,8 @@ impl Lockstep {
         let compared = (side(0)?, side(1)?);
         inv.reported = true;
         let comparison = crate::diff_dumps(&inv.dumps[&compared.0], &inv.dumps[&compared.1]);
-        let dumps = inv.dumps.iter().map(|(&p, b)| (p, b.clone())).collect();
+        // The report takes the dumps: the match's one investigation is over.
+        let dumps = std::mem::take(&mut inv.dumps).into_iter().collect();
         Some(DesyncReport {
             desync: inv.desync.clone(),
             compared,
@@ -430,5 +431,6 @@ impl Lockstep {
             self.session.upload_checkpoint(tick, hash, &bytes);
         }
         self.history.push(Applied { tick, inputs, hash });
+        self.session.forget_delays_before(tick.plus(1));
     }
 }

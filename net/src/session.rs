@@ -158,6 +158,19 @@ enum Incoming {
     Checkpoint(Tick, u64),
 }
 
+impl Incoming {
+    /// Whether this unfinished payload will never be finished once `new` starts: the relay
+    /// sends one checkpoint at a time, and a dump of a later tick means that the senders of
+    /// an earlier one's went away.
+    fn superseded_by(&self, new: &Incoming) -> bool {
+        match (self, new) {
+            (Incoming::Checkpoint(..), Incoming::Checkpoint(..)) => self != new,
+            (Incoming::Dump(_, old), Incoming::Dump(_, tick)) => old < tick,
+            _ => false,
+        }
+    }
+}
+
 /// The largest dump or checkpoint a session accepts: the engine's snapshot limit.
 const MAX_PAYLOAD: usize = springlock_sim::MAX_SNAPSHOT_BYTES;
 
@@ -215,6 +228,14 @@ impl Session {
     pub fn traffic(&self) -> Traffic {
         self.transport.traffic()
     }
+    /// Forgets the input-delay changes that no tick from `tick` on needs: all but the latest
+    /// one at or before it. [`crate::Lockstep`] calls it as it applies frames, so a long
+    /// match's changes do not pile up.
+    pub fn forget_delays_before(&mut self, tick: Tick) {
+        let applying = self.delays.partition_point(|&(from, _)| from <= tick);
+        self.delays.drain(..applying.saturating_sub(1));
+    }
+
     /// How many ticks ahead of the frame of `tick` our input is owed: the welcome's delay,
     /// or the latest change announced for a tick at or before `tick`.
     pub fn input_delay(&self, tick: Tick) -> u16 {
@@ -453,6 +474,9 @@ impl Session {
     /// what was received of that payload (the relay sends it whole again if asked again).
     fn assemble(&mut self, key: Incoming, part: Part) -> Option<Vec<u8>> {
         let mut slot = self.incoming.remove(&key);
+        if slot.is_none() {
+            self.incoming.retain(|old, _| !old.superseded_by(&key));
+        }
         let whole = Assembly::receive(&mut slot, part, MAX_PAYLOAD)
             .ok()
             .flatten();

@@ -402,3 +402,50 @@ fn a_silent_relay_after_the_welcome_is_a_dead_link() {
     assert!(patient.poll().is_empty());
     assert!(!patient.is_closed());
 }
+
+/// Unfinished payloads do not pile up: a checkpoint that starts drops the one still
+/// arriving (the relay sends one at a time), so the rest of that one completes nothing.
+#[test]
+fn a_new_checkpoint_drops_the_unfinished_one() {
+    let (mut s, relay) = joined();
+    let old = springlock_net::split(vec![1u8; 300_000].into());
+    assert_eq!(old.len(), 2);
+    let new = springlock_net::split(vec![2u8; 10].into());
+    let part = |tick, hash, part| ServerMsg::Checkpoint {
+        tick: Tick(tick),
+        hash,
+        part,
+    };
+    relay.to_client.send(part(10, 1, old[0].clone())).unwrap();
+    relay.to_client.send(part(20, 2, new[0].clone())).unwrap();
+    relay.to_client.send(part(10, 1, old[1].clone())).unwrap();
+    let checkpoints: Vec<Tick> = s
+        .poll()
+        .into_iter()
+        .filter_map(|e| match e {
+            Event::Checkpoint { tick, .. } => Some(tick),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(checkpoints, [Tick(20)]);
+}
+
+/// The delay changes no tick ahead needs are forgotten; the rest still answer.
+#[test]
+fn delay_changes_behind_the_present_are_forgotten() {
+    let (mut s, relay) = joined();
+    for (from, delay) in [(10, 4), (20, 5), (30, 6)] {
+        let change = ServerMsg::InputDelay {
+            from: Tick(from),
+            delay,
+        };
+        relay.to_client.send(change).unwrap();
+    }
+    s.poll();
+    s.forget_delays_before(Tick(25));
+    assert_eq!(s.input_delay(Tick(25)), 5);
+    assert_eq!(s.input_delay(Tick(29)), 5);
+    assert_eq!(s.input_delay(Tick(30)), 6);
+    s.forget_delays_before(Tick(1000));
+    assert_eq!(s.input_delay(Tick(1000)), 6);
+}
