@@ -101,7 +101,8 @@ pub struct Settings {
     /// Largest force component accepted, in whole newtons (1 to 2 000 000 000).
     pub max_force: u32,
     /// The most forces one player may send for one tick (at most what keeps a frame of
-    /// `max_players` within what clients read: 4 095 with 8 players, 127 with 255).
+    /// `max_players` within what clients read: with 64-byte commands, 4 093 with 8 players,
+    /// 125 with 255).
     pub max_forces_per_tick: u32,
     /// The longest command one player may send for one tick, in bytes (0 to 1 024; 0: the
     /// match takes none). A frame holds every player's command, beside its forces.
@@ -473,11 +474,12 @@ fn invalid<T>(name: &'static str, problem: impl Into<String>) -> Result<T, Setti
 /// (`DEFAULT_MAX_MESSAGE`).
 fn most_forces_per_tick(max_players: u8, command_bytes: u16) -> u32 {
     use springlock_net::{DEFAULT_MAX_MESSAGE, encoded_len};
-    // What one more force adds, and what a player's entry and the frame cost besides (an
-    // entry's length prefix grows to at most 5 bytes).
+    // What one more force adds (over a thousand, so that a length prefix growing by a byte
+    // is not counted as a force's), and what a player's entry and the frame cost besides
+    // (the length prefixes of the message and of a player's forces grow by at most 8 bytes).
     let frame = |forces| largest_frame(1, forces, command_bytes);
-    let per_force = encoded_len(&frame(2)) - encoded_len(&frame(1));
-    let per_player = encoded_len(&frame(0)) + 5;
+    let per_force = (encoded_len(&frame(1001)) - encoded_len(&frame(1))) / 1000;
+    let per_player = encoded_len(&frame(0)) + 8;
     let room = DEFAULT_MAX_MESSAGE / usize::from(max_players.max(1));
     (room.saturating_sub(per_player) / per_force) as u32
 }

@@ -151,11 +151,11 @@ fn bad_settings_are_errors_that_name_them() {
         // Clients read frames of up to 1 MiB.
         (
             "max_players = 255\nmax_forces_per_tick = 128\n",
-            "max_forces_per_tick: 128 is not within 1 to 127",
+            "max_forces_per_tick: 128 is not within 1 to 125",
         ),
         (
             "max_forces_per_tick = 4096\n",
-            "max_forces_per_tick: 4096 is not within 1 to 4095",
+            "max_forces_per_tick: 4096 is not within 1 to 4093",
         ),
         // QUIC alone still reads its certificate's files when the settings are checked.
         (
