@@ -97,6 +97,9 @@ pub struct Options {
     /// events a match has a few of however long it runs (welcomes, desyncs and their
     /// reports, the end), so that the process's memory is what the relay and the peers hold.
     pub keep_log: bool,
+    /// How long each peer's token admits, on the system clock the real server checks it by
+    /// (a peer keeps its one token for its rejoins, as a game that never refreshes would).
+    pub token_ttl: Duration,
 }
 
 /// What plays the relay.
@@ -121,6 +124,7 @@ impl Default for Options {
             checkpoint_every: 300,
             stack: Stack::Match,
             keep_log: true,
+            token_ttl: Duration::from_secs(3600),
         }
     }
 }
@@ -133,6 +137,8 @@ pub type BuildFn = fn(&[u8]) -> Simulation<Fixed>;
 
 struct Peer {
     name: String,
+    /// Its token, minted when it was added.
+    token: Token,
     player: PlayerId,
     /// Whether it watches instead of playing.
     spectator: bool,
@@ -306,8 +312,16 @@ impl Harness {
     fn add(&mut self, input: InputFn, build: Option<BuildFn>, spectator: bool) -> usize {
         let index = self.peers.len();
         let build = build.unwrap_or(self.build);
+        let name = format!("peer-{index}");
+        let role = if spectator {
+            Role::Spectator
+        } else {
+            Role::Player
+        };
+        let expires = std::time::SystemTime::now() + self.options.token_ttl;
         let peer = Peer {
-            name: format!("peer-{index}"),
+            token: Token::mint_as(role, SECRET, "harness", &name, expires),
+            name,
             player: PlayerId(u8::MAX),
             spectator,
             build,
@@ -477,11 +491,13 @@ impl Harness {
     pub fn input_latencies_ms(&self, peer: usize) -> &[u64] {
         &self.peers[peer].latencies
     }
-    /// Every event a peer's session produced.
+    /// Every event a peer's session produced (a lean harness keeps only a few kinds:
+    /// [`Options::keep_log`]).
     pub fn events(&self, peer: usize) -> &[Event] {
         &self.peers[peer].events
     }
-    /// Whether every pair of peers agrees on every tick both computed.
+    /// Whether every pair of peers agrees on every tick both computed (false in a lean
+    /// harness, which keeps no hashes).
     pub fn all_agree(&self) -> bool {
         let first = &self.peers[0].hashes;
         self.peers.iter().all(|p| {
@@ -514,14 +530,9 @@ impl Harness {
     /// relay refuses (a scenario that does that is wrong).
     fn connect(&mut self, index: usize, rejoin: Option<PlayerId>) {
         let (name, spectator) = (self.peers[index].name.clone(), self.peers[index].spectator);
-        let role = match spectator {
-            false => Role::Player,
-            true => Role::Spectator,
-        };
-        let expires = std::time::SystemTime::now() + Duration::from_secs(3600);
         let request = JoinRequest {
             match_id: "harness".into(),
-            token: Token::mint_as(role, SECRET, "harness", &name, expires),
+            token: self.peers[index].token.clone(),
             settings: self.settings.clone(),
             rejoin,
         };

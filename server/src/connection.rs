@@ -137,15 +137,24 @@ async fn admit(
         return Err(Refusal::SettingsTooLarge { max_len });
     }
     Span::current().record("match_id", match_id.as_str());
-    let checked = token.check(&registry.config.secret.0, &match_id, SystemTime::now());
-    checked.map_err(|e| match e {
-        TokenError::Forged => Refusal::BadToken,
-        TokenError::OtherMatch => Refusal::TokenForOtherMatch,
-        TokenError::Expired => Refusal::TokenExpired,
-        TokenError::TooLong => Refusal::BadName {
-            max_len: MAX_NAME_LEN,
-        },
-    })?;
+    // An expired token may still rejoin its player's own slot, if it expired during the
+    // match (the match decides): a long match outlives its tokens.
+    let expired = match token.check(&registry.config.secret.0, &match_id, SystemTime::now()) {
+        Err(TokenError::Expired) if rejoin.is_some() && token.role() == Role::Player => {
+            token.expires()
+        }
+        checked => {
+            checked.map_err(|e| match e {
+                TokenError::Forged => Refusal::BadToken,
+                TokenError::OtherMatch => Refusal::TokenForOtherMatch,
+                TokenError::Expired => Refusal::TokenExpired,
+                TokenError::TooLong => Refusal::BadName {
+                    max_len: MAX_NAME_LEN,
+                },
+            })?;
+            None
+        }
+    };
     // A token that binds settings admits only a hello with those (and, in the match, only
     // a match started with them).
     let bound = token.settings().copied();
@@ -163,6 +172,7 @@ async fn admit(
         rejoin,
         role,
         settings: bound,
+        expired,
         conn,
         reply,
     };

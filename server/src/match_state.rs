@@ -483,6 +483,13 @@ impl Match {
     }
 
     /// Gives a dropped slot back to the player it belongs to, within the grace period.
+    /// Whether `slot` is the player `name`'s (held or waiting for its rejoin).
+    pub fn is_slot_of(&self, slot: PlayerId, name: &str) -> bool {
+        self.players
+            .get(&slot)
+            .is_some_and(|p| p.plays() && p.name == name)
+    }
+
     /// A rejoin, with the player's token, naming the slot whose connection the relay still
     /// holds: to the player that link is dead (half-open: its silence timer saw nothing
     /// arrive), so the newer connection takes the slot over, as from a drop this tick, and

@@ -46,6 +46,8 @@ pub(crate) struct MatchTask {
     span: Span,
     /// The digest of the match's settings, for tokens that bind them.
     settings_digest: [u8; 32],
+    /// When the match began, on the system clock tokens expire by.
+    began: std::time::SystemTime,
 }
 
 impl MatchTask {
@@ -72,6 +74,7 @@ impl MatchTask {
         state.set_recording(replay.is_some());
         Self {
             settings_digest: settings_digest(state.settings()),
+            began: std::time::SystemTime::now(),
             span,
             state,
             outboxes: BTreeMap::new(),
@@ -160,9 +163,10 @@ impl MatchTask {
                 rejoin,
                 role,
                 settings,
+                expired,
                 conn,
                 reply,
-            } => match self.admit(name, rejoin, role, settings) {
+            } => match self.admit(name, rejoin, role, settings, expired) {
                 Ok((player, out)) => {
                     // The welcome and the catch-up that follow are one piece (`carry_out`).
                     let (tx, rx) = mpsc::channel(self.config.outbox.max(1));
@@ -194,16 +198,24 @@ impl MatchTask {
     }
 
     /// Seats a joiner as its role says, if the settings its token binds (if any) are the
-    /// match's.
+    /// match's, and if its token has expired, only into its own slot and only if the token
+    /// expired during this match (its player was admitted while it held).
     fn admit(
         &mut self,
         name: String,
         rejoin: Option<PlayerId>,
         role: Role,
         settings: Option<[u8; 32]>,
+        expired: Option<std::time::SystemTime>,
     ) -> Result<(PlayerId, Vec<Out>), Refusal> {
         if settings.is_some_and(|digest| digest != self.settings_digest) {
             return Err(Refusal::SettingsMismatch);
+        }
+        if let Some(expired) = expired {
+            let own = rejoin.is_some_and(|slot| self.state.is_slot_of(slot, &name));
+            if expired < self.began || !own {
+                return Err(Refusal::TokenExpired);
+            }
         }
         match role {
             Role::Player => self.state.join(name, rejoin),
@@ -391,6 +403,7 @@ mod tests {
             rejoin: None,
             role: Role::Player,
             settings: None,
+            expired: None,
             conn: ConnectionId(1),
             reply,
         };
@@ -432,6 +445,7 @@ mod tests {
             rejoin: None,
             role: Role::Player,
             settings: None,
+            expired: None,
             conn: ConnectionId(conn),
             reply,
         };

@@ -50,6 +50,9 @@ pub(crate) enum ToMatch {
         role: Role,
         /// The digest of the settings its token binds, if it binds any.
         settings: Option<[u8; 32]>,
+        /// When its token expired, if it has: then it may only take back its own slot, and
+        /// only if the token expired during this match.
+        expired: Option<std::time::SystemTime>,
         /// The connection asking.
         conn: ConnectionId,
         /// Where the match answers: the slot and the outbox, or why not.

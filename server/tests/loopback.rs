@@ -510,3 +510,66 @@ async fn a_spectator_token_watches_over_tcp_and_its_forces_are_refused() {
     );
     server.shutdown().await;
 }
+
+/// A long match outlives its tokens: a token that expired during the match still takes its
+/// player's own slot back within the grace; an expired token admits nobody else (a new join,
+/// another's slot) and one that had expired before the match began nothing at all.
+#[tokio::test]
+async fn an_expired_token_rejoins_its_own_slot_if_it_expired_during_the_match() {
+    let server = start(config()).await;
+    let (mut ada, wa) = join(server.addr, "long", "ada").await;
+    let (bob, wb) = join(server.addr, "long", "bob").await;
+    frame_at_least(&mut ada, 3).await;
+    // Minted after the match began, expiring a second later.
+    let soon = std::time::SystemTime::now() + Duration::from_secs(1);
+    let bobs_short = Token::mint(SECRET, "long", "bob", soon);
+    let adas_short = Token::mint(SECRET, "long", "ada", soon);
+    drop(bob);
+    until(&mut ada, "bob dropped", |m| {
+        *m == ServerMsg::PlayerLeft(wb.player)
+    })
+    .await;
+    tokio::time::sleep(Duration::from_millis(1100)).await;
+
+    let expired = Refusal::TokenExpired;
+    let new_join = with_token(
+        hello("long", "carol", None),
+        Token::mint(SECRET, "long", "carol", soon),
+    );
+    assert_eq!(
+        refusal_of(server.addr, new_join).await,
+        Some(ServerMsg::Refused(expired.clone()))
+    );
+    let others_slot = with_token(hello("long", "ada", Some(wb.player)), adas_short);
+    assert_eq!(
+        refusal_of(server.addr, others_slot).await,
+        Some(ServerMsg::Refused(expired.clone()))
+    );
+    let before = std::time::SystemTime::now() - Duration::from_secs(3600);
+    let stale = with_token(
+        hello("long", "bob", Some(wb.player)),
+        Token::mint(SECRET, "long", "bob", before),
+    );
+    assert_eq!(
+        refusal_of(server.addr, stale).await,
+        Some(ServerMsg::Refused(expired))
+    );
+
+    let mut back = connect(server.addr).await;
+    back.send(with_token(
+        hello("long", "bob", Some(wb.player)),
+        bobs_short,
+    ))
+    .await
+    .unwrap();
+    match next(&mut back).await {
+        Some(ServerMsg::Welcome(w)) => assert_eq!(w.player, wb.player),
+        other => panic!("expected a welcome, got {other:?}"),
+    }
+    until(&mut ada, "bob's rejoin", |m| {
+        *m == ServerMsg::PlayerRejoined(wb.player)
+    })
+    .await;
+    assert_ne!(wa.player, wb.player);
+    server.shutdown().await;
+}

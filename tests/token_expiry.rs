@@ -1,0 +1,62 @@
+//! A long match outlives its tokens: in a two-hour match on the real server, a peer whose
+//! one token expired during the match crashes, rejoins its slot with that token, catches up
+//! and agrees. The token's expiry is on the system clock, which the real server reads; the
+//! match's two hours are virtual.
+
+use springlock::harness::{Harness, InputFn, Options, Stack};
+use springlock::net::{Event, Force};
+use springlock::sim::{Fixed, Lattice, NodeId, Scalar, Simulation, SpringParams, Vec3, World};
+use std::time::{Duration, Instant};
+
+fn build(_: &[u8]) -> Simulation<Fixed> {
+    let mut world = World::new(Fixed::from_ratio(1, 30)).unwrap();
+    let springs = SpringParams::new(Fixed::from_int(60), Fixed::ONE);
+    world
+        .add_lattice(&Lattice::new([2, 2, 2], Fixed::ONE, Fixed::ONE, springs))
+        .unwrap();
+    Simulation::standard(world, Vec3::ZERO).unwrap()
+}
+
+fn pusher() -> InputFn {
+    Box::new(|_, player, tick| match (tick + u64::from(player.0)) % 5 {
+        0 => vec![Force::new(
+            NodeId(u32::from(player.0)),
+            Vec3::from_int(1, 0, 0),
+        )],
+        _ => Vec::new(),
+    })
+}
+
+#[test]
+fn a_peer_rejoins_with_a_token_that_expired_during_a_two_hour_match() {
+    const TWO_HOURS: u64 = 2 * 3600 * 30;
+    let ttl = Duration::from_secs(1);
+    let options = Options {
+        tick_rate: 30,
+        stack: Stack::Server,
+        token_ttl: ttl,
+        ..Options::default()
+    };
+    let minted = Instant::now();
+    let mut h = Harness::new(options, vec![], build);
+    h.add_peer(pusher());
+    h.add_peer(pusher());
+    h.run_until_tick(TWO_HOURS);
+    // However fast the virtual hours ran, the tokens are past their expiry now.
+    if let Some(left) = (ttl + Duration::from_millis(100)).checked_sub(minted.elapsed()) {
+        std::thread::sleep(left);
+    }
+    h.crash(1);
+    h.run_ms(2000);
+    h.rejoin(1);
+    h.run_until_tick(TWO_HOURS + 600);
+    let refused = h.events(1).iter().find(|e| matches!(e, Event::Refused(_)));
+    assert_eq!(refused, None, "the rejoin was refused");
+    assert!(
+        h.tick_of(1) >= TWO_HOURS + 590,
+        "peer 1 at {}",
+        h.tick_of(1)
+    );
+    assert!(h.all_agree());
+    assert!(h.desyncs().is_empty());
+}
