@@ -394,6 +394,14 @@ impl Harness {
         }
     }
 
+    /// `peer` asks to resync from the match's newest checkpoint ([`Lockstep::resync`]), as a
+    /// desync's minority may.
+    pub fn resync(&mut self, peer: usize) {
+        if let Some((lockstep, _)) = &mut self.peers[peer].live {
+            lockstep.resync();
+        }
+    }
+
     /// From now on, `peer` uploads forged checkpoints under the correct hash: the snapshot
     /// with one node moved by one ulp. A joiner restoring one must notice.
     pub fn forge_checkpoints(&mut self, peer: usize) {
@@ -495,6 +503,11 @@ impl Harness {
     /// [`Options::keep_log`]).
     pub fn events(&self, peer: usize) -> &[Event] {
         &self.peers[peer].events
+    }
+    /// `peer`'s hash of `tick`, its latest if it computed that tick more than once (after a
+    /// resync); none in a lean harness.
+    pub fn hash_of(&self, peer: usize, tick: u64) -> Option<u64> {
+        self.peers[peer].hashes.get(&Tick(tick)).copied()
     }
     /// Whether every pair of peers agrees on every tick both computed (false in a lean
     /// harness, which keeps no hashes).
@@ -705,6 +718,12 @@ impl Harness {
             let before = lockstep.next_tick();
             let events = lockstep.update(10_000);
             let after = lockstep.next_tick();
+            // A resync rewound the world: what was recorded after its checkpoint is undone.
+            for e in &events {
+                if let Event::Resync(from) = e {
+                    p.hashes.split_off(&from.plus(1));
+                }
+            }
             if let Some((t, h)) = lockstep.last_hash()
                 && after > before
                 && keep

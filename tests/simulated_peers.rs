@@ -306,3 +306,58 @@ fn a_peer_on_a_narrow_link_lags_but_agrees() {
     );
     assert!(h.desyncs().is_empty() && h.all_agree());
 }
+
+/// A peer perturbed at tick 250 is told it is in the minority; it resyncs from the
+/// majority's newest checkpoint, and from that checkpoint on its every hash is the others',
+/// its reports counted again (no second desync). A second resync is refused.
+#[test]
+fn a_perturbed_peer_resyncs_from_the_majoritys_checkpoint_and_agrees_from_there_on() {
+    for stack in [Stack::Match, Stack::Server] {
+        let mut h = harness_on(stack, 3, 9);
+        h.run_until_tick(100);
+        h.perturb(2, 250, NodeId(13));
+        h.run_until_tick(700);
+        assert_eq!(
+            h.desyncs(),
+            vec![(Tick(250), vec![h.player(2)])],
+            "{stack:?}"
+        );
+        h.resync(2);
+        h.run_until_tick(1500);
+        let resyncs: Vec<Tick> = h
+            .events(2)
+            .iter()
+            .filter_map(|e| match e {
+                Event::Resync(tick) => Some(*tick),
+                _ => None,
+            })
+            .collect();
+        let [from] = resyncs[..] else {
+            panic!("{stack:?}: resyncs {resyncs:?}");
+        };
+        assert!(from.0 >= 299, "{stack:?}: from the checkpoint of {from:?}");
+        assert_ne!(
+            h.hash_of(2, 250),
+            h.hash_of(0, 250),
+            "{stack:?}: diverged at 250"
+        );
+        // (The harness records the last hash of each update: of a catch-up, its last.)
+        let mut compared = 0;
+        for tick in from.0 + 1..1490 {
+            if let (Some(mine), Some(theirs)) = (h.hash_of(2, tick), h.hash_of(0, tick)) {
+                assert_eq!(mine, theirs, "{stack:?}: tick {tick}");
+                compared += 1;
+            }
+        }
+        assert!(compared > 600, "{stack:?}: {compared} ticks compared");
+        assert_eq!(
+            h.desyncs().len(),
+            1,
+            "{stack:?}: counted again, and agreeing"
+        );
+        h.resync(2);
+        h.run_until_tick(1600);
+        let refused = Event::Rejected(springlock::net::Rejection::CannotResync);
+        assert!(h.events(2).contains(&refused), "{stack:?}: once per match");
+    }
+}

@@ -91,6 +91,8 @@ pub struct PeerReport {
     pub reconnects: u32,
     /// Why each connection ended before the match did (the session's or the relay's words).
     pub disconnects: Vec<String>,
+    /// The checkpoint it resynced from, found in a desync's minority.
+    pub resynced_from: Option<u64>,
     /// What is left of each ship at the end: its pieces' sizes ([`arena::pieces`]).
     pub pieces: Vec<Vec<usize>>,
     /// What became of every player's pushes in the frames it applied: a pirate's are all
@@ -246,12 +248,18 @@ pub fn run(
         for event in events {
             match event {
                 Event::Welcome(_) => rejoin = None,
+                Event::Resync(from) => report.resynced_from = Some(from.0),
                 Event::Desync(desync) => {
                     let players = desync.disagreeing().iter().map(|p| p.0).collect();
                     report.desyncs.push((desync.tick.0, players));
                 }
                 Event::DesyncReport(desync) => {
                     tracing::info!(player = player.0, "{desync}");
+                    // Our world is not the match's: start again from the majority's newest
+                    // checkpoint (the report is made, so our dump is uploaded).
+                    if desync.desync.disagreeing().contains(&player) {
+                        lockstep.resync();
+                    }
                     if let Ok(c) = &desync.comparison {
                         report.diff = c.state.as_ref().map(|d| d.to_string());
                         report.diff_node = c.state.as_ref().and_then(|d| d.node).map(|n| n.0);

@@ -1,5 +1,6 @@
 //! Whole matches over loopback TCP: peers agree tick after tick, a dropped peer and a late
-//! joiner catch up, the server's replay verifies, and a corrupted peer is caught on the tick.
+//! joiner catch up, the server's replay verifies, and a corrupted peer is caught on the tick
+//! and resyncs.
 
 use client_demo::arena::Settings;
 use client_demo::bots::BotKind;
@@ -143,6 +144,12 @@ fn a_corrupted_peer_is_caught_on_the_tick_and_the_diff_names_the_node() {
     };
     let reports = local::run(&run, |_| {}).unwrap();
     let bad = reports.iter().find(|r| r.corrupted_at.is_some()).unwrap();
+    // The corrupted peer resynced from the majority's checkpoint and ended on their hash.
+    let from = bad.resynced_from.expect("the corrupted peer resynced");
+    assert!(from >= 150, "from {from}");
+    for r in &reports {
+        assert_eq!(r.final_hash, bad.final_hash, "player {}", r.player);
+    }
     for r in &reports {
         assert_eq!(
             r.desyncs,

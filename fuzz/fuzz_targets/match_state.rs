@@ -166,6 +166,9 @@ enum Event {
     Leave {
         who: u8,
     },
+    Resync {
+        who: u8,
+    },
     Drop {
         who: u8,
     },
@@ -347,6 +350,7 @@ fn message(event: &Event, next: Tick, watcher: &mut Watcher) -> Option<(PlayerId
             (*who, hello)
         }
         Event::Leave { who } => (*who, ClientMsg::Leave),
+        Event::Resync { who } => (*who, ClientMsg::Resync),
         _ => return None,
     };
     Some((id(msg.0), msg.1))

@@ -206,6 +206,15 @@ impl Lockstep {
         Ok(tick)
     }
 
+    /// After a desync that put this peer in the minority (its world is not the match's any
+    /// more), asks the relay for the majority's newest confirmed checkpoint: the world
+    /// rewinds to it when it comes ([`Event::Resync`]), re-simulates the frames after it, and
+    /// plays on in agreement, its hashes counted again. The relay grants it once per name in
+    /// a match ([`crate::Rejection::CannotResync`] otherwise). Inputs already sent stay sent.
+    pub fn resync(&mut self) {
+        self.session.resync();
+    }
+
     /// Whether this peer watches: it owes no inputs.
     pub fn spectating(&self) -> bool {
         self.session
@@ -246,6 +255,7 @@ impl Lockstep {
                     self.restore(*tick, *hash, bytes);
                 }
                 Event::Fallback(checkpoint) => self.fall_back(*checkpoint),
+                Event::Resync(checkpoint) => self.rewind_to(*checkpoint),
                 Event::Desync(desync) => self.investigate(desync),
                 Event::Dump(player, tick, bytes) => {
                     reports.extend(self.evidence(*player, *tick, bytes))
@@ -353,6 +363,14 @@ impl Lockstep {
         self.session.report_bad_checkpoint(tick);
         // Apply nothing until the relay says where to start instead.
         self.awaiting = Some(tick);
+    }
+
+    /// The relay answered a resync: apply nothing until the checkpoint of `tick` is restored,
+    /// then the frames after it, which follow it; what this peer had is discarded.
+    fn rewind_to(&mut self, tick: Tick) {
+        self.awaiting = Some(tick);
+        self.queued.clear();
+        self.checkpoint_asked = None;
     }
 
     /// The relay discarded the checkpoint we disputed: wait for another, or start from 0.

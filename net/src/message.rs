@@ -14,8 +14,8 @@ use serde::{Deserialize, Serialize};
 /// match settings, [`Refusal::SettingsMismatch`], and a spectator starts no match,
 /// [`Refusal::NoSuchMatch`]; 7: an upload may be refused for want of room,
 /// [`Rejection::NoRoom`]; 8: the welcome carries the input limits, [`Welcome::limits`]; 9: an
-/// input carries a command beside its forces, [`Input`], and the relay drops an idle
-/// connection, [`Refusal::Idle`].)
+/// input carries a command beside its forces, [`Input`], the relay drops an idle
+/// connection, [`Refusal::Idle`], and a desync's minority may resync, [`ClientMsg::Resync`].)
 pub const PROTOCOL_VERSION: u32 = 9;
 
 /// The most hashes one [`ClientMsg::Hashes`] may carry.
@@ -107,6 +107,11 @@ pub enum ClientMsg {
     },
     /// Leaving for good.
     Leave,
+    /// Start again from the match's newest checkpoint: a player the relay found in a
+    /// desync's minority, once per name in a match. Answered with [`ServerMsg::Resync`], the
+    /// checkpoint's parts and the frames after it (when the first checkpoint is kept, if
+    /// none is yet), or [`Rejection::CannotResync`].
+    Resync,
 }
 
 /// Where a match stands and who is in it, sent on joining.
@@ -346,6 +351,11 @@ pub enum Rejection {
         /// The longest command accepted.
         max: u16,
     },
+    /// A resync the relay cannot give: this player is not in a desync's minority, or it
+    /// has resynced once in this match already. (Asked before any checkpoint is held, it
+    /// is granted with the first.)
+    #[error("no resync: not in a desync's minority, or resynced once already")]
+    CannotResync,
     /// A second command for one tick (a late input moved onto a tick that holds one): one
     /// command per player per tick; the input was dropped.
     #[error("{tick} holds this player's command already")]
@@ -461,6 +471,12 @@ pub enum ServerMsg {
     Fallback {
         /// The checkpoint to restore instead.
         checkpoint: Option<Tick>,
+    },
+    /// The answer to [`ClientMsg::Resync`]: rewind to the checkpoint of `checkpoint` (its
+    /// parts follow, then the frames after it); this player's hashes count again from there.
+    Resync {
+        /// The checkpoint to restore.
+        checkpoint: Tick,
     },
     /// A joiner found a checkpoint's hash wrong: the relay discarded it. Either the uploader
     /// sent a forged or corrupt snapshot, or the reporter lies; both are named.

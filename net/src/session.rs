@@ -99,6 +99,9 @@ pub enum Event {
     },
     /// The checkpoint we disputed is gone: restore this one instead, or start from tick 0.
     Fallback(Option<Tick>),
+    /// The relay answers our resync: rewind to the checkpoint of this tick, whose parts and
+    /// the frames after it follow.
+    Resync(Tick),
     /// A checkpoint was disputed (by `reporter`, uploaded by `uploader`) and discarded.
     CheckpointDisputed {
         /// The checkpoint's tick.
@@ -308,6 +311,11 @@ impl Session {
         self.send(ClientMsg::BadCheckpoint { tick });
     }
 
+    /// Asks to start again from the match's newest checkpoint, as a desync's minority may.
+    pub fn resync(&mut self) {
+        self.send(ClientMsg::Resync);
+    }
+
     /// Asks for the dumps the relay holds of `tick`.
     pub fn fetch_dumps(&mut self, tick: Tick) {
         self.send(ClientMsg::FetchDumps { tick });
@@ -443,6 +451,7 @@ impl Session {
                 Event::Checkpoint { tick, hash, bytes }
             }
             ServerMsg::Fallback { checkpoint } => Event::Fallback(checkpoint),
+            ServerMsg::Resync { checkpoint } => Event::Resync(checkpoint),
             ServerMsg::CheckpointDisputed {
                 tick,
                 uploader,

@@ -150,6 +150,8 @@ struct Player {
     silent: bool,
     /// Whether its hashes were in a minority since it joined: they no longer count.
     desynced: bool,
+    /// Whether it asked to resync before any checkpoint was held: it is sent the first.
+    resync_wanted: bool,
     /// Its round trip, measured by pings.
     rtt: Rtt,
     /// Its own input delay: its round trip's, so that a slow (or lying) link delays only
@@ -219,6 +221,9 @@ pub struct Match {
     /// The names that have disputed a checkpoint: each may once in a match, so that a
     /// player cannot discard checkpoints by rejoining and disputing again.
     disputers: BTreeSet<String>,
+    /// The names that have resynced: each may once in a match (a resync sends a checkpoint
+    /// and the frames after it).
+    resynced: BTreeSet<String>,
 }
 
 impl Match {
@@ -257,6 +262,7 @@ impl Match {
             empty_since: None,
             recording: true,
             disputers: BTreeSet::new(),
+            resynced: BTreeSet::new(),
         }
     }
 
@@ -452,6 +458,7 @@ impl Match {
         let heard = self.next_tick;
         if let Some(p) = self.players.get_mut(&player) {
             (p.heard, p.silent, p.desynced) = (heard, false, false);
+            p.resync_wanted = false;
         }
         out
     }
@@ -483,6 +490,36 @@ impl Match {
     }
 
     /// Gives a dropped slot back to the player it belongs to, within the grace period.
+    /// A player of a desync's minority asks to start again from the newest checkpoint, which
+    /// the majority's hashes confirmed; once per name in a match. Granted now, or as soon as
+    /// a checkpoint is kept if none is yet.
+    fn resync(&mut self, player: PlayerId) -> Vec<Out> {
+        let Some(p) = self.players.get_mut(&player) else {
+            return Vec::new();
+        };
+        if !p.desynced || !self.resynced.insert(p.name.clone()) {
+            return vec![reject(player, Rejection::CannotResync)];
+        }
+        p.resync_wanted = true;
+        self.grant_resync(player)
+    }
+
+    /// Sends a player that asked to resync the newest checkpoint and the frames after it, as
+    /// a joiner gets them, if one is held; its hashes count again from there.
+    fn grant_resync(&mut self, player: PlayerId) -> Vec<Out> {
+        let Some(checkpoint) = self.checkpoint() else {
+            return Vec::new();
+        };
+        let mut out = vec![send(player, ServerMsg::Resync { checkpoint })];
+        out.extend(self.catch_up(player));
+        let heard = self.next_tick;
+        if let Some(p) = self.players.get_mut(&player) {
+            (p.heard, p.silent, p.desynced) = (heard, false, false);
+            p.resync_wanted = false;
+        }
+        out
+    }
+
     /// Whether `slot` is the player `name`'s (held or waiting for its rejoin).
     pub fn is_slot_of(&self, slot: PlayerId, name: &str) -> bool {
         self.players
@@ -541,6 +578,7 @@ impl Match {
             }
             ClientMsg::BadCheckpoint { tick } => self.dispute(player, tick),
             ClientMsg::FetchDumps { tick } => self.fetch_dumps(player, tick),
+            ClientMsg::Resync => self.resync(player),
             ClientMsg::Pong { nonce } => {
                 self.pong(player, nonce);
                 Vec::new()
@@ -560,11 +598,16 @@ impl Match {
     fn handle_spectator(&mut self, spectator: PlayerId, msg: ClientMsg) -> Vec<Out> {
         let mut out = Vec::new();
         match msg {
-            ClientMsg::Input { forces, hash, .. } => {
+            ClientMsg::Input {
+                forces,
+                command,
+                hash,
+                ..
+            } => {
                 if let Some((tick, hash)) = hash {
                     out.extend(self.hash(spectator, tick, hash));
                 }
-                if !forces.is_empty() {
+                if !forces.is_empty() || !command.is_empty() {
                     out.push(reject(spectator, Rejection::Spectating));
                 }
             }
@@ -581,7 +624,10 @@ impl Match {
                 out.push(Out::Close(spectator));
             }
             ClientMsg::Hello { .. } => out.push(reject(spectator, Rejection::AlreadyJoined)),
-            ClientMsg::Start | ClientMsg::Dump { .. } | ClientMsg::Checkpoint { .. } => {
+            ClientMsg::Start
+            | ClientMsg::Dump { .. }
+            | ClientMsg::Checkpoint { .. }
+            | ClientMsg::Resync => {
                 out.push(reject(spectator, Rejection::Spectating));
             }
         }
@@ -993,7 +1039,15 @@ impl Match {
                 if let Some(tick) = keep_after {
                     self.frames.forget_through(tick);
                 }
-                Vec::new()
+                let waiting = self
+                    .players
+                    .iter()
+                    .filter(|(_, p)| p.resync_wanted && p.presence == Presence::Connected);
+                let waiting: Vec<PlayerId> = waiting.map(|(&id, _)| id).collect();
+                waiting
+                    .into_iter()
+                    .flat_map(|id| self.grant_resync(id))
+                    .collect()
             }
             Outcome::Refused(uploader, rejection) => vec![reject(uploader, rejection)],
         }
@@ -1084,6 +1138,7 @@ impl Player {
             heard: Tick(0),
             silent: false,
             desynced: false,
+            resync_wanted: false,
             rtt: Rtt::default(),
             delay: InputDelay::new(config.input_delay, config.tick_rate),
             role,

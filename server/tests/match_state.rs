@@ -1162,3 +1162,15 @@ fn players_waiting_for_the_start_are_pinged() {
     assert_eq!(state.phase(), Phase::Waiting);
     assert_eq!(pings, 2, "30 ticks at 30 Hz: a second");
 }
+
+/// Only a player the match found in a desync's minority may resync, and only once.
+#[test]
+fn a_resync_is_for_the_minority_once() {
+    let (mut state, p) = match_of(2);
+    state.tick();
+    let refused = |out: &[Out], who| {
+        sent(out, To::One(who)) == [ServerMsg::Rejected(Rejection::CannotResync)]
+    };
+    let out = state.handle(p[0], ClientMsg::Resync);
+    assert!(refused(&out, p[0]), "not desynced: {out:?}");
+}
