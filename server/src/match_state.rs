@@ -455,11 +455,6 @@ impl Match {
             out.push(send(player, ServerMsg::InputDelay { from, delay }));
         }
         out.extend(self.catch_up(player));
-        let heard = self.next_tick;
-        if let Some(p) = self.players.get_mut(&player) {
-            (p.heard, p.silent, p.desynced) = (heard, false, false);
-            p.resync_wanted = false;
-        }
         out
     }
 
@@ -471,7 +466,8 @@ impl Match {
     }
 
     /// What brings `player` to the present: the newest checkpoint's parts and the frames
-    /// after it (every frame, without one). Its hash reports count from there.
+    /// after it (every frame, without one). Its hash reports count from there: it is heard
+    /// now, neither silent nor desynced.
     fn catch_up(&mut self, player: PlayerId) -> Vec<Out> {
         let newest = self.checkpoints.newest();
         let mut out = Vec::new();
@@ -482,14 +478,15 @@ impl Match {
         }
         let after = newest.map(|c| c.tick);
         out.extend(self.frames.after(after).map(|f| send(player, f.clone())));
+        let heard = self.next_tick;
         if let Some(p) = self.players.get_mut(&player) {
             p.from = after.map_or(Tick(0), |t| t.plus(1));
             p.checkpoint_sent = after;
+            (p.heard, p.silent, p.desynced, p.resync_wanted) = (heard, false, false, false);
         }
         out
     }
 
-    /// Gives a dropped slot back to the player it belongs to, within the grace period.
     /// A player of a desync's minority asks to start again from the newest checkpoint, which
     /// the majority's hashes confirmed; once per name in a match. Granted now, or as soon as
     /// a checkpoint is kept if none is yet.
@@ -512,11 +509,6 @@ impl Match {
         };
         let mut out = vec![send(player, ServerMsg::Resync { checkpoint })];
         out.extend(self.catch_up(player));
-        let heard = self.next_tick;
-        if let Some(p) = self.players.get_mut(&player) {
-            (p.heard, p.silent, p.desynced) = (heard, false, false);
-            p.resync_wanted = false;
-        }
         out
     }
 
@@ -538,6 +530,7 @@ impl Match {
         }
     }
 
+    /// Gives a dropped slot back to the player it belongs to, within the grace period.
     fn take_back(&mut self, id: PlayerId, name: &str) -> Result<(), Refusal> {
         let grace = self.config.rejoin_grace;
         let now = self.next_tick;
