@@ -158,7 +158,8 @@ pub enum Peek {
     /// A [`ServerMsg::Frame`](crate::ServerMsg::Frame) of this tick.
     Frame(Tick),
     /// A message that must come after every frame sent before it, which a datagram might
-    /// overtake: a refusal, the match's end, a fallback to an earlier checkpoint.
+    /// overtake: a refusal, the match's end, a fallback to an earlier checkpoint or a
+    /// resync (the frames after them follow on the stream).
     Barrier,
     /// Anything else.
     Other,
@@ -170,6 +171,7 @@ const REFUSED: u32 = 1;
 const FRAME: u32 = 2;
 const FALLBACK: u32 = 12;
 const MATCH_ENDED: u32 = 17;
+const RESYNC: u32 = 18;
 
 /// Peeks at a whole framed server message (length prefix included); None if it is not one.
 pub fn peek(message: &[u8]) -> Option<Peek> {
@@ -183,7 +185,7 @@ pub fn peek(message: &[u8]) -> Option<Peek> {
                 bincode::serde::decode_from_slice(&body[used..], config()).ok()?;
             Peek::Frame(tick)
         }
-        REFUSED | FALLBACK | MATCH_ENDED => Peek::Barrier,
+        REFUSED | FALLBACK | MATCH_ENDED | RESYNC => Peek::Barrier,
         _ => Peek::Other,
     })
 }

@@ -472,12 +472,6 @@ pub enum ServerMsg {
         /// The checkpoint to restore instead.
         checkpoint: Option<Tick>,
     },
-    /// The answer to [`ClientMsg::Resync`]: rewind to the checkpoint of `checkpoint` (its
-    /// parts follow, then the frames after it); this player's hashes count again from there.
-    Resync {
-        /// The checkpoint to restore.
-        checkpoint: Tick,
-    },
     /// A joiner found a checkpoint's hash wrong: the relay discarded it. Either the uploader
     /// sent a forged or corrupt snapshot, or the reporter lies; both are named.
     CheckpointDisputed {
@@ -509,4 +503,10 @@ pub enum ServerMsg {
     },
     /// The match is over; the connection closes after this.
     MatchEnded(EndReason),
+    /// The answer to [`ClientMsg::Resync`]: rewind to the checkpoint of `checkpoint` (its
+    /// parts follow, then the frames after it); this player's hashes count again from there.
+    Resync {
+        /// The checkpoint to restore.
+        checkpoint: Tick,
+    },
 }

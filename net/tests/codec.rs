@@ -136,6 +136,9 @@ fn server_msg() -> impl Strategy<Value = ServerMsg> {
         any::<Option<u64>>().prop_map(|t| ServerMsg::Fallback {
             checkpoint: t.map(Tick)
         }),
+        any::<u64>().prop_map(|t| ServerMsg::Resync {
+            checkpoint: Tick(t)
+        }),
         (any::<u64>(), any::<u8>(), any::<u8>()).prop_map(|(t, u, r)| {
             ServerMsg::CheckpointDisputed {
                 tick: Tick(t),
@@ -443,9 +446,10 @@ proptest! {
         ServerCodec::default().encode(msg.clone(), &mut wire).unwrap();
         let expected = match msg {
             ServerMsg::Frame { tick, .. } => Peek::Frame(tick),
-            ServerMsg::Refused(_) | ServerMsg::MatchEnded(_) | ServerMsg::Fallback { .. } => {
-                Peek::Barrier
-            }
+            ServerMsg::Refused(_)
+            | ServerMsg::MatchEnded(_)
+            | ServerMsg::Fallback { .. }
+            | ServerMsg::Resync { .. } => Peek::Barrier,
             ServerMsg::Welcome(_) => Peek::Welcome,
             _ => Peek::Other,
         };
