@@ -57,7 +57,8 @@ pub fn play(
     within: Duration,
 ) -> Result<Played, String> {
     let request = request(match_id, name);
-    let mut session = Session::join(transport, request, Duration::from_secs(10));
+    // Long enough for a QUIC handshake through a lossy link (the lossy tests in quic.rs).
+    let mut session = Session::join(transport, request, Duration::from_secs(30));
     loop {
         match session.poll().pop() {
             Some(Event::Welcome(_)) => break,

@@ -90,7 +90,9 @@ pub fn four_through(
     cfg.matches.tick_rate = 200;
     cfg.matches.start_players = 4;
     // The handshake crosses the lossy link too.
-    cfg.handshake_timeout = Duration::from_secs(10);
+    // A QUIC handshake through a lossy link may wait out several retransmission timeouts
+    // (they double from a second): a 10 s bound failed one CI run at 20 % loss.
+    cfg.handshake_timeout = Duration::from_secs(30);
     cfg.write_timeout = Duration::from_secs(10);
     let (runtime, server, quic, pin) = relay_with(cfg, datagrams);
     let link = lossy::Link {
