@@ -2,18 +2,11 @@
 //! frames, a late joiner starts from the newest checkpoint, and a forged checkpoint is caught
 //! by the joiner, which falls back and still agrees.
 
+mod common;
+
 use springlock::harness::{Harness, InputFn, Options};
 use springlock::net::{Event, Force, Tick};
-use springlock::sim::{Fixed, Lattice, NodeId, Scalar, Simulation, SpringParams, Vec3, World};
-
-/// A small springy body: cheap enough to simulate for hours of virtual time.
-fn build(_: &[u8]) -> Simulation<Fixed> {
-    let mut world = World::new(Fixed::from_ratio(1, 30)).unwrap();
-    let springs = SpringParams::new(Fixed::from_int(60), Fixed::ONE);
-    let lattice = Lattice::new([2, 2, 2], Fixed::ONE, Fixed::ONE, springs);
-    world.add_lattice(&lattice).unwrap();
-    Simulation::standard(world, Vec3::ZERO).unwrap()
-}
+use springlock::sim::{NodeId, Vec3};
 
 /// A push every few ticks, different per player, so the world keeps moving.
 fn pusher() -> InputFn {
@@ -50,7 +43,7 @@ fn restored_checkpoint(h: &Harness, peer: usize) -> Option<Tick> {
 fn a_two_hour_match_holds_one_interval_of_frames_and_a_late_joiner_starts_from_a_checkpoint() {
     const TWO_HOURS: u64 = 2 * 3600 * 30;
     const EVERY: u64 = 300;
-    let mut h = Harness::new(options(2, EVERY), vec![], build);
+    let mut h = Harness::new(options(2, EVERY), vec![], common::small_body);
     h.add_peer(pusher());
     h.add_peer(pusher());
     let mut most_held = 0;
@@ -82,7 +75,7 @@ fn a_two_hour_match_holds_one_interval_of_frames_and_a_late_joiner_starts_from_a
 
 #[test]
 fn a_forged_checkpoint_is_caught_by_the_joiner_which_falls_back_and_agrees() {
-    let mut h = Harness::new(options(3, 100), vec![], build);
+    let mut h = Harness::new(options(3, 100), vec![], common::small_body);
     let peers: Vec<usize> = (0..3).map(|_| h.add_peer(pusher())).collect();
     // Checkpoints go round: the second one (tick 199) is uploaded by the second player.
     let forger = peers[1];
@@ -115,7 +108,7 @@ fn a_forged_checkpoint_is_caught_by_the_joiner_which_falls_back_and_agrees() {
 
 #[test]
 fn without_checkpoints_every_frame_is_held_and_a_joiner_replays_from_tick_zero() {
-    let mut h = Harness::new(options(2, 0), vec![], build);
+    let mut h = Harness::new(options(2, 0), vec![], common::small_body);
     h.add_peer(pusher());
     h.add_peer(pusher());
     h.run_until_tick(900);
@@ -129,7 +122,7 @@ fn without_checkpoints_every_frame_is_held_and_a_joiner_replays_from_tick_zero()
 
 #[test]
 fn a_forged_first_checkpoint_is_survived_the_joiner_starting_from_tick_zero() {
-    let mut h = Harness::new(options(2, 100), vec![], build);
+    let mut h = Harness::new(options(2, 100), vec![], common::small_body);
     let peers: Vec<usize> = (0..2).map(|_| h.add_peer(pusher())).collect();
     // The first checkpoint (tick 99) is uploaded by the first player.
     h.forge_checkpoints(peers[0]);

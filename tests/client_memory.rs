@@ -3,9 +3,11 @@
 //! the process (three peers and the relay's match, the harness keeping no log) is no higher
 //! in the second hour than in the first. Counted by a global allocator, not estimated.
 
+mod common;
+
 use springlock::harness::{Harness, InputFn, Link, Options};
 use springlock::net::{Event, Force, Tick};
-use springlock::sim::{Fixed, Lattice, NodeId, Scalar, Simulation, SpringParams, Vec3, World};
+use springlock::sim::{NodeId, Vec3};
 use stats_alloc::{INSTRUMENTED_SYSTEM, StatsAlloc};
 use std::alloc::System;
 
@@ -18,15 +20,6 @@ fn live() -> (isize, isize) {
     let s = GLOBAL.stats();
     let bytes = s.bytes_allocated as isize - s.bytes_deallocated as isize;
     (bytes, s.allocations as isize - s.deallocations as isize)
-}
-
-fn build(_: &[u8]) -> Simulation<Fixed> {
-    let mut world = World::new(Fixed::from_ratio(1, 30)).unwrap();
-    let springs = SpringParams::new(Fixed::from_int(60), Fixed::ONE);
-    world
-        .add_lattice(&Lattice::new([2, 2, 2], Fixed::ONE, Fixed::ONE, springs))
-        .unwrap();
-    Simulation::standard(world, Vec3::ZERO).unwrap()
 }
 
 /// A push on every tick, so that every frame carries inputs.
@@ -50,7 +43,7 @@ fn a_two_hour_match_leaves_the_clients_heap_flat() {
         keep_log: false,
         ..Options::default()
     };
-    let mut h = Harness::new(options, vec![], build);
+    let mut h = Harness::new(options, vec![], common::small_body);
     for _ in 0..3 {
         h.add_peer(pusher());
     }

@@ -3,19 +3,12 @@
 //! and agrees. The token's expiry is on the system clock, which the real server reads; the
 //! match's two hours are virtual.
 
+mod common;
+
 use springlock::harness::{Harness, InputFn, Options, Stack};
 use springlock::net::{Event, Force};
-use springlock::sim::{Fixed, Lattice, NodeId, Scalar, Simulation, SpringParams, Vec3, World};
+use springlock::sim::{NodeId, Vec3};
 use std::time::{Duration, Instant};
-
-fn build(_: &[u8]) -> Simulation<Fixed> {
-    let mut world = World::new(Fixed::from_ratio(1, 30)).unwrap();
-    let springs = SpringParams::new(Fixed::from_int(60), Fixed::ONE);
-    world
-        .add_lattice(&Lattice::new([2, 2, 2], Fixed::ONE, Fixed::ONE, springs))
-        .unwrap();
-    Simulation::standard(world, Vec3::ZERO).unwrap()
-}
 
 fn pusher() -> InputFn {
     Box::new(|_, player, tick| match (tick + u64::from(player.0)) % 5 {
@@ -38,7 +31,7 @@ fn a_peer_rejoins_with_a_token_that_expired_during_a_two_hour_match() {
         ..Options::default()
     };
     let minted = Instant::now();
-    let mut h = Harness::new(options, vec![], build);
+    let mut h = Harness::new(options, vec![], common::small_body);
     h.add_peer(pusher());
     h.add_peer(pusher());
     h.run_until_tick(TWO_HOURS);
