@@ -1,6 +1,6 @@
 //! A complete game loop on springlock, from the connect to a clean exit: join, build the world
 //! from the match settings, own a body, push forces and send a command, render between ticks,
-//! and handle the match's end, refusals, a lost link (rejoin) and desync reports.
+//! and handle the match's end, the relay closing the connection, a lost link (rejoin) and desync reports.
 //! `docs/embedding.md` walks through it.
 //!
 //! `cargo run --example embed` plays a short match on loopback: it starts a relay and a second
@@ -9,8 +9,8 @@
 //! `springlock-server token`).
 
 use springlock::net::{
-    EndReason, Event, Input, InputError, JoinRequest, Lockstep, Owners, PlayerId, Refusal, Session,
-    TcpTransport, Token,
+    Disconnect, EndReason, Event, Input, InputError, JoinRequest, Lockstep, Owners, PlayerId,
+    Session, TcpTransport, Token,
 };
 use springlock::sim::{Fixed, Lattice, NodeId, Scalar, Simulation, SpringParams, Vec3, World};
 use std::error::Error;
@@ -110,7 +110,7 @@ impl Render {
 
     /// Where to draw each node now, `period` being a tick's length: between the last two
     /// ticks, by how far into the next one we are (floats: rendering is not simulation).
-    fn frame(&self, period: Duration) -> Vec<[f32; 3]> {
+    fn interpolated(&self, period: Duration) -> Vec<[f32; 3]> {
         let t = (self.at.elapsed().as_secs_f32() / period.as_secs_f32()).min(1.0);
         let pairs = self.before.iter().zip(&self.after);
         let lerp = |(a, b): (&Vec3<Fixed>, &Vec3<Fixed>)| a.to_glam().lerp(b.to_glam(), t);
@@ -135,9 +135,11 @@ pub struct Played {
     pub desyncs: Vec<String>,
     /// Why the match ended, if it ended before this player was done.
     pub ended: Option<EndReason>,
+    /// Why the connection closed for good (no rejoin could help), if it did.
+    pub closed: Option<Disconnect>,
 }
 
-/// Joining: returns at once, the welcome (or a refusal) comes from the session's polls.
+/// Joining: returns at once, the welcome (or why not) comes from the session's polls.
 fn join(server: SocketAddr, token: &Token, rejoin: Option<PlayerId>) -> Result<Session> {
     let request = JoinRequest {
         match_id: token.match_id().to_owned(),
@@ -162,7 +164,6 @@ pub fn play(server: SocketAddr, token: Token, ticks: u64, drop_at: Option<u64>) 
         for event in session.poll() {
             match event {
                 Event::Welcome(welcome) => break 'welcome welcome,
-                Event::Refused(why) => return Err(format!("refused: {why}").into()),
                 Event::Disconnected(why) => return Err(why.to_string().into()),
                 _ => {}
             }
@@ -204,9 +205,12 @@ pub fn play(server: SocketAddr, token: Token, ticks: u64, drop_at: Option<u64>) 
                     played.ended = Some(why);
                     break 'game;
                 }
-                // The match ended while we were away: nothing to rejoin.
-                Event::Refused(Refusal::MatchOver) => break 'game,
-                Event::Refused(_) | Event::Disconnected(_) => {
+                // The match ended while we were away, or coming back cannot help.
+                Event::Disconnected(why) if !why.may_rejoin() => {
+                    played.closed = Some(why);
+                    break 'game;
+                }
+                Event::Disconnected(_) => {
                     lost.get_or_insert((Instant::now(), Instant::now()));
                 }
                 // The tick, both sides, the first effect, node and field that differ.
@@ -234,7 +238,7 @@ pub fn play(server: SocketAddr, token: Token, ticks: u64, drop_at: Option<u64>) 
                 Err(_) => break,
             }
         }
-        let _frame = render.frame(period); // what a renderer would draw now
+        let _drawn = render.interpolated(period); // what a renderer would draw now
         std::thread::sleep(Duration::from_millis(2));
     }
     if !game.session().is_closed() {

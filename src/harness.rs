@@ -237,7 +237,6 @@ fn few_per_match(e: &Event) -> bool {
             | Event::Desync(_)
             | Event::DesyncReport(_)
             | Event::Ended(_)
-            | Event::Refused(_)
             | Event::Disconnected(_)
     )
 }
@@ -292,7 +291,7 @@ impl Harness {
     }
 
     /// Adds a peer that builds its world with the harness's settings and decides with `input`;
-    /// returns its index. Panics if the relay refuses it (more peers than slots): a harness
+    /// returns its index. Panics if the relay closes its join (more peers than slots): a harness
     /// scenario that does that is wrong.
     pub fn add_peer(&mut self, input: InputFn) -> usize {
         self.add_peer_with(input, None)
@@ -304,7 +303,7 @@ impl Harness {
     }
 
     /// Adds a spectator: it joins from the newest checkpoint, receives every frame, checks
-    /// its own hashes and sends no input. Panics if the relay refuses it.
+    /// its own hashes and sends no input. Panics if the relay closes its join.
     pub fn add_spectator(&mut self) -> usize {
         self.add(Box::new(|_, _, _| Vec::new()), None, true)
     }
@@ -540,7 +539,7 @@ impl Harness {
     }
 
     /// Joins (or rejoins) the relay as peer `index`; with [`Stack::Match`], panics if the
-    /// relay refuses (a scenario that does that is wrong).
+    /// relay closes (a scenario that does that is wrong).
     fn connect(&mut self, index: usize, rejoin: Option<PlayerId>) {
         let (name, spectator) = (self.peers[index].name.clone(), self.peers[index].spectator);
         let request = JoinRequest {
@@ -565,7 +564,7 @@ impl Harness {
                 };
                 let (player, out) = match admitted {
                     Ok(admitted) => admitted,
-                    Err(refusal) => panic!("the relay refused peer {index}: {refusal}"),
+                    Err(why) => panic!("the relay closed peer {index}: {why}"),
                 };
                 // The welcome and the catch-up arrive at once; what follows travels the link.
                 for o in out {

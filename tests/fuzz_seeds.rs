@@ -180,7 +180,7 @@ fn played() -> (Vec<ServerMsg>, Vec<springlock_server::Record>) {
     out.extend(state.shut_down());
     // What this short match does not happen to send.
     let mut sent = vec![
-        ServerMsg::Refused(springlock::net::Refusal::MatchFull),
+        ServerMsg::Closing(springlock::net::CloseReason::MatchFull),
         ServerMsg::InputDelay {
             from: Tick(20),
             delay: 9,

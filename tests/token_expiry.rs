@@ -6,7 +6,7 @@
 mod common;
 
 use springlock::harness::{Harness, InputFn, Options, Stack};
-use springlock::net::{Event, Force};
+use springlock::net::{Disconnect, Event, Force};
 use springlock::sim::{NodeId, Vec3};
 use std::time::{Duration, Instant};
 
@@ -43,8 +43,11 @@ fn a_peer_rejoins_with_a_token_that_expired_during_a_two_hour_match() {
     h.run_ms(2000);
     h.rejoin(1);
     h.run_until_tick(TWO_HOURS + 600);
-    let refused = h.events(1).iter().find(|e| matches!(e, Event::Refused(_)));
-    assert_eq!(refused, None, "the rejoin was refused");
+    let closed = h
+        .events(1)
+        .iter()
+        .find(|e| matches!(e, Event::Disconnected(Disconnect::Closed(_))));
+    assert_eq!(closed, None, "the relay closed the rejoin");
     assert!(
         h.tick_of(1) >= TWO_HOURS + 590,
         "peer 1 at {}",

@@ -81,7 +81,7 @@ pub fn build(settings: &Settings, tick_rate: u16) -> anyhow::Result<Arena> {
     crate::brace::attach(&mut world)?;
     let mut ships = Vec::new();
     for i in 0..i32::from(settings.ships) {
-        // Ships start on a ring of slots around the centre, noses inward.
+        // Ships start on a ring of places around the centre, noses inward.
         let (x, z) = [
             (-12, 0),
             (12, 0),

@@ -80,19 +80,19 @@ impl Effect<Fixed> for Bracing {
         if until.iter().all(|&u| u <= tick) {
             return;
         }
-        // Every node's structure slot, and each braced structure's velocity sum and count.
+        // Every node's structure row, and each braced structure's velocity sum and count.
         let braced: Vec<bool> = until.iter().map(|&u| u > tick).collect();
-        let slots: Vec<Option<usize>> = world
+        let rows: Vec<Option<usize>> = world
             .nodes()
             .structures()
             .iter()
-            .map(|&s| world.structures().slot(s).filter(|&slot| braced[slot]))
+            .map(|&s| world.structures().row_of(s).filter(|&row| braced[row]))
             .collect();
         let mut sums = vec![(Vec3::<Fixed>::ZERO, 0i32); braced.len()];
-        for (slot, &v) in slots.iter().zip(world.nodes().velocities()) {
-            if let Some(slot) = *slot {
-                sums[slot].0 += v;
-                sums[slot].1 += 1;
+        for (row, &v) in rows.iter().zip(world.nodes().velocities()) {
+            if let Some(row) = *row {
+                sums[row].0 += v;
+                sums[row].1 += 1;
             }
         }
         let means: Vec<Vec3<Fixed>> = sums
@@ -100,7 +100,7 @@ impl Effect<Fixed> for Bracing {
             .map(|&(sum, n)| sum * Fixed::from_int(n.max(1)).recip())
             .collect();
         let rate = Fixed::from_int(RATE);
-        let pulls: Vec<Option<Vec3<Fixed>>> = slots
+        let pulls: Vec<Option<Vec3<Fixed>>> = rows
             .iter()
             .zip(
                 world
@@ -109,7 +109,7 @@ impl Effect<Fixed> for Bracing {
                     .iter()
                     .zip(world.nodes().masses()),
             )
-            .map(|(slot, (&v, &m))| slot.map(|s| (means[s] - v) * (rate * m)))
+            .map(|(row, (&v, &m))| row.map(|s| (means[s] - v) * (rate * m)))
             .collect();
         for (f, pull) in world.nodes_mut().forces_mut().iter_mut().zip(pulls) {
             if let Some(pull) = pull {

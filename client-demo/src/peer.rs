@@ -5,8 +5,8 @@ use crate::arena::{self, Settings};
 use crate::bots::{Bot, BotKind};
 use serde::Serialize;
 use springlock_net::{
-    DesyncReport, Event, Input, JoinRequest, Lockstep, PlayerId, QuicTransport, Refusal, Session,
-    TcpTransport, Tick, TlsClient, Token, Transport,
+    CloseReason, DesyncReport, Disconnect, Event, Input, JoinRequest, Lockstep, PlayerId,
+    QuicTransport, Session, TcpTransport, Tick, TlsClient, Token, Transport,
 };
 use std::collections::BTreeMap;
 use std::net::ToSocketAddrs;
@@ -144,7 +144,6 @@ fn welcomed(mut session: Session) -> anyhow::Result<Session> {
         for event in session.poll() {
             match event {
                 Event::Welcome(_) => return Ok(session),
-                Event::Refused(r) => anyhow::bail!("refused: {r}"),
                 Event::Disconnected(d) => anyhow::bail!("{d}"),
                 _ => {}
             }
@@ -270,14 +269,12 @@ pub fn run(
                     }
                 }
                 // The match ended while we were away: there is nothing to rejoin.
-                Event::Ended(_) | Event::Refused(Refusal::MatchOver) => ended = true,
-                Event::Disconnected(_) | Event::Refused(_) => {
-                    tracing::info!(player = player.0, ?event, "disconnected; rejoining");
-                    report.disconnects.push(match &event {
-                        Event::Disconnected(why) => why.to_string(),
-                        Event::Refused(why) => format!("refused: {why}"),
-                        _ => unreachable!("matched above"),
-                    });
+                Event::Ended(_)
+                | Event::Disconnected(Disconnect::Closed(CloseReason::MatchOver)) => ended = true,
+                Event::Disconnected(why) if !why.may_rejoin() => anyhow::bail!("{why}"),
+                Event::Disconnected(why) => {
+                    tracing::info!(player = player.0, %why, "disconnected; rejoining");
+                    report.disconnects.push(why.to_string());
                     match &mut rejoin {
                         None => {
                             rejoin = Some(Rejoin::start());

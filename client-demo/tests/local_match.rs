@@ -140,7 +140,9 @@ fn a_corrupted_peer_is_caught_on_the_tick_and_the_diff_names_the_node() {
         corrupt: Some((2, 150)),
         replay_dir: Some(dir.clone()),
         dump_dir: Some(dumps.clone()),
-        ..options(400)
+        // Room after the desync for the dumps, the report and the resync on a loaded machine:
+        // a match that ends first leaves the minority unresynced.
+        ..options(1000)
     };
     let reports = local::run(&run, |_| {}).unwrap();
     let bad = reports.iter().find(|r| r.corrupted_at.is_some()).unwrap();

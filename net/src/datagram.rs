@@ -158,7 +158,7 @@ pub enum Peek {
     /// A [`ServerMsg::Frame`](crate::ServerMsg::Frame) of this tick.
     Frame(Tick),
     /// A message that must come after every frame sent before it, which a datagram might
-    /// overtake: a refusal, the match's end, a fallback to an earlier checkpoint or a
+    /// overtake: a closing, the match's end, a fallback to an earlier checkpoint or a
     /// resync (the frames after them follow on the stream).
     Barrier,
     /// Anything else.
@@ -167,7 +167,7 @@ pub enum Peek {
 
 /// The variant indices bincode writes first (a test checks them against the enum).
 const WELCOME: u32 = 0;
-const REFUSED: u32 = 1;
+const CLOSING: u32 = 1;
 const FRAME: u32 = 2;
 const FALLBACK: u32 = 12;
 const MATCH_ENDED: u32 = 17;
@@ -185,7 +185,7 @@ pub fn peek(message: &[u8]) -> Option<Peek> {
                 bincode::serde::decode_from_slice(&body[used..], config()).ok()?;
             Peek::Frame(tick)
         }
-        REFUSED | FALLBACK | MATCH_ENDED | RESYNC => Peek::Barrier,
+        CLOSING | FALLBACK | MATCH_ENDED | RESYNC => Peek::Barrier,
         _ => Peek::Other,
     })
 }

@@ -7,6 +7,19 @@
 //! [`Lockstep`] runs the simulation in step with it. [`Token`]s are minted by a game's backend
 //! and checked by the relay, both with this crate.
 //!
+//! Words, each with one meaning here:
+//! - a **tick** is one step of the simulation; a **frame** is a tick's inputs as the relay
+//!   sealed them ([`ServerMsg::Frame`], [`Event::Frame`]), never a picture on a screen (a
+//!   game *redraws*, at the display's rate);
+//! - **settings** are the match settings: the bytes in the hello and the welcome that every
+//!   peer builds its world from (a server's own knobs are its options);
+//! - a player's **slot** is its [`PlayerId`] in a match (a node's place in storage is its row);
+//! - the relay **closes** a connection with a [`CloseReason`] (a join it does not take, or a
+//!   connection it drops), which a game sees as [`Event::Disconnected`]`(`[`Disconnect::Closed`]`)`;
+//!   it **rejects** one message with a [`Rejection`] ([`Event::Rejected`]) and the
+//!   connection goes on; [`Lockstep::push_input`] returns an [`InputError`] for what it will
+//!   not send.
+//!
 //! Features: `tokio-codec` makes [`Codec`] a tokio-util `Decoder`/`Encoder` (the relay uses
 //! it); `tls` adds TLS to the TCP transport (`TcpTransport::connect_tls`, `TlsClient`: a
 //! relay's certificate checked against roots, or pinned by its [`Fingerprint`]); `quic`
@@ -48,8 +61,8 @@ pub use input::{CommandRule, Input, ignore_commands};
 pub use input_limits::InputLimits;
 pub use lockstep::{DEFAULT_HISTORY, InputError, Lockstep};
 pub use message::{
-    ClientMsg, Desync, EndReason, MAX_HASHES_PER_MESSAGE, MAX_NAME_LEN, MAX_SETTINGS_LEN,
-    PROTOCOL_VERSION, Refusal, Rejection, ServerMsg, Welcome,
+    ClientMsg, CloseReason, Desync, EndReason, MAX_HASHES_PER_MESSAGE, MAX_NAME_LEN,
+    MAX_SETTINGS_LEN, PROTOCOL_VERSION, Rejection, ServerMsg, Welcome,
 };
 pub use ownership::{OWNER_COLUMN, Owners};
 pub use parts::{Assembly, MAX_PART, Part, PartError, split};

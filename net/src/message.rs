@@ -7,15 +7,15 @@
 use crate::{Force, Input, InputLimits, NodeId, Part, PartError, PlayerId, Role, Tick, Token};
 use serde::{Deserialize, Serialize};
 
-/// The protocol version; a peer of another version is refused with both versions named.
-/// (2: rejections, refusals and the end of a match are typed; 3: ticks are 64-bit, the relay
-/// pings and may change the input delay mid-match; 4: a draining server refuses new matches;
-/// 5: a hello's settings are bounded, [`Refusal::SettingsTooLarge`]; 6: a token may bind the
-/// match settings, [`Refusal::SettingsMismatch`], and a spectator starts no match,
-/// [`Refusal::NoSuchMatch`]; 7: an upload may be refused for want of room,
+/// The protocol version; a peer of another version is closed with both versions named.
+/// (2: rejections, closing reasons and the end of a match are typed; 3: ticks are 64-bit, the relay
+/// pings and may change the input delay mid-match; 4: a draining server starts no new match;
+/// 5: a hello's settings are bounded, [`CloseReason::SettingsTooLarge`]; 6: a token may bind the
+/// match settings, [`CloseReason::SettingsMismatch`], and a spectator starts no match,
+/// [`CloseReason::NoSuchMatch`]; 7: an upload may be rejected for want of room,
 /// [`Rejection::NoRoom`]; 8: the welcome carries the input limits, [`Welcome::limits`]; 9: an
 /// input carries a command beside its forces, [`Input`], the relay drops an idle
-/// connection, [`Refusal::Idle`], and a desync's minority may resync, [`ClientMsg::Resync`].)
+/// connection, [`CloseReason::Idle`], and a desync's minority may resync, [`ClientMsg::Resync`].)
 pub const PROTOCOL_VERSION: u32 = 9;
 
 /// The most hashes one [`ClientMsg::Hashes`] may carry.
@@ -139,9 +139,11 @@ pub struct Welcome {
     pub checkpoint: Option<Tick>,
 }
 
-/// Why a connection was refused, or closed by the relay. The connection closes after it.
+/// Why the relay closed a connection: a join it did not take, or a connection it dropped.
+/// Closing is the end of a connection; a message the relay does not take while the
+/// connection goes on is a [`Rejection`].
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, thiserror::Error)]
-pub enum Refusal {
+pub enum CloseReason {
     /// Protocol versions differ.
     #[error("protocol version {client} is not the server's {server}")]
     Version {
@@ -232,31 +234,31 @@ pub enum Refusal {
     },
 }
 
-impl Refusal {
-    /// A short, stable name for the kind of refusal, for metrics and logs.
+impl CloseReason {
+    /// A short, stable name for the reason, for metrics and logs.
     pub fn kind(&self) -> &'static str {
         match self {
-            Refusal::Version { .. } => "version",
-            Refusal::BadToken => "bad_token",
-            Refusal::TokenForOtherMatch => "token_for_other_match",
-            Refusal::TokenExpired => "token_expired",
-            Refusal::NotYourSlot => "not_your_slot",
-            Refusal::NameTaken => "name_taken",
-            Refusal::MatchFull => "match_full",
-            Refusal::SpectatorsFull => "spectators_full",
-            Refusal::MatchOver => "match_over",
-            Refusal::NoSuchSlot => "no_such_slot",
-            Refusal::NotHello => "not_hello",
-            Refusal::HelloTimeout => "hello_timeout",
-            Refusal::BadName { .. } => "bad_name",
-            Refusal::Unreadable { .. } => "unreadable",
-            Refusal::MessageRate { .. } => "message_rate",
-            Refusal::Unavailable => "unavailable",
-            Refusal::Draining => "draining",
-            Refusal::SettingsTooLarge { .. } => "settings_too_large",
-            Refusal::NoSuchMatch => "no_such_match",
-            Refusal::SettingsMismatch => "settings_mismatch",
-            Refusal::Idle { .. } => "idle",
+            CloseReason::Version { .. } => "version",
+            CloseReason::BadToken => "bad_token",
+            CloseReason::TokenForOtherMatch => "token_for_other_match",
+            CloseReason::TokenExpired => "token_expired",
+            CloseReason::NotYourSlot => "not_your_slot",
+            CloseReason::NameTaken => "name_taken",
+            CloseReason::MatchFull => "match_full",
+            CloseReason::SpectatorsFull => "spectators_full",
+            CloseReason::MatchOver => "match_over",
+            CloseReason::NoSuchSlot => "no_such_slot",
+            CloseReason::NotHello => "not_hello",
+            CloseReason::HelloTimeout => "hello_timeout",
+            CloseReason::BadName { .. } => "bad_name",
+            CloseReason::Unreadable { .. } => "unreadable",
+            CloseReason::MessageRate { .. } => "message_rate",
+            CloseReason::Unavailable => "unavailable",
+            CloseReason::Draining => "draining",
+            CloseReason::SettingsTooLarge { .. } => "settings_too_large",
+            CloseReason::NoSuchMatch => "no_such_match",
+            CloseReason::SettingsMismatch => "settings_mismatch",
+            CloseReason::Idle { .. } => "idle",
         }
     }
 }
@@ -309,7 +311,7 @@ pub enum Rejection {
         /// The tick of the upload.
         tick: Tick,
     },
-    /// A part of an upload was refused, and the upload with it.
+    /// A part of an upload was rejected, and the upload with it.
     #[error("upload of {tick}: {error}")]
     BadPart {
         /// The tick of the upload.
@@ -327,7 +329,7 @@ pub enum Rejection {
     #[error("already joined")]
     AlreadyJoined,
     /// Forces, a start, a dump or a checkpoint from a spectator: spectators only watch (one
-    /// that disputes a checkpoint is refused [`Refusal::Unavailable`] instead, and comes back
+    /// that disputes a checkpoint is closed with [`CloseReason::Unavailable`] instead, and comes back
     /// later).
     #[error("spectators send no inputs")]
     Spectating,
@@ -412,8 +414,9 @@ impl Desync {
 pub enum ServerMsg {
     /// Admitted.
     Welcome(Welcome),
-    /// Not admitted, or thrown out; the connection closes after this.
-    Refused(Refusal),
+    /// The relay closes the connection (a join it does not take, or a connection it drops),
+    /// saying why; nothing follows.
+    Closing(CloseReason),
     /// Every player's input for `tick`, sorted by player id.
     Frame {
         /// The tick.

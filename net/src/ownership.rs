@@ -38,10 +38,10 @@ impl Owners {
         owner: Option<PlayerId>,
     ) -> Result<(), Error> {
         let (owners, structures, _) = world.structure_column_mut(self.0)?;
-        let slot = structures
-            .slot(structure)
+        let row = structures
+            .row_of(structure)
             .ok_or(Error::StructureGone(structure))?;
-        owners[slot] = owner;
+        owners[row] = owner;
         Ok(())
     }
 

@@ -91,20 +91,20 @@ impl Assembly {
         Ok((assembly, done))
     }
 
-    /// Adds `part` to the payload being received in `slot`, starting one if the slot is
-    /// empty; `Some` with the whole payload once the last part is in. The slot keeps what is
-    /// still incomplete, and is emptied when the payload is whole or a part is refused.
+    /// Adds `part` to the payload being received in `held`, starting one if it holds none;
+    /// `Some` with the whole payload once the last part is in. `held` keeps what is still
+    /// incomplete, and is emptied when the payload is whole or a part is rejected.
     pub fn receive(
-        slot: &mut Option<Assembly>,
+        held: &mut Option<Assembly>,
         part: Part,
         max: usize,
     ) -> Result<Option<Vec<u8>>, PartError> {
-        let (assembly, whole) = match slot.take() {
+        let (assembly, whole) = match held.take() {
             Some(mut assembly) => assembly.push(part).map(|whole| (assembly, whole))?,
             None => Assembly::start(part, max)?,
         };
         if whole.is_none() {
-            *slot = Some(assembly);
+            *held = Some(assembly);
         }
         Ok(whole)
     }

@@ -5,8 +5,9 @@
 //! (which rides along with the next input, so an idle tick is one small message).
 
 use crate::{
-    Assembly, ClientMsg, Desync, EndReason, Error, Input, MAX_HASHES_PER_MESSAGE, PROTOCOL_VERSION,
-    Part, PlayerId, Refusal, Rejection, ServerMsg, Tick, Token, Traffic, Transport, Welcome, split,
+    Assembly, ClientMsg, CloseReason, Desync, EndReason, Error, Input, MAX_HASHES_PER_MESSAGE,
+    PROTOCOL_VERSION, Part, PlayerId, Rejection, ServerMsg, Tick, Token, Traffic, Transport,
+    Welcome, split,
 };
 use bytes::Bytes;
 use std::collections::BTreeMap;
@@ -22,18 +23,22 @@ pub struct JoinRequest {
     /// The join token from the game's backend; the player plays under the name it names.
     pub token: Token,
     /// The match settings, for the match's first join: at most [`crate::MAX_SETTINGS_LEN`]
-    /// bytes (the relay refuses more).
+    /// bytes (the relay closes a join with more).
     pub settings: Vec<u8>,
     /// The slot to take back, after a drop.
     pub rejoin: Option<PlayerId>,
 }
 
-/// Why a session's connection is gone.
+/// Why a session's connection is gone: the one end of every connection, whoever ended it.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum Disconnect {
-    /// The transport failed or the relay closed the connection; the error, for people.
+    /// The relay closed the connection, saying why: it did not take the join, or it dropped
+    /// the connection. [`Disconnect::may_rejoin`] says whether coming back can help.
+    #[error("closed by the relay: {0}")]
+    Closed(CloseReason),
+    /// The transport failed, or the relay went away without a word; the error, for people.
     #[error("connection lost: {0}")]
-    Transport(String),
+    Lost(String),
     /// No welcome within the join's timeout.
     #[error("no welcome from the relay within {0:?}")]
     NoWelcome(Duration),
@@ -45,6 +50,27 @@ pub enum Disconnect {
     /// is dropped so that the game can rejoin.
     #[error("nothing heard from the relay for {0:?}")]
     Silent(Duration),
+}
+
+impl Disconnect {
+    /// Whether a rejoin (with the same token, or a fresh one for a token's own faults) may
+    /// find the match again: false once the match is over, for a version or a settings
+    /// mismatch, and for a join the match has no room for.
+    pub fn may_rejoin(&self) -> bool {
+        !matches!(
+            self,
+            Disconnect::Closed(
+                CloseReason::MatchOver
+                    | CloseReason::Version { .. }
+                    | CloseReason::SettingsMismatch
+                    | CloseReason::SettingsTooLarge { .. }
+                    | CloseReason::MatchFull
+                    | CloseReason::SpectatorsFull
+                    | CloseReason::NoSuchMatch
+                    | CloseReason::BadName { .. }
+            )
+        )
+    }
 }
 
 /// What happened, as the game sees it.
@@ -115,16 +141,15 @@ pub enum Event {
     Rejected(Rejection),
     /// The match is over.
     Ended(EndReason),
-    /// The relay refused the join, or closed the connection, saying why.
-    Refused(Refusal),
-    /// The connection is gone.
+    /// The connection is gone (the relay closed it, saying why, or it was lost); the session
+    /// is closed, and a rejoin is a new session.
     Disconnected(Disconnect),
 }
 
 /// A connection to one match: joining at first, then joined.
 ///
 /// Nothing here blocks: [`Session::join`] returns at once, and [`Session::poll`] yields the
-/// [`Event::Welcome`] (or a refusal) when it comes, then the match's events.
+/// [`Event::Welcome`] (or [`Event::Disconnected`]) when it comes, then the match's events.
 pub struct Session {
     transport: Box<dyn Transport>,
     /// `None` until the welcome arrives.
@@ -179,8 +204,8 @@ const MAX_PAYLOAD: usize = springlock_sim::MAX_SNAPSHOT_BYTES;
 
 impl Session {
     /// Says hello and returns at once. [`Session::poll`] yields [`Event::Welcome`], or
-    /// [`Event::Refused`], or [`Event::Disconnected`] if the transport fails or no welcome
-    /// comes within `timeout` (`Duration::MAX` waits for ever).
+    /// [`Event::Disconnected`] if the relay closes the connection, the transport fails or no
+    /// welcome comes within `timeout` (`Duration::MAX` waits for ever).
     pub fn join(transport: Box<dyn Transport>, request: JoinRequest, timeout: Duration) -> Self {
         let mut session = Self {
             transport,
@@ -356,7 +381,7 @@ impl Session {
                     self.closed = true;
                     let why = self.broken.take();
                     events.push(Event::Disconnected(
-                        why.unwrap_or(Disconnect::Transport(e.to_string())),
+                        why.unwrap_or(Disconnect::Lost(e.to_string())),
                     ));
                     break;
                 }
@@ -408,9 +433,9 @@ impl Session {
                 self.heard = Instant::now();
                 Event::Welcome(welcome)
             }
-            ServerMsg::Refused(r) => {
+            ServerMsg::Closing(r) => {
                 self.closed = true;
-                Event::Refused(r)
+                Event::Disconnected(Disconnect::Closed(r))
             }
             _ => {
                 self.closed = true;
@@ -471,9 +496,9 @@ impl Session {
                 self.closed = true;
                 Event::Ended(why)
             }
-            ServerMsg::Refused(r) => {
+            ServerMsg::Closing(r) => {
                 self.closed = true;
-                Event::Refused(r)
+                Event::Disconnected(Disconnect::Closed(r))
             }
             ServerMsg::Welcome(_) => return None,
         })
@@ -482,14 +507,14 @@ impl Session {
     /// Adds a part to its payload; the payload, once whole. A part that does not fit drops
     /// what was received of that payload (the relay sends it whole again if asked again).
     fn assemble(&mut self, key: Incoming, part: Part) -> Option<Vec<u8>> {
-        let mut slot = self.incoming.remove(&key);
-        if slot.is_none() {
+        let mut held = self.incoming.remove(&key);
+        if held.is_none() {
             self.incoming.retain(|old, _| !old.superseded_by(&key));
         }
-        let whole = Assembly::receive(&mut slot, part, MAX_PAYLOAD)
+        let whole = Assembly::receive(&mut held, part, MAX_PAYLOAD)
             .ok()
             .flatten();
-        if let Some(assembly) = slot {
+        if let Some(assembly) = held {
             self.incoming.insert(key, assembly);
         }
         whole
@@ -500,7 +525,7 @@ impl Session {
             return;
         }
         if let Err(e) = self.transport.send(msg) {
-            self.broken = Some(Disconnect::Transport(e.to_string()));
+            self.broken = Some(Disconnect::Lost(e.to_string()));
         }
     }
 }

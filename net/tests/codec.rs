@@ -4,8 +4,8 @@
 use bytes::BytesMut;
 use proptest::prelude::*;
 use springlock_net::{
-    ClientCodec, ClientMsg, Codec, Desync, EndReason, Error, Force, Input, NodeId, Part, PlayerId,
-    Refusal, Rejection, ServerCodec, ServerMsg, Tick, Token, encoded_len, framed_part,
+    ClientCodec, ClientMsg, CloseReason, Codec, Desync, EndReason, Error, Force, Input, NodeId,
+    Part, PlayerId, Rejection, ServerCodec, ServerMsg, Tick, Token, encoded_len, framed_part,
     whole_messages,
 };
 
@@ -119,7 +119,7 @@ fn server_msg() -> impl Strategy<Value = ServerMsg> {
                 window,
             })
         }),
-        ".{0,30}".prop_map(|reason| ServerMsg::Refused(Refusal::Unreadable { reason })),
+        ".{0,30}".prop_map(|reason| ServerMsg::Closing(CloseReason::Unreadable { reason })),
         Just(ServerMsg::MatchEnded(EndReason::TickLimit)),
         (any::<u64>(), any::<u64>(), part()).prop_map(|(t, hash, part)| {
             ServerMsg::Checkpoint {
@@ -446,7 +446,7 @@ proptest! {
         ServerCodec::default().encode(msg.clone(), &mut wire).unwrap();
         let expected = match msg {
             ServerMsg::Frame { tick, .. } => Peek::Frame(tick),
-            ServerMsg::Refused(_)
+            ServerMsg::Closing(_)
             | ServerMsg::MatchEnded(_)
             | ServerMsg::Fallback { .. }
             | ServerMsg::Resync { .. } => Peek::Barrier,

@@ -2,8 +2,8 @@
 //! riding along with inputs.
 
 use springlock_net::{
-    ClientMsg, Desync, Disconnect, EndReason, Event, JoinRequest, MemoryTransport, PlayerId,
-    Refusal, Rejection, Role, ServerMsg, Session, Tick, Token, Traffic, Transport, Welcome,
+    ClientMsg, CloseReason, Desync, Disconnect, EndReason, Event, JoinRequest, MemoryTransport,
+    PlayerId, Rejection, Role, ServerMsg, Session, Tick, Token, Traffic, Transport, Welcome,
 };
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -128,11 +128,16 @@ fn joining_never_blocks_the_welcome_comes_as_an_event_after_many_polls() {
 fn a_refusal_a_silence_and_a_stray_message_end_the_join_as_events() {
     let (mut s, _) = slow_join(
         3,
-        ServerMsg::Refused(Refusal::BadToken),
+        ServerMsg::Closing(CloseReason::BadToken),
         Duration::from_secs(60),
     );
     let events: Vec<Event> = (0..5).flat_map(|_| s.poll()).collect();
-    assert_eq!(events, [Event::Refused(Refusal::BadToken)]);
+    assert_eq!(
+        events,
+        [Event::Disconnected(Disconnect::Closed(
+            CloseReason::BadToken
+        ))]
+    );
     assert!(s.is_closed() && s.welcome().is_none());
 
     let (t, _relay) = MemoryTransport::pair();
@@ -166,7 +171,7 @@ fn a_refusal_a_silence_and_a_stray_message_end_the_join_as_events() {
     let mut s = Session::join(Box::new(t), request(), Duration::from_secs(1));
     assert!(matches!(
         &s.poll()[..],
-        [Event::Disconnected(Disconnect::Transport(_))]
+        [Event::Disconnected(Disconnect::Lost(_))]
     ));
     assert!(s.poll().is_empty(), "reported once");
 }
@@ -359,7 +364,7 @@ fn a_failed_send_is_reported_after_what_had_already_arrived() {
     assert_eq!(events.len(), 2, "{events:?}");
     assert_eq!(events[0], Event::Frame(Tick(0), vec![]));
     assert!(
-        matches!(&events[1], Event::Disconnected(Disconnect::Transport(why)) if why.contains("pipe")),
+        matches!(&events[1], Event::Disconnected(Disconnect::Lost(why)) if why.contains("pipe")),
         "{events:?}"
     );
     assert!(s.is_closed());
@@ -448,4 +453,30 @@ fn delay_changes_behind_the_present_are_forgotten() {
     assert_eq!(s.input_delay(Tick(30)), 6);
     s.forget_delays_before(Tick(1000));
     assert_eq!(s.input_delay(Tick(1000)), 6);
+}
+
+#[test]
+fn a_rejoin_is_worth_trying_unless_the_relay_said_it_cannot_help() {
+    let closed = |why| Disconnect::Closed(why);
+    for hopeless in [
+        closed(CloseReason::MatchOver),
+        closed(CloseReason::Version {
+            client: 1,
+            server: 2,
+        }),
+        closed(CloseReason::SettingsMismatch),
+        closed(CloseReason::MatchFull),
+    ] {
+        assert!(!hopeless.may_rejoin(), "{hopeless}");
+    }
+    for worth_it in [
+        Disconnect::Lost("reset".into()),
+        Disconnect::Silent(Duration::from_secs(5)),
+        Disconnect::NoWelcome(Duration::from_secs(5)),
+        closed(CloseReason::Idle { seconds: 10 }),
+        closed(CloseReason::Unavailable),
+        closed(CloseReason::TokenExpired),
+    ] {
+        assert!(worth_it.may_rejoin(), "{worth_it}");
+    }
 }

@@ -51,8 +51,8 @@ pub(crate) enum Outcome {
     Pending,
     /// A new checkpoint is kept; frames up to `keep_after`, if any, are no longer needed.
     Accepted { keep_after: Option<Tick> },
-    /// The upload was refused; tell its uploader.
-    Refused(PlayerId, Rejection),
+    /// The upload was rejected; tell its uploader.
+    Rejected(PlayerId, Rejection),
 }
 
 /// The checkpoints of one match.
@@ -139,12 +139,12 @@ impl Checkpoints {
             .as_mut()
             .filter(|u| u.player == player && u.tick == tick && u.received.is_none())
         else {
-            return Outcome::Refused(player, Rejection::NoCheckpointRequested { tick });
+            return Outcome::Rejected(player, Rejection::NoCheckpointRequested { tick });
         };
         if *upload.claimed.get_or_insert(hash) != hash {
             // Parts of one snapshot claiming two hashes.
             self.upload = None;
-            return Outcome::Refused(player, Rejection::WrongCheckpointHash { tick });
+            return Outcome::Rejected(player, Rejection::WrongCheckpointHash { tick });
         }
         if upload.room.is_none() {
             let total = part.total;
@@ -156,7 +156,7 @@ impl Checkpoints {
                 Some(room) => upload.room = Some(room),
                 // The rest of an upload refused at its first part: refused once.
                 None if part.offset != 0 => return Outcome::Pending,
-                None => return Outcome::Refused(player, Rejection::NoRoom { tick, total }),
+                None => return Outcome::Rejected(player, Rejection::NoRoom { tick, total }),
             }
         }
         match Assembly::receive(&mut upload.receiving, part, max) {
@@ -164,7 +164,7 @@ impl Checkpoints {
             Ok(None) => {}
             Err(error) => {
                 self.upload = None;
-                return Outcome::Refused(player, Rejection::BadPart { tick, error });
+                return Outcome::Rejected(player, Rejection::BadPart { tick, error });
             }
         }
         self.decide()
@@ -197,7 +197,7 @@ impl Checkpoints {
         };
         let upload = self.upload.take().expect("just matched");
         if claimed != hash {
-            return Outcome::Refused(player, Rejection::WrongCheckpointHash { tick });
+            return Outcome::Rejected(player, Rejection::WrongCheckpointHash { tick });
         }
         let bytes = upload.received.expect("just matched");
         let room = upload.room.expect("reserved with the first part");
@@ -293,16 +293,16 @@ mod tests {
         c.request(Tick(9), &P);
         let stranger = upload(&mut c, P[1], Tick(9), 1, b"x");
         let refused = Rejection::NoCheckpointRequested { tick: Tick(9) };
-        assert_eq!(stranger, Outcome::Refused(P[1], refused));
+        assert_eq!(stranger, Outcome::Rejected(P[1], refused));
         upload(&mut c, P[0], Tick(9), 1, b"x");
         let wrong = Rejection::WrongCheckpointHash { tick: Tick(9) };
-        assert_eq!(c.confirm(Tick(9), Some(2)), Outcome::Refused(P[0], wrong));
+        assert_eq!(c.confirm(Tick(9), Some(2)), Outcome::Rejected(P[0], wrong));
         assert!(c.newest().is_none());
         c.request(Tick(19), &P);
         let big = upload(&mut c, P[1], Tick(19), 1, &[0; 101]);
         assert!(matches!(
             big,
-            Outcome::Refused(_, Rejection::BadPart { .. })
+            Outcome::Rejected(_, Rejection::BadPart { .. })
         ));
         c.request(Tick(29), &P);
         upload(&mut c, P[2], Tick(29), 1, b"x");
@@ -328,7 +328,7 @@ mod tests {
             tick: Tick(19),
             total: 201,
         };
-        assert_eq!(full, Outcome::Refused(P[1], no_room));
+        assert_eq!(full, Outcome::Rejected(P[1], no_room));
         assert_eq!(budget.held(), 300, "a refused upload holds nothing");
         for (player, tick, hash) in [(P[2], Tick(29), 3), (P[0], Tick(39), 4)] {
             c.request(tick, &P);

@@ -40,9 +40,9 @@ pub struct ServerConfig {
     pub handshakes_per_address: usize,
     /// Time a connection has to complete its hello.
     pub handshake_timeout: Duration,
-    /// Time a joined connection may send nothing before it is dropped ([`Refusal::Idle`]).
+    /// Time a joined connection may send nothing before it is dropped ([`CloseReason::Idle`]).
     ///
-    /// [`Refusal::Idle`]: springlock_net::Refusal::Idle
+    /// [`CloseReason::Idle`]: springlock_net::CloseReason::Idle
     pub idle_timeout: Duration,
     /// Time a write to a client may take before the client is dropped as not reading.
     pub write_timeout: Duration,

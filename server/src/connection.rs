@@ -10,16 +10,16 @@
 //! Once joined, the connection's task no longer enters its span: entering it on every poll
 //! costs more than relaying a message. Its events name the span as their parent instead.
 
+use crate::admission::Admission;
 use crate::listener::Socket;
 use crate::rate_limit::TokenBucket;
 use crate::registry::Registry;
-use crate::slot::Slot;
 use crate::to_match::{ConnectionId, Piece, ToMatch};
 use crate::{ServerConfig, Stats};
 use bytes::BytesMut;
 use futures_util::{SinkExt, StreamExt};
 use springlock_net::{
-    ClientMsg, MAX_NAME_LEN, MAX_SETTINGS_LEN, PROTOCOL_VERSION, PlayerId, Refusal, Role,
+    ClientMsg, CloseReason, MAX_NAME_LEN, MAX_SETTINGS_LEN, PROTOCOL_VERSION, PlayerId, Role,
     ServerCodec, ServerMsg, TokenError, Traffic, settings_digest,
 };
 use std::sync::Arc;
@@ -35,13 +35,13 @@ use tracing::{Span, debug, info};
 type Wire<T> = Framed<T, ServerCodec>;
 
 /// Serves one connection until it closes, the match ends or the server shuts down: reads its
-/// hello here, then moves it to its match's shard. `slot` counts it against the
+/// hello here, then moves it to its match's shard. `admission` counts it against the
 /// connection limit for as long as it lives.
 pub(crate) async fn serve<S: Socket>(
     stream: S,
     conn: ConnectionId,
     registry: Arc<Registry>,
-    mut slot: Slot,
+    mut admission: Admission,
 ) {
     let config = &registry.config;
     let mut wire = Framed::new(stream, ServerCodec::new(config.max_message));
@@ -49,23 +49,23 @@ pub(crate) async fn serve<S: Socket>(
         hello = tokio::time::timeout(config.handshake_timeout, wire.next()) => hello,
         _ = registry.shutdown.cancelled() => return,
     };
-    slot.handshake_over();
+    admission.handshake_over();
     let joined = match hello {
         Ok(Some(Ok(hello))) => admit(hello, conn, &registry).await,
         // The connection is gone (reset): nobody to tell.
         Ok(Some(Err(springlock_net::Error::Io(_)))) | Ok(None) => return,
-        Ok(Some(Err(e))) => Err(Refusal::Unreadable {
+        Ok(Some(Err(e))) => Err(CloseReason::Unreadable {
             reason: e.to_string(),
         }),
-        Err(_) => Err(Refusal::HelloTimeout),
+        Err(_) => Err(CloseReason::HelloTimeout),
     };
     let (player, queue, outbox, shard) = match joined {
         Ok(joined) => joined,
         Err(refusal) => {
             debug!(?refusal, "refused");
-            registry.stats.refusal(&refusal);
+            registry.stats.count_closing(&refusal);
             let mut link = Link::new(wire, &registry, Span::current());
-            link.send(ServerMsg::Refused(refusal)).await;
+            link.send(ServerMsg::Closing(refusal)).await;
             link.linger().await;
             return;
         }
@@ -82,7 +82,7 @@ pub(crate) async fn serve<S: Socket>(
     let moved = registry.clone();
     let span = Span::current();
     let relay = async move {
-        let _slot = slot;
+        let _admission = admission;
         let Ok(io) = S::attach(socket) else {
             return;
         };
@@ -109,7 +109,7 @@ async fn admit(
         mpsc::Receiver<Piece>,
         Handle,
     ),
-    Refusal,
+    CloseReason,
 > {
     let ClientMsg::Hello {
         protocol,
@@ -119,22 +119,22 @@ async fn admit(
         rejoin,
     } = hello
     else {
-        return Err(Refusal::NotHello);
+        return Err(CloseReason::NotHello);
     };
     if protocol != PROTOCOL_VERSION {
         let server = PROTOCOL_VERSION;
-        return Err(Refusal::Version {
+        return Err(CloseReason::Version {
             client: protocol,
             server,
         });
     }
     if match_id.is_empty() || match_id.len() > MAX_NAME_LEN {
         let max_len = MAX_NAME_LEN;
-        return Err(Refusal::BadName { max_len });
+        return Err(CloseReason::BadName { max_len });
     }
     if settings.len() > MAX_SETTINGS_LEN {
         let max_len = MAX_SETTINGS_LEN;
-        return Err(Refusal::SettingsTooLarge { max_len });
+        return Err(CloseReason::SettingsTooLarge { max_len });
     }
     Span::current().record("match_id", match_id.as_str());
     // An expired token may still rejoin its player's own slot, if it expired during the
@@ -145,10 +145,10 @@ async fn admit(
         }
         checked => {
             checked.map_err(|e| match e {
-                TokenError::Forged => Refusal::BadToken,
-                TokenError::OtherMatch => Refusal::TokenForOtherMatch,
-                TokenError::Expired => Refusal::TokenExpired,
-                TokenError::TooLong => Refusal::BadName {
+                TokenError::Forged => CloseReason::BadToken,
+                TokenError::OtherMatch => CloseReason::TokenForOtherMatch,
+                TokenError::Expired => CloseReason::TokenExpired,
+                TokenError::TooLong => CloseReason::BadName {
                     max_len: MAX_NAME_LEN,
                 },
             })?;
@@ -159,7 +159,7 @@ async fn admit(
     // a match started with them).
     let bound = token.settings().copied();
     if bound.is_some_and(|digest| digest != settings_digest(&settings)) {
-        return Err(Refusal::SettingsMismatch);
+        return Err(CloseReason::SettingsMismatch);
     }
     let name = token.player().to_owned();
     let role = token.role();
@@ -176,14 +176,14 @@ async fn admit(
         conn,
         reply,
     };
-    queue.send(join).await.map_err(|_| Refusal::MatchOver)?;
+    queue.send(join).await.map_err(|_| CloseReason::MatchOver)?;
     match answer.await {
         Ok(Ok((player, outbox))) => {
             let shard = registry.shards.of(&match_id).clone();
             Ok((player, queue, outbox, shard))
         }
         Ok(Err(refusal)) => Err(refusal),
-        Err(_) => Err(Refusal::MatchOver),
+        Err(_) => Err(CloseReason::MatchOver),
     }
 }
 
@@ -272,14 +272,14 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
                         Some(Err(e)) => {
                             debug!(parent: &self.span, cause = %e, "unreadable stream");
                             let reason = e.to_string();
-                            self.refuse(Refusal::Unreadable { reason }).await;
+                            self.refuse(CloseReason::Unreadable { reason }).await;
                             return;
                         }
                         None => return,
                     };
                     heard = true;
                     if !bucket.take(1.0, Instant::now()) {
-                        self.refuse(Refusal::MessageRate { max_per_second }).await;
+                        self.refuse(CloseReason::MessageRate { max_per_second }).await;
                         return;
                     }
                     if queue.send(ToMatch::Message { player, conn, msg }).await.is_err() {
@@ -297,7 +297,7 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
                     if quiet >= 2 {
                         debug!(parent: &self.span, "nothing heard: dropped as idle");
                         let seconds = idle.as_secs().try_into().unwrap_or(u32::MAX);
-                        self.refuse(Refusal::Idle { seconds }).await;
+                        self.refuse(CloseReason::Idle { seconds }).await;
                         return;
                     }
                 }
@@ -322,9 +322,9 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
     }
 
     /// Closes the connection for misbehaving, saying why.
-    async fn refuse(&mut self, refusal: Refusal) {
-        self.stats.refusal(&refusal);
-        self.send(ServerMsg::Refused(refusal)).await;
+    async fn refuse(&mut self, refusal: CloseReason) {
+        self.stats.count_closing(&refusal);
+        self.send(ServerMsg::Closing(refusal)).await;
     }
 
     /// Writes `first` and whatever else is queued behind it with one write; false if the
@@ -388,7 +388,7 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
             Poll::Pending => match tokio::time::timeout(self.config.write_timeout, write).await {
                 Ok(done) => done.is_ok(),
                 Err(_) => {
-                    self.stats.refuse("write_timeout");
+                    self.stats.count_closed("write_timeout");
                     false
                 }
             },

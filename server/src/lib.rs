@@ -8,6 +8,7 @@
 #![forbid(unsafe_code)]
 
 mod admin;
+mod admission;
 #[cfg(feature = "agones")]
 mod agones;
 mod checkpoints;
@@ -21,6 +22,7 @@ mod input_delay;
 mod listener;
 mod match_state;
 mod match_task;
+mod options;
 mod payload_budget;
 mod quic;
 mod quic_stream;
@@ -30,9 +32,7 @@ mod replay;
 mod replay_thread;
 mod rtt;
 mod server;
-mod settings;
 mod shards;
-mod slot;
 mod spectators;
 mod stats;
 mod tls;
@@ -43,6 +43,7 @@ pub use config::{Redacted, ServerConfig};
 pub use input_delay::DelayPolicy;
 pub use listener::{Listener, Socket};
 pub use match_state::{Held, Match, MatchConfig, Out, Phase, To};
+pub use options::{LogFormat, MIN_SECRET_LEN, OptionsError, Overrides, ServerOptions};
 pub use payload_budget::PayloadBudget;
 pub use quic::Quic;
 pub use quic_stream::QuicStream;
@@ -51,6 +52,5 @@ pub use replay::{
     replay_file_name,
 };
 pub use server::{run, run_signalled};
-pub use settings::{LogFormat, MIN_SECRET_LEN, Overrides, Settings, SettingsError};
 pub use stats::{Reason, Stats};
 pub use tls::{Movable, Tls, TlsConfigError};

@@ -4,7 +4,7 @@
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use springlock_net::{MAX_NAME_LEN, MAX_SETTINGS_LEN, Token};
-use springlock_server::{LogFormat, Overrides, Settings};
+use springlock_server::{LogFormat, Overrides, ServerOptions};
 use std::path::PathBuf;
 use std::time::Duration;
 use tracing_subscriber::EnvFilter;
@@ -50,7 +50,7 @@ enum Command {
         #[arg(default_value = "127.0.0.1:9090")]
         admin: String,
     },
-    /// Show the settings the server would run with (the secret redacted), or check them.
+    /// Show the options the server would run with (the secret redacted), or check them.
     Config {
         /// Print them as a configuration file.
         #[arg(long)]
@@ -60,10 +60,10 @@ enum Command {
     },
 }
 
-/// Where the settings come from: a file, then `SPRINGLOCK_*` variables and flags.
+/// Where the server's options come from: a file, then `SPRINGLOCK_*` variables and flags.
 #[derive(Args)]
 struct Serve {
-    /// A TOML file of settings (keys as the flags, with `_` for `-`).
+    /// A TOML file of options (keys as the flags, with `_` for `-`).
     #[arg(long, env = "SPRINGLOCK_CONFIG")]
     config: Option<PathBuf>,
     #[command(flatten)]
@@ -71,8 +71,11 @@ struct Serve {
 }
 
 impl Serve {
-    fn settings(&self) -> anyhow::Result<Settings> {
-        Ok(Settings::load(self.config.as_deref(), &self.overrides)?)
+    fn options(&self) -> anyhow::Result<ServerOptions> {
+        Ok(ServerOptions::load(
+            self.config.as_deref(),
+            &self.overrides,
+        )?)
     }
 }
 
@@ -98,27 +101,27 @@ fn main() -> anyhow::Result<()> {
         }
         Some(Command::Health { admin }) => return health(&admin),
         Some(Command::Config { print, serve }) => {
-            let settings = serve.settings()?;
+            let options = serve.options()?;
             if print {
-                print!("{}", settings.to_toml());
+                print!("{}", options.to_toml());
             }
-            settings.to_config()?;
+            options.to_config()?;
             return Ok(());
         }
         None => cli.serve,
     };
-    let settings = serve.settings()?;
-    let mut config = settings.to_config()?;
-    logging(settings.log_format);
-    if let Some(addr) = &settings.quic_bind {
+    let options = serve.options()?;
+    let mut config = options.to_config()?;
+    logging(options.log_format);
+    if let Some(addr) = &options.quic_bind {
         let socket = std::net::UdpSocket::bind(addr)
             .with_context(|| format!("binding the QUIC endpoint to {addr}"))?;
         let tls = match &config.tls {
             Some(tls) => tls.clone(),
-            None => settings.certificate()?,
+            None => options.certificate()?,
         };
         let socket = std::sync::Arc::new(socket);
-        let datagrams = settings.quic_datagrams.then_some(settings.quic_redundancy);
+        let datagrams = options.quic_datagrams.then_some(options.quic_redundancy);
         config.quic = Some(springlock_server::Quic {
             socket,
             tls,
@@ -136,17 +139,17 @@ fn main() -> anyhow::Result<()> {
             );
         }
     }
-    if let Some(addr) = &settings.admin_bind {
+    if let Some(addr) = &options.admin_bind {
         let admin = std::net::TcpListener::bind(addr)
             .with_context(|| format!("binding the admin endpoint to {addr}"))?;
         config.admin = Some(std::sync::Arc::new(admin));
     }
-    if let Some(addr) = &settings.ws_bind {
+    if let Some(addr) = &options.ws_bind {
         let ws = std::net::TcpListener::bind(addr)
             .with_context(|| format!("binding the WebSocket endpoint to {addr}"))?;
         config.websocket = Some(std::sync::Arc::new(ws));
     }
-    if settings.agones {
+    if options.agones {
         let port = std::env::var("AGONES_SDK_GRPC_PORT").unwrap_or_else(|_| "9357".into());
         let port = port
             .parse()
@@ -161,9 +164,9 @@ fn main() -> anyhow::Result<()> {
         .enable_all()
         .build()?;
     runtime.block_on(async {
-        let listener = tokio::net::TcpListener::bind(&settings.bind)
+        let listener = tokio::net::TcpListener::bind(&options.bind)
             .await
-            .with_context(|| format!("binding {}", settings.bind))?;
+            .with_context(|| format!("binding {}", options.bind))?;
         springlock_server::run_signalled(listener, config, shutdown_signals()).await?;
         Ok(())
     })

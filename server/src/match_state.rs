@@ -13,8 +13,8 @@ use crate::rtt::Rtt;
 use crate::spectators::SpectatorChecks;
 use bytes::Bytes;
 use springlock_net::{
-    Assembly, ClientMsg, Desync, EndReason, Input, InputLimits, MAX_HASHES_PER_MESSAGE, Part,
-    PlayerId, Refusal, Rejection, Role, ServerMsg, Tick, Welcome, split,
+    Assembly, ClientMsg, CloseReason, Desync, EndReason, Input, InputLimits,
+    MAX_HASHES_PER_MESSAGE, Part, PlayerId, Rejection, Role, ServerMsg, Tick, Welcome, split,
 };
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Duration;
@@ -355,12 +355,12 @@ impl Match {
         &mut self,
         name: String,
         rejoin: Option<PlayerId>,
-    ) -> Result<(PlayerId, Vec<Out>), Refusal> {
+    ) -> Result<(PlayerId, Vec<Out>), CloseReason> {
         if self.phase == Phase::Ended {
-            return Err(Refusal::MatchOver);
+            return Err(CloseReason::MatchOver);
         }
         if !self.can_catch_up() {
-            return Err(Refusal::Unavailable);
+            return Err(CloseReason::Unavailable);
         }
         // Names are unique across roles, and a player's comes first: a spectator watching
         // under it is sent away (once the player is seated) rather than locking it out.
@@ -374,7 +374,7 @@ impl Match {
                 self.replace_connection(own);
                 Some(id)
             }
-            (_, Some((_, Presence::Connected))) => return Err(Refusal::NameTaken),
+            (_, Some((_, Presence::Connected))) => return Err(CloseReason::NameTaken),
             (Some(id), _) => Some(id),
             (None, Some((id, Presence::Dropped { .. }))) => Some(id),
             (None, None) => None,
@@ -390,7 +390,7 @@ impl Match {
                 let id = (0..self.config.max_players)
                     .map(PlayerId)
                     .find(|id| !self.players.contains_key(id))
-                    .ok_or(Refusal::MatchFull)?;
+                    .ok_or(CloseReason::MatchFull)?;
                 let player = Player::new(&name, Role::Player, &self.config);
                 self.players.insert(id, player);
                 out.push(Out::Send(To::AllBut(id), ServerMsg::PlayerJoined(id, name)));
@@ -398,7 +398,7 @@ impl Match {
             }
         };
         if let Some(spectator) = watching {
-            out.extend(self.send_away(spectator, Refusal::NameTaken));
+            out.extend(self.send_away(spectator, CloseReason::NameTaken));
         }
         let name = self.players[&player].name.clone();
         out.extend(self.record(|| Record::Joined(player, name)));
@@ -413,22 +413,22 @@ impl Match {
 
     /// Admits the spectator `name` (as its token names it): it watches from the newest
     /// checkpoint (or tick 0) and is never counted; players are not told.
-    pub fn watch(&mut self, name: String) -> Result<(PlayerId, Vec<Out>), Refusal> {
+    pub fn watch(&mut self, name: String) -> Result<(PlayerId, Vec<Out>), CloseReason> {
         if self.phase == Phase::Ended {
-            return Err(Refusal::MatchOver);
+            return Err(CloseReason::MatchOver);
         }
         if !self.can_catch_up() {
-            return Err(Refusal::Unavailable);
+            return Err(CloseReason::Unavailable);
         }
         if self.players.values().any(|p| p.name == name) {
-            return Err(Refusal::NameTaken);
+            return Err(CloseReason::NameTaken);
         }
         let first = u16::from(self.config.max_players);
         let last = (first + u16::from(self.config.max_spectators)).min(256);
         let id = (first..last)
             .map(|i| PlayerId(i as u8))
             .find(|id| !self.players.contains_key(id))
-            .ok_or(Refusal::SpectatorsFull)?;
+            .ok_or(CloseReason::SpectatorsFull)?;
         let spectator = Player::new(&name, Role::Spectator, &self.config);
         self.players.insert(id, spectator);
         Ok((id, self.welcome(id, Role::Spectator)))
@@ -531,16 +531,16 @@ impl Match {
     }
 
     /// Gives a dropped slot back to the player it belongs to, within the grace period.
-    fn take_back(&mut self, id: PlayerId, name: &str) -> Result<(), Refusal> {
+    fn take_back(&mut self, id: PlayerId, name: &str) -> Result<(), CloseReason> {
         let grace = self.config.rejoin_grace;
         let now = self.next_tick;
-        let p = self.players.get_mut(&id).ok_or(Refusal::NoSuchSlot)?;
+        let p = self.players.get_mut(&id).ok_or(CloseReason::NoSuchSlot)?;
         if p.name != name {
-            return Err(Refusal::NotYourSlot);
+            return Err(CloseReason::NotYourSlot);
         }
         match p.presence {
             Presence::Dropped { at } if now.since(at) <= grace => {}
-            _ => return Err(Refusal::NoSuchSlot),
+            _ => return Err(CloseReason::NoSuchSlot),
         }
         p.presence = Presence::Connected;
         Ok(())
@@ -610,7 +610,7 @@ impl Match {
             ClientMsg::Pong { nonce } => self.pong(spectator, nonce),
             ClientMsg::FetchDumps { tick } => out.extend(self.fetch_dumps(spectator, tick)),
             ClientMsg::BadCheckpoint { .. } => {
-                out.extend(self.send_away(spectator, Refusal::Unavailable));
+                out.extend(self.send_away(spectator, CloseReason::Unavailable));
             }
             ClientMsg::Leave => {
                 out.extend(self.depart(spectator, None));
@@ -852,8 +852,8 @@ impl Match {
             out.push(reject(player, Rejection::CommandTaken { tick }));
             return out;
         }
-        let slot = self.pending.entry(scheduled).or_default();
-        let queued = slot.entry(player).or_default();
+        let pending = self.pending.entry(scheduled).or_default();
+        let queued = pending.entry(player).or_default();
         queued.forces.extend(input.forces);
         if !input.command.is_empty() {
             queued.command = input.command;
@@ -971,7 +971,7 @@ impl Match {
             return Vec::new();
         }
         let max = self.config.max_snapshot_bytes;
-        let (mut slot, room) = match self.dump_uploads.remove(&player) {
+        let (mut held, room) = match self.dump_uploads.remove(&player) {
             Some((assembly, room)) => (Some(assembly), room),
             // Past `max`, the assembly refuses it: no more is reserved.
             None => match self
@@ -987,10 +987,10 @@ impl Match {
                 }
             },
         };
-        let bytes = match Assembly::receive(&mut slot, part, max) {
+        let bytes = match Assembly::receive(&mut held, part, max) {
             Ok(Some(bytes)) => Bytes::from(bytes),
             Ok(None) => {
-                let assembly = slot.expect("an incomplete payload stays in its slot");
+                let assembly = held.expect("an incomplete payload is held");
                 self.dump_uploads.insert(player, (assembly, room));
                 return Vec::new();
             }
@@ -1042,7 +1042,7 @@ impl Match {
                     .flat_map(|id| self.grant_resync(id))
                     .collect()
             }
-            Outcome::Refused(uploader, rejection) => vec![reject(uploader, rejection)],
+            Outcome::Rejected(uploader, rejection) => vec![reject(uploader, rejection)],
         }
     }
 
@@ -1057,7 +1057,7 @@ impl Match {
             return Vec::new();
         };
         if p.checkpoint_sent != Some(tick) || self.disputers.contains(&p.name) {
-            return self.send_away(reporter, Refusal::Unavailable);
+            return self.send_away(reporter, CloseReason::Unavailable);
         }
         p.checkpoint_sent = None;
         self.disputers.insert(p.name.clone());
@@ -1072,7 +1072,7 @@ impl Match {
             out.push(Out::Send(To::All, disputed));
         }
         if !self.can_catch_up() {
-            out.extend(self.send_away(reporter, Refusal::Unavailable));
+            out.extend(self.send_away(reporter, CloseReason::Unavailable));
             return out;
         }
         let checkpoint = self.checkpoint();
@@ -1083,9 +1083,9 @@ impl Match {
 
     /// Refuses a connected player and closes its connection; it departs as if its connection
     /// were lost (a player's slot waits for its rejoin).
-    fn send_away(&mut self, player: PlayerId, refusal: Refusal) -> Vec<Out> {
+    fn send_away(&mut self, player: PlayerId, refusal: CloseReason) -> Vec<Out> {
         let mut out = vec![
-            send(player, ServerMsg::Refused(refusal)),
+            send(player, ServerMsg::Closing(refusal)),
             Out::Close(player),
         ];
         out.extend(self.drop_player(player));

@@ -12,7 +12,8 @@ use crate::to_match::{ConnectionId, Piece, ToMatch};
 use crate::{Match, Out, ServerConfig, Stats, To};
 use bytes::BytesMut;
 use springlock_net::{
-    PROTOCOL_VERSION, PlayerId, Refusal, Rejection, Role, ServerCodec, ServerMsg, settings_digest,
+    CloseReason, PROTOCOL_VERSION, PlayerId, Rejection, Role, ServerCodec, ServerMsg,
+    settings_digest,
 };
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
@@ -207,14 +208,14 @@ impl MatchTask {
         role: Role,
         settings: Option<[u8; 32]>,
         expired: Option<std::time::SystemTime>,
-    ) -> Result<(PlayerId, Vec<Out>), Refusal> {
+    ) -> Result<(PlayerId, Vec<Out>), CloseReason> {
         if settings.is_some_and(|digest| digest != self.settings_digest) {
-            return Err(Refusal::SettingsMismatch);
+            return Err(CloseReason::SettingsMismatch);
         }
         if let Some(expired) = expired {
             let own = rejoin.is_some_and(|slot| self.state.is_slot_of(slot, &name));
             if expired < self.began || !own {
-                return Err(Refusal::TokenExpired);
+                return Err(CloseReason::TokenExpired);
             }
         }
         match role {
@@ -265,7 +266,7 @@ impl MatchTask {
                                     player = p.0,
                                     "dropping a player that does not keep up"
                                 );
-                                self.stats.refuse("too_slow");
+                                self.stats.count_closed("too_slow");
                                 behind.push(p);
                             }
                             // The connection has ended; its goodbye is on the way.
@@ -330,7 +331,7 @@ impl MatchTask {
             ServerMsg::Rejected(Rejection::NoRoom { tick, total }) => {
                 let held = self.stats.payload_bytes.get();
                 warn!(parent: &self.span, %tick, total, held, "an upload refused: no room");
-                self.stats.uploads_refused.inc()
+                self.stats.uploads_rejected.inc()
             }
             _ => 0,
         };

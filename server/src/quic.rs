@@ -1,6 +1,6 @@
 //! QUIC players (`--quic-bind`): a QUIC connection (TLS 1.3, the relay's certificate) whose
 //! one bidirectional stream carries the protocol exactly as a TCP socket does, served by the
-//! same connection code: the same hello, tokens, limits, rate, outbox and refusals, in the
+//! same connection code: the same hello, tokens, limits, rate, outbox and closing reasons, in the
 //! same matches. A lost packet delays only until QUIC's own loss detection resends it (about
 //! a round trip), where TCP may wait out its retransmission timeout (200 ms at least on
 //! Linux).
@@ -74,14 +74,14 @@ pub(crate) async fn serve(
         let peer = incoming.remote_address();
         let validated = incoming.remote_address_validated().then_some(peer);
         let Some(handshake) = handshakes.begin(validated) else {
-            registry.stats.refuse("handshakes_per_address");
+            registry.stats.count_closed("handshakes_per_address");
             incoming.refuse();
             continue;
         };
         let Ok(permit) = opening.clone().try_acquire_owned() else {
             registry
                 .stats
-                .refusal(&springlock_net::Refusal::Unavailable);
+                .count_closing(&springlock_net::CloseReason::Unavailable);
             incoming.refuse();
             continue;
         };
@@ -98,11 +98,11 @@ pub(crate) async fn serve(
                 opened = opened => match opened {
                     Ok(Ok(stream)) => stream,
                     Ok(Err(e)) => {
-                        registry.stats.refuse("quic_handshake");
+                        registry.stats.count_closed("quic_handshake");
                         return debug!(?peer, cause = %e, "QUIC connection failed");
                     }
                     Err(_) => {
-                        registry.stats.refuse("quic_timeout");
+                        registry.stats.count_closed("quic_timeout");
                         return debug!(?peer, "no QUIC stream in time");
                     }
                 },

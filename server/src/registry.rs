@@ -10,7 +10,7 @@ use crate::replay_thread::ReplayThread;
 use crate::shards::Shards;
 use crate::to_match::ToMatch;
 use crate::{ServerConfig, Stats};
-use springlock_net::Refusal;
+use springlock_net::CloseReason;
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -134,15 +134,15 @@ impl Registry {
         id: &str,
         settings: &[u8],
         create: bool,
-    ) -> Result<mpsc::Sender<ToMatch>, Refusal> {
+    ) -> Result<mpsc::Sender<ToMatch>, CloseReason> {
         let mut matches = self.matches.lock().unwrap_or_else(|e| e.into_inner());
         matches.forget_older(self.config.ended_kept);
         match matches.by_id.get(id) {
             // A closed queue: the task is ending.
             Some(Entry::Running(_, tx)) if !tx.is_closed() => return Ok(tx.clone()),
-            Some(_) => return Err(Refusal::MatchOver),
-            None if !create => return Err(Refusal::NoSuchMatch),
-            None if self.draining() => return Err(Refusal::Draining),
+            Some(_) => return Err(CloseReason::MatchOver),
+            None if !create => return Err(CloseReason::NoSuchMatch),
+            None if self.draining() => return Err(CloseReason::Draining),
             None => {}
         }
         let (tx, rx) = mpsc::channel(MATCH_QUEUE);

@@ -1,15 +1,15 @@
 //! The listener: accepts connections under a limit, hands each to its own task, drains on the
 //! first signal and shuts everything down cleanly.
 
+use crate::admission::Admission;
 use crate::connection;
 use crate::handshakes::Handshakes;
 use crate::listener::{Listener, Socket};
 use crate::registry::Registry;
-use crate::slot::Slot;
 use crate::to_match::ConnectionId;
 use crate::{ServerConfig, Stats};
 use futures_util::{Stream, StreamExt};
-use springlock_net::{Refusal, ServerCodec, ServerMsg};
+use springlock_net::{CloseReason, ServerCodec, ServerMsg};
 use std::future::Future;
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -164,13 +164,13 @@ struct Admit {
 
 impl Admit {
     fn connection<S: Socket>(&mut self, stream: S, peer: Option<SocketAddr>) {
-        let Some((conn, slot, span)) = self.slot(peer) else {
+        let Some((conn, admission, span)) = self.admit(peer) else {
             self.registry
                 .tracker
-                .spawn(refuse(stream, Refusal::Unavailable));
+                .spawn(refuse(stream, CloseReason::Unavailable));
             return;
         };
-        let serve = connection::serve(stream, conn, self.registry.clone(), slot);
+        let serve = connection::serve(stream, conn, self.registry.clone(), admission);
         self.registry.tracker.spawn(serve.instrument(span));
     }
 
@@ -179,7 +179,7 @@ impl Admit {
     /// cannot be told anything it could trust.
     fn encrypted<S: Socket>(&mut self, tls: crate::Tls, stream: S, peer: Option<SocketAddr>) {
         // Over the connection limit, the refusal cannot be read through TLS either.
-        let Some((conn, slot, span)) = self.slot(peer) else {
+        let Some((conn, admission, span)) = self.admit(peer) else {
             return;
         };
         let registry = self.registry.clone();
@@ -191,11 +191,11 @@ impl Admit {
                 _ = registry.shutdown.cancelled() => return,
             };
             match handshake {
-                Ok(Some(stream)) => connection::serve(stream, conn, registry, slot).await,
+                Ok(Some(stream)) => connection::serve(stream, conn, registry, admission).await,
                 Ok(None) => {}
                 Err(_) => {
                     tracing::debug!("no TLS handshake in time");
-                    registry.stats.refuse("tls_timeout");
+                    registry.stats.count_closed("tls_timeout");
                 }
             }
         };
@@ -204,18 +204,21 @@ impl Admit {
 
     /// The next connection's number, its place under the limits and its span; `None` (and
     /// counted as refused) over either.
-    fn slot(&mut self, peer: Option<SocketAddr>) -> Option<(ConnectionId, Slot, tracing::Span)> {
+    fn admit(
+        &mut self,
+        peer: Option<SocketAddr>,
+    ) -> Option<(ConnectionId, Admission, tracing::Span)> {
         let registry = &self.registry;
         self.next_conn += 1;
         let Some(handshake) = self.handshakes.begin(peer) else {
-            registry.stats.refuse("handshakes_per_address");
+            registry.stats.count_closed("handshakes_per_address");
             return None;
         };
         let Ok(permit) = self.permits.clone().try_acquire_owned() else {
-            registry.stats.refusal(&Refusal::Unavailable);
+            registry.stats.count_closing(&CloseReason::Unavailable);
             return None;
         };
-        let slot = Slot::new(permit, handshake, registry.stats.clone());
+        let admission = Admission::new(permit, handshake, registry.stats.clone());
         let conn = ConnectionId(self.next_conn);
         // Its lines name the connection, and once known its match and player.
         let span = tracing::info_span!(
@@ -226,7 +229,7 @@ impl Admit {
             player = tracing::field::Empty,
         );
         span.in_scope(|| tracing::debug!(?peer, "connected"));
-        Some((conn, slot, span))
+        Some((conn, admission, span))
     }
 }
 
@@ -264,10 +267,10 @@ async fn drained(registry: &Registry, until: Option<Instant>) {
     }
 }
 
-async fn refuse(stream: impl Socket, refusal: Refusal) {
+async fn refuse(stream: impl Socket, refusal: CloseReason) {
     use futures_util::SinkExt;
     let mut wire = tokio_util::codec::Framed::new(stream, ServerCodec::default());
-    let msg = ServerMsg::Refused(refusal);
+    let msg = ServerMsg::Closing(refusal);
     let _ = tokio::time::timeout(Duration::from_secs(1), wire.send(msg)).await;
 }
 
@@ -289,7 +292,7 @@ async fn log_stats(stats: Arc<Stats>, every: Duration, shutdown: CancellationTok
             bytes_in = stats.bytes_in.get(),
             bytes_out = stats.bytes_out.get(),
             desyncs = stats.desyncs.get(),
-            refused = stats.refused.get(),
+            refused = stats.closed.get(),
             "stats"
         );
         frames = now;

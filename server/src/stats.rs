@@ -10,9 +10,9 @@ use prometheus_client::metrics::family::Family;
 use prometheus_client::metrics::gauge::Gauge;
 use prometheus_client::metrics::histogram::{Histogram, exponential_buckets};
 use prometheus_client::registry::{Registry, Unit};
-use springlock_net::Refusal;
+use springlock_net::CloseReason;
 
-/// Why a connection was refused or closed: a [`Refusal::kind`], or one of the relay's own
+/// Why the relay closed a connection: a [`CloseReason::kind`], or one of the relay's own
 /// (`too_slow`: its outbox filled; `write_timeout`: it left a write blocked too long).
 #[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
 pub struct Reason {
@@ -43,12 +43,13 @@ pub struct Stats {
     pub silent_players: Counter,
     /// Bytes held in checkpoints and dumps by all matches, as their budget counts them.
     pub payload_bytes: Gauge,
-    /// Checkpoint and dump uploads refused because that budget was full.
-    pub uploads_refused: Counter,
-    /// Connections refused or closed for a reason, by reason.
-    pub refusals: Family<Reason, Counter>,
+    /// Checkpoint and dump uploads rejected because that budget was full.
+    pub uploads_rejected: Counter,
+    /// Connections the relay closed (joins it did not take, connections it dropped), by
+    /// reason.
+    pub connections_closed: Family<Reason, Counter>,
     /// All of them, for the log line.
-    pub refused: Counter,
+    pub closed: Counter,
     /// QUIC datagrams dropped, by reason: `early` (before the welcome), `malformed`,
     /// `other_player` (naming another slot than its connection's), `repeat` (bringing no
     /// input not already received: replayed, or overtaken by a later one), `overflow`.
@@ -84,9 +85,9 @@ impl Default for Stats {
             replays_stopped: Counter::default(),
             silent_players: Counter::default(),
             payload_bytes: Gauge::default(),
-            uploads_refused: Counter::default(),
-            refusals: Family::default(),
-            refused: Counter::default(),
+            uploads_rejected: Counter::default(),
+            connections_closed: Family::default(),
+            closed: Counter::default(),
             datagram_drops: Family::default(),
             datagram_frames: Counter::default(),
             quic_retries: Counter::default(),
@@ -136,17 +137,17 @@ impl Stats {
             Unit::Bytes,
             payloads,
         );
-        let no_room = self.uploads_refused.clone();
+        let no_room = self.uploads_rejected.clone();
         r.register(
-            "uploads_refused",
-            "Checkpoint and dump uploads refused: no room in the budget",
+            "uploads_rejected",
+            "Checkpoint and dump uploads rejected: no room in the budget",
             no_room,
         );
-        let refusals = self.refusals.clone();
+        let closed = self.connections_closed.clone();
         r.register(
-            "refusals",
-            "Connections refused or closed, by reason",
-            refusals,
+            "connections_closed",
+            "Connections the relay closed, by reason",
+            closed,
         );
         let retries = self.quic_retries.clone();
         r.register(
@@ -189,15 +190,17 @@ impl Stats {
         self
     }
 
-    /// Counts a refusal (or a connection closed) for `reason`.
-    pub(crate) fn refuse(&self, reason: &'static str) {
-        self.refusals.get_or_create(&Reason { reason }).inc();
-        self.refused.inc();
+    /// Counts a connection closed for `reason`.
+    pub(crate) fn count_closed(&self, reason: &'static str) {
+        self.connections_closed
+            .get_or_create(&Reason { reason })
+            .inc();
+        self.closed.inc();
     }
 
-    /// Counts `refusal`.
-    pub(crate) fn refusal(&self, refusal: &Refusal) {
-        self.refuse(refusal.kind());
+    /// Counts a connection closed with `reason`.
+    pub(crate) fn count_closing(&self, reason: &CloseReason) {
+        self.count_closed(reason.kind());
     }
 
     /// Counts a QUIC datagram dropped for `reason`.
@@ -210,9 +213,11 @@ impl Stats {
         self.datagram_drops.get_or_create(&Reason { reason }).get()
     }
 
-    /// How many were refused for `reason` so far.
-    pub fn refused_for(&self, reason: &'static str) -> u64 {
-        self.refusals.get_or_create(&Reason { reason }).get()
+    /// How many connections were closed for `reason` so far.
+    pub fn closed_for(&self, reason: &'static str) -> u64 {
+        self.connections_closed
+            .get_or_create(&Reason { reason })
+            .get()
     }
 
     /// The metrics in the OpenMetrics text format.

@@ -150,7 +150,7 @@ impl Tls {
             }
             Err(e) => {
                 tracing::debug!(cause = %e, "TLS handshake failed");
-                stats.refuse("tls_handshake");
+                stats.count_closed("tls_handshake");
                 None
             }
         }

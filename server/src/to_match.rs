@@ -2,7 +2,7 @@
 //! another: the messages between the two, below both.
 
 use bytes::Bytes;
-use springlock_net::{ClientMsg, PlayerId, Refusal, Role};
+use springlock_net::{ClientMsg, CloseReason, PlayerId, Role};
 use std::sync::Arc;
 use tokio::sync::{mpsc, oneshot};
 
@@ -56,7 +56,7 @@ pub(crate) enum ToMatch {
         /// The connection asking.
         conn: ConnectionId,
         /// Where the match answers: the slot and the outbox, or why not.
-        reply: oneshot::Sender<Result<Admission, Refusal>>,
+        reply: oneshot::Sender<Result<Admission, CloseReason>>,
     },
     /// A joined player's message, for [`crate::Match::handle`].
     Message {

@@ -4,7 +4,7 @@
 //! Each connection is upgraded here, on the listener's runtime, within the handshake timeout
 //! and under the connection limit, then bridged to an in-memory stream that the relay serves
 //! exactly as it serves a TCP socket: the same hello, tokens, limits, rate limits, outboxes
-//! and refusals, in the same matches. The bytes are those of TCP (a LEB128 length and a
+//! and closing reasons, in the same matches. The bytes are those of TCP (a LEB128 length and a
 //! bincode body per message). Each binary message from the relay holds whole messages; a
 //! client's binary messages may cut the stream anywhere. A text message is no part of the
 //! protocol and closes the connection (1003), as does a message beyond the message limit

@@ -4,18 +4,18 @@
 mod support;
 
 use futures_util::SinkExt;
-use springlock_net::{ClientMsg, PROTOCOL_VERSION, Refusal, ServerMsg, Token};
+use springlock_net::{ClientMsg, CloseReason, PROTOCOL_VERSION, ServerMsg, Token};
 use std::time::Duration;
 use support::*;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
 /// Sends `hello` on a new connection and returns the refusal it gets.
-async fn refused(addr: std::net::SocketAddr, hello: ClientMsg) -> Refusal {
+async fn refused(addr: std::net::SocketAddr, hello: ClientMsg) -> CloseReason {
     let mut wire = connect(addr).await;
     wire.send(hello).await.unwrap();
     match next(&mut wire).await {
-        Some(ServerMsg::Refused(r)) => r,
+        Some(ServerMsg::Closing(r)) => r,
         other => panic!("expected a refusal, got {other:?}"),
     }
 }
@@ -34,22 +34,22 @@ async fn metrics_after_a_match_show_its_frames_bytes_and_each_refusal() {
     if let ClientMsg::Hello { token, .. } = &mut bad_token {
         *token = forged;
     }
-    assert_eq!(refused(server.addr, bad_token).await, Refusal::BadToken);
+    assert_eq!(refused(server.addr, bad_token).await, CloseReason::BadToken);
     let mut old = hello("metered", "c", None);
     if let ClientMsg::Hello { protocol, .. } = &mut old {
         *protocol = PROTOCOL_VERSION - 1;
     }
     assert!(matches!(
         refused(server.addr, old).await,
-        Refusal::Version { .. }
+        CloseReason::Version { .. }
     ));
     assert_eq!(
         refused(server.addr, ClientMsg::Start).await,
-        Refusal::NotHello
+        CloseReason::NotHello
     );
     assert_eq!(
         refused(server.addr, hello("metered", "a", None)).await,
-        Refusal::NameTaken
+        CloseReason::NameTaken
     );
     let mut silent = TcpStream::connect(server.addr).await.unwrap();
     let mut sink = Vec::new();
@@ -77,7 +77,7 @@ async fn metrics_after_a_match_show_its_frames_bytes_and_each_refusal() {
         "name_taken",
         "hello_timeout",
     ] {
-        let name = format!("springlock_refusals_total{{reason=\"{reason}\"}}");
+        let name = format!("springlock_connections_closed_total{{reason=\"{reason}\"}}");
         assert_eq!(sample(&metrics, &name), Some(1.0), "{name}\n{metrics}");
     }
     for histogram in ["frame_lateness", "tick"] {

@@ -4,7 +4,7 @@
 mod support;
 
 use futures_util::SinkExt;
-use springlock_net::{EndReason, Refusal, ServerMsg};
+use springlock_net::{CloseReason, EndReason, ServerMsg};
 use springlock_server::{Record, Replay, replay_file_name};
 use std::time::{Duration, Instant};
 use support::*;
@@ -45,7 +45,7 @@ async fn a_running_match_finishes_during_the_drain_and_its_replay_is_whole() {
     assert_eq!(get(admin, "/healthz").await.0, 200);
     assert_eq!(
         refused(server.addr, "new-match", "c").await,
-        ServerMsg::Refused(Refusal::Draining)
+        ServerMsg::Closing(CloseReason::Draining)
     );
     // A late joiner of the running match is still let in.
     let (mut late, _) = join(server.addr, "finishing", "late").await;
@@ -57,7 +57,7 @@ async fn a_running_match_finishes_during_the_drain_and_its_replay_is_whole() {
     // With no match left the drain is over: the server stops by itself, long before 30 s.
     let stats = server.stopped(Duration::from_secs(5)).await.unwrap();
     assert!(started.elapsed() < Duration::from_secs(5));
-    assert_eq!(stats.refused_for("draining"), 1);
+    assert_eq!(stats.closed_for("draining"), 1);
 
     let replay = Replay::read(&dir.join(replay_file_name("finishing"))).unwrap();
     assert!(!replay.truncated);

@@ -5,7 +5,7 @@ mod support;
 
 use futures_util::SinkExt;
 use springlock_net::{
-    ClientMsg, EndReason, Force, MAX_SETTINGS_LEN, NodeId, Refusal, Rejection, ServerMsg, Tick,
+    ClientMsg, CloseReason, EndReason, Force, MAX_SETTINGS_LEN, NodeId, Rejection, ServerMsg, Tick,
 };
 use std::time::{Duration, Instant};
 use support::*;
@@ -33,9 +33,9 @@ async fn rejection(wire: &mut Wire) -> Rejection {
 }
 
 /// The refusal that closes the connection, skipping frames.
-async fn refusal(wire: &mut Wire) -> Refusal {
-    match until(wire, "a refusal", |m| matches!(m, ServerMsg::Refused(_))).await {
-        ServerMsg::Refused(r) => r,
+async fn refusal(wire: &mut Wire) -> CloseReason {
+    match until(wire, "a refusal", |m| matches!(m, ServerMsg::Closing(_))).await {
+        ServerMsg::Closing(r) => r,
         _ => unreachable!("until returns what it picked"),
     }
 }
@@ -51,7 +51,7 @@ async fn an_oversized_message_closes_only_that_connection() {
         .await
         .unwrap();
     assert!(
-        matches!(refusal(&mut wire).await, Refusal::Unreadable { reason } if reason.contains("exceeds"))
+        matches!(refusal(&mut wire).await, CloseReason::Unreadable { reason } if reason.contains("exceeds"))
     );
     closed(&mut wire).await;
     bystander.still_ticking().await;
@@ -69,7 +69,7 @@ async fn garbled_bytes_close_only_that_connection() {
         .unwrap();
     assert!(matches!(
         refusal(&mut wire).await,
-        Refusal::Unreadable { .. }
+        CloseReason::Unreadable { .. }
     ));
     closed(&mut wire).await;
     // Raw garbage instead of a hello.
@@ -91,7 +91,7 @@ async fn a_handshake_that_never_finishes_is_cut_off() {
     let mut silent = connect(server.addr).await;
     assert_eq!(
         next(&mut silent).await,
-        Some(ServerMsg::Refused(Refusal::HelloTimeout))
+        Some(ServerMsg::Closing(CloseReason::HelloTimeout))
     );
     assert!(
         started.elapsed() >= Duration::from_millis(250),
@@ -109,7 +109,7 @@ async fn a_first_message_that_is_not_a_hello_is_refused() {
     wire.send(ClientMsg::Start).await.unwrap();
     assert_eq!(
         next(&mut wire).await,
-        Some(ServerMsg::Refused(Refusal::NotHello))
+        Some(ServerMsg::Closing(CloseReason::NotHello))
     );
     let mut wire = connect(server.addr).await;
     wire.send(hello(&"x".repeat(65), "long", None))
@@ -117,7 +117,7 @@ async fn a_first_message_that_is_not_a_hello_is_refused() {
         .unwrap();
     assert_eq!(
         next(&mut wire).await,
-        Some(ServerMsg::Refused(Refusal::BadName { max_len: 64 }))
+        Some(ServerMsg::Closing(CloseReason::BadName { max_len: 64 }))
     );
     server.shutdown().await;
 }
@@ -154,7 +154,7 @@ async fn settings_past_their_bound_are_refused_and_at_it_every_welcome_is_readab
         .unwrap();
     assert_eq!(
         next(&mut wire).await,
-        Some(ServerMsg::Refused(Refusal::SettingsTooLarge {
+        Some(ServerMsg::Closing(CloseReason::SettingsTooLarge {
             max_len: MAX_SETTINGS_LEN
         }))
     );
@@ -269,7 +269,7 @@ async fn a_flood_beyond_the_rate_closes_the_flooder() {
     }
     assert_eq!(
         refusal(&mut a).await,
-        Refusal::MessageRate { max_per_second: 50 }
+        CloseReason::MessageRate { max_per_second: 50 }
     );
     closed(&mut a).await;
     bystander.still_ticking().await;
@@ -301,7 +301,7 @@ async fn a_client_still_sending_when_closed_reads_why() {
         let read = async {
             loop {
                 match futures_util::StreamExt::next(&mut stream).await {
-                    Some(Ok(ServerMsg::Refused(r))) => return Some(r),
+                    Some(Ok(ServerMsg::Closing(r))) => return Some(r),
                     Some(Ok(_)) => {}
                     _ => return None,
                 }
@@ -315,7 +315,7 @@ async fn a_client_still_sending_when_closed_reads_why() {
         };
         assert_eq!(
             refused,
-            Some(Refusal::MessageRate { max_per_second: 50 }),
+            Some(CloseReason::MessageRate { max_per_second: 50 }),
             "round {round}"
         );
     }
@@ -368,7 +368,7 @@ async fn connections_beyond_the_limit_are_refused() {
     let mut three = connect(server.addr).await;
     assert_eq!(
         next(&mut three).await,
-        Some(ServerMsg::Refused(Refusal::Unavailable))
+        Some(ServerMsg::Closing(CloseReason::Unavailable))
     );
     server.shutdown().await;
 }
@@ -427,7 +427,7 @@ async fn a_slow_reader_gets_a_thousand_queued_frames_in_order_without_loss() {
                 expected = Some(tick.plus(1));
                 frames += 1;
             }
-            Some(ServerMsg::PlayerLeft(_) | ServerMsg::Refused(_)) | None => {
+            Some(ServerMsg::PlayerLeft(_) | ServerMsg::Closing(_)) | None => {
                 panic!("the slow reader was dropped after {frames} frames")
             }
             Some(_) => {}
@@ -463,11 +463,14 @@ async fn tokens_bind_the_settings_and_a_spectator_starts_no_match() {
     let hour = Duration::from_secs(3600);
     let spectator = springlock_net::Token::spectator_for(SECRET, "bound", "watcher", hour);
     let refused = answer(&server, hello_holding("bound", spectator.clone(), b"")).await;
-    assert_eq!(refused, Some(ServerMsg::Refused(Refusal::NoSuchMatch)));
+    assert_eq!(refused, Some(ServerMsg::Closing(CloseReason::NoSuchMatch)));
     let chosen = b"the backend's settings";
     let bound = |name: &str| token("bound", name).with_settings(SECRET, chosen);
     let other = answer(&server, hello_holding("bound", bound("a"), b"mine instead")).await;
-    assert_eq!(other, Some(ServerMsg::Refused(Refusal::SettingsMismatch)));
+    assert_eq!(
+        other,
+        Some(ServerMsg::Closing(CloseReason::SettingsMismatch))
+    );
     // An unbound token starts the match with settings of its choosing ...
     let (_first, welcome) = {
         let mut wire = connect(server.addr).await;
@@ -482,7 +485,10 @@ async fn tokens_bind_the_settings_and_a_spectator_starts_no_match() {
     assert_eq!(welcome.settings, b"forged");
     // ... which no token bound to the backend's settings then joins.
     let late = answer(&server, hello_holding("bound", bound("c"), chosen)).await;
-    assert_eq!(late, Some(ServerMsg::Refused(Refusal::SettingsMismatch)));
+    assert_eq!(
+        late,
+        Some(ServerMsg::Closing(CloseReason::SettingsMismatch))
+    );
     // A bound token with the backend's settings starts its own match; a spectator may
     // then watch it.
     let (_a, welcome) = {
@@ -527,14 +533,14 @@ async fn one_address_holds_only_so_many_connections_in_their_handshake() {
     let mut third = connect(server.addr).await;
     assert_eq!(
         next(&mut third).await,
-        Some(ServerMsg::Refused(Refusal::Unavailable))
+        Some(ServerMsg::Closing(CloseReason::Unavailable))
     );
     drop(silent);
     tokio::time::sleep(Duration::from_millis(100)).await;
     join(server.addr, "after-the-silent", "a").await;
     bystander.still_ticking().await;
     let stats = server.shutdown().await;
-    assert_eq!(stats.refused_for("handshakes_per_address"), 1);
+    assert_eq!(stats.closed_for("handshakes_per_address"), 1);
 }
 
 /// A joined connection that reads but never says anything (a half-open link, or a client
@@ -561,7 +567,7 @@ async fn a_connection_that_sends_nothing_is_dropped_as_idle_and_its_slot_kept() 
             }
         }
     });
-    assert_eq!(refusal(&mut mute).await, Refusal::Idle { seconds: 1 });
+    assert_eq!(refusal(&mut mute).await, CloseReason::Idle { seconds: 1 });
     let idle_for = started.elapsed();
     assert!(
         idle_for >= Duration::from_secs(1) && idle_for < Duration::from_millis(2500),
@@ -584,5 +590,5 @@ async fn a_connection_that_sends_nothing_is_dropped_as_idle_and_its_slot_kept() 
     })
     .await;
     let stats = server.shutdown().await;
-    assert_eq!(stats.refused_for("idle"), 1);
+    assert_eq!(stats.closed_for("idle"), 1);
 }

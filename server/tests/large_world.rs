@@ -52,7 +52,7 @@ fn peer(
         // applies several in one update, and the last hash would hide the others').
         for event in game.update(1) {
             use springlock_net::Event;
-            if let Event::Refused(_) | Event::Disconnected(_) | Event::Ended(_) = event {
+            if let Event::Disconnected(_) | Event::Ended(_) = event {
                 panic!("{name}: {event:?}");
             }
         }

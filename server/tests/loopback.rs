@@ -5,7 +5,8 @@ mod support;
 
 use futures_util::SinkExt;
 use springlock_net::{
-    ClientMsg, Force, NodeId, PROTOCOL_VERSION, Refusal, Rejection, Role, ServerMsg, Tick, Token,
+    ClientMsg, CloseReason, Force, NodeId, PROTOCOL_VERSION, Rejection, Role, ServerMsg, Tick,
+    Token,
 };
 use springlock_server::{Record, Replay};
 use std::time::Duration;
@@ -77,23 +78,23 @@ async fn each_bad_token_and_a_wrong_version_is_refused_with_its_reason() {
     let server = start(config()).await;
     let mut bystander = Bystander::new(server.addr).await;
     let hour = Duration::from_secs(3600);
-    let refused = |r| Some(ServerMsg::Refused(r));
+    let refused = |r| Some(ServerMsg::Closing(r));
     let forged = Token::mint_for(b"another secret", "m2", "eve", hour);
     let answer = refusal_of(server.addr, with_token(hello("m2", "eve", None), forged)).await;
-    assert_eq!(answer, refused(Refusal::BadToken));
+    assert_eq!(answer, refused(CloseReason::BadToken));
     let other_match = token("m3", "mallory");
     let answer = refusal_of(server.addr, with_token(hello("m2", "x", None), other_match)).await;
-    assert_eq!(answer, refused(Refusal::TokenForOtherMatch));
+    assert_eq!(answer, refused(CloseReason::TokenForOtherMatch));
     let past = std::time::SystemTime::now() - hour;
     let expired = Token::mint(SECRET, "m2", "late", past);
     let answer = refusal_of(server.addr, with_token(hello("m2", "x", None), expired)).await;
-    assert_eq!(answer, refused(Refusal::TokenExpired));
+    assert_eq!(answer, refused(CloseReason::TokenExpired));
 
     let mut old = hello("m2", "old", None);
     if let ClientMsg::Hello { protocol, .. } = &mut old {
         *protocol = 0;
     }
-    let want = Refusal::Version {
+    let want = CloseReason::Version {
         client: 0,
         server: PROTOCOL_VERSION,
     };
@@ -115,9 +116,9 @@ async fn a_slot_is_taken_back_only_with_its_players_token_and_a_slot_left_is_fre
     .await;
     // Ada's token cannot take Bob's slot, nor can a second connection as Ada.
     let answer = refusal_of(server.addr, hello("slots", "ada", Some(wb.player))).await;
-    assert_eq!(answer, Some(ServerMsg::Refused(Refusal::NameTaken)));
+    assert_eq!(answer, Some(ServerMsg::Closing(CloseReason::NameTaken)));
     let answer = refusal_of(server.addr, hello("slots", "carol", Some(wb.player))).await;
-    assert_eq!(answer, Some(ServerMsg::Refused(Refusal::NotYourSlot)));
+    assert_eq!(answer, Some(ServerMsg::Closing(CloseReason::NotYourSlot)));
     // Bob's own token does.
     let mut back = connect(server.addr).await;
     back.send(hello("slots", "bob", Some(wb.player)))
@@ -254,7 +255,7 @@ async fn a_match_that_ended_refuses_joins_until_its_id_is_forgotten() {
     for (name, rejoin) in [("a", Some(wa.player)), ("c", None)] {
         assert_eq!(
             refusal_of(server.addr, hello("ends", name, rejoin)).await,
-            Some(ServerMsg::Refused(Refusal::MatchOver)),
+            Some(ServerMsg::Closing(CloseReason::MatchOver)),
             "{name}"
         );
     }
@@ -531,19 +532,19 @@ async fn an_expired_token_rejoins_its_own_slot_if_it_expired_during_the_match() 
     .await;
     tokio::time::sleep(Duration::from_millis(1100)).await;
 
-    let expired = Refusal::TokenExpired;
+    let expired = CloseReason::TokenExpired;
     let new_join = with_token(
         hello("long", "carol", None),
         Token::mint(SECRET, "long", "carol", soon),
     );
     assert_eq!(
         refusal_of(server.addr, new_join).await,
-        Some(ServerMsg::Refused(expired.clone()))
+        Some(ServerMsg::Closing(expired.clone()))
     );
     let others_slot = with_token(hello("long", "ada", Some(wb.player)), adas_short);
     assert_eq!(
         refusal_of(server.addr, others_slot).await,
-        Some(ServerMsg::Refused(expired.clone()))
+        Some(ServerMsg::Closing(expired.clone()))
     );
     let before = std::time::SystemTime::now() - Duration::from_secs(3600);
     let stale = with_token(
@@ -552,7 +553,7 @@ async fn an_expired_token_rejoins_its_own_slot_if_it_expired_during_the_match() 
     );
     assert_eq!(
         refusal_of(server.addr, stale).await,
-        Some(ServerMsg::Refused(expired))
+        Some(ServerMsg::Closing(expired))
     );
 
     let mut back = connect(server.addr).await;

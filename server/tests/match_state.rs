@@ -2,8 +2,8 @@
 
 use bytes::Bytes;
 use springlock_net::{
-    ClientMsg, Desync, EndReason, Force, Input, NodeId, PlayerId, Refusal, Rejection, ServerMsg,
-    Tick,
+    ClientMsg, CloseReason, Desync, EndReason, Force, Input, NodeId, PlayerId, Rejection,
+    ServerMsg, Tick,
 };
 use springlock_server::{Match, MatchConfig, Out, Phase, Record, To};
 
@@ -353,12 +353,12 @@ fn a_dropped_player_rejoins_its_slot_within_the_grace_period_and_catches_up() {
     }
     assert_eq!(
         state.join("p0".into(), None).unwrap_err(),
-        Refusal::NameTaken,
+        CloseReason::NameTaken,
         "p0 never left"
     );
     assert_eq!(
         state.join("x".into(), Some(p[1])).unwrap_err(),
-        Refusal::NotYourSlot,
+        CloseReason::NotYourSlot,
         "p1's slot is p1's"
     );
     let (back, out) = state.join("p1".into(), Some(p[1])).unwrap();
@@ -385,7 +385,7 @@ fn after_the_grace_period_the_slot_is_gone() {
     }
     assert_eq!(
         state.join("p2".into(), Some(p[2])).unwrap_err(),
-        Refusal::NoSuchSlot
+        CloseReason::NoSuchSlot
     );
 }
 
@@ -491,7 +491,7 @@ fn the_match_ends_at_its_tick_limit_or_when_everyone_leaves() {
     assert!(state.phase() == Phase::Ended && state.tick().is_empty());
     assert_eq!(
         state.join("late".into(), None).unwrap_err(),
-        Refusal::MatchOver
+        CloseReason::MatchOver
     );
 
     let (mut state, ids) = match_of(2);
@@ -513,7 +513,7 @@ fn a_full_match_refuses_newcomers() {
     state.join("b".into(), None).unwrap();
     assert_eq!(
         state.join("c".into(), None).unwrap_err(),
-        Refusal::MatchFull
+        CloseReason::MatchFull
     );
 }
 
@@ -626,7 +626,7 @@ fn a_player_who_left_is_not_listened_to() {
     );
     assert_eq!(
         state.join("p2".into(), Some(p[2])).unwrap_err(),
-        Refusal::NoSuchSlot,
+        CloseReason::NoSuchSlot,
         "leaving is for good"
     );
     state.tick();
@@ -722,13 +722,13 @@ fn spectators_watch_from_their_own_seats_send_nothing_and_are_capped() {
     );
     assert_eq!(
         state.watch("a".into()).unwrap_err(),
-        Refusal::NameTaken,
+        CloseReason::NameTaken,
         "names are unique across roles"
     );
     state.watch("w2".into()).unwrap();
     assert_eq!(
         state.watch("w3".into()).unwrap_err(),
-        Refusal::SpectatorsFull
+        CloseReason::SpectatorsFull
     );
     let (b, _) = state.join("b".into(), None).unwrap();
     assert_eq!(state.phase(), Phase::Running);
@@ -872,7 +872,8 @@ fn checkpoint_sent(out: &[Out], player: PlayerId) -> Option<Tick> {
 }
 
 fn refused_and_closed(out: &[Out], player: PlayerId) -> bool {
-    let refused = sent(out, To::One(player)).contains(&ServerMsg::Refused(Refusal::Unavailable));
+    let refused =
+        sent(out, To::One(player)).contains(&ServerMsg::Closing(CloseReason::Unavailable));
     refused && out.contains(&Out::Close(player))
 }
 
@@ -1029,12 +1030,15 @@ fn a_spectator_locks_no_player_out_and_keeps_no_unstarted_match_alive() {
         .expect("a player's name is hers");
     assert_eq!(
         sent(&out, To::One(watcher)),
-        [ServerMsg::Refused(Refusal::NameTaken)],
+        [ServerMsg::Closing(CloseReason::NameTaken)],
         "the spectator under her name is sent away"
     );
     assert!(out.contains(&Out::Close(watcher)) && !state.is_connected(watcher));
     assert!(state.is_connected(alice));
-    assert_eq!(state.watch("alice".into()).unwrap_err(), Refusal::NameTaken);
+    assert_eq!(
+        state.watch("alice".into()).unwrap_err(),
+        CloseReason::NameTaken
+    );
     state.watch("bob".into()).unwrap();
     state.handle(alice, ClientMsg::Leave);
     // Only a spectator is left: the match still ends after the grace (one second here).
@@ -1089,7 +1093,7 @@ fn a_refused_join_leaves_the_spectator_under_its_name_watching() {
     }
     assert_eq!(
         state.join("late".into(), None).unwrap_err(),
-        Refusal::MatchFull
+        CloseReason::MatchFull
     );
     assert!(state.is_connected(watcher), "the spectator still watches");
 }
@@ -1144,7 +1148,7 @@ fn a_rejoin_naming_its_own_held_slot_takes_it_over() {
     assert_eq!(frame(&state.tick()).0, Tick(2));
     assert_eq!(
         state.join("p0".into(), None).unwrap_err(),
-        Refusal::NameTaken,
+        CloseReason::NameTaken,
         "without naming its slot, a second connection is refused"
     );
 }

@@ -116,6 +116,6 @@ async fn uploads_beyond_the_relays_budget_are_refused_until_a_match_lets_go() {
     bystander.still_ticking().await;
 
     let stats = server.shutdown().await;
-    assert_eq!(stats.uploads_refused.get(), 2);
+    assert_eq!(stats.uploads_rejected.get(), 2);
     assert_eq!(stats.payload_bytes.get(), 0, "every match let go");
 }

@@ -46,7 +46,7 @@ fn a_quic_player_and_a_tcp_player_play_in_step() {
     let played = [on_tcp, on_quic].map(|p| p.join().unwrap().expect("plays"));
     agree(&played, 300);
     let stats = runtime.block_on(server.shutdown());
-    assert_eq!(stats.refused.get(), 0);
+    assert_eq!(stats.closed.get(), 0);
 }
 
 /// Four QUIC peers through a link losing `loss` of its datagrams for 3000 ticks: every peer
@@ -120,7 +120,7 @@ fn hostile_client(pin: &TlsClient) -> quinn::Endpoint {
 
 #[test]
 fn hostile_quic_clients_are_dropped_while_a_quic_match_goes_on() {
-    use springlock_net::{ClientCodec, Refusal, ServerMsg};
+    use springlock_net::{ClientCodec, CloseReason, ServerMsg};
     let (runtime, server, quic, pin) = relay(config());
     let bystanders = [
         over_quic(quic, &pin, "bystanders", "ada", 200),
@@ -154,7 +154,7 @@ fn hostile_quic_clients_are_dropped_while_a_quic_match_goes_on() {
         let mut bytes = bytes::BytesMut::from(&bytes[..]);
         let said = ClientCodec::default().decode(&mut bytes).unwrap();
         assert!(
-            matches!(said, Some(ServerMsg::Refused(Refusal::Unreadable { .. }))),
+            matches!(said, Some(ServerMsg::Closing(CloseReason::Unreadable { .. }))),
             "{said:?}"
         );
         // A length prefix claiming 256 MiB: refused before any of it is read.
@@ -166,7 +166,7 @@ fn hostile_quic_clients_are_dropped_while_a_quic_match_goes_on() {
         let mut bytes = bytes::BytesMut::from(&bytes[..]);
         let said = ClientCodec::default().decode(&mut bytes).unwrap();
         assert!(
-            matches!(&said, Some(ServerMsg::Refused(Refusal::Unreadable { reason })) if reason.contains("exceeds")),
+            matches!(&said, Some(ServerMsg::Closing(CloseReason::Unreadable { reason })) if reason.contains("exceeds")),
             "{said:?}"
         );
         // A second stream is more than the relay allows: it cannot even be opened.
@@ -192,7 +192,7 @@ fn hostile_quic_clients_are_dropped_while_a_quic_match_goes_on() {
     let played = bystanders.map(|p| p.join().unwrap().expect("the match beside went on"));
     agree(&played, 200);
     let stats = runtime.block_on(server.shutdown());
-    assert_eq!(stats.refused_for("quic_timeout"), 1);
+    assert_eq!(stats.closed_for("quic_timeout"), 1);
 }
 
 #[test]

@@ -7,7 +7,7 @@ mod support;
 
 use rcgen::{BasicConstraints, CertificateParams, CertifiedIssuer, IsCa, KeyPair};
 use springlock_net::{Event, Fingerprint, Session, TcpTransport, TlsClient};
-use springlock_server::{Settings, Tls};
+use springlock_server::{ServerOptions, Tls};
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
 use support::*;
@@ -66,7 +66,7 @@ fn players_pinning_the_relays_self_signed_certificate_play_in_step() {
     let (runtime, server) = relay(tls);
     two_play(server.addr, &pin, "pinned", 200);
     let stats = runtime.block_on(server.shutdown());
-    assert_eq!(stats.refused.get(), 0);
+    assert_eq!(stats.closed.get(), 0);
 }
 
 #[test]
@@ -209,9 +209,9 @@ fn clients_without_tls_are_dropped_and_counted_while_a_match_over_tls_goes_on() 
     });
     match_over_tls.join().expect("the match over TLS went on");
     let stats = runtime.block_on(server.shutdown());
-    assert_eq!(stats.refused_for("tls_handshake"), 3);
-    assert_eq!(stats.refused_for("tls_timeout"), 1);
-    assert_eq!(stats.refused.get(), 4, "the probe is not a refusal");
+    assert_eq!(stats.closed_for("tls_handshake"), 3);
+    assert_eq!(stats.closed_for("tls_timeout"), 1);
+    assert_eq!(stats.closed.get(), 4, "the probe is not a refusal");
 }
 
 type TlsTcp = tokio_rustls::client::TlsStream<tokio::net::TcpStream>;
@@ -277,7 +277,7 @@ fn the_websocket_endpoint_speaks_wss_and_refuses_plain_ws() {
         assert!(plain.is_err(), "upgraded without TLS");
     });
     let stats = runtime.block_on(server.shutdown());
-    assert_eq!(stats.refused_for("tls_handshake"), 1);
+    assert_eq!(stats.closed_for("tls_handshake"), 1);
 }
 
 /// The next message through TLS, failing the test after two seconds.
@@ -294,7 +294,7 @@ async fn next_over_tls<T: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin>(
 #[test]
 fn inside_tls_the_relay_refuses_as_over_plain_tcp_and_carries_big_messages() {
     use futures_util::SinkExt;
-    use springlock_net::{ClientMsg, Refusal, ServerMsg};
+    use springlock_net::{ClientMsg, CloseReason, ServerMsg};
     let (ca, tls) = issued(&["localhost"], 2020, 2200);
     let (runtime, server) = relay(tls);
     let addr = server.addr;
@@ -303,7 +303,7 @@ fn inside_tls_the_relay_refuses_as_over_plain_tcp_and_carries_big_messages() {
         let mut silent = tls_wire(addr, &ca).await;
         let said = next_over_tls(&mut silent).await;
         assert!(
-            matches!(said, Some(ServerMsg::Refused(Refusal::HelloTimeout))),
+            matches!(said, Some(ServerMsg::Closing(CloseReason::HelloTimeout))),
             "{said:?}"
         );
         // Garbage for a hello: refused as unreadable.
@@ -311,7 +311,10 @@ fn inside_tls_the_relay_refuses_as_over_plain_tcp_and_carries_big_messages() {
         garbage.get_mut().write_all(&[0xff; 16]).await.unwrap();
         let said = next_over_tls(&mut garbage).await;
         assert!(
-            matches!(said, Some(ServerMsg::Refused(Refusal::Unreadable { .. }))),
+            matches!(
+                said,
+                Some(ServerMsg::Closing(CloseReason::Unreadable { .. }))
+            ),
             "{said:?}"
         );
         // A hello carrying the longest settings (64 KiB), echoed in the welcome: several TLS
@@ -336,15 +339,15 @@ fn inside_tls_the_relay_refuses_as_over_plain_tcp_and_carries_big_messages() {
         big.get_mut().write_all(&[0xff; 16]).await.unwrap();
         loop {
             match next_over_tls(&mut big).await {
-                Some(ServerMsg::Refused(Refusal::Unreadable { .. })) => break,
-                Some(ServerMsg::Refused(other)) => panic!("refused for {other:?}"),
+                Some(ServerMsg::Closing(CloseReason::Unreadable { .. })) => break,
+                Some(ServerMsg::Closing(other)) => panic!("refused for {other:?}"),
                 Some(_) => {}
                 None => panic!("closed without a word"),
             }
         }
     });
     let stats = runtime.block_on(server.shutdown());
-    assert_eq!(stats.refused_for("hello_timeout"), 1);
+    assert_eq!(stats.closed_for("hello_timeout"), 1);
 }
 
 /// A relay that accepts one connection and does `act` with it (on a thread of its own).
@@ -388,7 +391,7 @@ fn a_hostile_relay_cannot_hang_or_fool_a_tls_client() {
         });
         let event = joined(addr, timeout);
         assert!(
-            matches!(&event, Event::Disconnected(Disconnect::Transport(why)) if why.contains("tls:")),
+            matches!(&event, Event::Disconnected(Disconnect::Lost(why)) if why.contains("tls:")),
             "{event:?}"
         );
     }
@@ -399,7 +402,7 @@ fn a_hostile_relay_cannot_hang_or_fool_a_tls_client() {
     });
     let event = joined(addr, timeout);
     assert!(
-        matches!(event, Event::Disconnected(Disconnect::Transport(_))),
+        matches!(event, Event::Disconnected(Disconnect::Lost(_))),
         "{event:?}"
     );
     // Silent: the join's own timeout.
@@ -411,25 +414,29 @@ fn a_hostile_relay_cannot_hang_or_fool_a_tls_client() {
     assert_eq!(event, Event::Disconnected(Disconnect::NoWelcome(timeout)));
 }
 
-fn settings(tls: bool, cert: Option<&std::path::Path>, key: Option<&std::path::Path>) -> Settings {
-    Settings {
+fn options(
+    tls: bool,
+    cert: Option<&std::path::Path>,
+    key: Option<&std::path::Path>,
+) -> ServerOptions {
+    ServerOptions {
         secret: Some(springlock_server::Redacted(
             "a secret of at least thirty-two bytes".into(),
         )),
         tls,
         cert: cert.map(Into::into),
         key: key.map(Into::into),
-        ..Settings::default()
+        ..ServerOptions::default()
     }
 }
 
-/// The error `settings` gives, as people read it.
-fn problem(settings: Settings) -> String {
-    settings.to_config().expect_err("refused").to_string()
+/// The error `options` gives, as people read it.
+fn problem(options: ServerOptions) -> String {
+    options.to_config().expect_err("refused").to_string()
 }
 
 #[test]
-fn settings_take_pem_files_and_say_what_is_wrong_with_them() {
+fn options_take_pem_files_and_say_what_is_wrong_with_them() {
     let dir = std::env::temp_dir().join(format!("springlock-tls-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let made = rcgen::generate_simple_self_signed(vec!["localhost".to_owned()]).unwrap();
@@ -450,14 +457,14 @@ fn settings_take_pem_files_and_say_what_is_wrong_with_them() {
     );
     let missing = dir.join("missing.pem");
 
-    let config = settings(true, Some(&cert), Some(&key)).to_config().unwrap();
+    let config = options(true, Some(&cert), Some(&key)).to_config().unwrap();
     let tls = config.tls.expect("tls");
     assert_eq!(tls.fingerprint(), Fingerprint::of(made.cert.der()));
     assert!(!tls.is_self_signed());
-    let made_at_start = settings(true, None, None).to_config().unwrap().tls.unwrap();
+    let made_at_start = options(true, None, None).to_config().unwrap().tls.unwrap();
     assert!(made_at_start.is_self_signed());
     assert!(
-        settings(false, None, None)
+        options(false, None, None)
             .to_config()
             .unwrap()
             .tls
@@ -466,32 +473,32 @@ fn settings_take_pem_files_and_say_what_is_wrong_with_them() {
 
     let cases = [
         (
-            settings(true, Some(&cert), None),
+            options(true, Some(&cert), None),
             "key: cert is given without key",
         ),
         (
-            settings(true, None, Some(&key)),
+            options(true, None, Some(&key)),
             "cert: key is given without cert",
         ),
         (
-            settings(false, Some(&cert), Some(&key)),
+            options(false, Some(&cert), Some(&key)),
             "cert: a certificate is used only with tls",
         ),
-        (settings(true, Some(&missing), Some(&key)), "missing.pem"),
+        (options(true, Some(&missing), Some(&key)), "missing.pem"),
         (
-            settings(true, Some(&garbage), Some(&key)),
+            options(true, Some(&garbage), Some(&key)),
             "cert: the certificate is not",
         ),
         (
-            settings(true, Some(&cert), Some(&garbage)),
+            options(true, Some(&cert), Some(&garbage)),
             "key: the key is not",
         ),
         (
-            settings(true, Some(&key), Some(&key)),
+            options(true, Some(&key), Some(&key)),
             "cert: the certificate is not",
         ),
         (
-            settings(true, Some(&cert), Some(&wrong_key)),
+            options(true, Some(&cert), Some(&wrong_key)),
             "cert: the certificate and key cannot be used",
         ),
     ];

@@ -7,7 +7,9 @@ mod support;
 
 use bytes::BytesMut;
 use futures_util::{SinkExt, StreamExt};
-use springlock_net::{ClientCodec, ClientMsg, Force, NodeId, Refusal, ServerMsg, Tick, Welcome};
+use springlock_net::{
+    ClientCodec, ClientMsg, CloseReason, Force, NodeId, ServerMsg, Tick, Welcome,
+};
 use std::net::SocketAddr;
 use std::time::Duration;
 use support::*;
@@ -91,10 +93,10 @@ impl WsClient {
     }
 
     /// Reads until a refusal comes, skipping frames; then the connection must close.
-    async fn refusal(&mut self) -> Refusal {
+    async fn refusal(&mut self) -> CloseReason {
         loop {
             match self.next().await {
-                Ok(ServerMsg::Refused(r)) => return r,
+                Ok(ServerMsg::Closing(r)) => return r,
                 Ok(_) => {}
                 Err(closed) => panic!("closed ({closed:?}) without a refusal"),
             }
@@ -192,7 +194,7 @@ async fn an_oversized_websocket_message_closes_only_that_connection() {
     let (mut web, _) = WsClient::join(ws_addr, "big", "b").await;
     web.send_bytes(&[0x80, 0x80, 0x80, 0x40]).await;
     assert!(
-        matches!(web.refusal().await, Refusal::Unreadable { reason } if reason.contains("exceeds"))
+        matches!(web.refusal().await, CloseReason::Unreadable { reason } if reason.contains("exceeds"))
     );
     bystander.still_ticking().await;
     server.shutdown().await;
@@ -204,7 +206,10 @@ async fn garbled_binary_and_text_messages_close_only_that_connection() {
     let mut bystander = Bystander::new(server.addr).await;
     let (mut web, _) = WsClient::join(ws_addr, "garbled", "a").await;
     web.send_bytes(&[5, 0xff, 0xff, 0xff, 0xff, 0xff]).await;
-    assert!(matches!(web.refusal().await, Refusal::Unreadable { .. }));
+    assert!(matches!(
+        web.refusal().await,
+        CloseReason::Unreadable { .. }
+    ));
     assert_eq!(web.closed().await, Closed::Code(CloseCode::Normal));
 
     let (mut web, _) = WsClient::join(ws_addr, "garbled", "b").await;
@@ -220,7 +225,7 @@ async fn silence_before_and_after_the_upgrade_is_cut_off() {
     let mut bystander = Bystander::new(server.addr).await;
     // Upgraded, then no hello: refused like a silent TCP client.
     let mut web = WsClient::connect(ws_addr).await;
-    assert_eq!(web.refusal().await, Refusal::HelloTimeout);
+    assert_eq!(web.refusal().await, CloseReason::HelloTimeout);
     // A TCP connection that never sends its upgrade request, and one that sends half of it.
     let mut silent = TcpStream::connect(ws_addr).await.unwrap();
     let mut half = TcpStream::connect(ws_addr).await.unwrap();
@@ -264,7 +269,7 @@ async fn a_websocket_flood_beyond_the_rate_closes_the_flooder() {
     web.send_bytes(&bytes).await;
     assert_eq!(
         web.refusal().await,
-        Refusal::MessageRate { max_per_second: 50 }
+        CloseReason::MessageRate { max_per_second: 50 }
     );
     bystander.still_ticking().await;
     server.shutdown().await;
@@ -326,7 +331,7 @@ async fn a_websocket_client_still_sending_when_closed_reads_why() {
                     read.extend_from_slice(&bytes);
                 }
                 while let Some(msg) = codec.decode(&mut read).unwrap() {
-                    if let ServerMsg::Refused(r) = msg {
+                    if let ServerMsg::Closing(r) = msg {
                         return Some(r);
                     }
                 }
@@ -340,7 +345,7 @@ async fn a_websocket_client_still_sending_when_closed_reads_why() {
         };
         assert_eq!(
             refused,
-            Some(Refusal::MessageRate { max_per_second: 50 }),
+            Some(CloseReason::MessageRate { max_per_second: 50 }),
             "round {round}"
         );
     }

@@ -1,6 +1,6 @@
 //! Typed data that effects attach to nodes or structures (the thesis's per-module storage).
 //!
-//! A column is one value per node (or structure), stored by slot beside the built-in arrays
+//! A column is one value per node (or structure), stored by row beside the built-in arrays
 //! and moved with them on every removal and reordering, so it never falls out of line. Its
 //! values are part of the state: they enter the state hash and snapshots, through a fixed
 //! little-endian bincode encoding.
@@ -47,10 +47,10 @@ pub(crate) fn encoding()
 trait AnyColumn: Send + Sync {
     fn name(&self) -> &str;
     fn push_default(&mut self);
-    fn push_copy_of(&mut self, slot: usize);
-    fn swap_remove(&mut self, slot: usize);
+    fn push_copy_of(&mut self, row: usize);
+    fn swap_remove(&mut self, row: usize);
     fn permute(&mut self, order: &[usize]);
-    fn hash_row(&self, slot: usize, h: &mut StateHasher);
+    fn hash_row(&self, row: usize, h: &mut StateHasher);
     fn encode(&self) -> Vec<u8>;
     /// Replaces the values from `bytes`, which must hold exactly `rows` of them.
     fn decode(
@@ -78,19 +78,19 @@ impl<T: ColumnValue> AnyColumn for Typed<T> {
     fn push_default(&mut self) {
         self.values.push(self.default.clone());
     }
-    fn push_copy_of(&mut self, slot: usize) {
-        self.values.push(self.values[slot].clone());
+    fn push_copy_of(&mut self, row: usize) {
+        self.values.push(self.values[row].clone());
     }
-    fn swap_remove(&mut self, slot: usize) {
-        self.values.swap_remove(slot);
+    fn swap_remove(&mut self, row: usize) {
+        self.values.swap_remove(row);
     }
     fn permute(&mut self, order: &[usize]) {
         permute(&mut self.values, order);
     }
-    fn hash_row(&self, slot: usize, h: &mut StateHasher) {
+    fn hash_row(&self, row: usize, h: &mut StateHasher) {
         // Encoding plain data into memory cannot fail; a value whose Serialize impl reports
         // an error contributes nothing rather than aborting the hash.
-        let _ = bincode::serde::encode_into_std_write(&self.values[slot], h, encoding());
+        let _ = bincode::serde::encode_into_std_write(&self.values[row], h, encoding());
     }
     fn encode(&self) -> Vec<u8> {
         bincode::serde::encode_to_vec(&self.values, encoding()).unwrap_or_default()
@@ -219,21 +219,21 @@ impl Columns {
     pub(crate) fn push_default(&mut self) {
         self.list.iter_mut().for_each(|c| c.push_default());
     }
-    /// Appends a row copying row `slot`: a structure's pieces inherit its values.
-    pub(crate) fn push_copy_of(&mut self, slot: usize) {
-        self.list.iter_mut().for_each(|c| c.push_copy_of(slot));
+    /// Appends a row copying row `row`: a structure's pieces inherit its values.
+    pub(crate) fn push_copy_of(&mut self, row: usize) {
+        self.list.iter_mut().for_each(|c| c.push_copy_of(row));
     }
-    pub(crate) fn swap_remove(&mut self, slot: usize) {
-        self.list.iter_mut().for_each(|c| c.swap_remove(slot));
+    pub(crate) fn swap_remove(&mut self, row: usize) {
+        self.list.iter_mut().for_each(|c| c.swap_remove(row));
     }
     pub(crate) fn permute(&mut self, order: &[usize]) {
         self.list.iter_mut().for_each(|c| c.permute(order));
     }
-    pub(crate) fn hash_row(&self, slot: usize, h: &mut StateHasher) {
-        self.list.iter().for_each(|c| c.hash_row(slot, h));
+    pub(crate) fn hash_row(&self, row: usize, h: &mut StateHasher) {
+        self.list.iter().for_each(|c| c.hash_row(row, h));
     }
 
-    /// Every column as `(name, encoded values in slot order)`.
+    /// Every column as `(name, encoded values in row order)`.
     pub(crate) fn encode(&self) -> Vec<(String, Vec<u8>)> {
         self.list
             .iter()

@@ -1,4 +1,4 @@
-//! Removing and reordering: the edits that move storage slots while ids stay put.
+//! Removing and reordering: the edits that move storage rows while ids stay put.
 
 use crate::{Error, NodeId, Scalar, SpringId, StructureId, World};
 use std::collections::BTreeSet;
@@ -9,7 +9,7 @@ impl<S: Scalar> World<S> {
     /// unless every id is live.
     pub fn remove_nodes(&mut self, ids: &[NodeId]) -> Result<(), Error> {
         for &id in ids {
-            self.node_slot(id)?;
+            self.node_row(id)?;
         }
         let doomed: BTreeSet<NodeId> = ids.iter().copied().collect();
         let keep: Vec<bool> = self
@@ -21,21 +21,21 @@ impl<S: Scalar> World<S> {
         let ends = self.spring_end_ids();
         let mut touched = BTreeSet::new();
         for &id in &doomed {
-            let slot = self.node_slot(id)?;
-            touched.insert(self.nodes.structure[slot]);
-            self.nodes.swap_remove(slot);
-            self.node_columns.swap_remove(slot);
+            let row = self.node_row(id)?;
+            touched.insert(self.nodes.structure[row]);
+            self.nodes.swap_remove(row);
+            self.node_columns.swap_remove(row);
         }
         self.set_spring_ends(&ends);
         self.external.retain(|(id, _)| !doomed.contains(id));
         for &structure in &touched {
             if !self.nodes.structure.contains(&structure) {
-                let slot = self.structure_slot(structure)?;
-                self.structures.swap_remove(slot);
-                self.structure_columns.swap_remove(slot);
+                let row = self.structure_row(structure)?;
+                self.structures.swap_remove(row);
+                self.structure_columns.swap_remove(row);
             }
         }
-        touched.retain(|&s| self.structures.slot(s).is_some());
+        touched.retain(|&s| self.structures.row_of(s).is_some());
         self.split_disconnected(&touched);
         Ok(())
     }
@@ -45,14 +45,14 @@ impl<S: Scalar> World<S> {
     pub fn remove_springs(&mut self, ids: &[SpringId]) -> Result<(), Error> {
         let mut doomed = vec![false; self.springs.len()];
         for &id in ids {
-            doomed[self.springs.slot(id).ok_or(Error::SpringGone(id))?] = true;
+            doomed[self.springs.row_of(id).ok_or(Error::SpringGone(id))?] = true;
         }
-        self.remove_spring_slots(&doomed);
+        self.remove_spring_rows(&doomed);
         Ok(())
     }
 
-    /// Removes the springs whose slot is marked, then splits what they held together.
-    pub(crate) fn remove_spring_slots(&mut self, doomed: &[bool]) {
+    /// Removes the springs whose row is marked, then splits what they held together.
+    pub(crate) fn remove_spring_rows(&mut self, doomed: &[bool]) {
         let touched: BTreeSet<StructureId> = (0..doomed.len())
             .filter(|&s| doomed[s])
             .map(|s| self.nodes.structure[self.springs.ends[s][0] as usize])
@@ -65,31 +65,31 @@ impl<S: Scalar> World<S> {
     /// Ids, the hash and (for fixed point) every future state are unchanged: this is how the
     /// thesis's "mask" test permutes a world.
     pub fn reorder_nodes(&mut self, order: &[NodeId]) -> Result<(), Error> {
-        let slots = permutation("nodes", order, self.nodes.len(), |id| self.nodes.slot(id))?;
+        let rows = permutation("nodes", order, self.nodes.len(), |id| self.nodes.row_of(id))?;
         let ends = self.spring_end_ids();
-        self.nodes.permute(&slots);
-        self.node_columns.permute(&slots);
+        self.nodes.permute(&rows);
+        self.node_columns.permute(&rows);
         self.set_spring_ends(&ends);
         Ok(())
     }
 
     /// Rearranges spring storage into the order given, which must list every live spring once.
     pub fn reorder_springs(&mut self, order: &[SpringId]) -> Result<(), Error> {
-        let slots = permutation("springs", order, self.springs.len(), |id| {
-            self.springs.slot(id)
+        let rows = permutation("springs", order, self.springs.len(), |id| {
+            self.springs.row_of(id)
         })?;
-        self.springs.permute(&slots);
+        self.springs.permute(&rows);
         Ok(())
     }
 
     /// Rearranges structure storage into the order given, which must list every live
     /// structure once.
     pub fn reorder_structures(&mut self, order: &[StructureId]) -> Result<(), Error> {
-        let slots = permutation("structures", order, self.structures.len(), |id| {
-            self.structures.slot(id)
+        let rows = permutation("structures", order, self.structures.len(), |id| {
+            self.structures.row_of(id)
         })?;
-        self.structures.permute(&slots);
-        self.structure_columns.permute(&slots);
+        self.structures.permute(&rows);
+        self.structure_columns.permute(&rows);
         Ok(())
     }
 
@@ -99,13 +99,13 @@ impl<S: Scalar> World<S> {
         for s in self.nodes.structure.iter_mut().filter(|s| **s == from) {
             *s = into;
         }
-        if let Some(slot) = self.structures.slot(from) {
-            self.structures.swap_remove(slot);
-            self.structure_columns.swap_remove(slot);
+        if let Some(row) = self.structures.row_of(from) {
+            self.structures.swap_remove(row);
+            self.structure_columns.swap_remove(row);
         }
     }
 
-    /// Each spring's end nodes by id, to survive node slots moving.
+    /// Each spring's end nodes by id, to survive node rows moving.
     fn spring_end_ids(&self) -> Vec<[NodeId; 2]> {
         let id = &self.nodes.id;
         self.springs
@@ -115,22 +115,22 @@ impl<S: Scalar> World<S> {
             .collect()
     }
 
-    /// Points every spring at the current slots of its end nodes, which must all be live.
+    /// Points every spring at the current rows of its end nodes, which must all be live.
     fn set_spring_ends(&mut self, ends: &[[NodeId; 2]]) {
         let nodes = &self.nodes;
-        let slot = |id: NodeId| nodes.slot(id).map_or(u32::MAX, |s| s as u32);
+        let row = |id: NodeId| nodes.row_of(id).map_or(u32::MAX, |s| s as u32);
         for (end, &[a, b]) in self.springs.ends.iter_mut().zip(ends) {
-            *end = [slot(a), slot(b)];
+            *end = [row(a), row(b)];
         }
     }
 }
 
-/// The old slots in the new order, if `order` names each of `len` live items exactly once.
+/// The old rows in the new order, if `order` names each of `len` live items exactly once.
 fn permutation<I: Copy + std::fmt::Display>(
     what: &'static str,
     order: &[I],
     len: usize,
-    slot: impl Fn(I) -> Option<usize>,
+    row: impl Fn(I) -> Option<usize>,
 ) -> Result<Vec<usize>, Error> {
     let fail = |detail: String| Error::NotAPermutation { what, detail };
     if order.len() != len {
@@ -140,7 +140,7 @@ fn permutation<I: Copy + std::fmt::Display>(
     order
         .iter()
         .map(|&id| {
-            let s = slot(id).ok_or_else(|| fail(format!("{id} is not live")))?;
+            let s = row(id).ok_or_else(|| fail(format!("{id} is not live")))?;
             if std::mem::replace(&mut seen[s], true) {
                 return Err(fail(format!("{id} appears twice")));
             }

@@ -91,9 +91,9 @@ impl<S: Scalar> World<S> {
         let n = &self.nodes;
         h.u32(n.ids.issued());
         h.u64(n.len() as u64);
-        for slot in n.ids.live_slots() {
-            h.bytes(&node_record(n, slot));
-            self.node_columns.hash_row(slot, &mut h);
+        for row in n.ids.live_rows() {
+            h.bytes(&node_record(n, row));
+            self.node_columns.hash_row(row, &mut h);
         }
         h.u64(
             *self
@@ -104,9 +104,9 @@ impl<S: Scalar> World<S> {
         let b = &self.structures;
         h.u32(b.ids.issued());
         h.u64(b.len() as u64);
-        for slot in b.ids.live_slots() {
-            h.u32(b.id[slot].0);
-            self.structure_columns.hash_row(slot, &mut h);
+        for row in b.ids.live_rows() {
+            h.u32(b.id[row].0);
+            self.structure_columns.hash_row(row, &mut h);
         }
         let mut pending = self.external.clone();
         pending.sort_by_key(|&(id, f)| {
@@ -127,24 +127,24 @@ impl<S: Scalar> World<S> {
 }
 
 /// One node as bytes: id, position, velocity, mass, radius, structure, mobility.
-fn node_record<S: Scalar>(n: &Nodes<S>, slot: usize) -> [u8; 77] {
+fn node_record<S: Scalar>(n: &Nodes<S>, row: usize) -> [u8; 77] {
     let mut r = [0; 77];
     let words = [
-        n.pos[slot].x,
-        n.pos[slot].y,
-        n.pos[slot].z,
-        n.vel[slot].x,
-        n.vel[slot].y,
-        n.vel[slot].z,
-        n.mass[slot],
-        n.radius[slot],
+        n.pos[row].x,
+        n.pos[row].y,
+        n.pos[row].z,
+        n.vel[row].x,
+        n.vel[row].y,
+        n.vel[row].z,
+        n.mass[row],
+        n.radius[row],
     ];
-    r[..4].copy_from_slice(&n.id[slot].0.to_le_bytes());
+    r[..4].copy_from_slice(&n.id[row].0.to_le_bytes());
     for (chunk, w) in r[4..68].chunks_exact_mut(8).zip(words) {
         chunk.copy_from_slice(&w.to_hash_bits().to_le_bytes());
     }
-    r[68..72].copy_from_slice(&n.structure[slot].0.to_le_bytes());
-    r[72] = n.mobility[slot].to_byte();
+    r[68..72].copy_from_slice(&n.structure[row].0.to_le_bytes());
+    r[72] = n.mobility[row].to_byte();
     r[73..].copy_from_slice(b"node");
     r
 }
@@ -154,13 +154,13 @@ fn spring_digest<S: Scalar>(n: &Nodes<S>, s: &Springs<S>) -> u64 {
     let mut h = StateHasher::new();
     h.u32(s.ids.issued());
     h.u64(s.len() as u64);
-    for slot in s.ids.live_slots() {
-        let [a, b] = s.ends[slot];
-        let p = &s.params[slot];
-        h.u32(s.id[slot].0);
+    for row in s.ids.live_rows() {
+        let [a, b] = s.ends[row];
+        let p = &s.params[row];
+        h.u32(s.id[row].0);
         h.u32(n.id[a as usize].0);
         h.u32(n.id[b as usize].0);
-        h.scalar(s.rest[slot]);
+        h.scalar(s.rest[row]);
         h.scalar(p.stiffness);
         h.scalar(p.damping);
         h.scalar(p.break_ratio.unwrap_or(S::ZERO));

@@ -1,8 +1,8 @@
-//! Stable ids for nodes, springs and structures, and the table that finds their storage slot.
+//! Stable ids for nodes, springs and structures, and the table that finds their storage row.
 //!
 //! Ids are handed out in increasing order and never reused, so a handle to a removed node
 //! answers "gone" forever instead of silently pointing at a newcomer (the thesis's views).
-//! Ids, not storage slots, define the canonical order the hash and snapshots use.
+//! Ids, not storage rows, define the canonical order the hash and snapshots use.
 
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -71,9 +71,9 @@ const PAGE: usize = 256;
 /// A directory entry for a run of ids none of which was live when the table was rebuilt.
 const NO_PAGE: u32 = u32::MAX;
 
-/// Maps ids to storage slots; lookup is two array reads.
+/// Maps ids to storage rows; lookup is two array reads.
 ///
-/// Ids are split into pages of [`PAGE`]; a page holds the slot of each of its ids. A world
+/// Ids are split into pages of [`PAGE`]; a page holds the row of each of its ids. A world
 /// that issues ids one by one has every page, but a table rebuilt from a snapshot has only
 /// the pages of live ids. So restoring a snapshot allocates in proportion to what it holds
 /// (1 KiB per live id at most) and to its issued count only by 4 bytes per page (4 MiB at
@@ -88,8 +88,8 @@ pub(crate) struct IdTable {
 }
 
 impl IdTable {
-    /// Issues the next id, stored at `slot`; `None` once [`MAX_IDS`] have been issued.
-    pub(crate) fn issue<I: StableId>(&mut self, slot: usize) -> Option<I> {
+    /// Issues the next id, stored at `row`; `None` once [`MAX_IDS`] have been issued.
+    pub(crate) fn issue<I: StableId>(&mut self, row: usize) -> Option<I> {
         let index = self.issued;
         if index >= MAX_IDS {
             return None;
@@ -104,13 +104,13 @@ impl IdTable {
         }
         self.issued += 1;
         let id = I::from_index(index);
-        *self.entry(id) = slot as u32;
+        *self.entry(id) = row as u32;
         Some(id)
     }
 
-    /// The slot of `id`, or `None` if it was removed or never issued.
+    /// The row of `id`, or `None` if it was removed or never issued.
     #[inline]
-    pub(crate) fn slot<I: StableId>(&self, id: I) -> Option<usize> {
+    pub(crate) fn row_of<I: StableId>(&self, id: I) -> Option<usize> {
         let page = *self.dir.get(id.index() / PAGE)?;
         match self.pages.get(page as usize)?[id.index() % PAGE] {
             GONE => None,
@@ -118,9 +118,9 @@ impl IdTable {
         }
     }
 
-    /// Records that `id` now lives at `slot`.
-    pub(crate) fn moved<I: StableId>(&mut self, id: I, slot: usize) {
-        *self.entry(id) = slot as u32;
+    /// Records that `id` now lives at `row`.
+    pub(crate) fn moved<I: StableId>(&mut self, id: I, row: usize) {
+        *self.entry(id) = row as u32;
     }
 
     /// Marks `id` as gone for good.
@@ -133,8 +133,8 @@ impl IdTable {
         self.issued
     }
 
-    /// The slots of live ids, in id order: the canonical order.
-    pub(crate) fn live_slots(&self) -> impl Iterator<Item = usize> + '_ {
+    /// The rows of live ids, in id order: the canonical order.
+    pub(crate) fn live_rows(&self) -> impl Iterator<Item = usize> + '_ {
         self.pages
             .iter()
             .flatten()
@@ -142,7 +142,7 @@ impl IdTable {
             .map(|&s| s as usize)
     }
 
-    /// Rebuilds the table from the ids stored at each slot, with `issued` ids handed out so far.
+    /// Rebuilds the table from the ids stored at each row, with `issued` ids handed out so far.
     /// `None` if an id repeats or is not below `issued`, or `issued` exceeds [`MAX_IDS`].
     pub(crate) fn rebuild<I: StableId>(ids: &[I], issued: u32) -> Option<Self> {
         if issued > MAX_IDS || ids.iter().any(|id| id.index() >= issued as usize) {
@@ -160,12 +160,12 @@ impl IdTable {
             dir,
             pages: vec![[GONE; PAGE]; live.len()],
         };
-        for (slot, &id) in ids.iter().enumerate() {
+        for (row, &id) in ids.iter().enumerate() {
             let entry = table.entry(id);
             if *entry != GONE {
                 return None;
             }
-            *entry = slot as u32;
+            *entry = row as u32;
         }
         Some(table)
     }
@@ -182,35 +182,35 @@ mod tests {
     use super::*;
 
     #[test]
-    fn issued_ids_map_to_their_slots_until_retired() {
+    fn issued_ids_map_to_their_rows_until_retired() {
         let mut table = IdTable::default();
         let ids: Vec<NodeId> = (0..600).map(|i| table.issue(599 - i).unwrap()).collect();
         assert_eq!(ids[0], NodeId(0));
         assert_eq!(ids[599], NodeId(599));
         assert_eq!(table.issued(), 600);
-        assert_eq!(table.slot(NodeId(300)), Some(299));
+        assert_eq!(table.row_of(NodeId(300)), Some(299));
         table.retire(NodeId(300));
         table.moved(NodeId(301), 7);
-        assert_eq!(table.slot(NodeId(300)), None);
-        assert_eq!(table.slot(NodeId(301)), Some(7));
-        assert_eq!(table.slot(NodeId(600)), None);
-        assert_eq!(table.live_slots().count(), 599);
-        assert_eq!(table.live_slots().next(), Some(599));
+        assert_eq!(table.row_of(NodeId(300)), None);
+        assert_eq!(table.row_of(NodeId(301)), Some(7));
+        assert_eq!(table.row_of(NodeId(600)), None);
+        assert_eq!(table.live_rows().count(), 599);
+        assert_eq!(table.live_rows().next(), Some(599));
     }
 
     #[test]
     fn rebuild_restores_lookups_and_canonical_order() {
         let ids = [NodeId(700), NodeId(3), NodeId(256)];
         let table = IdTable::rebuild(&ids, 701).unwrap();
-        assert_eq!(table.slot(NodeId(700)), Some(0));
-        assert_eq!(table.slot(NodeId(3)), Some(1));
-        assert_eq!(table.slot(NodeId(256)), Some(2));
-        assert_eq!(table.slot(NodeId(4)), None);
-        assert_eq!(table.slot(NodeId(500)), None);
-        assert_eq!(table.live_slots().collect::<Vec<_>>(), [1, 2, 0]);
+        assert_eq!(table.row_of(NodeId(700)), Some(0));
+        assert_eq!(table.row_of(NodeId(3)), Some(1));
+        assert_eq!(table.row_of(NodeId(256)), Some(2));
+        assert_eq!(table.row_of(NodeId(4)), None);
+        assert_eq!(table.row_of(NodeId(500)), None);
+        assert_eq!(table.live_rows().collect::<Vec<_>>(), [1, 2, 0]);
         let mut table = table;
         let next: NodeId = table.issue(3).unwrap();
-        assert_eq!((next, table.slot(next)), (NodeId(701), Some(3)));
+        assert_eq!((next, table.row_of(next)), (NodeId(701), Some(3)));
     }
 
     #[test]
@@ -228,7 +228,7 @@ mod tests {
         let mut table = IdTable::rebuild(&ids, MAX_IDS).unwrap();
         assert_eq!(table.pages.len(), 2);
         assert_eq!(table.dir.len() * 4, 4 << 20);
-        assert_eq!(table.slot(NodeId(MAX_IDS - 1)), Some(1));
+        assert_eq!(table.row_of(NodeId(MAX_IDS - 1)), Some(1));
         assert_eq!(table.issue::<NodeId>(2), None);
     }
 
@@ -237,7 +237,7 @@ mod tests {
         let mut table = IdTable::rebuild(&[NodeId(0)], 300).unwrap();
         assert_eq!(table.pages.len(), 1);
         let id: NodeId = table.issue(1).unwrap();
-        assert_eq!((id, table.slot(id)), (NodeId(300), Some(1)));
-        assert_eq!(table.live_slots().collect::<Vec<_>>(), [0, 1]);
+        assert_eq!((id, table.row_of(id)), (NodeId(300), Some(1)));
+        assert_eq!(table.live_rows().collect::<Vec<_>>(), [0, 1]);
     }
 }

@@ -1,12 +1,12 @@
-//! Node storage: one column per attribute (struct of arrays), indexed by storage slot.
+//! Node storage: one column per attribute (struct of arrays), indexed by storage row.
 
 use crate::ids::IdTable;
 use crate::{Mobility, NodeId, Scalar, StructureId, Vec3};
 
-/// All nodes of a world, one array per attribute; slot `i` of every array is one node.
+/// All nodes of a world, one array per attribute; row `i` of every array is one node.
 ///
-/// Slots change when nodes are removed or reordered; [`NodeId`]s do not. Effects loop over
-/// slots; everything the user keeps refers to ids. Read access is free; write access is given
+/// Rows change when nodes are removed or reordered; [`NodeId`]s do not. Effects loop over
+/// rows; everything the user keeps refers to ids. Read access is free; write access is given
 /// to the kinematic state only, so no effect can break the alignment of the arrays.
 #[derive(Clone, Debug, Default)]
 pub struct Nodes<S> {
@@ -49,44 +49,44 @@ impl<S: Scalar> Nodes<S> {
     pub fn is_empty(&self) -> bool {
         self.id.is_empty()
     }
-    /// The storage slot of a node, or `None` if it is gone.
+    /// The storage row of a node, or `None` if it is gone.
     #[inline]
-    pub fn slot(&self, id: NodeId) -> Option<usize> {
-        self.ids.slot(id)
+    pub fn row_of(&self, id: NodeId) -> Option<usize> {
+        self.ids.row_of(id)
     }
-    /// Node ids, by slot.
+    /// Node ids, by row.
     pub fn ids(&self) -> &[NodeId] {
         &self.id
     }
-    /// Positions, by slot.
+    /// Positions, by row.
     pub fn positions(&self) -> &[Vec3<S>] {
         &self.pos
     }
-    /// Velocities, by slot.
+    /// Velocities, by row.
     pub fn velocities(&self) -> &[Vec3<S>] {
         &self.vel
     }
-    /// Forces accumulated so far in the current (or last) step, by slot.
+    /// Forces accumulated so far in the current (or last) step, by row.
     pub fn forces(&self) -> &[Vec3<S>] {
         &self.force
     }
-    /// Masses, by slot.
+    /// Masses, by row.
     pub fn masses(&self) -> &[S] {
         &self.mass
     }
-    /// Inverse masses, by slot.
+    /// Inverse masses, by row.
     pub fn inverse_masses(&self) -> &[S] {
         &self.inv_mass
     }
-    /// Collision radii, by slot.
+    /// Collision radii, by row.
     pub fn radii(&self) -> &[S] {
         &self.radius
     }
-    /// How each node moves, by slot.
+    /// How each node moves, by row.
     pub fn mobility(&self) -> &[Mobility] {
         &self.mobility
     }
-    /// The structure each node belongs to, by slot.
+    /// The structure each node belongs to, by row.
     pub fn structures(&self) -> &[StructureId] {
         &self.structure
     }
@@ -126,24 +126,24 @@ impl<S: Scalar> Nodes<S> {
         self.structure.push(row.structure);
     }
 
-    /// Removes the node at `slot`, moving the last node into it.
-    pub(crate) fn swap_remove(&mut self, slot: usize) {
-        let gone = self.id.swap_remove(slot);
+    /// Removes the node at `row`, moving the last node into it.
+    pub(crate) fn swap_remove(&mut self, row: usize) {
+        let gone = self.id.swap_remove(row);
         self.ids.retire(gone);
-        self.pos.swap_remove(slot);
-        self.vel.swap_remove(slot);
-        self.force.swap_remove(slot);
-        self.mass.swap_remove(slot);
-        self.inv_mass.swap_remove(slot);
-        self.radius.swap_remove(slot);
-        self.mobility.swap_remove(slot);
-        self.structure.swap_remove(slot);
-        if let Some(&moved) = self.id.get(slot) {
-            self.ids.moved(moved, slot);
+        self.pos.swap_remove(row);
+        self.vel.swap_remove(row);
+        self.force.swap_remove(row);
+        self.mass.swap_remove(row);
+        self.inv_mass.swap_remove(row);
+        self.radius.swap_remove(row);
+        self.mobility.swap_remove(row);
+        self.structure.swap_remove(row);
+        if let Some(&moved) = self.id.get(row) {
+            self.ids.moved(moved, row);
         }
     }
 
-    /// Reorders storage so that new slot `i` holds the node at old slot `order[i]`.
+    /// Reorders storage so that new row `i` holds the node at old row `order[i]`.
     pub(crate) fn permute(&mut self, order: &[usize]) {
         permute(&mut self.id, order);
         permute(&mut self.pos, order);
@@ -154,8 +154,8 @@ impl<S: Scalar> Nodes<S> {
         permute(&mut self.radius, order);
         permute(&mut self.mobility, order);
         permute(&mut self.structure, order);
-        for (slot, &id) in self.id.iter().enumerate() {
-            self.ids.moved(id, slot);
+        for (row, &id) in self.id.iter().enumerate() {
+            self.ids.moved(id, row);
         }
     }
 }
@@ -173,14 +173,14 @@ pub(crate) struct NodeRow<S> {
 }
 
 impl<S: Scalar> Nodes<S> {
-    pub(crate) fn row(&self, slot: usize) -> NodeRow<S> {
+    pub(crate) fn row(&self, row: usize) -> NodeRow<S> {
         NodeRow {
-            pos: self.pos[slot],
-            vel: self.vel[slot],
-            mass: self.mass[slot],
-            radius: self.radius[slot],
-            mobility: self.mobility[slot],
-            structure: self.structure[slot],
+            pos: self.pos[row],
+            vel: self.vel[row],
+            mass: self.mass[row],
+            radius: self.radius[row],
+            mobility: self.mobility[row],
+            structure: self.structure[row],
         }
     }
 }

@@ -1,7 +1,7 @@
 //! Snapshots: the whole state of a world as serde data, restored bit for bit.
 //!
 //! A snapshot keeps storage order, so a restored world is identical to the original down to
-//! slot order (which matters for the float scalars) and has the same hash and the same
+//! row order (which matters for the float scalars) and has the same hash and the same
 //! future. Restoring validates everything, as a snapshot may come from an untrusted peer.
 
 use crate::columns::encoding;
@@ -166,7 +166,7 @@ impl<S: Scalar> World<S> {
             IdTable::rebuild(&w.springs.id, spring_ids).ok_or_else(|| inconsistent("spring"))?;
 
         for &(node, _) in &snap.external {
-            w.node_slot(node).map_err(|e| SnapshotError::InvalidForce {
+            w.node_row(node).map_err(|e| SnapshotError::InvalidForce {
                 node,
                 cause: Box::new(e),
             })?;

@@ -20,7 +20,7 @@ impl<S: Scalar> World<S> {
             if groups.len() < 2 {
                 continue;
             }
-            let Some(parent) = self.structures.slot(from) else {
+            let Some(parent) = self.structures.row_of(from) else {
                 continue;
             };
             let mut split = Split {
@@ -28,14 +28,14 @@ impl<S: Scalar> World<S> {
                 pieces: vec![from],
             };
             for group in &groups[1..] {
-                let slot = self.structures.len();
-                let Some(id) = self.structures.ids.issue(slot) else {
+                let row = self.structures.len();
+                let Some(id) = self.structures.ids.issue(row) else {
                     break;
                 };
                 self.structures.id.push(id);
                 self.structure_columns.push_copy_of(parent);
                 for &node in group {
-                    let s = self.nodes.slot(node).expect("a live node");
+                    let s = self.nodes.row_of(node).expect("a live node");
                     self.nodes.structure[s] = id;
                 }
                 split.pieces.push(id);
@@ -59,23 +59,23 @@ impl<S: Scalar> World<S> {
         }
         let mut pieces: BTreeMap<StructureId, Vec<Vec<NodeId>>> = BTreeMap::new();
         let mut piece_of_root: BTreeMap<usize, usize> = BTreeMap::new();
-        for slot in n.ids.live_slots() {
-            let structure = n.structure[slot];
+        for row in n.ids.live_rows() {
+            let structure = n.structure[row];
             if !structures.contains(&structure) {
                 continue;
             }
             let groups = pieces.entry(structure).or_default();
-            let index = *piece_of_root.entry(roots.find(slot)).or_insert_with(|| {
+            let index = *piece_of_root.entry(roots.find(row)).or_insert_with(|| {
                 groups.push(Vec::new());
                 groups.len() - 1
             });
-            groups[index].push(n.id[slot]);
+            groups[index].push(n.id[row]);
         }
         pieces
     }
 }
 
-/// Disjoint sets over slots, with path halving.
+/// Disjoint sets over rows, with path halving.
 struct UnionFind {
     parent: Vec<usize>,
 }

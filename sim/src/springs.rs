@@ -57,18 +57,18 @@ impl<S: Scalar> SpringParams<S> {
     }
 }
 
-/// All springs of a world, one array per attribute, indexed by storage slot.
+/// All springs of a world, one array per attribute, indexed by storage row.
 #[derive(Clone, Debug, Default)]
 pub struct Springs<S> {
     pub(crate) id: Vec<SpringId>,
-    /// The storage slots of the two nodes; kept in step with node moves, for the hot loop.
+    /// The storage rows of the two nodes; kept in step with node moves, for the hot loop.
     pub(crate) ends: Vec<[u32; 2]>,
     pub(crate) rest: Vec<S>,
     pub(crate) params: Vec<SpringParams<S>>,
     pub(crate) ids: IdTable,
     /// The springs' part of the state hash, kept between edits: springs change only when
     /// edited, and hashing them is most of the cost of hashing a world. Every edit of ids,
-    /// ends (other than slot moves), rest lengths or parameters must call `changed`.
+    /// ends (other than row moves), rest lengths or parameters must call `changed`.
     pub(crate) digest: std::sync::OnceLock<u64>,
     /// Every spring's end ids `(smaller, larger)`, sorted: which node pairs may not collide.
     pub(crate) joined: std::sync::OnceLock<Vec<(NodeId, NodeId)>>,
@@ -83,23 +83,23 @@ impl<S: Scalar> Springs<S> {
     pub fn is_empty(&self) -> bool {
         self.id.is_empty()
     }
-    /// The storage slot of a spring, or `None` if it is gone.
-    pub fn slot(&self, id: SpringId) -> Option<usize> {
-        self.ids.slot(id)
+    /// The storage row of a spring, or `None` if it is gone.
+    pub fn row_of(&self, id: SpringId) -> Option<usize> {
+        self.ids.row_of(id)
     }
-    /// Spring ids, by slot.
+    /// Spring ids, by row.
     pub fn ids(&self) -> &[SpringId] {
         &self.id
     }
-    /// The node slots each spring joins, by slot.
+    /// The node rows each spring joins, by row.
     pub fn ends(&self) -> &[[u32; 2]] {
         &self.ends
     }
-    /// Rest lengths, by slot.
+    /// Rest lengths, by row.
     pub fn rest_lengths(&self) -> &[S] {
         &self.rest
     }
-    /// Parameters, by slot.
+    /// Parameters, by row.
     pub fn params(&self) -> &[SpringParams<S>] {
         &self.params
     }
@@ -112,15 +112,15 @@ impl<S: Scalar> Springs<S> {
         self.params.push(params);
     }
 
-    /// Removes the springs at the slots for which `keep` is false, keeping the rest in order.
+    /// Removes the springs at the rows for which `keep` is false, keeping the rest in order.
     pub(crate) fn retain(&mut self, mut keep: impl FnMut(usize) -> bool) {
         self.changed();
         let mut order = Vec::with_capacity(self.len());
-        for slot in 0..self.len() {
-            if keep(slot) {
-                order.push(slot);
+        for row in 0..self.len() {
+            if keep(row) {
+                order.push(row);
             } else {
-                self.ids.retire(self.id[slot]);
+                self.ids.retire(self.id[row]);
             }
         }
         if order.len() != self.len() {
@@ -134,7 +134,7 @@ impl<S: Scalar> Springs<S> {
         self.joined.take();
     }
 
-    /// Whether a spring joins the nodes `a` and `b`, given `id` mapping slots to ids.
+    /// Whether a spring joins the nodes `a` and `b`, given `id` mapping rows to ids.
     pub(crate) fn joins(&self, id: &[NodeId], a: NodeId, b: NodeId) -> bool {
         let joined = self.joined.get_or_init(|| {
             let mut pairs: Vec<(NodeId, NodeId)> = self
@@ -157,15 +157,15 @@ impl<S: Scalar> Springs<S> {
         &mut self.rest
     }
 
-    /// Reorders storage so that new slot `i` holds the spring at old slot `order[i]`; springs
-    /// whose slot is not in `order` must already be retired.
+    /// Reorders storage so that new row `i` holds the spring at old row `order[i]`; springs
+    /// whose row is not in `order` must already be retired.
     pub(crate) fn permute(&mut self, order: &[usize]) {
         permute(&mut self.id, order);
         permute(&mut self.ends, order);
         permute(&mut self.rest, order);
         permute(&mut self.params, order);
-        for (slot, &id) in self.id.iter().enumerate() {
-            self.ids.moved(id, slot);
+        for (row, &id) in self.id.iter().enumerate() {
+            self.ids.moved(id, row);
         }
     }
 }

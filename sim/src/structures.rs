@@ -5,7 +5,7 @@ use crate::StructureId;
 use crate::ids::IdTable;
 use crate::nodes::permute;
 
-/// All structures of a world, by storage slot. Per-structure data lives in columns.
+/// All structures of a world, by storage row. Per-structure data lives in columns.
 #[derive(Clone, Debug, Default)]
 pub struct Structures {
     pub(crate) id: Vec<StructureId>,
@@ -21,27 +21,27 @@ impl Structures {
     pub fn is_empty(&self) -> bool {
         self.id.is_empty()
     }
-    /// The storage slot of a structure, or `None` if it is gone.
-    pub fn slot(&self, id: StructureId) -> Option<usize> {
-        self.ids.slot(id)
+    /// The storage row of a structure, or `None` if it is gone.
+    pub fn row_of(&self, id: StructureId) -> Option<usize> {
+        self.ids.row_of(id)
     }
-    /// Structure ids, by slot.
+    /// Structure ids, by row.
     pub fn ids(&self) -> &[StructureId] {
         &self.id
     }
 
-    pub(crate) fn swap_remove(&mut self, slot: usize) {
-        let gone = self.id.swap_remove(slot);
+    pub(crate) fn swap_remove(&mut self, row: usize) {
+        let gone = self.id.swap_remove(row);
         self.ids.retire(gone);
-        if let Some(&moved) = self.id.get(slot) {
-            self.ids.moved(moved, slot);
+        if let Some(&moved) = self.id.get(row) {
+            self.ids.moved(moved, row);
         }
     }
 
     pub(crate) fn permute(&mut self, order: &[usize]) {
         permute(&mut self.id, order);
-        for (slot, &id) in self.id.iter().enumerate() {
-            self.ids.moved(id, slot);
+        for (row, &id) in self.id.iter().enumerate() {
+            self.ids.moved(id, row);
         }
     }
 }

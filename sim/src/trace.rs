@@ -271,9 +271,9 @@ impl<S: Scalar> World<S> {
         h.bytes(b"springlock-step-v1");
         h.u64(self.state_hash());
         let n = &self.nodes;
-        for slot in n.ids.live_slots() {
-            h.u32(n.id[slot].0);
-            h.vec3(n.force[slot]);
+        for row in n.ids.live_rows() {
+            h.u32(n.id[row].0);
+            h.vec3(n.force[row]);
         }
         let e = &self.events;
         h.u64(e.contacts.len() as u64);

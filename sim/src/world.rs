@@ -83,7 +83,7 @@ impl<S: Scalar> World<S> {
     pub fn tick(&self) -> Tick {
         self.tick
     }
-    /// All nodes, by storage slot.
+    /// All nodes, by storage row.
     pub fn nodes(&self) -> &Nodes<S> {
         &self.nodes
     }
@@ -91,11 +91,11 @@ impl<S: Scalar> World<S> {
     pub fn nodes_mut(&mut self) -> &mut Nodes<S> {
         &mut self.nodes
     }
-    /// All springs, by storage slot.
+    /// All springs, by storage row.
     pub fn springs(&self) -> &Springs<S> {
         &self.springs
     }
-    /// All structures, by storage slot.
+    /// All structures, by storage row.
     pub fn structures(&self) -> &Structures {
         &self.structures
     }
@@ -106,11 +106,11 @@ impl<S: Scalar> World<S> {
 
     /// A new, empty structure.
     pub fn add_structure(&mut self) -> Result<StructureId, Error> {
-        let slot = self.structures.len();
+        let row = self.structures.len();
         let id = self
             .structures
             .ids
-            .issue(slot)
+            .issue(row)
             .ok_or(Error::IdsExhausted("structure"))?;
         self.structures.id.push(id);
         self.structure_columns.push_default();
@@ -119,7 +119,7 @@ impl<S: Scalar> World<S> {
 
     /// Adds a node to `structure`.
     pub fn add_node(&mut self, structure: StructureId, node: Node<S>) -> Result<NodeId, Error> {
-        let row = NodeRow {
+        let values = NodeRow {
             pos: node.pos,
             vel: node.vel,
             mass: node.mass,
@@ -127,15 +127,14 @@ impl<S: Scalar> World<S> {
             mobility: node.mobility,
             structure,
         };
-        self.check_node(&row)?;
-        check_still(row.mobility, row.vel)?;
-        let slot = self.nodes.len();
+        self.check_node(&values)?;
+        check_still(values.mobility, values.vel)?;
         let id = self
             .nodes
             .ids
-            .issue(slot)
+            .issue(self.nodes.len())
             .ok_or(Error::IdsExhausted("node"))?;
-        self.nodes.push(id, row);
+        self.nodes.push(id, values);
         self.node_columns.push_default();
         Ok(id)
     }
@@ -160,11 +159,11 @@ impl<S: Scalar> World<S> {
         params: SpringParams<S>,
     ) -> Result<SpringId, Error> {
         let [sa, sb] = self.check_spring([a, b], rest, &params)?;
-        let slot = self.springs.len();
+        let row = self.springs.len();
         let id = self
             .springs
             .ids
-            .issue(slot)
+            .issue(row)
             .ok_or(Error::IdsExhausted("spring"))?;
         self.springs.push(id, [sa as u32, sb as u32], rest, params);
         Ok(id)
@@ -177,42 +176,42 @@ impl<S: Scalar> World<S> {
 
     /// A node's position.
     pub fn position(&self, id: NodeId) -> Result<Vec3<S>, Error> {
-        Ok(self.nodes.pos[self.node_slot(id)?])
+        Ok(self.nodes.pos[self.node_row(id)?])
     }
     /// A node's velocity.
     pub fn velocity(&self, id: NodeId) -> Result<Vec3<S>, Error> {
-        Ok(self.nodes.vel[self.node_slot(id)?])
+        Ok(self.nodes.vel[self.node_row(id)?])
     }
     /// Moves a node.
     pub fn set_position(&mut self, id: NodeId, pos: Vec3<S>) -> Result<(), Error> {
-        let slot = self.node_slot(id)?;
-        self.nodes.pos[slot] = pos;
+        let row = self.node_row(id)?;
+        self.nodes.pos[row] = pos;
         Ok(())
     }
     /// Sets a node's velocity: also how a game scripts a kinematic node between steps.
     /// Refuses to set a static node in motion.
     pub fn set_velocity(&mut self, id: NodeId, vel: Vec3<S>) -> Result<(), Error> {
-        for slot in self.movable_slots_of(&[id], vel)? {
-            self.nodes.vel[slot] = vel;
+        for row in self.movable_rows_of(&[id], vel)? {
+            self.nodes.vel[row] = vel;
         }
         Ok(())
     }
     /// The structure a node belongs to.
     pub fn structure_of(&self, id: NodeId) -> Result<StructureId, Error> {
-        Ok(self.nodes.structure[self.node_slot(id)?])
+        Ok(self.nodes.structure[self.node_row(id)?])
     }
     /// Whether the node still exists.
     pub fn contains_node(&self, id: NodeId) -> bool {
-        self.nodes.slot(id).is_some()
+        self.nodes.row_of(id).is_some()
     }
 
     /// The nodes of a structure, in id order.
     pub fn nodes_of(&self, structure: StructureId) -> Result<Vec<NodeId>, Error> {
-        self.structure_slot(structure)?;
+        self.structure_row(structure)?;
         Ok(self
             .nodes
             .ids
-            .live_slots()
+            .live_rows()
             .filter(|&s| self.nodes.structure[s] == structure)
             .map(|s| self.nodes.id[s])
             .collect())
@@ -223,16 +222,16 @@ impl<S: Scalar> World<S> {
     /// velocity, which it then keeps until the game changes it; making it dynamic or anchored
     /// gives it back its stored mass. On error nothing changes.
     pub fn set_mobility(&mut self, nodes: &[NodeId], mobility: Mobility) -> Result<(), Error> {
-        let slots: Vec<usize> = nodes
+        let rows: Vec<usize> = nodes
             .iter()
-            .map(|&id| self.node_slot(id))
+            .map(|&id| self.node_row(id))
             .collect::<Result<_, _>>()?;
         let n = &mut self.nodes;
-        for slot in slots {
-            n.mobility[slot] = mobility;
-            n.inv_mass[slot] = inverse_mass(n.mass[slot], mobility);
+        for row in rows {
+            n.mobility[row] = mobility;
+            n.inv_mass[row] = inverse_mass(n.mass[row], mobility);
             if mobility == Mobility::Static {
-                n.vel[slot] = Vec3::ZERO;
+                n.vel[row] = Vec3::ZERO;
             }
         }
         Ok(())
@@ -241,7 +240,7 @@ impl<S: Scalar> World<S> {
     /// Pushes on a node with `force` during the next step only: what a player input becomes.
     /// Several pushes on one node add up. Applied by the external-forces effect.
     pub fn apply_force(&mut self, id: NodeId, force: Vec3<S>) -> Result<(), Error> {
-        self.node_slot(id)?;
+        self.node_row(id)?;
         self.external.push((id, force));
         Ok(())
     }
@@ -264,7 +263,7 @@ impl<S: Scalar> World<S> {
     pub fn find_node_column<T: ColumnValue>(&self, name: &str) -> Option<Column<T>> {
         self.node_columns.find(name)
     }
-    /// A node column's values, by node slot.
+    /// A node column's values, by node row.
     pub fn node_column<T: ColumnValue>(&self, key: Column<T>) -> Result<&[T], Error> {
         self.node_columns.get(key)
     }
@@ -277,7 +276,7 @@ impl<S: Scalar> World<S> {
     }
     /// One node's value in a node column.
     pub fn node_value<T: ColumnValue>(&self, key: Column<T>, id: NodeId) -> Result<&T, Error> {
-        Ok(&self.node_columns.get(key)?[self.node_slot(id)?])
+        Ok(&self.node_columns.get(key)?[self.node_row(id)?])
     }
 
     /// Attaches a per-structure column named `name`, every structure starting at `default`.
@@ -293,7 +292,7 @@ impl<S: Scalar> World<S> {
     pub fn find_structure_column<T: ColumnValue>(&self, name: &str) -> Option<Column<T>> {
         self.structure_columns.find(name)
     }
-    /// A structure column's values, by structure slot.
+    /// A structure column's values, by structure row.
     pub fn structure_column<T: ColumnValue>(&self, key: Column<T>) -> Result<&[T], Error> {
         self.structure_columns.get(key)
     }
@@ -314,26 +313,26 @@ impl<S: Scalar> World<S> {
         key: Column<T>,
         id: StructureId,
     ) -> Result<&T, Error> {
-        Ok(&self.structure_columns.get(key)?[self.structure_slot(id)?])
+        Ok(&self.structure_columns.get(key)?[self.structure_row(id)?])
     }
 
     /// The checks every node passes to enter the world, added or restored: its structure
     /// exists, and its mass and radius are valid (see [`check_node_attributes`]).
     pub(crate) fn check_node(&self, row: &NodeRow<S>) -> Result<(), Error> {
-        self.structure_slot(row.structure)?;
+        self.structure_row(row.structure)?;
         check_node_attributes(row.mass, row.radius)
     }
 
     /// The checks every spring passes to enter the world, added or restored: its ends exist,
     /// are two nodes of one structure, and its rest length and parameters are valid. Returns
-    /// the ends' storage slots.
+    /// the ends' storage rows.
     pub(crate) fn check_spring(
         &self,
         [a, b]: [NodeId; 2],
         rest: S,
         params: &SpringParams<S>,
     ) -> Result<[usize; 2], Error> {
-        let (sa, sb) = (self.node_slot(a)?, self.node_slot(b)?);
+        let (sa, sb) = (self.node_row(a)?, self.node_row(b)?);
         if a == b {
             return Err(Error::SelfSpring(a));
         }
@@ -350,11 +349,11 @@ impl<S: Scalar> World<S> {
         Ok([sa, sb])
     }
 
-    pub(crate) fn node_slot(&self, id: NodeId) -> Result<usize, Error> {
-        self.nodes.slot(id).ok_or(Error::NodeGone(id))
+    pub(crate) fn node_row(&self, id: NodeId) -> Result<usize, Error> {
+        self.nodes.row_of(id).ok_or(Error::NodeGone(id))
     }
-    pub(crate) fn structure_slot(&self, id: StructureId) -> Result<usize, Error> {
-        self.structures.slot(id).ok_or(Error::StructureGone(id))
+    pub(crate) fn structure_row(&self, id: StructureId) -> Result<usize, Error> {
+        self.structures.row_of(id).ok_or(Error::StructureGone(id))
     }
 }
 

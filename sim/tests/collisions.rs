@@ -150,7 +150,7 @@ fn nodes_of_one_structure_collide_unless_a_spring_joins_them() {
     let (free, a) = one_contact(false, Vec3::ZERO, Vec3::ZERO);
     assert_eq!(free.events().contacts.len(), 1);
     assert!(
-        free.nodes().forces()[free.nodes().slot(a).unwrap()].x < Fixed::ZERO,
+        free.nodes().forces()[free.nodes().row_of(a).unwrap()].x < Fixed::ZERO,
         "a is pushed away"
     );
     let (joined, _) = one_contact(true, Vec3::ZERO, Vec3::ZERO);
@@ -163,7 +163,7 @@ fn contact_damping_never_pulls_separating_nodes_together() {
     // Flying apart at 10 m/s: the damper alone would pull with 500 * 10 = 5000 N against a
     // push of 1000 * 0.5 = 500 N.
     let (w, a) = one_contact(false, Vec3::from_int(-5, 0, 0), Vec3::from_int(5, 0, 0));
-    assert_eq!(w.nodes().forces()[w.nodes().slot(a).unwrap()], Vec3::ZERO);
+    assert_eq!(w.nodes().forces()[w.nodes().row_of(a).unwrap()], Vec3::ZERO);
     assert_eq!(
         w.events().contacts.len(),
         1,
@@ -188,7 +188,7 @@ fn coincident_nodes_are_parted_deterministically() {
     .unwrap();
     let mut sim = Simulation::new(world, pipeline).unwrap();
     sim.step();
-    let f = sim.world().nodes().forces()[sim.world().nodes().slot(a).unwrap()];
+    let f = sim.world().nodes().forces()[sim.world().nodes().row_of(a).unwrap()];
     assert_eq!(
         f,
         Vec3::from_int(-20, 0, 0),

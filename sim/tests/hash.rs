@@ -56,9 +56,9 @@ fn the_cached_spring_digest_follows_every_edit() {
 }
 
 #[test]
-fn the_hash_does_not_depend_on_the_slot_moves_behind_a_state() {
+fn the_hash_does_not_depend_on_the_row_moves_behind_a_state() {
     // One state reached twice: remove a node from a lattice as built, or from a shuffled one
-    // and shuffle again (every removal moves another node into the freed slot).
+    // and shuffle again (every removal moves another node into the freed row).
     let route = |shuffle: bool| {
         let mut w = World::<Fixed>::new(Fixed::from_ratio(1, 60)).unwrap();
         let springs = SpringParams::new(Fixed::from_int(100), Fixed::ONE);

@@ -114,7 +114,7 @@ fn a_120_kg_body_at_14_m_s_stops_on_static_ground_and_rests() {
     let on_ground: f64 = floor
         .nodes()
         .iter()
-        .map(|&n| w.nodes().forces()[w.nodes().slot(n).unwrap()].y.to_f64())
+        .map(|&n| w.nodes().forces()[w.nodes().row_of(n).unwrap()].y.to_f64())
         .sum();
     assert!(
         (on_ground + 120.0 * 9.81).abs() < 0.05 * 120.0 * 9.81,
@@ -252,9 +252,9 @@ fn mobility_is_state_hashed_snapshotted_and_changeable() {
         .set_mobility(paddle.nodes(), Mobility::Dynamic)
         .unwrap();
     let n = paddle.nodes()[0];
-    let slot = sim.world().nodes().slot(n).unwrap();
+    let row = sim.world().nodes().row_of(n).unwrap();
     assert_eq!(
-        sim.world().nodes().inverse_masses()[slot],
+        sim.world().nodes().inverse_masses()[row],
         Fixed::from_ratio(1, 5)
     );
 }
@@ -367,8 +367,8 @@ fn a_static_node_restored_with_a_velocity_stays_put() {
     // As a game could leave it by writing velocities directly, or a forged snapshot hold it.
     let (mut sim, floor, _) = heavy_drop(Mobility::Static);
     let n = floor.nodes()[5];
-    let slot = sim.world().nodes().slot(n).unwrap();
-    sim.world_mut().nodes_mut().velocities_mut()[slot] = Vec3::from_int(0, 5, 0);
+    let row = sim.world().nodes().row_of(n).unwrap();
+    sim.world_mut().nodes_mut().velocities_mut()[row] = Vec3::from_int(0, 5, 0);
     let snapshot = sim.snapshot();
     let at = sim.world().position(n).unwrap();
     sim.restore(&snapshot).unwrap();

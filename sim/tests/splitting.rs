@@ -21,7 +21,7 @@ fn lattice_and_cut(w: &mut World<Fixed>) -> (LatticeNodes, Vec<springlock_sim::S
             &Lattice::new([4, 3, 3], Fixed::ONE, Fixed::ONE, springs()).braced(Bracing::Both),
         )
         .unwrap();
-    let x = |slot: u32| w.nodes().positions()[slot as usize].x;
+    let x = |row: u32| w.nodes().positions()[row as usize].x;
     let cut = w
         .springs()
         .ends()
@@ -124,14 +124,14 @@ fn pieces_inherit_structure_columns_and_mobility() {
     let (l, cut) = lattice_and_cut(&mut w);
     w.set_mobility(l.nodes(), Mobility::Kinematic).unwrap();
     let (values, structures, _) = w.structure_column_mut(key).unwrap();
-    values[structures.slot(l.structure).unwrap()] = 7;
+    values[structures.row_of(l.structure).unwrap()] = 7;
     w.remove_springs(&cut).unwrap();
     for (s, nodes) in pieces(&w) {
         assert_eq!(*w.structure_value(key, s).unwrap(), 7);
         assert!(
             nodes
                 .iter()
-                .all(|&n| w.nodes().mobility()[w.nodes().slot(n).unwrap()] == Mobility::Kinematic)
+                .all(|&n| w.nodes().mobility()[w.nodes().row_of(n).unwrap()] == Mobility::Kinematic)
         );
     }
 }

@@ -56,7 +56,7 @@ fn lattices_have_the_thesis_springs() {
 fn an_inner_node_of_a_fully_braced_lattice_has_26_springs() {
     let mut w = world();
     let l = w.add_lattice(&lattice([3, 3, 3], Bracing::Both)).unwrap();
-    let centre = w.nodes().slot(l.at(1, 1, 1).unwrap()).unwrap() as u32;
+    let centre = w.nodes().row_of(l.at(1, 1, 1).unwrap()).unwrap() as u32;
     let touching = w
         .springs()
         .ends()
@@ -193,7 +193,7 @@ fn handles_survive_removal_and_are_never_reused() {
     assert_eq!(
         w.position(c).unwrap(),
         pc,
-        "c moved slot but its handle still finds it"
+        "c moved row but its handle still finds it"
     );
     assert_eq!(w.springs().len(), 1, "a's spring went with it");
     let s = w.structure_of(b).unwrap();

@@ -249,8 +249,8 @@ impl Effect<Fixed> for NudgedSprings {
     fn apply(&mut self, world: &mut World<Fixed>) {
         Effect::<Fixed>::apply(&mut SpringForces, world);
         if world.tick() == self.tick {
-            let slot = world.nodes().slot(self.node).unwrap();
-            world.nodes_mut().forces_mut()[slot].x += Fixed::ULP;
+            let row = world.nodes().row_of(self.node).unwrap();
+            world.nodes_mut().forces_mut()[row].x += Fixed::ULP;
         }
     }
 }

@@ -121,8 +121,8 @@ fn structure_values_survive_a_join_on_the_surviving_side() {
         sim.world().structure_of(b[0]).unwrap(),
     );
     let (furnaces, structures, _) = sim.world_mut().structure_column_mut(key).unwrap();
-    let slot = structures.slot(sa).unwrap();
-    furnaces[slot].label = "kept".into();
+    let row = structures.row_of(sa).unwrap();
+    furnaces[row].label = "kept".into();
     sim.run(5);
     let world = sim.world_mut();
     world.translate(&b, Vec3::from_int(-3, 0, 0)).unwrap();
@@ -157,8 +157,8 @@ fn columns_enter_the_hash_and_the_snapshot() {
 
     let key = sim.world().find_node_column::<Heat>("heat").unwrap();
     let (heat, nodes) = sim.world_mut().node_column_mut(key).unwrap();
-    let slot = nodes.slot(a[2]).unwrap();
-    heat[slot].0 += Fixed::ULP;
+    let row = nodes.row_of(a[2]).unwrap();
+    heat[row].0 += Fixed::ULP;
     assert_ne!(sim.state_hash(), hash, "a column value is state");
 
     let (mut restored, _, _) = heated_world();

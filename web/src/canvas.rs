@@ -55,8 +55,8 @@ pub fn draw(ctx: &CanvasRenderingContext2d, size: f64, world: &World<Fixed>, own
         let live: Vec<(f64, f64)> = ship
             .nodes
             .iter()
-            .filter_map(|&n| nodes.slot(n))
-            .map(|slot| at[slot])
+            .filter_map(|&n| nodes.row_of(n))
+            .map(|row| at[row])
             .collect();
         if !live.is_empty() {
             let n = live.len() as f64;

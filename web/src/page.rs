@@ -1,4 +1,5 @@
-//! What the page's script sees: a [`Page`] to make, feed keys and call every animation frame.
+//! What the page's script sees: a [`Page`] to make, feed keys and redraw from every
+//! `requestAnimationFrame` callback.
 
 use crate::keys::Keys;
 use crate::play::{Peer, Timing};
@@ -16,7 +17,7 @@ pub struct Page {
     canvas: HtmlCanvasElement,
     ctx: CanvasRenderingContext2d,
     clock: Performance,
-    /// The work of one animation frame: applying frames, sending input, drawing.
+    /// The work of one redraw: applying frames, sending input, drawing.
     work: Timing,
 }
 
@@ -57,13 +58,13 @@ impl Page {
         self.keys.release_all();
     }
 
-    /// One animation frame: play what is ready, then draw.
-    pub fn frame(&mut self) {
+    /// One redraw: play what is ready, then draw.
+    pub fn redraw(&mut self) {
         let clock = self.clock.clone();
         let now = move || clock.now();
         let start = now();
         let brace = self.keys.take_brace();
-        self.peer.frame(self.keys.thrust(), brace, &now);
+        self.peer.redraw(self.keys.thrust(), brace, &now);
         if let Some(game) = self.peer.game() {
             let size = f64::from(self.canvas.width());
             let world = game.lockstep.sim().world();
@@ -137,7 +138,7 @@ impl Page {
         let (step, work) = (self.peer.step_time(), self.work);
         let _ = write!(
             hud,
-            "\nstep {:.2} ms (max {:.2}) · frame work {:.2} ms (max {:.2})",
+            "\nstep {:.2} ms (max {:.2}) · redraw {:.2} ms (max {:.2})",
             step.mean(),
             step.max(),
             work.mean(),
@@ -158,7 +159,7 @@ impl Page {
         hud
     }
 
-    /// The figures a test reads: step and frame-work means and maxima (ms), and bytes.
+    /// The figures a test reads: step and redraw means and maxima (ms), and bytes.
     pub fn stats(&self) -> String {
         let (step, work) = (self.peer.step_time(), self.work);
         let traffic = self
@@ -167,7 +168,7 @@ impl Page {
             .map(|g| g.lockstep.session().traffic())
             .unwrap_or_default();
         format!(
-            "{{\"step_ms\":{:.4},\"step_max_ms\":{:.4},\"frame_ms\":{:.4},\"frame_max_ms\":{:.4},\"sent\":{},\"received\":{}}}",
+            "{{\"step_ms\":{:.4},\"step_max_ms\":{:.4},\"redraw_ms\":{:.4},\"redraw_max_ms\":{:.4},\"sent\":{},\"received\":{}}}",
             step.mean(),
             step.max(),
             work.mean(),

@@ -1,4 +1,4 @@
-//! One browser peer's match, as the page runs it once per animation frame: join, build the
+//! One browser peer's match, as the page runs it once per redraw: join, build the
 //! arena from the welcome, then apply frames, push this player's thrust, record every tick's
 //! hash, and keep what the HUD shows. Nothing here touches the browser: the transport is given
 //! and the clock is passed in, so native tests drive it over TCP.
@@ -14,8 +14,8 @@ use std::time::Duration;
 /// How long a join may wait for the relay's welcome.
 const JOIN_TIMEOUT: Duration = Duration::from_secs(10);
 
-/// Most time one animation frame spends applying frames (ms): a peer that is far behind
-/// (a late join re-simulating) catches up over several frames and the page stays live.
+/// Most time one redraw spends applying frames (ms): a peer that is far behind
+/// (a late join re-simulating) catches up over several redraws and the page stays live.
 const STEP_BUDGET_MS: f64 = 12.0;
 
 /// A running mean and maximum of a duration, in milliseconds.
@@ -98,11 +98,11 @@ impl Peer {
         }
     }
 
-    /// One animation frame: take in what arrived, apply the frames that are ready (within a
+    /// One redraw: take in what arrived, apply the frames that are ready (within a
     /// time budget), and send this player's `thrust` for each tick an input is owed for, the
     /// first with a brace if `brace` (or an earlier one not sent yet) asks for it. `now` reads
     /// a clock in milliseconds.
-    pub fn frame(&mut self, thrust: Option<[f64; 3]>, brace: bool, now: &dyn Fn() -> f64) {
+    pub fn redraw(&mut self, thrust: Option<[f64; 3]>, brace: bool, now: &dyn Fn() -> f64) {
         self.brace |= brace;
         if let Some(session) = &mut self.joining {
             let events = session.poll();
@@ -170,7 +170,6 @@ impl Peer {
                     });
                     return Ok(());
                 }
-                Event::Refused(r) => return Err(format!("refused: {r}")),
                 Event::Disconnected(d) => return Err(d.to_string()),
                 _ => {}
             }
@@ -194,7 +193,7 @@ impl Peer {
     pub fn desync(&self) -> Option<&str> {
         self.desync.as_deref()
     }
-    /// Why this peer's match is over (ended, refused, disconnected), once it is.
+    /// Why this peer's match is over (ended, closed by the relay, disconnected), once it is.
     pub fn over(&self) -> Option<&str> {
         self.over.as_deref()
     }
@@ -226,7 +225,6 @@ fn note(
         }
         Event::DesyncReport(report) => *desync = Some(report.to_string()),
         Event::Ended(why) => *over = Some(format!("the match ended: {why}")),
-        Event::Refused(r) => *over = Some(format!("refused: {r}")),
         Event::Disconnected(d) => *over = Some(d.to_string()),
         _ => {}
     }

@@ -37,7 +37,7 @@ fn launch() -> Browser {
         "--disable-background-networking",
         "--disable-component-update",
         "--disable-sync",
-        // A hidden page's animation frames are not throttled: the test watches, no one looks.
+        // A hidden page's redraws are not throttled: the test watches, no one looks.
         "--disable-background-timer-throttling",
         "--disable-renderer-backgrounding",
         "--disable-backgrounding-occluded-windows",
@@ -175,7 +175,7 @@ fn the_page_plays_600_ticks_in_chromium_and_agrees_with_the_native_bots_at_every
         "springlockPage.key('Space', true); springlockPage.key('Space', false)",
     );
     // A second page watches with a spectator's token, in a browser of its own: a tab in the
-    // background gets no animation frames.
+    // background gets no redraws.
     let second = launch();
     let watcher = open(&second, http_addr, ws_addr, Role::Spectator, "watcher");
     play_until(&tab, TICKS);
@@ -270,13 +270,13 @@ fn the_page_plays_600_ticks_in_chromium_and_agrees_with_the_native_bots_at_every
     let bot = &reports[0];
     let per_tick = |bytes: u64, ticks: u64| bytes as f64 / ticks.max(1) as f64;
     println!(
-        "browser: step {:.3} ms (max {:.2}), frame work {:.3} ms (max {:.2}); \
+        "browser: step {:.3} ms (max {:.2}), redraw {:.3} ms (max {:.2}); \
          bytes per tick over WebSocket {:.1} in / {:.1} out (messages), a TCP bot's {:.1} in / {:.1} out; \
          screenshot {} bytes, {colours} colours",
         stats["step_ms"].as_f64().unwrap(),
         stats["step_max_ms"].as_f64().unwrap(),
-        stats["frame_ms"].as_f64().unwrap(),
-        stats["frame_max_ms"].as_f64().unwrap(),
+        stats["redraw_ms"].as_f64().unwrap(),
+        stats["redraw_max_ms"].as_f64().unwrap(),
         per_tick(
             stats["received"].as_u64().unwrap(),
             page_hashes.len() as u64

@@ -76,7 +76,7 @@ pub fn play(
         loop {
             let events = game.update(1);
             for event in &events {
-                if let Event::Refused(_) | Event::Disconnected(_) | Event::Ended(_) = event {
+                if let Event::Disconnected(_) | Event::Ended(_) = event {
                     return Err(format!("{event:?}"));
                 }
             }

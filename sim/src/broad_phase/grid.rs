@@ -100,14 +100,14 @@ const ROWS: [(i64, i64, i64); 5] = [(0, 0, 1), (0, 1, -1), (1, -1, -1), (1, 0, -
 /// Nodes sorted by cell key, and the occupied cells.
 #[derive(Clone, Debug, Default)]
 struct Sorted<K> {
-    /// `(cell, slot)`, sorted.
+    /// `(cell, row)`, sorted.
     keys: Vec<(K, u32)>,
     /// Each occupied cell, in order, and the range of `keys` it holds.
     runs: Vec<(K, u32, u32)>,
 }
 
 impl<K: CellKey> Sorted<K> {
-    /// Sorts `cells` (one per slot) and finds the runs.
+    /// Sorts `cells` (one per row) and finds the runs.
     fn sort(&mut self, cells: impl Iterator<Item = K>) -> &Self {
         self.keys.clear();
         self.keys.extend(cells.zip(0..));
@@ -123,7 +123,7 @@ impl<K: CellKey> Sorted<K> {
         self
     }
 
-    /// Adds to `out` the pairs of slots in the same or neighbouring cells whose spheres
+    /// Adds to `out` the pairs of rows in the same or neighbouring cells whose spheres
     /// overlap, testing them on `near`, the positions and radii copied into key order.
     fn overlapping<S: Scalar>(
         &self,
@@ -134,18 +134,18 @@ impl<K: CellKey> Sorted<K> {
     ) {
         near.0.clear();
         near.0
-            .extend(self.keys.iter().map(|&(_, slot)| pos[slot as usize]));
+            .extend(self.keys.iter().map(|&(_, row)| pos[row as usize]));
         near.1.clear();
         near.1
-            .extend(self.keys.iter().map(|&(_, slot)| radius[slot as usize]));
+            .extend(self.keys.iter().map(|&(_, row)| radius[row as usize]));
         let (pos, radius) = (&near.0[..], &near.1[..]);
-        let slot = |i: u32| self.keys[i as usize].1;
+        let row = |i: u32| self.keys[i as usize].1;
         // The pairs of `i` with each of `js`, `i`'s sphere read once.
         let mut pairs_of = |i: u32, js: Range<u32>| {
-            let (mine, a) = ((pos[i as usize], radius[i as usize]), slot(i));
+            let (mine, a) = ((pos[i as usize], radius[i as usize]), row(i));
             for j in js {
                 if spheres_overlap(mine, (pos[j as usize], radius[j as usize])) {
-                    let b = slot(j);
+                    let b = row(j);
                     out.push((a.min(b), a.max(b)));
                 }
             }

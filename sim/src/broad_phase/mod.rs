@@ -21,7 +21,7 @@ use crate::{Scalar, Vec3};
 pub trait BroadPhase<S: Scalar>: Send {
     /// A short name for reports.
     fn name(&self) -> &str;
-    /// Adds to `out` pairs of slots `(i, j)` with `i < j`, at least every pair whose spheres
+    /// Adds to `out` pairs of rows `(i, j)` with `i < j`, at least every pair whose spheres
     /// overlap; extra or repeated pairs are allowed. Must be deterministic.
     fn candidates(&mut self, pos: &[Vec3<S>], radius: &[S], out: &mut Vec<(u32, u32)>);
     /// Whether [`candidates`](Self::candidates) proposes only pairs that overlap (by the same
@@ -31,7 +31,7 @@ pub trait BroadPhase<S: Scalar>: Send {
     }
 }
 
-/// The pairs of slots `(i, j)`, `i < j`, whose spheres overlap, sorted.
+/// The pairs of rows `(i, j)`, `i < j`, whose spheres overlap, sorted.
 pub fn overlapping_pairs<S: Scalar>(
     broad_phase: &mut dyn BroadPhase<S>,
     pos: &[Vec3<S>],
@@ -48,7 +48,7 @@ pub fn overlapping_pairs<S: Scalar>(
     out.dedup();
 }
 
-/// Whether the spheres of slots `i` and `j` overlap.
+/// Whether the spheres of rows `i` and `j` overlap.
 #[inline]
 pub(crate) fn overlaps<S: Scalar>(pos: &[Vec3<S>], radius: &[S], i: usize, j: usize) -> bool {
     spheres_overlap((pos[i], radius[i]), (pos[j], radius[j]))

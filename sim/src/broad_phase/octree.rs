@@ -10,7 +10,7 @@ use crate::{Scalar, Vec3};
 pub struct Octree {
     leaf_size: usize,
     cells: Vec<[i64; 3]>,
-    /// Slots, grouped so that every tree node's slots are contiguous.
+    /// Rows, grouped so that every tree node's rows are contiguous.
     order: Vec<u32>,
     nodes: Vec<TreeNode>,
 }
@@ -78,8 +78,8 @@ impl Octree {
         let mid: [i64; 3] =
             std::array::from_fn(|k| ((i128::from(lo[k]) + i128::from(hi[k])).div_euclid(2)) as i64);
         let cells = &self.cells;
-        let octant = |slot: &u32| {
-            let c = cells[*slot as usize];
+        let octant = |row: &u32| {
+            let c = cells[*row as usize];
             (0..3).fold(0, |o, k| o | (usize::from(c[k] > mid[k]) << k))
         };
         self.order[start..end].sort_by_key(octant);
@@ -105,8 +105,8 @@ impl Octree {
         self.nodes[i].children = first;
     }
 
-    /// Adds `(slot, j)` for every `j > slot` in a cell neighbouring `cell`.
-    fn query(&self, slot: u32, cell: [i64; 3], stack: &mut Vec<usize>, out: &mut Vec<(u32, u32)>) {
+    /// Adds `(row, j)` for every `j > row` in a cell neighbouring `cell`.
+    fn query(&self, row: u32, cell: [i64; 3], stack: &mut Vec<usize>, out: &mut Vec<(u32, u32)>) {
         stack.push(0);
         while let Some(i) = stack.pop() {
             let n = &self.nodes[i];
@@ -119,8 +119,8 @@ impl Octree {
             }
             if n.children == 0 {
                 for &j in &self.order[n.start..n.end] {
-                    if j > slot && neighbours(cell, self.cells[j as usize]) {
-                        out.push((slot, j));
+                    if j > row && neighbours(cell, self.cells[j as usize]) {
+                        out.push((row, j));
                     }
                 }
             } else {
@@ -140,8 +140,8 @@ impl<S: Scalar> BroadPhase<S> for Octree {
         }
         self.build();
         let mut stack = Vec::new();
-        for (slot, &cell) in self.cells.iter().enumerate() {
-            self.query(slot as u32, cell, &mut stack, out);
+        for (row, &cell) in self.cells.iter().enumerate() {
+            self.query(row as u32, cell, &mut stack, out);
         }
     }
 }

@@ -6,7 +6,7 @@ impl<S: Scalar> World<S> {
     /// Makes the current shape of a structure its rest shape: every spring's rest length
     /// becomes its current length (a spring whose ends coincide keeps its old rest length).
     pub fn fix_shape(&mut self, structure: StructureId) -> Result<(), Error> {
-        self.structure_slot(structure)?;
+        self.structure_row(structure)?;
         let n = &self.nodes;
         let springs = &mut self.springs;
         let ends = springs.ends.clone();

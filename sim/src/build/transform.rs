@@ -54,29 +54,29 @@ impl<S: Scalar> Rotation<S> {
 }
 
 impl<S: Scalar> World<S> {
-    /// The storage slots of `nodes`, or the first gone id.
-    fn slots_of(&self, nodes: &[NodeId]) -> Result<Vec<usize>, Error> {
-        nodes.iter().map(|&id| self.node_slot(id)).collect()
+    /// The storage rows of `nodes`, or the first gone id.
+    fn rows_of(&self, nodes: &[NodeId]) -> Result<Vec<usize>, Error> {
+        nodes.iter().map(|&id| self.node_row(id)).collect()
     }
 
-    /// The slots of `nodes`, if none is static or the motion `by` is zero.
-    pub(crate) fn movable_slots_of(
+    /// The rows of `nodes`, if none is static or the motion `by` is zero.
+    pub(crate) fn movable_rows_of(
         &self,
         nodes: &[NodeId],
         by: Vec3<S>,
     ) -> Result<Vec<usize>, Error> {
-        let slots = self.slots_of(nodes)?;
+        let rows = self.rows_of(nodes)?;
         let still = |&&s: &&usize| self.nodes.mobility[s] == Mobility::Static;
-        match slots.iter().find(still).filter(|_| by != Vec3::ZERO) {
+        match rows.iter().find(still).filter(|_| by != Vec3::ZERO) {
             Some(&s) => Err(Error::StaticNode(self.nodes.id[s])),
-            None => Ok(slots),
+            None => Ok(rows),
         }
     }
 
     /// Moves `nodes` by `offset` (static ones too: this is placing, not motion).
     pub fn translate(&mut self, nodes: &[NodeId], offset: Vec3<S>) -> Result<(), Error> {
-        for slot in self.slots_of(nodes)? {
-            self.nodes.pos[slot] += offset;
+        for row in self.rows_of(nodes)? {
+            self.nodes.pos[row] += offset;
         }
         Ok(())
     }
@@ -90,19 +90,19 @@ impl<S: Scalar> World<S> {
         axis: Vec3<S>,
         angle: S,
     ) -> Result<(), Error> {
-        let slots = self.slots_of(nodes)?;
+        let rows = self.rows_of(nodes)?;
         let r = Rotation::axis_angle(axis, angle)?;
-        for slot in slots {
-            self.nodes.pos[slot] = pivot + r.apply(self.nodes.pos[slot] - pivot);
-            self.nodes.vel[slot] = r.apply(self.nodes.vel[slot]);
+        for row in rows {
+            self.nodes.pos[row] = pivot + r.apply(self.nodes.pos[row] - pivot);
+            self.nodes.vel[row] = r.apply(self.nodes.vel[row]);
         }
         Ok(())
     }
 
     /// Adds `dv` to the velocity of `nodes`; refuses to set static nodes in motion.
     pub fn add_velocity(&mut self, nodes: &[NodeId], dv: Vec3<S>) -> Result<(), Error> {
-        for slot in self.movable_slots_of(nodes, dv)? {
-            self.nodes.vel[slot] += dv;
+        for row in self.movable_rows_of(nodes, dv)? {
+            self.nodes.vel[row] += dv;
         }
         Ok(())
     }
@@ -116,8 +116,8 @@ impl<S: Scalar> World<S> {
         pivot: Vec3<S>,
         omega: Vec3<S>,
     ) -> Result<(), Error> {
-        for slot in self.movable_slots_of(nodes, omega)? {
-            self.nodes.vel[slot] += omega.cross(self.nodes.pos[slot] - pivot);
+        for row in self.movable_rows_of(nodes, omega)? {
+            self.nodes.vel[row] += omega.cross(self.nodes.pos[row] - pivot);
         }
         Ok(())
     }
@@ -126,9 +126,9 @@ impl<S: Scalar> World<S> {
     pub fn center_of_mass(&self, nodes: &[NodeId]) -> Result<Vec3<S>, Error> {
         let mut weighted = Vec3::ZERO;
         let mut total = S::ZERO;
-        for slot in self.slots_of(nodes)? {
-            weighted += self.nodes.pos[slot] * self.nodes.mass[slot];
-            total += self.nodes.mass[slot];
+        for row in self.rows_of(nodes)? {
+            weighted += self.nodes.pos[row] * self.nodes.mass[row];
+            total += self.nodes.mass[row];
         }
         Ok(Vec3::new(
             weighted.x.div(total),

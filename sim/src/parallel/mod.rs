@@ -53,16 +53,16 @@ fn run(parts: usize, job: impl Fn(usize) + Sync) {
 /// Runs `f` on each item, each on a part of its own: items that borrow disjoint slices, such
 /// as the parts of [`part_len`] a loop over nodes is cut into.
 pub(crate) fn each<T: Send>(items: Vec<T>, f: impl Fn(T) + Sync) {
-    let slots: Vec<_> = items
+    let rows: Vec<_> = items
         .into_iter()
         .map(|item| Mutex::new(Some(item)))
         .collect();
-    run(slots.len(), |p| {
-        lock(&slots[p]).take().into_iter().for_each(&f)
+    run(rows.len(), |p| {
+        lock(&rows[p]).take().into_iter().for_each(&f)
     });
 }
 
-/// Locks a mutex whether or not a panic poisoned it: a part's slot holds its value or none.
+/// Locks a mutex whether or not a panic poisoned it: a part's row holds its value or none.
 fn lock<T>(mutex: &Mutex<T>) -> MutexGuard<'_, T> {
     mutex.lock().unwrap_or_else(PoisonError::into_inner)
 }
@@ -126,7 +126,7 @@ pub(crate) fn sum_forces<S: Scalar, R: Default + Send>(
     });
     let (outs, found): (Vec<_>, Vec<_>) = others
         .into_iter()
-        .map(|slot| slot.into_inner().unwrap_or_else(PoisonError::into_inner))
+        .map(|row| row.into_inner().unwrap_or_else(PoisonError::into_inner))
         .map(|part| part.expect("every part ran"))
         .unzip();
     let chunk = part_len(nodes);

@@ -21,13 +21,13 @@ impl<S: Scalar> Effect<S> for Destruction {
         let (n, s) = (&world.nodes, &world.springs);
         let mut doomed = vec![false; s.len()];
         let mut breaks = Vec::new();
-        for (slot, (&[a, b], p)) in s.ends.iter().zip(&s.params).enumerate() {
+        for (row, (&[a, b], p)) in s.ends.iter().zip(&s.params).enumerate() {
             let Some(ratio) = p.break_ratio else { continue };
             let d = n.pos[b as usize] - n.pos[a as usize];
-            if S::cmp_hypot3(d.x, d.y, d.z, ratio * s.rest[slot]).is_gt() {
-                doomed[slot] = true;
+            if S::cmp_hypot3(d.x, d.y, d.z, ratio * s.rest[row]).is_gt() {
+                doomed[row] = true;
                 breaks.push(Break {
-                    spring: s.id[slot],
+                    spring: s.id[row],
                     nodes: [n.id[a as usize], n.id[b as usize]],
                 });
             }
@@ -37,6 +37,6 @@ impl<S: Scalar> Effect<S> for Destruction {
         }
         breaks.sort_unstable();
         world.events.breaks.extend(breaks);
-        world.remove_spring_slots(&doomed);
+        world.remove_spring_rows(&doomed);
     }
 }

@@ -19,8 +19,8 @@ impl<S: Scalar> Effect<S> for ExternalForces {
     }
     fn apply(&mut self, world: &mut World<S>) {
         for &(id, f) in &world.external {
-            if let Some(slot) = world.nodes.slot(id) {
-                world.nodes.force[slot] += f;
+            if let Some(row) = world.nodes.row_of(id) {
+                world.nodes.force[row] += f;
             }
         }
     }

@@ -10,8 +10,8 @@ use futures_util::{SinkExt, StreamExt};
 use rand::Rng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use springlock_net::{
-    ClientCodec, ClientMsg, MAX_HASHES_PER_MESSAGE, PROTOCOL_VERSION, PlayerId, Refusal, ServerMsg,
-    Tick, Token, split,
+    ClientCodec, ClientMsg, CloseReason, MAX_HASHES_PER_MESSAGE, PROTOCOL_VERSION, PlayerId,
+    ServerMsg, Tick, Token, split,
 };
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -66,7 +66,7 @@ enum Ended {
     /// The bot left, as planned: for good, or by dropping the connection (`slot` to rejoin).
     Left { slot: Option<PlayerId> },
     /// Refused; the kind is counted.
-    Refused(Refusal),
+    Refused(CloseReason),
     /// The relay closed a connection the bot meant to keep: `missed_from` is the first tick
     /// it did not receive.
     Dropped {
@@ -121,9 +121,9 @@ impl Bot {
                 Ok(Ended::Refused(refusal)) => {
                     tally.refused(&kind(&refusal));
                     match refusal {
-                        Refusal::MatchOver => (series, rejoin) = (series + 1, None),
+                        CloseReason::MatchOver => (series, rejoin) = (series + 1, None),
                         // The slot is gone: join as who it is, into whichever slot.
-                        Refusal::NoSuchSlot | Refusal::NotYourSlot => rejoin = None,
+                        CloseReason::NoSuchSlot | CloseReason::NotYourSlot => rejoin = None,
                         _ => {}
                     }
                     tokio::time::sleep(Duration::from_millis(rng.random_range(100..1000))).await;
@@ -295,7 +295,7 @@ impl Bot {
                     None
                 }
                 ServerMsg::MatchEnded(_) => return Ok(Ended::MatchOver),
-                ServerMsg::Refused(r) => return Ok(Ended::Refused(r)),
+                ServerMsg::Closing(r) => return Ok(Ended::Refused(r)),
                 _ => None,
             };
             if let Some(reply) = reply {

@@ -279,7 +279,7 @@ where
 {
     let mut refused = None;
     while let Some(Ok(msg)) = stream.next().await {
-        if let ServerMsg::Refused(r) = msg {
+        if let ServerMsg::Closing(r) = msg {
             refused = Some(kind(&r));
         }
     }

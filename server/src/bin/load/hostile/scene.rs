@@ -69,7 +69,7 @@ impl Scene<'_> {
         loop {
             match wire.next().await {
                 Some(Ok(ServerMsg::Welcome(welcome))) => return Ok((wire, welcome)),
-                Some(Ok(ServerMsg::Refused(r))) => return Err(format!("refused {}", kind(&r))),
+                Some(Ok(ServerMsg::Closing(r))) => return Err(format!("refused {}", kind(&r))),
                 Some(Ok(_)) => {}
                 _ => return Err("closed".to_owned()),
             }
@@ -335,7 +335,7 @@ pub(super) async fn playing(
                 }
             }
             ServerMsg::MatchEnded(_) => return Err("match over".to_owned()),
-            ServerMsg::Refused(r) => return Err(format!("refused {}", kind(&r))),
+            ServerMsg::Closing(r) => return Err(format!("refused {}", kind(&r))),
             _ => {}
         }
     }
@@ -418,7 +418,7 @@ pub(super) async fn answer(wire: &mut Wire) -> Answer {
     let read = async {
         loop {
             match wire.next().await {
-                Some(Ok(ServerMsg::Refused(r))) => {
+                Some(Ok(ServerMsg::Closing(r))) => {
                     while let Some(Ok(_)) = wire.next().await {}
                     return Answer::Refused(kind(&r));
                 }

@@ -8,13 +8,13 @@ use tokio::sync::OwnedSemaphorePermit;
 
 /// A connection's place under the connection limit, counted as open while it lives, and
 /// under its address's limit on handshakes until its hello is read.
-pub(crate) struct Slot {
+pub(crate) struct Admission {
     _permit: OwnedSemaphorePermit,
     handshake: Option<Handshake>,
     stats: Arc<Stats>,
 }
 
-impl Slot {
+impl Admission {
     pub(crate) fn new(
         permit: OwnedSemaphorePermit,
         handshake: Handshake,
@@ -34,7 +34,7 @@ impl Slot {
     }
 }
 
-impl Drop for Slot {
+impl Drop for Admission {
     fn drop(&mut self) {
         self.stats.connections.dec();
     }

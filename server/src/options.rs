@@ -1,11 +1,11 @@
-//! The server's settings as a host writes them: a TOML file, `SPRINGLOCK_*` environment
+//! The server's options as a host writes them: a TOML file, `SPRINGLOCK_*` environment
 //! variables and command-line flags, combined in that order (each overrides the one before,
 //! and all override the defaults), checked, and turned into a [`ServerConfig`].
 //!
-//! Every setting has the same name in all three places: `tick_rate` in the file is
+//! Every option has the same name in all three places: `tick_rate` in the file is
 //! `SPRINGLOCK_TICK_RATE` and `--tick-rate`. The secret is never needed on the command line:
 //! `SPRINGLOCK_SECRET`, or `secret_file` naming a file that holds it. It never appears in
-//! [`Settings::to_toml`] or in logs.
+//! [`ServerOptions::to_toml`] or in logs.
 
 use crate::{DelayPolicy, MatchConfig, Redacted, ServerConfig, Tls, TlsConfigError};
 use serde::{Deserialize, Serialize};
@@ -15,10 +15,10 @@ use std::time::Duration;
 /// The shortest secret accepted, in bytes: tokens are HMACs under it, and a short one can be
 /// guessed offline from any one token.
 pub const MIN_SECRET_LEN: usize = 32;
-/// Why settings were not accepted; each names the setting (and the file, for what is wrong
+/// Why options were not accepted; each names the option (and the file, for what is wrong
 /// in the file).
 #[derive(Debug, thiserror::Error)]
-pub enum SettingsError {
+pub enum OptionsError {
     /// The configuration file could not be read.
     #[error("reading {path}: {cause}")]
     Read {
@@ -27,7 +27,7 @@ pub enum SettingsError {
         /// Why not.
         cause: std::io::Error,
     },
-    /// The file is not TOML, or names an unknown setting or a bad value.
+    /// The file is not TOML, or names an unknown option or a bad value.
     #[error("{source_name}: {cause}")]
     Parse {
         /// The file, or "the flags and environment".
@@ -35,20 +35,20 @@ pub enum SettingsError {
         /// What the TOML reader says (it names the key and the line).
         cause: Box<toml::de::Error>,
     },
-    /// A setting's value is out of its range or inconsistent with another.
+    /// An option's value is out of its range or inconsistent with another.
     #[error("{name}: {problem}")]
     Invalid {
-        /// The setting.
+        /// The option.
         name: &'static str,
         /// What is wrong with it.
         problem: String,
     },
 }
 
-/// Every setting of a server; the file's keys. Defaults are [`Settings::default`].
+/// Every option of a server; the file's keys. Defaults are [`ServerOptions::default`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
-pub struct Settings {
+pub struct ServerOptions {
     /// Address the relay listens on.
     pub bind: String,
     /// Address of the admin HTTP endpoint (`/metrics`, `/healthz`, `/readyz`); off if unset.
@@ -181,7 +181,7 @@ pub enum LogFormat {
     Json,
 }
 
-impl Default for Settings {
+impl Default for ServerOptions {
     fn default() -> Self {
         let server = ServerConfig::new(Vec::new());
         let m = MatchConfig::default();
@@ -237,22 +237,22 @@ impl Default for Settings {
     }
 }
 
-impl Settings {
+impl ServerOptions {
     /// The defaults, overridden by the file at `file` (if any), then by `overrides` (the
     /// environment and the flags, which clap has already combined).
-    pub fn load(file: Option<&Path>, overrides: &Overrides) -> Result<Self, SettingsError> {
-        let mut table = toml::Table::try_from(Settings::default()).expect("settings are TOML");
+    pub fn load(file: Option<&Path>, overrides: &Overrides) -> Result<Self, OptionsError> {
+        let mut table = toml::Table::try_from(ServerOptions::default()).expect("options are TOML");
         if let Some(path) = file {
-            let text = std::fs::read_to_string(path).map_err(|cause| SettingsError::Read {
+            let text = std::fs::read_to_string(path).map_err(|cause| OptionsError::Read {
                 path: path.to_owned(),
                 cause,
             })?;
             let from_file: toml::Table = Self::parse(&text, &path.display().to_string())?;
-            // Parsed once as settings, so that unknown keys and bad values name the file.
-            Self::parse::<Settings>(&text, &path.display().to_string())?;
+            // Parsed once as options, so that unknown keys and bad values name the file.
+            Self::parse::<ServerOptions>(&text, &path.display().to_string())?;
             table.extend(from_file);
         }
-        let overrides = toml::Table::try_from(overrides).map_err(|e| SettingsError::Invalid {
+        let overrides = toml::Table::try_from(overrides).map_err(|e| OptionsError::Invalid {
             name: "a flag or variable",
             problem: e.to_string(),
         })?;
@@ -267,21 +267,21 @@ impl Settings {
         Self::parse(&merged, "the flags and environment")
     }
 
-    fn parse<T: serde::de::DeserializeOwned>(text: &str, name: &str) -> Result<T, SettingsError> {
-        toml::from_str(text).map_err(|cause| SettingsError::Parse {
+    fn parse<T: serde::de::DeserializeOwned>(text: &str, name: &str) -> Result<T, OptionsError> {
+        toml::from_str(text).map_err(|cause| OptionsError::Parse {
             source_name: name.to_owned(),
             cause: Box::new(cause),
         })
     }
 
-    /// The settings as a configuration file, the secret left out (a comment says whether
+    /// The options as a configuration file, the secret left out (a comment says whether
     /// one is set).
     pub fn to_toml(&self) -> String {
-        let shown = Settings {
+        let shown = ServerOptions {
             secret: None,
             ..self.clone()
         };
-        let file = toml::to_string(&shown).expect("settings are TOML");
+        let file = toml::to_string(&shown).expect("options are TOML");
         match self.secret {
             Some(_) => format!("# secret: set, not shown\n{file}"),
             None => file,
@@ -290,11 +290,11 @@ impl Settings {
 
     /// The secret: given directly, or read from `secret_file`; at least [`MIN_SECRET_LEN`]
     /// bytes.
-    fn secret(&self) -> Result<Vec<u8>, SettingsError> {
+    fn secret(&self) -> Result<Vec<u8>, OptionsError> {
         let secret = match (&self.secret, &self.secret_file) {
             (Some(secret), _) => secret.0.clone().into_bytes(),
             (None, Some(path)) => {
-                let mut bytes = std::fs::read(path).map_err(|cause| SettingsError::Read {
+                let mut bytes = std::fs::read(path).map_err(|cause| OptionsError::Read {
                     path: path.clone(),
                     cause,
                 })?;
@@ -318,8 +318,8 @@ impl Settings {
         Ok(secret)
     }
 
-    /// The server configuration these settings describe, once every value is checked.
-    pub fn to_config(&self) -> Result<ServerConfig, SettingsError> {
+    /// The server configuration these options describe, once every value is checked.
+    pub fn to_config(&self) -> Result<ServerConfig, OptionsError> {
         in_range("tick_rate", self.tick_rate, 1..=1000)?;
         in_range("max_players", self.max_players, 1..=u8::MAX)?;
         in_range("start_players", self.start_players, 1..=self.max_players)?;
@@ -417,7 +417,7 @@ impl Settings {
 
     /// The relay's TLS, if asked for. QUIC alone makes its certificate as it starts, but
     /// its files are read now, so that `config` finds what serving would.
-    fn tls(&self) -> Result<Option<Tls>, SettingsError> {
+    fn tls(&self) -> Result<Option<Tls>, OptionsError> {
         let used = self.tls || self.quic_bind.is_some();
         match (used, &self.cert, &self.key) {
             (false, Some(_), _) => {
@@ -432,7 +432,7 @@ impl Settings {
 
     /// The relay's certificate, for TLS and QUIC: from `cert` and `key`, or self-signed,
     /// made now for `localhost` and the bind address's host.
-    pub fn certificate(&self) -> Result<Tls, SettingsError> {
+    pub fn certificate(&self) -> Result<Tls, OptionsError> {
         let made = match (&self.cert, &self.key) {
             (Some(cert), Some(key)) => Tls::from_files(cert, key),
             (None, None) => {
@@ -446,7 +446,7 @@ impl Settings {
             (Some(_), None) => return invalid("key", "cert is given without key"),
             (None, Some(_)) => return invalid("cert", "key is given without cert"),
         };
-        made.map_err(|e| SettingsError::Invalid {
+        made.map_err(|e| OptionsError::Invalid {
             name: if matches!(e, TlsConfigError::Key(_)) {
                 "key"
             } else {
@@ -462,8 +462,8 @@ fn ticks() -> clap::builder::RangedU64ValueParser<u64> {
     clap::value_parser!(u64).range(..=i64::MAX as u64)
 }
 
-fn invalid<T>(name: &'static str, problem: impl Into<String>) -> Result<T, SettingsError> {
-    Err(SettingsError::Invalid {
+fn invalid<T>(name: &'static str, problem: impl Into<String>) -> Result<T, OptionsError> {
+    Err(OptionsError::Invalid {
         name,
         problem: problem.into(),
     })
@@ -510,7 +510,7 @@ fn in_range<T: PartialOrd + std::fmt::Display>(
     name: &'static str,
     value: T,
     range: std::ops::RangeInclusive<T>,
-) -> Result<(), SettingsError> {
+) -> Result<(), OptionsError> {
     if range.contains(&value) {
         return Ok(());
     }
@@ -518,9 +518,9 @@ fn in_range<T: PartialOrd + std::fmt::Display>(
     invalid(name, format!("{value} is not within {lo} to {hi}"))
 }
 
-/// The settings given as flags or `SPRINGLOCK_*` variables (a flag overrides its variable);
+/// The options given as flags or `SPRINGLOCK_*` variables (a flag overrides its variable);
 /// what is not given comes from the file or the defaults (`springlock-server config --print`
-/// shows them). See [`Settings`] for each.
+/// shows them). See [`ServerOptions`] for each.
 #[derive(Clone, Debug, Default, clap::Args, Serialize)]
 pub struct Overrides {
     /// Address the relay listens on.

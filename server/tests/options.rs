@@ -1,5 +1,5 @@
-//! Settings from a file, the environment and flags, through the real binary: precedence,
-//! clear errors naming the setting, and a secret that is never shown.
+//! Server options from a file, the environment and flags, through the real binary:
+//! precedence, clear errors naming the option, and a secret that is never shown.
 
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
@@ -21,7 +21,7 @@ fn server() -> Command {
 
 /// A file in the test's own directory holding `text`.
 fn file(name: &str, text: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("springlock-settings-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("springlock-options-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join(name);
     std::fs::write(&path, text).unwrap();
@@ -117,7 +117,7 @@ fn the_config_file_is_found_through_the_environment_too() {
 }
 
 #[test]
-fn bad_settings_are_errors_that_name_them() {
+fn bad_options_are_errors_that_name_them() {
     let cases = [
         ("bogus_key = 1\n", "bogus_key"),
         ("tick_rate = \"fast\"\n", "tick_rate"),
@@ -157,7 +157,7 @@ fn bad_settings_are_errors_that_name_them() {
             "max_forces_per_tick = 4096\n",
             "max_forces_per_tick: 4096 is not within 1 to 4093",
         ),
-        // QUIC alone still reads its certificate's files when the settings are checked.
+        // QUIC alone still reads its certificate's files when the options are checked.
         (
             "quic_bind = \"127.0.0.1:0\"\ncert = \"/no/such/cert.pem\"\nkey = \"/no/such/key.pem\"\n",
             "/no/such/",
