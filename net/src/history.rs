@@ -1,16 +1,21 @@
 //! What a peer keeps of its past, to answer dump and checkpoint requests for ticks it has
-//! already passed: every applied frame and its hash, and a snapshot only now and then.
+//! already passed: every applied frame and its hash, and a save of the world now and then.
 //!
-//! A full snapshot every tick would cost more than the hash (the world is copied whole);
-//! frames are a few bytes, so any kept tick is re-simulated on request from the keyframe
-//! before it, which lockstep makes exact.
+//! A save every tick would cost more than the hash (the node columns are copied); frames are
+//! a few bytes, so any kept tick is re-simulated on request from the keyframe before it,
+//! which lockstep makes exact. Keyframes share what did not change between them (springs
+//! that did not break, columns not written), and are bounded in bytes as well as in ticks.
 
 use crate::{Input, PlayerId, Tick};
-use springlock_sim::{Fixed, Snapshot};
+use springlock_sim::{Fixed, Save};
 use std::collections::VecDeque;
 
 /// Ticks between keyframes: a request re-simulates at most this many steps.
 pub const KEYFRAME_EVERY: u64 = 32;
+
+/// The most bytes a peer's keyframes hold together by default (shared parts counted once):
+/// past it the oldest go, and requests for the ticks they covered go unanswered.
+pub const DEFAULT_HISTORY_BYTES: usize = 256 << 20;
 
 /// One applied frame: its tick, its inputs, and the state hash after it.
 #[derive(Clone, Debug)]
@@ -20,35 +25,57 @@ pub(crate) struct Applied {
     pub(crate) hash: u64,
 }
 
-/// The frames of the last `len` ticks and the keyframes they start from.
+/// The frames of the last `len` ticks and the keyframes they start from, the keyframes
+/// within `max_bytes` (the newest is always kept).
 #[derive(Debug)]
 pub(crate) struct History {
     len: usize,
+    max_bytes: usize,
     frames: VecDeque<Applied>,
     /// Worlds *before* a frame (a keyframe's tick is the frame it precedes), oldest first.
-    keyframes: VecDeque<Snapshot<Fixed>>,
+    keyframes: VecDeque<Save<Fixed>>,
+    /// What the keyframes hold together.
+    bytes: usize,
 }
 
 /// What re-simulating a tick starts from: a keyframe and the frames from it through the tick.
 pub(crate) struct Replay<'a> {
-    pub(crate) keyframe: &'a Snapshot<Fixed>,
+    pub(crate) keyframe: &'a Save<Fixed>,
     pub(crate) frames: Vec<&'a Applied>,
 }
 
 impl History {
-    /// Keeps the last `len` ticks (at least 1).
-    pub(crate) fn new(len: usize) -> Self {
+    /// Keeps the last `len` ticks (at least 1), in keyframes of at most `max_bytes`.
+    pub(crate) fn new(len: usize, max_bytes: usize) -> Self {
         Self {
             len: len.max(1),
+            max_bytes,
             frames: VecDeque::new(),
             keyframes: VecDeque::new(),
+            bytes: 0,
         }
+    }
+
+    /// The bytes the keyframes hold together.
+    pub(crate) fn bytes(&self) -> usize {
+        self.bytes
+    }
+
+    /// The ticks kept.
+    pub(crate) fn len(&self) -> usize {
+        self.len
+    }
+
+    /// The bytes the keyframes may hold.
+    pub(crate) fn max_bytes(&self) -> usize {
+        self.max_bytes
     }
 
     /// Forgets everything: the world jumped (a checkpoint restored or undone).
     pub(crate) fn clear(&mut self) {
         self.frames.clear();
         self.keyframes.clear();
+        self.bytes = 0;
     }
 
     /// Whether the world about to apply frame `tick` should be kept as a keyframe.
@@ -56,9 +83,16 @@ impl History {
         self.keyframes.is_empty() || tick.0.is_multiple_of(KEYFRAME_EVERY)
     }
 
-    /// Keeps the world as it is before its next frame.
-    pub(crate) fn keyframe(&mut self, world: Snapshot<Fixed>) {
+    /// Keeps the world as it is before its next frame, letting the oldest keyframes go while
+    /// they hold more than `max_bytes`.
+    pub(crate) fn keyframe(&mut self, world: Save<Fixed>) {
         self.keyframes.push_back(world);
+        self.bytes = Save::bytes_together(&self.keyframes);
+        while self.bytes > self.max_bytes && self.keyframes.len() > 1 {
+            self.keyframes.pop_front();
+            self.bytes = Save::bytes_together(&self.keyframes);
+        }
+        self.forget_frames_before_the_first_keyframe();
     }
 
     /// Records an applied frame, and lets go of what no kept tick needs: the last `len`
@@ -66,9 +100,16 @@ impl History {
     pub(crate) fn push(&mut self, applied: Applied) {
         let oldest = applied.tick.minus(self.len as u64 - 1);
         self.frames.push_back(applied);
-        while self.keyframes.get(1).is_some_and(|k| k.tick() <= oldest) {
-            self.keyframes.pop_front();
+        if self.keyframes.get(1).is_some_and(|k| k.tick() <= oldest) {
+            while self.keyframes.get(1).is_some_and(|k| k.tick() <= oldest) {
+                self.keyframes.pop_front();
+            }
+            self.bytes = Save::bytes_together(&self.keyframes);
         }
+        self.forget_frames_before_the_first_keyframe();
+    }
+
+    fn forget_frames_before_the_first_keyframe(&mut self) {
         if let Some(first) = self.keyframes.front().map(|k| k.tick()) {
             while self.frames.front().is_some_and(|f| f.tick < first) {
                 self.frames.pop_front();
@@ -105,7 +146,7 @@ impl History {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use springlock_sim::{Scalar, Simulation, Vec3, World};
+    use springlock_sim::{Lattice, Scalar, Simulation, SpringParams, Vec3, World};
 
     fn sim() -> Simulation<Fixed> {
         let world = World::new(Fixed::from_ratio(1, 60)).unwrap();
@@ -116,7 +157,7 @@ mod tests {
         for _ in 0..ticks {
             let tick = sim.world().tick();
             if history.wants_keyframe(tick) {
-                history.keyframe(sim.snapshot());
+                history.keyframe(sim.save());
             }
             sim.step();
             let hash = sim.state_hash();
@@ -127,7 +168,7 @@ mod tests {
 
     #[test]
     fn every_kept_tick_has_a_keyframe_and_every_frame_after_it() {
-        let (mut history, mut sim) = (History::new(100), sim());
+        let (mut history, mut sim) = (History::new(100, DEFAULT_HISTORY_BYTES), sim());
         run(&mut history, &mut sim, 1000);
         let kept = history.frames.len() as u64;
         assert!((100..100 + KEYFRAME_EVERY).contains(&kept), "{kept}");
@@ -146,9 +187,45 @@ mod tests {
         assert!(history.keyframes.len() <= 5, "{}", history.keyframes.len());
     }
 
+    fn lattice() -> Simulation<Fixed> {
+        let mut world = World::new(Fixed::from_ratio(1, 60)).unwrap();
+        let springs = SpringParams::new(Fixed::from_int(100), Fixed::ONE);
+        let lattice = Lattice::new([6, 6, 6], Fixed::ONE, Fixed::ONE, springs);
+        world.add_lattice(&lattice).unwrap();
+        Simulation::standard(world, Vec3::ZERO).unwrap()
+    }
+
+    #[test]
+    fn keyframes_share_their_springs_and_stay_within_their_bytes() {
+        let (mut unbounded, mut sim) = (History::new(1000, usize::MAX), lattice());
+        run(&mut unbounded, &mut sim, 320);
+        let one = unbounded.keyframes[0].bytes();
+        let count = unbounded.keyframes.len();
+        assert_eq!(count, 10);
+        assert!(
+            unbounded.bytes() < count * one / 2,
+            "{} of {}",
+            unbounded.bytes(),
+            count * one
+        );
+        let max = one + one / 2;
+        let (mut bounded, mut sim) = (History::new(1000, max), lattice());
+        run(&mut bounded, &mut sim, 320);
+        assert!(bounded.bytes() <= max, "{} > {max}", bounded.bytes());
+        assert!(bounded.keyframes.len() < count);
+        assert!(
+            bounded.replay(Tick(319)).is_some(),
+            "the newest ticks are kept"
+        );
+        assert!(
+            bounded.replay(Tick(5)).is_none(),
+            "the oldest went with their keyframe"
+        );
+    }
+
     #[test]
     fn a_history_starting_mid_match_keyframes_its_first_frame() {
-        let (mut history, mut sim) = (History::new(10), sim());
+        let (mut history, mut sim) = (History::new(10, DEFAULT_HISTORY_BYTES), sim());
         sim.run(45);
         run(&mut history, &mut sim, 5);
         let replay = history.replay(Tick(47)).expect("kept");

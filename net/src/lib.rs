@@ -55,7 +55,7 @@ pub use dump::{Comparison, DesyncReport, Dump, DumpError, diff_dumps};
 pub use error::Error;
 pub use fingerprint::{BadFingerprint, Fingerprint};
 pub use force::Force;
-pub use history::KEYFRAME_EVERY;
+pub use history::{DEFAULT_HISTORY_BYTES, KEYFRAME_EVERY};
 pub use ids::{NodeId, PlayerId, Tick};
 pub use input::{CommandRule, Input, ignore_commands};
 pub use input_limits::InputLimits;

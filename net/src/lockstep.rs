@@ -8,9 +8,9 @@
 //! desync into one report from both sides' dumps, and passes every other event on.
 
 use crate::apply::{InputStats, apply_frame};
-use crate::history::{Applied, History};
+use crate::history::{Applied, DEFAULT_HISTORY_BYTES, History};
 use crate::{CommandRule, DesyncReport, Dump, Event, Input, PlayerId, Role, Session, Tick};
-use springlock_sim::{Fixed, Simulation, Snapshot, StepTrace};
+use springlock_sim::{Fixed, Save, Simulation, Snapshot, StepTrace};
 use std::collections::BTreeMap;
 
 /// How many past ticks are kept to answer dump and checkpoint requests: longer than a hash
@@ -30,7 +30,7 @@ pub struct Lockstep {
     /// The checkpoint to restore before any frame is applied.
     awaiting: Option<Tick>,
     /// The world as built, while a checkpoint may still have to be undone.
-    built: Option<Snapshot<Fixed>>,
+    built: Option<Save<Fixed>>,
     /// A checkpoint asked of us for a tick we have not reached yet.
     checkpoint_asked: Option<Tick>,
     /// The tick our next input is for; set once we are caught up.
@@ -84,7 +84,7 @@ impl Lockstep {
             session,
             sim,
             queued: BTreeMap::new(),
-            history: History::new(DEFAULT_HISTORY),
+            history: History::new(DEFAULT_HISTORY, DEFAULT_HISTORY_BYTES),
             last_hash: None,
             welcomed: false,
             awaiting: None,
@@ -102,11 +102,25 @@ impl Lockstep {
 
     /// Keeps the last `ticks` ticks (at least 1) for dump and checkpoint requests, instead of
     /// [`DEFAULT_HISTORY`]: more for peers that may run far ahead of the slowest. The frames
-    /// are kept, and a snapshot every [`crate::KEYFRAME_EVERY`] ticks.
+    /// are kept, and a save every [`crate::KEYFRAME_EVERY`] ticks.
     #[must_use]
     pub fn with_history(mut self, ticks: usize) -> Self {
-        self.history = History::new(ticks);
+        self.history = History::new(ticks, self.history.max_bytes());
         self
+    }
+
+    /// Keeps the history's saves within `bytes` together, instead of
+    /// [`crate::DEFAULT_HISTORY_BYTES`]: past it the oldest go (the newest is always kept),
+    /// and requests for the ticks they covered go unanswered.
+    #[must_use]
+    pub fn with_history_bytes(mut self, bytes: usize) -> Self {
+        self.history = History::new(self.history.len(), bytes);
+        self
+    }
+
+    /// The bytes the history's saves hold together (parts shared between them counted once).
+    pub fn history_bytes(&self) -> usize {
+        self.history.bytes()
     }
 
     /// Hands every player's command to `rule` before each step (by default commands change
@@ -341,7 +355,7 @@ impl Lockstep {
             return;
         };
         self.awaiting = Some(tick);
-        self.built.get_or_insert_with(|| self.sim.snapshot());
+        self.built.get_or_insert_with(|| self.sim.save());
     }
 
     /// Restores the checkpoint of `tick` if it has the confirmed hash; otherwise goes back to
@@ -387,8 +401,8 @@ impl Lockstep {
         self.history.clear();
         if let Some(built) = &self.built {
             self.sim
-                .restore(built)
-                .expect("the world's own snapshot restores");
+                .load(built)
+                .expect("a save of this simulation loads into it");
         }
     }
 
@@ -415,8 +429,8 @@ impl Lockstep {
     /// it, and a hash after every effect. The live world is left as it was.
     fn revisit(&mut self, tick: Tick) -> Option<Dump> {
         let replay = self.history.replay(tick)?;
-        let present = self.sim.snapshot();
-        self.sim.restore(replay.keyframe).ok()?;
+        let present = self.sim.save();
+        self.sim.load(replay.keyframe).ok()?;
         let (last, before) = replay.frames.split_last()?;
         for applied in before {
             apply_frame(self.sim.world_mut(), &applied.inputs, self.commands);
@@ -426,15 +440,15 @@ impl Lockstep {
         let trace: StepTrace = self.sim.step_traced();
         let snapshot = self.sim.snapshot();
         self.sim
-            .restore(&present)
-            .expect("the world's own snapshot restores");
+            .load(&present)
+            .expect("a save of this simulation loads into it");
         debug_assert_eq!(trace.tick(), tick);
         Some(Dump { snapshot, trace })
     }
 
     fn apply(&mut self, tick: Tick, inputs: Vec<(PlayerId, Input)>) {
         if self.history.wants_keyframe(tick) {
-            self.history.keyframe(self.sim.snapshot());
+            self.history.keyframe(self.sim.save());
         }
         self.inputs
             .add(apply_frame(self.sim.world_mut(), &inputs, self.commands));

@@ -10,14 +10,14 @@
 //! median of several timed batches; two threads against one are also timed in alternating
 //! batches, and their ratio given from the median and from the fastest.
 
-use springlock_sim::{
-    Bracing, Fixed, Lattice, Pipeline, Scalar, Simulation, SpringForces, SpringParams,
-    SymplecticEuler, Vec3, World, exact,
-};
+use springlock_sim::{Fixed, Scalar, Simulation, Vec3, exact};
 mod common;
+#[path = "common/lattice.rs"]
+mod lattice;
 
 use common::median;
 use fixed::types::I32F32;
+use lattice::lattice_sim;
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
@@ -27,26 +27,6 @@ struct Figures {
     hash: Duration,
     /// A step with a hash after every effect (`step_traced`, the client's heavy mode).
     traced: Duration,
-}
-
-fn lattice_sim<S: Scalar>(n: u32, threads: usize) -> Simulation<S> {
-    let mut world = World::new(S::from_ratio(1, 60)).unwrap();
-    let springs = SpringParams::new(S::from_int(500), S::from_int(2));
-    let lattice = Lattice::new([n; 3], S::ONE, S::ONE, springs).braced(Bracing::Both);
-    let nodes = world.add_lattice(&lattice).unwrap();
-    // Set it wobbling so the loop sees real, changing forces.
-    for (i, &id) in nodes.nodes().iter().enumerate() {
-        let wobble = S::from_ratio((i % 7) as i64 - 3, 100);
-        world
-            .set_velocity(id, Vec3::new(wobble, -wobble, wobble))
-            .unwrap();
-    }
-    let pipeline =
-        Pipeline::from_effects(vec![Box::new(SpringForces), Box::new(SymplecticEuler)]).unwrap();
-    Simulation::new(world, pipeline)
-        .unwrap()
-        .with_threads(threads)
-        .unwrap()
 }
 
 /// A plain deterministic kernel, written as one would at first: Q32.32 from the `fixed` crate,

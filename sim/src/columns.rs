@@ -7,6 +7,7 @@
 
 use crate::hash::StateHasher;
 use crate::nodes::permute;
+use crate::shared::Shared;
 use crate::{Error, SnapshotError};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
@@ -60,6 +61,9 @@ trait AnyColumn: Send + Sync {
         rows: usize,
     ) -> Result<(), SnapshotError>;
     fn clone_box(&self) -> Box<dyn AnyColumn>;
+    /// Where the values live and their heap bytes (inline bytes only: a `String` in a value
+    /// counts its pointer, not its text).
+    fn part(&self) -> (usize, usize);
     fn as_any(&self) -> &dyn Any;
     fn as_any_mut(&mut self) -> &mut dyn Any;
 }
@@ -68,7 +72,8 @@ trait AnyColumn: Send + Sync {
 struct Typed<T> {
     name: String,
     default: T,
-    values: Vec<T>,
+    /// Shared with the saves until written: a save copies only the columns that changed.
+    values: Shared<Vec<T>>,
 }
 
 impl<T: ColumnValue> AnyColumn for Typed<T> {
@@ -76,16 +81,17 @@ impl<T: ColumnValue> AnyColumn for Typed<T> {
         &self.name
     }
     fn push_default(&mut self) {
-        self.values.push(self.default.clone());
+        self.values.make_mut().push(self.default.clone());
     }
     fn push_copy_of(&mut self, row: usize) {
-        self.values.push(self.values[row].clone());
+        let copy = self.values[row].clone();
+        self.values.make_mut().push(copy);
     }
     fn swap_remove(&mut self, row: usize) {
-        self.values.swap_remove(row);
+        self.values.make_mut().swap_remove(row);
     }
     fn permute(&mut self, order: &[usize]) {
-        permute(&mut self.values, order);
+        permute(self.values.make_mut(), order);
     }
     fn hash_row(&self, row: usize, h: &mut StateHasher) {
         // Encoding plain data into memory cannot fail; a value whose Serialize impl reports
@@ -93,7 +99,7 @@ impl<T: ColumnValue> AnyColumn for Typed<T> {
         let _ = bincode::serde::encode_into_std_write(&self.values[row], h, encoding());
     }
     fn encode(&self) -> Vec<u8> {
-        bincode::serde::encode_to_vec(&self.values, encoding()).unwrap_or_default()
+        bincode::serde::encode_to_vec(&*self.values, encoding()).unwrap_or_default()
     }
     fn decode(
         &mut self,
@@ -125,11 +131,15 @@ impl<T: ColumnValue> AnyColumn for Typed<T> {
                 count: bytes.len() - used,
             });
         }
-        self.values = values;
+        self.values = Shared::new(values);
         Ok(())
     }
     fn clone_box(&self) -> Box<dyn AnyColumn> {
         Box::new(self.clone())
+    }
+    fn part(&self) -> (usize, usize) {
+        let bytes = self.values.capacity() * std::mem::size_of::<T>();
+        (self.values.addr(), bytes)
     }
     fn as_any(&self) -> &dyn Any {
         self
@@ -180,7 +190,7 @@ impl Columns {
         self.list.push(Box::new(Typed {
             name: name.to_owned(),
             default,
-            values,
+            values: Shared::new(values),
         }));
         Ok(Column {
             index: self.list.len() - 1,
@@ -212,8 +222,23 @@ impl Columns {
         self.list
             .get_mut(key.index)
             .and_then(|c| c.as_any_mut().downcast_mut::<Typed<T>>())
-            .map(|t| t.values.as_mut_slice())
+            .map(|t| t.values.make_mut().as_mut_slice())
             .ok_or_else(|| Error::ForeignColumn(format!("#{}", key.index)))
+    }
+
+    /// Whether `other` has the same columns, by name and type, in the same order: a key of
+    /// one is then a key of the other.
+    pub(crate) fn same_layout(&self, other: &Columns) -> bool {
+        let alike = |a: &dyn AnyColumn, b: &dyn AnyColumn| {
+            a.name() == b.name() && a.as_any().type_id() == b.as_any().type_id()
+        };
+        self.list.len() == other.list.len()
+            && (self.list.iter().zip(&other.list)).all(|(a, b)| alike(a.as_ref(), b.as_ref()))
+    }
+
+    /// Each column's values: where they live and their heap bytes.
+    pub(crate) fn parts(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        self.list.iter().map(|c| c.part())
     }
 
     pub(crate) fn push_default(&mut self) {

@@ -17,7 +17,7 @@ impl<S: Scalar> World<S> {
             .iter()
             .map(|ends| ends.iter().all(|id| !doomed.contains(id)))
             .collect();
-        self.springs.retain(|s| keep[s]);
+        self.springs.make_mut().retain(|s| keep[s]);
         let ends = self.spring_end_ids();
         let mut touched = BTreeSet::new();
         for &id in &doomed {
@@ -31,7 +31,7 @@ impl<S: Scalar> World<S> {
         for &structure in &touched {
             if !self.nodes.structure.contains(&structure) {
                 let row = self.structure_row(structure)?;
-                self.structures.swap_remove(row);
+                self.structures.make_mut().swap_remove(row);
                 self.structure_columns.swap_remove(row);
             }
         }
@@ -57,7 +57,7 @@ impl<S: Scalar> World<S> {
             .filter(|&s| doomed[s])
             .map(|s| self.nodes.structure[self.springs.ends[s][0] as usize])
             .collect();
-        self.springs.retain(|s| !doomed[s]);
+        self.springs.make_mut().retain(|s| !doomed[s]);
         self.split_disconnected(&touched);
     }
 
@@ -78,7 +78,7 @@ impl<S: Scalar> World<S> {
         let rows = permutation("springs", order, self.springs.len(), |id| {
             self.springs.row_of(id)
         })?;
-        self.springs.permute(&rows);
+        self.springs.make_mut().permute(&rows);
         Ok(())
     }
 
@@ -88,7 +88,7 @@ impl<S: Scalar> World<S> {
         let rows = permutation("structures", order, self.structures.len(), |id| {
             self.structures.row_of(id)
         })?;
-        self.structures.permute(&rows);
+        self.structures.make_mut().permute(&rows);
         self.structure_columns.permute(&rows);
         Ok(())
     }
@@ -100,7 +100,7 @@ impl<S: Scalar> World<S> {
             *s = into;
         }
         if let Some(row) = self.structures.row_of(from) {
-            self.structures.swap_remove(row);
+            self.structures.make_mut().swap_remove(row);
             self.structure_columns.swap_remove(row);
         }
     }
@@ -119,7 +119,7 @@ impl<S: Scalar> World<S> {
     fn set_spring_ends(&mut self, ends: &[[NodeId; 2]]) {
         let nodes = &self.nodes;
         let row = |id: NodeId| nodes.row_of(id).map_or(u32::MAX, |s| s as u32);
-        for (end, &[a, b]) in self.springs.ends.iter_mut().zip(ends) {
+        for (end, &[a, b]) in self.springs.make_mut().ends.iter_mut().zip(ends) {
             *end = [row(a), row(b)];
         }
     }

@@ -103,6 +103,9 @@ pub enum Error {
     /// A column key from another world, or of another type.
     #[error("column `{0}` does not belong to this world")]
     ForeignColumn(String),
+    /// A save was made by a simulation with other effects or columns than this one.
+    #[error("the save does not fit this simulation: {0}")]
+    SaveMismatch(&'static str),
     /// A snapshot could not be read, is not valid, or does not fit this world.
     #[error("snapshot: {0}")]
     Snapshot(SnapshotError),

@@ -88,6 +88,11 @@ pub(crate) struct IdTable {
 }
 
 impl IdTable {
+    /// The heap bytes the table holds.
+    pub(crate) fn heap_bytes(&self) -> usize {
+        self.dir.capacity() * 4 + self.pages.capacity() * PAGE * 4
+    }
+
     /// Issues the next id, stored at `row`; `None` once [`MAX_IDS`] have been issued.
     pub(crate) fn issue<I: StableId>(&mut self, row: usize) -> Option<I> {
         let index = self.issued;

@@ -53,10 +53,12 @@ mod ids;
 mod mobility;
 mod nodes;
 mod parallel;
+mod save;
 mod scalar;
 #[cfg(feature = "fixtures")]
 #[cfg_attr(docsrs, doc(cfg(feature = "fixtures")))]
 pub mod scenarios;
+mod shared;
 mod simulation;
 mod snapshot;
 mod split;
@@ -77,6 +79,7 @@ pub use events::{Break, Contact, Split, StepEvents};
 pub use ids::{MAX_IDS, NodeId, SpringId, StructureId};
 pub use mobility::{Mobility, UnknownMobility};
 pub use nodes::{Kinematics, Nodes};
+pub use save::{EffectState, Save};
 pub use scalar::{Fixed, Scalar};
 pub use simulation::Simulation;
 pub use snapshot::{MAX_SNAPSHOT_BYTES, SNAPSHOT_FORMAT, Snapshot};

@@ -8,7 +8,7 @@ use crate::{Mobility, NodeId, Scalar, StructureId, Vec3};
 /// Rows change when nodes are removed or reordered; [`NodeId`]s do not. Effects loop over
 /// rows; everything the user keeps refers to ids. Read access is free; write access is given
 /// to the kinematic state only, so no effect can break the alignment of the arrays.
-#[derive(Clone, Debug, Default)]
+#[derive(Debug, Default)]
 pub struct Nodes<S> {
     pub(crate) id: Vec<NodeId>,
     pub(crate) pos: Vec<Vec3<S>>,
@@ -24,6 +24,29 @@ pub struct Nodes<S> {
     pub(crate) mobility: Vec<Mobility>,
     pub(crate) structure: Vec<StructureId>,
     pub(crate) ids: IdTable,
+}
+
+impl<S: Clone + Default> Clone for Nodes<S> {
+    fn clone(&self) -> Self {
+        let mut copy = Self::default();
+        copy.clone_from(self);
+        copy
+    }
+
+    /// Copies into the arrays already held, so that a save reused every tick allocates
+    /// nothing once its arrays are as large as the world's.
+    fn clone_from(&mut self, from: &Self) {
+        self.id.clone_from(&from.id);
+        self.pos.clone_from(&from.pos);
+        self.vel.clone_from(&from.vel);
+        self.force.clone_from(&from.force);
+        self.mass.clone_from(&from.mass);
+        self.inv_mass.clone_from(&from.inv_mass);
+        self.radius.clone_from(&from.radius);
+        self.mobility.clone_from(&from.mobility);
+        self.structure.clone_from(&from.structure);
+        self.ids.clone_from(&from.ids);
+    }
 }
 
 /// The kinematic arrays an integrator writes, borrowed together.

@@ -2,7 +2,7 @@
 
 use crate::error::check;
 use crate::parallel::Pool;
-use crate::{Effect, Error, Pipeline, Scalar, Snapshot, StepTrace, Vec3, World};
+use crate::{Effect, Error, Pipeline, Save, Scalar, Snapshot, StepTrace, Vec3, World};
 use std::sync::Arc;
 
 /// A [`World`] together with the [`Pipeline`] of effects that advances it one tick at a time.
@@ -156,6 +156,65 @@ impl<S: Scalar> Simulation<S> {
     /// Replaces the world's state with a snapshot's; on error nothing changes.
     pub fn restore(&mut self, snapshot: &Snapshot<S>) -> Result<(), Error> {
         self.world.restore(snapshot)
+    }
+
+    /// The simulation as it is now, in memory, for [`Simulation::load`]: what rollback and
+    /// a peer's history keep. It copies the node columns and shares everything else with
+    /// the live world until one of them writes it; see [`Save`].
+    pub fn save(&self) -> Save<S> {
+        Save {
+            world: self.world.clone(),
+            effects: self.effect_states(),
+            names: self.pipeline.names().map(str::to_owned).collect(),
+        }
+    }
+
+    /// As [`Simulation::save`], into `save`'s buffers: a ring of saves reused tick after
+    /// tick allocates nothing for the node columns.
+    pub fn save_into(&self, save: &mut Save<S>) {
+        save.world.clone_from(&self.world);
+        save.effects = self.effect_states();
+        if !self
+            .pipeline
+            .names()
+            .eq(save.names.iter().map(String::as_str))
+        {
+            save.names = self.pipeline.names().map(str::to_owned).collect();
+        }
+    }
+
+    /// The simulation as it was at `save`: the world (its caches and last events included)
+    /// and each effect's own state. Fails, changing nothing, if the save was made with other
+    /// effects or other columns (whose keys would then read the wrong values).
+    pub fn load(&mut self, save: &Save<S>) -> Result<(), Error> {
+        if !self
+            .pipeline
+            .names()
+            .eq(save.names.iter().map(String::as_str))
+        {
+            return Err(Error::SaveMismatch("its effects are not this pipeline's"));
+        }
+        let w = &self.world;
+        if !w.node_columns.same_layout(&save.world.node_columns)
+            || !w
+                .structure_columns
+                .same_layout(&save.world.structure_columns)
+        {
+            return Err(Error::SaveMismatch("its columns are not this world's"));
+        }
+        self.world.clone_from(&save.world);
+        for (effect, state) in self.pipeline.effects_mut().iter_mut().zip(&save.effects) {
+            effect.load_state(state.as_ref());
+        }
+        Ok(())
+    }
+
+    fn effect_states(&self) -> Vec<Option<crate::EffectState>> {
+        self.pipeline
+            .effects()
+            .iter()
+            .map(|e| e.save_state())
+            .collect()
     }
 }
 

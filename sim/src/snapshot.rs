@@ -138,8 +138,9 @@ impl<S: Scalar> World<S> {
         let [node_ids, spring_ids, structure_ids] = snap.ids_issued;
         let inconsistent = |kind| SnapshotError::InconsistentIds { kind };
 
-        w.structures.id = snap.structures.clone();
-        w.structures.ids = IdTable::rebuild(&w.structures.id, structure_ids)
+        let structures = w.structures.make_mut();
+        structures.id = snap.structures.clone();
+        structures.ids = IdTable::rebuild(&structures.id, structure_ids)
             .ok_or_else(|| inconsistent("structure"))?;
 
         for &(id, row) in &snap.nodes {
@@ -160,10 +161,12 @@ impl<S: Scalar> World<S> {
                     cause: Box::new(e),
                 })?;
             w.springs
+                .make_mut()
                 .push(row.id, [sa as u32, sb as u32], row.rest, row.params);
         }
-        w.springs.ids =
-            IdTable::rebuild(&w.springs.id, spring_ids).ok_or_else(|| inconsistent("spring"))?;
+        let springs = w.springs.make_mut();
+        springs.ids =
+            IdTable::rebuild(&springs.id, spring_ids).ok_or_else(|| inconsistent("spring"))?;
 
         for &(node, _) in &snap.external {
             w.node_row(node).map_err(|e| SnapshotError::InvalidForce {

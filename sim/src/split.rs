@@ -28,11 +28,12 @@ impl<S: Scalar> World<S> {
                 pieces: vec![from],
             };
             for group in &groups[1..] {
-                let row = self.structures.len();
-                let Some(id) = self.structures.ids.issue(row) else {
+                let structures = self.structures.make_mut();
+                let row = structures.len();
+                let Some(id) = structures.ids.issue(row) else {
                     break;
                 };
-                self.structures.id.push(id);
+                structures.id.push(id);
                 self.structure_columns.push_copy_of(parent);
                 for &node in group {
                     let s = self.nodes.row_of(node).expect("a live node");

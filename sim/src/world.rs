@@ -4,6 +4,7 @@ use crate::columns::{Column, ColumnValue, Columns};
 use crate::error::{Error, check};
 use crate::events::StepEvents;
 use crate::nodes::{NodeRow, inverse_mass};
+use crate::shared::Shared;
 use crate::{
     Mobility, NodeId, Nodes, Scalar, SpringId, SpringParams, Springs, StructureId, Structures,
     Tick, Vec3,
@@ -43,13 +44,13 @@ impl<S: Scalar> Node<S> {
 /// that steps it. Everything here is addressed by stable id. Storage order is an internal
 /// matter: [`World::reorder_nodes`] and friends may change it, and nothing observable through
 /// ids, the hash or (for [`crate::Fixed`]) the future of the world depends on it.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct World<S: Scalar> {
     pub(crate) dt: S,
     pub(crate) tick: Tick,
     pub(crate) nodes: Nodes<S>,
-    pub(crate) springs: Springs<S>,
-    pub(crate) structures: Structures,
+    pub(crate) springs: Shared<Springs<S>>,
+    pub(crate) structures: Shared<Structures>,
     pub(crate) node_columns: Columns,
     pub(crate) structure_columns: Columns,
     /// Forces to apply in the next step only (player inputs), by node.
@@ -58,21 +59,47 @@ pub struct World<S: Scalar> {
     pub(crate) events: StepEvents,
 }
 
+impl<S: Scalar> Clone for World<S> {
+    fn clone(&self) -> Self {
+        let mut copy = Self::empty(self.dt);
+        copy.clone_from(self);
+        copy
+    }
+
+    /// Copies the node arrays into those already held and shares the rest: what
+    /// [`crate::Simulation::save_into`] and [`crate::Simulation::load`] cost.
+    fn clone_from(&mut self, from: &Self) {
+        self.dt = from.dt;
+        self.tick = from.tick;
+        self.nodes.clone_from(&from.nodes);
+        self.springs.clone_from(&from.springs);
+        self.structures.clone_from(&from.structures);
+        self.node_columns.clone_from(&from.node_columns);
+        self.structure_columns.clone_from(&from.structure_columns);
+        self.external.clone_from(&from.external);
+        self.events.clone_from(&from.events);
+    }
+}
+
 impl<S: Scalar> World<S> {
     /// An empty world stepping `dt` per tick; `dt` must be positive.
     pub fn new(dt: S) -> Result<Self, Error> {
         check(dt > S::ZERO, "time step", dt, "must be greater than 0")?;
-        Ok(Self {
+        Ok(Self::empty(dt))
+    }
+
+    fn empty(dt: S) -> Self {
+        Self {
             dt,
             tick: Tick(0),
             nodes: Nodes::default(),
-            springs: Springs::default(),
-            structures: Structures::default(),
+            springs: Shared::default(),
+            structures: Shared::default(),
             node_columns: Columns::default(),
             structure_columns: Columns::default(),
             external: Vec::new(),
             events: StepEvents::default(),
-        })
+        }
     }
 
     /// The time step.
@@ -106,13 +133,13 @@ impl<S: Scalar> World<S> {
 
     /// A new, empty structure.
     pub fn add_structure(&mut self) -> Result<StructureId, Error> {
-        let row = self.structures.len();
-        let id = self
-            .structures
+        let structures = self.structures.make_mut();
+        let row = structures.len();
+        let id = structures
             .ids
             .issue(row)
             .ok_or(Error::IdsExhausted("structure"))?;
-        self.structures.id.push(id);
+        structures.id.push(id);
         self.structure_columns.push_default();
         Ok(id)
     }
@@ -159,13 +186,13 @@ impl<S: Scalar> World<S> {
         params: SpringParams<S>,
     ) -> Result<SpringId, Error> {
         let [sa, sb] = self.check_spring([a, b], rest, &params)?;
-        let row = self.springs.len();
-        let id = self
-            .springs
+        let springs = self.springs.make_mut();
+        let row = springs.len();
+        let id = springs
             .ids
             .issue(row)
             .ok_or(Error::IdsExhausted("spring"))?;
-        self.springs.push(id, [sa as u32, sb as u32], rest, params);
+        springs.push(id, [sa as u32, sb as u32], rest, params);
         Ok(id)
     }
 

@@ -8,7 +8,7 @@ impl<S: Scalar> World<S> {
     pub fn fix_shape(&mut self, structure: StructureId) -> Result<(), Error> {
         self.structure_row(structure)?;
         let n = &self.nodes;
-        let springs = &mut self.springs;
+        let springs = self.springs.make_mut();
         let ends = springs.ends.clone();
         for (&[a, b], rest) in ends.iter().zip(springs.rest_mut()) {
             let (a, b) = (a as usize, b as usize);

@@ -22,7 +22,7 @@ pub use integrate::{ExplicitEuler, SymplecticEuler};
 pub use perturb::Perturb;
 pub use springs::{SpringForces, pair_force};
 
-use crate::{Error, Scalar, Vec3, World};
+use crate::{EffectState, Error, Scalar, Vec3, World};
 use serde::{Deserialize, Serialize};
 
 /// Where in a step an effect runs. A pipeline lists its effects in non-decreasing stage.
@@ -54,6 +54,19 @@ pub trait Effect<S: Scalar>: Send {
     }
     /// Runs the effect for one step.
     fn apply(&mut self, world: &mut World<S>);
+    /// What this effect keeps in its own fields that decides the future (a counter, a
+    /// timer), for [`crate::Simulation::save`]; `None`, the default, is nothing, as for every
+    /// built-in effect. Such state is also outside the hash, snapshots and checkpoints (a late
+    /// joiner lacks it), so a column is the better home; an effect that keeps it here must
+    /// take it back in [`Effect::load_state`], or a rollback changes its future. Scratch
+    /// rebuilt every step (a broad phase's buffers) needs neither.
+    fn save_state(&self) -> Option<EffectState> {
+        None
+    }
+    /// Takes back what [`Effect::save_state`] returned when the save was made.
+    fn load_state(&mut self, state: Option<&EffectState>) {
+        let _ = state;
+    }
 }
 
 /// The ordered list of effects that makes up a step.
@@ -160,6 +173,10 @@ impl<S: Scalar> Pipeline<S> {
     /// The effects' names, in order.
     pub fn names(&self) -> impl Iterator<Item = &str> {
         self.effects.iter().map(|e| e.name())
+    }
+
+    pub(crate) fn effects(&self) -> &[Box<dyn Effect<S>>] {
+        &self.effects
     }
 
     pub(crate) fn effects_mut(&mut self) -> &mut [Box<dyn Effect<S>>] {

@@ -1,0 +1,187 @@
+//! In-memory saves: a load gives back the world bit for bit and its future with it, a save
+//! is untouched by what the live world does after it, unchanged parts are shared, and an
+//! effect's own state comes back through its hook.
+
+use springlock_sim::scenarios::{Scenario, satellite};
+use springlock_sim::{
+    Effect, EffectState, Error, Fixed, NodeId, Pipeline, Save, Scalar, Simulation, Stage, Tick,
+    Vec3, World,
+};
+
+fn scene() -> Scenario<Fixed> {
+    satellite(Pipeline::standard).unwrap()
+}
+
+#[test]
+fn a_load_gives_back_the_world_and_its_future_through_breaks_and_contacts() {
+    let mut scene = scene();
+    scene.run_to(Tick(40));
+    let save = scene.sim.save();
+    let at_save = (scene.sim.state_hash(), scene.sim.snapshot());
+    let ahead = steps(&mut scene.sim, 120);
+    assert_ne!(
+        scene.sim.world().springs().len(),
+        save.world().springs().len()
+    );
+    scene.sim.load(&save).unwrap();
+    assert_eq!(scene.sim.world().tick(), Tick(40));
+    assert_eq!(scene.sim.state_hash(), at_save.0);
+    assert_eq!(scene.sim.snapshot(), at_save.1);
+    assert_eq!(scene.sim.world().events(), save.world().events());
+    assert_eq!(
+        steps(&mut scene.sim, 120),
+        ahead,
+        "the same future after the load"
+    );
+}
+
+#[test]
+fn a_save_is_untouched_by_what_the_live_world_does_after_it() {
+    let mut scene = scene();
+    scene.run_to(Tick(20));
+    let save = scene.sim.save();
+    let (hash, snapshot) = (save.world().state_hash(), save.world().snapshot());
+    scene.run_to(Tick(200));
+    let world = scene.sim.world_mut();
+    let node = world.nodes().ids()[3];
+    let spring = world.springs().ids()[5];
+    world.remove_springs(&[spring]).unwrap();
+    world.remove_nodes(&[node]).unwrap();
+    let structure = world.structures().ids()[0];
+    world.fix_shape(structure).unwrap();
+    world.add_structure().unwrap();
+    assert_eq!(save.world().state_hash(), hash);
+    assert_eq!(save.world().snapshot(), snapshot);
+}
+
+#[test]
+fn saves_share_what_did_not_change_between_them() {
+    let mut scene = scene();
+    let first = scene.sim.save();
+    scene.step();
+    let second = scene.sim.save();
+    assert_eq!(
+        first.world().springs().len(),
+        second.world().springs().len(),
+        "no spring broke in the first tick"
+    );
+    let alone = first.bytes() + second.bytes();
+    let together = Save::bytes_together([&first, &second]);
+    let nodes = first.world().nodes().len();
+    // What a step writes: positions, velocities and forces, three vectors per node.
+    let per_step = 3 * nodes * std::mem::size_of::<Vec3<Fixed>>();
+    assert!(
+        together - first.bytes() <= per_step * 2,
+        "the second save adds {} bytes, a step writes {per_step}",
+        together - first.bytes()
+    );
+    assert!(together < alone, "{together} of {alone}");
+    // Once a spring goes, the springs are no longer shared.
+    let spring = scene.sim.world().springs().ids()[0];
+    scene.sim.world_mut().remove_springs(&[spring]).unwrap();
+    let third = scene.sim.save();
+    let springs = Save::bytes_together([&second, &third]) - second.bytes();
+    assert!(springs > together - first.bytes(), "{springs}");
+}
+
+#[test]
+fn a_save_does_not_fit_a_simulation_with_other_effects() {
+    let mut scene = scene();
+    let save = scene.sim.save();
+    let world = scene.sim.world().clone();
+    let mut other = Simulation::new(world, Pipeline::new()).unwrap();
+    let hash = other.state_hash();
+    assert!(matches!(other.load(&save), Err(Error::SaveMismatch(_))));
+    assert_eq!(other.state_hash(), hash, "nothing changed");
+    scene.sim.load(&save).unwrap();
+}
+
+#[test]
+fn a_save_does_not_fit_a_world_with_other_columns() {
+    let mut tagged = scene();
+    tagged
+        .sim
+        .world_mut()
+        .attach_node_column("tag", 0u8)
+        .unwrap();
+    let save = tagged.sim.save();
+    let mut plain = scene();
+    assert!(matches!(plain.sim.load(&save), Err(Error::SaveMismatch(_))));
+    // The same name with another type: a key of one would read the other's values.
+    let mut wider = scene();
+    wider
+        .sim
+        .world_mut()
+        .attach_node_column("tag", 0u16)
+        .unwrap();
+    let hash = wider.sim.state_hash();
+    assert!(matches!(wider.sim.load(&save), Err(Error::SaveMismatch(_))));
+    assert_eq!(wider.sim.state_hash(), hash);
+    tagged.sim.load(&save).unwrap();
+}
+
+/// Pushes node 0 up on every 7th step it runs: its count is state outside the world.
+struct Counter {
+    steps: u64,
+    hook: bool,
+}
+
+impl Effect<Fixed> for Counter {
+    fn name(&self) -> &str {
+        "counter"
+    }
+    fn stage(&self) -> Stage {
+        Stage::Forces
+    }
+    fn apply(&mut self, world: &mut World<Fixed>) {
+        self.steps += 1;
+        if self.steps.is_multiple_of(7) {
+            let node: NodeId = world.nodes().ids()[0];
+            let up = Vec3::new(Fixed::ZERO, Fixed::from_int(50), Fixed::ZERO);
+            world.apply_force(node, up).unwrap();
+        }
+    }
+    fn save_state(&self) -> Option<EffectState> {
+        self.hook.then(|| EffectState::new(self.steps))
+    }
+    fn load_state(&mut self, state: Option<&EffectState>) {
+        if let Some(steps) = state.and_then(|s| s.get::<u64>()) {
+            self.steps = *steps;
+        }
+    }
+}
+
+/// The hashes after each of the next `ticks` steps (the scene scripts no inputs).
+fn steps(sim: &mut Simulation<Fixed>, ticks: u64) -> Vec<u64> {
+    (0..ticks)
+        .map(|_| {
+            sim.step();
+            sim.state_hash()
+        })
+        .collect()
+}
+
+/// Hashes of 30 steps from tick 10, and of the same 30 steps again after loading tick 10.
+fn with_rollback(hook: bool) -> (Vec<u64>, Vec<u64>) {
+    let world = scene().sim.world().clone();
+    let mut pipeline = Pipeline::standard(Vec3::ZERO);
+    let counter = Box::new(Counter { steps: 0, hook });
+    pipeline.insert_before("external-forces", counter).unwrap();
+    let mut sim = Simulation::new(world, pipeline).unwrap();
+    sim.run(10);
+    let save = sim.save();
+    let plain = steps(&mut sim, 30);
+    sim.load(&save).unwrap();
+    let again = steps(&mut sim, 30);
+    (plain, again)
+}
+
+#[test]
+fn an_effects_own_state_comes_back_through_its_hook_and_only_so() {
+    let (plain, again) = with_rollback(true);
+    assert_eq!(plain, again);
+    // Without the hook the counter runs on from where it was: the future differs, which is
+    // what a rollback test of a game's effects must catch.
+    let (plain, again) = with_rollback(false);
+    assert_ne!(plain, again);
+}
