@@ -96,7 +96,13 @@ impl<S: Scalar> World<S> {
     /// Moves every node of `from` into `into` and removes `from`; `into` keeps its own
     /// structure-column values.
     pub(crate) fn merge_structures(&mut self, into: StructureId, from: StructureId) {
-        for s in self.nodes.structure.iter_mut().filter(|s| **s == from) {
+        for s in self
+            .nodes
+            .structure
+            .make_mut()
+            .iter_mut()
+            .filter(|s| **s == from)
+        {
             *s = into;
         }
         if let Some(row) = self.structures.row_of(from) {

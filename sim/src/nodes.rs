@@ -1,6 +1,7 @@
 //! Node storage: one column per attribute (struct of arrays), indexed by storage row.
 
 use crate::ids::IdTable;
+use crate::shared::Shared;
 use crate::{Mobility, NodeId, Scalar, StructureId, Vec3};
 
 /// All nodes of a world, one array per attribute; row `i` of every array is one node.
@@ -9,21 +10,24 @@ use crate::{Mobility, NodeId, Scalar, StructureId, Vec3};
 /// rows; everything the user keeps refers to ids. Read access is free; write access is given
 /// to the kinematic state only, so no effect can break the alignment of the arrays.
 #[derive(Debug, Default)]
+///
+/// What a step writes (positions, velocities, forces) is plain; what only edits write (ids,
+/// masses, radii, mobility, structures) is shared with the world's saves until written.
 pub struct Nodes<S> {
-    pub(crate) id: Vec<NodeId>,
+    pub(crate) id: Shared<Vec<NodeId>>,
     pub(crate) pos: Vec<Vec3<S>>,
     pub(crate) vel: Vec<Vec3<S>>,
     /// Accumulated force of the current step; cleared when a step begins.
     pub(crate) force: Vec<Vec3<S>>,
-    pub(crate) mass: Vec<S>,
+    pub(crate) mass: Shared<Vec<S>>,
     /// Kept beside `mass` so integrators multiply instead of divide; zero for the nodes of
     /// infinite mass (static and kinematic).
-    pub(crate) inv_mass: Vec<S>,
-    pub(crate) radius: Vec<S>,
+    pub(crate) inv_mass: Shared<Vec<S>>,
+    pub(crate) radius: Shared<Vec<S>>,
     /// How each node moves (a joined body may mix them, like a cube joined to static ground).
-    pub(crate) mobility: Vec<Mobility>,
-    pub(crate) structure: Vec<StructureId>,
-    pub(crate) ids: IdTable,
+    pub(crate) mobility: Shared<Vec<Mobility>>,
+    pub(crate) structure: Shared<Vec<StructureId>>,
+    pub(crate) ids: Shared<IdTable>,
 }
 
 impl<S: Clone + Default> Clone for Nodes<S> {
@@ -138,47 +142,49 @@ impl<S: Scalar> Nodes<S> {
     }
 
     pub(crate) fn push(&mut self, id: NodeId, row: NodeRow<S>) {
-        self.id.push(id);
+        self.id.make_mut().push(id);
         self.pos.push(row.pos);
         self.vel.push(row.vel);
         self.force.push(Vec3::ZERO);
-        self.mass.push(row.mass);
-        self.inv_mass.push(inverse_mass(row.mass, row.mobility));
-        self.radius.push(row.radius);
-        self.mobility.push(row.mobility);
-        self.structure.push(row.structure);
+        self.mass.make_mut().push(row.mass);
+        self.inv_mass
+            .make_mut()
+            .push(inverse_mass(row.mass, row.mobility));
+        self.radius.make_mut().push(row.radius);
+        self.mobility.make_mut().push(row.mobility);
+        self.structure.make_mut().push(row.structure);
     }
 
     /// Removes the node at `row`, moving the last node into it.
     pub(crate) fn swap_remove(&mut self, row: usize) {
-        let gone = self.id.swap_remove(row);
-        self.ids.retire(gone);
+        let gone = self.id.make_mut().swap_remove(row);
+        self.ids.make_mut().retire(gone);
         self.pos.swap_remove(row);
         self.vel.swap_remove(row);
         self.force.swap_remove(row);
-        self.mass.swap_remove(row);
-        self.inv_mass.swap_remove(row);
-        self.radius.swap_remove(row);
-        self.mobility.swap_remove(row);
-        self.structure.swap_remove(row);
+        self.mass.make_mut().swap_remove(row);
+        self.inv_mass.make_mut().swap_remove(row);
+        self.radius.make_mut().swap_remove(row);
+        self.mobility.make_mut().swap_remove(row);
+        self.structure.make_mut().swap_remove(row);
         if let Some(&moved) = self.id.get(row) {
-            self.ids.moved(moved, row);
+            self.ids.make_mut().moved(moved, row);
         }
     }
 
     /// Reorders storage so that new row `i` holds the node at old row `order[i]`.
     pub(crate) fn permute(&mut self, order: &[usize]) {
-        permute(&mut self.id, order);
+        permute(self.id.make_mut(), order);
         permute(&mut self.pos, order);
         permute(&mut self.vel, order);
         permute(&mut self.force, order);
-        permute(&mut self.mass, order);
-        permute(&mut self.inv_mass, order);
-        permute(&mut self.radius, order);
-        permute(&mut self.mobility, order);
-        permute(&mut self.structure, order);
+        permute(self.mass.make_mut(), order);
+        permute(self.inv_mass.make_mut(), order);
+        permute(self.radius.make_mut(), order);
+        permute(self.mobility.make_mut(), order);
+        permute(self.structure.make_mut(), order);
         for (row, &id) in self.id.iter().enumerate() {
-            self.ids.moved(id, row);
+            self.ids.make_mut().moved(id, row);
         }
     }
 }

@@ -9,9 +9,9 @@ use std::collections::BTreeSet;
 use std::sync::Arc;
 
 /// A simulation as it was, from [`crate::Simulation::save`], for
-/// [`crate::Simulation::load`]. Cheap to make: it copies the node columns and shares the
-/// rest until the live world writes it (a step writes positions, velocities and forces;
-/// springs only when one breaks or is edited). The spring digest and the collision filter
+/// [`crate::Simulation::load`]. Cheap to make: it copies what a step writes (positions,
+/// velocities, forces) and shares the rest until the live world writes it (springs when one
+/// breaks or is edited, masses and mobility when they are set, ids when nodes come or go). The spring digest and the collision filter
 /// come back with it, so the first hash after a load digests no spring again.
 #[derive(Clone)]
 pub struct Save<S: Scalar> {
@@ -62,16 +62,14 @@ impl<S: Scalar> Save<S> {
     fn parts(&self, mut visit: impl FnMut(usize, usize)) {
         let w = &self.world;
         let n = &w.nodes;
-        let nodes = vec_bytes(&n.id)
-            + vec_bytes(&n.pos)
-            + vec_bytes(&n.vel)
-            + vec_bytes(&n.force)
-            + vec_bytes(&n.mass)
-            + vec_bytes(&n.inv_mass)
-            + vec_bytes(&n.radius)
-            + vec_bytes(&n.mobility)
-            + vec_bytes(&n.structure)
-            + n.ids.heap_bytes();
+        let nodes = vec_bytes(&n.pos) + vec_bytes(&n.vel) + vec_bytes(&n.force);
+        visit(n.id.addr(), vec_bytes(&n.id));
+        visit(n.mass.addr(), vec_bytes(&n.mass));
+        visit(n.inv_mass.addr(), vec_bytes(&n.inv_mass));
+        visit(n.radius.addr(), vec_bytes(&n.radius));
+        visit(n.mobility.addr(), vec_bytes(&n.mobility));
+        visit(n.structure.addr(), vec_bytes(&n.structure));
+        visit(n.ids.addr(), n.ids.heap_bytes());
         let events = vec_bytes(&w.events.contacts)
             + vec_bytes(&w.events.breaks)
             + w.events

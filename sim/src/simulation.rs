@@ -159,8 +159,9 @@ impl<S: Scalar> Simulation<S> {
     }
 
     /// The simulation as it is now, in memory, for [`Simulation::load`]: what rollback and
-    /// a peer's history keep. It copies the node columns and shares everything else with
-    /// the live world until one of them writes it; see [`Save`].
+    /// a peer's history keep. It copies what a step writes (positions, velocities,
+    /// forces) and shares everything else with the live world until one of them writes it;
+    /// see [`Save`].
     pub fn save(&self) -> Save<S> {
         Save {
             world: self.world.clone(),

@@ -7,6 +7,7 @@
 use crate::columns::encoding;
 use crate::ids::IdTable;
 use crate::nodes::NodeRow;
+use crate::shared::Shared;
 use crate::{
     Error, NodeId, Scalar, SnapshotError, SpringId, SpringParams, StructureId, Tick, Vec3, World,
 };
@@ -150,8 +151,8 @@ impl<S: Scalar> World<S> {
             })?;
             w.nodes.push(id, row);
         }
-        w.nodes.ids =
-            IdTable::rebuild(&w.nodes.id, node_ids).ok_or_else(|| inconsistent("node"))?;
+        let ids = IdTable::rebuild(&w.nodes.id, node_ids).ok_or_else(|| inconsistent("node"))?;
+        w.nodes.ids = Shared::new(ids);
 
         for row in &snap.springs {
             let [sa, sb] = w

@@ -35,9 +35,10 @@ impl<S: Scalar> World<S> {
                 };
                 structures.id.push(id);
                 self.structure_columns.push_copy_of(parent);
-                for &node in group {
-                    let s = self.nodes.row_of(node).expect("a live node");
-                    self.nodes.structure[s] = id;
+                let rows: Vec<usize> = group.iter().filter_map(|&n| self.nodes.row_of(n)).collect();
+                let structure = self.nodes.structure.make_mut();
+                for row in rows {
+                    structure[row] = id;
                 }
                 split.pieces.push(id);
             }

@@ -156,10 +156,12 @@ impl<S: Scalar> World<S> {
         };
         self.check_node(&values)?;
         check_still(values.mobility, values.vel)?;
+        let row = self.nodes.len();
         let id = self
             .nodes
             .ids
-            .issue(self.nodes.len())
+            .make_mut()
+            .issue(row)
             .ok_or(Error::IdsExhausted("node"))?;
         self.nodes.push(id, values);
         self.node_columns.push_default();
@@ -254,9 +256,11 @@ impl<S: Scalar> World<S> {
             .map(|&id| self.node_row(id))
             .collect::<Result<_, _>>()?;
         let n = &mut self.nodes;
+        let (masses, inv_mass, mobilities) =
+            (&n.mass, n.inv_mass.make_mut(), n.mobility.make_mut());
         for row in rows {
-            n.mobility[row] = mobility;
-            n.inv_mass[row] = inverse_mass(n.mass[row], mobility);
+            mobilities[row] = mobility;
+            inv_mass[row] = inverse_mass(masses[row], mobility);
             if mobility == Mobility::Static {
                 n.vel[row] = Vec3::ZERO;
             }
