@@ -1,6 +1,7 @@
-//! Catch-up speed of the demo arena (ticks re-simulated per second against real time) and the
+//! Catch-up speed of the demo arena (ticks re-simulated per second against real time), the
 //! per-tick client overhead (hash and dump history; then session, hash and history, in situ)
-//! as a fraction of a step.
+//! as a fraction of a step, and what rollback pays to save and load the arena against a step
+//! (and against the snapshot and restore that were the only way before).
 //!
 //! `cargo bench -p client-demo --bench catch_up`. Frames come from four bots flying a local
 //! copy of the arena, then are fed through an in-memory transport to a fresh [`Lockstep`].
@@ -26,6 +27,8 @@ fn main() {
     let mut frames = Vec::new();
     let (mut step_time, mut hash_time, mut key_time) =
         (Duration::ZERO, Duration::ZERO, Duration::ZERO);
+    let (mut load_time, mut snapshot_time, mut restore_time) =
+        (Duration::ZERO, Duration::ZERO, Duration::ZERO);
     for t in 0..TICKS {
         let inputs: Vec<(PlayerId, springlock_net::Input)> = (0..4)
             .map(|p| {
@@ -36,9 +39,19 @@ fn main() {
             })
             .collect();
         if t.is_multiple_of(KEYFRAME_EVERY) {
+            // Each taken back at once: the world goes on unchanged.
             let s = Instant::now();
-            std::hint::black_box(a.sim.snapshot());
+            let save = a.sim.save();
             key_time += s.elapsed();
+            let s = Instant::now();
+            a.sim.load(&save).unwrap();
+            load_time += s.elapsed();
+            let s = Instant::now();
+            let snapshot = a.sim.snapshot();
+            snapshot_time += s.elapsed();
+            let s = Instant::now();
+            a.sim.restore(&snapshot).unwrap();
+            restore_time += s.elapsed();
         }
         springlock_net::apply_frame(a.sim.world_mut(), &inputs, brace::command);
         let s = Instant::now();
@@ -56,10 +69,23 @@ fn main() {
     let nodes = a.sim.world().nodes().len();
     println!("demo arena: {nodes} nodes, 4 ships, bots pushing every tick");
     println!(
-        "step {:.1} us, hash {:.2} us, keyframe (a snapshot every {KEYFRAME_EVERY} ticks) {:.2} us per tick",
+        "step {:.1} us, hash {:.2} us, keyframe (a save every {KEYFRAME_EVERY} ticks) {:.2} us per tick",
         per(step_time),
         per(hash_time),
         per(key_time)
+    );
+    let keyframes = TICKS.div_ceil(KEYFRAME_EVERY) as f64;
+    let each = |d: Duration| d.as_secs_f64() * 1e6 / keyframes;
+    let step = per(step_time);
+    println!(
+        "save {:.2} us ({:.1}% of a step), load {:.2} us ({:.1}%); snapshot {:.2} us, restore {:.2} us ({:.1}%)",
+        each(key_time),
+        100.0 * each(key_time) / step,
+        each(load_time),
+        100.0 * each(load_time) / step,
+        each(snapshot_time),
+        each(restore_time),
+        100.0 * each(restore_time) / step,
     );
     println!(
         "client overhead per tick (hash + history), measured apart: {:.1}% of a step",

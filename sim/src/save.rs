@@ -78,13 +78,10 @@ impl<S: Scalar> Save<S> {
                 .map(|s| vec_bytes(&s.pieces))
                 .sum::<usize>()
             + vec_bytes(&w.events.splits);
-        let effects = self
-            .effects
-            .iter()
-            .flatten()
-            .map(|e| e.bytes)
-            .sum::<usize>();
-        visit(OWNED, nodes + events + vec_bytes(&w.external) + effects);
+        visit(OWNED, nodes + events + vec_bytes(&w.external));
+        for state in self.effects.iter().flatten() {
+            visit(Arc::as_ptr(&state.value) as *const () as usize, state.bytes);
+        }
         let s = &w.springs;
         let joined = s.joined.get().map_or(0, vec_bytes);
         let springs = vec_bytes(&s.id)
