@@ -65,6 +65,7 @@ mod split;
 mod springs;
 mod step;
 mod structures;
+mod sync_test;
 mod tick;
 mod trace;
 mod vec3;
@@ -92,6 +93,7 @@ pub use step::{
     SpringForces, Stage, SymplecticEuler, pair_force,
 };
 pub use structures::Structures;
+pub use sync_test::{DEFAULT_SYNC_TEST_DEPTH, SyncTestError, sync_test};
 pub use tick::Tick;
 pub use trace::{
     MAX_TRACE_BYTES, MAX_TRACE_EFFECTS, MAX_TRACE_NAME_BYTES, StepTrace, TraceDifference,

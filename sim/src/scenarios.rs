@@ -19,12 +19,7 @@ impl<S: Scalar> Scenario<S> {
     /// Applies this tick's scripted inputs, then steps.
     pub fn step(&mut self) {
         let tick = self.sim.world().tick();
-        for &(from, to, node, force) in &self.inputs {
-            if (from..to).contains(&tick.0) {
-                // Scripted nodes are never removed in these scenes.
-                let _ = self.sim.world_mut().apply_force(node, force);
-            }
-        }
+        apply_scripted(&self.inputs, self.sim.world_mut(), tick);
         self.sim.step();
     }
 
@@ -32,6 +27,20 @@ impl<S: Scalar> Scenario<S> {
     pub fn run_to(&mut self, tick: Tick) {
         while self.sim.world().tick() < tick {
             self.step();
+        }
+    }
+}
+
+/// Applies the pushes `inputs` script for `tick` (a [`Scenario::inputs`]).
+pub fn apply_scripted<S: Scalar>(
+    inputs: &[(u64, u64, NodeId, Vec3<S>)],
+    world: &mut World<S>,
+    tick: Tick,
+) {
+    for &(from, to, node, force) in inputs {
+        if (from..to).contains(&tick.0) {
+            // Scripted nodes are never removed in these scenes.
+            let _ = world.apply_force(node, force);
         }
     }
 }

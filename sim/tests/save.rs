@@ -1,11 +1,14 @@
 //! In-memory saves: a load gives back the world bit for bit and its future with it, a save
-//! is untouched by what the live world does after it, unchanged parts are shared, and an
-//! effect's own state comes back through its hook.
+//! is untouched by what the live world does after it, unchanged parts are shared, an
+//! effect's own state comes back through its hook, and the sync test (a rollback every tick)
+//! passes on every reference scene and catches a save that misses state.
 
-use springlock_sim::scenarios::{Scenario, satellite};
+use springlock_sim::scenarios::{
+    Scenario, apply_scripted, cube_on_plate, cube_on_plate_collision, satellite, spinning_bar,
+};
 use springlock_sim::{
-    Effect, EffectState, Error, Fixed, NodeId, Pipeline, Save, Scalar, Simulation, Stage, Tick,
-    Vec3, World,
+    DEFAULT_SYNC_TEST_DEPTH, Effect, EffectState, Error, Fixed, NodeId, Pipeline, Save, Scalar,
+    Simulation, Stage, SyncTestError, Tick, Vec3, World, sync_test,
 };
 
 fn scene() -> Scenario<Fixed> {
@@ -184,4 +187,46 @@ fn an_effects_own_state_comes_back_through_its_hook_and_only_so() {
     // what a rollback test of a game's effects must catch.
     let (plain, again) = with_rollback(false);
     assert_ne!(plain, again);
+}
+
+/// The reference scenes, each built fresh.
+fn scenes() -> Vec<(&'static str, Scenario<Fixed>)> {
+    vec![
+        ("cube on plate", cube_on_plate(Pipeline::standard).unwrap()),
+        ("spinning bar", spinning_bar(Pipeline::standard).unwrap()),
+        (
+            "cube dropped",
+            cube_on_plate_collision(Pipeline::standard).unwrap().0,
+        ),
+        ("satellite", satellite(Pipeline::standard).unwrap()),
+    ]
+}
+
+#[test]
+fn every_reference_scene_steps_alike_after_rolling_back_eight_ticks_every_tick() {
+    for (name, mut scene) in scenes() {
+        let Scenario { sim, inputs } = &mut scene;
+        let script = |world: &mut World<Fixed>, tick| apply_scripted(inputs, world, tick);
+        sync_test(sim, 120, DEFAULT_SYNC_TEST_DEPTH, script)
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        // And the world is where plain stepping leaves it.
+        let mut plain = scenes().into_iter().find(|(n, _)| *n == name).unwrap().1;
+        plain.run_to(Tick(120));
+        assert_eq!(scene.sim.state_hash(), plain.sim.state_hash(), "{name}");
+    }
+}
+
+#[test]
+fn a_sync_test_catches_an_effect_whose_state_a_save_misses() {
+    let counted = |hook| {
+        let world = scene().sim.world().clone();
+        let mut pipeline = Pipeline::standard(Vec3::ZERO);
+        let counter = Box::new(Counter { steps: 0, hook });
+        pipeline.insert_before("external-forces", counter).unwrap();
+        Simulation::new(world, pipeline).unwrap()
+    };
+    let none = |_: &mut World<Fixed>, _| {};
+    sync_test(&mut counted(true), 40, 8, none).unwrap();
+    let found = sync_test(&mut counted(false), 40, 8, none).unwrap_err();
+    assert!(matches!(found, SyncTestError::Diverged { .. }), "{found}");
 }
