@@ -399,13 +399,10 @@ impl Lockstep {
     /// Undoes a checkpoint: the world as built from the settings, before any frame.
     fn back_to_built(&mut self) {
         self.history.clear();
-        if let Some(built) = &self.built
-            && self.sim.load(built).is_err()
-        {
-            // The game changed its pipeline since: the world as built, without the effects'
-            // own state; if its columns changed too, the world stays as it is (the relay's
-            // hash votes then say so).
-            let _ = self.sim.restore(&built.world().snapshot());
+        if let Some(built) = &self.built {
+            // Fails only if the game attached columns since: the world then stays as it is,
+            // and the relay's hash votes say so.
+            let _ = self.sim.load(built);
         }
     }
 

@@ -11,15 +11,14 @@ use std::sync::Arc;
 /// A simulation as it was, from [`crate::Simulation::save`], for
 /// [`crate::Simulation::load`]. Cheap to make: it copies what a step writes (positions,
 /// velocities, forces) and shares the rest until the live world writes it (springs when one
-/// breaks or is edited, masses and mobility when they are set, ids when nodes come or go). The spring digest and the collision filter
-/// come back with it, so the first hash after a load digests no spring again.
+/// breaks or is edited, masses and mobility when they are set, ids when nodes come or go).
+/// The spring digest and the collision filter come back with it, so the first hash after a
+/// load digests no spring again.
 #[derive(Clone)]
 pub struct Save<S: Scalar> {
     pub(crate) world: World<S>,
-    /// Each effect's [`crate::Effect::save_state`], in pipeline order.
-    pub(crate) effects: Vec<Option<EffectState>>,
-    /// The pipeline's effect names, which a load must match.
-    pub(crate) names: Vec<String>,
+    /// The [`crate::Effect::save_state`] of each effect that keeps any, by name.
+    pub(crate) effects: Vec<(String, EffectState)>,
 }
 
 impl<S: Scalar> Save<S> {
@@ -79,7 +78,7 @@ impl<S: Scalar> Save<S> {
                 .sum::<usize>()
             + vec_bytes(&w.events.splits);
         visit(OWNED, nodes + events + vec_bytes(&w.external));
-        for state in self.effects.iter().flatten() {
+        for (_, state) in &self.effects {
             visit(Arc::as_ptr(&state.value) as *const () as usize, state.bytes);
         }
         let s = &w.springs;
@@ -103,7 +102,7 @@ impl<S: Scalar> std::fmt::Debug for Save<S> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Save")
             .field("tick", &self.world.tick)
-            .field("effects", &self.names)
+            .field("effects", &self.effects)
             .field("bytes", &self.bytes())
             .finish()
     }

@@ -166,7 +166,6 @@ impl<S: Scalar> Simulation<S> {
         Save {
             world: self.world.clone(),
             effects: self.effect_states(),
-            names: self.pipeline.names().map(str::to_owned).collect(),
         }
     }
 
@@ -175,26 +174,14 @@ impl<S: Scalar> Simulation<S> {
     pub fn save_into(&self, save: &mut Save<S>) {
         save.world.clone_from(&self.world);
         save.effects = self.effect_states();
-        if !self
-            .pipeline
-            .names()
-            .eq(save.names.iter().map(String::as_str))
-        {
-            save.names = self.pipeline.names().map(str::to_owned).collect();
-        }
     }
 
     /// The simulation as it was at `save`: the world (its caches and last events included)
-    /// and each effect's own state. Fails, changing nothing, if the save was made with other
-    /// effects or other columns (whose keys would then read the wrong values).
+    /// and each effect's own state, given back by name (an effect the save has no state of
+    /// gets `None`: a pipeline may change between a save and its load, as a desync
+    /// investigation's perturbation does). Fails, changing nothing, if the save's columns are
+    /// not this world's (a column key would then read the wrong values).
     pub fn load(&mut self, save: &Save<S>) -> Result<(), Error> {
-        if !self
-            .pipeline
-            .names()
-            .eq(save.names.iter().map(String::as_str))
-        {
-            return Err(Error::SaveMismatch("its effects are not this pipeline's"));
-        }
         let w = &self.world;
         if !w.node_columns.same_layout(&save.world.node_columns)
             || !w
@@ -204,18 +191,18 @@ impl<S: Scalar> Simulation<S> {
             return Err(Error::SaveMismatch("its columns are not this world's"));
         }
         self.world.clone_from(&save.world);
-        for (effect, state) in self.pipeline.effects_mut().iter_mut().zip(&save.effects) {
-            effect.load_state(state.as_ref());
+        for effect in self.pipeline.effects_mut() {
+            let state = save.effects.iter().find(|(name, _)| name == effect.name());
+            effect.load_state(state.map(|(_, state)| state));
         }
         Ok(())
     }
 
-    fn effect_states(&self) -> Vec<Option<crate::EffectState>> {
-        self.pipeline
-            .effects()
-            .iter()
-            .map(|e| e.save_state())
-            .collect()
+    /// The state of each effect that keeps any, by name (nothing allocated when none does).
+    fn effect_states(&self) -> Vec<(String, crate::EffectState)> {
+        let effects = self.pipeline.effects().iter();
+        let states = effects.filter_map(|e| Some((e.name().to_owned(), e.save_state()?)));
+        states.collect()
     }
 }
 

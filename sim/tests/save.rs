@@ -87,16 +87,34 @@ fn saves_share_what_did_not_change_between_them() {
     assert!(springs > together - first.bytes(), "{springs}");
 }
 
+/// Nothing at all: an effect a pipeline gains after a save.
+struct Idle;
+
+impl Effect<Fixed> for Idle {
+    fn name(&self) -> &str {
+        "idle"
+    }
+    fn stage(&self) -> Stage {
+        Stage::PostStep
+    }
+    fn apply(&mut self, _: &mut World<Fixed>) {}
+}
+
 #[test]
-fn a_save_does_not_fit_a_simulation_with_other_effects() {
-    let mut scene = scene();
-    let save = scene.sim.save();
-    let world = scene.sim.world().clone();
-    let mut other = Simulation::new(world, Pipeline::new()).unwrap();
-    let hash = other.state_hash();
-    assert!(matches!(other.load(&save), Err(Error::SaveMismatch(_))));
-    assert_eq!(other.state_hash(), hash, "nothing changed");
-    scene.sim.load(&save).unwrap();
+fn a_save_loads_into_a_changed_pipeline_each_effect_taking_back_its_own_state_by_name() {
+    let mut live = counted(true);
+    live.run(10);
+    let save = live.save();
+    // Another simulation: its counter fresh, an effect more.
+    let mut other = counted(true);
+    other.push_effect(Box::new(Idle)).unwrap();
+    other.load(&save).unwrap();
+    assert_eq!(other.state_hash(), live.state_hash());
+    assert_eq!(
+        steps(&mut other, 30),
+        steps(&mut live, 30),
+        "the counters agree"
+    );
 }
 
 #[test]
@@ -164,13 +182,18 @@ fn steps(sim: &mut Simulation<Fixed>, ticks: u64) -> Vec<u64> {
         .collect()
 }
 
-/// Hashes of 30 steps from tick 10, and of the same 30 steps again after loading tick 10.
-fn with_rollback(hook: bool) -> (Vec<u64>, Vec<u64>) {
+/// The satellite with a [`Counter`] before the external forces.
+fn counted(hook: bool) -> Simulation<Fixed> {
     let world = scene().sim.world().clone();
     let mut pipeline = Pipeline::standard(Vec3::ZERO);
     let counter = Box::new(Counter { steps: 0, hook });
     pipeline.insert_before("external-forces", counter).unwrap();
-    let mut sim = Simulation::new(world, pipeline).unwrap();
+    Simulation::new(world, pipeline).unwrap()
+}
+
+/// Hashes of 30 steps from tick 10, and of the same 30 steps again after loading tick 10.
+fn with_rollback(hook: bool) -> (Vec<u64>, Vec<u64>) {
+    let mut sim = counted(hook);
     sim.run(10);
     let save = sim.save();
     let plain = steps(&mut sim, 30);
@@ -218,13 +241,6 @@ fn every_reference_scene_steps_alike_after_rolling_back_eight_ticks_every_tick()
 
 #[test]
 fn a_sync_test_catches_an_effect_whose_state_a_save_misses() {
-    let counted = |hook| {
-        let world = scene().sim.world().clone();
-        let mut pipeline = Pipeline::standard(Vec3::ZERO);
-        let counter = Box::new(Counter { steps: 0, hook });
-        pipeline.insert_before("external-forces", counter).unwrap();
-        Simulation::new(world, pipeline).unwrap()
-    };
     let none = |_: &mut World<Fixed>, _| {};
     sync_test(&mut counted(true), 40, 8, none).unwrap();
     let found = sync_test(&mut counted(false), 40, 8, none).unwrap_err();
