@@ -42,6 +42,7 @@ mod lockstep;
 mod message;
 mod ownership;
 mod parts;
+mod prediction;
 mod session;
 mod token;
 mod transport;
@@ -66,6 +67,9 @@ pub use message::{
 };
 pub use ownership::{OWNER_COLUMN, Owners};
 pub use parts::{Assembly, MAX_PART, Part, PartError, split};
+pub use prediction::{
+    DEFAULT_PREDICTION_WINDOW, Prediction, PredictionStats, Predictor, RepeatForces,
+};
 pub use session::{DEFAULT_SILENCE_TIMEOUT, Disconnect, Event, JoinRequest, Session};
 pub use token::{BadTokenText, Role, Token, TokenError, settings_digest};
 #[cfg(all(target_family = "wasm", target_os = "unknown"))]

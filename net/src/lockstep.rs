@@ -5,10 +5,13 @@
 //! speed after a late join or a rejoin), restores the match's checkpoint when it joins from
 //! one (and checks its hash first), keeps its recent frames and a snapshot now and then so it
 //! can answer the relay's dump and checkpoint requests by re-simulating, turns the match's
-//! desync into one report from both sides' dumps, and passes every other event on.
+//! desync into one report from both sides' dumps, and passes every other event on. With
+//! prediction on ([`Lockstep::with_prediction`]) the world it keeps is ahead of the frames,
+//! at the tick of our newest input ([`Prediction`]).
 
 use crate::apply::{InputStats, apply_frame};
 use crate::history::{Applied, DEFAULT_HISTORY_BYTES, History};
+use crate::prediction::{Ahead, Prediction, PredictionStats, Predictor, RepeatForces};
 use crate::{CommandRule, DesyncReport, Dump, Event, Input, PlayerId, Role, Session, Tick};
 use springlock_sim::{Fixed, Save, Simulation, Snapshot, StepTrace};
 use std::collections::BTreeMap;
@@ -43,6 +46,8 @@ pub struct Lockstep {
     inputs: InputStats,
     /// The game's rule for its players' commands.
     commands: CommandRule,
+    /// With prediction: the ticks stepped ahead of the frames.
+    ahead: Option<Ahead>,
 }
 
 /// A desync whose dumps are being collected.
@@ -95,6 +100,7 @@ impl Lockstep {
             ended: None,
             inputs: InputStats::default(),
             commands: crate::ignore_commands,
+            ahead: None,
         };
         lockstep.welcome_if_welcomed();
         lockstep
@@ -132,6 +138,39 @@ impl Lockstep {
         self
     }
 
+    /// Plays ahead of the frames: the world steps the tick of each input as soon as it is
+    /// pushed, the other players' inputs guessed ([`RepeatForces`] unless
+    /// [`Lockstep::with_predictor`] says otherwise), and goes back and steps again whenever a
+    /// frame turns out otherwise. Hashes, checkpoints and dumps are of confirmed ticks only.
+    /// Off by default; a spectator never predicts.
+    #[must_use]
+    pub fn with_prediction(mut self, options: Prediction) -> Self {
+        let predictor: Box<dyn Predictor> = Box::new(RepeatForces);
+        self.ahead = Some(Ahead::new(options, predictor));
+        self
+    }
+
+    /// Guesses the other players' inputs with `predictor`, turning prediction on (with the
+    /// default [`Prediction`]) if it is off.
+    #[must_use]
+    pub fn with_predictor(mut self, predictor: impl Predictor + 'static) -> Self {
+        match &mut self.ahead {
+            Some(ahead) => ahead.set_predictor(Box::new(predictor)),
+            None => self.ahead = Some(Ahead::new(Prediction::default(), Box::new(predictor))),
+        }
+        self
+    }
+
+    /// How this peer predicts; `None` if it does not.
+    pub fn prediction(&self) -> Option<Prediction> {
+        self.ahead.as_ref().map(Ahead::options)
+    }
+
+    /// What prediction did so far (all zero without it).
+    pub fn prediction_stats(&self) -> PredictionStats {
+        self.ahead.as_ref().map(Ahead::stats).unwrap_or_default()
+    }
+
     /// The session.
     pub fn session(&self) -> &Session {
         &self.session
@@ -143,22 +182,33 @@ impl Lockstep {
     /// Swaps in a new session after a reconnect (joining or joined); frames already applied
     /// are skipped, and the new welcome's checkpoint is restored if it is ahead of us.
     pub fn replace_session(&mut self, session: Session) {
+        self.unpredict();
         self.session = session;
         self.ended = None;
         self.welcomed = false;
         self.welcome_if_welcomed();
     }
-    /// The simulation.
+    /// The simulation, as the game draws it: at [`Lockstep::predicted_tick`] with
+    /// prediction, at [`Lockstep::next_tick`] without.
     pub fn sim(&self) -> &Simulation<Fixed> {
         &self.sim
     }
     /// The simulation, writable: for tests that perturb a peer. Changing the world outside a
     /// frame makes this peer desync from the others; a game changes it only through inputs.
+    /// With prediction, a change to a predicted tick is lost at the next rollback.
     pub fn sim_mut(&mut self) -> &mut Simulation<Fixed> {
         &mut self.sim
     }
-    /// The tick whose frame is applied next.
+    /// The tick whose frame is applied next: every tick before it is confirmed.
     pub fn next_tick(&self) -> Tick {
+        match self.ahead.as_ref().and_then(Ahead::first) {
+            Some(first) => first.tick,
+            None => self.sim.world().tick(),
+        }
+    }
+    /// The tick the world the game draws is at: [`Lockstep::next_tick`] plus the ticks
+    /// predicted past it.
+    pub fn predicted_tick(&self) -> Tick {
         self.sim.world().tick()
     }
     /// Whether this peer is still getting to the match's present: restoring a checkpoint or
@@ -215,8 +265,13 @@ impl Lockstep {
             let checked = welcome.limits.check(tick, &input);
             checked.map_err(InputError::OverLimit)?;
         }
+        if let Some(ahead) = &mut self.ahead {
+            ahead.own_input(tick, &input);
+        }
         self.session.send_input(tick, input);
         self.next_input = Some(tick.plus(1));
+        // Our input shows at once: its tick is stepped now (within the update's steps).
+        self.predict();
         Ok(tick)
     }
 
@@ -274,6 +329,14 @@ impl Lockstep {
                 Event::Dump(player, tick, bytes) => {
                     reports.extend(self.evidence(*player, *tick, bytes))
                 }
+                Event::InputMoved {
+                    requested,
+                    scheduled,
+                } => {
+                    if let Some(ahead) = &mut self.ahead {
+                        ahead.moved(*requested, *scheduled);
+                    }
+                }
                 _ => {}
             }
         }
@@ -285,7 +348,17 @@ impl Lockstep {
             let Some(inputs) = self.queued.remove(&next) else {
                 break;
             };
-            self.apply(next, inputs);
+            self.confirm(next, inputs);
+        }
+        if let Some(ahead) = &mut self.ahead {
+            ahead.refill();
+            let behind = self.predict();
+            if behind > 0
+                && let Some(ahead) = &mut self.ahead
+            {
+                ahead.capped();
+                events.push(Event::PredictionCapped { behind });
+            }
         }
         events.extend(
             reports
@@ -354,6 +427,7 @@ impl Lockstep {
         let Some(tick) = tick.filter(|t| t.plus(1) > self.next_tick()) else {
             return;
         };
+        self.unpredict();
         self.awaiting = Some(tick);
         self.built.get_or_insert_with(|| self.sim.save());
     }
@@ -361,6 +435,7 @@ impl Lockstep {
     /// Restores the checkpoint of `tick` if it has the confirmed hash; otherwise goes back to
     /// the world as built and tells the relay, which falls back to an older checkpoint.
     fn restore(&mut self, tick: Tick, hash: u64, bytes: &[u8]) {
+        self.unpredict();
         let restored = Snapshot::<Fixed>::from_bytes(bytes)
             .and_then(|snap| self.sim.restore(&snap))
             .is_ok()
@@ -382,6 +457,7 @@ impl Lockstep {
     /// The relay answered a resync: apply nothing until the checkpoint of `tick` is restored,
     /// then the frames after it, which follow it; what this peer had is discarded.
     fn rewind_to(&mut self, tick: Tick) {
+        self.unpredict();
         self.awaiting = Some(tick);
         self.queued.clear();
         self.checkpoint_asked = None;
@@ -398,6 +474,7 @@ impl Lockstep {
 
     /// Undoes a checkpoint: the world as built from the settings, before any frame.
     fn back_to_built(&mut self) {
+        self.unpredict();
         self.history.clear();
         if let Some(built) = &self.built {
             // Fails only if the game attached columns since: the world then stays as it is,
@@ -446,6 +523,32 @@ impl Lockstep {
         Some(Dump { snapshot, trace })
     }
 
+    /// The frame of `tick` came: its tick was predicted right (it stands as stepped), or was
+    /// not (the predicted ticks are undone), or was not predicted; then it is applied.
+    fn confirm(&mut self, tick: Tick, inputs: Vec<(PlayerId, Input)>) {
+        let me = self.session.player();
+        let Some(ahead) = &mut self.ahead else {
+            return self.apply(tick, inputs);
+        };
+        let Some(right) = ahead.confirm(tick, &inputs, me) else {
+            ahead.roll_back(&mut self.sim);
+            return self.apply(tick, inputs);
+        };
+        // The world after the tick: where the next predicted tick began, or the live one.
+        let after = ahead
+            .first()
+            .map_or(self.sim.world(), |next| next.before.world());
+        let hash = after.state_hash();
+        let checkpoint = (self.checkpoint_asked == Some(tick)).then(|| after.snapshot());
+        if self.history.wants_keyframe(tick) {
+            self.history.keyframe(right.before);
+        } else {
+            ahead.recycle(right.before);
+        }
+        self.inputs.add(right.inputs);
+        self.confirmed(tick, inputs, hash, checkpoint);
+    }
+
     fn apply(&mut self, tick: Tick, inputs: Vec<(PlayerId, Input)>) {
         if self.history.wants_keyframe(tick) {
             self.history.keyframe(self.sim.save());
@@ -453,16 +556,53 @@ impl Lockstep {
         self.inputs
             .add(apply_frame(self.sim.world_mut(), &inputs, self.commands));
         self.sim.step();
-        self.built = None;
         let hash = self.sim.state_hash();
+        let checkpoint = (self.checkpoint_asked == Some(tick)).then(|| self.sim.snapshot());
+        self.confirmed(tick, inputs, hash, checkpoint);
+    }
+
+    /// Tick `tick` is confirmed, hashing to `hash`: reported, answered if its checkpoint was
+    /// asked for (`checkpoint` is then the world after it), and kept in the history.
+    fn confirmed(
+        &mut self,
+        tick: Tick,
+        inputs: Vec<(PlayerId, Input)>,
+        hash: u64,
+        checkpoint: Option<Snapshot<Fixed>>,
+    ) {
+        self.built = None;
         self.last_hash = Some((tick, hash));
         self.session.report_hash(tick, hash);
-        if self.checkpoint_asked == Some(tick) {
+        if let Some(snapshot) = checkpoint {
             self.checkpoint_asked = None;
-            let bytes = self.sim.snapshot().to_bytes();
-            self.session.upload_checkpoint(tick, hash, &bytes);
+            self.session
+                .upload_checkpoint(tick, hash, &snapshot.to_bytes());
         }
         self.history.push(Applied { tick, inputs, hash });
         self.session.forget_delays_before(tick.plus(1));
+    }
+
+    /// Steps the predicted world towards the tick after our newest input, within the
+    /// window and the update's steps; returns how many ticks short it stopped. Nothing is
+    /// predicted while catching up, or by a spectator.
+    fn predict(&mut self) -> u64 {
+        let confirmed = self.next_tick();
+        let (Some(until), false) = (self.next_input, self.catching_up() || self.spectating())
+        else {
+            return 0;
+        };
+        let me = self.session.player();
+        let Some(ahead) = &mut self.ahead else {
+            return 0;
+        };
+        ahead.predict(&mut self.sim, me, self.commands, confirmed, until)
+    }
+
+    /// Back to the confirmed world, forgetting what was predicted: the world is about to be
+    /// replaced, or the session is.
+    fn unpredict(&mut self) {
+        if let Some(ahead) = &mut self.ahead {
+            ahead.discard(&mut self.sim);
+        }
     }
 }

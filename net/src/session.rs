@@ -144,6 +144,14 @@ pub enum Event {
     /// The connection is gone (the relay closed it, saying why, or it was lost); the session
     /// is closed, and a rejoin is a new session.
     Disconnected(Disconnect),
+    /// A predicting [`crate::Lockstep`]'s update stopped stepping at its cap
+    /// ([`crate::Prediction::max_steps_per_update`]): the world drawn is `behind` ticks short of
+    /// our newest input, and catches up in the next updates. Made by the lockstep, never by a
+    /// bare session.
+    PredictionCapped {
+        /// Ticks short.
+        behind: u64,
+    },
 }
 
 /// A connection to one match: joining at first, then joined.

@@ -1,0 +1,315 @@
+//! Playing ahead of the relay: the ticks a predicting [`crate::Lockstep`] has stepped past its
+//! confirmed frames, and how the other players' inputs for them are guessed.
+//!
+//! Each predicted tick keeps the frame it was stepped with and a save of the world before it.
+//! When the relay's frame for the oldest one comes, it is either the frame predicted (then the
+//! world after it is already the confirmed one, and nothing is stepped again) or not: then the
+//! world goes back to that save, the true frame is applied, and the ticks after it are
+//! predicted again (a rollback). Only confirmed ticks are hashed, voted on, checkpointed and
+//! dumped, so a wrong guess is never mistaken for a desync.
+
+use crate::apply::{InputStats, apply_frame};
+use crate::{CommandRule, Input, MaybeSend, PlayerId, Tick};
+use serde::Serialize;
+use springlock_sim::{Fixed, Save, Simulation};
+use std::collections::{BTreeMap, VecDeque};
+
+/// How far a predicting peer plays ahead of its confirmed frames (GGRS's
+/// `max_prediction_window` is 8 too): past it the peer waits, as a lockstep peer does.
+pub const DEFAULT_PREDICTION_WINDOW: u16 = 8;
+
+/// Own inputs kept after a frame came without them, until the relay says where it moved them.
+const UNPLACED_KEPT: usize = 64;
+
+/// How a [`crate::Lockstep`] predicts ([`crate::Lockstep::with_prediction`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Prediction {
+    /// The most ticks the rendered world may be ahead of the confirmed frames.
+    pub window: u16,
+    /// The most ticks the predicted world is stepped from one [`crate::Lockstep::update`] to
+    /// the next (re-simulation after a rollback, mostly, and the ticks of the inputs pushed):
+    /// past it the world is left behind where it should be and catches up in the next
+    /// updates, so a slow machine falls behind instead of spiralling, each frame's work
+    /// bounded ([`crate::Event::PredictionCapped`]).
+    pub max_steps_per_update: u16,
+}
+
+impl Default for Prediction {
+    fn default() -> Self {
+        Self {
+            window: DEFAULT_PREDICTION_WINDOW,
+            max_steps_per_update: DEFAULT_PREDICTION_WINDOW,
+        }
+    }
+}
+
+/// What prediction did, since the [`crate::Lockstep`] was made.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct PredictionStats {
+    /// Ticks stepped ahead of the confirmed frames for the first time.
+    pub predicted_ticks: u64,
+    /// Confirmed frames that were as predicted: their ticks were not stepped again.
+    pub predicted_right: u64,
+    /// Confirmed frames that were not, each undoing the ticks predicted from it on.
+    pub rollbacks: u64,
+    /// Ticks stepped again after rollbacks.
+    pub resimulated_ticks: u64,
+    /// How many predicted ticks the last rollback undid.
+    pub last_rollback_depth: u64,
+    /// The most any rollback undid.
+    pub max_rollback_depth: u64,
+    /// Updates that stopped stepping at [`Prediction::max_steps_per_update`].
+    pub capped_updates: u64,
+}
+
+/// Guesses the other players' inputs for a tick whose frame has not come.
+///
+/// A guess only decides what is drawn until the frame comes: a wrong one costs a rollback,
+/// never a desync. It may keep state (it is never rolled back).
+pub trait Predictor: MaybeSend {
+    /// The inputs of the players other than us for `tick`, from `last`, the newest confirmed
+    /// frame. Our own input and empty inputs are left out of what it returns; a player named
+    /// twice counts once.
+    fn predict(&mut self, tick: Tick, last: &[(PlayerId, Input)]) -> Vec<(PlayerId, Input)>;
+}
+
+/// The default guess: everyone keeps pushing as in the newest confirmed frame (a held key
+/// stays held), and sends no command (a command is an act, like firing: repeating it would
+/// draw shots that were never fired).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RepeatForces;
+
+impl Predictor for RepeatForces {
+    fn predict(&mut self, _: Tick, last: &[(PlayerId, Input)]) -> Vec<(PlayerId, Input)> {
+        let forces = |(p, i): &(PlayerId, Input)| (*p, Input::from(i.forces.clone()));
+        last.iter().map(forces).collect()
+    }
+}
+
+/// A tick stepped ahead of the confirmed frames.
+pub(crate) struct Predicted {
+    pub(crate) tick: Tick,
+    /// The frame it was stepped with, as the relay would seal it.
+    frame: Vec<(PlayerId, Input)>,
+    /// The world before it.
+    pub(crate) before: Save<Fixed>,
+    /// What became of the frame's inputs.
+    pub(crate) inputs: InputStats,
+}
+
+/// The predicted ticks, our own inputs for them, and the guess for the others'.
+pub(crate) struct Ahead {
+    options: Prediction,
+    predictor: Box<dyn Predictor>,
+    /// Oldest first; the first is the tick whose frame is confirmed next.
+    ticks: VecDeque<Predicted>,
+    /// Our inputs by the tick the relay applies them at, until that tick is confirmed.
+    own: BTreeMap<Tick, Input>,
+    /// Our inputs a confirmed frame came without, by the tick they were sent for: the relay
+    /// moved them later ([`crate::Event::InputMoved`] says where) or rejected them.
+    unplaced: BTreeMap<Tick, Input>,
+    /// The newest confirmed frame.
+    last_frame: Vec<(PlayerId, Input)>,
+    /// Saves no longer needed, whose buffers the next saves reuse.
+    spare: Vec<Save<Fixed>>,
+    /// Where the world was before the last rollback: steps short of it are re-simulation.
+    redo_until: Tick,
+    /// Steps left until the next update.
+    budget: usize,
+    stats: PredictionStats,
+}
+
+impl Ahead {
+    pub(crate) fn new(options: Prediction, predictor: Box<dyn Predictor>) -> Self {
+        Self {
+            options: Prediction {
+                window: options.window.max(1),
+                ..options
+            },
+            predictor,
+            ticks: VecDeque::new(),
+            own: BTreeMap::new(),
+            unplaced: BTreeMap::new(),
+            last_frame: Vec::new(),
+            spare: Vec::new(),
+            redo_until: Tick(0),
+            budget: usize::from(options.max_steps_per_update),
+            stats: PredictionStats::default(),
+        }
+    }
+
+    /// An update begins: the steps until the next one are counted from here.
+    pub(crate) fn refill(&mut self) {
+        self.budget = usize::from(self.options.max_steps_per_update);
+    }
+
+    pub(crate) fn options(&self) -> Prediction {
+        self.options
+    }
+
+    pub(crate) fn set_predictor(&mut self, predictor: Box<dyn Predictor>) {
+        self.predictor = predictor;
+    }
+
+    pub(crate) fn stats(&self) -> PredictionStats {
+        self.stats
+    }
+
+    /// The oldest predicted tick: the one whose frame is confirmed next.
+    pub(crate) fn first(&self) -> Option<&Predicted> {
+        self.ticks.front()
+    }
+
+    /// Our input for `tick`, as sent.
+    pub(crate) fn own_input(&mut self, tick: Tick, input: &Input) {
+        if !input.is_empty() {
+            self.own.insert(tick, input.clone());
+        }
+    }
+
+    /// The relay moved our input for `requested` to `scheduled`, adding it to what we sent
+    /// for that tick as the relay does: its forces first (it arrived first), and its command
+    /// unless it had none.
+    pub(crate) fn moved(&mut self, requested: Tick, scheduled: Tick) {
+        let taken = self.own.remove(&requested);
+        let Some(mut input) = taken.or_else(|| self.unplaced.remove(&requested)) else {
+            return;
+        };
+        if let Some(later) = self.own.remove(&scheduled) {
+            input.forces.extend(later.forces);
+            if input.command.is_empty() {
+                input.command = later.command;
+            }
+        }
+        self.own.insert(scheduled, input);
+    }
+
+    /// The frame of `tick` came: if it is the frame the oldest predicted tick was stepped
+    /// with, that tick is confirmed as it is and handed back; otherwise `None`, and every
+    /// predicted tick is undone by [`Ahead::roll_back`].
+    pub(crate) fn confirm(
+        &mut self,
+        tick: Tick,
+        frame: &[(PlayerId, Input)],
+        me: Option<PlayerId>,
+    ) -> Option<Predicted> {
+        self.last_frame.clear();
+        self.last_frame.extend_from_slice(frame);
+        let mine = self.own.remove(&tick);
+        if let Some(mine) = mine.filter(|_| !frame.iter().any(|(p, _)| Some(*p) == me)) {
+            self.unplaced.insert(tick, mine);
+            while self.unplaced.len() > UNPLACED_KEPT {
+                self.unplaced.pop_first();
+            }
+        }
+        let first = self.ticks.front()?;
+        if first.tick != tick || first.frame != frame {
+            return None;
+        }
+        self.stats.predicted_right += 1;
+        self.ticks.pop_front()
+    }
+
+    /// Puts the world back where the oldest predicted tick began, forgetting every predicted
+    /// tick (nothing if there are none).
+    pub(crate) fn roll_back(&mut self, sim: &mut Simulation<Fixed>) {
+        let Some(first) = self.ticks.front() else {
+            return;
+        };
+        self.redo_until = self.redo_until.max(sim.world().tick());
+        sim.load(&first.before)
+            .expect("a save of this simulation loads into it");
+        let depth = self.ticks.len() as u64;
+        self.stats.rollbacks += 1;
+        self.stats.last_rollback_depth = depth;
+        self.stats.max_rollback_depth = self.stats.max_rollback_depth.max(depth);
+        let undone: Vec<Predicted> = self.ticks.drain(..).collect();
+        self.spare.extend(undone.into_iter().map(|p| p.before));
+    }
+
+    /// Forgets the predicted ticks as the world is replaced (a checkpoint, a resync): back to
+    /// the confirmed world, not counted as a rollback.
+    pub(crate) fn discard(&mut self, sim: &mut Simulation<Fixed>) {
+        if let Some(first) = self.ticks.front() {
+            sim.load(&first.before)
+                .expect("a save of this simulation loads into it");
+        }
+        let undone: Vec<Predicted> = self.ticks.drain(..).collect();
+        self.spare.extend(undone.into_iter().map(|p| p.before));
+        self.redo_until = Tick(0);
+    }
+
+    /// A save no longer needed: its buffers serve the next.
+    pub(crate) fn recycle(&mut self, save: Save<Fixed>) {
+        if self.spare.len() < usize::from(self.options.window) {
+            self.spare.push(save);
+        }
+    }
+
+    /// Steps the world ahead towards `until` (the tick after our newest input), at most the
+    /// window past `confirmed` (the tick whose frame is confirmed next) and as many steps as
+    /// are left until the next update; returns how many ticks short of its goal it stopped.
+    pub(crate) fn predict(
+        &mut self,
+        sim: &mut Simulation<Fixed>,
+        me: Option<PlayerId>,
+        commands: CommandRule,
+        confirmed: Tick,
+        until: Tick,
+    ) -> u64 {
+        let goal = until.min(confirmed.plus(u64::from(self.options.window)));
+        while sim.world().tick() < goal {
+            if self.budget == 0 {
+                return goal.since(sim.world().tick());
+            }
+            self.step(sim, me, commands);
+            self.budget -= 1;
+        }
+        0
+    }
+
+    /// An update stopped short of its goal.
+    pub(crate) fn capped(&mut self) {
+        self.stats.capped_updates += 1;
+    }
+
+    /// Steps one predicted tick: our input, and the guess for everyone else's.
+    fn step(&mut self, sim: &mut Simulation<Fixed>, me: Option<PlayerId>, commands: CommandRule) {
+        let tick = sim.world().tick();
+        let frame = self.frame(tick, me);
+        let before = match self.spare.pop() {
+            Some(mut save) => {
+                sim.save_into(&mut save);
+                save
+            }
+            None => sim.save(),
+        };
+        let inputs = apply_frame(sim.world_mut(), &frame, commands);
+        sim.step();
+        if tick < self.redo_until {
+            self.stats.resimulated_ticks += 1;
+        } else {
+            self.stats.predicted_ticks += 1;
+        }
+        self.ticks.push_back(Predicted {
+            tick,
+            frame,
+            before,
+            inputs,
+        });
+    }
+
+    /// The frame `tick` is predicted to have, in the relay's form: one input per player, in
+    /// player order, none empty.
+    fn frame(&mut self, tick: Tick, me: Option<PlayerId>) -> Vec<(PlayerId, Input)> {
+        let mut frame = self.predictor.predict(tick, &self.last_frame);
+        frame.retain(|(p, input)| Some(*p) != me && !input.is_empty());
+        if let (Some(me), Some(own)) = (me, self.own.get(&tick)) {
+            frame.push((me, own.clone()));
+        }
+        // Stable: of a player named twice, the first stays.
+        frame.sort_by_key(|(p, _)| *p);
+        frame.dedup_by_key(|(p, _)| *p);
+        frame
+    }
+}
