@@ -42,7 +42,7 @@ use rand_xoshiro::SplitMix64;
 use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 use springlock_net::{
     ClientMsg, Comparison, Event, Force, JoinRequest, Lockstep, MemoryRelay, MemoryTransport,
-    PlayerId, Role, ServerMsg, Session, Tick, Token,
+    PlayerId, Prediction, Role, ServerMsg, Session, Tick, Token,
 };
 pub use springlock_server::{DelayPolicy, Record};
 use springlock_server::{Held, Match, MatchConfig, Out, To};
@@ -142,6 +142,8 @@ struct Peer {
     player: PlayerId,
     /// Whether it watches instead of playing.
     spectator: bool,
+    /// How it predicts, if it does.
+    prediction: Option<Prediction>,
     build: BuildFn,
     input: InputFn,
     /// `None` while crashed.
@@ -299,16 +301,28 @@ impl Harness {
 
     /// Adds a peer with its own way of building the world (a different build, say).
     pub fn add_peer_with(&mut self, input: InputFn, build: Option<BuildFn>) -> usize {
-        self.add(input, build, false)
+        self.add(input, build, false, None)
+    }
+
+    /// Adds a peer that predicts ([`Lockstep::with_prediction`]): its world runs ahead of
+    /// the frames, and its inputs are decided from that world.
+    pub fn add_predicting_peer(&mut self, input: InputFn, prediction: Prediction) -> usize {
+        self.add(input, None, false, Some(prediction))
     }
 
     /// Adds a spectator: it joins from the newest checkpoint, receives every frame, checks
     /// its own hashes and sends no input. Panics if the relay closes its join.
     pub fn add_spectator(&mut self) -> usize {
-        self.add(Box::new(|_, _, _| Vec::new()), None, true)
+        self.add(Box::new(|_, _, _| Vec::new()), None, true, None)
     }
 
-    fn add(&mut self, input: InputFn, build: Option<BuildFn>, spectator: bool) -> usize {
+    fn add(
+        &mut self,
+        input: InputFn,
+        build: Option<BuildFn>,
+        spectator: bool,
+        prediction: Option<Prediction>,
+    ) -> usize {
         let index = self.peers.len();
         let build = build.unwrap_or(self.build);
         let name = format!("peer-{index}");
@@ -323,6 +337,7 @@ impl Harness {
             name,
             player: PlayerId(u8::MAX),
             spectator,
+            prediction,
             build,
             input,
             live: None,
@@ -446,6 +461,12 @@ impl Harness {
     /// The tick of the relay's newest checkpoint ([`Stack::Match`] only).
     pub fn checkpoint(&self) -> Option<Tick> {
         self.state().checkpoint()
+    }
+
+    /// What `peer`'s prediction did (all zero if it does not predict, or is crashed).
+    pub fn prediction_stats(&self, peer: usize) -> springlock_net::PredictionStats {
+        let live = self.peers[peer].live.as_ref();
+        live.map(|(l, _)| l.prediction_stats()).unwrap_or_default()
     }
 
     /// The virtual time, in milliseconds.
@@ -588,7 +609,11 @@ impl Harness {
                 }
             }
         }
-        self.peers[index].live = Some((Lockstep::new(session, sim), relay));
+        let mut lockstep = Lockstep::new(session, sim);
+        if let Some(prediction) = self.peers[index].prediction {
+            lockstep = lockstep.with_prediction(prediction);
+        }
+        self.peers[index].live = Some((lockstep, relay));
         self.route(others);
     }
 

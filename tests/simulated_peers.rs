@@ -4,70 +4,18 @@
 //! state machine, and through the real server (listener, handshakes, rate limits, outboxes,
 //! match tasks) on a paused clock.
 
-use springlock::harness::{BuildFn, Harness, InputFn, Link, Options, Stack};
-use springlock::net::{Event, Force, PlayerId, Tick};
-use springlock::sim::{
-    Collisions, Destruction, ExplicitEuler, Fixed, Lattice, NodeId, Pipeline, Scalar, Simulation,
-    SpringParams, Vec3, World,
-};
+mod support;
 
-fn world() -> World<Fixed> {
-    let mut world = World::new(Fixed::from_ratio(1, 50)).unwrap();
-    let springs =
-        SpringParams::new(Fixed::from_int(150), Fixed::ONE).breaking_at(Fixed::from_ratio(3, 2));
-    let radius = Fixed::from_ratio(1, 4);
-    let half = Fixed::from_ratio(1, 2);
-    world
-        .add_lattice(&Lattice::new([3, 3, 3], half, Fixed::ONE, springs).radius(radius))
-        .unwrap();
-    let at = Vec3::new(Fixed::from_int(3), Fixed::ZERO, Fixed::ZERO);
-    world
-        .add_lattice(
-            &Lattice::new([3, 3, 3], half, Fixed::ONE, springs)
-                .radius(radius)
-                .at(at),
-        )
-        .unwrap();
-    world
-}
-
-fn pipeline(mut p: Pipeline<Fixed>) -> Pipeline<Fixed> {
-    let contact = Collisions::new(Fixed::from_int(600), Fixed::from_int(4));
-    p.insert_before("external-forces", Box::new(contact))
-        .unwrap();
-    p.push(Box::new(Destruction)).unwrap();
-    p
-}
-
-fn build(_: &[u8]) -> Simulation<Fixed> {
-    Simulation::new(world(), pipeline(Pipeline::standard(Vec3::ZERO))).unwrap()
-}
+use springlock::harness::{BuildFn, Harness, Link, Options, Stack};
+use springlock::net::{Event, PlayerId, Tick};
+use springlock::sim::{ExplicitEuler, Fixed, NodeId, Pipeline, Simulation, Vec3};
+use support::{build, pipeline, random_input, world};
 
 fn build_explicit_euler(_: &[u8]) -> Simulation<Fixed> {
     let mut p = pipeline(Pipeline::standard(Vec3::ZERO));
     p.replace("symplectic-euler", Box::new(ExplicitEuler))
         .unwrap();
     Simulation::new(world(), p).unwrap()
-}
-
-/// Random pushes on random nodes, seeded per peer: what a jittery human might send.
-fn random_input(seed: u64) -> InputFn {
-    let mut state = seed;
-    Box::new(move |_world, _player, _tick| {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        if state >> 61 == 0 {
-            return Vec::new();
-        }
-        let node = NodeId(((state >> 33) % 54) as u32);
-        let push = Vec3::from_int(
-            ((state >> 20) % 7) as i32 - 3,
-            ((state >> 10) % 7) as i32 - 3,
-            0,
-        );
-        vec![Force::new(node, push)]
-    })
 }
 
 fn harness(peers: usize, seed: u64) -> Harness {
