@@ -72,6 +72,8 @@ pub struct LocalOptions {
     /// Where each peer connects instead of the relay's address (a proxy in between, for
     /// fault tests).
     pub route: Option<Route>,
+    /// Whether the bots predict ([`PeerOptions::predict`]); on by default.
+    pub predict: bool,
     /// Set to make every peer leave (Ctrl-C).
     pub stop: Arc<AtomicBool>,
 }
@@ -96,6 +98,7 @@ impl LocalOptions {
             over: Over::Tcp,
             bot: None,
             route: None,
+            predict: true,
             stop: Arc::new(AtomicBool::new(false)),
         }
     }
@@ -228,6 +231,7 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
             render: o.render.clone().filter(|_| i == 0),
             dump_dir: o.dump_dir.clone().filter(|_| i == 0),
             link: link.clone(),
+            predict: o.predict && !watching,
         };
         let late = match watching {
             false => o.late.filter(|l| l.0 == i).map(|l| l.1),

@@ -67,6 +67,26 @@ struct Local {
     /// players' ships, which ownership stops (`--json` counts the drops per peer).
     #[arg(long, value_enum)]
     bot: Option<BotKind>,
+    #[command(flatten)]
+    predict: Predict,
+}
+
+/// Whether the bots predict: on unless `--no-predict`.
+#[derive(clap::Args)]
+struct Predict {
+    /// Predict (the default): each bot's ship answers its input at once, the others'
+    /// inputs guessed and corrected when their frames come.
+    #[arg(long, overrides_with = "no_predict")]
+    predict: bool,
+    /// Play in plain lockstep: an input shows once its frame comes back from the relay.
+    #[arg(long)]
+    no_predict: bool,
+}
+
+impl Predict {
+    fn on(&self) -> bool {
+        !self.no_predict
+    }
 }
 
 /// Where a peer of a real relay's match goes, and for how long.
@@ -141,6 +161,8 @@ enum Mode {
         /// The arena's seed if this join creates the match.
         #[arg(long, default_value_t = 7)]
         seed: u64,
+        #[command(flatten)]
+        predict: Predict,
     },
     /// Watch a match on a real relay as a spectator (a spectator's token): every frame
     /// applied and hash-checked, no input sent.
@@ -219,9 +241,10 @@ fn main() -> anyhow::Result<()> {
             bot,
             ships,
             seed,
+            predict,
         }) => {
             let settings = Settings { seed, ships };
-            run_remote(remote, bot, settings, None, cli.json)
+            run_remote(remote, bot, settings, None, predict.on(), cli.json)
         }
         Some(Mode::Watch {
             remote,
@@ -237,7 +260,7 @@ fn main() -> anyhow::Result<()> {
             // sends nothing.
             let settings = Settings { seed: 0, ships: 1 };
             let render = render.map(|dir| (dir, render_every));
-            run_remote(remote, BotKind::Drifter, settings, render, cli.json)
+            run_remote(remote, BotKind::Drifter, settings, render, false, cli.json)
         }
         Some(Mode::Web {
             bots,
@@ -310,6 +333,7 @@ fn run_remote(
     bot: BotKind,
     settings: Settings,
     render: Option<(PathBuf, u64)>,
+    predict: bool,
     json: bool,
 ) -> anyhow::Result<()> {
     let token: springlock_net::Token = remote.token.parse()?;
@@ -329,6 +353,7 @@ fn run_remote(
         drop_at: None,
         render,
         dump_dir: None,
+        predict,
     };
     let stop = Arc::new(AtomicBool::new(false));
     ctrlc_flag(stop.clone())?;
@@ -367,6 +392,7 @@ fn run_local(l: Local, json: bool) -> anyhow::Result<()> {
         spectators: l.spectators,
         over: l.over,
         bot: l.bot,
+        predict: l.predict.on(),
         ..LocalOptions::new()
     };
     if !json {

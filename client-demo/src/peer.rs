@@ -6,7 +6,7 @@ use crate::bots::{Bot, BotKind};
 use serde::Serialize;
 use springlock_net::{
     CloseReason, DesyncReport, Disconnect, Event, Input, JoinRequest, Lockstep, PlayerId,
-    QuicTransport, Session, TcpTransport, Tick, TlsClient, Token, Transport,
+    Prediction, QuicTransport, Session, TcpTransport, Tick, TlsClient, Token, Transport,
 };
 use std::collections::BTreeMap;
 use std::net::ToSocketAddrs;
@@ -40,6 +40,9 @@ pub struct PeerOptions {
     pub dump_dir: Option<PathBuf>,
     /// How it reaches the relay.
     pub link: Link,
+    /// Whether it predicts ([`Lockstep::with_prediction`]): its ship answers its bot at
+    /// once instead of a round trip and the input delay later.
+    pub predict: bool,
 }
 
 /// How a peer reaches the relay: plain TCP, TLS over TCP, or QUIC (the last two trusting
@@ -98,6 +101,45 @@ pub struct PeerReport {
     /// What became of every player's pushes in the frames it applied: a pirate's are all
     /// `foreign_forces_dropped`, on every peer alike.
     pub inputs: springlock_net::InputStats,
+    /// What prediction did (zeros for a peer that does not predict).
+    pub prediction: PredictionReport,
+}
+
+/// What a peer's prediction did, and how soon its own inputs showed.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct PredictionReport {
+    /// Confirmed frames that were not as predicted.
+    pub rollbacks: u64,
+    /// Ticks stepped again after them.
+    pub resimulated_ticks: u64,
+    /// The most predicted ticks one rollback undid.
+    pub max_depth: u64,
+    /// Ticks from pushing an input to the world drawn having stepped its tick, the median
+    /// over the match: 0 when it shows at once, the input delay plus one in lockstep.
+    pub own_input_latency_ticks: u64,
+}
+
+/// How many ticks after each push its input first showed, counted by value.
+#[derive(Default)]
+struct ShownAfter(BTreeMap<u64, u64>);
+
+impl ShownAfter {
+    /// The push of `tick` left the world drawn at `drawn`.
+    fn pushed(&mut self, tick: Tick, drawn: Tick) {
+        *self.0.entry(tick.plus(1).since(drawn)).or_default() += 1;
+    }
+
+    fn median(&self) -> u64 {
+        let half = self.0.values().sum::<u64>() / 2;
+        let mut seen = 0;
+        for (&ticks, &count) in &self.0 {
+            seen += count;
+            if seen > half {
+                return ticks;
+            }
+        }
+        0
+    }
 }
 
 /// What the progress display reads while peers run.
@@ -215,6 +257,10 @@ pub fn run(
     }
     let mut bot = Bot::new(o.bot, settings.seed, player.0);
     let mut lockstep = Lockstep::new(session, arena.sim).with_commands(crate::brace::command);
+    if o.predict {
+        lockstep = lockstep.with_prediction(Prediction::default());
+    }
+    let mut shown_after = ShownAfter::default();
     let mut report = PeerReport {
         player: player.0,
         spectator: welcome.role == springlock_net::Role::Spectator,
@@ -310,7 +356,8 @@ pub fn run(
                 true => bot.decide(lockstep.sim().world(), ship, &arena.ships),
                 false => Input::default(),
             };
-            lockstep.push_input(input)?;
+            let tick = lockstep.push_input(input)?;
+            shown_after.pushed(tick, lockstep.predicted_tick());
         }
         if let (Some(status), Some((tick, hash))) = (&status, lockstep.last_hash()) {
             let mut s = status.lock().unwrap_or_else(|e| e.into_inner());
@@ -339,5 +386,12 @@ pub fn run(
     report.bytes = (traffic.sent, traffic.received);
     report.pieces = arena::pieces(lockstep.sim().world(), &arena.ships);
     report.inputs = lockstep.input_stats();
+    let p = lockstep.prediction_stats();
+    report.prediction = PredictionReport {
+        rollbacks: p.rollbacks,
+        resimulated_ticks: p.resimulated_ticks,
+        max_depth: p.max_rollback_depth,
+        own_input_latency_ticks: shown_after.median(),
+    };
     Ok(report)
 }

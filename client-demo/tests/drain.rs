@@ -58,6 +58,7 @@ fn a_match_playing_through_a_drain_finishes_and_its_replay_verifies() {
                 ticks: TICKS + 100,
                 settings: Settings { seed: 5, ships: 2 },
                 link: Default::default(),
+                predict: i == 0,
                 corrupt_at: None,
                 drop_at: None,
                 render: None,

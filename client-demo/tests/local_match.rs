@@ -36,6 +36,35 @@ fn four_peers_run_1000_ticks_with_every_hash_equal() {
     four_over(local::Over::Tcp, 1000);
 }
 
+/// The demo's bots predict by default: each one's input shows in its world the moment it
+/// is pushed; in lockstep, the input delay and one tick later.
+#[test]
+fn predicting_bots_see_their_inputs_at_once_and_lockstep_bots_a_frame_later() {
+    let predicting = local::run(&options(400), |_| {}).unwrap();
+    all_agree(&predicting, 400);
+    for r in &predicting {
+        let p = &r.prediction;
+        assert_eq!(p.own_input_latency_ticks, 0, "player {}: {p:?}", r.player);
+        assert!(
+            p.rollbacks > 0 && p.resimulated_ticks > 0,
+            "player {}: {p:?}",
+            r.player
+        );
+        assert!(p.max_depth <= 8, "player {}: {p:?}", r.player);
+    }
+    let lockstep = LocalOptions {
+        predict: false,
+        ..options(400)
+    };
+    let lockstep = local::run(&lockstep, |_| {}).unwrap();
+    all_agree(&lockstep, 400);
+    for r in &lockstep {
+        let p = &r.prediction;
+        assert!(p.own_input_latency_ticks >= 2, "player {}: {p:?}", r.player);
+        assert_eq!(p.rollbacks, 0, "player {}", r.player);
+    }
+}
+
 #[test]
 fn a_peer_that_drops_rejoins_catches_up_and_agrees() {
     let reports = local::run(
