@@ -160,10 +160,12 @@ struct Peer {
     free_out: u64,
     /// `(tick, hash)` this peer computed, every tick.
     hashes: BTreeMap<Tick, u64>,
-    /// When each of its inputs was pushed, by tick, until the frame of that tick is applied.
+    /// When each of its inputs was pushed, by tick, until the world it draws steps that tick.
     pushed: BTreeMap<Tick, u64>,
-    /// Milliseconds from pushing an input to applying the frame of its tick, per input.
+    /// Milliseconds from pushing an input to the world it draws having stepped its tick.
     latencies: Vec<u64>,
+    /// How many predicted ticks each of its rollbacks undid.
+    rollback_depths: Vec<u64>,
     events: Vec<Event>,
     /// Whether its checkpoint uploads are forged (a node moved by one ulp, the hash kept).
     forges: bool,
@@ -351,6 +353,7 @@ impl Harness {
             hashes: BTreeMap::new(),
             pushed: BTreeMap::new(),
             latencies: Vec::new(),
+            rollback_depths: Vec::new(),
             events: Vec::new(),
             forges: false,
             forging: None,
@@ -514,10 +517,15 @@ impl Harness {
         let live = self.peers[peer].live.as_ref();
         live.is_none_or(|(l, _)| l.catching_up())
     }
-    /// Milliseconds from each input a peer pushed to its applying the frame of that tick:
-    /// what a player feels as input latency.
+    /// Milliseconds from each input a peer pushed to the world it draws having stepped that
+    /// tick: what a player feels as input latency (until the frame of that tick is applied,
+    /// in lockstep; none, predicting, unless the world is held back by its window).
     pub fn input_latencies_ms(&self, peer: usize) -> &[u64] {
         &self.peers[peer].latencies
+    }
+    /// How many predicted ticks each of a peer's rollbacks undid (one at most per update).
+    pub fn rollback_depths(&self, peer: usize) -> &[u64] {
+        &self.peers[peer].rollback_depths
     }
     /// Every event a peer's session produced (a lean harness keeps only a few kinds:
     /// [`Options::keep_log`]).
@@ -740,8 +748,13 @@ impl Harness {
                 let _ = relay.to_client.send(msg);
             }
             let before = lockstep.next_tick();
+            let rollbacks = lockstep.prediction_stats().rollbacks;
             let events = lockstep.update(10_000);
             let after = lockstep.next_tick();
+            let stats = lockstep.prediction_stats();
+            if stats.rollbacks > rollbacks && keep {
+                p.rollback_depths.push(stats.last_rollback_depth);
+            }
             // A resync rewound the world: what was recorded after its checkpoint is undone.
             for e in &events {
                 if let Event::Resync(from) = e {
@@ -754,18 +767,19 @@ impl Harness {
             {
                 p.hashes.insert(t, h);
             }
-            let applied: Vec<Tick> = p.pushed.range(..after).map(|(&t, _)| t).collect();
-            for t in applied {
-                let at = p.pushed.remove(&t).expect("just seen");
-                if keep {
-                    p.latencies.push(now - at);
-                }
-            }
             while let Some(tick) = lockstep.wanted_input() {
                 let forces = (p.input)(lockstep.sim().world(), p.player, tick.0);
                 let pushed = lockstep.push_input(forces);
                 debug_assert_eq!(pushed, Ok(tick), "the wanted tick is the one pushed");
                 p.pushed.insert(tick, now);
+            }
+            let drawn = lockstep.predicted_tick();
+            let shown: Vec<Tick> = p.pushed.range(..drawn).map(|(&t, _)| t).collect();
+            for t in shown {
+                let at = p.pushed.remove(&t).expect("just seen");
+                if keep {
+                    p.latencies.push(now - at);
+                }
             }
             let kept = events.into_iter().filter(|e| keep || few_per_match(e));
             p.events.extend(kept);

@@ -3,12 +3,12 @@
 //! window's edge, through late joins, rejoins and spectators; and a perturbed predicting peer
 //! is caught and traced as a lockstep one is.
 
-mod support;
+mod common;
 
+use common::{build, random_input};
 use springlock::harness::{BuildFn, DelayPolicy, Harness, Link, Options};
 use springlock::net::{Event, Prediction, Tick};
 use springlock::sim::NodeId;
-use support::{build, random_input};
 
 /// `predicting.len()` peers, the `i`th predicting if `predicting[i]`, each on its own jittery
 /// link and pushing at random.

@@ -4,12 +4,12 @@
 //! state machine, and through the real server (listener, handshakes, rate limits, outboxes,
 //! match tasks) on a paused clock.
 
-mod support;
+mod common;
 
+use common::{build, pipeline, random_input, world};
 use springlock::harness::{BuildFn, Harness, Link, Options, Stack};
 use springlock::net::{Event, PlayerId, Tick};
 use springlock::sim::{ExplicitEuler, Fixed, NodeId, Pipeline, Simulation, Vec3};
-use support::{build, pipeline, random_input, world};
 
 fn build_explicit_euler(_: &[u8]) -> Simulation<Fixed> {
     let mut p = pipeline(Pipeline::standard(Vec3::ZERO));
