@@ -100,6 +100,10 @@ pub struct Options {
     /// How long each peer's token admits, on the system clock the real server checks it by
     /// (a peer keeps its one token for its rejoins, as a game that never refreshes would).
     pub token_ttl: Duration,
+    /// Runs every peer in the sync-check mode ([`Lockstep::with_sync_test`]) at this depth:
+    /// each confirmed tick is stepped again from the save this many ticks before, and a
+    /// different hash is an [`Event::SyncTestFailed`] in that peer's events.
+    pub sync_test: Option<u16>,
 }
 
 /// What plays the relay.
@@ -125,6 +129,7 @@ impl Default for Options {
             stack: Stack::Match,
             keep_log: true,
             token_ttl: Duration::from_secs(3600),
+            sync_test: None,
         }
     }
 }
@@ -620,6 +625,9 @@ impl Harness {
         let mut lockstep = Lockstep::new(session, sim);
         if let Some(prediction) = self.peers[index].prediction {
             lockstep = lockstep.with_prediction(prediction);
+        }
+        if let Some(depth) = self.options.sync_test {
+            lockstep = lockstep.with_sync_test(depth);
         }
         self.peers[index].live = Some((lockstep, relay));
         self.route(others);

@@ -44,6 +44,7 @@ mod ownership;
 mod parts;
 mod prediction;
 mod session;
+mod sync_check;
 mod token;
 mod transport;
 mod unacked;
@@ -71,6 +72,7 @@ pub use prediction::{
     DEFAULT_PREDICTION_WINDOW, Prediction, PredictionStats, Predictor, RepeatForces,
 };
 pub use session::{DEFAULT_SILENCE_TIMEOUT, Disconnect, Event, JoinRequest, Session};
+pub use sync_check::SyncFailure;
 pub use token::{BadTokenText, Role, Token, TokenError, settings_digest};
 #[cfg(all(target_family = "wasm", target_os = "unknown"))]
 pub use transport::WebSocketTransport;

@@ -12,6 +12,7 @@
 use crate::apply::{InputStats, apply_frame};
 use crate::history::{Applied, DEFAULT_HISTORY_BYTES, History};
 use crate::prediction::{Ahead, Prediction, PredictionStats, Predictor, RepeatForces};
+use crate::sync_check::{SyncCheck, SyncFailure};
 use crate::{CommandRule, DesyncReport, Dump, Event, Input, PlayerId, Role, Session, Tick};
 use springlock_sim::{Fixed, Save, Simulation, Snapshot, StepTrace};
 use std::collections::BTreeMap;
@@ -48,6 +49,10 @@ pub struct Lockstep {
     commands: CommandRule,
     /// With prediction: the ticks stepped ahead of the frames.
     ahead: Option<Ahead>,
+    /// In the sync-check mode: the last confirmed ticks, stepped again after each.
+    sync_check: Option<SyncCheck>,
+    /// What the sync check found since the last update's events.
+    sync_failures: Vec<SyncFailure>,
 }
 
 /// A desync whose dumps are being collected.
@@ -101,6 +106,8 @@ impl Lockstep {
             inputs: InputStats::default(),
             commands: crate::ignore_commands,
             ahead: None,
+            sync_check: None,
+            sync_failures: Vec::new(),
         };
         lockstep.welcome_if_welcomed();
         lockstep
@@ -161,6 +168,17 @@ impl Lockstep {
         self
     }
 
+    /// A check mode for the game's pipeline (GGRS's SyncTest): after every confirmed tick,
+    /// goes back `depth` ticks (at least 1; [`springlock_sim::DEFAULT_SYNC_TEST_DEPTH`] is 8)
+    /// and steps the same frames again, and reports a tick whose hash differs the second time
+    /// as [`Event::SyncTestFailed`]: state that a save misses, which rollback would turn into
+    /// a desync. Costs `depth` steps a tick: for development and tests.
+    #[must_use]
+    pub fn with_sync_test(mut self, depth: u16) -> Self {
+        self.sync_check = Some(SyncCheck::new(depth));
+        self
+    }
+
     /// How this peer predicts; `None` if it does not.
     pub fn prediction(&self) -> Option<Prediction> {
         self.ahead.as_ref().map(Ahead::options)
@@ -182,7 +200,7 @@ impl Lockstep {
     /// Swaps in a new session after a reconnect (joining or joined); frames already applied
     /// are skipped, and the new welcome's checkpoint is restored if it is ahead of us.
     pub fn replace_session(&mut self, session: Session) {
-        self.unpredict();
+        self.reset_derived();
         self.session = session;
         self.ended = None;
         self.welcomed = false;
@@ -360,6 +378,7 @@ impl Lockstep {
                 events.push(Event::PredictionCapped { behind });
             }
         }
+        events.extend(self.sync_failures.drain(..).map(Event::SyncTestFailed));
         events.extend(
             reports
                 .into_iter()
@@ -427,7 +446,7 @@ impl Lockstep {
         let Some(tick) = tick.filter(|t| t.plus(1) > self.next_tick()) else {
             return;
         };
-        self.unpredict();
+        self.reset_derived();
         self.awaiting = Some(tick);
         self.built.get_or_insert_with(|| self.sim.save());
     }
@@ -435,7 +454,7 @@ impl Lockstep {
     /// Restores the checkpoint of `tick` if it has the confirmed hash; otherwise goes back to
     /// the world as built and tells the relay, which falls back to an older checkpoint.
     fn restore(&mut self, tick: Tick, hash: u64, bytes: &[u8]) {
-        self.unpredict();
+        self.reset_derived();
         let restored = Snapshot::<Fixed>::from_bytes(bytes)
             .and_then(|snap| self.sim.restore(&snap))
             .is_ok()
@@ -457,7 +476,7 @@ impl Lockstep {
     /// The relay answered a resync: apply nothing until the checkpoint of `tick` is restored,
     /// then the frames after it, which follow it; what this peer had is discarded.
     fn rewind_to(&mut self, tick: Tick) {
-        self.unpredict();
+        self.reset_derived();
         self.awaiting = Some(tick);
         self.queued.clear();
         self.checkpoint_asked = None;
@@ -474,7 +493,7 @@ impl Lockstep {
 
     /// Undoes a checkpoint: the world as built from the settings, before any frame.
     fn back_to_built(&mut self) {
-        self.unpredict();
+        self.reset_derived();
         self.history.clear();
         if let Some(built) = &self.built {
             // Fails only if the game attached columns since: the world then stays as it is,
@@ -540,16 +559,18 @@ impl Lockstep {
             .map_or(self.sim.world(), |next| next.before.world());
         let hash = after.state_hash();
         let checkpoint = (self.checkpoint_asked == Some(tick)).then(|| after.snapshot());
+        let before = self.sync_check.as_ref().map(|_| right.before.clone());
         if self.history.wants_keyframe(tick) {
             self.history.keyframe(right.before);
         } else {
             ahead.recycle(right.before);
         }
         self.inputs.add(right.inputs);
-        self.confirmed(tick, inputs, hash, checkpoint);
+        self.confirmed(tick, inputs, hash, checkpoint, before);
     }
 
     fn apply(&mut self, tick: Tick, inputs: Vec<(PlayerId, Input)>) {
+        let before = self.sync_check.as_ref().map(|_| self.sim.save());
         if self.history.wants_keyframe(tick) {
             self.history.keyframe(self.sim.save());
         }
@@ -558,18 +579,24 @@ impl Lockstep {
         self.sim.step();
         let hash = self.sim.state_hash();
         let checkpoint = (self.checkpoint_asked == Some(tick)).then(|| self.sim.snapshot());
-        self.confirmed(tick, inputs, hash, checkpoint);
+        self.confirmed(tick, inputs, hash, checkpoint, before);
     }
 
     /// Tick `tick` is confirmed, hashing to `hash`: reported, answered if its checkpoint was
-    /// asked for (`checkpoint` is then the world after it), and kept in the history.
+    /// asked for (`checkpoint` is then the world after it), kept in the history, and handed
+    /// to the sync check with the world `before` it.
     fn confirmed(
         &mut self,
         tick: Tick,
         inputs: Vec<(PlayerId, Input)>,
         hash: u64,
         checkpoint: Option<Snapshot<Fixed>>,
+        before: Option<Save<Fixed>>,
     ) {
+        if let (Some(check), Some(before)) = (&mut self.sync_check, before) {
+            let failure = check.confirmed(&mut self.sim, self.commands, before, &inputs, hash);
+            self.sync_failures.extend(failure);
+        }
         self.built = None;
         self.last_hash = Some((tick, hash));
         self.session.report_hash(tick, hash);
@@ -598,11 +625,15 @@ impl Lockstep {
         ahead.predict(&mut self.sim, me, self.commands, confirmed, until)
     }
 
-    /// Back to the confirmed world, forgetting what was predicted: the world is about to be
-    /// replaced, or the session is.
-    fn unpredict(&mut self) {
+    /// Forgets what was derived from the world as it is, as the world is about to be
+    /// replaced (or the session is): the predicted ticks (back to the confirmed world) and
+    /// the sync check's.
+    fn reset_derived(&mut self) {
         if let Some(ahead) = &mut self.ahead {
             ahead.discard(&mut self.sim);
+        }
+        if let Some(check) = &mut self.sync_check {
+            check.clear();
         }
     }
 }

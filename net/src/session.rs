@@ -152,6 +152,9 @@ pub enum Event {
         /// Ticks short.
         behind: u64,
     },
+    /// A [`crate::Lockstep::with_sync_test`] peer stepped a confirmed tick again, from a save
+    /// some ticks before it, and got another hash: state a save misses. Made by the lockstep.
+    SyncTestFailed(crate::SyncFailure),
 }
 
 /// A connection to one match: joining at first, then joined.

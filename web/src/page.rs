@@ -129,6 +129,16 @@ impl Page {
             }
             None => hud.push_str("watching"),
         }
+        let ahead = l.predicted_tick().since(next);
+        let seconds = self.peer.hashes().len() as f64 / f64::from(self.tick_rate().max(1));
+        let rollbacks = l.prediction_stats().rollbacks as f64 / seconds.max(1.0);
+        if l.prediction().is_some() && !l.spectating() {
+            let _ = write!(
+                hud,
+                " · predicted tick {} (+{ahead}) · {rollbacks:.1} rollbacks/s",
+                l.predicted_tick().0
+            );
+        }
         hud.push('\n');
         hud.push_str(
             self.peer
@@ -159,22 +169,33 @@ impl Page {
         hud
     }
 
-    /// The figures a test reads: step and redraw means and maxima (ms), and bytes.
+    /// The figures a test reads: step and redraw means and maxima (ms), bytes, and what
+    /// prediction did.
     pub fn stats(&self) -> String {
         let (step, work) = (self.peer.step_time(), self.work);
-        let traffic = self
-            .peer
-            .game()
-            .map(|g| g.lockstep.session().traffic())
-            .unwrap_or_default();
+        let lockstep = self.peer.game().map(|g| &g.lockstep);
+        let traffic = lockstep.map(|l| l.session().traffic()).unwrap_or_default();
+        let p = lockstep.map(|l| l.prediction_stats()).unwrap_or_default();
         format!(
-            "{{\"step_ms\":{:.4},\"step_max_ms\":{:.4},\"redraw_ms\":{:.4},\"redraw_max_ms\":{:.4},\"sent\":{},\"received\":{}}}",
+            "{{\"step_ms\":{:.4},\"step_max_ms\":{:.4},\"redraw_ms\":{:.4},\"redraw_max_ms\":{:.4},\"sent\":{},\"received\":{},\"rollbacks\":{},\"resimulated_ticks\":{},\"max_rollback_depth\":{}}}",
             step.mean(),
             step.max(),
             work.mean(),
             work.max(),
             traffic.sent,
-            traffic.received
+            traffic.received,
+            p.rollbacks,
+            p.resimulated_ticks,
+            p.max_rollback_depth
         )
+    }
+
+    /// The match's tick rate, once welcomed.
+    fn tick_rate(&self) -> u16 {
+        let welcome = self
+            .peer
+            .game()
+            .and_then(|g| g.lockstep.session().welcome());
+        welcome.map_or(60, |w| w.tick_rate)
     }
 }

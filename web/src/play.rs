@@ -6,7 +6,7 @@
 use client_demo::arena::{self, Settings, Ship};
 use client_demo::bots;
 use springlock_net::{
-    Event, Input, JoinRequest, Lockstep, PlayerId, Session, Tick, Token, Transport,
+    Event, Input, JoinRequest, Lockstep, PlayerId, Prediction, Session, Tick, Token, Transport,
 };
 use std::collections::BTreeSet;
 use std::time::Duration;
@@ -162,9 +162,11 @@ impl Peer {
                     let arena =
                         arena::build(&settings, welcome.tick_rate).map_err(|e| e.to_string())?;
                     self.roster = welcome.roster.iter().map(|(p, _)| *p).collect();
+                    // The player's ship answers its keys at once; a spectator never predicts.
                     self.game = Some(Game {
                         lockstep: Lockstep::new(session, arena.sim)
-                            .with_commands(client_demo::brace::command),
+                            .with_commands(client_demo::brace::command)
+                            .with_prediction(Prediction::default()),
                         ships: arena.ships,
                         player: welcome.player,
                     });
@@ -197,7 +199,8 @@ impl Peer {
     pub fn over(&self) -> Option<&str> {
         self.over.as_deref()
     }
-    /// How long applying one frame took: the step, its hash and its bookkeeping.
+    /// How long applying one frame took: the step, its hash and its bookkeeping, and any
+    /// rollback and re-simulation it caused.
     pub fn step_time(&self) -> Timing {
         self.step
     }

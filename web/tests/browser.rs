@@ -194,6 +194,21 @@ fn the_page_plays_600_ticks_in_chromium_and_agrees_with_the_native_bots_at_every
     let watched = hashes_of(&watcher);
     let hud = eval(&watcher, "document.getElementById('hud').textContent");
     assert!(hud.as_str().unwrap().contains("watching"), "{hud}");
+    assert!(
+        !hud.as_str().unwrap().contains("predicted"),
+        "a spectator never predicts: {hud}"
+    );
+    // The player's page predicts: the bots' changing pushes are guessed wrong, and undone.
+    let played = eval(&tab, "document.getElementById('hud').textContent");
+    assert!(
+        played.as_str().unwrap().contains("predicted tick"),
+        "{played}"
+    );
+    let rollbacks = stats["rollbacks"].as_u64().unwrap();
+    assert!(
+        rollbacks > 0 && stats["max_rollback_depth"].as_u64().unwrap() <= 8,
+        "{stats}"
+    );
 
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let reports = local_match.join().unwrap().unwrap();
@@ -272,7 +287,7 @@ fn the_page_plays_600_ticks_in_chromium_and_agrees_with_the_native_bots_at_every
     println!(
         "browser: step {:.3} ms (max {:.2}), redraw {:.3} ms (max {:.2}); \
          bytes per tick over WebSocket {:.1} in / {:.1} out (messages), a TCP bot's {:.1} in / {:.1} out; \
-         screenshot {} bytes, {colours} colours",
+         {rollbacks} rollbacks re-simulating {} ticks (deepest {}); screenshot {} bytes, {colours} colours",
         stats["step_ms"].as_f64().unwrap(),
         stats["step_max_ms"].as_f64().unwrap(),
         stats["redraw_ms"].as_f64().unwrap(),
@@ -284,6 +299,8 @@ fn the_page_plays_600_ticks_in_chromium_and_agrees_with_the_native_bots_at_every
         per_tick(stats["sent"].as_u64().unwrap(), page_hashes.len() as u64),
         per_tick(bot.bytes.1, bot.final_tick),
         per_tick(bot.bytes.0, bot.final_tick),
+        stats["resimulated_ticks"].as_u64().unwrap(),
+        stats["max_rollback_depth"].as_u64().unwrap(),
         screenshot.len(),
     );
     let _ = std::fs::remove_dir_all(replays);
