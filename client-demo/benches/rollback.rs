@@ -44,7 +44,7 @@ fn main() {
         frames.push(frame);
     }
     let arena = || arena::build(&settings, 60).unwrap().sim;
-    report("demo arena (144 nodes)", &arena, &frames);
+    report("demo arena", &arena, &frames);
 
     let lattice = || {
         let mut world = World::new(Fixed::from_ratio(1, 60)).unwrap();
@@ -65,10 +65,13 @@ fn main() {
                 .collect()
         })
         .collect();
-    report("10^3 lattice (1000 nodes)", &lattice, &pushes);
+    report("10^3 lattice", &lattice, &pushes);
 }
 
 fn report(name: &str, build: &dyn Fn() -> Simulation<Fixed>, frames: &[Frame]) {
+    let sim = build();
+    let (nodes, springs) = (sim.world().nodes().len(), sim.world().springs().len());
+    let name = format!("{name} ({nodes} nodes, {springs} springs)");
     let (plain, _) = frame_times(build(), frames, None);
     let (predicting, stats) = frame_times(build(), frames, Some(Prediction::default()));
     let line = |mode: &str, ms: &[f64]| {
