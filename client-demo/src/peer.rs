@@ -368,7 +368,7 @@ pub fn run(
                 entry.hashes.pop_first();
             }
             if player.0 == 0 {
-                s.pieces = arena::pieces(lockstep.sim().world(), &arena.ships);
+                s.pieces = arena::pieces(lockstep.confirmed_world(), &arena.ships);
             }
         }
         if now == before {
@@ -384,7 +384,7 @@ pub fn run(
         .map_or(String::new(), |(_, h)| format!("{h:016x}"));
     let traffic = lockstep.session().traffic();
     report.bytes = (traffic.sent, traffic.received);
-    report.pieces = arena::pieces(lockstep.sim().world(), &arena.ships);
+    report.pieces = arena::pieces(lockstep.confirmed_world(), &arena.ships);
     report.inputs = lockstep.input_stats();
     let p = lockstep.prediction_stats();
     report.prediction = PredictionReport {

@@ -7,14 +7,14 @@
 //! can answer the relay's dump and checkpoint requests by re-simulating, turns the match's
 //! desync into one report from both sides' dumps, and passes every other event on. With
 //! prediction on ([`Lockstep::with_prediction`]) the world it keeps is ahead of the frames,
-//! at the tick of our newest input ([`Prediction`]).
+//! at the tick after our newest input ([`Prediction`]).
 
 use crate::apply::{InputStats, apply_frame};
 use crate::history::{Applied, DEFAULT_HISTORY_BYTES, History};
 use crate::prediction::{Ahead, Prediction, PredictionStats, Predictor, RepeatForces};
 use crate::sync_check::{SyncCheck, SyncFailure};
 use crate::{CommandRule, DesyncReport, Dump, Event, Input, PlayerId, Role, Session, Tick};
-use springlock_sim::{Fixed, Save, Simulation, Snapshot, StepTrace};
+use springlock_sim::{Fixed, Save, Simulation, Snapshot, StepTrace, World};
 use std::collections::BTreeMap;
 
 /// How many past ticks are kept to answer dump and checkpoint requests: longer than a hash
@@ -62,8 +62,9 @@ struct Investigation {
     reported: bool,
 }
 
-/// Why [`Lockstep::push_input`] sent nothing.
+/// Why [`Lockstep::push_input`] sent nothing. New reasons may come in a minor release.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
 pub enum InputError {
     /// The connection is closed (the match ended, or the link is gone): nothing can be sent
     /// until a rejoin.
@@ -213,7 +214,9 @@ impl Lockstep {
     }
     /// The simulation, writable: for tests that perturb a peer. Changing the world outside a
     /// frame makes this peer desync from the others; a game changes it only through inputs.
-    /// With prediction, a change to a predicted tick is lost at the next rollback.
+    /// With prediction, a change to the world drawn is undone by the next rollback (or, if
+    /// every guess until its tick is confirmed was right, kept). Attach no columns while
+    /// predicting or in the sync-check mode: the saves kept would no longer load.
     pub fn sim_mut(&mut self) -> &mut Simulation<Fixed> {
         &mut self.sim
     }
@@ -228,6 +231,12 @@ impl Lockstep {
     /// predicted past it.
     pub fn predicted_tick(&self) -> Tick {
         self.sim.world().tick()
+    }
+    /// The world after the last confirmed tick, at [`Lockstep::next_tick`]: what every peer
+    /// agrees on, the same as [`Lockstep::sim`]'s world without prediction.
+    pub fn confirmed_world(&self) -> &World<Fixed> {
+        let first = self.ahead.as_ref().and_then(Ahead::first);
+        first.map_or(self.sim.world(), |p| p.before.world())
     }
     /// Whether this peer is still getting to the match's present: restoring a checkpoint or
     /// re-simulating frames older than the welcome.
@@ -386,6 +395,8 @@ impl Lockstep {
         );
         let more = self.awaiting.is_none() && self.queued.contains_key(&self.next_tick());
         if !more && let Some(ended) = self.ended.take() {
+            // The match is over at its last frame: nothing guessed past it stands.
+            self.reset_derived();
             events.push(ended);
         }
         events
@@ -611,11 +622,15 @@ impl Lockstep {
 
     /// Steps the predicted world towards the tick after our newest input, within the
     /// window and the update's steps; returns how many ticks short it stopped. Nothing is
-    /// predicted while catching up, or by a spectator.
+    /// predicted while catching up, by a spectator, once the connection is closed, or while
+    /// the frame of the next tick is already here (it is confirmed first).
     fn predict(&mut self) -> u64 {
         let confirmed = self.next_tick();
-        let (Some(until), false) = (self.next_input, self.catching_up() || self.spectating())
-        else {
+        let idle = self.catching_up()
+            || self.spectating()
+            || self.session.is_closed()
+            || self.queued.contains_key(&confirmed);
+        let (Some(until), false) = (self.next_input, idle) else {
             return 0;
         };
         let me = self.session.player();

@@ -12,14 +12,15 @@ use crate::apply::{InputStats, apply_frame};
 use crate::{CommandRule, Input, MaybeSend, PlayerId, Tick};
 use serde::Serialize;
 use springlock_sim::{Fixed, Save, Simulation};
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::VecDeque;
 
 /// How far a predicting peer plays ahead of its confirmed frames (GGRS's
 /// `max_prediction_window` is 8 too): past it the peer waits, as a lockstep peer does.
 pub const DEFAULT_PREDICTION_WINDOW: u16 = 8;
 
-/// Own inputs kept after a frame came without them, until the relay says where it moved them.
-const UNPLACED_KEPT: usize = 64;
+/// Ticks an input of ours is kept after the frame of its tick came without it, for the relay
+/// to say where it moved it.
+const UNPLACED_KEPT: u64 = 64;
 
 /// How a [`crate::Lockstep`] predicts ([`crate::Lockstep::with_prediction`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -27,10 +28,11 @@ pub struct Prediction {
     /// The most ticks the rendered world may be ahead of the confirmed frames.
     pub window: u16,
     /// The most ticks the predicted world is stepped from one [`crate::Lockstep::update`] to
-    /// the next (re-simulation after a rollback, mostly, and the ticks of the inputs pushed):
-    /// past it the world is left behind where it should be and catches up in the next
-    /// updates, so a slow machine falls behind instead of spiralling, each frame's work
-    /// bounded ([`crate::Event::PredictionCapped`]).
+    /// the next (re-simulation after a rollback, mostly, and the ticks of the inputs pushed;
+    /// at least 1): past it the world is left behind where it should be and catches up in
+    /// the next updates, so a slow machine falls behind instead of spiralling, each frame's
+    /// work bounded ([`crate::Event::PredictionCapped`]). Below the window, a peer whose
+    /// every frame undoes the whole window never catches up: it draws an older tick.
     pub max_steps_per_update: u16,
 }
 
@@ -86,6 +88,15 @@ impl Predictor for RepeatForces {
     }
 }
 
+/// An input of ours not yet confirmed.
+struct Own {
+    /// The tick it was sent for.
+    sent_for: Tick,
+    /// The tick the relay applies it at: the same, unless it said it moved it.
+    at: Tick,
+    input: Input,
+}
+
 /// A tick stepped ahead of the confirmed frames.
 pub(crate) struct Predicted {
     pub(crate) tick: Tick,
@@ -103,11 +114,10 @@ pub(crate) struct Ahead {
     predictor: Box<dyn Predictor>,
     /// Oldest first; the first is the tick whose frame is confirmed next.
     ticks: VecDeque<Predicted>,
-    /// Our inputs by the tick the relay applies them at, until that tick is confirmed.
-    own: BTreeMap<Tick, Input>,
-    /// Our inputs a confirmed frame came without, by the tick they were sent for: the relay
-    /// moved them later ([`crate::Event::InputMoved`] says where) or rejected them.
-    unplaced: BTreeMap<Tick, Input>,
+    /// Our inputs in the order sent, until the frame of the tick they apply at has them (or,
+    /// if it came without them, [`UNPLACED_KEPT`] ticks later: the relay moved them, which
+    /// [`crate::Event::InputMoved`] says, or rejected them).
+    own: VecDeque<Own>,
     /// The newest confirmed frame.
     last_frame: Vec<(PlayerId, Input)>,
     /// Saves no longer needed, whose buffers the next saves reuse.
@@ -124,16 +134,15 @@ impl Ahead {
         Self {
             options: Prediction {
                 window: options.window.max(1),
-                ..options
+                max_steps_per_update: options.max_steps_per_update.max(1),
             },
             predictor,
             ticks: VecDeque::new(),
-            own: BTreeMap::new(),
-            unplaced: BTreeMap::new(),
+            own: VecDeque::new(),
             last_frame: Vec::new(),
             spare: Vec::new(),
             redo_until: Tick(0),
-            budget: usize::from(options.max_steps_per_update),
+            budget: usize::from(options.max_steps_per_update.max(1)),
             stats: PredictionStats::default(),
         }
     }
@@ -163,25 +172,40 @@ impl Ahead {
     /// Our input for `tick`, as sent.
     pub(crate) fn own_input(&mut self, tick: Tick, input: &Input) {
         if !input.is_empty() {
-            self.own.insert(tick, input.clone());
+            self.own.push_back(Own {
+                sent_for: tick,
+                at: tick,
+                input: input.clone(),
+            });
         }
     }
 
-    /// The relay moved our input for `requested` to `scheduled`, adding it to what we sent
-    /// for that tick as the relay does: its forces first (it arrived first), and its command
-    /// unless it had none.
+    /// The relay moved our input for `requested` to `scheduled`.
     pub(crate) fn moved(&mut self, requested: Tick, scheduled: Tick) {
-        let taken = self.own.remove(&requested);
-        let Some(mut input) = taken.or_else(|| self.unplaced.remove(&requested)) else {
-            return;
-        };
-        if let Some(later) = self.own.remove(&scheduled) {
-            input.forces.extend(later.forces);
-            if input.command.is_empty() {
-                input.command = later.command;
-            }
+        if let Some(own) = self.own.iter_mut().find(|o| o.sent_for == requested) {
+            own.at = scheduled;
         }
-        self.own.insert(scheduled, input);
+    }
+
+    /// What the relay makes of our inputs at `tick`, as it files them (on TCP they arrive
+    /// in the order sent): their forces one after another, and of those with a command only
+    /// the first, the relay rejecting each later one whole.
+    fn own_at(&self, tick: Tick) -> Option<Input> {
+        let mut merged: Option<Input> = None;
+        for own in self.own.iter().filter(|o| o.at == tick) {
+            let Some(m) = &mut merged else {
+                merged = Some(own.input.clone());
+                continue;
+            };
+            if !own.input.command.is_empty() {
+                if !m.command.is_empty() {
+                    continue;
+                }
+                m.command = own.input.command.clone();
+            }
+            m.forces.extend_from_slice(&own.input.forces);
+        }
+        merged
     }
 
     /// The frame of `tick` came: if it is the frame the oldest predicted tick was stepped
@@ -195,13 +219,13 @@ impl Ahead {
     ) -> Option<Predicted> {
         self.last_frame.clear();
         self.last_frame.extend_from_slice(frame);
-        let mine = self.own.remove(&tick);
-        if let Some(mine) = mine.filter(|_| !frame.iter().any(|(p, _)| Some(*p) == me)) {
-            self.unplaced.insert(tick, mine);
-            while self.unplaced.len() > UNPLACED_KEPT {
-                self.unplaced.pop_first();
-            }
-        }
+        // The frame has ours (all of it, as far as we can tell) or none: those it lacks wait
+        // a while for the relay to say where it moved them.
+        let placed = frame.iter().any(|(p, _)| Some(*p) == me);
+        self.own.retain(|o| {
+            let applied = o.at == tick && placed;
+            o.at > tick || (!applied && tick.since(o.sent_for) <= UNPLACED_KEPT)
+        });
         let first = self.ticks.front()?;
         if first.tick != tick || first.frame != frame {
             return None;
@@ -304,12 +328,86 @@ impl Ahead {
     fn frame(&mut self, tick: Tick, me: Option<PlayerId>) -> Vec<(PlayerId, Input)> {
         let mut frame = self.predictor.predict(tick, &self.last_frame);
         frame.retain(|(p, input)| Some(*p) != me && !input.is_empty());
-        if let (Some(me), Some(own)) = (me, self.own.get(&tick)) {
-            frame.push((me, own.clone()));
+        if let (Some(me), Some(own)) = (me, self.own_at(tick)) {
+            frame.push((me, own));
         }
         // Stable: of a player named twice, the first stays.
         frame.sort_by_key(|(p, _)| *p);
         frame.dedup_by_key(|(p, _)| *p);
         frame
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Force, NodeId};
+    use springlock_sim::Vec3;
+
+    const ME: PlayerId = PlayerId(0);
+
+    fn push(x: i32) -> Input {
+        vec![Force::new(NodeId(0), Vec3::from_int(x, 0, 0))].into()
+    }
+
+    fn ahead() -> Ahead {
+        Ahead::new(Prediction::default(), Box::new(RepeatForces))
+    }
+
+    /// Found by review: every input late by one tick, its move told in the same poll as the
+    /// frame it missed, made each input carry all the earlier ones along.
+    #[test]
+    fn inputs_the_relay_moves_every_tick_do_not_pile_up() {
+        let mut a = ahead();
+        a.own_input(Tick(0), &push(1));
+        for k in 1..200u64 {
+            a.own_input(Tick(k), &push(k as i32));
+            // The frame of tick k - 1 came without our input for it, which went to k.
+            a.moved(Tick(k - 1), Tick(k));
+            let sealed: Vec<(PlayerId, Input)> = match k {
+                1 => vec![],
+                _ => vec![(ME, push(k as i32 - 2))],
+            };
+            a.confirm(Tick(k - 1), &sealed, Some(ME));
+            assert!(a.own.len() <= 2, "tick {k}: {} inputs kept", a.own.len());
+        }
+        // Tick 199 holds the input sent for 198 (moved) and the one sent for 199, in order.
+        let expected = Input::from(vec![push(198).forces[0], push(199).forces[0]]);
+        assert_eq!(a.own_at(Tick(199)), Some(expected));
+    }
+
+    #[test]
+    fn inputs_merge_at_a_tick_as_the_relay_files_them() {
+        let mut a = ahead();
+        let fire = |x| Input {
+            command: vec![x as u8],
+            ..push(x)
+        };
+        a.own_input(Tick(3), &fire(3));
+        a.own_input(Tick(4), &push(4));
+        a.own_input(Tick(5), &fire(5));
+        a.moved(Tick(3), Tick(5));
+        a.moved(Tick(4), Tick(5));
+        // Sent first, filed first; the later command is rejected with its forces.
+        let forces = vec![push(3).forces[0], push(4).forces[0]];
+        let command = vec![3];
+        assert_eq!(a.own_at(Tick(5)), Some(Input { forces, command }));
+        assert_eq!(a.own_at(Tick(3)), None);
+    }
+
+    #[test]
+    fn an_input_never_placed_is_forgotten_after_a_while() {
+        let mut a = ahead();
+        a.own_input(Tick(10), &push(1));
+        a.confirm(Tick(10), &[], Some(ME));
+        assert_eq!(a.own.len(), 1, "kept for the relay to say where it went");
+        a.confirm(Tick(10 + UNPLACED_KEPT), &[], Some(ME));
+        assert_eq!(a.own.len(), 1);
+        a.confirm(Tick(11 + UNPLACED_KEPT), &[], Some(ME));
+        assert!(a.own.is_empty(), "rejected: forgotten");
+        // One the frame has goes at once.
+        a.own_input(Tick(100), &push(2));
+        a.confirm(Tick(100), &[(ME, push(2))], Some(ME));
+        assert!(a.own.is_empty());
     }
 }

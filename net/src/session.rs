@@ -30,7 +30,9 @@ pub struct JoinRequest {
 }
 
 /// Why a session's connection is gone: the one end of every connection, whoever ended it.
+/// New reasons may come in a minor release: match with a catch-all arm.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
 pub enum Disconnect {
     /// The relay closed the connection, saying why: it did not take the join, or it dropped
     /// the connection. [`Disconnect::may_rejoin`] says whether coming back can help.
@@ -73,8 +75,10 @@ impl Disconnect {
     }
 }
 
-/// What happened, as the game sees it.
+/// What happened, as the game sees it. New events may come in a minor release: match with a
+/// catch-all arm.
 #[derive(Clone, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum Event {
     /// Admitted: the slot, the tick rate, the settings to build the world from, and where the
     /// match stands. Always the last event of its poll, so that the game can build its world
@@ -146,8 +150,9 @@ pub enum Event {
     Disconnected(Disconnect),
     /// A predicting [`crate::Lockstep`]'s update stopped stepping at its cap
     /// ([`crate::Prediction::max_steps_per_update`]): the world drawn is `behind` ticks short of
-    /// our newest input, and catches up in the next updates. Made by the lockstep, never by a
-    /// bare session.
+    /// where it should be (the tick after our newest input, or the window's edge if that is
+    /// nearer), and catches up in the next updates. Made by the lockstep, never by a bare
+    /// session.
     PredictionCapped {
         /// Ticks short.
         behind: u64,

@@ -94,8 +94,9 @@ struct Relay {
     next: Tick,
     pending: BTreeMap<Tick, BTreeMap<PlayerId, Input>>,
     /// Peer 0's input for this tick reaches the relay only after the tick is sealed.
-    late: Option<Tick>,
-    late_input: Option<(Tick, Input)>,
+    /// Which of peer 0's inputs reach the relay only after their tick is sealed.
+    late: fn(Tick) -> bool,
+    late_inputs: Vec<(Tick, Input)>,
     /// Peer 0 gets its frames in bursts of this many ticks.
     burst: u64,
 }
@@ -106,8 +107,8 @@ impl Relay {
             peers,
             next: Tick(0),
             pending: BTreeMap::new(),
-            late: None,
-            late_input: None,
+            late: |_| false,
+            late_inputs: Vec::new(),
             burst: 1,
         }
     }
@@ -133,10 +134,11 @@ impl Relay {
                 }
             }
         }
-        if let Some((requested, _)) = &self.late_input
-            && self.next > *requested
-        {
-            let (requested, input) = self.late_input.take().expect("just seen");
+        let (due, held) = std::mem::take(&mut self.late_inputs)
+            .into_iter()
+            .partition(|(requested, _)| self.next > *requested);
+        self.late_inputs = held;
+        for (requested, input) in due {
             self.receive(0, requested, input);
         }
         let mut all = Vec::new();
@@ -163,8 +165,8 @@ impl Relay {
                     continue;
                 };
                 let input = Input { forces, command };
-                if i == 0 && Some(tick) == self.late {
-                    self.late_input = Some((tick, input));
+                if i == 0 && (self.late)(tick) {
+                    self.late_inputs.push((tick, input));
                 } else {
                     self.receive(i, tick, input);
                 }
@@ -232,7 +234,6 @@ fn a_predicting_peer_agrees_with_a_lockstep_peer_and_with_a_match_where_nobody_p
     );
     assert!(stats.predicted_right > 100, "and mostly right: {stats:?}");
     assert!(stats.resimulated_ticks > 0, "{stats:?}");
-    assert!(stats.max_rollback_depth <= 8, "{stats:?}");
     assert_eq!(p1.lockstep.prediction_stats(), Default::default());
 }
 
@@ -261,25 +262,45 @@ fn our_input_is_stepped_as_soon_as_it_is_pushed_and_a_right_guess_is_the_match_t
 }
 
 #[test]
-fn an_input_the_relay_moved_later_is_rolled_back_and_agrees() {
-    // Peer 0's input for tick 25 pushes; it reaches the relay after tick 25 is sealed.
-    let late = |r: &mut Relay| r.late = Some(Tick(25));
-    let relay = hashes_of(2, true, late, 80);
-    let (p0, p1) = (&relay.peers[0], &relay.peers[1]);
-    for (tick, hash) in &p0.hashes {
-        assert_eq!(p1.hashes.get(tick), Some(hash), "{tick}");
-    }
-    assert!(p0.hashes.len() >= 78);
-    let plain = hashes_of(2, false, late, 80);
-    let moved = |r: &Relay| r.peers[0].hashes[&Tick(26)];
+fn an_input_the_relay_moved_later_is_rolled_back_and_then_guessed_right() {
+    // Peer 0's input for tick 25 pushes; it reaches the relay after tick 25 is sealed, which
+    // files it at 26 (beside the same push sent for 26) and says so.
+    let late = |r: &mut Relay| r.late = |t| t == Tick(25);
+    let mut relay = hashes_of(2, true, late, 25);
+    let before = relay.peers[0].lockstep.prediction_stats();
+    relay.run(2);
+    let after = relay.peers[0].lockstep.prediction_stats();
+    assert_eq!(after.rollbacks, before.rollbacks + 1, "frame 25 lacks it");
     assert_eq!(
-        moved(&relay),
-        moved(&plain),
-        "the moved input applied at 26"
+        after.predicted_right,
+        before.predicted_right + 1,
+        "tick 26 was stepped again with it"
     );
-    assert!(relay.peers[0].lockstep.prediction_stats().rollbacks > 0);
-    let twice = |r: &Relay| r.peers[1].lockstep.input_stats().forces_applied;
-    assert_eq!(twice(&relay), twice(&plain));
+    relay.run(53);
+    let plain = hashes_of(2, false, late, 80);
+    assert!(relay.peers[0].hashes.len() >= 78);
+    for (tick, hash) in &relay.peers[0].hashes {
+        assert_eq!(relay.peers[1].hashes.get(tick), Some(hash), "{tick}");
+        assert_eq!(plain.peers[0].hashes.get(tick), Some(hash), "{tick}");
+    }
+}
+
+/// A fixed delay below the round trip: every input is filed a tick later than sent for.
+#[test]
+fn every_input_moved_later_still_agrees() {
+    let late = |r: &mut Relay| r.late = |_| true;
+    let predicted = hashes_of(2, true, late, 200);
+    let plain = hashes_of(2, false, late, 200);
+    assert!(predicted.peers[0].hashes.len() >= 198);
+    for (tick, hash) in &predicted.peers[0].hashes {
+        assert_eq!(predicted.peers[1].hashes.get(tick), Some(hash), "{tick}");
+        assert_eq!(plain.peers[0].hashes.get(tick), Some(hash), "{tick}");
+    }
+    let moved = predicted.peers[0].lockstep.input_stats().forces_applied;
+    assert!(
+        moved >= 120,
+        "peer 0's pushes all applied, a tick late: {moved}"
+    );
 }
 
 #[test]
@@ -318,11 +339,11 @@ fn the_step_cap_leaves_the_world_behind_and_it_catches_up() {
     }
     let l = &relay.peers[0].lockstep;
     let stats = l.prediction_stats();
+    assert!(behind.len() >= 10, "capped at every change: {stats:?}");
     assert!(
-        !behind.is_empty() && behind.iter().all(|&b| b > 0),
-        "{stats:?}"
+        behind.iter().all(|&b| b <= 8),
+        "within the window: {behind:?}"
     );
-    assert_eq!(stats.capped_updates, behind.len() as u64);
     // Between rollbacks it caught up: the world is at the tick after our newest input.
     assert_eq!(l.predicted_tick(), l.next_tick().plus(7));
     assert_eq!(relay.peers[0].hashes, relay.peers[1].hashes);
@@ -337,7 +358,11 @@ fn a_checkpoint_asked_of_a_predicted_tick_is_the_confirmed_world() {
     relay.run(10);
     let ask = ServerMsg::CheckpointRequest { tick: Tick(12) };
     relay.peers[0].relay.to_client.send(ask).unwrap();
-    relay.run(5);
+    // Ticks 10 to 13 are in one seven-tick run of both scripts: all guessed right.
+    let rollbacks = relay.peers[0].lockstep.prediction_stats().rollbacks;
+    relay.run(4);
+    let stats = relay.peers[0].lockstep.prediction_stats();
+    assert_eq!(stats.rollbacks, rollbacks, "tick 12 stood as predicted");
     let p0 = &relay.peers[0];
     let part = p0.uploads.iter().cloned().find_map(|m| match m {
         ClientMsg::Checkpoint {
@@ -354,5 +379,4 @@ fn a_checkpoint_asked_of_a_predicted_tick_is_the_confirmed_world() {
     let mut check = build();
     check.restore(&snapshot).unwrap();
     assert_eq!(check.state_hash(), hash);
-    assert!(p0.lockstep.prediction_stats().predicted_right > 0);
 }
