@@ -237,30 +237,31 @@ impl Ahead {
     /// Puts the world back where the oldest predicted tick began, forgetting every predicted
     /// tick (nothing if there are none).
     pub(crate) fn roll_back(&mut self, sim: &mut Simulation<Fixed>) {
-        let Some(first) = self.ticks.front() else {
+        if self.ticks.is_empty() {
             return;
-        };
+        }
         self.redo_until = self.redo_until.max(sim.world().tick());
-        sim.load(&first.before)
-            .expect("a save of this simulation loads into it");
         let depth = self.ticks.len() as u64;
         self.stats.rollbacks += 1;
         self.stats.last_rollback_depth = depth;
         self.stats.max_rollback_depth = self.stats.max_rollback_depth.max(depth);
-        let undone: Vec<Predicted> = self.ticks.drain(..).collect();
-        self.spare.extend(undone.into_iter().map(|p| p.before));
+        self.undo(sim);
     }
 
     /// Forgets the predicted ticks as the world is replaced (a checkpoint, a resync): back to
     /// the confirmed world, not counted as a rollback.
     pub(crate) fn discard(&mut self, sim: &mut Simulation<Fixed>) {
+        self.undo(sim);
+        self.redo_until = Tick(0);
+    }
+
+    /// Back to where the oldest predicted tick began, its saves kept for their buffers.
+    fn undo(&mut self, sim: &mut Simulation<Fixed>) {
         if let Some(first) = self.ticks.front() {
             sim.load(&first.before)
                 .expect("a save of this simulation loads into it");
         }
-        let undone: Vec<Predicted> = self.ticks.drain(..).collect();
-        self.spare.extend(undone.into_iter().map(|p| p.before));
-        self.redo_until = Tick(0);
+        self.spare.extend(self.ticks.drain(..).map(|p| p.before));
     }
 
     /// A save no longer needed: its buffers serve the next.
