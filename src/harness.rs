@@ -42,7 +42,7 @@ use rand_xoshiro::SplitMix64;
 use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 use springlock_net::{
     ClientMsg, Comparison, Event, Force, JoinRequest, Lockstep, MemoryRelay, MemoryTransport,
-    PlayerId, Prediction, Role, ServerMsg, Session, Tick, Token,
+    PlayerId, Prediction, Role, ServerMsg, Session, Tick, Token, Transfer,
 };
 pub use springlock_server::{DelayPolicy, Record};
 use springlock_server::{Held, Match, MatchConfig, Out, To};
@@ -765,7 +765,7 @@ impl Harness {
             }
             // A resync rewound the world: what was recorded after its checkpoint is undone.
             for e in &events {
-                if let Event::Resync(from) = e {
+                if let Event::Transfer(Transfer::Resync(from)) = e {
                     p.hashes.split_off(&from.plus(1));
                 }
             }

@@ -5,7 +5,7 @@
 mod common;
 
 use springlock::harness::{Harness, InputFn, Options};
-use springlock::net::{Event, Force, Tick};
+use springlock::net::{Event, Force, Tick, Transfer};
 use springlock::sim::{NodeId, Vec3};
 
 /// A push every few ticks, different per player, so the world keeps moving.
@@ -33,7 +33,7 @@ fn options(players: u8, checkpoint_every: u64) -> Options {
 /// The tick of the last checkpoint a peer received (welcomed with, or fell back to).
 fn restored_checkpoint(h: &Harness, peer: usize) -> Option<Tick> {
     let mut restored = h.events(peer).iter().filter_map(|e| match e {
-        Event::Checkpoint { tick, .. } => Some(*tick),
+        Event::Transfer(Transfer::Checkpoint { tick, .. }) => Some(*tick),
         _ => None,
     });
     restored.next_back()
@@ -89,11 +89,13 @@ fn a_forged_checkpoint_is_caught_by_the_joiner_which_falls_back_and_agrees() {
 
     let late = h.add_peer(pusher());
     h.run_until_tick(400);
-    let fell_back = h.events(late).contains(&Event::Fallback(Some(Tick(99))));
+    let fell_back = h
+        .events(late)
+        .contains(&Event::Transfer(Transfer::Fallback(Some(Tick(99)))));
     assert!(fell_back, "the joiner fell back to the previous checkpoint");
     let named = |peer: usize| {
         h.events(peer).iter().any(|e| {
-            matches!(e, Event::CheckpointDisputed { tick: Tick(199), uploader, reporter }
+            matches!(e, Event::Transfer(Transfer::CheckpointDisputed { tick: Tick(199), uploader, reporter })
                 if *uploader == h.player(forger) && *reporter == h.player(late))
         })
     };
@@ -131,7 +133,8 @@ fn a_forged_first_checkpoint_is_survived_the_joiner_starting_from_tick_zero() {
     let late = h.add_peer(pusher());
     h.run_until_tick(260);
     assert!(
-        h.events(late).contains(&Event::Fallback(None)),
+        h.events(late)
+            .contains(&Event::Transfer(Transfer::Fallback(None))),
         "the joiner started again from tick 0: {:?}",
         h.events(late)
     );

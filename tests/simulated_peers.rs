@@ -8,7 +8,7 @@ mod common;
 
 use common::{build, pipeline, random_input, world};
 use springlock::harness::{BuildFn, Harness, Link, Options, Stack};
-use springlock::net::{Event, PlayerId, Tick};
+use springlock::net::{Event, PlayerId, Tick, Transfer};
 use springlock::sim::{ExplicitEuler, Fixed, NodeId, Pipeline, Simulation, Vec3};
 
 fn build_explicit_euler(_: &[u8]) -> Simulation<Fixed> {
@@ -276,7 +276,7 @@ fn a_perturbed_peer_resyncs_from_the_majoritys_checkpoint_and_agrees_from_there_
             .events(2)
             .iter()
             .filter_map(|e| match e {
-                Event::Resync(tick) => Some(*tick),
+                Event::Transfer(Transfer::Resync(tick)) => Some(*tick),
                 _ => None,
             })
             .collect();

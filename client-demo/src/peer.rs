@@ -6,7 +6,7 @@ use crate::bots::{Bot, BotKind};
 use serde::Serialize;
 use springlock_net::{
     CloseReason, DesyncReport, Disconnect, Event, Input, JoinRequest, Lockstep, PlayerId,
-    Prediction, QuicTransport, Session, TcpTransport, Tick, TlsClient, Token, Transport,
+    Prediction, QuicTransport, Session, TcpTransport, Tick, TlsClient, Token, Transfer, Transport,
 };
 use std::collections::BTreeMap;
 use std::net::ToSocketAddrs;
@@ -293,7 +293,7 @@ pub fn run(
         for event in events {
             match event {
                 Event::Welcome(_) => rejoin = None,
-                Event::Resync(from) => report.resynced_from = Some(from.0),
+                Event::Transfer(Transfer::Resync(from)) => report.resynced_from = Some(from.0),
                 Event::Desync(desync) => {
                     let players = desync.disagreeing().iter().map(|p| p.0).collect();
                     report.desyncs.push((desync.tick.0, players));

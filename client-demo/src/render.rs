@@ -1,7 +1,7 @@
 //! Pictures of the arena as PNG images, in the shared top view ([`crate::view`]), so a person
 //! can see ships bend and break.
 
-use crate::view::{colour, project};
+use crate::view::{Camera, colour};
 use springlock_sim::{Fixed, World};
 use std::path::Path;
 
@@ -14,7 +14,7 @@ pub fn write_image(world: &World<Fixed>, dir: &Path) -> anyhow::Result<()> {
     let n = world.nodes();
     for (p, s) in n.positions().iter().zip(n.structures()) {
         let [x, _, z] = p.to_f64();
-        let (px, pz) = project(x, z, SIZE as f64);
+        let (px, pz) = Camera::ARENA.project(x, z, SIZE as f64);
         let (px, pz) = (px as i64, pz as i64);
         for dy in -2..=2 {
             for dx in -2..=2 {

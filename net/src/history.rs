@@ -32,7 +32,8 @@ pub(crate) struct History {
     len: usize,
     max_bytes: usize,
     frames: VecDeque<Applied>,
-    /// Worlds *before* a frame (a keyframe's tick is the frame it precedes), oldest first.
+    /// Saved worlds, oldest first: each is the world after a tick, labelled by that tick as
+    /// every saved state is, and re-simulation from it starts at the next frame.
     keyframes: VecDeque<Save<Fixed>>,
     /// What the keyframes hold together.
     bytes: usize,
@@ -100,8 +101,16 @@ impl History {
     pub(crate) fn push(&mut self, applied: Applied) {
         let oldest = applied.tick.minus(self.len as u64 - 1);
         self.frames.push_back(applied);
-        if self.keyframes.get(1).is_some_and(|k| k.tick() <= oldest) {
-            while self.keyframes.get(1).is_some_and(|k| k.tick() <= oldest) {
+        if self
+            .keyframes
+            .get(1)
+            .is_some_and(|k| first_frame(k) <= oldest)
+        {
+            while self
+                .keyframes
+                .get(1)
+                .is_some_and(|k| first_frame(k) <= oldest)
+            {
                 self.keyframes.pop_front();
             }
             self.bytes = Save::bytes_together(&self.keyframes);
@@ -110,7 +119,7 @@ impl History {
     }
 
     fn forget_frames_before_the_first_keyframe(&mut self) {
-        if let Some(first) = self.keyframes.front().map(|k| k.tick()) {
+        if let Some(first) = self.keyframes.front().map(first_frame) {
             while self.frames.front().is_some_and(|f| f.tick < first) {
                 self.frames.pop_front();
             }
@@ -125,14 +134,18 @@ impl History {
     /// What re-simulates frame `tick`, if it is kept.
     pub(crate) fn replay(&self, tick: Tick) -> Option<Replay<'_>> {
         self.frame(tick)?;
-        let keyframe = self.keyframes.iter().rev().find(|k| k.tick() <= tick)?;
+        let keyframe = self
+            .keyframes
+            .iter()
+            .rev()
+            .find(|k| first_frame(k) <= tick)?;
         let frames: Vec<&Applied> = self
             .frames
             .iter()
-            .filter(|f| f.tick >= keyframe.tick() && f.tick <= tick)
+            .filter(|f| f.tick >= first_frame(keyframe) && f.tick <= tick)
             .collect();
         // Every frame from the keyframe on must be here, or the replay would skip one.
-        let complete = frames.len() as u64 == tick.since(keyframe.tick()) + 1;
+        let complete = frames.len() as u64 == tick.since(first_frame(keyframe)) + 1;
         complete.then_some(Replay { keyframe, frames })
     }
 
@@ -141,6 +154,11 @@ impl History {
         let i = usize::try_from(tick.0.checked_sub(first.0)?).ok()?;
         self.frames.get(i).filter(|f| f.tick == tick)
     }
+}
+
+/// The first frame re-simulated from a keyframe: the one after the tick it is the world after.
+fn first_frame(keyframe: &Save<Fixed>) -> Tick {
+    keyframe.world().tick()
 }
 
 #[cfg(test)]
@@ -174,9 +192,10 @@ mod tests {
         assert!((100..100 + KEYFRAME_EVERY).contains(&kept), "{kept}");
         for t in 900..1000 {
             let replay = history.replay(Tick(t)).expect("kept");
-            assert!(replay.keyframe.tick() <= Tick(t));
-            assert!(Tick(t).since(replay.keyframe.tick()) < KEYFRAME_EVERY);
-            assert_eq!(replay.frames.first().unwrap().tick, replay.keyframe.tick());
+            let first = first_frame(replay.keyframe);
+            assert!(first <= Tick(t));
+            assert!(Tick(t).since(first) < KEYFRAME_EVERY);
+            assert_eq!(replay.frames.first().unwrap().tick, first);
             assert_eq!(replay.frames.last().unwrap().tick, Tick(t));
         }
         assert!(history.replay(Tick(1000 - kept - 1)).is_none());
@@ -229,7 +248,7 @@ mod tests {
         sim.run(45);
         run(&mut history, &mut sim, 5);
         let replay = history.replay(Tick(47)).expect("kept");
-        assert_eq!(replay.keyframe.tick(), Tick(45));
+        assert_eq!(replay.keyframe.after(), Some(Tick(44)));
         assert_eq!(replay.frames.len(), 3);
         history.clear();
         assert!(history.replay(Tick(47)).is_none());

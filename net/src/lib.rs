@@ -29,6 +29,7 @@
 
 mod apply;
 mod codec;
+mod correction;
 pub mod datagram;
 mod dump;
 mod error;
@@ -44,6 +45,7 @@ mod ownership;
 mod parts;
 mod prediction;
 mod session;
+mod smoothing;
 mod sync_check;
 mod token;
 mod transport;
@@ -53,6 +55,7 @@ pub use apply::{InputStats, apply_frame};
 pub use codec::{
     Codec, DEFAULT_MAX_MESSAGE, Traffic, encoded_len, framed_len, framed_part, whole_messages,
 };
+pub use correction::Correction;
 pub use dump::{Comparison, DesyncReport, Dump, DumpError, diff_dumps};
 pub use error::Error;
 pub use fingerprint::{BadFingerprint, Fingerprint};
@@ -71,7 +74,8 @@ pub use parts::{Assembly, MAX_PART, Part, PartError, split};
 pub use prediction::{
     DEFAULT_PREDICTION_WINDOW, Prediction, PredictionStats, Predictor, RepeatForces,
 };
-pub use session::{DEFAULT_SILENCE_TIMEOUT, Disconnect, Event, JoinRequest, Session};
+pub use session::{DEFAULT_SILENCE_TIMEOUT, Disconnect, Event, JoinRequest, Session, Transfer};
+pub use smoothing::{DEFAULT_HALF_LIFE, DEFAULT_SNAP, Smoothing};
 pub use sync_check::SyncFailure;
 pub use token::{BadTokenText, Role, Token, TokenError, settings_digest};
 #[cfg(all(target_family = "wasm", target_os = "unknown"))]

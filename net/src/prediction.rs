@@ -9,9 +9,10 @@
 //! dumped, so a wrong guess is never mistaken for a desync.
 
 use crate::apply::{InputStats, apply_frame};
+use crate::correction::{Correction, Shown};
 use crate::{CommandRule, Input, MaybeSend, PlayerId, Tick};
 use serde::Serialize;
-use springlock_sim::{Fixed, Save, Simulation};
+use springlock_sim::{Fixed, Save, Simulation, World};
 use std::collections::VecDeque;
 
 /// How far a predicting peer plays ahead of its confirmed frames (GGRS's
@@ -127,6 +128,10 @@ pub(crate) struct Ahead {
     /// Steps left until the next update.
     budget: usize,
     stats: PredictionStats,
+    /// The world drawn before a rollback, until re-simulation reaches its tick again.
+    shown: Option<Shown>,
+    /// What the last rollback moved, until the game takes it.
+    correction: Option<Correction>,
 }
 
 impl Ahead {
@@ -144,6 +149,8 @@ impl Ahead {
             redo_until: Tick(0),
             budget: usize::from(options.max_steps_per_update.max(1)),
             stats: PredictionStats::default(),
+            shown: None,
+            correction: None,
         }
     }
 
@@ -245,7 +252,24 @@ impl Ahead {
         self.stats.rollbacks += 1;
         self.stats.last_rollback_depth = depth;
         self.stats.max_rollback_depth = self.stats.max_rollback_depth.max(depth);
+        // The first world undone is the one on screen; a second rollback before re-simulation
+        // reaches it again undoes a world nobody drew.
+        self.shown.get_or_insert_with(|| Shown::of(sim.world()));
         self.undo(sim);
+    }
+
+    /// Re-simulation stepped `world` one tick: at the tick drawn before the rollback, what
+    /// moved is the correction.
+    pub(crate) fn stepped(&mut self, world: &World<Fixed>) {
+        if let Some(correction) = self.shown.as_ref().and_then(|s| s.compare(world)) {
+            self.correction = Some(correction);
+            self.shown = None;
+        }
+    }
+
+    /// What the last rollback moved in the world drawn, once.
+    pub(crate) fn take_correction(&mut self) -> Option<Correction> {
+        self.correction.take()
     }
 
     /// Forgets the predicted ticks as the world is replaced (a checkpoint, a resync): back to
@@ -253,6 +277,9 @@ impl Ahead {
     pub(crate) fn discard(&mut self, sim: &mut Simulation<Fixed>) {
         self.undo(sim);
         self.redo_until = Tick(0);
+        // The world jumps as a whole: nothing to ease.
+        self.shown = None;
+        self.correction = None;
     }
 
     /// Back to where the oldest predicted tick began, its saves kept for their buffers.
@@ -311,6 +338,7 @@ impl Ahead {
         };
         let inputs = apply_frame(sim.world_mut(), &frame, commands);
         sim.step();
+        self.stepped(sim.world());
         if tick < self.redo_until {
             self.stats.resimulated_ticks += 1;
         } else {

@@ -75,8 +75,9 @@ impl Disconnect {
     }
 }
 
-/// What happened, as the game sees it. New events may come in a minor release: match with a
-/// catch-all arm.
+/// What happened, as the game sees it: the match's events, and in [`Event::Transfer`] the
+/// saved-state exchange a [`crate::Lockstep`] settles by itself. New events may come in a
+/// minor release: match with a catch-all arm.
 #[derive(Clone, Debug, PartialEq, Eq)]
 #[non_exhaustive]
 pub enum Event {
@@ -112,35 +113,10 @@ pub enum Event {
     /// The desync traced to its cause from both sides' dumps: made by [`crate::Lockstep`]
     /// (a bare session never emits it), once per match.
     DesyncReport(Box<crate::DesyncReport>),
-    /// The relay asks for our state dump of `tick`.
-    DumpRequested(Tick),
-    /// A player's dump of a tick, whole.
-    Dump(PlayerId, Tick, Vec<u8>),
-    /// The relay asks for our snapshot after `tick`'s frame, as the next checkpoint.
-    CheckpointRequested(Tick),
-    /// The match's checkpoint after `tick`'s frame, whole; restored, it must hash to `hash`.
-    Checkpoint {
-        /// The tick.
-        tick: Tick,
-        /// The majority-confirmed hash.
-        hash: u64,
-        /// The snapshot bytes.
-        bytes: Vec<u8>,
-    },
-    /// The checkpoint we disputed is gone: restore this one instead, or start from tick 0.
-    Fallback(Option<Tick>),
-    /// The relay answers our resync: rewind to the checkpoint of this tick, whose parts and
-    /// the frames after it follow.
-    Resync(Tick),
-    /// A checkpoint was disputed (by `reporter`, uploaded by `uploader`) and discarded.
-    CheckpointDisputed {
-        /// The checkpoint's tick.
-        tick: Tick,
-        /// Who uploaded it.
-        uploader: PlayerId,
-        /// Who found it wrong.
-        reporter: PlayerId,
-    },
+    /// Saved state asked for or sent by the relay: what a [`crate::Lockstep`] settles
+    /// itself (it answers, restores and rewinds, then passes these on for a game to log). A
+    /// game on a bare [`Session`] handles them.
+    Transfer(Transfer),
     /// The relay rejected a message of ours; the session goes on.
     Rejected(Rejection),
     /// The match is over.
@@ -160,6 +136,44 @@ pub enum Event {
     /// A [`crate::Lockstep::with_sync_test`] peer stepped a confirmed tick again, from a save
     /// some ticks before it, and got another hash: state a save misses. Made by the lockstep.
     SyncTestFailed(crate::SyncFailure),
+}
+
+/// The relay's side of the saved-state exchange: dumps and checkpoints asked of us, and the
+/// ones it sends. Every tick named is that of a world *after* the tick's frame. New kinds
+/// may come in a minor release.
+#[derive(Clone, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Transfer {
+    /// The relay asks for our dump of the world after `tick`.
+    DumpRequested(Tick),
+    /// A player's dump of a tick, whole.
+    Dump(PlayerId, Tick, Vec<u8>),
+    /// The relay asks for our snapshot after `tick`'s frame, as the next checkpoint.
+    CheckpointRequested(Tick),
+    /// The match's checkpoint after `tick`'s frame, whole; restored, it must hash to `hash`.
+    Checkpoint {
+        /// The tick.
+        tick: Tick,
+        /// The majority-confirmed hash.
+        hash: u64,
+        /// The snapshot bytes.
+        bytes: Vec<u8>,
+    },
+    /// The checkpoint we disputed is gone: restore this one instead, or start from the world
+    /// as built.
+    Fallback(Option<Tick>),
+    /// The relay answers our resync: rewind to the checkpoint of this tick, whose parts and
+    /// the frames after it follow.
+    Resync(Tick),
+    /// A checkpoint was disputed (by `reporter`, uploaded by `uploader`) and discarded.
+    CheckpointDisputed {
+        /// The checkpoint's tick.
+        tick: Tick,
+        /// Who uploaded it.
+        uploader: PlayerId,
+        /// Who found it wrong.
+        reporter: PlayerId,
+    },
 }
 
 /// A connection to one match: joining at first, then joined.
@@ -481,27 +495,29 @@ impl Session {
                 scheduled,
             },
             ServerMsg::Desync(desync) => Event::Desync(desync),
-            ServerMsg::DumpRequest { tick } => Event::DumpRequested(tick),
+            ServerMsg::DumpRequest { tick } => Event::Transfer(Transfer::DumpRequested(tick)),
             ServerMsg::Dump { player, tick, part } => {
                 let bytes = self.assemble(Incoming::Dump(player, tick), part)?;
-                Event::Dump(player, tick, bytes)
+                Event::Transfer(Transfer::Dump(player, tick, bytes))
             }
-            ServerMsg::CheckpointRequest { tick } => Event::CheckpointRequested(tick),
+            ServerMsg::CheckpointRequest { tick } => {
+                Event::Transfer(Transfer::CheckpointRequested(tick))
+            }
             ServerMsg::Checkpoint { tick, hash, part } => {
                 let bytes = self.assemble(Incoming::Checkpoint(tick, hash), part)?;
-                Event::Checkpoint { tick, hash, bytes }
+                Event::Transfer(Transfer::Checkpoint { tick, hash, bytes })
             }
-            ServerMsg::Fallback { checkpoint } => Event::Fallback(checkpoint),
-            ServerMsg::Resync { checkpoint } => Event::Resync(checkpoint),
+            ServerMsg::Fallback { checkpoint } => Event::Transfer(Transfer::Fallback(checkpoint)),
+            ServerMsg::Resync { checkpoint } => Event::Transfer(Transfer::Resync(checkpoint)),
             ServerMsg::CheckpointDisputed {
                 tick,
                 uploader,
                 reporter,
-            } => Event::CheckpointDisputed {
+            } => Event::Transfer(Transfer::CheckpointDisputed {
                 tick,
                 uploader,
                 reporter,
-            },
+            }),
             ServerMsg::Rejected(r) => Event::Rejected(r),
             ServerMsg::Ping { nonce, rtt_us } => {
                 self.rtt = rtt_us.map(|us| Duration::from_micros(u64::from(us)));

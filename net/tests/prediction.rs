@@ -4,7 +4,7 @@
 //! at its window and at its step cap, and answers checkpoint requests from predicted ticks.
 
 use springlock_net::{
-    ClientMsg, Event, Force, Input, InputLimits, JoinRequest, Lockstep, MemoryRelay,
+    ClientMsg, Correction, Event, Force, Input, InputLimits, JoinRequest, Lockstep, MemoryRelay,
     MemoryTransport, NodeId, PlayerId, Prediction, Role, ServerMsg, Session, Tick, Token, Welcome,
 };
 use springlock_sim::{Fixed, Lattice, Scalar, Simulation, Snapshot, SpringParams, Vec3, World};
@@ -43,6 +43,21 @@ struct Peer {
     hashes: BTreeMap<Tick, u64>,
     /// What it sent besides inputs.
     uploads: Vec<ClientMsg>,
+    /// Each correction taken after an update, with the world drawn before it and after it.
+    corrections: Vec<(Drawn, Correction, Drawn)>,
+}
+
+/// A world's tick and its nodes' ids and positions.
+type Drawn = (Tick, Vec<NodeId>, Vec<Vec3<Fixed>>);
+
+fn drawn(lockstep: &Lockstep) -> Drawn {
+    let world = lockstep.sim().world();
+    let nodes = world.nodes();
+    (
+        world.tick(),
+        nodes.ids().to_vec(),
+        nodes.positions().to_vec(),
+    )
 }
 
 fn join(player: u8, delay: u16, prediction: Option<Prediction>) -> Peer {
@@ -84,6 +99,7 @@ fn join(player: u8, delay: u16, prediction: Option<Prediction>) -> Peer {
         held: Vec::new(),
         hashes: BTreeMap::new(),
         uploads: Vec::new(),
+        corrections: Vec::new(),
     }
 }
 
@@ -144,7 +160,12 @@ impl Relay {
         let mut all = Vec::new();
         for i in 0..self.peers.len() {
             let peer = &mut self.peers[i];
+            let before = drawn(&peer.lockstep);
             let events = peer.lockstep.update(1000);
+            if let Some(correction) = peer.lockstep.take_correction() {
+                let after = drawn(&peer.lockstep);
+                peer.corrections.push((before, correction, after));
+            }
             if let Some((t, h)) = peer.lockstep.last_hash() {
                 peer.hashes.insert(t, h);
             }
@@ -235,6 +256,39 @@ fn a_predicting_peer_agrees_with_a_lockstep_peer_and_with_a_match_where_nobody_p
     assert!(stats.predicted_right > 100, "and mostly right: {stats:?}");
     assert!(stats.resimulated_ticks > 0, "{stats:?}");
     assert_eq!(p1.lockstep.prediction_stats(), Default::default());
+}
+
+#[test]
+fn a_rollback_tells_what_it_moved_in_the_world_drawn() {
+    let relay = hashes_of(3, true, |_| {}, 300);
+    let p0 = &relay.peers[0];
+    let rollbacks = p0.lockstep.prediction_stats().rollbacks;
+    assert!(rollbacks > 10, "{rollbacks}");
+    assert_eq!(
+        p0.corrections.len() as u64,
+        rollbacks,
+        "one correction each"
+    );
+    let mut moved = 0;
+    for ((tick, ids, shown), correction, (again, after_ids, after)) in &p0.corrections {
+        assert_eq!(
+            (correction.tick, *again),
+            (*tick, *tick),
+            "compared at the tick drawn"
+        );
+        assert_eq!(ids, after_ids);
+        let expected: Vec<(NodeId, glam::Vec3)> = ids
+            .iter()
+            .zip(shown.iter().zip(after))
+            .filter(|(_, (was, now))| was != now)
+            .map(|(&id, (&was, &now))| (id, (now - was).to_glam()))
+            .collect();
+        assert_eq!(correction.moved, expected, "{tick}");
+        moved += expected.len();
+    }
+    assert!(moved > 0, "the wrong guesses moved nodes");
+    let lockstep = &relay.peers[1];
+    assert!(lockstep.corrections.is_empty(), "a lockstep peer has none");
 }
 
 /// Ticks 14 to 20 are one seven-tick run of both scripts: guessed right from frame 16.

@@ -3,7 +3,8 @@
 
 use springlock_net::{
     ClientMsg, CloseReason, Desync, Disconnect, EndReason, Event, JoinRequest, MemoryTransport,
-    PlayerId, Rejection, Role, ServerMsg, Session, Tick, Token, Traffic, Transport, Welcome,
+    PlayerId, Rejection, Role, ServerMsg, Session, Tick, Token, Traffic, Transfer, Transport,
+    Welcome,
 };
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -262,7 +263,7 @@ fn relay_messages_become_events_and_the_end_closes_the_session() {
             Event::Frame(Tick(0), vec![]),
             Event::PlayerJoined(PlayerId(3), "x".into()),
             Event::Desync(desync()),
-            Event::DumpRequested(Tick(7)),
+            Event::Transfer(Transfer::DumpRequested(Tick(7))),
             Event::Rejected(Rejection::AlreadyJoined),
             Event::Ended(EndReason::TickLimit),
         ],
@@ -428,7 +429,7 @@ fn a_new_checkpoint_drops_the_unfinished_one() {
         .poll()
         .into_iter()
         .filter_map(|e| match e {
-            Event::Checkpoint { tick, .. } => Some(tick),
+            Event::Transfer(Transfer::Checkpoint { tick, .. }) => Some(tick),
             _ => None,
         })
         .collect();

@@ -22,9 +22,11 @@ pub struct Save<S: Scalar> {
 }
 
 impl<S: Scalar> Save<S> {
-    /// The tick the saved world was at.
-    pub fn tick(&self) -> Tick {
-        self.world.tick
+    /// The tick whose frame the saved world comes after, the last it stepped; `None` for a
+    /// world that never stepped. Every saved state is labelled so: a snapshot, a keyframe, a
+    /// checkpoint and a dump of tick t are all the world after tick t's frame.
+    pub fn after(&self) -> Option<Tick> {
+        self.world.after()
     }
 
     /// The saved world, to read (hash, draw, compare, snapshot).

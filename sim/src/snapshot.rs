@@ -48,9 +48,10 @@ pub(crate) struct SpringRow<S> {
 }
 
 impl<S: Scalar> Snapshot<S> {
-    /// The tick the snapshot was taken at.
-    pub fn tick(&self) -> Tick {
-        self.tick
+    /// The tick whose frame the snapshot comes after, `None` for a world that never stepped
+    /// (labelled as a [`crate::Save`] is).
+    pub fn after(&self) -> Option<Tick> {
+        self.tick.0.checked_sub(1).map(Tick)
     }
 
     /// The snapshot in the engine's encoding (bincode, little-endian, fixed-width integers).

@@ -13,10 +13,10 @@ pub const DEFAULT_SYNC_TEST_DEPTH: u64 = 8;
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum SyncTestError {
     /// A tick hashed differently when stepped again from a save: the save missed some state.
-    #[error("after a load of {loaded}, {tick} hashed {again:016x} instead of {first:016x}")]
+    #[error("stepped again from {from}, {tick} hashed {again:016x} instead of {first:016x}")]
     Diverged {
-        /// The tick of the save loaded.
-        loaded: Tick,
+        /// The first tick stepped again: the save loaded was the world before its frame.
+        from: Tick,
         /// The tick whose step hashed differently.
         tick: Tick,
         /// Its hash the first time.
@@ -25,7 +25,7 @@ pub enum SyncTestError {
         again: u64,
     },
     /// A save did not load (the inputs attached a column).
-    #[error("the save of {0} does not load: {1}")]
+    #[error("the save before {0}'s frame does not load: {1}")]
     Unloadable(Tick, Error),
 }
 
@@ -53,9 +53,9 @@ pub fn sync_test<S: Scalar>(
             recent.pop_front();
         }
         let (oldest, _) = &recent[0];
-        let loaded = oldest.tick();
+        let from = oldest.world().tick();
         sim.load(oldest)
-            .map_err(|e| SyncTestError::Unloadable(loaded, e))?;
+            .map_err(|e| SyncTestError::Unloadable(from, e))?;
         for (_, first) in &recent {
             let tick = sim.world().tick();
             inputs(sim.world_mut(), tick);
@@ -64,7 +64,7 @@ pub fn sync_test<S: Scalar>(
             if again != *first {
                 let first = *first;
                 return Err(SyncTestError::Diverged {
-                    loaded,
+                    from,
                     tick,
                     first,
                     again,

@@ -106,9 +106,14 @@ impl<S: Scalar> World<S> {
     pub fn dt(&self) -> S {
         self.dt
     }
-    /// How many steps have run.
+    /// How many steps have run: the tick the next step applies. A world after tick t's
+    /// frame is at tick t + 1; [`World::after`] names it t, as saved states are named.
     pub fn tick(&self) -> Tick {
         self.tick
+    }
+    /// The last tick stepped, whose frame this world comes after; `None` before the first step.
+    pub fn after(&self) -> Option<Tick> {
+        self.tick.0.checked_sub(1).map(Tick)
     }
     /// All nodes, by storage row.
     pub fn nodes(&self) -> &Nodes<S> {

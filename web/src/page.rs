@@ -1,10 +1,13 @@
 //! What the page's script sees: a [`Page`] to make, feed keys and redraw from every
 //! `requestAnimationFrame` callback.
 
+use crate::canvas::{centre, draw};
 use crate::keys::Keys;
 use crate::play::{Peer, Timing};
-use springlock_net::{Token, WebSocketTransport};
+use client_demo::view::Camera;
+use springlock_net::{Smoothing, Token, WebSocketTransport};
 use std::fmt::Write;
+use std::time::Duration;
 use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 use web_sys::{CanvasRenderingContext2d, HtmlCanvasElement, Performance};
@@ -19,7 +22,15 @@ pub struct Page {
     clock: Performance,
     /// The work of one redraw: applying frames, sending input, drawing.
     work: Timing,
+    /// Where each node is drawn: between ticks, corrections eased out.
+    smoothing: Smoothing,
+    /// The view, eased towards a framing of the ships each redraw.
+    camera: Camera,
 }
+
+/// The share of the way to its framing the camera moves each redraw (at 60 redraws a second,
+/// most of the way in a quarter of a second).
+const CAMERA_EASE: f64 = 0.12;
 
 #[wasm_bindgen]
 impl Page {
@@ -45,6 +56,8 @@ impl Page {
             ctx,
             clock,
             work: Timing::default(),
+            smoothing: Smoothing::default(),
+            camera: Camera::ARENA,
         })
     }
 
@@ -65,10 +78,20 @@ impl Page {
         let start = now();
         let brace = self.keys.take_brace();
         self.peer.redraw(self.keys.thrust(), brace, &now);
-        if let Some(game) = self.peer.game() {
+        if let Some(game) = self.peer.game_mut() {
             let size = f64::from(self.canvas.width());
+            let at = Duration::from_secs_f64(now().max(0.0) / 1000.0);
+            let positions = self.smoothing.positions(&mut game.lockstep, at);
             let world = game.lockstep.sim().world();
-            crate::canvas::draw(&self.ctx, size, world, game.own_ship());
+            let ships = game
+                .ships
+                .iter()
+                .filter_map(|s| centre(world, positions, s));
+            let follow = game.own_ship().and_then(|s| centre(world, positions, s));
+            self.camera
+                .ease(&Camera::framing(ships, follow), CAMERA_EASE);
+            let own = game.own_ship();
+            draw(&self.ctx, size, world, positions, &self.camera, own);
         }
         self.work.add(now() - start);
     }

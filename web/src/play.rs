@@ -183,6 +183,10 @@ impl Peer {
     pub fn game(&self) -> Option<&Game> {
         self.game.as_ref()
     }
+    /// The match, once welcomed, to draw (drawing takes the lockstep's corrections).
+    pub fn game_mut(&mut self) -> Option<&mut Game> {
+        self.game.as_mut()
+    }
     /// Every applied tick's hash, in tick order.
     pub fn hashes(&self) -> &[(Tick, u64)] {
         &self.hashes

@@ -8,13 +8,22 @@
 //! desync into one report from both sides' dumps, and passes every other event on. With
 //! prediction on ([`Lockstep::with_prediction`]) the world it keeps is ahead of the frames,
 //! at the tick after our newest input ([`Prediction`]).
+//!
+//! Each role has its file: this one the type, its options and the update loop; `confirm`
+//! each frame confirmed and the ticks predicted; `checkpoints` the match's checkpoints;
+//! `forensics` dumps and the desync report.
 
-use crate::apply::{InputStats, apply_frame};
-use crate::history::{Applied, DEFAULT_HISTORY_BYTES, History};
+mod checkpoints;
+mod confirm;
+mod forensics;
+
+use crate::apply::InputStats;
+use crate::history::{DEFAULT_HISTORY_BYTES, History};
 use crate::prediction::{Ahead, Prediction, PredictionStats, Predictor, RepeatForces};
 use crate::sync_check::{SyncCheck, SyncFailure};
-use crate::{CommandRule, DesyncReport, Dump, Event, Input, PlayerId, Role, Session, Tick};
-use springlock_sim::{Fixed, Save, Simulation, Snapshot, StepTrace, World};
+use crate::{CommandRule, Correction, Event, Input, PlayerId, Role, Session, Tick, Transfer};
+use forensics::Investigation;
+use springlock_sim::{Fixed, Save, Simulation, World};
 use std::collections::BTreeMap;
 
 /// How many past ticks are kept to answer dump and checkpoint requests: longer than a hash
@@ -53,13 +62,6 @@ pub struct Lockstep {
     sync_check: Option<SyncCheck>,
     /// What the sync check found since the last update's events.
     sync_failures: Vec<SyncFailure>,
-}
-
-/// A desync whose dumps are being collected.
-struct Investigation {
-    desync: crate::Desync,
-    dumps: BTreeMap<PlayerId, Vec<u8>>,
-    reported: bool,
 }
 
 /// Why [`Lockstep::push_input`] sent nothing. New reasons may come in a minor release.
@@ -238,6 +240,14 @@ impl Lockstep {
         let first = self.ahead.as_ref().and_then(Ahead::first);
         first.map_or(self.sim.world(), |p| p.before.world())
     }
+
+    /// What the last rollback moved in the world the game drew, taken once: each node's move
+    /// at the tick that was on screen, for a renderer to ease out ([`crate::Smoothing`]).
+    /// `None` without prediction, or when nothing was rolled back since it was last taken;
+    /// a checkpoint or a resync, which replace the world, leave none.
+    pub fn take_correction(&mut self) -> Option<Correction> {
+        self.ahead.as_mut().and_then(Ahead::take_correction)
+    }
     /// Whether this peer is still getting to the match's present: restoring a checkpoint or
     /// re-simulating frames older than the welcome.
     pub fn catching_up(&self) -> bool {
@@ -304,7 +314,7 @@ impl Lockstep {
 
     /// After a desync that put this peer in the minority (its world is not the match's any
     /// more), asks the relay for the majority's newest confirmed checkpoint: the world
-    /// rewinds to it when it comes ([`Event::Resync`]), re-simulates the frames after it, and
+    /// rewinds to it when it comes ([`Transfer::Resync`]), re-simulates the frames after it, and
     /// plays on in agreement, its hashes counted again. The relay grants it once per name in
     /// a match ([`crate::Rejection::CannotResync`] otherwise). Inputs already sent stay sent.
     pub fn resync(&mut self) {
@@ -345,17 +355,8 @@ impl Lockstep {
                 Event::Frame(tick, inputs) if *tick >= self.next_tick() => {
                     self.queued.insert(*tick, inputs.clone());
                 }
-                Event::DumpRequested(tick) => self.answer_dump_request(*tick),
-                Event::CheckpointRequested(tick) => self.answer_checkpoint_request(*tick),
-                Event::Checkpoint { tick, hash, bytes } if self.awaiting == Some(*tick) => {
-                    self.restore(*tick, *hash, bytes);
-                }
-                Event::Fallback(checkpoint) => self.fall_back(*checkpoint),
-                Event::Resync(checkpoint) => self.rewind_to(*checkpoint),
                 Event::Desync(desync) => self.investigate(desync),
-                Event::Dump(player, tick, bytes) => {
-                    reports.extend(self.evidence(*player, *tick, bytes))
-                }
+                Event::Transfer(transfer) => reports.extend(self.settle(transfer)),
                 Event::InputMoved {
                     requested,
                     scheduled,
@@ -402,6 +403,23 @@ impl Lockstep {
         events
     }
 
+    /// Settles one message of the saved-state exchange; a dump may complete the desync
+    /// report.
+    fn settle(&mut self, transfer: &Transfer) -> Option<crate::DesyncReport> {
+        match transfer {
+            Transfer::DumpRequested(tick) => self.answer_dump_request(*tick),
+            Transfer::Dump(player, tick, bytes) => return self.evidence(*player, *tick, bytes),
+            Transfer::CheckpointRequested(tick) => self.answer_checkpoint_request(*tick),
+            Transfer::Checkpoint { tick, hash, bytes } if self.awaiting == Some(*tick) => {
+                self.restore(*tick, *hash, bytes);
+            }
+            Transfer::Fallback(checkpoint) => self.fall_back(*checkpoint),
+            Transfer::Resync(checkpoint) => self.rewind_to(*checkpoint),
+            _ => {}
+        }
+        None
+    }
+
     /// Takes in the welcome, once the session has it: where to start from.
     fn welcome_if_welcomed(&mut self) {
         if self.welcomed {
@@ -413,242 +431,5 @@ impl Lockstep {
         self.welcomed = true;
         let checkpoint = welcome.checkpoint;
         self.await_checkpoint(checkpoint);
-    }
-
-    /// The match desynced: ask for both sides' dumps (the relay sends each as it arrives).
-    fn investigate(&mut self, desync: &crate::Desync) {
-        if self.investigation.is_some() {
-            return;
-        }
-        self.session.fetch_dumps(desync.tick);
-        self.investigation = Some(Investigation {
-            desync: desync.clone(),
-            dumps: BTreeMap::new(),
-            reported: false,
-        });
-    }
-
-    /// A dump of the desynced tick: the report, once one dump of each side is in.
-    fn evidence(&mut self, player: PlayerId, tick: Tick, bytes: &[u8]) -> Option<DesyncReport> {
-        let inv = self.investigation.as_mut()?;
-        if inv.desync.tick != tick || inv.reported {
-            return None;
-        }
-        inv.dumps.entry(player).or_insert_with(|| bytes.to_vec());
-        let side = |g: usize| {
-            let group = inv.desync.groups.get(g)?;
-            group.iter().copied().find(|p| inv.dumps.contains_key(p))
-        };
-        let compared = (side(0)?, side(1)?);
-        inv.reported = true;
-        let comparison = crate::diff_dumps(&inv.dumps[&compared.0], &inv.dumps[&compared.1]);
-        // The report takes the dumps: the match's one investigation is over.
-        let dumps = std::mem::take(&mut inv.dumps).into_iter().collect();
-        Some(DesyncReport {
-            desync: inv.desync.clone(),
-            compared,
-            comparison,
-            dumps,
-        })
-    }
-
-    /// Waits for the checkpoint of `tick` if restoring it takes us forward.
-    fn await_checkpoint(&mut self, tick: Option<Tick>) {
-        let Some(tick) = tick.filter(|t| t.plus(1) > self.next_tick()) else {
-            return;
-        };
-        self.reset_derived();
-        self.awaiting = Some(tick);
-        self.built.get_or_insert_with(|| self.sim.save());
-    }
-
-    /// Restores the checkpoint of `tick` if it has the confirmed hash; otherwise goes back to
-    /// the world as built and tells the relay, which falls back to an older checkpoint.
-    fn restore(&mut self, tick: Tick, hash: u64, bytes: &[u8]) {
-        self.reset_derived();
-        let restored = Snapshot::<Fixed>::from_bytes(bytes)
-            .and_then(|snap| self.sim.restore(&snap))
-            .is_ok()
-            && self.next_tick() == tick.plus(1)
-            && self.sim.state_hash() == hash;
-        self.awaiting = None;
-        self.history.clear();
-        if restored {
-            self.last_hash = Some((tick, hash));
-            self.queued.retain(|&t, _| t > tick);
-            return;
-        }
-        self.back_to_built();
-        self.session.report_bad_checkpoint(tick);
-        // Apply nothing until the relay says where to start instead.
-        self.awaiting = Some(tick);
-    }
-
-    /// The relay answered a resync: apply nothing until the checkpoint of `tick` is restored,
-    /// then the frames after it, which follow it; what this peer had is discarded.
-    fn rewind_to(&mut self, tick: Tick) {
-        self.reset_derived();
-        self.awaiting = Some(tick);
-        self.queued.clear();
-        self.checkpoint_asked = None;
-    }
-
-    /// The relay discarded the checkpoint we disputed: wait for another, or start from 0.
-    fn fall_back(&mut self, checkpoint: Option<Tick>) {
-        self.awaiting = None;
-        match checkpoint {
-            Some(tick) => self.await_checkpoint(Some(tick)),
-            None => self.back_to_built(),
-        }
-    }
-
-    /// Undoes a checkpoint: the world as built from the settings, before any frame.
-    fn back_to_built(&mut self) {
-        self.reset_derived();
-        self.history.clear();
-        if let Some(built) = &self.built {
-            // Fails only if the game attached columns since: the world then stays as it is,
-            // and the relay's hash votes say so.
-            let _ = self.sim.load(built);
-        }
-    }
-
-    /// Uploads our snapshot of `tick` now, or once we have applied its frame.
-    fn answer_checkpoint_request(&mut self, tick: Tick) {
-        if tick >= self.next_tick() {
-            self.checkpoint_asked = Some(tick);
-            return;
-        }
-        if let (Some(hash), Some(dump)) = (self.history.hash(tick), self.revisit(tick)) {
-            let bytes = dump.snapshot.to_bytes();
-            self.session.upload_checkpoint(tick, hash, &bytes);
-        }
-    }
-
-    /// Uploads our dump of `tick`, if it is still in the history.
-    fn answer_dump_request(&mut self, tick: Tick) {
-        if let Some(dump) = self.revisit(tick) {
-            self.session.upload_dump(tick, &dump.to_bytes());
-        }
-    }
-
-    /// Re-simulates the frame of `tick` from the history, tracing its step: the world after
-    /// it, and a hash after every effect. The live world is left as it was.
-    fn revisit(&mut self, tick: Tick) -> Option<Dump> {
-        let replay = self.history.replay(tick)?;
-        let present = self.sim.save();
-        self.sim.load(replay.keyframe).ok()?;
-        let (last, before) = replay.frames.split_last()?;
-        for applied in before {
-            apply_frame(self.sim.world_mut(), &applied.inputs, self.commands);
-            self.sim.step();
-        }
-        apply_frame(self.sim.world_mut(), &last.inputs, self.commands);
-        let trace: StepTrace = self.sim.step_traced();
-        let snapshot = self.sim.snapshot();
-        self.sim
-            .load(&present)
-            .expect("a save of this simulation loads into it");
-        debug_assert_eq!(trace.tick(), tick);
-        Some(Dump { snapshot, trace })
-    }
-
-    /// The frame of `tick` came: its tick was predicted right (it stands as stepped), or was
-    /// not (the predicted ticks are undone), or was not predicted; then it is applied.
-    fn confirm(&mut self, tick: Tick, inputs: Vec<(PlayerId, Input)>) {
-        let me = self.session.player();
-        let Some(ahead) = &mut self.ahead else {
-            return self.apply(tick, inputs);
-        };
-        let Some(right) = ahead.confirm(tick, &inputs, me) else {
-            ahead.roll_back(&mut self.sim);
-            return self.apply(tick, inputs);
-        };
-        // The world after the tick: where the next predicted tick began, or the live one.
-        let after = ahead
-            .first()
-            .map_or(self.sim.world(), |next| next.before.world());
-        let hash = after.state_hash();
-        let checkpoint = (self.checkpoint_asked == Some(tick)).then(|| after.snapshot());
-        let before = self.sync_check.as_ref().map(|_| right.before.clone());
-        if self.history.wants_keyframe(tick) {
-            self.history.keyframe(right.before);
-        } else {
-            ahead.recycle(right.before);
-        }
-        self.inputs.add(right.inputs);
-        self.confirmed(tick, inputs, hash, checkpoint, before);
-    }
-
-    fn apply(&mut self, tick: Tick, inputs: Vec<(PlayerId, Input)>) {
-        let before = self.sync_check.as_ref().map(|_| self.sim.save());
-        if self.history.wants_keyframe(tick) {
-            self.history.keyframe(self.sim.save());
-        }
-        self.inputs
-            .add(apply_frame(self.sim.world_mut(), &inputs, self.commands));
-        self.sim.step();
-        let hash = self.sim.state_hash();
-        let checkpoint = (self.checkpoint_asked == Some(tick)).then(|| self.sim.snapshot());
-        self.confirmed(tick, inputs, hash, checkpoint, before);
-    }
-
-    /// Tick `tick` is confirmed, hashing to `hash`: reported, answered if its checkpoint was
-    /// asked for (`checkpoint` is then the world after it), kept in the history, and handed
-    /// to the sync check with the world `before` it.
-    fn confirmed(
-        &mut self,
-        tick: Tick,
-        inputs: Vec<(PlayerId, Input)>,
-        hash: u64,
-        checkpoint: Option<Snapshot<Fixed>>,
-        before: Option<Save<Fixed>>,
-    ) {
-        if let (Some(check), Some(before)) = (&mut self.sync_check, before) {
-            let failure = check.confirmed(&mut self.sim, self.commands, before, &inputs, hash);
-            self.sync_failures.extend(failure);
-        }
-        self.built = None;
-        self.last_hash = Some((tick, hash));
-        self.session.report_hash(tick, hash);
-        if let Some(snapshot) = checkpoint {
-            self.checkpoint_asked = None;
-            self.session
-                .upload_checkpoint(tick, hash, &snapshot.to_bytes());
-        }
-        self.history.push(Applied { tick, inputs, hash });
-        self.session.forget_delays_before(tick.plus(1));
-    }
-
-    /// Steps the predicted world towards the tick after our newest input, within the
-    /// window and the update's steps; returns how many ticks short it stopped. Nothing is
-    /// predicted while catching up, by a spectator, once the connection is closed, or while
-    /// the frame of the next tick is already here (it is confirmed first).
-    fn predict(&mut self) -> u64 {
-        let confirmed = self.next_tick();
-        let idle = self.catching_up()
-            || self.spectating()
-            || self.session.is_closed()
-            || self.queued.contains_key(&confirmed);
-        let (Some(until), false) = (self.next_input, idle) else {
-            return 0;
-        };
-        let me = self.session.player();
-        let Some(ahead) = &mut self.ahead else {
-            return 0;
-        };
-        ahead.predict(&mut self.sim, me, self.commands, confirmed, until)
-    }
-
-    /// Forgets what was derived from the world as it is, as the world is about to be
-    /// replaced (or the session is): the predicted ticks (back to the confirmed world) and
-    /// the sync check's.
-    fn reset_derived(&mut self) {
-        if let Some(ahead) = &mut self.ahead {
-            ahead.discard(&mut self.sim);
-        }
-        if let Some(check) = &mut self.sync_check {
-            check.clear();
-        }
     }
 }
