@@ -1,8 +1,9 @@
 //! What a player feels: milliseconds (and ticks) from pushing an input to the world it draws
 //! having stepped that input's tick, in lockstep (the frame must come back from the relay)
 //! and predicting (at once), with the relay's automatic input delay, over links of 20, 50 and
-//! 150 ms round trips with up to 20 ms of jitter each way, at 30 and 60 Hz; and, predicting,
-//! how deep the rollbacks go. Virtual time: the simulated-peer harness runs the relay's real
+//! 150 ms round trips with up to 20 ms of jitter each way, without loss and with 2 % of
+//! messages lost (each resent a retransmission later, holding up those behind it, as TCP
+//! does), at 30 and 60 Hz; and, predicting, how deep the rollbacks go. Virtual time: the simulated-peer harness runs the relay's real
 //! match logic and four real peers, each holding a push for half a second, then another.
 //!
 //! `cargo bench -p springlock --bench input_latency`
@@ -14,7 +15,7 @@ use springlock::sim::{Fixed, NodeId, Simulation, Vec3};
 #[path = "../tests/common/mod.rs"]
 mod common;
 
-fn run(tick_rate: u16, round_trip_ms: u32, predict: bool) {
+fn run(tick_rate: u16, round_trip_ms: u32, loss_percent: u8, predict: bool) {
     let options = Options {
         seed: 1,
         tick_rate,
@@ -41,6 +42,7 @@ fn run(tick_rate: u16, round_trip_ms: u32, predict: bool) {
             latency_ms: round_trip_ms / 2,
             jitter_ms: 20,
             bytes_per_ms: None,
+            loss_percent,
         };
         h.set_link(i, link);
     }
@@ -67,7 +69,7 @@ fn run(tick_rate: u16, round_trip_ms: u32, predict: bool) {
         false => String::new(),
     };
     println!(
-        "{tick_rate} Hz, round trip {round_trip_ms} ms (+ up to 20 ms jitter each way), {mode}: delay {} ticks; input shown p50 {} ms ({:.1} ticks), p99 {} ms ({:.1} ticks){rollbacks}; {} inputs, {late} late; hashes agree: {}",
+        "{tick_rate} Hz, round trip {round_trip_ms} ms (+ up to 20 ms jitter each way, {loss_percent} % lost), {mode}: delay {} ticks; input shown p50 {} ms ({:.1} ticks), p99 {} ms ({:.1} ticks){rollbacks}; {} inputs, {late} late; hashes agree: {}",
         h.input_delay(0, Tick(h.tick_of(0))),
         at(&ms, 0.5),
         at(&ms, 0.5) as f64 / tick_ms,
@@ -100,10 +102,12 @@ fn late(h: &Harness, peer: usize) -> usize {
 }
 
 fn main() {
-    for tick_rate in [30, 60] {
-        for round_trip_ms in [20, 50, 150] {
-            run(tick_rate, round_trip_ms, false);
-            run(tick_rate, round_trip_ms, true);
+    for loss_percent in [0, 2] {
+        for tick_rate in [30, 60] {
+            for round_trip_ms in [20, 50, 150] {
+                run(tick_rate, round_trip_ms, loss_percent, false);
+                run(tick_rate, round_trip_ms, loss_percent, true);
+            }
         }
     }
 }

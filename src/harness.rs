@@ -32,7 +32,7 @@
 //!         vec![springlock::net::Force::new(springlock::sim::NodeId(0), Vec3::from_int(0, (tick % 3) as i32, 0))]
 //!     }));
 //! }
-//! h.set_link(1, Link { latency_ms: 40, jitter_ms: 25, bytes_per_ms: Some(2) });
+//! h.set_link(1, Link { latency_ms: 40, jitter_ms: 25, bytes_per_ms: Some(2), loss_percent: 1 });
 //! h.run_until_tick(200);
 //! assert!(h.desyncs().is_empty());
 //! assert!(h.all_agree());
@@ -53,7 +53,9 @@ use tokio::io::{AsyncReadExt, AsyncWriteExt, DuplexStream};
 
 /// A peer's link to the relay: every message takes `latency_ms` plus up to `jitter_ms` more,
 /// without overtaking earlier ones; with a bandwidth, messages also queue to be transmitted.
-/// (Loss and reordering are TCP's to hide: the link delivers everything, in order.)
+/// The link delivers everything, in order, as TCP does: a message lost (`loss_percent` of
+/// them) arrives a retransmission later, [`RETRANSMIT_MS`] plus a round trip, and holds up
+/// those behind it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Link {
     /// One-way delay, milliseconds.
@@ -62,7 +64,14 @@ pub struct Link {
     pub jitter_ms: u32,
     /// Bytes per millisecond each way (as encoded on the wire); unlimited if `None`.
     pub bytes_per_ms: Option<u32>,
+    /// Messages lost and sent again, in percent.
+    pub loss_percent: u8,
 }
+
+/// What a lost message waits before it is sent again, beyond a round trip: Linux's least
+/// retransmission timeout (a stream this sparse rarely has the three duplicate
+/// acknowledgements a fast retransmit needs).
+pub const RETRANSMIT_MS: u64 = 200;
 
 impl Default for Link {
     fn default() -> Self {
@@ -70,6 +79,7 @@ impl Default for Link {
             latency_ms: 5,
             jitter_ms: 0,
             bytes_per_ms: None,
+            loss_percent: 0,
         }
     }
 }
@@ -653,10 +663,16 @@ impl Harness {
 
     /// When a message of `len` bytes sent now on `peer`'s link arrives: after the partition
     /// heals, after its transmission (behind earlier ones on a limited link), latency and
-    /// jitter, and never before the message sent before it.
+    /// jitter (and a retransmission if it is lost), and never before the message sent before it.
     fn arrival(&mut self, peer: usize, len: usize, inbound: bool, last: Option<u64>) -> u64 {
         let link = self.peers[peer].link;
         let jitter = self.jitter(link.jitter_ms);
+        let lost =
+            link.loss_percent > 0 && self.rng.next_u64() % 100 < u64::from(link.loss_percent);
+        let resent = match lost {
+            true => RETRANSMIT_MS + 2 * u64::from(link.latency_ms),
+            false => 0,
+        };
         let p = &mut self.peers[peer];
         let start = self.now_ms.max(p.partitioned_until);
         let free = if inbound {
@@ -672,7 +688,7 @@ impl Harness {
             }
             None => start,
         };
-        (sent + u64::from(link.latency_ms) + jitter).max(last.unwrap_or(0))
+        (sent + resent + u64::from(link.latency_ms) + jitter).max(last.unwrap_or(0))
     }
 
     fn route(&mut self, out: Vec<Out>) {

@@ -60,6 +60,7 @@ fn a_two_hour_match_leaves_the_clients_heap_flat() {
                     latency_ms,
                     jitter_ms: 5,
                     bytes_per_ms: None,
+                    loss_percent: 0,
                 };
                 h.set_link(peer, link);
             }

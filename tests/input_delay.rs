@@ -29,6 +29,7 @@ fn steady(one_way_ms: u32) -> Link {
         latency_ms: one_way_ms,
         jitter_ms: 0,
         bytes_per_ms: None,
+        loss_percent: 0,
     }
 }
 

@@ -25,6 +25,7 @@ fn harness(predicting: &[bool], options: Options) -> Harness {
             latency_ms: 10 + 7 * i as u32,
             jitter_ms: 30,
             bytes_per_ms: None,
+            loss_percent: 0,
         };
         h.set_link(i, link);
     }
@@ -64,7 +65,8 @@ fn predicting_and_lockstep_peers_agree_and_hash_as_a_match_where_nobody_predicts
 }
 
 /// The case GGRS got wrong for three and more players (ggrs#70, #75): every confirmed frame
-/// undoes the whole window, a correction arriving just as the window fills.
+/// undoes the whole window, a correction arriving just as the window fills; over jittery
+/// links that lose 2 % of their messages (each held up a retransmission).
 #[test]
 fn three_and_four_predicting_players_agree_with_corrections_at_the_windows_edge() {
     for players in [3, 4] {
@@ -80,6 +82,7 @@ fn three_and_four_predicting_players_agree_with_corrections_at_the_windows_edge(
                 latency_ms: 40,
                 jitter_ms: 40,
                 bytes_per_ms: None,
+                loss_percent: 2,
             };
             h.set_link(i, link);
         }

@@ -41,6 +41,7 @@ fn harness_on(stack: Stack, peers: usize, seed: u64) -> Harness {
                 latency_ms: 10 + 7 * i as u32,
                 jitter_ms: 30,
                 bytes_per_ms: None,
+                loss_percent: 0,
             },
         );
     }
@@ -243,6 +244,7 @@ fn a_peer_on_a_narrow_link_lags_but_agrees() {
             latency_ms: 20,
             jitter_ms: 10,
             bytes_per_ms: Some(1),
+            loss_percent: 0,
         },
     );
     h.run_ms(6000);

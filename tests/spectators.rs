@@ -38,6 +38,7 @@ fn players(n: u8) -> Harness {
             latency_ms: 10 + 5 * i as u32,
             jitter_ms: 10,
             bytes_per_ms: None,
+            loss_percent: 0,
         };
         h.set_link(i, link);
     }

@@ -9,6 +9,10 @@ pub const HALF_WIDTH: f64 = 18.0;
 /// The least a framing camera shows from its centre to its edge: a ship and some room.
 pub const MIN_HALF_WIDTH: f64 = 6.0;
 
+/// The most a framing camera shows from its centre to its edge while it keeps every ship in
+/// sight; ships spread wider are left to drift out, the player's own kept in the middle.
+pub const MAX_FRAMING: f64 = 11.0;
+
 /// A square window on the arena's top view: its centre (x, z) and half its width.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Camera {
@@ -31,21 +35,36 @@ impl Camera {
         (to_picture(x, self.centre[0]), to_picture(z, self.centre[1]))
     }
 
-    /// A view centred on `follow` (the player's own ship) wide enough for every one of
-    /// `points` (the ships) with a margin, within [`MIN_HALF_WIDTH`] and the whole arena's
-    /// width; centred on the points if there is nothing to follow.
+    /// A view of every one of `points` (the ships) with a margin, at least
+    /// [`MIN_HALF_WIDTH`] wide; if they are spread wider than [`MAX_FRAMING`], a view of that
+    /// width centred on `follow` (the player's own ship) instead, or on their middle if there
+    /// is nothing to follow.
     pub fn framing(points: impl IntoIterator<Item = [f64; 2]>, follow: Option<[f64; 2]>) -> Self {
         let points: Vec<[f64; 2]> = points.into_iter().collect();
-        let Some(centre) = follow.or_else(|| middle(&points)) else {
-            return Self::ARENA;
+        let Some(first) = points.first().copied() else {
+            return follow.map_or(Self::ARENA, |centre| Self {
+                centre,
+                half_width: MIN_HALF_WIDTH,
+            });
         };
-        let reach = points
-            .iter()
-            .map(|p| (p[0] - centre[0]).abs().max((p[1] - centre[1]).abs()))
-            .fold(0.0, f64::max);
-        Self {
-            centre,
-            half_width: (reach * 1.2 + 2.0).clamp(MIN_HALF_WIDTH, HALF_WIDTH * 1.5),
+        let (lo, hi) = points.iter().fold((first, first), |(lo, hi), p| {
+            (
+                [lo[0].min(p[0]), lo[1].min(p[1])],
+                [hi[0].max(p[0]), hi[1].max(p[1])],
+            )
+        });
+        let middle = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
+        let spread = (hi[0] - lo[0]).max(hi[1] - lo[1]) / 2.0;
+        let half_width = (spread * 1.15 + 2.5).max(MIN_HALF_WIDTH);
+        match follow {
+            Some(centre) if half_width > MAX_FRAMING => Self {
+                centre,
+                half_width: MAX_FRAMING,
+            },
+            _ => Self {
+                centre: middle,
+                half_width: half_width.min(HALF_WIDTH * 1.5),
+            },
         }
     }
 
@@ -58,18 +77,6 @@ impl Camera {
         }
         self.half_width += (target.half_width - self.half_width) * share;
     }
-}
-
-/// The middle of the box around `points`.
-fn middle(points: &[[f64; 2]]) -> Option<[f64; 2]> {
-    let first = *points.first()?;
-    let (lo, hi) = points.iter().fold((first, first), |(lo, hi), p| {
-        (
-            [lo[0].min(p[0]), lo[1].min(p[1])],
-            [hi[0].max(p[0]), hi[1].max(p[1])],
-        )
-    });
-    Some([(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0])
 }
 
 /// A colour for a structure id, the same in every picture.
@@ -92,28 +99,35 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_framing_follows_our_ship_and_keeps_every_ship_in_sight() {
-        let ships = [[4.0, 0.0], [-2.0, 3.0], [10.0, -1.0]];
+    fn the_framing_keeps_every_ship_in_sight_or_follows_ours() {
+        let ships = [[4.0, 0.0], [-2.0, 3.0], [6.0, -1.0]];
         let camera = Camera::framing(ships, Some(ships[0]));
-        assert_eq!(camera.centre, ships[0]);
+        assert_eq!(camera.centre, [2.0, 1.0], "the middle of the ships");
         for [x, z] in ships {
             let (px, pz) = camera.project(x, z, 100.0);
             assert!(
-                (0.0..=100.0).contains(&px) && (0.0..=100.0).contains(&pz),
+                (5.0..=95.0).contains(&px) && (5.0..=95.0).contains(&pz),
                 "{x} {z}"
             );
         }
         assert!(
-            camera.half_width < HALF_WIDTH,
+            camera.half_width < HALF_WIDTH / 2.0,
             "closer than the whole arena"
         );
+        let scattered = [[0.0, 0.0], [-15.0, 10.0], [16.0, -12.0]];
+        let camera = Camera::framing(scattered, Some([-15.0, 10.0]));
+        assert_eq!(
+            (camera.centre, camera.half_width),
+            ([-15.0, 10.0], MAX_FRAMING)
+        );
+        let watched = Camera::framing(scattered, None);
+        assert_eq!(watched.centre, [0.5, -1.0], "a spectator sees them all");
+        assert!(watched.half_width > 16.0);
         let alone = Camera::framing([[1.0, 1.0]], None);
         assert_eq!(
             (alone.centre, alone.half_width),
             ([1.0, 1.0], MIN_HALF_WIDTH)
         );
-        let far = Camera::framing([[0.0, 0.0], [500.0, 0.0]], Some([0.0, 0.0]));
-        assert_eq!(far.half_width, HALF_WIDTH * 1.5, "never wider than that");
         assert_eq!(Camera::framing([], None), Camera::ARENA);
     }
 

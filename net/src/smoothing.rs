@@ -46,6 +46,7 @@ pub struct Smoothing {
     redrawn_at: Option<Duration>,
     alpha: f32,
     drawn: Vec<glam::Vec3>,
+    corrections: u64,
 }
 
 impl Default for Smoothing {
@@ -61,6 +62,7 @@ impl Default for Smoothing {
             redrawn_at: None,
             alpha: 1.0,
             drawn: Vec::new(),
+            corrections: 0,
         }
     }
 }
@@ -111,6 +113,11 @@ impl Smoothing {
         self.alpha
     }
 
+    /// How many corrections that moved something have been eased out (or snapped).
+    pub fn corrections(&self) -> u64 {
+        self.corrections
+    }
+
     /// How far from its place the node is drawn, the correction not yet eased out.
     pub fn offset(&self, node: NodeId) -> glam::Vec3 {
         self.offsets.get(&node).copied().unwrap_or_default()
@@ -156,6 +163,7 @@ impl Smoothing {
     /// A rollback moved these nodes: each is drawn where it was, easing to its new place, or
     /// at once past the snap distance; the tick drawn from moves with it.
     fn correct(&mut self, world: &World<Fixed>, correction: &Correction) {
+        self.corrections += u64::from(!correction.moved.is_empty());
         let nodes = world.nodes();
         for &(id, moved) in &correction.moved {
             if moved.length() > self.snap {

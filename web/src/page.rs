@@ -26,6 +26,8 @@ pub struct Page {
     smoothing: Smoothing,
     /// The view, eased towards a framing of the ships each redraw.
     camera: Camera,
+    /// Where our ship was drawn last (x, z), if we fly one.
+    own_drawn: Option<[f64; 2]>,
 }
 
 /// The share of the way to its framing the camera moves each redraw (at 60 redraws a second,
@@ -58,6 +60,7 @@ impl Page {
             work: Timing::default(),
             smoothing: Smoothing::default(),
             camera: Camera::ARENA,
+            own_drawn: None,
         })
     }
 
@@ -88,6 +91,7 @@ impl Page {
                 .iter()
                 .filter_map(|s| centre(world, positions, s));
             let follow = game.own_ship().and_then(|s| centre(world, positions, s));
+            self.own_drawn = follow;
             self.camera
                 .ease(&Camera::framing(ships, follow), CAMERA_EASE);
             let own = game.own_ship();
@@ -200,7 +204,7 @@ impl Page {
         let traffic = lockstep.map(|l| l.session().traffic()).unwrap_or_default();
         let p = lockstep.map(|l| l.prediction_stats()).unwrap_or_default();
         format!(
-            "{{\"step_ms\":{:.4},\"step_max_ms\":{:.4},\"redraw_ms\":{:.4},\"redraw_max_ms\":{:.4},\"sent\":{},\"received\":{},\"rollbacks\":{},\"resimulated_ticks\":{},\"max_rollback_depth\":{}}}",
+            "{{\"step_ms\":{:.4},\"step_max_ms\":{:.4},\"redraw_ms\":{:.4},\"redraw_max_ms\":{:.4},\"sent\":{},\"received\":{},\"rollbacks\":{},\"resimulated_ticks\":{},\"max_rollback_depth\":{},\"corrections\":{},\"camera\":[{:.3},{:.3},{:.3}],\"own\":{}}}",
             step.mean(),
             step.max(),
             work.mean(),
@@ -209,7 +213,13 @@ impl Page {
             traffic.received,
             p.rollbacks,
             p.resimulated_ticks,
-            p.max_rollback_depth
+            p.max_rollback_depth,
+            self.smoothing.corrections(),
+            self.camera.centre[0],
+            self.camera.centre[1],
+            self.camera.half_width,
+            self.own_drawn
+                .map_or("null".into(), |[x, z]| format!("[{x:.3},{z:.3}]")),
         )
     }
 

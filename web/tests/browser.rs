@@ -209,6 +209,19 @@ fn the_page_plays_600_ticks_in_chromium_and_agrees_with_the_native_bots_at_every
         rollbacks > 0 && stats["max_rollback_depth"].as_u64().unwrap() <= 8,
         "{stats}"
     );
+    // What they moved was eased out, and the camera frames the ships closer than the whole
+    // arena, our ship in sight.
+    assert!(stats["corrections"].as_u64().unwrap() > 0, "{stats}");
+    let (camera, own) = (&stats["camera"], &stats["own"]);
+    let half_width = camera[2].as_f64().unwrap();
+    assert!((6.0..18.0).contains(&half_width), "{stats}");
+    for axis in 0..2 {
+        let off = camera[axis].as_f64().unwrap() - own[axis].as_f64().unwrap();
+        assert!(
+            off.abs() < half_width * 0.9,
+            "our ship in the view: {stats}"
+        );
+    }
 
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let reports = local_match.join().unwrap().unwrap();
@@ -287,7 +300,7 @@ fn the_page_plays_600_ticks_in_chromium_and_agrees_with_the_native_bots_at_every
     println!(
         "browser: step {:.3} ms (max {:.2}), redraw {:.3} ms (max {:.2}); \
          bytes per tick over WebSocket {:.1} in / {:.1} out (messages), a TCP bot's {:.1} in / {:.1} out; \
-         {rollbacks} rollbacks re-simulating {} ticks (deepest {}); screenshot {} bytes, {colours} colours",
+         {rollbacks} rollbacks re-simulating {} ticks (deepest {}), {} corrections eased; screenshot {} bytes, {colours} colours",
         stats["step_ms"].as_f64().unwrap(),
         stats["step_max_ms"].as_f64().unwrap(),
         stats["redraw_ms"].as_f64().unwrap(),
@@ -301,6 +314,7 @@ fn the_page_plays_600_ticks_in_chromium_and_agrees_with_the_native_bots_at_every
         per_tick(bot.bytes.0, bot.final_tick),
         stats["resimulated_ticks"].as_u64().unwrap(),
         stats["max_rollback_depth"].as_u64().unwrap(),
+        stats["corrections"].as_u64().unwrap(),
         screenshot.len(),
     );
     let _ = std::fs::remove_dir_all(replays);
