@@ -3,25 +3,41 @@
 //! and predicting (at once), with the relay's automatic input delay, over links of 20, 50 and
 //! 150 ms round trips with up to 20 ms of jitter each way, without loss and with 2 % of
 //! messages lost (each resent a retransmission later, holding up those behind it, as TCP
-//! does), at 30 and 60 Hz; and, predicting, how deep the rollbacks go. Virtual time: the simulated-peer harness runs the relay's real
+//! does), at 30 and 60 Hz; and, predicting, how deep the rollbacks go, with the delay as the
+//! relay sets it and capped below the window. Virtual time: the simulated-peer harness runs the relay's real
 //! match logic and four real peers, each holding a push for half a second, then another.
 //!
 //! `cargo bench -p springlock --bench input_latency`
 
-use springlock::harness::{Harness, Link, Options};
+use springlock::harness::{DelayPolicy, Harness, Link, Options};
 use springlock::net::{Event, Force, Prediction, Tick};
 use springlock::sim::{Fixed, NodeId, Simulation, Vec3};
 
 #[path = "../tests/common/mod.rs"]
 mod common;
 
-fn run(tick_rate: u16, round_trip_ms: u32, loss_percent: u8, predict: bool) {
+/// How the peers play: in lockstep, or predicting, with the relay's automatic delay as it
+/// is by default or capped below the prediction window (`--max-input-delay 7`).
+#[derive(Clone, Copy, PartialEq)]
+enum Mode {
+    Lockstep,
+    Predicting,
+    PredictingCapped,
+}
+
+fn run(tick_rate: u16, round_trip_ms: u32, loss_percent: u8, mode: Mode) {
+    let input_delay = match mode {
+        Mode::PredictingCapped => DelayPolicy::Auto { min: 1, max: 7 },
+        _ => DelayPolicy::default(),
+    };
     let options = Options {
         seed: 1,
         tick_rate,
         players: 4,
+        input_delay,
         ..Options::default()
     };
+    let predict = mode != Mode::Lockstep;
     let build = match tick_rate {
         30 => (|_: &[u8]| common::cube(30)) as fn(&[u8]) -> Simulation<Fixed>,
         _ => |_: &[u8]| common::cube(60),
@@ -57,7 +73,11 @@ fn run(tick_rate: u16, round_trip_ms: u32, loss_percent: u8, predict: bool) {
     let depths = sorted((0..4).flat_map(|p| h.rollback_depths(p)[skip_depths[p]..].to_vec()));
     let tick_ms = 1000.0 / f64::from(tick_rate);
     let late = (0..4).map(|p| late(&h, p)).sum::<usize>() - late_before;
-    let mode = if predict { "predicting" } else { "lockstep  " };
+    let mode = match mode {
+        Mode::Lockstep => "lockstep",
+        Mode::Predicting => "predicting",
+        Mode::PredictingCapped => "predicting, delay <= 7",
+    };
     let rollbacks = match predict {
         true => format!(
             "; rollbacks {:.1}/s per peer, depth p50 {} p99 {} max {}",
@@ -105,8 +125,9 @@ fn main() {
     for loss_percent in [0, 2] {
         for tick_rate in [30, 60] {
             for round_trip_ms in [20, 50, 150] {
-                run(tick_rate, round_trip_ms, loss_percent, false);
-                run(tick_rate, round_trip_ms, loss_percent, true);
+                for mode in [Mode::Lockstep, Mode::Predicting, Mode::PredictingCapped] {
+                    run(tick_rate, round_trip_ms, loss_percent, mode);
+                }
             }
         }
     }
