@@ -1,12 +1,13 @@
 //! Step throughput: spring updates per second for each scalar, the price of determinism
 //! (fixed / f64), what hashing every tick costs relative to a step, and what a traced step
-//! (a hash after every effect, the client's heavy diagnosis mode) costs against a plain one.
+//! (a hash after every effect, the client's heavy diagnosis mode) costs against a plain step.
 //!
 //! `cargo bench -p springlock-sim --bench step` (add `-- --quick` for a shorter run). Each
 //! lattice is fully braced (13 springs per inner node), stepped by spring forces with damping
 //! and symplectic Euler, on one thread and on two (`Simulation::with_threads`: the same bits
-//! in fixed point). Beside them, in the same run, a plain deterministic kernel on the same
-//! lattice ([`Plain`]) is the reference the fixed path is measured against. Figures are the
+//! in fixed point). Beside them, in the same run, the simplest fast kernel for the same bits
+//! ([`Reference`]) is what the fixed path is measured against, timed alternately with it;
+//! `sim/benches/callgrind.sh` counts both in instructions. Figures are the
 //! median of several timed batches; two threads against one are also timed in alternating
 //! batches, and their ratio given from the median and from the fastest.
 
@@ -16,7 +17,6 @@ mod common;
 mod lattice;
 
 use common::median;
-use fixed::types::I32F32;
 use lattice::lattice_sim;
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -29,100 +29,76 @@ struct Figures {
     traced: Duration,
 }
 
-/// A plain deterministic kernel, written as one would at first: Q32.32 from the `fixed` crate,
-/// one loop over springs, the exact integer square root of the squared length (an `f64`
-/// first guess of the whole `u128`, corrected), `fixed`'s own division for `1 / len`, one
-/// stiffness and damping for all springs, symplectic Euler. With `tuned`, the same loop calls
-/// the engine's own root and reciprocal (`springlock_sim::exact`) instead, so the two ratios
-/// tell the primitives' share from the loop's. It computes what the engine computes: `main`
-/// checks that it gives the same bits.
-struct Plain {
-    tuned: bool,
-    pos: Vec<[I32F32; 3]>,
-    vel: Vec<[I32F32; 3]>,
-    force: Vec<[I32F32; 3]>,
+/// The reference: the simplest fast code a competent engineer would write for the engine's
+/// bits. Raw Q32.32 bits in `i64`, one loop over springs (the exact root of the squared
+/// length and the exact reciprocal, the cheapest exact ones known: `springlock_sim::exact`,
+/// an `f64` first guess corrected in integers), one stiffness and damping for all springs,
+/// then one loop over nodes (symplectic Euler, every mass 1). No chunks, no effects, no
+/// threads. `main` checks that it gives the engine's bits.
+struct Reference {
+    pos: Vec<[i64; 3]>,
+    vel: Vec<[i64; 3]>,
+    force: Vec<[i64; 3]>,
     ends: Vec<[u32; 2]>,
-    rest: Vec<I32F32>,
-    stiffness: I32F32,
-    damping: I32F32,
-    dt: I32F32,
+    rest: Vec<i64>,
+    stiffness: i64,
+    damping: i64,
+    dt: i64,
 }
 
-impl Plain {
+/// Q32.32 multiplication, as the engine's (`I32F32::wrapping_mul`).
+#[inline(always)]
+fn mul(a: i64, b: i64) -> i64 {
+    ((i128::from(a) * i128::from(b)) >> 32) as i64
+}
+
+impl Reference {
     /// The same lattice, springs and wobble as `sim` (all nodes of mass 1).
-    fn of(sim: &Simulation<Fixed>, tuned: bool) -> Self {
+    fn of(sim: &Simulation<Fixed>) -> Self {
         let w = sim.world();
-        let bits = |v: Vec3<Fixed>| [v.x, v.y, v.z].map(Fixed::to_fixed);
+        let bits = |v: Vec3<Fixed>| [v.x, v.y, v.z].map(Fixed::to_bits);
         let (n, s) = (w.nodes(), w.springs());
         let p = s.params()[0];
         Self {
-            tuned,
             pos: n.positions().iter().map(|&v| bits(v)).collect(),
             vel: n.velocities().iter().map(|&v| bits(v)).collect(),
-            force: vec![[I32F32::ZERO; 3]; n.len()],
+            force: vec![[0; 3]; n.len()],
             ends: s.ends().to_vec(),
-            rest: s.rest_lengths().iter().map(|r| r.to_fixed()).collect(),
-            stiffness: p.stiffness.to_fixed(),
-            damping: p.damping.to_fixed(),
-            dt: w.dt().to_fixed(),
+            rest: s.rest_lengths().iter().map(|r| r.to_bits()).collect(),
+            stiffness: p.stiffness.to_bits(),
+            damping: p.damping.to_bits(),
+            dt: w.dt().to_bits(),
         }
     }
 
     fn step(&mut self) {
-        let sub = |a: [I32F32; 3], b: [I32F32; 3]| [0, 1, 2].map(|i| a[i].wrapping_sub(b[i]));
-        self.force.fill([I32F32::ZERO; 3]);
+        self.force.fill([0; 3]);
         for (&[a, b], &rest) in self.ends.iter().zip(&self.rest) {
             let (a, b) = (a as usize, b as usize);
-            let d = sub(self.pos[b], self.pos[a]);
-            let square: u128 = d.iter().map(|c| (c.to_bits() as i128).pow(2) as u128).sum();
-            let (len, inv) = if self.tuned {
-                let len = exact::isqrt_u128(square) as i64;
-                (len, exact::recip_bits(len as u64) as i64)
-            } else {
-                let mut root = (square as f64).sqrt() as u128;
-                while root * root > square {
-                    root -= 1;
-                }
-                while (root + 1) * (root + 1) <= square {
-                    root += 1;
-                }
-                let len = I32F32::from_bits(root as i64);
-                (root as i64, I32F32::ONE.wrapping_div(len).to_bits())
-            };
-            let (len, inv) = (I32F32::from_bits(len), I32F32::from_bits(inv));
-            let dir = d.map(|c| c.wrapping_mul(inv));
-            let rel = sub(self.vel[b], self.vel[a]);
-            let speed = (0..3).fold(I32F32::ZERO, |s, i| {
-                s.wrapping_add(rel[i].wrapping_mul(dir[i]))
+            let (pa, pb, va, vb) = (self.pos[a], self.pos[b], self.vel[a], self.vel[b]);
+            let d = [0, 1, 2].map(|i| pb[i].wrapping_sub(pa[i]));
+            let square: u128 = d.iter().map(|&c| u128::from(c.unsigned_abs()).pow(2)).sum();
+            let len = exact::isqrt_u128(square) as i64;
+            let inv = exact::recip_bits(len as u64) as i64;
+            let dir = d.map(|c| mul(c, inv));
+            let speed = (0..3).fold(0i64, |s, i| {
+                s.wrapping_add(mul(vb[i].wrapping_sub(va[i]), dir[i]))
             });
-            let magnitude = self
-                .stiffness
-                .wrapping_mul(len.wrapping_sub(rest))
-                .wrapping_add(self.damping.wrapping_mul(speed));
-            for (i, c) in dir.iter().enumerate() {
-                let f = c.wrapping_mul(magnitude);
+            let magnitude =
+                mul(self.stiffness, len.wrapping_sub(rest)).wrapping_add(mul(self.damping, speed));
+            for (i, &c) in dir.iter().enumerate() {
+                let f = mul(c, magnitude);
                 self.force[a][i] = self.force[a][i].wrapping_add(f);
                 self.force[b][i] = self.force[b][i].wrapping_sub(f);
             }
         }
         for ((x, v), f) in self.pos.iter_mut().zip(&mut self.vel).zip(&self.force) {
             for i in 0..3 {
-                v[i] = v[i].wrapping_add(f[i].wrapping_mul(self.dt));
-                x[i] = x[i].wrapping_add(v[i].wrapping_mul(self.dt));
+                v[i] = v[i].wrapping_add(mul(f[i], self.dt));
+                x[i] = x[i].wrapping_add(mul(v[i], self.dt));
             }
         }
     }
-}
-
-/// The plain kernel's time per step on the lattice of side `n`.
-fn measure_plain(n: u32, tuned: bool, quick: bool) -> (usize, Duration) {
-    let mut plain = Plain::of(&lattice_sim::<Fixed>(n, 1), tuned);
-    let springs = plain.ends.len();
-    let reps = (4_000_000 / springs as u32).clamp(1, 1000);
-    plain.step();
-    let step = median(if quick { 3 } else { 9 }, reps, || plain.step());
-    black_box(&plain.pos);
-    (springs, step)
 }
 
 fn measure<S: Scalar>(n: u32, threads: usize, quick: bool) -> Figures {
@@ -170,6 +146,17 @@ fn alternating<const N: usize>(
     })
 }
 
+/// The engine's and the reference's time per step on the lattice of side `n`, one thread:
+/// the median of five batches timed alternately.
+fn engine_and_reference(n: u32) -> (Duration, Duration) {
+    let mut sim = lattice_sim::<Fixed>(n, 1);
+    let mut reference = Reference::of(&sim);
+    let reps = (4_000_000 / sim.world().springs().len() as u32).clamp(1, 1000);
+    let [engine, plain] = alternating(5, reps, [&mut || sim.step(), &mut || reference.step()]);
+    black_box(&reference.pos);
+    (engine[2], plain[2])
+}
+
 /// How many times faster two threads step the lattice of side `n` than one, timed in
 /// alternating batches: from the median batches, and from the fastest. A slow spell of the
 /// machine's second core slows only the two-thread batches, so the fastest tell what the
@@ -186,31 +173,54 @@ fn two_threads_over_one<S: Scalar>(n: u32, quick: bool) -> (f64, f64) {
     (ratio(t1.len() / 2), ratio(0))
 }
 
-/// The plain kernel and the engine, five steps from the same lattice: the same bits.
-fn check_plain_is_the_engine() {
+/// The reference and the engine, five steps from the same lattice: the same bits.
+fn check_reference_is_the_engine() {
     let mut sim = lattice_sim::<Fixed>(6, 1);
-    let mut plain = [false, true].map(|tuned| Plain::of(&sim, tuned));
+    let mut reference = Reference::of(&sim);
     sim.run(5);
-    let engine: Vec<_> = sim
+    (0..5).for_each(|_| reference.step());
+    let engine: Vec<[i64; 3]> = sim
         .world()
         .nodes()
         .positions()
         .iter()
-        .map(|v| [v.x, v.y, v.z].map(Fixed::to_fixed))
+        .map(|v| [v.x, v.y, v.z].map(Fixed::to_bits))
         .collect();
-    for p in &mut plain {
-        (0..5).for_each(|_| p.step());
-        assert!(
-            p.pos == engine,
-            "the plain kernel (tuned: {}) is not the engine",
-            p.tuned
-        );
+    assert!(reference.pos == engine, "the reference is not the engine");
+}
+
+/// `--count KERNEL N STEPS`: only build the lattice of side `n` and step it, for counting
+/// instructions under callgrind (`sim/benches/callgrind.sh`); `KERNEL` is `engine` or
+/// `reference`, `STEPS` may be 0 (the build alone).
+fn count(args: &[String]) {
+    let [kernel, n, steps] = args else {
+        panic!("--count KERNEL N STEPS");
+    };
+    let (n, steps): (u32, u32) = (n.parse().unwrap(), steps.parse().unwrap());
+    let sim = lattice_sim::<Fixed>(n, 1);
+    println!("springs {}", sim.world().springs().len());
+    match kernel.as_str() {
+        "engine" => {
+            let mut sim = sim;
+            (0..steps).for_each(|_| sim.step());
+            black_box(sim.world().nodes().positions());
+        }
+        "reference" => {
+            let mut reference = Reference::of(&sim);
+            (0..steps).for_each(|_| reference.step());
+            black_box(&reference.pos);
+        }
+        other => panic!("no kernel {other}: engine or reference"),
     }
 }
 
 fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if let Some(i) = args.iter().position(|a| a == "--count") {
+        return count(&args[i + 1..]);
+    }
     let quick = common::quick();
-    check_plain_is_the_engine();
+    check_reference_is_the_engine();
     println!(
         "scalar  threads lattice   springs   step (ms)   M spring updates/s   hash (ms)   hash/step   traced/step"
     );
@@ -235,20 +245,13 @@ fn main() {
                 f.traced.as_secs_f64() / f.step.as_secs_f64(),
             );
         }
-        let mut plain = [0.0; 2];
-        for (rate, (name, tuned)) in plain.iter_mut().zip([("plain", false), ("plain+", true)]) {
-            let (springs, step) = measure_plain(n, tuned, quick);
-            *rate = springs as f64 / step.as_secs_f64() / 1e6;
-            println!(
-                "{name:<7} {:>7} {n:>2}^3 {springs:>12} {:>11.3} {rate:>20.1}",
-                1,
-                step.as_secs_f64() * 1e3,
-            );
-        }
+        let (engine, reference) = engine_and_reference(n);
         println!(
-            "fixed/plain throughput at {n}^3: {:.2} (plain+, the engine's root and reciprocal: {:.2})",
-            rates[0] / plain[0],
-            rates[0] / plain[1]
+            "fixed/reference speed at {n}^3, one thread, alternating batches (median of five): \
+             {:.2} (engine {:.3} ms, reference {:.3} ms a step)",
+            reference.as_secs_f64() / engine.as_secs_f64(),
+            engine.as_secs_f64() * 1e3,
+            reference.as_secs_f64() * 1e3,
         );
         println!("fixed/f64 throughput at {n}^3: {:.2}", rates[0] / rates[1]);
         let (fixed, f64) = (
