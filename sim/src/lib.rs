@@ -107,5 +107,5 @@ pub use world::{Node, World};
 #[cfg(feature = "fixtures")]
 #[cfg_attr(docsrs, doc(cfg(feature = "fixtures")))]
 pub mod exact {
-    pub use crate::scalar::{isqrt_u128, recip_bits};
+    pub use crate::scalar::{hypot3_bits, isqrt_u128, recip_bits};
 }

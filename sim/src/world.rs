@@ -140,10 +140,9 @@ impl<S: Scalar> World<S> {
     pub fn add_structure(&mut self) -> Result<StructureId, Error> {
         let structures = self.structures.make_mut();
         let row = structures.len();
-        let id = structures
-            .ids
-            .issue(row)
-            .ok_or(Error::IdsExhausted("structure"))?;
+        let Some(id) = structures.ids.issue(row) else {
+            return Err(Error::IdsExhausted("structure"));
+        };
         structures.id.push(id);
         self.structure_columns.push_default();
         Ok(id)
@@ -162,12 +161,9 @@ impl<S: Scalar> World<S> {
         self.check_node(&values)?;
         check_still(values.mobility, values.vel)?;
         let row = self.nodes.len();
-        let id = self
-            .nodes
-            .ids
-            .make_mut()
-            .issue(row)
-            .ok_or(Error::IdsExhausted("node"))?;
+        let Some(id) = self.nodes.ids.make_mut().issue(row) else {
+            return Err(Error::IdsExhausted("node"));
+        };
         self.nodes.push(id, values);
         self.node_columns.push_default();
         Ok(id)
@@ -195,10 +191,9 @@ impl<S: Scalar> World<S> {
         let [sa, sb] = self.check_spring([a, b], rest, &params)?;
         let springs = self.springs.make_mut();
         let row = springs.len();
-        let id = springs
-            .ids
-            .issue(row)
-            .ok_or(Error::IdsExhausted("spring"))?;
+        let Some(id) = springs.ids.issue(row) else {
+            return Err(Error::IdsExhausted("spring"));
+        };
         springs.push(id, [sa as u32, sb as u32], rest, params);
         Ok(id)
     }
@@ -385,11 +380,19 @@ impl<S: Scalar> World<S> {
         Ok([sa, sb])
     }
 
+    // Not `ok_or`: an `Error` has drop glue, so one made only to be dropped costs every
+    // call (a fifth of building a lattice, as measured); these run once per node or spring.
     pub(crate) fn node_row(&self, id: NodeId) -> Result<usize, Error> {
-        self.nodes.row_of(id).ok_or(Error::NodeGone(id))
+        let Some(row) = self.nodes.row_of(id) else {
+            return Err(Error::NodeGone(id));
+        };
+        Ok(row)
     }
     pub(crate) fn structure_row(&self, id: StructureId) -> Result<usize, Error> {
-        self.structures.row_of(id).ok_or(Error::StructureGone(id))
+        let Some(row) = self.structures.row_of(id) else {
+            return Err(Error::StructureGone(id));
+        };
+        Ok(row)
     }
 }
 
@@ -397,8 +400,12 @@ impl<S: Scalar> World<S> {
 /// one is taken as it is: the integrators do not move it, and a world's own snapshot must
 /// restore even if a game wrote a static node's velocity.)
 pub(crate) fn check_still<S: Scalar>(mobility: Mobility, vel: Vec3<S>) -> Result<(), Error> {
+    // The velocity is written out only for the error: every node added passes here.
+    if mobility != Mobility::Static || vel == Vec3::ZERO {
+        return Ok(());
+    }
     check(
-        mobility != Mobility::Static || vel == Vec3::ZERO,
+        false,
         "velocity of a static node",
         format!("{vel:?}"),
         "must be zero",

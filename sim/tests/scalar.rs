@@ -1,7 +1,7 @@
 //! The fixed-point scalar: exact roots, total (never panicking) arithmetic, and conversions.
 
 use proptest::prelude::*;
-use springlock_sim::exact::{isqrt_u128, recip_bits};
+use springlock_sim::exact::{hypot3_bits, isqrt_u128, recip_bits};
 use springlock_sim::{Fixed, Scalar};
 
 fn fx(bits: i64) -> Fixed {
@@ -23,6 +23,32 @@ proptest! {
     fn isqrt_is_exact_near_perfect_squares(r in 0u64.., delta in -2i64..=2) {
         let n = (u128::from(r) * u128::from(r)).saturating_add_signed(i128::from(delta));
         prop_assert_eq!(isqrt_u128(n), n.isqrt());
+    }
+
+    #[test]
+    fn hypot3_bits_is_the_exact_floor_root(x in any::<i64>(), y in any::<i64>(), z in any::<i64>()) {
+        let sq = |v: i64| u128::from(v.unsigned_abs()).pow(2);
+        prop_assert_eq!(hypot3_bits(x, y, z), (sq(x) + sq(y) + sq(z)).isqrt());
+    }
+
+    #[test]
+    fn hypot3_bits_is_exact_on_the_float_guided_range(
+        x in -(1i64 << 51)..(1 << 51),
+        y in -(1i64 << 51)..(1 << 51),
+        z in -(1i64 << 51)..(1 << 51),
+    ) {
+        let sq = |v: i64| u128::from(v.unsigned_abs()).pow(2);
+        prop_assert_eq!(hypot3_bits(x, y, z), (sq(x) + sq(y) + sq(z)).isqrt());
+    }
+
+    #[test]
+    fn hypot3_bits_is_exact_for_lengths_near_a_unit(
+        x in -(3i64 << 32)..(3 << 32),
+        y in -(3i64 << 32)..(3 << 32),
+        z in -(3i64 << 32)..(3 << 32),
+    ) {
+        let sq = |v: i64| u128::from(v.unsigned_abs()).pow(2);
+        prop_assert_eq!(hypot3_bits(x, y, z), (sq(x) + sq(y) + sq(z)).isqrt());
     }
 
     #[test]

@@ -183,13 +183,8 @@ impl Scalar for Fixed {
 
     #[inline]
     fn hypot3(x: Self, y: Self, z: Self) -> Self {
-        let square = |v: Self| {
-            let m = u128::from(v.to_bits().unsigned_abs());
-            m * m
-        };
-        // Each square is below 2^126, so the sum of three cannot overflow a u128; its root in
-        // Q64.64 is the length in Q32.32.
-        Self::from_bits(saturate(isqrt_u128(square(x) + square(y) + square(z))))
+        // The root of the squares' sum in Q64.64 is the length in Q32.32.
+        Self::from_bits(saturate(hypot3_bits(x.to_bits(), y.to_bits(), z.to_bits())))
     }
 
     #[inline]
@@ -247,6 +242,34 @@ pub fn isqrt_u128(n: u128) -> u128 {
     let top = (n >> shift) as i64;
     let scale = f64::from_bits(u64::from(1023 + shift / 2) << 52);
     let mut g = ((top as f64).sqrt() * scale) as i64 as u64;
+    while u128::from(g) * u128::from(g) > n {
+        g -= 1;
+    }
+    while u128::from(g + 1) * u128::from(g + 1) <= n {
+        g += 1;
+    }
+    u128::from(g)
+}
+
+/// `floor(sqrt(x² + y² + z²))`, exact for every `x`, `y`, `z`: the Q32.32 bits of the length
+/// of the vector whose components have these bits.
+///
+/// As [`isqrt_u128`], an `f64` first guess corrected with exact integer comparisons, but the
+/// guess comes from the components themselves (three conversions, three products, a root),
+/// which costs fewer instructions than scaling the 128-bit sum down and back, and does not
+/// wait for that sum. Below 2^104 the guess is within a relative 2^-50 of a root below 2^52:
+/// off by four at most; above it, the sum's own root.
+#[inline]
+pub fn hypot3_bits(x: i64, y: i64, z: i64) -> u128 {
+    // Each square is below 2^126, so the sum of three cannot overflow a u128.
+    let square = |v: i64| u128::from(v.unsigned_abs()).pow(2);
+    let n = square(x) + square(y) + square(z);
+    if n >= 1 << 104 {
+        return isqrt_u128(n);
+    }
+    // Below 2^104 every component is below 2^52: each converts to `f64` exactly.
+    let (fx, fy, fz) = (x as f64, y as f64, z as f64);
+    let mut g = (fx * fx + fy * fy + fz * fz).sqrt() as i64 as u64;
     while u128::from(g) * u128::from(g) > n {
         g -= 1;
     }

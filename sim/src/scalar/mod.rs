@@ -11,7 +11,7 @@ mod trig;
 
 pub use self::fixed::Fixed;
 #[cfg(feature = "fixtures")]
-pub use self::fixed::{isqrt_u128, recip_bits};
+pub use self::fixed::{hypot3_bits, isqrt_u128, recip_bits};
 
 use core::fmt::{Debug, Display};
 use core::ops::{Add, AddAssign, Mul, Neg, Sub, SubAssign};
