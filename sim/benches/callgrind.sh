@@ -3,7 +3,9 @@
 # by callgrind (repeatable whatever else the machine does), on the braced lattices of side 10
 # and 32, one thread, integration included. Each kernel is run twice, for S and 2S steps, and
 # the difference is divided by S steps times the springs, so building the lattice counts for
-# nothing. The last line is the engine's figure at 10^3.
+# nothing. Then what a step of the standard pipeline costs on a world of no nodes: the cost of
+# a step besides the physics, which rollback pays for every tick it re-simulates. The engine's
+# figure at 10^3 is the line before the last.
 #
 #   sim/benches/callgrind.sh
 set -euo pipefail
@@ -34,3 +36,6 @@ for n in 32 10; do
   echo "reference, $n^3: $reference instructions per spring-step"
   echo "engine, $n^3: $engine instructions per spring-step"
 done
+once=$(collected empty 0 100)
+twice=$(collected empty 0 200)
+echo "empty world: $(((twice - once) / 100)) instructions per step"

@@ -189,13 +189,22 @@ fn check_reference_is_the_engine() {
 }
 
 /// `--count KERNEL N STEPS`: only build the lattice of side `n` and step it, for counting
-/// instructions under callgrind (`sim/benches/callgrind.sh`); `KERNEL` is `engine` or
-/// `reference`, `STEPS` may be 0 (the build alone).
+/// instructions under callgrind (`sim/benches/callgrind.sh`); `KERNEL` is `engine`,
+/// `reference`, or `empty` (the standard pipeline on a world of no nodes: what a step costs
+/// besides the physics), `STEPS` may be 0 (the build alone).
 fn count(args: &[String]) {
     let [kernel, n, steps] = args else {
         panic!("--count KERNEL N STEPS");
     };
     let (n, steps): (u32, u32) = (n.parse().unwrap(), steps.parse().unwrap());
+    if kernel == "empty" {
+        let world = springlock_sim::World::new(Fixed::from_ratio(1, 60)).unwrap();
+        let gravity = Vec3::new(Fixed::ZERO, -Fixed::ONE, Fixed::ZERO);
+        let mut sim = Simulation::standard(world, gravity).unwrap();
+        (0..steps).for_each(|_| sim.step());
+        black_box(sim.world().tick());
+        return;
+    }
     let sim = lattice_sim::<Fixed>(n, 1);
     println!("springs {}", sim.world().springs().len());
     match kernel.as_str() {
