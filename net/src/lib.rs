@@ -18,7 +18,10 @@
 //!   connection it drops), which a game sees as [`Event::Disconnected`]`(`[`Disconnect::Closed`]`)`;
 //!   it **rejects** one message with a [`Rejection`] ([`Event::Rejected`]) and the
 //!   connection goes on; [`Lockstep::push_input`] returns an [`InputError`] for what it will
-//!   not send.
+//!   not send;
+//! - a saved state *of tick t* (a checkpoint, a dump, a keyframe) is the world after tick t's
+//!   frame, as `springlock_sim`'s `Save::after` names it; the relay's side of that exchange
+//!   is [`Event::Transfer`], which a [`Lockstep`] settles itself.
 //!
 //! Features: `tokio-codec` makes [`Codec`] a tokio-util `Decoder`/`Encoder` (the relay uses
 //! it); `tls` adds TLS to the TCP transport (`TcpTransport::connect_tls`, `TlsClient`: a
