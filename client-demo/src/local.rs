@@ -5,8 +5,8 @@ use crate::arena::Settings;
 use crate::bots::BotKind;
 use crate::peer::{self, Link, PeerOptions, PeerReport, Status};
 use springlock_net::TlsClient;
-use springlock_net::{Role, Tick, Token};
-use springlock_server::{MatchConfig, ServerConfig, Tls};
+use springlock_net::{DEFAULT_PREDICTION_WINDOW, Role, Tick, Token};
+use springlock_server::{DelayPolicy, MatchConfig, ServerConfig, Tls};
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
@@ -159,6 +159,16 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
         start_players: starters.max(1),
         tick_limit: Some(o.ticks + 5 * u64::from(o.tick_rate)),
         rejoin_grace: 10 * u64::from(o.tick_rate),
+        // Predicting bots: the automatic delay, kept below their window (as docs/hosting.md
+        // advises), so that a loaded machine's jitter never leaves a world waiting at its
+        // window's edge.
+        input_delay: match o.predict {
+            true => DelayPolicy::Auto {
+                min: 1,
+                max: DEFAULT_PREDICTION_WINDOW - 1,
+            },
+            false => DelayPolicy::default(),
+        },
         ..MatchConfig::default()
     };
     config.replay_dir = o.replay_dir.clone();
