@@ -4,6 +4,12 @@ use proptest::prelude::*;
 use springlock_sim::exact::{hypot3_bits, isqrt_u128, recip_bits};
 use springlock_sim::{Fixed, Scalar};
 
+/// The length's bits the slow way: the integer root of the exact sum of squares.
+fn exact_length(x: i64, y: i64, z: i64) -> u128 {
+    let sq = |v: i64| u128::from(v.unsigned_abs()).pow(2);
+    (sq(x) + sq(y) + sq(z)).isqrt()
+}
+
 fn fx(bits: i64) -> Fixed {
     Fixed::from_bits(bits)
 }
@@ -27,8 +33,7 @@ proptest! {
 
     #[test]
     fn hypot3_bits_is_the_exact_floor_root(x in any::<i64>(), y in any::<i64>(), z in any::<i64>()) {
-        let sq = |v: i64| u128::from(v.unsigned_abs()).pow(2);
-        prop_assert_eq!(hypot3_bits(x, y, z), (sq(x) + sq(y) + sq(z)).isqrt());
+        prop_assert_eq!(hypot3_bits(x, y, z), exact_length(x, y, z));
     }
 
     #[test]
@@ -37,8 +42,7 @@ proptest! {
         y in -(1i64 << 51)..(1 << 51),
         z in -(1i64 << 51)..(1 << 51),
     ) {
-        let sq = |v: i64| u128::from(v.unsigned_abs()).pow(2);
-        prop_assert_eq!(hypot3_bits(x, y, z), (sq(x) + sq(y) + sq(z)).isqrt());
+        prop_assert_eq!(hypot3_bits(x, y, z), exact_length(x, y, z));
     }
 
     #[test]
@@ -47,8 +51,7 @@ proptest! {
         y in -(3i64 << 32)..(3 << 32),
         z in -(3i64 << 32)..(3 << 32),
     ) {
-        let sq = |v: i64| u128::from(v.unsigned_abs()).pow(2);
-        prop_assert_eq!(hypot3_bits(x, y, z), (sq(x) + sq(y) + sq(z)).isqrt());
+        prop_assert_eq!(hypot3_bits(x, y, z), exact_length(x, y, z));
     }
 
     #[test]
