@@ -77,8 +77,8 @@ impl Reference {
             let (a, b) = (a as usize, b as usize);
             let (pa, pb, va, vb) = (self.pos[a], self.pos[b], self.vel[a], self.vel[b]);
             let d = [0, 1, 2].map(|i| pb[i].wrapping_sub(pa[i]));
-            let len = exact::hypot3_bits(d[0], d[1], d[2]) as i64;
-            let inv = exact::recip_bits(len as u64) as i64;
+            let len = exact::hypot3_bits(d[0], d[1], d[2]);
+            let inv = exact::recip_bits(len as u64);
             let dir = d.map(|c| mul(c, inv));
             let speed = (0..3).fold(0i64, |s, i| {
                 s.wrapping_add(mul(vb[i].wrapping_sub(va[i]), dir[i]))

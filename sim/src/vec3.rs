@@ -62,6 +62,12 @@ impl<S: Scalar> Vec3<S> {
         S::hypot3(self.x, self.y, self.z)
     }
 
+    /// The length and its reciprocal (zero for the zero vector), via [`Scalar::hypot3_recip`].
+    #[inline(always)]
+    pub fn length_recip(self) -> (S, S) {
+        S::hypot3_recip(self.x, self.y, self.z)
+    }
+
     /// The unit vector in this direction, or zero for the zero vector.
     pub fn normalized(self) -> Self {
         let len = self.length();

@@ -4,10 +4,15 @@ use proptest::prelude::*;
 use springlock_sim::exact::{hypot3_bits, isqrt_u128, recip_bits};
 use springlock_sim::{Fixed, Scalar};
 
-/// The length's bits the slow way: the integer root of the exact sum of squares.
-fn exact_length(x: i64, y: i64, z: i64) -> u128 {
+/// The length's bits the slow way: the integer root of the exact sum of squares, saturated.
+fn exact_length(x: i64, y: i64, z: i64) -> i64 {
     let sq = |v: i64| u128::from(v.unsigned_abs()).pow(2);
-    (sq(x) + sq(y) + sq(z)).isqrt()
+    i64::try_from((sq(x) + sq(y) + sq(z)).isqrt()).unwrap_or(i64::MAX)
+}
+
+/// The reciprocal's bits the slow way: `floor(2^64 / d)`, saturated.
+fn exact_recip(d: u64) -> i64 {
+    i64::try_from((1u128 << 64) / u128::from(d)).unwrap_or(i64::MAX)
 }
 
 fn fx(bits: i64) -> Fixed {
@@ -55,13 +60,40 @@ proptest! {
     }
 
     #[test]
+    fn hypot3_bits_is_exact_just_below_the_float_guided_limit(
+        x in ((1i64 << 52) - (1 << 44))..(1 << 52),
+        y in -(1i64 << 20)..(1 << 20),
+        z in -(1i64 << 20)..(1 << 20),
+    ) {
+        prop_assert_eq!(hypot3_bits(x, y, z), exact_length(x, y, z));
+    }
+
+    #[test]
+    fn hypot3_recip_is_the_length_and_its_reciprocal(
+        x in any::<i64>(),
+        y in any::<i64>(),
+        z in prop_oneof![any::<i64>(), -(1i64 << 20)..(1 << 20)],
+    ) {
+        let (x, y, z) = (fx(x), fx(y), fx(z));
+        let len = Fixed::hypot3(x, y, z);
+        prop_assert_eq!(Fixed::hypot3_recip(x, y, z), (len, len.recip()));
+    }
+
+    #[test]
     fn recip_is_the_exact_floor_quotient(d in 1u64..) {
-        prop_assert_eq!(recip_bits(d), (1u128 << 64) / u128::from(d));
+        prop_assert_eq!(recip_bits(d), exact_recip(d));
+    }
+
+    #[test]
+    fn recip_is_exact_around_the_float_guided_range_s_ends(
+        d in prop_oneof![1u64..(1 << 14), (i64::MAX as u64 - (1 << 14))..=(i64::MAX as u64 + (1 << 14))],
+    ) {
+        prop_assert_eq!(recip_bits(d), exact_recip(d));
     }
 
     #[test]
     fn recip_is_exact_for_short_and_typical_lengths(d in 1u64..(1 << 40)) {
-        prop_assert_eq!(recip_bits(d), (1u128 << 64) / u128::from(d));
+        prop_assert_eq!(recip_bits(d), exact_recip(d));
     }
 
     #[test]

@@ -168,7 +168,7 @@ impl Scalar for Fixed {
     #[inline]
     fn recip(self) -> Self {
         let bits = self.to_bits();
-        let magnitude = saturate(recip_bits(bits.unsigned_abs()));
+        let magnitude = recip_bits(bits.unsigned_abs());
         Self::from_bits(if bits < 0 { -magnitude } else { magnitude })
     }
 
@@ -184,7 +184,17 @@ impl Scalar for Fixed {
     #[inline]
     fn hypot3(x: Self, y: Self, z: Self) -> Self {
         // The root of the squares' sum in Q64.64 is the length in Q32.32.
-        Self::from_bits(saturate(hypot3_bits(x.to_bits(), y.to_bits(), z.to_bits())))
+        Self::from_bits(hypot3_bits(x.to_bits(), y.to_bits(), z.to_bits()))
+    }
+
+    #[inline(always)]
+    fn hypot3_recip(x: Self, y: Self, z: Self) -> (Self, Self) {
+        // A length is never negative: its reciprocal needs no sign.
+        let len = hypot3_bits(x.to_bits(), y.to_bits(), z.to_bits());
+        (
+            Self::from_bits(len),
+            Self::from_bits(recip_bits(len as u64)),
+        )
     }
 
     #[inline]
@@ -241,14 +251,7 @@ pub fn isqrt_u128(n: u128) -> u128 {
     let shift = ((128 - n.leading_zeros()).saturating_sub(62) + 1) & !1;
     let top = (n >> shift) as i64;
     let scale = f64::from_bits(u64::from(1023 + shift / 2) << 52);
-    let mut g = ((top as f64).sqrt() * scale) as i64 as u64;
-    while u128::from(g) * u128::from(g) > n {
-        g -= 1;
-    }
-    while u128::from(g + 1) * u128::from(g + 1) <= n {
-        g += 1;
-    }
-    u128::from(g)
+    u128::from(corrected_root(n, nearest_int((top as f64).sqrt() * scale)))
 }
 
 /// `floor(sqrt(x² + y² + z²))`, exact for every `x`, `y`, `z`: the Q32.32 bits of the length
@@ -258,45 +261,73 @@ pub fn isqrt_u128(n: u128) -> u128 {
 /// guess comes from the components themselves (three conversions, three products, a root),
 /// which costs fewer instructions than scaling the 128-bit sum down and back, and does not
 /// wait for that sum. Below 2^104 the guess is within a relative 2^-50 of a root below 2^52:
-/// off by four at most; above it, the sum's own root.
+/// off by four at most; above it, the sum's own root, saturated at `i64::MAX`.
 #[inline]
-pub fn hypot3_bits(x: i64, y: i64, z: i64) -> u128 {
-    // Each square is below 2^126, so the sum of three cannot overflow a u128.
-    let square = |v: i64| u128::from(v.unsigned_abs()).pow(2);
+pub fn hypot3_bits(x: i64, y: i64, z: i64) -> i64 {
+    // A signed 64 x 64 -> 128 multiply (one instruction, where an absolute value first takes
+    // three). Each square is at most 2^126, so the sum of three cannot overflow a u128.
+    let square = |v: i64| (i128::from(v) * i128::from(v)) as u128;
     let n = square(x) + square(y) + square(z);
     if n >= 1 << 104 {
-        return isqrt_u128(n);
+        return saturate(isqrt_u128(n));
     }
-    // Below 2^104 every component is below 2^52: each converts to `f64` exactly.
+    // Below 2^104 every component is below 2^52: each converts to `f64` exactly, and the
+    // root is below 2^52: no saturation.
     let (fx, fy, fz) = (x as f64, y as f64, z as f64);
-    let mut g = (fx * fx + fy * fy + fz * fz).sqrt() as i64 as u64;
-    while u128::from(g) * u128::from(g) > n {
-        g -= 1;
-    }
-    while u128::from(g + 1) * u128::from(g + 1) <= n {
-        g += 1;
-    }
-    u128::from(g)
+    corrected_root(n, nearest_int((fx * fx + fy * fy + fz * fz).sqrt())) as i64
 }
 
-/// `floor(2^64 / d)`: the Q32.32 bits of `1 / x` where `d` are the bits of `x`; 0 for `d = 0`.
-///
-/// Same method as [`isqrt_u128`]: an `f64` quotient as first guess, then exact integer
-/// correction, so the result does not depend on the guess. Below 2^11 the quotient exceeds
-/// the `f64` mantissa, and above 2^63 the signed conversion does not apply: those few are
-/// divided exactly.
-#[inline]
-pub fn recip_bits(d: u64) -> u128 {
-    const ONE: u128 = 1 << 64;
-    if !(1 << 11..=i64::MAX as u64).contains(&d) {
-        return ONE.checked_div(u128::from(d)).unwrap_or(0);
-    }
-    let mut g = (18_446_744_073_709_551_616.0_f64 / d as i64 as f64) as i64 as u64;
-    while u128::from(g) * u128::from(d) > ONE {
+/// `floor(sqrt(n))` for `n < 2^104`, from a guess `g` near it. One product, then each step
+/// moves `g` by one and its square by the difference of two squares, so the loops compare
+/// with `n` but never multiply again.
+#[inline(always)]
+fn corrected_root(n: u128, mut g: u64) -> u64 {
+    let mut square = u128::from(g) * u128::from(g);
+    // (g - 1)² = g² - (2g - 1); g > 0 here, as 0² > n is false.
+    while square > n {
+        square -= (u128::from(g) << 1) - 1;
         g -= 1;
     }
-    while u128::from(g + 1) * u128::from(d) <= ONE {
+    // (g + 1)² <= n  <=>  n - g² >= 2g + 1  <=>  n - g² > 2g.
+    while n - square > u128::from(g) << 1 {
+        square += (u128::from(g) << 1) + 1;
         g += 1;
     }
-    u128::from(g)
+    g
+}
+
+/// The integer nearest `v`, for `0 <= v <= 2^52`: a guess for the exact corrections. Adding
+/// 2^52 leaves a float whose unit in the last place is 1, so its bits less those of 2^52 are
+/// the rounded integer: two instructions, where `as` pays for saturating NaN and overflow too.
+#[inline(always)]
+fn nearest_int(v: f64) -> u64 {
+    const TWO_TO_52: f64 = 4_503_599_627_370_496.0;
+    (v + TWO_TO_52).to_bits().wrapping_sub(TWO_TO_52.to_bits())
+}
+
+/// `floor(2^64 / d)`, saturated at `i64::MAX`: the Q32.32 bits of `1 / x` where `d` are the
+/// bits of `|x|`; 0 for `d = 0`.
+///
+/// Same method as [`isqrt_u128`]: an `f64` quotient as first guess, then exact integer
+/// correction, so the result does not depend on the guess. Below 2^12 the quotient exceeds
+/// 2^52, where [`nearest_int`] no longer applies, and above 2^63 the signed conversion does
+/// not: those few are divided exactly (and only they can saturate).
+#[inline]
+pub fn recip_bits(d: u64) -> i64 {
+    const ONE: u128 = 1 << 64;
+    if !(1 << 12..=i64::MAX as u64).contains(&d) {
+        return ONE.checked_div(u128::from(d)).map_or(0, saturate);
+    }
+    let mut g = nearest_int(18_446_744_073_709_551_616.0_f64 / d as i64 as f64);
+    // One product; each step then moves it by `d`.
+    let (d, mut product) = (u128::from(d), u128::from(g) * u128::from(d));
+    while product > ONE {
+        product -= d;
+        g -= 1;
+    }
+    while ONE - product >= d {
+        product += d;
+        g += 1;
+    }
+    g as i64
 }

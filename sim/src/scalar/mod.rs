@@ -70,6 +70,13 @@ pub trait Scalar:
     /// `sqrt(x² + y² + z²)` without intermediate overflow or precision loss, the length of a
     /// spring or vector.
     fn hypot3(x: Self, y: Self, z: Self) -> Self;
+    /// `hypot3(x, y, z)` and its reciprocal, the same values as computed apart: what every
+    /// spring needs. [`Fixed`] skips the sign and range work a length never needs.
+    #[inline(always)]
+    fn hypot3_recip(x: Self, y: Self, z: Self) -> (Self, Self) {
+        let len = Self::hypot3(x, y, z);
+        (len, len.recip())
+    }
     /// How `sqrt(x² + y² + z²)` compares with `limit`, exactly for [`Fixed`] (no root taken):
     /// the contact and breaking tests.
     fn cmp_hypot3(x: Self, y: Self, z: Self, limit: Self) -> core::cmp::Ordering;

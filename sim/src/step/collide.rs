@@ -82,12 +82,12 @@ impl<S: Scalar> Effect<S> for Collisions<S> {
                         continue;
                     }
                     let delta = pos[b] - pos[a];
-                    let len = delta.length();
+                    let (len, inv_len) = delta.length_recip();
                     // Coincident nodes have no direction; part them along x, lower id first.
                     let (delta, inv_len) = if len == S::ZERO {
                         (Vec3::new(S::ONE, S::ZERO, S::ZERO), S::ONE)
                     } else {
-                        (delta, len.recip())
+                        (delta, inv_len)
                     };
                     let (dir, magnitude) = spring_magnitude(
                         delta,

@@ -39,28 +39,24 @@ fn add_forces<S: Scalar>(
     range: Range<usize>,
     force: &mut [Vec3<S>],
 ) {
-    let mut deltas = [Vec3::ZERO; CHUNK];
-    let mut lengths = [S::ZERO; CHUNK];
-    let mut inverses = [S::ZERO; CHUNK];
+    let mut m = Measured::<S>::default();
     let ends = springs.ends[range.clone()].chunks(CHUNK);
     let rests = springs.rest[range.clone()].chunks(CHUNK);
     let params = springs.params[range].chunks(CHUNK);
     for ((ends, rests), params) in ends.zip(rests).zip(params) {
         // Lengths and their reciprocals first, for a whole chunk: each is a long chain of
         // dependent instructions, and laying them side by side lets the CPU overlap them.
-        let measured = deltas.iter_mut().zip(&mut lengths).zip(&mut inverses);
-        for (&[a, b], ((delta, len), inv)) in ends.iter().zip(measured) {
-            *delta = pos[b as usize] - pos[a as usize];
-            *len = delta.length();
-            *inv = len.recip();
+        for (&[a, b], i) in ends.iter().zip(0..CHUNK) {
+            let d = pos[b as usize] - pos[a as usize];
+            [m.x[i], m.y[i], m.z[i]] = [d.x, d.y, d.z];
+            (m.len[i], m.inv[i]) = d.length_recip();
         }
-        let measured = deltas.iter().zip(&lengths).zip(&inverses);
-        let springs = ends.iter().zip(rests).zip(params).zip(measured);
-        for (((&[a, b], &rest), p), ((&delta, &len), &inv)) in springs {
+        let springs = ends.iter().zip(rests).zip(params);
+        for (((&[a, b], &rest), p), i) in springs.zip(0..CHUNK) {
             let (a, b) = (a as usize, b as usize);
             let (dir, magnitude) = spring_magnitude(
-                delta,
-                (len, inv),
+                Vec3::new(m.x[i], m.y[i], m.z[i]),
+                (m.len[i], m.inv[i]),
                 vel[b] - vel[a],
                 rest,
                 p.stiffness,
@@ -75,6 +71,29 @@ fn add_forces<S: Scalar>(
 
 /// Springs per batch of the force loop.
 const CHUNK: usize = 16;
+
+/// A chunk's springs measured: each delta's components, the length and its reciprocal, each
+/// in its own array. An array of vectors instead has LLVM pack adjacent components into vector
+/// registers and unpack them again, for no gain.
+struct Measured<S> {
+    x: [S; CHUNK],
+    y: [S; CHUNK],
+    z: [S; CHUNK],
+    len: [S; CHUNK],
+    inv: [S; CHUNK],
+}
+
+impl<S: Scalar> Default for Measured<S> {
+    fn default() -> Self {
+        Self {
+            x: [S::ZERO; CHUNK],
+            y: [S::ZERO; CHUNK],
+            z: [S::ZERO; CHUNK],
+            len: [S::ZERO; CHUNK],
+            inv: [S::ZERO; CHUNK],
+        }
+    }
+}
 
 /// The force on node `a` of a spring-damper between `a` and `b`; `b` gets its negation.
 ///
@@ -92,9 +111,14 @@ pub fn pair_force<S: Scalar>(
     damping: S,
 ) -> Vec3<S> {
     let delta = xb - xa;
-    let len = delta.length();
-    let (dir, magnitude) =
-        spring_magnitude(delta, (len, len.recip()), vb - va, rest, stiffness, damping);
+    let (dir, magnitude) = spring_magnitude(
+        delta,
+        delta.length_recip(),
+        vb - va,
+        rest,
+        stiffness,
+        damping,
+    );
     dir * magnitude
 }
 
