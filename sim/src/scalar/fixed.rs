@@ -251,7 +251,7 @@ pub fn isqrt_u128(n: u128) -> u128 {
     let shift = ((128 - n.leading_zeros()).saturating_sub(62) + 1) & !1;
     let top = (n >> shift) as i64;
     let scale = f64::from_bits(u64::from(1023 + shift / 2) << 52);
-    u128::from(corrected_root(n, nearest_int((top as f64).sqrt() * scale)))
+    u128::from(corrected_root(n, floor_guess((top as f64).sqrt() * scale)))
 }
 
 /// `floor(sqrt(x² + y² + z²))`, exact for every `x`, `y`, `z`: the Q32.32 bits of the length
@@ -274,7 +274,7 @@ pub fn hypot3_bits(x: i64, y: i64, z: i64) -> i64 {
     // Below 2^104 every component is below 2^52: each converts to `f64` exactly, and the
     // root is below 2^52: no saturation.
     let (fx, fy, fz) = (x as f64, y as f64, z as f64);
-    corrected_root(n, nearest_int((fx * fx + fy * fy + fz * fz).sqrt())) as i64
+    corrected_root(n, floor_guess((fx * fx + fy * fy + fz * fz).sqrt())) as i64
 }
 
 /// `floor(sqrt(n))` for `n < 2^104`, from a guess `g` near it. One product, then each step
@@ -296,13 +296,19 @@ fn corrected_root(n: u128, mut g: u64) -> u64 {
     g
 }
 
-/// The integer nearest `v`, for `0 <= v <= 2^52`: a guess for the exact corrections. Adding
-/// 2^52 leaves a float whose unit in the last place is 1, so its bits less those of 2^52 are
-/// the rounded integer: two instructions, where `as` pays for saturating NaN and overflow too.
+/// About `floor(v)`, for `0 <= v <= 2^52`: a guess for the exact corrections, in four
+/// instructions where `as` also pays for saturating NaN and overflow.
+///
+/// Adding `2^52 - 1/2` leaves a float whose unit in the last place is 1, so its bits less
+/// those of 2^52 are `v - 1/2` rounded: `floor(v)`, unless `v` is within rounding error of an
+/// integer. A rounded guess would be one too high half the time, and the correction's branch
+/// on that mispredicted as often (about once a spring).
 #[inline(always)]
-fn nearest_int(v: f64) -> u64 {
+fn floor_guess(v: f64) -> u64 {
     const TWO_TO_52: f64 = 4_503_599_627_370_496.0;
-    (v + TWO_TO_52).to_bits().wrapping_sub(TWO_TO_52.to_bits())
+    let g = (v + (TWO_TO_52 - 0.5)).to_bits() as i64 - TWO_TO_52.to_bits() as i64;
+    // Below 1/2 the sum stays under 2^52, and g is 0 or -1.
+    g.max(0) as u64
 }
 
 /// `floor(2^64 / d)`, saturated at `i64::MAX`: the Q32.32 bits of `1 / x` where `d` are the
@@ -310,7 +316,7 @@ fn nearest_int(v: f64) -> u64 {
 ///
 /// Same method as [`isqrt_u128`]: an `f64` quotient as first guess, then exact integer
 /// correction, so the result does not depend on the guess. Below 2^12 the quotient exceeds
-/// 2^52, where [`nearest_int`] no longer applies, and above 2^63 the signed conversion does
+/// 2^52, where [`floor_guess`] no longer applies, and above 2^63 the signed conversion does
 /// not: those few are divided exactly (and only they can saturate).
 #[inline]
 pub fn recip_bits(d: u64) -> i64 {
@@ -318,7 +324,7 @@ pub fn recip_bits(d: u64) -> i64 {
     if !(1 << 12..=i64::MAX as u64).contains(&d) {
         return ONE.checked_div(u128::from(d)).map_or(0, saturate);
     }
-    let mut g = nearest_int(18_446_744_073_709_551_616.0_f64 / d as i64 as f64);
+    let mut g = floor_guess(18_446_744_073_709_551_616.0_f64 / d as i64 as f64);
     // One product; each step then moves it by `d`.
     let (d, mut product) = (u128::from(d), u128::from(g) * u128::from(d));
     while product > ONE {
