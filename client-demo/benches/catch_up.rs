@@ -5,6 +5,7 @@
 //!
 //! `cargo bench -p client-demo --bench catch_up`. Frames come from four bots flying a local
 //! copy of the arena, then are fed through an in-memory transport to a fresh [`Lockstep`].
+//! `-- --count TICKS` only flies the arena, for `sim/benches/callgrind.sh` to count its steps.
 
 use client_demo::arena::{self, Settings};
 use client_demo::bots::{Bot, BotKind};
@@ -18,6 +19,11 @@ use std::time::{Duration, Instant};
 const TICKS: u64 = 3000;
 
 fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if let Some(i) = args.iter().position(|a| a == "--count") {
+        let ticks = args.get(i + 1).and_then(|t| t.parse().ok());
+        return count(ticks.expect("--count TICKS"));
+    }
     let settings = Settings { seed: 7, ships: 4 };
     // Record a match: bots decide on a local world, exactly as peers would.
     let mut a = arena::build(&settings, 60).unwrap();
@@ -155,4 +161,33 @@ fn catch_up(settings: &Settings, frames: &[ServerMsg]) -> f64 {
         relay.drain();
     }
     start.elapsed().as_secs_f64()
+}
+
+/// The arena flown by the four bots for `ticks` ticks, every step through [`counted_step`]:
+/// callgrind, told to count inside it alone, counts the steps and nothing else.
+fn count(ticks: u64) {
+    let settings = Settings { seed: 7, ships: 4 };
+    let mut a = arena::build(&settings, 60).unwrap();
+    let mut bots: Vec<Bot> = (0..4)
+        .map(|p| Bot::new(BotKind::Chaser, settings.seed, p))
+        .collect();
+    for _ in 0..ticks {
+        let inputs: Vec<_> = (0..4)
+            .map(|p| {
+                (
+                    PlayerId(p as u8),
+                    bots[p].decide(a.sim.world(), p, &a.ships),
+                )
+            })
+            .collect();
+        springlock_net::apply_frame(a.sim.world_mut(), &inputs, brace::command);
+        counted_step(&mut a.sim);
+    }
+    println!("nodes {}", a.sim.world().nodes().len());
+}
+
+/// One step, never inlined, so a profiler can count inside it alone.
+#[inline(never)]
+fn counted_step(sim: &mut springlock_sim::Simulation<springlock_sim::Fixed>) {
+    sim.step();
 }

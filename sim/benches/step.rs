@@ -201,7 +201,7 @@ fn count(args: &[String]) {
         let world = springlock_sim::World::new(Fixed::from_ratio(1, 60)).unwrap();
         let gravity = Vec3::new(Fixed::ZERO, -Fixed::ONE, Fixed::ZERO);
         let mut sim = Simulation::standard(world, gravity).unwrap();
-        (0..steps).for_each(|_| sim.step());
+        (0..steps).for_each(|_| counted_step(&mut sim));
         black_box(sim.world().tick());
         return;
     }
@@ -210,7 +210,7 @@ fn count(args: &[String]) {
     match kernel.as_str() {
         "engine" => {
             let mut sim = sim;
-            (0..steps).for_each(|_| sim.step());
+            (0..steps).for_each(|_| counted_step(&mut sim));
             black_box(sim.world().nodes().positions());
         }
         "reference" => {
@@ -220,6 +220,13 @@ fn count(args: &[String]) {
         }
         other => panic!("no kernel {other}: engine or reference"),
     }
+}
+
+/// One step, never inlined, so a profiler can count inside it alone (the stages of
+/// `sim/benches/callgrind.sh`).
+#[inline(never)]
+fn counted_step(sim: &mut Simulation<Fixed>) {
+    sim.step();
 }
 
 fn main() {

@@ -106,6 +106,45 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(100))]
+
+    /// One grid and one octree kept over a run of steps, as an effect keeps them: the grid
+    /// starts each sort from the last one's order, and must find the same pairs whether the
+    /// nodes moved a little (nearly sorted), were scattered anew (far from it), or changed in
+    /// number.
+    #[test]
+    fn kept_over_steps(
+        start in cloud(4 * ONE, ONE / 2, 150),
+        steps in prop::collection::vec(
+            (prop::collection::vec([-(ONE / 4)..ONE / 4, -(ONE / 4)..ONE / 4, -(ONE / 4)..ONE / 4], 150), 0..8u8),
+            1..12,
+        ),
+    ) {
+        let (mut grid, mut octree) = (UniformGrid::default(), Octree::default());
+        let (mut pos, mut radius) = start;
+        for (moves, kind) in steps {
+            match kind {
+                // Scattered: every node far from where it was.
+                0 => pos.iter_mut().zip(&moves).for_each(|(p, m)| {
+                    *p = Vec3::new(fx(m[1] * 16), fx(m[2] * 16), fx(m[0] * 16));
+                }),
+                // One node fewer, or one more.
+                1 => { pos.pop(); radius.pop(); }
+                2 => { pos.push(Vec3::ZERO); radius.push(fx(ONE / 3)); }
+                // Moved a little.
+                _ => pos.iter_mut().zip(&moves).for_each(|(p, m)| {
+                    *p += Vec3::new(fx(m[0]), fx(m[1]), fx(m[2]));
+                }),
+            }
+            let c = (pos.clone(), radius.clone());
+            let want = pairs(&mut BruteForce, &c);
+            prop_assert_eq!(&pairs(&mut grid, &c), &want, "grid");
+            prop_assert_eq!(&pairs(&mut octree, &c), &want, "octree");
+        }
+    }
+}
+
 /// Nodes at both ends of the widest span the grid packs, and of one a cell wider, which it
 /// does not (its unit tests check that limit): either way, rows reach the cells at the ends
 /// of the occupied ones on every axis.

@@ -48,11 +48,11 @@ impl<S: Scalar> BroadPhase<S> for UniformGrid<S> {
         match Packing::of(cells) {
             Some(packing) => self
                 .packed
-                .sort(cells.iter().map(|&c| packing.key(c)))
+                .sort(cells.len(), |row| packing.key(cells[row]))
                 .overlapping(pos, radius, near, out),
             None => self
                 .wide
-                .sort(cells.iter().copied())
+                .sort(cells.len(), |row| cells[row])
                 .overlapping(pos, radius, near, out),
         }
     }
@@ -107,11 +107,21 @@ struct Sorted<K> {
 }
 
 impl<K: CellKey> Sorted<K> {
-    /// Sorts `cells` (one per row) and finds the runs.
-    fn sort(&mut self, cells: impl Iterator<Item = K>) -> &Self {
-        self.keys.clear();
-        self.keys.extend(cells.zip(0..));
-        self.keys.sort_unstable();
+    /// Sorts the rows `0..rows` by their cells, `cell(row)`, and finds the runs.
+    ///
+    /// The rows start in the last sort's order, where there is one for as many rows: nodes
+    /// move little in a step, so the keys are nearly in order already. Each key holds its
+    /// row, so no two are equal, and the order is the same whatever the keys' order before.
+    fn sort(&mut self, rows: usize, cell: impl Fn(usize) -> K) -> &Self {
+        if self.keys.len() == rows {
+            for key in &mut self.keys {
+                key.0 = cell(key.1 as usize);
+            }
+        } else {
+            self.keys.clear();
+            self.keys.extend((0..rows).map(&cell).zip(0..));
+        }
+        sort_nearly_sorted(&mut self.keys);
         self.runs.clear();
         let mut start = 0;
         for i in 1..=self.keys.len() {
@@ -175,6 +185,25 @@ impl<K: CellKey> Sorted<K> {
                     }
                 }
             }
+        }
+    }
+}
+
+/// Sorts `v`, by insertion while that stays cheap: linear for keys that are nearly in order,
+/// as a step leaves them. Past a few moves a key, the rest is left to a general sort.
+fn sort_nearly_sorted<T: Ord + Copy>(v: &mut [T]) {
+    let mut moves = 4 * v.len();
+    for i in 1..v.len() {
+        let key = v[i];
+        let mut j = i;
+        while j > 0 && v[j - 1] > key && moves > 0 {
+            v[j] = v[j - 1];
+            j -= 1;
+            moves -= 1;
+        }
+        v[j] = key;
+        if moves == 0 {
+            return v.sort_unstable();
         }
     }
 }
@@ -273,6 +302,32 @@ mod tests {
             None,
             "nothing lies below y = min"
         );
+    }
+
+    #[test]
+    fn nearly_sorted_keys_sort_as_any_keys_do() {
+        let mut x = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for len in [0, 1, 2, 17, 300] {
+            let sorted: Vec<u64> = (0..len).map(|i| i * 10).collect();
+            // In order; a few keys moved a little; a few moved far; shuffled (past the
+            // budget of moves, so the general sort finishes).
+            for (swaps, reach) in [(0, 1), (len / 10, 3), (len / 20, len), (len * 4, len)] {
+                let mut keys = sorted.clone();
+                for _ in 0..swaps {
+                    let i = (next() % len) as usize;
+                    let j = (i + (next() % reach) as usize).min(len as usize - 1);
+                    keys.swap(i, j);
+                }
+                sort_nearly_sorted(&mut keys);
+                assert_eq!(keys, sorted, "{len} keys, {swaps} swaps of reach {reach}");
+            }
+        }
     }
 
     #[test]
