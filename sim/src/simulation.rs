@@ -124,9 +124,7 @@ impl<S: Scalar> Simulation<S> {
     #[inline(always)]
     fn step_here(&mut self, mut observe: impl FnMut(Option<&dyn Effect<S>>, &World<S>)) {
         self.world.events.clear();
-        for f in &mut self.world.nodes.force {
-            *f = Vec3::ZERO;
-        }
+        self.world.nodes.force.fill(Vec3::ZERO);
         observe(None, &self.world);
         for effect in self.pipeline.effects_mut() {
             effect.apply(&mut self.world);

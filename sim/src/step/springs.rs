@@ -39,6 +39,10 @@ fn add_forces<S: Scalar>(
     range: Range<usize>,
     force: &mut [Vec3<S>],
 ) {
+    if range.is_empty() {
+        // A world without springs skips clearing the chunk buffers too.
+        return;
+    }
     let mut m = Measured::<S>::default();
     let ends = springs.ends[range.clone()].chunks(CHUNK);
     let rests = springs.rest[range.clone()].chunks(CHUNK);
