@@ -316,7 +316,7 @@ fn floor_guess(v: f64) -> u64 {
 ///
 /// Same method as [`isqrt_u128`]: an `f64` quotient as first guess, then exact integer
 /// correction, so the result does not depend on the guess. Below 2^12 the quotient exceeds
-/// 2^52, where [`floor_guess`] no longer applies, and above 2^63 the signed conversion does
+/// 2^52, where `floor_guess` no longer applies, and above 2^63 the signed conversion does
 /// not: those few are divided exactly (and only they can saturate).
 #[inline]
 pub fn recip_bits(d: u64) -> i64 {
