@@ -16,10 +16,12 @@ spec:
         app: springlock
     spec:
       ports:
+        # TCP players on TCP, QUIC players on UDP: one host port for both protocols, so
+        # either reaches the server at the address its allocation names.
         - name: relay
           portPolicy: Dynamic
           containerPort: 7777
-          protocol: TCP
+          protocol: TCPUDP
       health:
         # The server pings Health every 2 s.
         initialDelaySeconds: 5
@@ -44,6 +46,18 @@ spec:
                     secretKeyRef:
                       name: springlock
                       key: secret
+                # QUIC presents the relay's certificate. Without one, each server makes its
+                # own at start and logs its fingerprint for clients to pin (a test fleet's
+                # way). With a real one, from `kubectl create secret tls springlock-tls ...`,
+                # mounted as below:
+                # - name: SPRINGLOCK_CERT
+                #   value: /etc/springlock/tls/tls.crt
+                # - name: SPRINGLOCK_KEY
+                #   value: /etc/springlock/tls/tls.key
+              # volumeMounts:
+              #   - name: tls
+              #     mountPath: /etc/springlock/tls
+              #     readOnly: true
               ports:
                 - name: admin
                   containerPort: 9090
@@ -58,3 +72,7 @@ spec:
                   memory: 256Mi
                 limits:
                   memory: 1Gi
+          # volumes:
+          #   - name: tls
+          #     secret:
+          #       secretName: springlock-tls

@@ -104,6 +104,69 @@ fn the_deployment_config_file_is_valid() {
     );
 }
 
+/// The image's `SPRINGLOCK_*` variables (its `ENV` lines) are options the server takes, and
+/// every address it binds is exposed by the image and routed by the fleet, on its protocol.
+#[test]
+fn the_image_exposes_and_the_fleet_routes_every_port_the_image_binds() {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let dockerfile = std::fs::read_to_string(format!("{root}/Dockerfile")).unwrap();
+    let fleet = std::fs::read_to_string(format!("{root}/deploy/fleet.yaml")).unwrap();
+    let env: Vec<(&str, &str)> = dockerfile
+        .lines()
+        .map(|l| {
+            l.trim()
+                .trim_start_matches("ENV ")
+                .trim_end_matches('\\')
+                .trim()
+        })
+        .filter_map(|l| l.split_once('='))
+        .filter(|(key, _)| key.starts_with("SPRINGLOCK_"))
+        .collect();
+    let config = format!("{root}/deploy/springlock.toml");
+    let output = server()
+        .args(["config", "--print"])
+        .envs(
+            env.iter()
+                .map(|&(k, v)| (k, v.replace("/etc/springlock/springlock.toml", &config))),
+        )
+        .env("SPRINGLOCK_SECRET", SECRET)
+        .output()
+        .unwrap();
+    assert!(output.status.success(), "{}", text(&output.stderr));
+    let printed = text(&output.stdout);
+    let exposed = dockerfile
+        .lines()
+        .find_map(|l| l.strip_prefix("EXPOSE "))
+        .expect("an EXPOSE line");
+    let port = |key: &str| {
+        let addr = value(&printed, key).expect(key).trim_matches('"');
+        addr.rsplit(':').next().unwrap().to_owned()
+    };
+    for (key, protocol) in [("bind", "tcp"), ("quic_bind", "udp"), ("admin_bind", "tcp")] {
+        let want = format!("{}/{protocol}", port(key));
+        assert!(
+            exposed.split(' ').any(|p| p == want),
+            "{key}: EXPOSE lacks {want}"
+        );
+    }
+    // The relay's port carries both protocols in the fleet; the admin port is the pod's own.
+    assert_eq!(
+        port("bind"),
+        port("quic_bind"),
+        "TCP and QUIC share one port"
+    );
+    let relay = fleet
+        .split("- name: relay")
+        .nth(1)
+        .expect("a relay port in the fleet");
+    let relay = &relay[..relay.find("health:").unwrap()];
+    assert!(
+        relay.contains(&format!("containerPort: {}", port("bind"))),
+        "{relay}"
+    );
+    assert!(relay.contains("protocol: TCPUDP"), "{relay}");
+}
+
 #[test]
 fn the_config_file_is_found_through_the_environment_too() {
     let config = file("env.toml", "max_force = 77\n");
