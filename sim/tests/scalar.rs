@@ -19,6 +19,64 @@ fn fx(bits: i64) -> Fixed {
     Fixed::from_bits(bits)
 }
 
+/// The edges of the float-guided paths, where the guess is at its least exact or the path
+/// changes: sums of squares just below, at and above 2^104, the zero vector, lengths about a
+/// spring's, reciprocals about 2^12 and 2^63.
+#[test]
+fn roots_and_reciprocals_are_exact_at_the_edges_of_their_fast_paths() {
+    // x² + y² + z² from just below 2^104 to above it: 2^52 - k with a small y lands there.
+    let top = 1i64 << 52;
+    for (x, y, z) in [
+        (top - 1, 0, 0),
+        (top - 1, 1 << 26, 0),
+        (top - 1, 1 << 27, 1 << 27),
+        (top - 2, 3 << 26, 0),
+        (top, 0, 0),
+        (top, 1, 1),
+        (top - (1 << 20), 1 << 40, 1 << 40),
+        (0, 0, 0),
+        (1, 0, 0),
+        (-1, -1, -1),
+        (1 << 32, 0, 0),
+        (3 << 31, -(5 << 30), 7 << 29),
+        (i64::MIN, i64::MIN, i64::MIN),
+        (i64::MAX, i64::MIN, 0),
+    ] {
+        assert_eq!(
+            hypot3_bits(x, y, z),
+            exact_length(x, y, z),
+            "({x}, {y}, {z})"
+        );
+        let (fx3, fy3, fz3) = (fx(x), fx(y), fx(z));
+        let len = Fixed::hypot3(fx3, fy3, fz3);
+        assert_eq!(
+            Fixed::hypot3_recip(fx3, fy3, fz3),
+            (len, len.recip()),
+            "({x}, {y}, {z})"
+        );
+    }
+    for n in [
+        (1u128 << 104) - 1,
+        1 << 104,
+        (1 << 104) + 1,
+        (1 << 104) - (1 << 53),
+    ] {
+        assert_eq!(isqrt_u128(n), n.isqrt(), "{n}");
+    }
+    let edges = [0u64, 1, 2, 3, 4095, 4096, 4097, 1 << 32, (1 << 52) + 1];
+    let high = [
+        i64::MAX as u64 - 1,
+        i64::MAX as u64,
+        1 << 63,
+        (1 << 63) + 1,
+        u64::MAX,
+    ];
+    for d in edges.into_iter().chain(high) {
+        let want = if d == 0 { 0 } else { exact_recip(d) };
+        assert_eq!(recip_bits(d), want, "{d}");
+    }
+}
+
 proptest! {
     #[test]
     fn isqrt_is_the_exact_floor_root(n in any::<u128>()) {
@@ -70,9 +128,9 @@ proptest! {
 
     #[test]
     fn hypot3_recip_is_the_length_and_its_reciprocal(
-        x in any::<i64>(),
-        y in any::<i64>(),
-        z in prop_oneof![any::<i64>(), -(1i64 << 20)..(1 << 20)],
+        x in prop_oneof![any::<i64>(), -(4i64 << 32)..(4 << 32), -4i64..4],
+        y in prop_oneof![any::<i64>(), -(4i64 << 32)..(4 << 32), -4i64..4],
+        z in prop_oneof![any::<i64>(), -(4i64 << 32)..(4 << 32), -4i64..4],
     ) {
         let (x, y, z) = (fx(x), fx(y), fx(z));
         let len = Fixed::hypot3(x, y, z);

@@ -190,7 +190,7 @@ impl<K: CellKey> Sorted<K> {
 }
 
 /// Sorts `v`, by insertion while that stays cheap: linear for keys that are nearly in order,
-/// as a step leaves them. Past a few moves a key, the rest is left to a general sort.
+/// as a step leaves them. Past `4 n` moves in all, the rest is left to a general sort.
 fn sort_nearly_sorted<T: Ord + Copy>(v: &mut [T]) {
     let mut moves = 4 * v.len();
     for i in 1..v.len() {

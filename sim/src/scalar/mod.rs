@@ -71,7 +71,7 @@ pub trait Scalar:
     /// spring or vector.
     fn hypot3(x: Self, y: Self, z: Self) -> Self;
     /// `hypot3(x, y, z)` and its reciprocal, the same values as computed apart: what every
-    /// spring needs. [`Fixed`] skips the sign and range work a length never needs.
+    /// spring needs. [`Fixed`] skips the sign work: a length is never negative.
     #[inline(always)]
     fn hypot3_recip(x: Self, y: Self, z: Self) -> (Self, Self) {
         let len = Self::hypot3(x, y, z);
