@@ -2,7 +2,7 @@
 //! player has reported a tick, say whether they agree and, if not, who is in the majority.
 
 use springlock_net::{PlayerId, Tick};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 
 /// What a tick's complete reports say.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -23,10 +23,20 @@ pub(crate) enum Verdict {
 /// Hashes reported for ticks not yet complete: per tick, the reports sorted by player.
 #[derive(Debug, Default)]
 pub(crate) struct HashVotes {
-    reports: BTreeMap<Tick, Vec<(PlayerId, u64)>>,
+    /// The ticks not yet judged, oldest first (reports come for the newest few).
+    reports: VecDeque<(Tick, Reports)>,
+    /// Lists emptied by judging, for the next ticks: a tick allocates nothing once a match
+    /// has run a few.
+    spare: Vec<Reports>,
     /// The newest tick judged: it and every older tick take no more reports.
     judged: Option<Tick>,
 }
+
+/// One tick's reports, sorted by player.
+type Reports = Vec<(PlayerId, u64)>;
+
+/// The most emptied lists kept: past the few ticks open at once, more would only hold memory.
+const SPARE_LISTS: usize = 16;
 
 impl HashVotes {
     /// Files `player`'s hash of `tick`, if it is its first of a tick not yet judged (`None`:
@@ -42,7 +52,15 @@ impl HashVotes {
         if self.judged.is_some_and(|judged| tick <= judged) {
             return None;
         }
-        let reports = self.reports.entry(tick).or_default();
+        let at = match self.reports.binary_search_by_key(&tick, |&(t, _)| t) {
+            Ok(at) => at,
+            Err(at) => {
+                let list = self.spare.pop().unwrap_or_default();
+                self.reports.insert(at, (tick, list));
+                at
+            }
+        };
+        let reports = &mut self.reports[at].1;
         let find = |reports: &[(PlayerId, u64)], id| reports.binary_search_by_key(&id, |r| r.0);
         match find(reports, player) {
             Ok(_) => return None,
@@ -56,7 +74,7 @@ impl HashVotes {
 
     /// Forgets `player`'s reports of the ticks not yet judged: they no longer count.
     pub(crate) fn forget(&mut self, player: PlayerId) {
-        for reports in self.reports.values_mut() {
+        for (_, reports) in &mut self.reports {
             reports.retain(|&(p, _)| p != player);
         }
     }
@@ -64,22 +82,45 @@ impl HashVotes {
     /// The verdict of `tick`, whose reports are complete; it and every older tick are done.
     fn judge(&mut self, tick: Tick) -> Verdict {
         self.judged = Some(tick);
-        let reports = self.reports.remove(&tick).unwrap_or_default();
-        self.reports.retain(|&t, _| t > tick);
-        let first = reports[0].1;
-        if reports.iter().all(|&(_, h)| h == first) {
-            return Verdict::Agree(first);
+        let mut reports = Reports::new();
+        while self.reports.front().is_some_and(|&(t, _)| t <= tick) {
+            let (t, list) = self.reports.pop_front().expect("a front");
+            let done = if t == tick {
+                std::mem::replace(&mut reports, list)
+            } else {
+                list
+            };
+            self.recycle(done);
         }
-        let mut groups: BTreeMap<u64, Vec<PlayerId>> = BTreeMap::new();
-        for &(p, h) in &reports {
-            groups.entry(h).or_default().push(p);
-        }
-        let mut groups: Vec<(u64, Vec<PlayerId>)> = groups.into_iter().collect();
-        groups.sort_by(|a, b| b.1.len().cmp(&a.1.len()).then(a.1[0].cmp(&b.1[0])));
-        let majority = (groups[0].1.len() > groups[1].1.len()).then_some(groups[0].0);
-        let groups = groups.into_iter().map(|(_, g)| g).collect();
-        Verdict::Disagree { groups, majority }
+        let verdict = verdict(&reports);
+        self.recycle(reports);
+        verdict
     }
+
+    /// Keeps an emptied list for a later tick (a few: as many as ticks are usually open).
+    fn recycle(&mut self, mut list: Reports) {
+        list.clear();
+        if list.capacity() > 0 && self.spare.len() < SPARE_LISTS {
+            self.spare.push(list);
+        }
+    }
+}
+
+/// What a tick's complete reports (at least one) say.
+fn verdict(reports: &[(PlayerId, u64)]) -> Verdict {
+    let first = reports[0].1;
+    if reports.iter().all(|&(_, h)| h == first) {
+        return Verdict::Agree(first);
+    }
+    let mut groups: BTreeMap<u64, Vec<PlayerId>> = BTreeMap::new();
+    for &(p, h) in reports {
+        groups.entry(h).or_default().push(p);
+    }
+    let mut groups: Vec<(u64, Vec<PlayerId>)> = groups.into_iter().collect();
+    groups.sort_by(|a, b| b.1.len().cmp(&a.1.len()).then(a.1[0].cmp(&b.1[0])));
+    let majority = (groups[0].1.len() > groups[1].1.len()).then_some(groups[0].0);
+    let groups = groups.into_iter().map(|(_, g)| g).collect();
+    Verdict::Disagree { groups, majority }
 }
 
 #[cfg(test)]
@@ -155,6 +196,23 @@ mod tests {
         votes.report(Tick(5), PlayerId(0), 9, two.into_iter());
         let verdict = votes.report(Tick(5), PlayerId(2), 9, two.into_iter());
         assert_eq!(verdict, Some(Verdict::Agree(9)));
+    }
+
+    #[test]
+    fn a_judged_ticks_list_serves_a_later_tick_empty() {
+        let mut votes = HashVotes::default();
+        for t in 1..100 {
+            // A tick left open, judged with the next: its list is taken back too.
+            votes.report(Tick(2 * t), PlayerId(1), t, ALL.into_iter());
+            for p in [PlayerId(2), PlayerId(0)] {
+                let pending = votes.report(Tick(2 * t + 1), p, t, ALL.into_iter());
+                assert_eq!(pending, Some(Verdict::Pending), "tick {}", 2 * t + 1);
+            }
+            let done = votes.report(Tick(2 * t + 1), PlayerId(1), t, ALL.into_iter());
+            assert_eq!(done, Some(Verdict::Agree(t)));
+        }
+        assert!(votes.reports.is_empty());
+        assert!(votes.spare.len() <= SPARE_LISTS);
     }
 
     #[test]
