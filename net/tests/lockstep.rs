@@ -5,7 +5,7 @@ use springlock_net::{
     ClientMsg, EndReason, Event, Force, Input, InputError, InputLimits, JoinRequest, Lockstep,
     MemoryTransport, NodeId, PlayerId, Rejection, Role, ServerMsg, Session, Tick, Token, Welcome,
 };
-use springlock_sim::{Fixed, Scalar, Simulation, Vec3, World};
+use springlock_sim::{Fixed, Node, Scalar, Simulation, Vec3, World};
 use std::time::Duration;
 
 fn joined() -> (Lockstep, springlock_net::MemoryRelay) {
@@ -86,6 +86,46 @@ fn the_end_comes_after_the_last_frame_sent_before_it_is_applied() {
     }
     assert_eq!(ended_at, Some(Tick(10)));
     assert!(lockstep.session().is_closed());
+}
+
+#[test]
+fn every_tick_an_update_confirms_has_its_hash_kept() {
+    let falling = || {
+        let mut world = World::new(Fixed::from_ratio(1, 60)).unwrap();
+        let body = world.add_structure().unwrap();
+        let node = Node::new(Vec3::ZERO, Fixed::from_int(1));
+        world.add_node(body, node).unwrap();
+        Simulation::standard(
+            world,
+            Vec3::new(Fixed::ZERO, Fixed::from_int(-10), Fixed::ZERO),
+        )
+        .unwrap()
+    };
+    let limits = InputLimits {
+        max_forces_per_tick: 64,
+        max_force_bits: i64::MAX,
+        max_command_bytes: 64,
+    };
+    let (mut lockstep, relay) = joined_on(limits, falling(), |l| l);
+    for tick in 0..20 {
+        relay.to_client.send(frame(tick)).unwrap();
+    }
+    lockstep.update(usize::MAX);
+    assert_eq!(lockstep.next_tick(), Tick(20));
+    let mut alone = falling();
+    let mut seen = std::collections::BTreeSet::new();
+    for tick in 0..20 {
+        alone.step();
+        let hash = lockstep.hash_of(Tick(tick));
+        assert_eq!(hash, Some(alone.state_hash()), "tick {tick}");
+        seen.insert(hash);
+    }
+    assert_eq!(
+        seen.len(),
+        20,
+        "a falling node hashes differently every tick"
+    );
+    assert_eq!(lockstep.hash_of(Tick(20)), None, "not confirmed yet");
 }
 
 #[test]

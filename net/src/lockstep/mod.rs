@@ -266,6 +266,11 @@ impl Lockstep {
     pub fn last_hash(&self) -> Option<(Tick, u64)> {
         self.last_hash
     }
+    /// The hash after the confirmed frame of `tick`, while the history keeps it
+    /// ([`Lockstep::with_history`]): every tick an update confirmed, when it applied several.
+    pub fn hash_of(&self, tick: Tick) -> Option<u64> {
+        self.history.hash(tick)
+    }
 
     /// The tick whose input this peer owes now, if any: one per applied frame, for the tick
     /// `input_delay` after it, once caught up. A game loop that runs faster than the tick rate
