@@ -1,0 +1,120 @@
+//! The world as drawn, mirrored into the ECS each redraw: an entity per node with its
+//! `Transform`, and the springs as lines. Only these are written, so nothing gameplay reads
+//! changes when the lockstep rolls back.
+
+use crate::Springlock;
+use bevy::ecs::component::Component;
+use bevy::ecs::entity::Entity;
+use bevy::ecs::resource::Resource;
+use bevy::ecs::system::{Commands, Query, Res, ResMut};
+use bevy::math::Vec3;
+use bevy::time::Time;
+use bevy::transform::components::Transform;
+use springlock_net::{NodeId, Smoothing};
+use springlock_sim::StructureId;
+
+/// A node of the world, drawn at its entity's `Transform` (its translation; rotation and
+/// scale are the game's). Spawned when the node first shows and despawned when it is
+/// removed; give it a mesh in a system on `Added<MirroredNode>`.
+#[derive(Component, Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MirroredNode {
+    /// The node.
+    pub id: NodeId,
+    /// The structure it belongs to now: a piece that breaks off becomes a structure of its
+    /// own.
+    pub structure: StructureId,
+}
+
+/// One spring as drawn, from one end's drawn position to the other's.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpringLine {
+    /// Its ends.
+    pub ends: [Vec3; 2],
+    /// The structure of its first end.
+    pub structure: StructureId,
+}
+
+/// Every spring of the world as drawn this redraw (draw them with `Gizmos::line`).
+#[derive(Resource, Clone, Debug, Default, PartialEq)]
+pub struct SpringLines(pub Vec<SpringLine>);
+
+/// The mirror's own state: the smoothing, and the entity of each node row.
+#[derive(Resource)]
+pub(crate) struct Mirror {
+    smoothing: Smoothing,
+    ids: Vec<NodeId>,
+    entities: Vec<Entity>,
+}
+
+impl Mirror {
+    pub(crate) fn new(smoothing: Smoothing) -> Self {
+        Self {
+            smoothing,
+            ids: Vec::new(),
+            entities: Vec::new(),
+        }
+    }
+}
+
+/// Mirrors the world drawn this redraw.
+pub(crate) fn mirror(
+    mut springlock: Option<ResMut<Springlock>>,
+    mut mirror: ResMut<Mirror>,
+    mut lines: ResMut<SpringLines>,
+    mut nodes: Query<(&mut Transform, &mut MirroredNode)>,
+    time: Res<Time>,
+    mut commands: Commands,
+) {
+    let Some(lockstep) = springlock.as_mut().and_then(|s| s.lockstep()) else {
+        return;
+    };
+    let Mirror {
+        smoothing,
+        ids,
+        entities,
+    } = &mut *mirror;
+    let drawn = smoothing.positions(lockstep, time.elapsed());
+    let drawn: Vec<Vec3> = drawn
+        .iter()
+        .map(|p| Vec3::from_array(p.to_array()))
+        .collect();
+    let world = lockstep.sim().world();
+    let (live, structures) = (world.nodes().ids(), world.nodes().structures());
+    if ids.as_slice() != live {
+        // Rows moved or nodes went: keep each live node's entity, spawn the new ones.
+        let mut kept: std::collections::HashMap<NodeId, Entity> =
+            ids.iter().copied().zip(entities.iter().copied()).collect();
+        let mut next = Vec::with_capacity(live.len());
+        for (row, &id) in live.iter().enumerate() {
+            let entity = kept.remove(&id).unwrap_or_else(|| {
+                let node = MirroredNode {
+                    id,
+                    structure: structures[row],
+                };
+                let at = Transform::from_translation(drawn[row]);
+                commands.spawn((node, at)).id()
+            });
+            next.push(entity);
+        }
+        for (_, gone) in kept {
+            commands.entity(gone).despawn();
+        }
+        *ids = live.to_vec();
+        *entities = next;
+    }
+    for (row, &entity) in entities.iter().enumerate() {
+        if let Ok((mut at, mut node)) = nodes.get_mut(entity) {
+            at.translation = drawn[row];
+            if node.structure != structures[row] {
+                node.structure = structures[row];
+            }
+        }
+    }
+    let springs = world.springs().ends().iter();
+    lines.0 = springs
+        .map(|&[a, b]| SpringLine {
+            ends: [drawn[a as usize], drawn[b as usize]],
+            structure: structures[a as usize],
+        })
+        .collect();
+}
