@@ -3,6 +3,7 @@
 
 use crate::springlock::Phase;
 use crate::{MatchEvent, MatchStatus, Springlock, SpringlockPlugin};
+use bevy::ecs::change_detection::DetectChanges;
 use bevy::ecs::message::MessageWriter;
 use bevy::ecs::system::{Res, ResMut};
 use bevy::time::{Fixed, Time};
@@ -19,6 +20,10 @@ pub(crate) fn advance(
     let Some(springlock) = springlock.as_mut() else {
         return;
     };
+    if springlock.is_added() {
+        // A new match (a rejoin, say): nothing of the last one's status stands.
+        *status = MatchStatus::default();
+    }
     let phase = springlock.phase();
     if let Phase::Joining(session, _) = phase {
         let polled = session.poll();
@@ -36,11 +41,6 @@ pub(crate) fn advance(
             unreachable!("joining");
         };
         let welcome = session.welcome().expect("welcomed").clone();
-        status.player = Some(welcome.player);
-        status.role = Some(welcome.role);
-        status.tick_rate = Some(welcome.tick_rate);
-        status.players = welcome.roster.iter().map(|(p, _)| *p).collect();
-        time.set_timestep_hz(f64::from(welcome.tick_rate.max(1)));
         match build(*session, &welcome) {
             Ok(lockstep) => {
                 *phase = Phase::Playing(Box::new(lockstep));
@@ -56,6 +56,9 @@ pub(crate) fn advance(
     let Phase::Playing(lockstep) = phase else {
         return;
     };
+    if status.player.is_none() {
+        welcomed(lockstep, &mut status, &mut time);
+    }
     let before = lockstep.next_tick();
     let mut last = Vec::new();
     for event in lockstep.update(options.max_steps) {
@@ -70,6 +73,18 @@ pub(crate) fn advance(
         events.write(end);
     }
     status.refresh(lockstep);
+}
+
+/// The match's first step: what the welcome says, and the fixed timestep at its tick rate.
+fn welcomed(lockstep: &Lockstep, status: &mut MatchStatus, time: &mut Time<Fixed>) {
+    let Some(welcome) = lockstep.session().welcome() else {
+        return;
+    };
+    status.player = Some(welcome.player);
+    status.role = Some(welcome.role);
+    status.tick_rate = Some(welcome.tick_rate);
+    status.players = welcome.roster.iter().map(|(p, _)| *p).collect();
+    time.set_timestep_hz(f64::from(welcome.tick_rate.max(1)));
 }
 
 /// One [`MatchEvent::TickConfirmed`] for each tick from `before` to the lockstep's next.

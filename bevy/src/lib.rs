@@ -73,3 +73,9 @@ pub mod prelude {
     };
     pub use springlock_net::{Force, Input, Lockstep, NodeId, PlayerId, Prediction, Tick};
 }
+
+/// The README's minimal app, compiled (with the `render` feature, which brings the window and
+/// the keyboard) so that it stays true.
+#[cfg(all(doctest, feature = "render"))]
+#[doc = include_str!("../README.md")]
+struct ReadmeApp;

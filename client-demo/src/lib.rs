@@ -2,7 +2,7 @@
 //! springlock relay. The library half holds the game (arena, bots, one peer's loop, the local
 //! match); `main.rs` is the command line.
 //!
-//! Without the default `native` feature only [`arena`], [`bots`], [`brace`] and [`view`] are built: the game
+//! Without the default `native` feature only [`arena`], [`bots`], [`brace`], [`keys`] and [`view`] are built: the game
 //! itself, which needs no threads, sockets or files, for the browser client and for the
 //! cross-target runs.
 #![forbid(unsafe_code)]
@@ -10,6 +10,7 @@
 pub mod arena;
 pub mod bots;
 pub mod brace;
+pub mod keys;
 #[cfg(feature = "native")]
 pub mod local;
 #[cfg(feature = "native")]

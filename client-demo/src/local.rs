@@ -65,6 +65,9 @@ pub struct LocalOptions {
     pub guests: u8,
     /// Where the relay also takes WebSocket connections (a browser's).
     pub websocket: Option<Arc<std::net::TcpListener>>,
+    /// Where the relay takes TCP connections, bound by the caller so that a guest knows the
+    /// address (a game of its own joining, say); by default a new loopback port.
+    pub listener: Option<Arc<std::net::TcpListener>>,
     /// How the bots reach the relay.
     pub over: Over,
     /// How every bot flies (by default chasers and drifters in turn).
@@ -95,6 +98,7 @@ impl LocalOptions {
             spectators: 0,
             guests: 0,
             websocket: None,
+            listener: None,
             over: Over::Tcp,
             bot: None,
             route: None,
@@ -185,7 +189,15 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
         .thread_name("relay")
         .enable_all()
         .build()?;
-    let listener = runtime.block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))?;
+    let listener = match &o.listener {
+        Some(listener) => {
+            let listener = listener.try_clone()?;
+            listener.set_nonblocking(true)?;
+            let _runtime = runtime.enter();
+            tokio::net::TcpListener::from_std(listener)?
+        }
+        None => runtime.block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))?,
+    };
     let mut addr = listener.local_addr()?;
     let link = match (o.over, made, pin) {
         (Over::Tls, Some(tls), Some(pin)) => {

@@ -2,8 +2,8 @@
 //! `requestAnimationFrame` callback.
 
 use crate::canvas::{centre, draw};
-use crate::keys::Keys;
 use crate::play::{Peer, Timing};
+use client_demo::keys::Keys;
 use client_demo::view::Camera;
 use springlock_net::{Smoothing, Token, WebSocketTransport};
 use std::fmt::Write;

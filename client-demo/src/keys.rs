@@ -1,7 +1,9 @@
 //! The keyboard as a thruster: the held arrow or WASD keys give a direction in the top view,
-//! and the space bar braces the ship.
+//! and the space bar braces the ship. Keys are named by their physical position as the web's
+//! `KeyboardEvent.code` names them ("KeyW", "ArrowUp", "Space"), the names Bevy's `KeyCode`
+//! prints, so the browser and the Bevy game share this.
 
-use client_demo::bots::THRUST;
+use crate::bots::THRUST;
 
 /// The direction keys held down.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
