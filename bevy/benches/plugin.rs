@@ -41,7 +41,7 @@ fn main() {
         // One mode alone, for an instruction count (callgrind) to set against another's.
         let mode = args.get(i + 1).map(String::as_str);
         let took = match mode {
-            Some("bare") => bare(&frames),
+            Some("bare") => bare(&frames).0,
             Some("empty") => empty(frames.len()),
             Some("plugin") => plugin(&frames, false),
             Some("mirror") => plugin(&frames, true),
@@ -52,8 +52,11 @@ fn main() {
         return println!("{took:.2} us a tick");
     }
     let mut times: [Vec<f64>; 4] = Default::default();
+    let mut rolled = None;
     for _ in 0..RUNS {
-        times[0].push(bare(&frames));
+        let (took, stats) = bare(&frames);
+        times[0].push(took);
+        rolled = Some(stats);
         times[1].push(empty(frames.len()));
         times[2].push(plugin(&frames, false));
         times[3].push(plugin(&frames, true));
@@ -74,6 +77,13 @@ fn main() {
         world.springs().len()
     );
     println!("  bare lockstep         {bare:8.2} us a tick");
+    if let Some(p) = rolled {
+        let depth = p.resimulated_ticks as f64 / p.rollbacks.max(1) as f64;
+        let (rollbacks, deepest) = (p.rollbacks, p.max_rollback_depth);
+        println!(
+            "    ({rollbacks} rollbacks, {depth:.1} ticks re-simulated each, deepest {deepest})"
+        );
+    }
     println!("  empty app's update    {empty:8.2} us (MinimalPlugins alone: Bevy's own frame)");
     let own = |total: f64| total - empty - bare;
     println!(
@@ -164,8 +174,8 @@ fn feed(relay: &MemoryRelay, frames: &[Frame], mut tick: impl FnMut()) {
     }
 }
 
-/// Microseconds a tick, the game's loop by hand.
-fn bare(frames: &[Frame]) -> f64 {
+/// Microseconds a tick, the game's loop by hand, and what prediction did.
+fn bare(frames: &[Frame]) -> (f64, springlock_net::PredictionStats) {
     let (mut lockstep, relay) = welcomed();
     let start = Instant::now();
     feed(&relay, frames, || {
@@ -174,8 +184,9 @@ fn bare(frames: &[Frame]) -> f64 {
             lockstep.push_input(ours(frames, tick)).unwrap();
         }
     });
+    let took = start.elapsed().as_secs_f64() * 1e6 / TICKS as f64;
     assert_eq!(lockstep.next_tick(), Tick(TICKS));
-    start.elapsed().as_secs_f64() * 1e6 / TICKS as f64
+    (took, lockstep.prediction_stats())
 }
 
 /// Microseconds an update of an app of MinimalPlugins alone: what any Bevy game's frame

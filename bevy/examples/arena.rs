@@ -4,7 +4,8 @@
 //!
 //! `cargo run --release --example arena --features render`, in `bevy/`. For a run without a
 //! person: `-- --bot` flies the fourth ship by a bot too, `--seconds S` quits after S seconds
-//! and prints the frame times, `--screenshot PATH` saves the window once the ships have met.
+//! and prints the frame times, `--screenshot PATH` saves the window once the ships have met
+//! (and fails the run unless it shows at least two of them, each where it is, in its colour).
 
 use bevy::core_pipeline::tonemapping::Tonemapping;
 use bevy::prelude::*;
@@ -414,54 +415,91 @@ fn time_frames(time: Res<Time<Real>>, mut times: ResMut<FrameTimes>) {
     }
 }
 
-/// The screenshot: asked for, and once taken, how many of the ships' colours it shows.
+/// The screenshot: where each ship's nodes were on the screen when it was asked for (and in
+/// which colour), and once taken, how many ships it shows.
 #[derive(Resource, Default)]
 struct Shot {
-    asked: bool,
-    ship_colours: Option<usize>,
+    asked: Option<Vec<Vec<Drawn>>>,
+    ships_shown: Option<usize>,
 }
 
-/// Counts the ships' colours in the screenshot: those with at least 50 pixels of their own.
-fn count_ship_colours(captured: On<ScreenshotCaptured>, pilot: Res<Pilot>, mut shot: ResMut<Shot>) {
-    let Ok(image) = captured.image.clone().try_into_dynamic() else {
+/// A node on the screen: its pixel, and its structure's colour.
+type Drawn = (Vec2, [u8; 3]);
+
+/// Where each ship's nodes are on the screen.
+fn ships_on_screen(
+    pilot: &Pilot,
+    nodes: &Query<(&MirroredNode, &Transform), Without<Camera3d>>,
+    camera: (&Camera, &GlobalTransform),
+) -> Vec<Vec<Drawn>> {
+    let (camera, from) = camera;
+    let place = |(node, at): (&MirroredNode, &Transform)| {
+        let pixel = camera.world_to_viewport(from, at.translation).ok()?;
+        Some((pixel, view::colour(node.structure.0)))
+    };
+    let ship = |ship: &Ship| {
+        let on = nodes
+            .iter()
+            .filter(|(node, _)| ship.nodes.contains(&node.id));
+        on.filter_map(place).collect()
+    };
+    pilot.ships.iter().map(ship).collect()
+}
+
+/// Counts the ships the screenshot shows: those with at least a quarter of their nodes (and
+/// five) drawn in their colours where they were (within 3 pixels: the capture comes a frame
+/// or two later). Rocks and the HUD cannot pass for a ship.
+fn count_ships_shown(captured: On<ScreenshotCaptured>, mut shot: ResMut<Shot>) {
+    let (Ok(image), Some(ships)) = (captured.image.clone().try_into_dynamic(), &shot.asked) else {
         return;
     };
     let image = image.to_rgb8();
-    let mut colours: Vec<[u8; 3]> = pilot
-        .ships
-        .iter()
-        .map(|s| view::colour(s.structure.0))
-        .collect();
-    colours.sort();
-    colours.dedup();
     let near = |a: [u8; 3], b: [u8; 3]| a.iter().zip(b).all(|(x, y)| x.abs_diff(y) <= 4);
-    let shown = colours
+    let drawn = |&(at, colour): &Drawn| {
+        let (x, y) = (at.x.round() as i64, at.y.round() as i64);
+        (-3..=3).any(|dy| {
+            (-3..=3).any(|dx| {
+                let (px, py) = (x + dx, y + dy);
+                let inside = (0..i64::from(image.width())).contains(&px)
+                    && (0..i64::from(image.height())).contains(&py);
+                inside && near(image.get_pixel(px as u32, py as u32).0, colour)
+            })
+        })
+    };
+    let shown = ships
         .iter()
-        .filter(|&&c| image.pixels().filter(|p| near(p.0, c)).count() >= 50)
+        .filter(|nodes| {
+            let hits = nodes.iter().filter(|n| drawn(n)).count();
+            hits >= 5 && hits * 4 >= nodes.len()
+        })
         .count();
-    shot.ship_colours = Some(shown);
+    shot.ships_shown = Some(shown);
 }
 
 /// The screenshot once the ships have met, and the exit after `--seconds` (a failure if the
-/// screenshot shows fewer than two ships' colours).
+/// screenshot shows fewer than two ships).
+#[allow(clippy::too_many_arguments)]
 fn finish(
     mut commands: Commands,
     args: Res<Args>,
     status: Res<MatchStatus>,
+    pilot: Res<Pilot>,
+    nodes: Query<(&MirroredNode, &Transform), Without<Camera3d>>,
+    camera: Single<(&Camera, &GlobalTransform)>,
     time: Res<Time<Real>>,
     times: Res<FrameTimes>,
     mut shot: ResMut<Shot>,
     mut exit: MessageWriter<AppExit>,
 ) {
     if let Some(path) = &args.screenshot
-        && !shot.asked
+        && shot.asked.is_none()
         && status.confirmed.is_some_and(|t| t.0 >= SCREENSHOT_TICK)
     {
-        shot.asked = true;
+        shot.asked = Some(ships_on_screen(&pilot, &nodes, *camera));
         commands
             .spawn(Screenshot::primary_window())
             .observe(save_to_disk(path.clone()))
-            .observe(count_ship_colours);
+            .observe(count_ships_shown);
     }
     if args.seconds.is_some_and(|s| time.elapsed_secs_f64() >= s) {
         let mut sorted = times.0.clone();
@@ -484,9 +522,12 @@ fn finish(
             exit.write(AppExit::Success);
             return;
         }
-        let colours = shot.ship_colours.unwrap_or(0);
-        println!("the screenshot shows {colours} of the ships' colours");
-        exit.write(match colours >= 2 {
+        let ships = shot.ships_shown.unwrap_or(0);
+        println!(
+            "the screenshot shows {ships} of the {} ships",
+            pilot.ships.len()
+        );
+        exit.write(match ships >= 2 {
             true => AppExit::Success,
             false => AppExit::error(),
         });

@@ -2,39 +2,55 @@
 //! what it did written as [`MatchEvent`]s.
 
 use crate::springlock::Phase;
-use crate::{MatchEvent, MatchStatus, Springlock, SpringlockPlugin};
-use bevy::ecs::change_detection::DetectChanges;
+use crate::{MatchEvent, MatchStatus, Springlock, SpringlockPlugin, TickInput};
 use bevy::ecs::message::MessageWriter;
-use bevy::ecs::system::{Res, ResMut};
+use bevy::ecs::system::{Local, Res, ResMut};
 use bevy::time::{Fixed, Time};
-use springlock_net::{Event, Lockstep, Tick};
+use springlock_net::{Event, Lockstep};
+
+/// What the advance keeps between steps, for the match it is advancing.
+#[derive(Default)]
+pub(crate) struct Progress {
+    /// The match ([`Springlock::generation`]): another one starts afresh.
+    generation: Option<u64>,
+    /// Whether its welcome has been reported.
+    welcomed: bool,
+    /// Its end, held until no frame is left to confirm.
+    ends: Vec<MatchEvent>,
+}
 
 /// Advances the match one fixed step.
 pub(crate) fn advance(
     mut springlock: Option<ResMut<Springlock>>,
     options: Res<SpringlockPlugin>,
     mut status: ResMut<MatchStatus>,
+    mut input: ResMut<TickInput>,
     mut time: ResMut<Time<Fixed>>,
     mut events: MessageWriter<MatchEvent>,
+    mut progress: Local<Progress>,
 ) {
     let Some(springlock) = springlock.as_mut() else {
         return;
     };
-    if springlock.is_added() {
-        // A new match (a rejoin, say): nothing of the last one's status stands.
+    if progress.generation != Some(springlock.generation()) {
+        // A new match (a rejoin, say): nothing of the last one's stands.
+        *progress = Progress {
+            generation: Some(springlock.generation()),
+            ..Progress::default()
+        };
         *status = MatchStatus::default();
+        *input = TickInput::default();
     }
     let phase = springlock.phase();
     if let Phase::Joining(session, _) = phase {
-        let polled = session.poll();
-        let mut welcomed = false;
-        for event in polled {
+        let mut arrived = false;
+        for event in session.poll() {
             match event {
-                Event::Welcome(_) => welcomed = true,
+                Event::Welcome(_) => arrived = true,
                 other => note(MatchEvent::from_lockstep(other), &mut status, &mut events),
             }
         }
-        if !welcomed {
+        if !arrived {
             return;
         }
         let Phase::Joining(session, build) = std::mem::replace(phase, Phase::Failed) else {
@@ -42,41 +58,51 @@ pub(crate) fn advance(
         };
         let welcome = session.welcome().expect("welcomed").clone();
         match build(*session, &welcome) {
-            Ok(lockstep) => {
-                *phase = Phase::Playing(Box::new(lockstep));
-                events.write(MatchEvent::Welcomed(welcome));
-            }
+            Ok(lockstep) => *phase = Phase::Playing(Box::new(lockstep)),
             Err(why) => {
-                status.over = true;
-                events.write(MatchEvent::BuildFailed(format!("{why:#}")));
-                return;
+                let failed = MatchEvent::BuildFailed(format!("{why:#}"));
+                return note(Some(failed), &mut status, &mut events);
             }
         }
     }
     let Phase::Playing(lockstep) = phase else {
         return;
     };
-    if status.player.is_none() {
-        welcomed(lockstep, &mut status, &mut time);
+    if !progress.welcomed {
+        progress.welcomed = true;
+        welcomed(lockstep, &mut status, &mut time, &mut events);
     }
-    let before = lockstep.next_tick();
-    let mut last = Vec::new();
     for event in lockstep.update(options.max_steps) {
         match MatchEvent::from_lockstep(event) {
-            Some(end) if end.is_final() => last.push(end),
+            Some(end) if end.is_final() => progress.ends.push(end),
             other => note(other, &mut status, &mut events),
         }
     }
-    confirmed(lockstep, before, &mut events);
-    for end in last {
-        status.over = true;
-        events.write(end);
+    let confirmed = lockstep.confirmed_hashes();
+    let idle = confirmed.is_empty();
+    events.write_batch(
+        confirmed
+            .iter()
+            .map(|&(tick, hash)| MatchEvent::TickConfirmed { tick, hash }),
+    );
+    // The end comes once no frame is left to confirm: a lost connection's too (the lockstep
+    // holds back only the match's end).
+    if idle {
+        for end in std::mem::take(&mut progress.ends) {
+            note(Some(end), &mut status, &mut events);
+        }
     }
     status.refresh(lockstep);
 }
 
-/// The match's first step: what the welcome says, and the fixed timestep at its tick rate.
-fn welcomed(lockstep: &Lockstep, status: &mut MatchStatus, time: &mut Time<Fixed>) {
+/// The match's first step: [`MatchEvent::Welcomed`], what the welcome says, and the fixed
+/// timestep at its tick rate.
+fn welcomed(
+    lockstep: &Lockstep,
+    status: &mut MatchStatus,
+    time: &mut Time<Fixed>,
+    events: &mut MessageWriter<MatchEvent>,
+) {
     let Some(welcome) = lockstep.session().welcome() else {
         return;
     };
@@ -85,16 +111,10 @@ fn welcomed(lockstep: &Lockstep, status: &mut MatchStatus, time: &mut Time<Fixed
     status.tick_rate = Some(welcome.tick_rate);
     status.players = welcome.roster.iter().map(|(p, _)| *p).collect();
     time.set_timestep_hz(f64::from(welcome.tick_rate.max(1)));
+    events.write(MatchEvent::Welcomed(welcome.clone()));
 }
 
-/// One [`MatchEvent::TickConfirmed`] for each tick from `before` to the lockstep's next.
-fn confirmed(lockstep: &Lockstep, before: Tick, events: &mut MessageWriter<MatchEvent>) {
-    let ticks = (before.0..lockstep.next_tick().0).map(Tick);
-    let hashes = ticks.filter_map(|tick| Some((tick, lockstep.hash_of(tick)?)));
-    events.write_batch(hashes.map(|(tick, hash)| MatchEvent::TickConfirmed { tick, hash }));
-}
-
-/// Writes `event`, and keeps the roster and desync the status shows.
+/// Writes `event`, and keeps the roster, desync and end the status shows.
 fn note(
     event: Option<MatchEvent>,
     status: &mut MatchStatus,

@@ -11,9 +11,10 @@ use springlock_net::{
 /// Their order, which one reader sees as written: [`MatchEvent::Welcomed`] first, once (the
 /// world is built by then); then, each fixed step, what the relay said (players coming and
 /// going, input delays, desyncs, rejections), then one [`MatchEvent::TickConfirmed`] for
-/// every tick its frame confirmed, in tick order with none skipped (but across a checkpoint
-/// a late joiner starts from), then [`MatchEvent::Ended`] or [`MatchEvent::Disconnected`]
-/// last: nothing is confirmed after them.
+/// every tick its frame confirmed, in tick order with none skipped (a late joiner starts
+/// after the checkpoint it joined from; after a resync, the ticks from the checkpoint on come
+/// again with the match's hashes); [`MatchEvent::Ended`] or [`MatchEvent::Disconnected`]
+/// come last, once every frame received is confirmed: nothing is confirmed after them.
 #[derive(Message, Clone, Debug)]
 #[non_exhaustive]
 pub enum MatchEvent {

@@ -3,9 +3,9 @@
 //!
 //! The simulation lives in springlock, not in components: it is bit-exact by construction,
 //! saved and rolled back by the lockstep, so nothing in the ECS needs a snapshot, and a
-//! rollback never fires a gameplay `Changed<T>`. The ECS sees what is drawn (a [`MirroredNode`]
-//! entity per node, with its `Transform`, and the [`SpringLines`]), the match's
-//! [`MatchEvent`]s and its [`MatchStatus`].
+//! rollback changes no component of the game's own. The ECS sees what is drawn (a
+//! [`MirroredNode`] entity per node, its `Transform` written every redraw, and the
+//! [`SpringLines`]), the match's [`MatchEvent`]s and its [`MatchStatus`].
 //!
 //! ```no_run
 //! use bevy::prelude::*;

@@ -2,7 +2,7 @@
 //! `Transform`, and the springs as lines. Only these are written, so nothing gameplay reads
 //! changes when the lockstep rolls back.
 
-use crate::Springlock;
+use crate::{Springlock, SpringlockPlugin};
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::resource::Resource;
@@ -38,41 +38,48 @@ pub struct SpringLine {
 #[derive(Resource, Clone, Debug, Default, PartialEq)]
 pub struct SpringLines(pub Vec<SpringLine>);
 
-/// The mirror's own state: the smoothing, and the entity of each node row.
-#[derive(Resource)]
+/// The mirror's own state: the match it mirrors, its smoothing, and the entity of each node
+/// row.
+#[derive(Resource, Default)]
 pub(crate) struct Mirror {
+    generation: Option<u64>,
     smoothing: Smoothing,
     ids: Vec<NodeId>,
     entities: Vec<Entity>,
 }
 
-impl Mirror {
-    pub(crate) fn new(smoothing: Smoothing) -> Self {
-        Self {
-            smoothing,
-            ids: Vec::new(),
-            entities: Vec::new(),
-        }
-    }
-}
-
 /// Mirrors the world drawn this redraw.
 pub(crate) fn mirror(
     mut springlock: Option<ResMut<Springlock>>,
+    options: Res<SpringlockPlugin>,
     mut mirror: ResMut<Mirror>,
     mut lines: ResMut<SpringLines>,
     mut nodes: Query<(&mut Transform, &mut MirroredNode)>,
     time: Res<Time>,
     mut commands: Commands,
 ) {
-    let Some(lockstep) = springlock.as_mut().and_then(|s| s.lockstep()) else {
+    let Some(springlock) = springlock.as_mut() else {
+        return;
+    };
+    let generation = Some(springlock.generation());
+    let Some(lockstep) = springlock.lockstep() else {
         return;
     };
     let Mirror {
+        generation: mirrored,
         smoothing,
         ids,
         entities,
     } = &mut *mirror;
+    if *mirrored != generation {
+        // Another match: its nodes are not the last one's.
+        for gone in entities.drain(..) {
+            commands.entity(gone).try_despawn();
+        }
+        ids.clear();
+        *smoothing = options.smoothing.clone();
+        *mirrored = generation;
+    }
     let drawn = smoothing.positions(lockstep, time.elapsed());
     let drawn: Vec<Vec3> = drawn
         .iter()

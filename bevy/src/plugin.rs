@@ -7,7 +7,9 @@ use bevy::ecs::schedule::{IntoScheduleConfigs, SystemSet};
 use springlock_net::Smoothing;
 
 /// Drives the app's [`crate::Springlock`] match from the fixed timestep (set to the match's
-/// tick rate once welcomed) and mirrors its world into entities.
+/// tick rate once welcomed) and mirrors its world into entities. It stays in the app as a
+/// resource: `max_steps` and `smoothing` (from the next match on) may be changed there;
+/// `mirror` is read once, when the plugin is added.
 #[derive(Resource, Clone, Debug)]
 pub struct SpringlockPlugin {
     /// The most frames one fixed step applies: a peer far behind (a late join re-simulating)
@@ -69,7 +71,7 @@ impl Plugin for SpringlockPlugin {
             );
         if self.mirror {
             app.init_resource::<SpringLines>()
-                .insert_resource(mirror::Mirror::new(self.smoothing.clone()))
+                .init_resource::<mirror::Mirror>()
                 .add_systems(Update, mirror::mirror.in_set(SpringlockSet::Mirror));
         }
     }

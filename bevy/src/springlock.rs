@@ -3,6 +3,7 @@
 use bevy::ecs::resource::Resource;
 use bevy::platform::cell::SyncCell;
 use springlock_net::{Lockstep, Session, Welcome};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// How the game makes its lockstep once welcomed: the world built from the welcome's
 /// settings, with the game's options (prediction, commands, history). An error ends the
@@ -11,19 +12,28 @@ use springlock_net::{Lockstep, Session, Welcome};
 pub type Build = Box<dyn FnOnce(Session, &Welcome) -> anyhow::Result<Lockstep> + Send>;
 
 /// The match this app plays. Insert one ([`Springlock::join`]) and the plugin drives it; a
-/// new one replaces the match (a rejoin, say).
+/// new one replaces the match (a rejoin, say): the status, the input and the mirrored
+/// entities start again with it.
 ///
 /// A `Lockstep` is used from one system at a time, so it is held in a [`SyncCell`]:
 /// systems reach it through `ResMut<Springlock>`.
 #[derive(Resource)]
-pub struct Springlock(SyncCell<Phase>);
+pub struct Springlock {
+    phase: SyncCell<Phase>,
+    /// Which match this is: a resource replaced in place is not `Added`, so the plugin tells
+    /// a new match (a rejoin) from the last by this.
+    generation: u64,
+}
+
+/// The next [`Springlock::generation`].
+static GENERATIONS: AtomicU64 = AtomicU64::new(0);
 
 pub(crate) enum Phase {
     /// Waiting for the welcome.
     Joining(Box<Session>, Build),
     /// Welcomed, the world built.
     Playing(Box<Lockstep>),
-    /// The build failed, and took the session with it.
+    /// The build failed, and took the session with it (or is running: it owns the session).
     Failed,
 }
 
@@ -34,26 +44,35 @@ impl Springlock {
         session: Session,
         build: impl FnOnce(Session, &Welcome) -> anyhow::Result<Lockstep> + Send + 'static,
     ) -> Self {
-        Self(SyncCell::new(Phase::Joining(
-            Box::new(session),
-            Box::new(build),
-        )))
+        Self::new(Phase::Joining(Box::new(session), Box::new(build)))
     }
 
     /// A match already welcomed, its lockstep made.
     pub fn playing(lockstep: Lockstep) -> Self {
-        Self(SyncCell::new(Phase::Playing(Box::new(lockstep))))
+        Self::new(Phase::Playing(Box::new(lockstep)))
+    }
+
+    fn new(phase: Phase) -> Self {
+        Self {
+            phase: SyncCell::new(phase),
+            generation: GENERATIONS.fetch_add(1, Ordering::Relaxed),
+        }
     }
 
     /// The lockstep, once welcomed: its world to read (`sim().world()`), its session.
     pub fn lockstep(&mut self) -> Option<&mut Lockstep> {
-        match self.0.get() {
+        match self.phase.get() {
             Phase::Playing(lockstep) => Some(lockstep),
             _ => None,
         }
     }
 
     pub(crate) fn phase(&mut self) -> &mut Phase {
-        self.0.get()
+        self.phase.get()
+    }
+
+    /// Which match this is: every `Springlock` made has its own.
+    pub(crate) fn generation(&self) -> u64 {
+        self.generation
     }
 }

@@ -1,10 +1,13 @@
 //! Two headless Bevy apps (MinimalPlugins) and a native bot through a real relay: every
 //! tick's hash the same on all three, and the plugin's events in their documented order.
 
+mod common;
+
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 use client_demo::arena::{self, Settings, Ship};
 use client_demo::bots::{Bot, BotKind};
+use common::{Seen, confirmed, record};
 use springlock_bevy::prelude::*;
 use springlock_net::{JoinRequest, Role, Session, TcpTransport, Token};
 use springlock_server::{MatchConfig, ServerConfig};
@@ -91,14 +94,6 @@ fn steer(
     input.0 = bot.decide(lockstep.sim().world(), usize::from(me.0), ships);
 }
 
-/// Every event the app saw, in order.
-#[derive(Resource, Default)]
-struct Seen(Vec<MatchEvent>);
-
-fn record(mut events: MessageReader<MatchEvent>, mut seen: ResMut<Seen>) {
-    seen.0.extend(events.read().cloned());
-}
-
 fn app(session: Session, seed: u64) -> App {
     let ships = arena::build(&SETTINGS, 120).unwrap().ships;
     let mut app = App::new();
@@ -116,15 +111,6 @@ fn app(session: Session, seed: u64) -> App {
     app.finish();
     app.cleanup();
     app
-}
-
-/// The ticks an app confirmed and their hashes, from its events.
-fn confirmed(seen: &[MatchEvent]) -> BTreeMap<Tick, u64> {
-    let ticks = seen.iter().filter_map(|e| match e {
-        MatchEvent::TickConfirmed { tick, hash } => Some((*tick, *hash)),
-        _ => None,
-    });
-    ticks.collect()
 }
 
 #[test]
@@ -161,11 +147,8 @@ fn two_bevy_apps_and_a_native_bot_agree_on_every_tick() {
             }
         }
         if let Some(lockstep) = &mut native {
-            let before = lockstep.next_tick();
             let events = lockstep.update(64);
-            for tick in before.0..lockstep.next_tick().0 {
-                native_hashes.insert(Tick(tick), lockstep.hash_of(Tick(tick)).unwrap());
-            }
+            native_hashes.extend(lockstep.confirmed_hashes().iter().copied());
             native_ended |= events
                 .iter()
                 .any(|e| matches!(e, springlock_net::Event::Ended(_)));
@@ -184,7 +167,7 @@ fn two_bevy_apps_and_a_native_bot_agree_on_every_tick() {
     );
     for (i, app) in apps.iter_mut().enumerate() {
         let seen = &app.world().resource::<Seen>().0;
-        let hashes = confirmed(seen);
+        let hashes: BTreeMap<Tick, u64> = confirmed(seen).into_iter().collect();
         let differ = native_hashes.iter().find(|(t, h)| hashes.get(t) != Some(h));
         assert_eq!(differ, None, "app {i}'s first tick unlike the native bot's");
         assert_eq!(hashes.len(), native_hashes.len(), "app {i}'s ticks");
@@ -211,13 +194,7 @@ fn assert_order(seen: &[MatchEvent]) {
         "{:?}",
         seen.first()
     );
-    let ticks: Vec<u64> = seen
-        .iter()
-        .filter_map(|e| match e {
-            MatchEvent::TickConfirmed { tick, .. } => Some(tick.0),
-            _ => None,
-        })
-        .collect();
+    let ticks: Vec<u64> = confirmed(seen).iter().map(|(t, _)| t.0).collect();
     assert_eq!(ticks, (0..TICKS).collect::<Vec<_>>());
     let end = seen.iter().position(MatchEvent::is_final).expect("an end");
     assert!(matches!(seen[end], MatchEvent::Ended(_)), "{:?}", seen[end]);

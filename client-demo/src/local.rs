@@ -66,7 +66,8 @@ pub struct LocalOptions {
     /// Where the relay also takes WebSocket connections (a browser's).
     pub websocket: Option<Arc<std::net::TcpListener>>,
     /// Where the relay takes TCP connections, bound by the caller so that a guest knows the
-    /// address (a game of its own joining, say); by default a new loopback port.
+    /// address (a game of its own joining, say); by default a new loopback port. The relay
+    /// makes the socket non-blocking (the caller's handle shares it).
     pub listener: Option<Arc<std::net::TcpListener>>,
     /// How the bots reach the relay.
     pub over: Over,

@@ -89,7 +89,7 @@ fn the_end_comes_after_the_last_frame_sent_before_it_is_applied() {
 }
 
 #[test]
-fn every_tick_an_update_confirms_has_its_hash_kept() {
+fn an_update_names_every_tick_it_confirmed_with_its_hash() {
     let falling = || {
         let mut world = World::new(Fixed::from_ratio(1, 60)).unwrap();
         let body = world.add_structure().unwrap();
@@ -106,26 +106,29 @@ fn every_tick_an_update_confirms_has_its_hash_kept() {
         max_force_bits: i64::MAX,
         max_command_bytes: 64,
     };
-    let (mut lockstep, relay) = joined_on(limits, falling(), |l| l);
+    // A history of two ticks: the hashes of an update's frames do not depend on it.
+    let (mut lockstep, relay) = joined_on(limits, falling(), |l| l.with_history(2));
     for tick in 0..20 {
         relay.to_client.send(frame(tick)).unwrap();
     }
     lockstep.update(usize::MAX);
     assert_eq!(lockstep.next_tick(), Tick(20));
     let mut alone = falling();
-    let mut seen = std::collections::BTreeSet::new();
-    for tick in 0..20 {
-        alone.step();
-        let hash = lockstep.hash_of(Tick(tick));
-        assert_eq!(hash, Some(alone.state_hash()), "tick {tick}");
-        seen.insert(hash);
-    }
+    let expected: Vec<(Tick, u64)> = (0..20)
+        .map(|tick| {
+            alone.step();
+            (Tick(tick), alone.state_hash())
+        })
+        .collect();
+    assert_eq!(lockstep.confirmed_hashes(), expected.as_slice());
+    let distinct: std::collections::BTreeSet<u64> = expected.iter().map(|e| e.1).collect();
     assert_eq!(
-        seen.len(),
+        distinct.len(),
         20,
         "a falling node hashes differently every tick"
     );
-    assert_eq!(lockstep.hash_of(Tick(20)), None, "not confirmed yet");
+    lockstep.update(usize::MAX);
+    assert_eq!(lockstep.confirmed_hashes(), &[], "nothing new confirmed");
 }
 
 #[test]

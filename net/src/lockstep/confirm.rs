@@ -70,6 +70,7 @@ impl Lockstep {
         }
         self.built = None;
         self.last_hash = Some((tick, hash));
+        self.just_confirmed.push((tick, hash));
         self.session.report_hash(tick, hash);
         if let Some(snapshot) = checkpoint {
             self.checkpoint_asked = None;

@@ -62,6 +62,8 @@ pub struct Lockstep {
     sync_check: Option<SyncCheck>,
     /// What the sync check found since the last update's events.
     sync_failures: Vec<SyncFailure>,
+    /// The ticks the current or last update confirmed, and their hashes.
+    just_confirmed: Vec<(Tick, u64)>,
 }
 
 /// Why [`Lockstep::push_input`] sent nothing. New reasons may come in a minor release.
@@ -111,6 +113,7 @@ impl Lockstep {
             ahead: None,
             sync_check: None,
             sync_failures: Vec::new(),
+            just_confirmed: Vec::new(),
         };
         lockstep.welcome_if_welcomed();
         lockstep
@@ -266,10 +269,11 @@ impl Lockstep {
     pub fn last_hash(&self) -> Option<(Tick, u64)> {
         self.last_hash
     }
-    /// The hash after the confirmed frame of `tick`, while the history keeps it
-    /// ([`Lockstep::with_history`]): every tick an update confirmed, when it applied several.
-    pub fn hash_of(&self, tick: Tick) -> Option<u64> {
-        self.history.hash(tick)
+    /// Every tick the last [`Lockstep::update`] confirmed, in the order it confirmed them,
+    /// each with its hash: all of them when it applied several frames, and, after a resync,
+    /// the ticks re-simulated from the checkpoint again, with their new hashes.
+    pub fn confirmed_hashes(&self) -> &[(Tick, u64)] {
+        &self.just_confirmed
     }
 
     /// The tick whose input this peer owes now, if any: one per applied frame, for the tick
@@ -349,6 +353,7 @@ impl Lockstep {
     /// the last frame received before it, so a peer behind the relay plays to the end: the
     /// session is closed by then, but frames are still applied until that event.
     pub fn update(&mut self, max_steps: usize) -> Vec<Event> {
+        self.just_confirmed.clear();
         let mut events = self.session.poll();
         if let Some(i) = events.iter().position(|e| matches!(e, Event::Ended(_))) {
             self.ended = Some(events.remove(i));
