@@ -80,11 +80,9 @@ pub(crate) fn mirror(
         *smoothing = options.smoothing.clone();
         *mirrored = generation;
     }
+    // Bevy's glam is not the engine's: each position crosses as an array, read in place.
     let drawn = smoothing.positions(lockstep, time.elapsed());
-    let drawn: Vec<Vec3> = drawn
-        .iter()
-        .map(|p| Vec3::from_array(p.to_array()))
-        .collect();
+    let drawn = |row: usize| Vec3::from_array(drawn[row].to_array());
     let world = lockstep.sim().world();
     let (live, structures) = (world.nodes().ids(), world.nodes().structures());
     if ids.as_slice() != live {
@@ -98,30 +96,30 @@ pub(crate) fn mirror(
                     id,
                     structure: structures[row],
                 };
-                let at = Transform::from_translation(drawn[row]);
+                let at = Transform::from_translation(drawn(row));
                 commands.spawn((node, at)).id()
             });
             next.push(entity);
         }
         for (_, gone) in kept {
-            commands.entity(gone).despawn();
+            commands.entity(gone).try_despawn();
         }
         *ids = live.to_vec();
         *entities = next;
     }
     for (row, &entity) in entities.iter().enumerate() {
         if let Ok((mut at, mut node)) = nodes.get_mut(entity) {
-            at.translation = drawn[row];
+            at.translation = drawn(row);
             if node.structure != structures[row] {
                 node.structure = structures[row];
             }
         }
     }
+    // The last redraw's list is refilled, not made again.
     let springs = world.springs().ends().iter();
-    lines.0 = springs
-        .map(|&[a, b]| SpringLine {
-            ends: [drawn[a as usize], drawn[b as usize]],
-            structure: structures[a as usize],
-        })
-        .collect();
+    lines.0.clear();
+    lines.0.extend(springs.map(|&[a, b]| SpringLine {
+        ends: [drawn(a as usize), drawn(b as usize)],
+        structure: structures[a as usize],
+    }));
 }
