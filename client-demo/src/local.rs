@@ -206,9 +206,8 @@ pub fn run(o: &LocalOptions, mut progress: impl FnMut(&Status)) -> anyhow::Resul
             Link::Tls(pin)
         }
         (Over::Quic, Some(tls), Some(pin)) => {
-            let socket = std::net::UdpSocket::bind("127.0.0.1:0")?;
+            let socket = springlock_server::Quic::bind(([127, 0, 0, 1], 0).into())?;
             addr = socket.local_addr()?;
-            let socket = Arc::new(socket);
             let datagrams = Some(springlock_net::datagram::DEFAULT_REDUNDANCY);
             config.quic = Some(springlock_server::Quic {
                 socket,

@@ -6,7 +6,8 @@ use crate::bots::{Bot, BotKind};
 use serde::Serialize;
 use springlock_net::{
     CloseReason, DesyncReport, Disconnect, Event, Input, JoinRequest, Lockstep, PlayerId,
-    Prediction, QuicTransport, Session, TcpTransport, Tick, TlsClient, Token, Transfer, Transport,
+    Prediction, QuicOptions, QuicTransport, Session, TcpTransport, Tick, TlsClient, Token,
+    Transfer, Transport,
 };
 use std::collections::BTreeMap;
 use std::net::ToSocketAddrs;
@@ -169,7 +170,14 @@ fn join(o: &PeerOptions, rejoin: Option<PlayerId>) -> anyhow::Result<Session> {
     let transport: Box<dyn Transport> = match &o.link {
         Link::Tcp => Box::new(TcpTransport::connect(addr)?),
         Link::Tls(tls) => Box::new(TcpTransport::connect_tls(addr, tls)?),
-        Link::Quic(tls) => Box::new(QuicTransport::connect(addr, tls)?),
+        Link::Quic(tls) => {
+            let route = Some(springlock_net::route_key(&o.match_id));
+            let options = QuicOptions {
+                route,
+                ..QuicOptions::default()
+            };
+            Box::new(QuicTransport::connect_with(addr, tls, options)?)
+        }
     };
     let request = JoinRequest {
         match_id: o.match_id.clone(),

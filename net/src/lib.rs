@@ -47,6 +47,7 @@ mod message;
 mod ownership;
 mod parts;
 mod prediction;
+mod route;
 mod session;
 mod smoothing;
 mod sync_check;
@@ -77,6 +78,7 @@ pub use parts::{Assembly, MAX_PART, Part, PartError, split};
 pub use prediction::{
     DEFAULT_PREDICTION_WINDOW, Prediction, PredictionStats, Predictor, RepeatForces,
 };
+pub use route::{ROUTE_KEY_LEN, route_key};
 pub use session::{DEFAULT_SILENCE_TIMEOUT, Disconnect, Event, JoinRequest, Session, Transfer};
 pub use smoothing::{DEFAULT_HALF_LIFE, DEFAULT_SNAP, Smoothing};
 pub use sync_check::SyncFailure;
@@ -85,7 +87,7 @@ pub use token::{BadTokenText, Role, Token, TokenError, settings_digest};
 pub use transport::WebSocketTransport;
 pub use transport::{MaybeSend, MemoryRelay, MemoryTransport, QUIC_ALPN, Transport};
 #[cfg(all(feature = "quic", not(target_family = "wasm")))]
-pub use transport::{QuicOptions, QuicTransport, quic_transport_config};
+pub use transport::{QuicOptions, QuicTransport, quic_client_config, quic_transport_config};
 #[cfg(not(target_family = "wasm"))]
 pub use transport::{TcpTransport, tcp_keepalive};
 #[cfg(all(feature = "tls", not(target_family = "wasm")))]

@@ -34,6 +34,7 @@ fn main() {
             let options = QuicOptions {
                 datagrams: k.is_some(),
                 redundancy: k.unwrap_or(0),
+                route: None,
             };
             let through = four_through(loss, seed, ticks, k, options);
             let ms = |q: f64| through.late_at(q).as_secs_f64() * 1e3;

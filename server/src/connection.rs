@@ -94,6 +94,9 @@ pub(crate) async fn serve<S: Socket>(
         let _ = queue.send(ToMatch::Gone { player, conn }).await;
         link.linger().await;
     };
+    if shard.id() != Handle::current().id() {
+        registry.stats.connections_moved.inc();
+    }
     registry.tracker.spawn_on(relay, &shard);
 }
 

@@ -9,6 +9,7 @@
 
 mod admin;
 mod admission;
+mod admit;
 #[cfg(feature = "agones")]
 mod agones;
 mod checkpoints;
@@ -25,6 +26,7 @@ mod match_task;
 mod options;
 mod payload_budget;
 mod quic;
+mod quic_route;
 mod quic_stream;
 mod rate_limit;
 mod registry;

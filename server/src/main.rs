@@ -114,13 +114,16 @@ fn main() -> anyhow::Result<()> {
     let mut config = options.to_config()?;
     logging(options.log_format);
     if let Some(addr) = &options.quic_bind {
-        let socket = std::net::UdpSocket::bind(addr)
+        let socket = std::net::ToSocketAddrs::to_socket_addrs(addr)
+            .with_context(|| format!("resolving the QUIC address {addr}"))?
+            .next()
+            .with_context(|| format!("no address for {addr}"))?;
+        let socket = springlock_server::Quic::bind(socket)
             .with_context(|| format!("binding the QUIC endpoint to {addr}"))?;
         let tls = match &config.tls {
             Some(tls) => tls.clone(),
             None => options.certificate()?,
         };
-        let socket = std::sync::Arc::new(socket);
         let datagrams = options.quic_datagrams.then_some(options.quic_redundancy);
         config.quic = Some(springlock_server::Quic {
             socket,

@@ -5,32 +5,44 @@
 //! a round trip), where TCP may wait out its retransmission timeout (200 ms at least on
 //! Linux).
 //!
-//! The handshake and the opening of the stream run on the listener's runtime within the
-//! handshake timeout; the stream then moves to its match's shard. quinn's streams belong to
-//! no runtime, but its endpoint and connection drivers (the packets' cryptography included)
-//! run on the listener's, one thread for every QUIC connection, and wake the shards' tasks
-//! across threads: a relay with many QUIC players wants that thread to itself.
+//! Each shard has an endpoint of its own on the QUIC port (see `quic_route.rs`), which takes
+//! the connections whose packets the kernel routes to it: their handshakes, streams,
+//! datagrams, cryptography and drivers all run on that shard, and a client that routes by its
+//! match's key is on its match's shard from its first packet, so no message between its
+//! connection and its match crosses threads. The listener's thread does no QUIC work.
 
 use crate::Tls;
+use crate::admit::Admit;
 use crate::handshakes::Handshakes;
+use crate::quic_route::ShardIds;
 use crate::quic_stream::{CLOSE_LINGER, QuicStream};
 use crate::registry::Registry;
+use crate::shards::Shards;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
-use tokio::sync::{Semaphore, mpsc};
+use tokio::runtime::Handle;
+use tokio::sync::Semaphore;
 use tracing::debug;
 
 /// The QUIC endpoint: its UDP socket (already bound) and the certificate it presents.
 #[derive(Clone, Debug)]
 pub struct Quic {
-    /// The bound socket.
+    /// The bound socket: bound by [`Quic::bind`], every shard serves QUIC; a socket bound
+    /// otherwise is served by one.
     pub socket: Arc<std::net::UdpSocket>,
     /// The relay's certificate: the same as TLS's when the relay has both.
     pub tls: Tls,
     /// Inputs and frames by datagram, each repeating this many earlier unacknowledged
     /// frames (clients choose their own for inputs); None: everything on the stream.
     pub datagrams: Option<u8>,
+}
+
+impl Quic {
+    /// Binds `addr` so that each shard can bind a socket beside it (`SO_REUSEPORT`; on Linux).
+    pub fn bind(addr: SocketAddr) -> std::io::Result<Arc<std::net::UdpSocket>> {
+        crate::quic_route::bind(addr).map(Arc::new)
+    }
 }
 
 /// Unvalidated QUIC handshakes are retried once more than a `1 / RETRY_WHEN` share of the
@@ -41,20 +53,40 @@ const RETRY_WHEN: usize = 4;
 /// flood costs little; what does not fit is dropped, as the network might.
 const DATAGRAM_BUFFER: usize = 64 << 10;
 
-/// Accepts QUIC connections on `endpoint` until shutdown; each whose client opens its stream
-/// in time goes to `admitted`, with the client's address. At shutdown it waits (a few
-/// seconds at most) for the matches' goodbyes to be acknowledged before it closes what is
-/// left.
-pub(crate) async fn serve(
-    endpoint: quinn::Endpoint,
-    registry: Arc<Registry>,
-    handshakes: Arc<Handshakes>,
-    admitted: mpsc::Sender<(QuicStream, SocketAddr)>,
+/// Serves each endpoint on its shard, its handshakes and its connections' tasks there.
+pub(crate) fn serve(
+    endpoints: Vec<(Handle, quinn::Endpoint)>,
+    registry: &Arc<Registry>,
+    handshakes: &Arc<Handshakes>,
+    admit: &Arc<Admit>,
 ) {
     // Handshakes under way have a limit as large as the connection limit, as WebSocket
     // upgrades do: a crowd of half-open connections cannot hold unbounded memory.
+    let opening = Arc::new(Semaphore::new(registry.config.max_connections));
+    for (shard, endpoint) in endpoints {
+        let (registry, handshakes) = (registry.clone(), handshakes.clone());
+        let accept = accept(
+            endpoint,
+            registry.clone(),
+            handshakes,
+            admit.clone(),
+            opening.clone(),
+        );
+        registry.tracker.spawn_on(accept, &shard);
+    }
+}
+
+/// Accepts QUIC connections on `endpoint` until shutdown; each whose client opens its stream
+/// in time is admitted, with the client's address. At shutdown it waits (a few seconds at
+/// most) for the matches' goodbyes to be acknowledged before it closes what is left.
+async fn accept(
+    endpoint: quinn::Endpoint,
+    registry: Arc<Registry>,
+    handshakes: Arc<Handshakes>,
+    admit: Arc<Admit>,
+    opening: Arc<Semaphore>,
+) {
     let most = registry.config.max_connections;
-    let opening = Arc::new(Semaphore::new(most));
     let datagrams = registry.config.quic.as_ref().and_then(|q| q.datagrams);
     loop {
         let incoming = tokio::select! {
@@ -85,7 +117,7 @@ pub(crate) async fn serve(
             incoming.refuse();
             continue;
         };
-        let (registry, admitted) = (registry.clone(), admitted.clone());
+        let (registry, admit) = (registry.clone(), admit.clone());
         registry.tracker.clone().spawn(async move {
             let opened = async {
                 let conn = incoming.await?;
@@ -109,7 +141,7 @@ pub(crate) async fn serve(
                 () = registry.shutdown.cancelled() => return,
             };
             drop((permit, handshake));
-            let _ = admitted.send((stream, peer)).await;
+            admit.connection(stream, Some(peer));
         });
     }
     // Every match is ending now, its goodbye on its way: let those be read.
@@ -124,23 +156,39 @@ pub(crate) async fn serve(
     let _ = tokio::time::timeout(CLOSE_LINGER, endpoint.wait_idle()).await;
 }
 
-/// The endpoint on the bound socket (made before the server starts, so that a socket it
-/// cannot use fails the start): one bidirectional stream per connection, none the other
-/// way, datagrams within small buffers, the windows and loss detection both ends share
-/// (`springlock_net::quic_transport_config`); idle connections time out.
-pub(crate) fn endpoint(quic: &Quic) -> std::io::Result<quinn::Endpoint> {
+/// An endpoint per shard, each on its own socket and made on its shard's runtime (made before
+/// the server starts, so that a socket it cannot use fails the start): one bidirectional
+/// stream per connection, none the other way, datagrams within small buffers, the windows and
+/// loss detection both ends share (`springlock_net::quic_transport_config`); idle
+/// connections time out.
+pub(crate) fn endpoints(
+    quic: &Quic,
+    shards: &Shards,
+) -> std::io::Result<Vec<(Handle, quinn::Endpoint)>> {
     let crypto = quinn::crypto::rustls::QuicServerConfig::try_from(quic.tls.quic())
         .map_err(std::io::Error::other)?;
     let mut config = quinn::ServerConfig::with_crypto(Arc::new(crypto));
     config.transport_config(Arc::new(transport(quic.datagrams.is_some())));
-    let socket = quic.socket.try_clone()?;
-    let runtime = quinn::default_runtime().ok_or_else(|| std::io::Error::other("no runtime"))?;
-    quinn::Endpoint::new(
-        quinn::EndpointConfig::default(),
-        Some(config),
-        socket,
-        runtime,
-    )
+    let sockets = crate::quic_route::sockets(&quic.socket, shards.handles().len())?;
+    let count = sockets.len() as u32;
+    let mut endpoints = Vec::with_capacity(sockets.len());
+    for ((shard, socket), handle) in (0..).zip(sockets).zip(shards.handles()) {
+        let mut endpoint_config = quinn::EndpointConfig::default();
+        endpoint_config.cid_generator(move || {
+            Box::new(ShardIds {
+                shard,
+                shards: count,
+            })
+        });
+        // The endpoint's socket and driver belong to the runtime it is made on.
+        let _on_shard = handle.enter();
+        let runtime =
+            quinn::default_runtime().ok_or_else(|| std::io::Error::other("no runtime"))?;
+        let endpoint =
+            quinn::Endpoint::new(endpoint_config, Some(config.clone()), socket, runtime)?;
+        endpoints.push((handle.clone(), endpoint));
+    }
+    Ok(endpoints)
 }
 
 fn transport(datagrams: bool) -> quinn::TransportConfig {

@@ -1,24 +1,20 @@
 //! The listener: accepts connections under a limit, hands each to its own task, drains on the
 //! first signal and shuts everything down cleanly.
 
-use crate::admission::Admission;
-use crate::connection;
+use crate::admit::Admit;
 use crate::handshakes::Handshakes;
-use crate::listener::{Listener, Socket};
+use crate::listener::Listener;
 use crate::registry::Registry;
-use crate::to_match::ConnectionId;
 use crate::{ServerConfig, Stats};
 use futures_util::{Stream, StreamExt};
-use springlock_net::{CloseReason, ServerCodec, ServerMsg};
 use std::future::Future;
-use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
-use tokio::sync::{Semaphore, mpsc};
+use tokio::sync::mpsc;
 use tokio::time::Instant;
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
-use tracing::{Instrument, info, warn};
+use tracing::{info, warn};
 
 /// Serves on `listener` (a `TcpListener`, or in-memory streams) until `shutdown` completes
 /// and the drain that it starts has ended (see [`run_signalled`]).
@@ -52,12 +48,10 @@ pub async fn run_signalled<L: Listener>(
         .as_ref()
         .map(|a| a.try_clone())
         .transpose()?;
-    let quic = registry
-        .config
-        .quic
-        .as_ref()
-        .map(crate::quic::endpoint)
-        .transpose()?;
+    let quic = match &registry.config.quic {
+        Some(quic) => crate::quic::endpoints(quic, &registry.shards)?,
+        None => Vec::new(),
+    };
     let agones = agones(&registry).await?;
     if let Some(admin) = admin {
         tracker.spawn(crate::admin::serve(admin, registry.clone()));
@@ -71,18 +65,8 @@ pub async fn run_signalled<L: Listener>(
         tracker.spawn(crate::websocket::serve(ws, registry.clone(), websockets));
     }
     let handshakes = Handshakes::new(registry.config.handshakes_per_address);
-    let (quic_streams, mut opened) = mpsc::channel(16);
-    if let Some(endpoint) = quic {
-        let serve =
-            crate::quic::serve(endpoint, registry.clone(), handshakes.clone(), quic_streams);
-        tracker.spawn(serve);
-    }
-    let mut admit = Admit {
-        registry: registry.clone(),
-        permits: Arc::new(Semaphore::new(registry.config.max_connections)),
-        handshakes,
-        next_conn: 0,
-    };
+    let admit = Arc::new(Admit::new(registry.clone(), handshakes.clone()));
+    crate::quic::serve(quic, &registry, &handshakes, &admit);
     tokio::pin!(signals);
     let (mut signals_open, mut drain_until) = (true, None);
     let tls = registry.config.tls.as_ref();
@@ -125,10 +109,6 @@ pub async fn run_signalled<L: Listener>(
                 admit.connection(stream, Some(peer));
                 continue;
             }
-            Some((stream, peer)) = opened.recv() => {
-                admit.connection(stream, Some(peer));
-                continue;
-            }
             _ = drained(&registry, drain_until), if drain_until.is_some() => break,
         };
         match registry.config.tls.clone() {
@@ -139,7 +119,6 @@ pub async fn run_signalled<L: Listener>(
     info!(running = registry.running(), "shutting down");
     // Upgrades still waiting to hand over their connection give up, not wait for us.
     drop(upgraded);
-    drop(opened);
     registry.shutdown.cancel();
     tracker.close();
     tracker.wait().await;
@@ -151,86 +130,6 @@ pub async fn run_signalled<L: Listener>(
         match agones {}
     }
     Ok(stats)
-}
-
-/// Hands each connection, TCP or WebSocket, to its own task under the connection limit and
-/// the limit on handshakes per address.
-struct Admit {
-    registry: Arc<Registry>,
-    permits: Arc<Semaphore>,
-    handshakes: Arc<Handshakes>,
-    next_conn: u64,
-}
-
-impl Admit {
-    fn connection<S: Socket>(&mut self, stream: S, peer: Option<SocketAddr>) {
-        let Some((conn, admission, span)) = self.admit(peer) else {
-            self.registry
-                .tracker
-                .spawn(refuse(stream, CloseReason::Unavailable));
-            return;
-        };
-        let serve = connection::serve(stream, conn, self.registry.clone(), admission);
-        self.registry.tracker.spawn(serve.instrument(span));
-    }
-
-    /// A connection that must complete a TLS handshake first, within the handshake timeout
-    /// (and then its hello, within another). One that fails is closed without a word: it
-    /// cannot be told anything it could trust.
-    fn encrypted<S: Socket>(&mut self, tls: crate::Tls, stream: S, peer: Option<SocketAddr>) {
-        // Over the connection limit, the refusal cannot be read through TLS either.
-        let Some((conn, admission, span)) = self.admit(peer) else {
-            return;
-        };
-        let registry = self.registry.clone();
-        let serve = async move {
-            let timeout = registry.config.handshake_timeout;
-            let handshake = tls.accept(stream, &registry.stats);
-            let handshake = tokio::select! {
-                done = tokio::time::timeout(timeout, handshake) => done,
-                _ = registry.shutdown.cancelled() => return,
-            };
-            match handshake {
-                Ok(Some(stream)) => connection::serve(stream, conn, registry, admission).await,
-                Ok(None) => {}
-                Err(_) => {
-                    tracing::debug!("no TLS handshake in time");
-                    registry.stats.count_closed("tls_timeout");
-                }
-            }
-        };
-        self.registry.tracker.spawn(serve.instrument(span));
-    }
-
-    /// The next connection's number, its place under the limits and its span; `None` (and
-    /// counted as refused) over either.
-    fn admit(
-        &mut self,
-        peer: Option<SocketAddr>,
-    ) -> Option<(ConnectionId, Admission, tracing::Span)> {
-        let registry = &self.registry;
-        self.next_conn += 1;
-        let Some(handshake) = self.handshakes.begin(peer) else {
-            registry.stats.count_closed("handshakes_per_address");
-            return None;
-        };
-        let Ok(permit) = self.permits.clone().try_acquire_owned() else {
-            registry.stats.count_closing(&CloseReason::Unavailable);
-            return None;
-        };
-        let admission = Admission::new(permit, handshake, registry.stats.clone());
-        let conn = ConnectionId(self.next_conn);
-        // Its lines name the connection, and once known its match and player.
-        let span = tracing::info_span!(
-            parent: None,
-            "connection",
-            conn = conn.0,
-            match_id = tracing::field::Empty,
-            player = tracing::field::Empty,
-        );
-        span.in_scope(|| tracing::debug!(?peer, "connected"));
-        Some((conn, admission, span))
-    }
 }
 
 /// With [`ServerConfig::agones`] set, tells the Agones sidecar the server is ready and
@@ -265,13 +164,6 @@ async fn drained(registry: &Registry, until: Option<Instant>) {
             _ = tokio::time::sleep_until(until) => return,
         }
     }
-}
-
-async fn refuse(stream: impl Socket, refusal: CloseReason) {
-    use futures_util::SinkExt;
-    let mut wire = tokio_util::codec::Framed::new(stream, ServerCodec::default());
-    let msg = ServerMsg::Closing(refusal);
-    let _ = tokio::time::timeout(Duration::from_secs(1), wire.send(msg)).await;
 }
 
 async fn log_stats(stats: Arc<Stats>, every: Duration, shutdown: CancellationToken) {

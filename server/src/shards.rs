@@ -5,7 +5,6 @@
 //! The listener reads a connection's hello, then hands the socket (and whatever it has read
 //! beyond the hello) to the shard of the hello's match.
 
-use std::hash::{Hash, Hasher};
 use tokio::runtime::Handle;
 use tokio::sync::oneshot;
 
@@ -44,7 +43,6 @@ impl Shards {
         Ok(shards)
     }
 
-    /// The runtime of the shard that owns match `id` (the same for the same id, always).
     /// One shard: the current runtime (no threads of its own).
     pub(crate) fn current() -> Self {
         Self {
@@ -54,10 +52,17 @@ impl Shards {
         }
     }
 
+    /// By the match's [`springlock_net::route_key`], as the QUIC sockets route its packets.
+    /// The runtime of the shard that owns match `id` (the same for the same id, always):
     pub(crate) fn of(&self, id: &str) -> &Handle {
-        let mut hasher = std::hash::DefaultHasher::new();
-        id.hash(&mut hasher);
-        &self.handles[(hasher.finish() % self.handles.len() as u64) as usize]
+        let key = springlock_net::route_key(id) as usize;
+        &self.handles[key % self.handles.len()]
+    }
+
+    /// Every shard's runtime, in order (shard `i` owns the matches whose key is `i` modulo
+    /// their number).
+    pub(crate) fn handles(&self) -> &[Handle] {
+        &self.handles
     }
 }
 

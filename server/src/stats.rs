@@ -57,6 +57,10 @@ pub struct Stats {
     /// QUIC handshakes asked to validate their address first (a Retry), as many were under
     /// way.
     pub quic_retries: Counter,
+    /// Connections handed from the thread that read their hello to their match's shard:
+    /// every TCP and WebSocket one; a QUIC one only when its client did not route it to
+    /// its match's shard (see [`springlock_net::route_key`]), or the relay has one socket.
+    pub connections_moved: Counter,
     /// Frames sent by datagram to QUIC clients (each counted once, not its repeats).
     pub datagram_frames: Counter,
     /// Frames sent by datagram that went on the stream after all, unacknowledged in time.
@@ -91,6 +95,7 @@ impl Default for Stats {
             datagram_drops: Family::default(),
             datagram_frames: Counter::default(),
             quic_retries: Counter::default(),
+            connections_moved: Counter::default(),
             frames_resent: Counter::default(),
             allocated: Gauge::default(),
             frame_lateness: buckets(),
@@ -154,6 +159,11 @@ impl Stats {
             "quic_retries",
             "QUIC handshakes asked to validate first",
             retries,
+        );
+        r.register(
+            "connections_moved",
+            "Connections handed to their match's shard after the hello",
+            self.connections_moved.clone(),
         );
         let drops = self.datagram_drops.clone();
         r.register("datagram_drops", "QUIC datagrams dropped, by reason", drops);

@@ -19,7 +19,7 @@ pub use memory::{MemoryRelay, MemoryTransport};
 #[cfg(all(feature = "quic", not(target_family = "wasm")))]
 pub use quic::{QuicOptions, QuicTransport};
 #[cfg(all(feature = "quic", not(target_family = "wasm")))]
-pub use quic_config::quic_transport_config;
+pub use quic_config::{quic_client_config, quic_transport_config};
 #[cfg(not(target_family = "wasm"))]
 pub use tcp::{TcpTransport, tcp_keepalive};
 #[cfg(all(feature = "tls", not(target_family = "wasm")))]

@@ -10,7 +10,7 @@ use crate::datagram::{
     encode_datagram,
 };
 use crate::unacked::Unacked;
-use crate::{ClientCodec, ClientMsg, Error, PlayerId, QUIC_ALPN, ServerMsg, Tick, Traffic};
+use crate::{ClientCodec, ClientMsg, Error, PlayerId, ServerMsg, Tick, Traffic};
 use bytes::{Bytes, BytesMut};
 use std::io::ErrorKind;
 use std::net::SocketAddr;
@@ -38,6 +38,9 @@ pub struct QuicOptions {
     /// How many earlier unacknowledged inputs each input datagram repeats (at most
     /// [`MAX_REDUNDANCY`]; the relay chooses its own for frames).
     pub redundancy: u8,
+    /// The [`route_key`](crate::route_key) of the match this connection joins: a relay on
+    /// several threads then takes the connection on the match's own thread. None: any.
+    pub route: Option<u32>,
 }
 
 impl Default for QuicOptions {
@@ -45,6 +48,7 @@ impl Default for QuicOptions {
         Self {
             datagrams: true,
             redundancy: DEFAULT_REDUNDANCY,
+            route: None,
         }
     }
 }
@@ -124,17 +128,7 @@ impl QuicTransport {
         tls: &TlsClient,
         options: QuicOptions,
     ) -> Result<Self, Error> {
-        let mut crypto = (*tls.rustls_config()).clone();
-        crypto.alpn_protocols = vec![QUIC_ALPN.to_vec()];
-        let crypto = quinn::crypto::rustls::QuicClientConfig::try_from(crypto)
-            .map_err(|e| Error::Tls(e.to_string()))?;
-        let mut config = quinn::ClientConfig::new(Arc::new(crypto));
-        let mut transport = super::quic_transport_config();
-        transport
-            .keep_alive_interval(Some(Duration::from_secs(5)))
-            .max_concurrent_bidi_streams(0u32.into())
-            .max_concurrent_uni_streams(0u32.into());
-        config.transport_config(Arc::new(transport));
+        let config = super::quic_client_config(tls, options.route)?;
         let name = match tls.server_name(addr.ip()) {
             rustls::pki_types::ServerName::DnsName(name) => name.as_ref().to_owned(),
             _ => addr.ip().to_string(),

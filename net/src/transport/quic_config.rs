@@ -12,11 +12,13 @@
 //! falls below the 10 full packets TCP starts with (RFC 6928): several times what a match
 //! sends in a round trip, while checkpoints and dumps (bulk) still follow Cubic above it.
 
+use super::TlsClient;
+use crate::{Error, QUIC_ALPN, ROUTE_KEY_LEN};
 use quinn::congestion::{Controller, ControllerFactory, CubicConfig};
-use quinn_proto::RttEstimator;
+use quinn_proto::{ConnectionId, ConnectionIdGenerator, RandomConnectionIdGenerator, RttEstimator};
 use std::any::Any;
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// What the connection buffers each way (per stream and in all), about a TCP socket's share,
 /// so that a peer that stops reading is seen as slow, not buffered for.
@@ -41,6 +43,36 @@ pub fn quic_transport_config() -> quinn::TransportConfig {
         .time_threshold(REORDERING_TIME)
         .congestion_controller_factory(Arc::new(Floored(CubicConfig::default())));
     transport
+}
+
+/// A client's configuration: TLS 1.3 with `tls`'s trust and springlock's ALPN, the shared
+/// transport, a keep-alive, no streams opened by the relay; with `route`, every connection's
+/// first destination id starts with it (see [`crate::route_key`]), the rest random.
+pub fn quic_client_config(
+    tls: &TlsClient,
+    route: Option<u32>,
+) -> Result<quinn::ClientConfig, Error> {
+    let mut crypto = (*tls.rustls_config()).clone();
+    crypto.alpn_protocols = vec![QUIC_ALPN.to_vec()];
+    let crypto = quinn::crypto::rustls::QuicClientConfig::try_from(crypto)
+        .map_err(|e| Error::Tls(e.to_string()))?;
+    let mut config = quinn::ClientConfig::new(Arc::new(crypto));
+    let mut transport = quic_transport_config();
+    transport
+        .keep_alive_interval(Some(Duration::from_secs(5)))
+        .max_concurrent_bidi_streams(0u32.into())
+        .max_concurrent_uni_streams(0u32.into());
+    config.transport_config(Arc::new(transport));
+    if let Some(route) = route {
+        config.initial_dst_cid_provider(Arc::new(move || {
+            // 16 bytes: the key, then 96 random bits (RFC 9000 asks at least 8 unpredictable
+            // bytes of a client's first destination id).
+            let mut id = RandomConnectionIdGenerator::new(16).generate_cid().to_vec();
+            id[..ROUTE_KEY_LEN].copy_from_slice(&route.to_be_bytes());
+            ConnectionId::new(&id)
+        }));
+    }
+    Ok(config)
 }
 
 /// Cubic, its window never below [`FLOOR`].

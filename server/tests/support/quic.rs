@@ -19,10 +19,10 @@ pub fn relay_with(
 ) -> (tokio::runtime::Runtime, TestServer, SocketAddr, TlsClient) {
     let tls = Tls::self_signed(vec!["localhost".into()]).unwrap();
     let pin = TlsClient::pinned(tls.fingerprint());
-    let socket = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let socket = Quic::bind("127.0.0.1:0".parse().unwrap()).unwrap();
     let quic = socket.local_addr().unwrap();
     cfg.quic = Some(Quic {
-        socket: Arc::new(socket),
+        socket,
         tls,
         datagrams,
     });
