@@ -87,7 +87,9 @@ pub use token::{BadTokenText, Role, Token, TokenError, settings_digest};
 pub use transport::WebSocketTransport;
 pub use transport::{MaybeSend, MemoryRelay, MemoryTransport, QUIC_ALPN, Transport};
 #[cfg(all(feature = "quic", not(target_family = "wasm")))]
-pub use transport::{QuicOptions, QuicTransport, quic_client_config, quic_transport_config};
+pub use transport::{
+    QuicClient, QuicOptions, QuicSend, QuicTransport, quic_client_config, quic_transport_config,
+};
 #[cfg(not(target_family = "wasm"))]
 pub use transport::{TcpTransport, tcp_keepalive};
 #[cfg(all(feature = "tls", not(target_family = "wasm")))]

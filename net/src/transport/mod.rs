@@ -7,6 +7,8 @@ mod memory;
 #[cfg(all(feature = "quic", not(target_family = "wasm")))]
 mod quic;
 #[cfg(all(feature = "quic", not(target_family = "wasm")))]
+mod quic_client;
+#[cfg(all(feature = "quic", not(target_family = "wasm")))]
 mod quic_config;
 #[cfg(not(target_family = "wasm"))]
 mod tcp;
@@ -18,6 +20,8 @@ mod websocket;
 pub use memory::{MemoryRelay, MemoryTransport};
 #[cfg(all(feature = "quic", not(target_family = "wasm")))]
 pub use quic::{QuicOptions, QuicTransport};
+#[cfg(all(feature = "quic", not(target_family = "wasm")))]
+pub use quic_client::{QuicClient, QuicSend};
 #[cfg(all(feature = "quic", not(target_family = "wasm")))]
 pub use quic_config::{quic_client_config, quic_transport_config};
 #[cfg(not(target_family = "wasm"))]

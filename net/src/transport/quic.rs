@@ -3,15 +3,11 @@
 //! transport owns (a single-threaded tokio runtime), so that the game needs no async runtime
 //! and nothing it calls blocks.
 
-use super::frame_order::FrameOrder;
+use super::quic_client::{QuicClient, QuicSend};
 use super::{MAX_UNSENT, TlsClient, Transport};
-use crate::datagram::{
-    DEFAULT_REDUNDANCY, DatagramHeader, MAX_HEADER, MAX_REDUNDANCY, decode_datagram,
-    encode_datagram,
-};
-use crate::unacked::Unacked;
-use crate::{ClientCodec, ClientMsg, Error, PlayerId, ServerMsg, Tick, Traffic};
-use bytes::{Bytes, BytesMut};
+use crate::datagram::DEFAULT_REDUNDANCY;
+use crate::{ClientMsg, Error, ServerMsg, Traffic};
+use bytes::Bytes;
 use std::io::ErrorKind;
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -20,7 +16,6 @@ use std::time::Duration;
 use tokio::sync::mpsc::error::TryRecvError;
 use tokio::sync::mpsc::{Receiver, Sender, UnboundedReceiver, UnboundedSender, unbounded_channel};
 use tokio::sync::oneshot;
-use web_time::Instant;
 
 /// How long a closing transport waits for the relay to acknowledge its last bytes.
 const CLOSE_LINGER: Duration = Duration::from_secs(2);
@@ -36,7 +31,8 @@ pub struct QuicOptions {
     /// everything on the stream.
     pub datagrams: bool,
     /// How many earlier unacknowledged inputs each input datagram repeats (at most
-    /// [`MAX_REDUNDANCY`]; the relay chooses its own for frames).
+    /// [`MAX_REDUNDANCY`](crate::datagram::MAX_REDUNDANCY); the relay chooses its own for
+    /// frames).
     pub redundancy: u8,
     /// The [`route_key`](crate::route_key) of the match this connection joins: a relay on
     /// several threads then takes the connection on the match's own thread. None: any.
@@ -53,10 +49,6 @@ impl Default for QuicOptions {
     }
 }
 
-/// The most inputs kept for repeating: an input older than this behind the newest is late
-/// for its tick, and its acknowledgement could not name it.
-const MAX_UNACKED_INPUTS: u64 = 64;
-
 /// QUIC to the relay: TLS 1.3 with the trust of a [`TlsClient`] (a pinned fingerprint, or
 /// roots), one stream carrying the protocol, and (with [`QuicOptions::datagrams`]) inputs and
 /// frames as datagrams, each repeating what the other end has not acknowledged: a lost
@@ -72,10 +64,9 @@ const MAX_UNACKED_INPUTS: u64 = 64;
 /// without it, the same for every peer); a frame whose datagrams are lost comes again on
 /// the stream.
 pub struct QuicTransport {
-    codec: ClientCodec,
-    read: BytesMut,
+    client: QuicClient,
     /// Encoded messages, to the thread.
-    outgoing: UnboundedSender<Outgoing>,
+    outgoing: UnboundedSender<QuicSend>,
     /// What the relay sent (or why the connection ended), from the thread.
     incoming: Receiver<Result<Incoming, Error>>,
     /// Bytes handed to the thread and not yet written to the stream.
@@ -84,29 +75,8 @@ pub struct QuicTransport {
     max_datagram: Arc<AtomicUsize>,
     /// Why the connection ended, once it has.
     ended: Option<(ErrorKind, String, bool)>,
-    options: QuicOptions,
-    /// Frames in tick order, from either path.
-    frames: FrameOrder,
-    /// Inputs sent by datagram and not acknowledged.
-    inputs: Unacked,
-    /// This connection's slot, from the welcome: datagrams name it.
-    player: Option<PlayerId>,
-    /// Whether a frame came by datagram: then inputs go that way too.
-    relay_datagrams: bool,
-    /// The tick of the last input sent by datagram.
-    last_input: Option<Tick>,
-    /// An acknowledgement is owed: since this poll (false) or a poll before (true).
-    ack_owed: Option<bool>,
-    /// Bytes of the frames taken from datagrams (each once).
-    datagram_bytes: u64,
     /// Dropped with the transport: tells the thread to stop even while a write is blocked.
     _alive: oneshot::Sender<()>,
-}
-
-/// From the transport to its thread.
-enum Outgoing {
-    Stream(Bytes),
-    Datagram(Bytes),
 }
 
 /// From the thread to the transport.
@@ -151,110 +121,30 @@ impl QuicTransport {
             .name("springlock-quic".into())
             .spawn(move || runtime.block_on(link.run(addr, name, config, dropped)))?;
         Ok(Self {
-            codec: ClientCodec::default(),
-            read: BytesMut::new(),
+            client: QuicClient::new(options),
             outgoing,
             incoming,
             unsent,
             max_datagram,
             ended: None,
-            options: QuicOptions {
-                redundancy: options.redundancy.min(MAX_REDUNDANCY),
-                ..options
-            },
-            frames: FrameOrder::default(),
-            inputs: Unacked::default(),
-            player: None,
-            relay_datagrams: false,
-            last_input: None,
-            ack_owed: None,
-            datagram_bytes: 0,
             _alive: alive,
         })
     }
 
-    /// Whether datagrams may go to the relay: asked for, taken by the relay, welcomed,
-    /// frames begun.
-    fn datagrams_on(&self) -> Option<PlayerId> {
-        let taken = self.max_datagram.load(Ordering::Relaxed) > 0;
-        let on = self.options.datagrams && taken && self.frames.started();
-        self.player.filter(|_| on)
-    }
-
-    /// Whether the input of `tick` goes by datagram: once the relay sends frames that way,
-    /// and only for a tick after the last one sent so (the relay drops a tick it has seen,
-    /// where the stream would add a second input of a tick to the first).
-    fn input_by_datagram(&self, tick: Tick) -> bool {
-        let after_last = self.last_input.is_none_or(|last| tick > last);
-        self.relay_datagrams && after_last && self.datagrams_on().is_some()
-    }
-
-    /// Sends `input` (of `tick`, framed) by datagram, with the inputs before it that the
-    /// relay has not acknowledged; false if it must go on the stream.
-    fn send_input_datagram(&mut self, tick: Tick, input: &BytesMut) -> bool {
-        let Some(player) = self.datagrams_on() else {
-            return false;
-        };
-        let max = self.max_datagram.load(Ordering::Relaxed);
-        if input.len() + MAX_HEADER > max {
-            return false;
-        }
-        self.last_input = Some(tick);
-        self.inputs
-            .push(tick, Bytes::copy_from_slice(input), Instant::now());
-        self.inputs.forget_before(tick.minus(MAX_UNACKED_INPUTS));
-        let header = DatagramHeader {
-            player: Some(player),
-            ack: self.frames.ack(),
-        };
-        let repeats = usize::from(self.options.redundancy);
-        let Some(datagram) = self.inputs.datagram(&header, repeats, max) else {
-            return false;
-        };
-        self.ack_owed = None;
-        let _ = self.outgoing.send(Outgoing::Datagram(datagram.into()));
-        true
-    }
-
-    /// Takes in a datagram from the relay: its acknowledgement of inputs, its frames.
-    fn take_datagram(&mut self, datagram: &[u8]) {
-        let Ok((header, messages)) = decode_datagram(datagram) else {
-            return;
-        };
-        if let Some(ack) = header.ack {
-            self.inputs.acked(ack);
-        }
-        for message in messages {
-            let mut bytes = BytesMut::from(message);
-            let mut codec = ClientCodec::default();
-            if let Ok(Some(frame @ ServerMsg::Frame { tick, .. })) = codec.decode(&mut bytes)
-                && self.frames.take_datagram(tick, frame)
-            {
-                self.relay_datagrams = true;
-                self.datagram_bytes += message.len() as u64;
-                self.ack_owed.get_or_insert(false);
+    /// Hands what the client has to send to the thread.
+    fn hand_over(&mut self) -> Result<(), Error> {
+        while let Some(out) = self.client.to_send() {
+            if let QuicSend::Stream(bytes) = &out {
+                let queued = self.unsent.fetch_add(bytes.len(), Ordering::Relaxed) + bytes.len();
+                if queued > MAX_UNSENT {
+                    return Err(Error::Io(std::io::Error::other("the relay is not reading")));
+                }
+            }
+            if self.outgoing.send(out).is_err() {
+                return Err(Error::Io(ErrorKind::NotConnected.into()));
             }
         }
-    }
-
-    /// Acknowledges the frames by a datagram of its own, if no input has carried the
-    /// acknowledgement for a whole poll (a spectator's, a peer catching up).
-    fn ack_if_owed(&mut self) {
-        match self.ack_owed {
-            Some(true) => {}
-            Some(false) => return self.ack_owed = Some(true),
-            None => return,
-        }
-        self.ack_owed = None;
-        let Some(player) = self.datagrams_on() else {
-            return;
-        };
-        let header = DatagramHeader {
-            player: Some(player),
-            ack: self.frames.ack(),
-        };
-        let datagram = encode_datagram(&header, []);
-        let _ = self.outgoing.send(Outgoing::Datagram(datagram.into()));
+        Ok(())
     }
 
     fn ended_error(&self) -> Option<Error> {
@@ -271,73 +161,25 @@ impl Transport for QuicTransport {
         if let Some(e) = self.ended_error() {
             return Err(e);
         }
-        let msg = match msg {
-            ClientMsg::Input {
-                tick,
-                forces,
-                command,
-                hash,
-            } if self.input_by_datagram(tick) => {
-                // The hash goes on the stream: every hash must reach the relay, in order.
-                if let Some((first, hash)) = hash {
-                    let hashes = vec![hash];
-                    self.send(ClientMsg::Hashes { first, hashes })?;
-                }
-                let input = ClientMsg::Input {
-                    tick,
-                    forces,
-                    command,
-                    hash: None,
-                };
-                let mut bytes = BytesMut::new();
-                self.codec.encode(input.clone(), &mut bytes)?;
-                if self.send_input_datagram(tick, &bytes) {
-                    return Ok(());
-                }
-                input
-            }
-            msg => msg,
-        };
-        let mut bytes = BytesMut::new();
-        self.codec.encode(msg, &mut bytes)?;
-        let queued = self.unsent.fetch_add(bytes.len(), Ordering::Relaxed) + bytes.len();
-        if self
-            .outgoing
-            .send(Outgoing::Stream(bytes.freeze()))
-            .is_err()
-        {
-            return Err(Error::Io(ErrorKind::NotConnected.into()));
-        }
-        if queued > MAX_UNSENT {
-            return Err(Error::Io(std::io::Error::other("the relay is not reading")));
-        }
-        Ok(())
+        self.client
+            .set_max_datagram(self.max_datagram.load(Ordering::Relaxed));
+        self.client.send(msg)?;
+        self.hand_over()
     }
 
     /// What the relay sent, in order (frames in tick order, whichever way they came); once
     /// the connection has ended, what arrived before is read before the end is returned.
     fn try_recv(&mut self) -> Result<Option<ServerMsg>, Error> {
         loop {
-            if let Some(frame) = self.frames.ready() {
-                return Ok(Some(frame));
-            }
-            if let Some(msg) = self.codec.decode(&mut self.read)? {
-                match &msg {
-                    ServerMsg::Welcome(welcome) => self.player = Some(welcome.player),
-                    ServerMsg::Frame { .. } => _ = self.ack_owed.get_or_insert(false),
-                    _ => {}
-                }
-                match self.frames.take_streamed(msg) {
-                    Some(msg) => return Ok(Some(msg)),
-                    None => continue,
-                }
+            if let Some(msg) = self.client.recv()? {
+                return Ok(Some(msg));
             }
             if let Some(e) = self.ended_error() {
                 return Err(e);
             }
             match self.incoming.try_recv() {
-                Ok(Ok(Incoming::Stream(chunk))) => self.read.extend_from_slice(&chunk),
-                Ok(Ok(Incoming::Datagram(datagram))) => self.take_datagram(&datagram),
+                Ok(Ok(Incoming::Stream(chunk))) => self.client.stream_received(&chunk),
+                Ok(Ok(Incoming::Datagram(datagram))) => self.client.datagram_received(&datagram),
                 Ok(Err(e)) => {
                     self.ended = Some(match &e {
                         Error::Tls(why) => (ErrorKind::InvalidData, why.clone(), true),
@@ -346,7 +188,10 @@ impl Transport for QuicTransport {
                     });
                 }
                 Err(TryRecvError::Empty) => {
-                    self.ack_if_owed();
+                    self.client
+                        .set_max_datagram(self.max_datagram.load(Ordering::Relaxed));
+                    self.client.caught_up();
+                    self.hand_over()?;
                     return Ok(None);
                 }
                 Err(TryRecvError::Disconnected) => {
@@ -357,20 +202,14 @@ impl Transport for QuicTransport {
         }
     }
 
-    /// The protocol's bytes: each input once, whichever way it went, and each frame once,
-    /// whichever way it came first (a datagram's headers and repeats not counted).
     fn traffic(&self) -> Traffic {
-        let traffic = self.codec.traffic();
-        Traffic {
-            received: traffic.received + self.datagram_bytes,
-            ..traffic
-        }
+        self.client.traffic()
     }
 }
 
 /// The thread's side: the connection and its stream.
 struct Link {
-    to_send: UnboundedReceiver<Outgoing>,
+    to_send: UnboundedReceiver<QuicSend>,
     received: Sender<Result<Incoming, Error>>,
     unsent: Arc<AtomicUsize>,
     max_datagram: Arc<AtomicUsize>,
@@ -408,8 +247,8 @@ impl Link {
         let write = async move {
             while let Some(out) = to_send.recv().await {
                 let bytes = match out {
-                    Outgoing::Stream(bytes) => bytes,
-                    Outgoing::Datagram(datagram) => {
+                    QuicSend::Stream(bytes) => bytes,
+                    QuicSend::Datagram(datagram) => {
                         // Too large now (the path's size shrank), or the buffer full: lost.
                         let _ = datagram_conn.send_datagram(datagram);
                         max_datagram.store(datagram_size(&datagram_conn), Ordering::Relaxed);
