@@ -5,27 +5,24 @@
 //! match ends it joins the next one.
 
 use crate::tally::{Tally, kind};
+use crate::wire::Dial;
 use bytes::Bytes;
-use futures_util::{SinkExt, StreamExt};
 use rand::Rng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use springlock_net::{
-    ClientCodec, ClientMsg, CloseReason, MAX_HASHES_PER_MESSAGE, PROTOCOL_VERSION, PlayerId,
-    ServerMsg, Tick, Token, split,
+    ClientMsg, CloseReason, MAX_HASHES_PER_MESSAGE, PROTOCOL_VERSION, PlayerId, ServerMsg, Tick,
+    Token, split,
 };
-use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::time::Instant;
-use tokio_util::codec::Framed;
-use tokio_util::either::Either;
 use tokio_util::sync::CancellationToken;
 
 /// Who a bot is and how it behaves.
 #[derive(Clone, Debug)]
 pub struct Bot {
-    /// The relay.
-    pub addr: SocketAddr,
+    /// Where the relay is, and over what.
+    pub dial: Dial,
     /// The relay's secret, to mint tokens.
     pub secret: Arc<[u8]>,
     /// Its matches are `{series}.{n}`: the next one when one ends.
@@ -36,8 +33,6 @@ pub struct Bot {
     pub rate: u16,
     /// Mean seconds a connection stays before the bot leaves (none: it stays).
     pub churn: Option<f64>,
-    /// TLS to the relay, trusting it as this says; plain TCP if unset.
-    pub tls: Option<springlock_net::TlsClient>,
 }
 
 /// When a connection ends by the bot's choice, and how.
@@ -155,20 +150,8 @@ impl Bot {
             missed_from,
             stay,
         } = attempt;
-        let stream = tokio::net::TcpStream::connect(self.addr)
-            .await
-            .map_err(|_| (rejoin, missed_from, "connect failed"))?;
-        let _ = stream.set_nodelay(true);
-        let stream = match &self.tls {
-            Some(tls) => {
-                let connector = tokio_rustls::TlsConnector::from(tls.rustls_config());
-                let name = tls.server_name(self.addr.ip());
-                let encrypted = connector.connect(name, stream).await;
-                Either::Left(encrypted.map_err(|_| (rejoin, missed_from, "tls failed"))?)
-            }
-            None => Either::Right(stream),
-        };
-        let mut wire = Framed::new(stream, ClientCodec::default());
+        let connected = self.dial.connect(match_id).await;
+        let mut wire = connected.map_err(|why| (rejoin, missed_from, why))?;
         let name = format!("bot-{}", self.player);
         let hello = ClientMsg::Hello {
             protocol: PROTOCOL_VERSION,

@@ -15,6 +15,7 @@ mod bot;
 mod cpu;
 mod hostile;
 mod tally;
+mod wire;
 
 use bot::Bot;
 use clap::Parser;
@@ -26,6 +27,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tally::{Phase, Tally};
 use tokio_util::sync::CancellationToken;
+use wire::{Dial, Transport};
 
 #[derive(Parser)]
 #[command(about = "Load-test the relay on loopback")]
@@ -48,17 +50,28 @@ struct Args {
     /// Client worker threads.
     #[arg(long, default_value_t = 1)]
     client_threads: usize,
-    /// Drive the relay at this address (in another process) instead of one in this process.
+    /// Drive the relay at this address (in another process) instead of one in this process:
+    /// its port for `--transport` (TCP, WebSocket or QUIC).
     #[arg(long)]
     server: Option<std::net::SocketAddr>,
+    /// How the players reach the relay: tcp, tls, ws (WebSocket; wss with `--pin`) or quic.
+    #[arg(long, value_enum, default_value_t = Transport::Tcp)]
+    transport: Transport,
+    /// QUIC: each input datagram repeats this many unacknowledged inputs (the relay's own
+    /// choice for frames is its `--quic-redundancy`).
+    #[arg(long, default_value_t = springlock_net::datagram::DEFAULT_REDUNDANCY)]
+    redundancy: u8,
+    /// QUIC: everything on the stream, no datagrams.
+    #[arg(long)]
+    stream_only: bool,
     /// The secret of the relay at `--server`, to mint the clients' tokens.
     #[arg(long, env = "SPRINGLOCK_SECRET", default_value = "load")]
     secret: String,
     /// The process id of the relay at `--server`, to read its CPU time.
     #[arg(long)]
     server_pid: Option<i32>,
-    /// The players connect over TLS, pinning the certificate of the relay at `--server`
-    /// with this SHA-256 fingerprint (a relay started with `--tls` logs it).
+    /// The SHA-256 fingerprint of the certificate of the relay at `--server` (which it
+    /// logs), for TLS, QUIC or wss.
     #[arg(long, requires = "server")]
     pin: Option<springlock_net::Fingerprint>,
     /// Find the largest load whose p99 frame delay stays under this many milliseconds:
@@ -115,12 +128,16 @@ fn main() -> anyhow::Result<()> {
         .build()?;
     let secret = args.secret.clone().into_bytes();
     let (addr, relay) = match args.server {
-        Some(addr) => (
-            addr,
-            Relay::There {
-                pid: args.server_pid,
-            },
-        ),
+        Some(addr) => {
+            let tls = args.pin.map(springlock_net::TlsClient::pinned);
+            let needs_pin = matches!(args.transport, Transport::Tls | Transport::Quic);
+            anyhow::ensure!(tls.is_some() || !needs_pin, "--transport {:?} needs --pin", args.transport);
+            // Hostile clients speak TCP.
+            let tcp = args.transport == Transport::Tcp;
+            anyhow::ensure!(args.hostile == 0 || tcp, "--hostile needs --transport tcp");
+            let pid = args.server_pid;
+            (Ends { tcp: addr, dial: dial(&args, addr, tls) }, Relay::There { pid })
+        }
         None => start_here(&args, &secret)?,
     };
     match args.sweep {
@@ -128,7 +145,7 @@ fn main() -> anyhow::Result<()> {
             &args,
             args.matches,
             0,
-            addr,
+            &addr,
             &relay,
             &client_rt,
             &secret,
@@ -137,7 +154,7 @@ fn main() -> anyhow::Result<()> {
             let mut passed = None;
             for level in 1..=20 {
                 let matches = level * args.matches;
-                let p99 = round(&args, matches, level, addr, &relay, &client_rt, &secret)?;
+                let p99 = round(&args, matches, level, &addr, &relay, &client_rt, &secret)?;
                 if p99 > limit {
                     break;
                 }
@@ -175,7 +192,7 @@ fn round(
     args: &Args,
     matches: usize,
     level: usize,
-    addr: std::net::SocketAddr,
+    ends: &Ends,
     relay: &Relay,
     client_rt: &tokio::runtime::Runtime,
     secret: &[u8],
@@ -184,17 +201,15 @@ fn round(
     let stop = CancellationToken::new();
     let secret: Arc<[u8]> = secret.into();
     let mut tasks = Vec::new();
-    let tls = args.pin.map(springlock_net::TlsClient::pinned);
     for m in 0..matches {
         for p in 0..args.players {
             let bot = Bot {
-                addr,
+                dial: ends.dial.clone(),
                 secret: secret.clone(),
                 series: format!("{}-{level}-{m}", args.prefix),
                 player: p,
                 rate: args.rate,
                 churn: args.churn,
-                tls: tls.clone(),
             };
             let seed = (m as u64) << 8 | u64::from(p);
             tasks.push(client_rt.spawn(bot.run(tally.clone(), stop.clone(), seed)));
@@ -202,7 +217,7 @@ fn round(
     }
     for (i, kind) in Hostile::ALL.iter().cycle().take(args.hostile).enumerate() {
         let id = format!("{}-{level}-{i}", args.prefix);
-        let run = kind.run(addr, secret.clone(), id, tally.clone(), stop.clone());
+        let run = kind.run(ends.tcp, secret.clone(), id, tally.clone(), stop.clone());
         tasks.push(client_rt.spawn(run));
     }
     let total = (matches * usize::from(args.players)) as u64;
@@ -324,8 +339,24 @@ fn report(args: &Args, tally: &Tally, elapsed: f64, cpu: Option<Cpu>, own: Optio
     }
 }
 
-/// Starts a relay on its own runtime in this process.
-fn start_here(args: &Args, secret: &[u8]) -> anyhow::Result<(std::net::SocketAddr, Relay)> {
+/// Where the bots and the hostile clients connect.
+struct Ends {
+    /// The relay's TCP port, for hostile clients.
+    tcp: std::net::SocketAddr,
+    dial: Dial,
+}
+
+fn dial(args: &Args, addr: std::net::SocketAddr, tls: Option<springlock_net::TlsClient>) -> Dial {
+    Dial {
+        addr,
+        transport: args.transport,
+        tls,
+        redundancy: (!args.stream_only).then_some(args.redundancy),
+    }
+}
+
+/// Starts a relay on its own runtime in this process, listening for `--transport` too.
+fn start_here(args: &Args, secret: &[u8]) -> anyhow::Result<(Ends, Relay)> {
     // The listener's runtime; the matches run on `server_threads` workers of their own.
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
@@ -344,13 +375,42 @@ fn start_here(args: &Args, secret: &[u8]) -> anyhow::Result<(std::net::SocketAdd
     // Every client here has the one loopback address, as behind a proxy.
     config.handshakes_per_address = 0;
     let listener = runtime.block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))?;
-    let addr = listener.local_addr()?;
+    let tcp = listener.local_addr()?;
+    let made = springlock_server::Tls::self_signed(vec!["localhost".into()])?;
+    let pin = springlock_net::TlsClient::pinned(made.fingerprint());
+    let (addr, tls) = match args.transport {
+        Transport::Tcp => (tcp, None),
+        Transport::Tls => {
+            config.tls = Some(made);
+            (tcp, Some(pin))
+        }
+        Transport::Ws => {
+            let ws = std::net::TcpListener::bind("127.0.0.1:0")?;
+            let addr = ws.local_addr()?;
+            config.websocket = Some(Arc::new(ws));
+            (addr, None)
+        }
+        Transport::Quic => {
+            let socket = springlock_server::Quic::bind(([127, 0, 0, 1], 0).into())?;
+            let addr = socket.local_addr()?;
+            let datagrams = (!args.stream_only).then_some(args.redundancy);
+            config.quic = Some(springlock_server::Quic {
+                socket,
+                tls: made,
+                datagrams,
+            });
+            (addr, Some(pin))
+        }
+    };
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
     let task = runtime.spawn(springlock_server::run(listener, config, async {
         let _ = stopped.await;
     }));
     Ok((
-        addr,
+        Ends {
+            tcp,
+            dial: dial(args, addr, tls),
+        },
         Relay::Here {
             runtime,
             stop,
