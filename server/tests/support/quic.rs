@@ -4,7 +4,7 @@
 use super::lossy;
 use super::players::{Played, agree, play};
 use super::{TestServer, config, start};
-use springlock_net::{QuicOptions, QuicTransport, TlsClient};
+use springlock_net::{Fingerprint, QuicOptions, QuicTransport, TlsClient};
 use springlock_server::{Quic, ServerConfig, Stats, Tls};
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -14,11 +14,20 @@ use std::time::Duration;
 /// A relay with a QUIC endpoint (its own self-signed certificate, datagrams repeating
 /// `redundancy` frames or none) and the pin for it, on a runtime of its own.
 pub fn relay_with(
-    mut cfg: ServerConfig,
+    cfg: ServerConfig,
     datagrams: Option<u8>,
 ) -> (tokio::runtime::Runtime, TestServer, SocketAddr, TlsClient) {
+    let (runtime, server, quic, fingerprint) = relay_pinned(cfg, datagrams);
+    (runtime, server, quic, TlsClient::pinned(fingerprint))
+}
+
+/// [`relay_with`], giving the certificate's fingerprint.
+pub fn relay_pinned(
+    mut cfg: ServerConfig,
+    datagrams: Option<u8>,
+) -> (tokio::runtime::Runtime, TestServer, SocketAddr, Fingerprint) {
     let tls = Tls::self_signed(vec!["localhost".into()]).unwrap();
-    let pin = TlsClient::pinned(tls.fingerprint());
+    let fingerprint = tls.fingerprint();
     let socket = Quic::bind("127.0.0.1:0".parse().unwrap()).unwrap();
     let quic = socket.local_addr().unwrap();
     cfg.quic = Some(Quic {
@@ -30,7 +39,7 @@ pub fn relay_with(
     cfg.handshake_timeout = cfg.handshake_timeout.max(Duration::from_secs(2));
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let server = runtime.block_on(start(cfg));
-    (runtime, server, quic, pin)
+    (runtime, server, quic, fingerprint)
 }
 
 /// A player of `match_id` over QUIC, on a thread, until tick `ticks`.

@@ -131,12 +131,22 @@ fn main() -> anyhow::Result<()> {
         Some(addr) => {
             let tls = args.pin.map(springlock_net::TlsClient::pinned);
             let needs_pin = matches!(args.transport, Transport::Tls | Transport::Quic);
-            anyhow::ensure!(tls.is_some() || !needs_pin, "--transport {:?} needs --pin", args.transport);
+            anyhow::ensure!(
+                tls.is_some() || !needs_pin,
+                "--transport {:?} needs --pin",
+                args.transport
+            );
             // Hostile clients speak TCP.
             let tcp = args.transport == Transport::Tcp;
             anyhow::ensure!(args.hostile == 0 || tcp, "--hostile needs --transport tcp");
             let pid = args.server_pid;
-            (Ends { tcp: addr, dial: dial(&args, addr, tls) }, Relay::There { pid })
+            (
+                Ends {
+                    tcp: addr,
+                    dial: dial(&args, addr, tls),
+                },
+                Relay::There { pid },
+            )
         }
         None => start_here(&args, &secret)?,
     };

@@ -139,7 +139,9 @@ impl Wire {
     pub async fn next(&mut self) -> Option<Result<ServerMsg, ()>> {
         match self {
             Wire::Stream(wire) => wire.next().await.map(|m| m.map_err(drop)),
-            Wire::WebSocket { ws, codec, read, .. } => loop {
+            Wire::WebSocket {
+                ws, codec, read, ..
+            } => loop {
                 match codec.decode(read) {
                     Ok(Some(msg)) => return Some(Ok(msg)),
                     Ok(None) => {}
