@@ -15,6 +15,11 @@ use std::net::UdpSocket;
 /// The length of the relay's connection ids: the key, then 64 random bits.
 const CID_LEN: usize = ROUTE_KEY_LEN + 8;
 
+/// What each QUIC socket asks the kernel to buffer each way: a busy shard that falls behind
+/// for a moment (a burst of handshakes) loses no packets to a full buffer, which would cost
+/// a handshake seconds of retransmission backoff. The kernel caps it (`net.core.rmem_max`).
+const SOCKET_BUFFER: usize = 4 << 20;
+
 /// Binds `addr` for QUIC with `SO_REUSEPORT` (where there is one), so that each shard can
 /// bind a socket of its own beside it.
 pub(crate) fn bind(addr: std::net::SocketAddr) -> std::io::Result<UdpSocket> {
@@ -23,6 +28,9 @@ pub(crate) fn bind(addr: std::net::SocketAddr) -> std::io::Result<UdpSocket> {
         socket2::Type::DGRAM,
         Some(socket2::Protocol::UDP),
     )?;
+    // Smaller buffers than asked for still work.
+    let _ = socket.set_recv_buffer_size(SOCKET_BUFFER);
+    let _ = socket.set_send_buffer_size(SOCKET_BUFFER);
     #[cfg(target_os = "linux")]
     socket.set_reuse_port(true)?;
     socket.bind(&addr.into())?;

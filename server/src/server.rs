@@ -73,11 +73,14 @@ pub async fn run_signalled<L: Listener>(
     let tls_fingerprint = tls.map(|t| t.fingerprint().to_string());
     let quic = registry.config.quic.as_ref();
     let quic_addr = quic.and_then(|q| q.socket.local_addr().ok());
+    let ws_addr = registry.config.websocket.as_ref();
+    let ws_addr = ws_addr.and_then(|w| w.local_addr().ok());
     let quic_fingerprint = quic.map(|q| q.tls.fingerprint().to_string());
     info!(
         addr = ?listener.local_addr(),
         tls_fingerprint,
         ?quic_addr,
+        ?ws_addr,
         quic_fingerprint,
         "serving"
     );

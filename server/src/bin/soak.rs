@@ -60,6 +60,10 @@ struct Args {
     /// Relay worker threads.
     #[arg(long, default_value_t = 1)]
     threads: u16,
+    /// How the bots reach the relay, by load process in turn: tcp, ws or quic (a list:
+    /// `tcp,quic` puts every other load process on QUIC). Hostile clients speak TCP.
+    #[arg(long, value_delimiter = ',', default_value = "tcp")]
+    transport: Vec<String>,
     /// Where the log, the memory CSV and its plot go.
     #[arg(long, default_value = "target/soak")]
     out: PathBuf,
@@ -96,8 +100,25 @@ fn main() -> anyhow::Result<()> {
         .local_addr()?
         .port();
     let addr = format!("127.0.0.1:{port}");
-    let log = std::fs::File::create(args.out.join("server.log"))?;
-    let mut server = Command::new(binary("springlock-server")?)
+    for transport in &args.transport {
+        ensure!(
+            ["tcp", "ws", "quic"].contains(&transport.as_str()),
+            "--transport takes tcp, ws or quic, not {transport}"
+        );
+    }
+    let uses = |t: &str| args.transport.iter().any(|u| u == t);
+    let log_path = args.out.join("server.log");
+    let log = std::fs::File::create(&log_path)?;
+    let mut server = Command::new(binary("springlock-server")?);
+    // The ports of the other transports are the relay's to choose; its log says which.
+    if uses("ws") {
+        server.args(["--ws-bind", "127.0.0.1:0"]);
+    }
+    if uses("quic") {
+        server.args(["--quic-bind", "127.0.0.1:0"]);
+    }
+    let mut server = server
+        .args(["--log-format", "json"])
         .args(["--bind", &addr, "--tick-rate", &args.rate.to_string()])
         .args(["--start-players", &args.players.to_string()])
         .args(["--max-players", &args.players.to_string()])
@@ -126,10 +147,14 @@ fn main() -> anyhow::Result<()> {
         .env("SPRINGLOCK_SECRET", secret)
         .stdout(log)
         .spawn()?;
+    let relay = Relay {
+        addr,
+        log: log_path,
+    };
     let result = soak(
         &args,
         &binary("springlock-load")?,
-        &addr,
+        &relay,
         secret,
         &mut server,
     );
@@ -140,13 +165,41 @@ fn main() -> anyhow::Result<()> {
     result
 }
 
+/// The relay process's TCP address and its log.
+struct Relay {
+    addr: String,
+    log: PathBuf,
+}
+
+impl Relay {
+    /// Where a load process over `transport` connects, and the certificate's pin it needs:
+    /// from the relay's "serving" line.
+    fn end(&self, transport: &str) -> anyhow::Result<(String, Option<String>)> {
+        if transport == "tcp" {
+            return Ok((self.addr.clone(), None));
+        }
+        let log = std::fs::read_to_string(&self.log)?;
+        let serving = log
+            .lines()
+            .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+            .map(|l| l["fields"].clone())
+            .find(|f| f["message"] == "serving")
+            .context("no serving line in the relay's log")?;
+        let field = |name: &str| serving[name].as_str().map(str::to_owned);
+        let addr = field(&format!("{transport}_addr")).context("the relay's address")?;
+        let addr = addr.trim_start_matches("Some(").trim_end_matches(')');
+        Ok((addr.to_owned(), field(&format!("{transport}_fingerprint"))))
+    }
+}
+
 fn soak(
     args: &Args,
     load: &Path,
-    addr: &str,
+    relay: &Relay,
     secret: &str,
     server: &mut Child,
 ) -> anyhow::Result<()> {
+    let addr = relay.addr.as_str();
     let started = Instant::now();
     while std::net::TcpStream::connect(addr).is_err() {
         ensure!(
@@ -160,8 +213,15 @@ fn soak(
     let mut clients = Vec::new();
     for i in 0..args.clients {
         let share = |n: usize| n / args.clients + usize::from(i < n % args.clients);
-        let child = Command::new(load)
-            .args(["--server", addr, "--server-pid", &pid.to_string()])
+        let transport = &args.transport[i % args.transport.len()];
+        let (to, pin) = relay.end(transport)?;
+        let mut child = Command::new(load);
+        if let Some(pin) = pin {
+            child.args(["--pin", &pin]);
+        }
+        let child = child
+            .args(["--server", &to, "--server-pid", &pid.to_string()])
+            .args(["--transport", transport])
             .args(["--matches", &share(args.matches).to_string()])
             .args([
                 "--players",
@@ -199,11 +259,12 @@ fn soak(
         clients.push(child);
     }
     println!(
-        "soak: {} matches x {} players at {} Hz over {} load processes, churn {} s, matches of {} s, {} hostile clients, {} s",
+        "soak: {} matches x {} players at {} Hz over {} load processes ({}), churn {} s, matches of {} s, {} hostile clients, {} s",
         args.matches,
         args.players,
         args.rate,
         args.clients,
+        args.transport.join(", "),
         args.churn,
         args.match_seconds,
         args.hostile,
@@ -238,7 +299,7 @@ fn soak(
         }
     }
     let mut reports = Vec::new();
-    for client in clients {
+    for (i, client) in clients.into_iter().enumerate() {
         let out = client.wait_with_output()?;
         let text = String::from_utf8_lossy(&out.stdout);
         ensure!(out.status.success(), "a load process failed:\n{text}");
@@ -246,7 +307,20 @@ fn soak(
             .lines()
             .find_map(|l| l.strip_prefix("json: "))
             .context("no report")?;
-        reports.push(serde_json::from_str::<serde_json::Value>(json)?);
+        let report = serde_json::from_str::<serde_json::Value>(json)?;
+        let over = match i < args.clients {
+            true => args.transport[i % args.transport.len()].as_str(),
+            false => "tcp, hostile",
+        };
+        println!(
+            "load process {i} ({over}): frames {}, lost {}, dropped {} {}, p99 {} ms",
+            report["frames"],
+            report["lost"],
+            report["drops"],
+            report["drop_reasons"],
+            report["p99_ms"]
+        );
+        reports.push(report);
     }
     write_memory(&args.out, &samples)?;
     verdict(args, &reports, &samples)

@@ -189,13 +189,8 @@ impl Bot {
                 }
             };
             let msg = match msg {
-                Some(Ok(msg)) => msg,
-                end => {
-                    let why = if end.is_none() {
-                        "closed"
-                    } else {
-                        "unreadable"
-                    };
+                Ok(msg) => msg,
+                Err(why) => {
                     let missed_from = cut(slot, &frames).1.or(missed_from);
                     return Ok(Ended::Dropped {
                         slot,

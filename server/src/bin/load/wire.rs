@@ -39,7 +39,7 @@ type Plain = Either<tokio_rustls::client::TlsStream<TcpStream>, TcpStream>;
 
 /// One open connection.
 pub enum Wire {
-    Stream(Framed<Plain, ClientCodec>),
+    Stream(Box<Framed<Plain, ClientCodec>>),
     WebSocket {
         ws: Box<WebSocketStream<Plain>>,
         codec: ClientCodec,
@@ -63,10 +63,10 @@ impl Dial {
     /// Connects, for a player of `match_id`; the error says what failed.
     pub async fn connect(&self, match_id: &str) -> Result<Wire, &'static str> {
         match self.transport {
-            Transport::Tcp | Transport::Tls => Ok(Wire::Stream(Framed::new(
-                self.plain().await?,
-                ClientCodec::default(),
-            ))),
+            Transport::Tcp | Transport::Tls => {
+                let framed = Framed::new(self.plain().await?, ClientCodec::default());
+                Ok(Wire::Stream(Box::new(framed)))
+            }
             Transport::Ws => {
                 let scheme = if self.tls.is_some() { "wss" } else { "ws" };
                 let url = format!("{scheme}://{}/", self.addr);
@@ -106,8 +106,7 @@ impl Dial {
         let Some(tls) = &self.tls else {
             return Err("quic without a pin");
         };
-        let endpoint = quinn::Endpoint::client((std::net::Ipv4Addr::UNSPECIFIED, 0).into())
-            .map_err(|_| "no quic socket")?;
+        let endpoint = client_endpoint().map_err(|_| "no quic socket")?;
         let options = QuicOptions {
             datagrams: self.redundancy.is_some(),
             redundancy: self.redundancy.unwrap_or(0),
@@ -134,24 +133,37 @@ impl Dial {
     }
 }
 
+/// A client endpoint on a socket of its own, whose buffers hold a few seconds of a match
+/// while the load generator's thread is busy (a full buffer loses a handshake's packets).
+fn client_endpoint() -> std::io::Result<quinn::Endpoint> {
+    let socket = socket2::Socket::new(socket2::Domain::IPV4, socket2::Type::DGRAM, None)?;
+    let _ = socket.set_recv_buffer_size(1 << 20);
+    socket.bind(&std::net::SocketAddr::from((std::net::Ipv4Addr::UNSPECIFIED, 0)).into())?;
+    let runtime = quinn::default_runtime().ok_or_else(|| std::io::Error::other("no runtime"))?;
+    quinn::Endpoint::new(Default::default(), None, socket.into(), runtime)
+}
+
 impl Wire {
-    /// The relay's next message; None when the connection ends, an error if it breaks.
-    pub async fn next(&mut self) -> Option<Result<ServerMsg, ()>> {
+    /// The relay's next message, or why there is none: "closed" when the connection ended
+    /// in order, "unreadable" if it broke the protocol, QUIC's own reason if it was lost.
+    pub async fn next(&mut self) -> Result<ServerMsg, &'static str> {
         match self {
-            Wire::Stream(wire) => wire.next().await.map(|m| m.map_err(drop)),
+            Wire::Stream(wire) => match wire.next().await {
+                Some(Ok(msg)) => Ok(msg),
+                Some(Err(_)) => Err("unreadable"),
+                None => Err("closed"),
+            },
             Wire::WebSocket {
                 ws, codec, read, ..
             } => loop {
-                match codec.decode(read) {
-                    Ok(Some(msg)) => return Some(Ok(msg)),
-                    Ok(None) => {}
-                    Err(_) => return Some(Err(())),
+                if let Some(msg) = codec.decode(read).map_err(|_| "unreadable")? {
+                    return Ok(msg);
                 }
-                match ws.next().await? {
-                    Ok(Message::Binary(bytes)) => read.extend_from_slice(&bytes),
-                    Ok(Message::Close(_)) => return None,
-                    Ok(_) => {}
-                    Err(_) => return Some(Err(())),
+                match ws.next().await {
+                    Some(Ok(Message::Binary(bytes))) => read.extend_from_slice(&bytes),
+                    Some(Ok(Message::Close(_))) | None => return Err("closed"),
+                    Some(Ok(_)) => {}
+                    Some(Err(_)) => return Err("unreadable"),
                 }
             },
             Wire::Quic(quic) => quic.next().await,
@@ -180,34 +192,31 @@ impl Wire {
                 let whole = Message::Binary(write.split().freeze());
                 ws.send(whole).await.map_err(drop)
             }
-            Wire::Quic(quic) => quic.flush().await,
+            Wire::Quic(quic) => quic.flush().await.map_err(drop),
         }
     }
 }
 
 impl Quic {
-    async fn next(&mut self) -> Option<Result<ServerMsg, ()>> {
+    async fn next(&mut self) -> Result<ServerMsg, &'static str> {
         loop {
-            match self.client.recv() {
-                Ok(Some(msg)) => return Some(Ok(msg)),
-                Ok(None) => {}
-                Err(_) => return Some(Err(())),
+            if let Some(msg) = self.client.recv().map_err(|_| "unreadable")? {
+                return Ok(msg);
             }
             self.client
                 .set_max_datagram(self.conn.max_datagram_size().unwrap_or(0));
             self.client.caught_up();
-            if self.flush().await.is_err() {
-                return None;
-            }
+            self.flush().await?;
             tokio::select! {
                 chunk = self.recv.read_chunk(64 * 1024, true) => match chunk {
                     Ok(Some(chunk)) => self.client.stream_received(&chunk.bytes),
-                    Ok(None) => return None,
-                    Err(_) => return Some(Err(())),
+                    Ok(None) => return Err("closed"),
+                    Err(quinn::ReadError::ConnectionLost(e)) => return Err(lost(&e)),
+                    Err(_) => return Err("quic stream reset"),
                 },
                 datagram = self.conn.read_datagram() => match datagram {
                     Ok(datagram) => self.client.datagram_received(&datagram),
-                    Err(_) => return None,
+                    Err(e) => return Err(lost(&e)),
                 },
             }
         }
@@ -215,12 +224,16 @@ impl Quic {
 
     /// Writes what the client has to send: the stream's bytes in order, datagrams as they
     /// come (one the connection cannot take now is lost, as on the network).
-    async fn flush(&mut self) -> Result<(), ()> {
+    async fn flush(&mut self) -> Result<(), &'static str> {
         self.client
             .set_max_datagram(self.conn.max_datagram_size().unwrap_or(0));
         while let Some(out) = self.client.to_send() {
             match out {
-                QuicSend::Stream(bytes) => self.send.write_all(&bytes).await.map_err(drop)?,
+                QuicSend::Stream(bytes) => self
+                    .send
+                    .write_all(&bytes)
+                    .await
+                    .map_err(|_| "send failed")?,
                 QuicSend::Datagram(datagram) => _ = self.conn.send_datagram(datagram),
             }
         }
@@ -234,5 +247,17 @@ impl Drop for Quic {
     fn drop(&mut self) {
         self.conn.close(0u32.into(), b"");
         self.endpoint.close(0u32.into(), b"");
+    }
+}
+
+/// Why a QUIC connection was lost, as the bot counts it.
+fn lost(e: &quinn::ConnectionError) -> &'static str {
+    match e {
+        quinn::ConnectionError::ApplicationClosed(_) => "closed",
+        quinn::ConnectionError::TimedOut => "quic timed out",
+        quinn::ConnectionError::Reset => "quic reset",
+        quinn::ConnectionError::ConnectionClosed(_) => "quic closed by the relay",
+        quinn::ConnectionError::TransportError(_) => "quic transport error",
+        _ => "quic lost",
     }
 }
