@@ -40,6 +40,7 @@ mod stats;
 mod tls;
 mod to_match;
 mod websocket;
+mod ws_socket;
 
 pub use config::{Redacted, ServerConfig};
 pub use input_delay::DelayPolicy;

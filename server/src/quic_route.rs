@@ -21,8 +21,18 @@ const CID_LEN: usize = ROUTE_KEY_LEN + 8;
 const SOCKET_BUFFER: usize = 4 << 20;
 
 /// Binds `addr` for QUIC with `SO_REUSEPORT` (where there is one), so that each shard can
-/// bind a socket of its own beside it.
-pub(crate) fn bind(addr: std::net::SocketAddr) -> std::io::Result<UdpSocket> {
+/// bind a socket of its own beside it. Port 0 is first resolved to a port nobody uses: the
+/// kernel may give a shared socket any port another shared socket of the same user holds,
+/// and the two would then split each other's packets.
+pub(crate) fn bind(mut addr: std::net::SocketAddr) -> std::io::Result<UdpSocket> {
+    if addr.port() == 0 {
+        addr.set_port(UdpSocket::bind(addr)?.local_addr()?.port());
+    }
+    shared(addr)
+}
+
+/// A socket bound to `addr` with `SO_REUSEPORT`.
+fn shared(addr: std::net::SocketAddr) -> std::io::Result<UdpSocket> {
     let socket = socket2::Socket::new(
         socket2::Domain::for_address(addr),
         socket2::Type::DGRAM,
@@ -97,7 +107,7 @@ mod linux {
         let mut sockets = vec![first.try_clone()?];
         for _ in 1..shards {
             // Fails unless `first` was bound with SO_REUSEPORT too.
-            sockets.push(super::bind(addr)?);
+            sockets.push(super::shared(addr)?);
         }
         let shards = u32::try_from(shards).map_err(std::io::Error::other)?;
         let filter = program(shards);

@@ -10,7 +10,6 @@ use futures_util::{Stream, StreamExt};
 use std::future::Future;
 use std::sync::Arc;
 use std::time::Duration;
-use tokio::sync::mpsc;
 use tokio::time::Instant;
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
@@ -60,12 +59,11 @@ pub async fn run_signalled<L: Listener>(
         let token = registry.shutdown.clone();
         tracker.spawn(log_stats(stats.clone(), every, token));
     }
-    let (websockets, mut upgraded) = mpsc::channel(16);
-    if let Some(ws) = registry.config.websocket.clone() {
-        tracker.spawn(crate::websocket::serve(ws, registry.clone(), websockets));
-    }
     let handshakes = Handshakes::new(registry.config.handshakes_per_address);
     let admit = Arc::new(Admit::new(registry.clone(), handshakes.clone()));
+    if let Some(ws) = registry.config.websocket.clone() {
+        tracker.spawn(crate::websocket::serve(ws, registry.clone(), admit.clone()));
+    }
     crate::quic::serve(quic, &registry, &handshakes, &admit);
     tokio::pin!(signals);
     let (mut signals_open, mut drain_until) = (true, None);
@@ -108,10 +106,6 @@ pub async fn run_signalled<L: Listener>(
                     continue;
                 }
             },
-            Some((stream, peer)) = upgraded.recv() => {
-                admit.connection(stream, Some(peer));
-                continue;
-            }
             _ = drained(&registry, drain_until), if drain_until.is_some() => break,
         };
         match registry.config.tls.clone() {
@@ -120,8 +114,6 @@ pub async fn run_signalled<L: Listener>(
         }
     }
     info!(running = registry.running(), "shutting down");
-    // Upgrades still waiting to hand over their connection give up, not wait for us.
-    drop(upgraded);
     registry.shutdown.cancel();
     tracker.close();
     tracker.wait().await;

@@ -138,7 +138,7 @@ impl Tls {
         stats: &Stats,
     ) -> Option<TlsStream<Movable<S>>> {
         use std::io::ErrorKind::*;
-        match self.acceptor.accept(Movable(Place::Here(stream))).await {
+        match self.acceptor.accept(Movable::new(stream)).await {
             Ok(stream) => Some(stream),
             Err(e)
                 if matches!(
@@ -177,6 +177,29 @@ enum Place<S: Socket> {
 }
 
 impl<S: Socket> Movable<S> {
+    /// The socket, on this runtime.
+    pub(crate) fn new(socket: S) -> Self {
+        Self(Place::Here(socket))
+    }
+
+    /// Takes the socket off this runtime; whatever is layered on it stays.
+    pub(crate) fn detach(&mut self) -> std::io::Result<()> {
+        self.0 = match std::mem::replace(&mut self.0, Place::Gone) {
+            Place::Here(socket) => Place::Moving(socket.detach()?),
+            _ => return Err(std::io::ErrorKind::NotConnected.into()),
+        };
+        Ok(())
+    }
+
+    /// Puts the socket on the current runtime.
+    pub(crate) fn attach(&mut self) -> std::io::Result<()> {
+        self.0 = match std::mem::replace(&mut self.0, Place::Gone) {
+            Place::Moving(socket) => Place::Here(S::attach(socket)?),
+            _ => return Err(std::io::ErrorKind::NotConnected.into()),
+        };
+        Ok(())
+    }
+
     fn here(self: Pin<&mut Self>) -> std::io::Result<Pin<&mut S>> {
         match &mut self.get_mut().0 {
             Place::Here(socket) => Ok(Pin::new(socket)),
@@ -231,20 +254,12 @@ impl<S: Socket> Socket for TlsStream<Movable<S>> {
     type Moving = Self;
 
     fn detach(mut self) -> std::io::Result<Self> {
-        let place = &mut self.get_mut().0.0;
-        *place = match std::mem::replace(place, Place::Gone) {
-            Place::Here(socket) => Place::Moving(socket.detach()?),
-            _ => return Err(std::io::ErrorKind::NotConnected.into()),
-        };
+        self.get_mut().0.detach()?;
         Ok(self)
     }
 
     fn attach(mut moving: Self) -> std::io::Result<Self> {
-        let place = &mut moving.get_mut().0.0;
-        *place = match std::mem::replace(place, Place::Gone) {
-            Place::Moving(socket) => Place::Here(S::attach(socket)?),
-            _ => return Err(std::io::ErrorKind::NotConnected.into()),
-        };
+        moving.get_mut().0.attach()?;
         Ok(moving)
     }
 }

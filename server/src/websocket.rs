@@ -2,53 +2,34 @@
 //! speaks the protocol in binary WebSocket messages; with `--tls`, over TLS (`wss://`).
 //!
 //! Each connection is upgraded here, on the listener's runtime, within the handshake timeout
-//! and under the connection limit, then bridged to an in-memory stream that the relay serves
-//! exactly as it serves a TCP socket: the same hello, tokens, limits, rate limits, outboxes
-//! and closing reasons, in the same matches. The bytes are those of TCP (a LEB128 length and a
-//! bincode body per message). Each binary message from the relay holds whole messages; a
-//! client's binary messages may cut the stream anywhere. A text message is no part of the
-//! protocol and closes the connection (1003), as does a message beyond the message limit
-//! (1009).
+//! and under the connection limit, then served as a socket (`WsSocket`) exactly as a TCP
+//! socket is: the same hello, tokens, limits, rate limits, outboxes and closing reasons, in
+//! the same matches, and after its hello on its match's shard. The bytes are those of TCP (a
+//! LEB128 length and a bincode body per message). Each binary message from the relay holds
+//! whole messages; a client's binary messages may cut the stream anywhere. A text message is
+//! no part of the protocol and closes the connection (1003), as does a message beyond the
+//! message limit (1009).
 
-use crate::Movable;
+use crate::admit::Admit;
+use crate::listener::Socket;
 use crate::registry::Registry;
-use bytes::BytesMut;
-use futures_util::{SinkExt, StreamExt};
-use std::net::SocketAddr;
+use crate::ws_socket::WsSocket;
+use crate::{Movable, Tls};
 use std::sync::Arc;
 use std::time::Duration;
-use tokio::io::{AsyncReadExt, AsyncWriteExt, DuplexStream};
-use tokio::net::TcpStream;
-use tokio::sync::{Semaphore, mpsc};
-use tokio_rustls::server::TlsStream;
-use tokio_tungstenite::WebSocketStream;
-use tokio_tungstenite::tungstenite::protocol::frame::coding::CloseCode;
-use tokio_tungstenite::tungstenite::protocol::{CloseFrame, WebSocketConfig};
-use tokio_tungstenite::tungstenite::{Error as WsError, Message};
-use tokio_util::either::Either;
+use tokio::sync::Semaphore;
+use tokio_tungstenite::tungstenite::protocol::WebSocketConfig;
 use tracing::debug;
-
-/// Bytes the bridge's in-memory stream holds each way: what the relay sees as the socket's
-/// buffer (a stalled browser fills it, and then the relay's slow-reader rules apply).
-const BRIDGE_BUFFER: usize = 64 * 1024;
 
 /// The longest length prefix of a message (LEB128, four bytes).
 const MAX_PREFIX: usize = 4;
 
-/// How a client's side of the bridge ended.
-enum Up {
-    /// The client closed, or broke the protocol: close with this code now.
-    Client(CloseCode),
-    /// The relay stopped reading: what it wrote before (a refusal, its goodbye) still goes.
-    RelayGone,
-}
-
-/// Accepts WebSocket connections on `listener` until shutdown; each upgraded one goes to
-/// `admitted` as the relay's end of its bridge, with the client's address.
+/// Accepts WebSocket connections on `listener` until shutdown; each upgraded one is
+/// admitted, with the client's address.
 pub(crate) async fn serve(
     listener: Arc<std::net::TcpListener>,
     registry: Arc<Registry>,
-    admitted: mpsc::Sender<(DuplexStream, SocketAddr)>,
+    admit: Arc<Admit>,
 ) {
     let listener = match listener
         .try_clone()
@@ -84,105 +65,56 @@ pub(crate) async fn serve(
             continue;
         };
         crate::listener::tune(&stream);
-        let (registry, admitted) = (registry.clone(), admitted.clone());
+        let (registry, admit) = (registry.clone(), admit.clone());
         registry.tracker.clone().spawn(async move {
             let config = &registry.config;
-            // The limit is on a message's body; its length prefix comes on top.
-            let largest = config.max_message + MAX_PREFIX;
-            let limits = WebSocketConfig::default()
-                .max_message_size(Some(largest))
-                .max_frame_size(Some(largest));
             // TLS first, if the relay has it, both within the handshake timeout.
             let upgrade = async {
-                let stream = match &config.tls {
-                    Some(tls) => Either::Left(tls.accept(stream, &registry.stats).await?),
-                    None => Either::Right(stream),
-                };
-                let upgrade = tokio_tungstenite::accept_async_with_config(stream, Some(limits));
-                Some(upgrade.await)
+                match &config.tls {
+                    Some(tls) => upgrade_tls(tls, stream, &registry, &admit, peer).await,
+                    None => upgrade(stream, &registry, &admit, peer).await,
+                }
             };
             let upgrade = tokio::time::timeout(config.handshake_timeout, upgrade);
-            let ws = tokio::select! {
-                upgraded = upgrade => match upgraded {
-                    Ok(Some(Ok(ws))) => ws,
-                    Ok(Some(Err(e))) => return debug!(?peer, cause = %e, "not a WebSocket"),
-                    Ok(None) => return,
-                    Err(_) => return debug!(?peer, "WebSocket upgrade timed out"),
+            tokio::select! {
+                upgraded = upgrade => if upgraded.is_err() {
+                    debug!(?peer, "WebSocket upgrade timed out");
                 },
-                () = registry.shutdown.cancelled() => return,
-            };
-            drop(permit);
-            let (relay_end, bridge_end) = tokio::io::duplex(BRIDGE_BUFFER);
-            if admitted.send((relay_end, peer)).await.is_err() {
-                return;
+                () = registry.shutdown.cancelled() => {}
             }
-            bridge(ws, bridge_end, &registry).await;
+            drop(permit);
         });
     }
 }
 
-/// A WebSocket's stream: over TLS, or plain TCP.
-type WsStream = Either<TlsStream<Movable<TcpStream>>, TcpStream>;
+/// TLS, then the upgrade.
+async fn upgrade_tls(
+    tls: &Tls,
+    stream: tokio::net::TcpStream,
+    registry: &Registry,
+    admit: &Admit,
+    peer: std::net::SocketAddr,
+) {
+    if let Some(stream) = tls.accept(stream, &registry.stats).await {
+        upgrade(stream, registry, admit, peer).await;
+    }
+}
 
-/// Carries bytes between the client's WebSocket and the relay's end of `stream` until either
-/// side ends, then closes the WebSocket saying why.
-async fn bridge(ws: WebSocketStream<WsStream>, stream: DuplexStream, registry: &Registry) {
-    let (mut to_client, mut from_client) = ws.split();
-    let (mut from_relay, mut to_relay) = tokio::io::split(stream);
-    let write_timeout = registry.config.write_timeout;
-    let up = async {
-        while let Some(msg) = from_client.next().await {
-            match msg {
-                Ok(Message::Binary(bytes)) => {
-                    if to_relay.write_all(&bytes).await.is_err() {
-                        return Up::RelayGone;
-                    }
-                }
-                Ok(Message::Text(_)) => return Up::Client(CloseCode::Unsupported),
-                Ok(Message::Close(_)) => break,
-                Ok(_) => {}
-                Err(WsError::Capacity(_)) => return Up::Client(CloseCode::Size),
-                Err(_) => return Up::Client(CloseCode::Protocol),
-            }
-        }
-        Up::Client(CloseCode::Normal)
-    };
-    let down = async {
-        let mut buf = BytesMut::with_capacity(16 * 1024);
-        loop {
-            buf.reserve(16 * 1024);
-            match from_relay.read_buf(&mut buf).await {
-                Ok(0) | Err(_) => return CloseCode::Normal,
-                Ok(_) => {}
-            }
-            let whole = springlock_net::whole_messages(&buf);
-            if whole == 0 {
-                continue;
-            }
-            let msg = Message::Binary(buf.split_to(whole).freeze());
-            // A browser that does not read is cut off as the relay cuts off a TCP client.
-            match tokio::time::timeout(write_timeout, to_client.send(msg)).await {
-                Ok(Ok(())) => {}
-                _ => return CloseCode::Away,
-            }
-        }
-    };
-    // At shutdown the relay ends the connection after its goodbye, which `down` forwards;
-    // a client still sending when the relay closes still gets what the relay wrote.
-    let code = {
-        tokio::pin!(down);
-        tokio::select! {
-            up = up => match up {
-                Up::Client(code) => code,
-                Up::RelayGone => (&mut down).await,
-            },
-            code = &mut down => code,
-        }
-    };
-    let _ = to_relay.shutdown().await;
-    let close = Message::Close(Some(CloseFrame {
-        code,
-        reason: "".into(),
-    }));
-    let _ = tokio::time::timeout(Duration::from_secs(1), to_client.send(close)).await;
+/// The upgrade, then the connection's admission.
+async fn upgrade<S: Socket>(
+    stream: S,
+    registry: &Registry,
+    admit: &Admit,
+    peer: std::net::SocketAddr,
+) {
+    // The limit is on a message's body; its length prefix comes on top.
+    let largest = registry.config.max_message + MAX_PREFIX;
+    let limits = WebSocketConfig::default()
+        .max_message_size(Some(largest))
+        .max_frame_size(Some(largest));
+    let upgrade = tokio_tungstenite::accept_async_with_config(Movable::new(stream), Some(limits));
+    match upgrade.await {
+        Ok(ws) => admit.connection(WsSocket::new(ws), Some(peer)),
+        Err(e) => debug!(?peer, cause = %e, "not a WebSocket"),
+    }
 }

@@ -60,10 +60,27 @@ fn routed_quic_players_are_taken_on_their_matchs_shard() {
     let shards: BTreeSet<_> = MATCHES.iter().map(|id| route_key(id) % 4).collect();
     assert_eq!(shards.len(), SHARDS, "the matches cover every shard");
     let (runtime, server, quic, pin) = relay(sharded());
+    runtime.block_on(serving(quic, &pin));
     two_each(quic, &pin, &MATCHES, 200, true);
     let stats = runtime.block_on(server.shutdown());
     assert_eq!(stats.connections_moved.get(), 0);
-    assert_eq!(stats.closed.get(), 0);
+    // Only the one that waited for the relay, which opened no stream.
+    assert_eq!(stats.closed.get(), 1);
+}
+
+/// Returns once a QUIC handshake with the relay completes: then every shard's socket is
+/// bound and routed. (What arrives while the relay starts waits in the first shard's
+/// socket, whatever it names, and is served there: a moved connection.)
+async fn serving(quic: SocketAddr, pin: &TlsClient) {
+    let endpoint = quinn::Endpoint::client("127.0.0.1:0".parse().unwrap()).unwrap();
+    let config = springlock_net::quic_client_config(pin, None).unwrap();
+    let connecting = endpoint.connect_with(config, quic, "localhost").unwrap();
+    let conn = tokio::time::timeout(Duration::from_secs(10), connecting)
+        .await
+        .expect("the relay serves QUIC")
+        .expect("a QUIC handshake");
+    conn.close(0u32.into(), b"");
+    endpoint.wait_idle().await;
 }
 
 #[test]
