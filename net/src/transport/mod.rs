@@ -19,9 +19,9 @@ mod websocket;
 
 pub use memory::{MemoryRelay, MemoryTransport};
 #[cfg(all(feature = "quic", not(target_family = "wasm")))]
-pub use quic::{QuicOptions, QuicTransport};
+pub use quic::QuicTransport;
 #[cfg(all(feature = "quic", not(target_family = "wasm")))]
-pub use quic_client::{QuicClient, QuicSend};
+pub use quic_client::{QuicClient, QuicOptions, QuicSend};
 #[cfg(all(feature = "quic", not(target_family = "wasm")))]
 pub use quic_config::{quic_client_config, quic_transport_config};
 #[cfg(not(target_family = "wasm"))]

@@ -3,9 +3,8 @@
 //! transport owns (a single-threaded tokio runtime), so that the game needs no async runtime
 //! and nothing it calls blocks.
 
-use super::quic_client::{QuicClient, QuicSend};
+use super::quic_client::{QuicClient, QuicOptions, QuicSend};
 use super::{MAX_UNSENT, TlsClient, Transport};
-use crate::datagram::DEFAULT_REDUNDANCY;
 use crate::{ClientMsg, Error, ServerMsg, Traffic};
 use bytes::Bytes;
 use std::io::ErrorKind;
@@ -23,31 +22,6 @@ const CLOSE_LINGER: Duration = Duration::from_secs(2);
 /// Chunks of at most 64 KiB read ahead of a game that does not poll: then the thread stops
 /// reading, and QUIC's flow control makes the relay see a slow reader, as over TCP.
 const READ_AHEAD: usize = 64;
-
-/// How a [`QuicTransport`] uses datagrams.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct QuicOptions {
-    /// Inputs and frames as datagrams beside the stream (the default); false keeps
-    /// everything on the stream.
-    pub datagrams: bool,
-    /// How many earlier unacknowledged inputs each input datagram repeats (at most
-    /// [`MAX_REDUNDANCY`](crate::datagram::MAX_REDUNDANCY); the relay chooses its own for
-    /// frames).
-    pub redundancy: u8,
-    /// The [`route_key`](crate::route_key) of the match this connection joins: a relay on
-    /// several threads then takes the connection on the match's own thread. None: any.
-    pub route: Option<u32>,
-}
-
-impl Default for QuicOptions {
-    fn default() -> Self {
-        Self {
-            datagrams: true,
-            redundancy: DEFAULT_REDUNDANCY,
-            route: None,
-        }
-    }
-}
 
 /// QUIC to the relay: TLS 1.3 with the trust of a [`TlsClient`] (a pinned fingerprint, or
 /// roots), one stream carrying the protocol, and (with [`QuicOptions::datagrams`]) inputs and

@@ -5,8 +5,9 @@
 //! its thread; an async client (the relay's load generator) drives one itself.
 
 use super::frame_order::FrameOrder;
-use super::quic::QuicOptions;
-use crate::datagram::{DatagramHeader, MAX_HEADER, decode_datagram, encode_datagram};
+use crate::datagram::{
+    DEFAULT_REDUNDANCY, DatagramHeader, MAX_HEADER, decode_datagram, encode_datagram,
+};
 use crate::unacked::Unacked;
 use crate::{ClientCodec, ClientMsg, Error, PlayerId, ServerMsg, Tick, Traffic};
 use bytes::{Bytes, BytesMut};
@@ -16,6 +17,31 @@ use web_time::Instant;
 /// The most inputs kept for repeating: an input older than this behind the newest is late
 /// for its tick, and its acknowledgement could not name it.
 const MAX_UNACKED_INPUTS: u64 = 64;
+
+/// How a [`QuicTransport`](super::QuicTransport) (or a [`QuicClient`]) uses datagrams.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct QuicOptions {
+    /// Inputs and frames as datagrams beside the stream (the default); false keeps
+    /// everything on the stream.
+    pub datagrams: bool,
+    /// How many earlier unacknowledged inputs each input datagram repeats (at most
+    /// [`MAX_REDUNDANCY`](crate::datagram::MAX_REDUNDANCY); the relay chooses its own for
+    /// frames).
+    pub redundancy: u8,
+    /// The [`route_key`](crate::route_key) of the match this connection joins: a relay on
+    /// several threads then takes the connection on the match's own thread. None: any.
+    pub route: Option<u32>,
+}
+
+impl Default for QuicOptions {
+    fn default() -> Self {
+        Self {
+            datagrams: true,
+            redundancy: DEFAULT_REDUNDANCY,
+            route: None,
+        }
+    }
+}
 
 /// What a [`QuicClient`] has to send.
 #[derive(Clone, Debug, PartialEq, Eq)]
