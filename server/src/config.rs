@@ -53,12 +53,13 @@ pub struct ServerConfig {
     /// [`springlock_net::Rejection::NoRoom`].
     pub payload_budget: usize,
     /// Messages a client may send per tick of the match's clock, on average; with
-    /// [`ServerConfig::messages_per_second`] on top, this is the rate of its token bucket, so
-    /// the limit follows the tick rate. More closes the connection.
+    /// [`ServerConfig::messages_per_second`] on top, this is the rate its allowance is topped
+    /// up at (every second, by its match), so the limit follows the tick rate. More closes
+    /// the connection.
     pub messages_per_tick: u32,
     /// Messages per second allowed beyond the per-tick share (joins, pings, dumps).
     pub messages_per_second: u32,
-    /// Seconds of that rate a client may send at once (the bucket's size).
+    /// Seconds of that rate a client may send at once (the most its allowance holds).
     pub message_burst_seconds: u32,
     /// Messages queued for a client before it is dropped as too slow.
     pub outbox: usize,

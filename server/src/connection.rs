@@ -1,7 +1,7 @@
 //! One client connection: the handshake (time limit, version, name, token), then relaying
-//! between its socket and its match under a message-rate limit (a token bucket whose rate
-//! follows the tick rate). What a joined player's messages mean is the match's business
-//! ([`crate::Match::handle`]); this file only moves them.
+//! between its socket and its match under a message-rate limit (an allowance its match tops
+//! up, at a rate that follows the tick rate). What a joined player's messages mean is the
+//! match's business ([`crate::Match::handle`]); this file only moves them.
 //!
 //! What the match sends arrives already encoded (one encoding per message, shared by every
 //! recipient); everything queued is written with one write, and only a write the socket
@@ -12,9 +12,10 @@
 
 use crate::admission::Admission;
 use crate::listener::Socket;
-use crate::rate_limit::TokenBucket;
+use crate::queue;
 use crate::registry::Registry;
 use crate::to_match::{ConnectionId, Piece, ToMatch};
+use crate::upkeep::Allowance;
 use crate::{ServerConfig, Stats};
 use bytes::BytesMut;
 use futures_util::{SinkExt, StreamExt};
@@ -27,8 +28,7 @@ use std::task::Poll;
 use std::time::SystemTime;
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
 use tokio::runtime::Handle;
-use tokio::sync::{mpsc, oneshot};
-use tokio::time::Instant;
+use tokio::sync::oneshot;
 use tokio_util::codec::{Framed, FramedParts};
 use tracing::{Span, debug, info};
 
@@ -59,7 +59,7 @@ pub(crate) async fn serve<S: Socket>(
         }),
         Err(_) => Err(CloseReason::HelloTimeout),
     };
-    let (player, queue, outbox, shard) = match joined {
+    let (player, queue, (outbox, allowance), shard) = match joined {
         Ok(joined) => joined,
         Err(refusal) => {
             debug!(?refusal, "refused");
@@ -90,7 +90,7 @@ pub(crate) async fn serve<S: Socket>(
         (parts.read_buf, parts.write_buf) = (read_buf, write_buf);
         let mut link = Link::new(Framed::from_parts(parts), &moved, span);
         // From here the match ends the connection, on shutdown too: it says so, then closes.
-        link.relay(player, conn, &queue, outbox).await;
+        link.relay(player, conn, &queue, outbox, &allowance).await;
         let _ = queue.send(ToMatch::Gone { player, conn }).await;
         link.linger().await;
     };
@@ -108,8 +108,8 @@ async fn admit(
 ) -> Result<
     (
         PlayerId,
-        mpsc::Sender<ToMatch>,
-        mpsc::Receiver<Piece>,
+        queue::Sender<ToMatch>,
+        (queue::Receiver<Piece>, Arc<Allowance>),
         Handle,
     ),
     CloseReason,
@@ -181,9 +181,9 @@ async fn admit(
     };
     queue.send(join).await.map_err(|_| CloseReason::MatchOver)?;
     match answer.await {
-        Ok(Ok((player, outbox))) => {
+        Ok(Ok((player, outbox, allowance))) => {
             let shard = registry.shards.of(&match_id).clone();
-            Ok((player, queue, outbox, shard))
+            Ok((player, queue, (outbox, allowance), shard))
         }
         Ok(Err(refusal)) => Err(refusal),
         Err(_) => Err(CloseReason::MatchOver),
@@ -227,28 +227,18 @@ impl<'a, T> Link<'a, T> {
 
 impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
     /// Relays until the connection ends: the client's messages to the match, the match's
-    /// messages to the client.
+    /// messages to the client. Each message spends one of `allowance`, which the match tops
+    /// up; once it is spent the client is refused for its rate. The match also closes the
+    /// connection if it falls silent (see [`crate::upkeep`]), so nothing here runs a timer.
     async fn relay(
         &mut self,
         player: PlayerId,
         conn: ConnectionId,
-        queue: &mpsc::Sender<ToMatch>,
-        mut outbox: mpsc::Receiver<Piece>,
+        queue: &queue::Sender<ToMatch>,
+        mut outbox: queue::Receiver<Piece>,
+        allowance: &Allowance,
     ) {
         let max_per_second = self.config.message_rate();
-        let rate = f64::from(max_per_second);
-        let burst = rate * f64::from(self.config.message_burst_seconds.max(1));
-        let mut bucket = TokenBucket::new(rate, burst, Instant::now());
-        // The idle check: every half timeout, whether anything came since the last one; two
-        // quiet checks running (at least the timeout without a message) drop the connection.
-        // A flag per message, not a timer reset per message.
-        let idle = self
-            .config
-            .idle_timeout
-            .max(std::time::Duration::from_millis(2));
-        let mut checks = tokio::time::interval_at(tokio::time::Instant::now() + idle / 2, idle / 2);
-        checks.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-        let (mut heard, mut quiet) = (false, 0);
         loop {
             // In a fixed order, which spares drawing a random one every turn: what the match
             // sends goes out before more is read.
@@ -280,8 +270,7 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
                         }
                         None => return,
                     };
-                    heard = true;
-                    if !bucket.take(1.0, Instant::now()) {
+                    if !allowance.spend() {
                         self.refuse(CloseReason::MessageRate { max_per_second }).await;
                         return;
                     }
@@ -292,15 +281,6 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
                                 return;
                             }
                         }
-                        return;
-                    }
-                }
-                _ = checks.tick() => {
-                    quiet = if std::mem::take(&mut heard) { 0 } else { quiet + 1 };
-                    if quiet >= 2 {
-                        debug!(parent: &self.span, "nothing heard: dropped as idle");
-                        let seconds = idle.as_secs().try_into().unwrap_or(u32::MAX);
-                        self.refuse(CloseReason::Idle { seconds }).await;
                         return;
                     }
                 }
@@ -335,7 +315,7 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
     /// [`MAX_BATCH`] or more (a catch-up, a payload's part) is written as it is, shared with
     /// every other recipient: copied into the batch, it would grow the batch to its size for
     /// the connection's life.
-    async fn write_queued(&mut self, first: Piece, outbox: &mut mpsc::Receiver<Piece>) -> bool {
+    async fn write_queued(&mut self, first: Piece, outbox: &mut queue::Receiver<Piece>) -> bool {
         let mut batch = std::mem::take(&mut self.batch);
         batch.clear();
         let (mut written, mut wrote_large) = (true, false);
@@ -355,7 +335,7 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
             }
             // After a large write, the client's messages get their turn before more is sent.
             if written && !wrote_large && batch.len() < MAX_BATCH {
-                next = outbox.try_recv().ok();
+                next = outbox.try_recv();
             }
         }
         written = written && self.write(&batch).await;
@@ -460,7 +440,7 @@ mod tests {
         let (ours, mut theirs) = tokio::io::duplex(64 << 10);
         let wire = Framed::new(ours, ServerCodec::new(1 << 20));
         let mut link = Link::new(wire, &registry, Span::none());
-        let (tx, mut outbox) = mpsc::channel(8);
+        let (tx, mut outbox) = queue::channel(8);
         let large = Bytes::from(vec![7u8; 4 << 20]);
         let small = |b: &'static [u8]| Bytes::from_static(b);
         let parts = [small(b"head"), large.clone(), small(b"tail")];
@@ -475,7 +455,7 @@ mod tests {
             let mut got = vec![0u8; (4 << 20) + 3 + 4 + 4 + 5];
             theirs.read_exact(&mut got).await.map(|_| got)
         });
-        while let Ok(first) = outbox.try_recv() {
+        while let Some(first) = outbox.try_recv() {
             assert!(link.write_queued(first, &mut outbox).await);
         }
         let got = read.await.unwrap().unwrap();
@@ -501,7 +481,7 @@ mod tests {
         let (ours, mut theirs) = tokio::io::duplex(64 << 10);
         let wire = Framed::new(ours, ServerCodec::new(1 << 20));
         let mut link = Link::new(wire, &registry, Span::none());
-        let (_tx, mut outbox) = mpsc::channel(1);
+        let (_tx, mut outbox) = queue::channel(1);
         let large = Bytes::from(vec![9u8; 4 << 20]);
         // 64 KiB every 20 ms: 1.3 s for the whole piece, 80 ms for each step of it.
         let read = tokio::spawn(async move {

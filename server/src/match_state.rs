@@ -1083,7 +1083,7 @@ impl Match {
 
     /// Refuses a connected player and closes its connection; it departs as if its connection
     /// were lost (a player's slot waits for its rejoin).
-    fn send_away(&mut self, player: PlayerId, refusal: CloseReason) -> Vec<Out> {
+    pub(crate) fn send_away(&mut self, player: PlayerId, refusal: CloseReason) -> Vec<Out> {
         let mut out = vec![
             send(player, ServerMsg::Closing(refusal)),
             Out::Close(player),

@@ -6,9 +6,11 @@
 //! entering it on every poll costs more than relaying a message.
 
 use crate::payload_budget::PayloadBudget;
+use crate::queue::{self, TrySendError};
 use crate::replay::{Header, Record};
 use crate::replay_thread::ReplayFile;
 use crate::to_match::{ConnectionId, Piece, ToMatch};
+use crate::upkeep::{Allowance, Upkeep};
 use crate::{Match, Out, ServerConfig, Stats, To};
 use bytes::BytesMut;
 use springlock_net::{
@@ -18,17 +20,25 @@ use springlock_net::{
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
 use std::time::Duration;
-use tokio::sync::mpsc;
 use tokio_util::sync::CancellationToken;
-use tracing::{Span, info, warn};
+use tracing::{Span, debug, info, warn};
 
 /// The longest a frame waits for its record to be in the replay file.
 const REPLAY_WAIT: Duration = Duration::from_millis(500);
 
-/// One connected player's outbox, and which connection it belongs to.
+/// The most messages taken from the queue in one look (the clock is looked at between).
+const RUN: usize = 64;
+
+/// One connected player's outbox, which connection it belongs to, and what the match keeps
+/// of that connection's upkeep.
 struct Outbox {
     conn: ConnectionId,
-    tx: mpsc::Sender<Piece>,
+    tx: queue::Sender<Piece>,
+    /// What the connection may still send.
+    allowance: Arc<Allowance>,
+    /// Whether a message came since the last look, and the quiet looks before it.
+    heard: bool,
+    quiet: u32,
 }
 
 /// One match's task: the match's state, the outboxes of its connected players, and its
@@ -49,6 +59,11 @@ pub(crate) struct MatchTask {
     settings_digest: [u8; 32],
     /// When the match began, on the system clock tokens expire by.
     began: std::time::SystemTime,
+    /// The number of the shard it runs on, whose part of the histograms it observes into.
+    shard: usize,
+    /// How it looks after its connections, and its clock's ticks so far (for when).
+    upkeep: Upkeep,
+    clock_ticks: u64,
 }
 
 impl MatchTask {
@@ -74,6 +89,7 @@ impl MatchTask {
         });
         state.set_recording(replay.is_some());
         Self {
+            upkeep: Upkeep::new(&config),
             settings_digest: settings_digest(state.settings()),
             began: std::time::SystemTime::now(),
             span,
@@ -84,12 +100,19 @@ impl MatchTask {
             stats,
             codec: ServerCodec::new(usize::MAX),
             encoded: BytesMut::new(),
+            shard: 0,
+            clock_ticks: 0,
         }
+    }
+
+    /// The same match, to run on shard number `shard`.
+    pub(crate) fn on_shard(self, shard: usize) -> Self {
+        Self { shard, ..self }
     }
 
     pub(crate) async fn run(
         mut self,
-        mut queue: mpsc::Receiver<ToMatch>,
+        mut queue: queue::Receiver<ToMatch>,
         shutdown: CancellationToken,
     ) {
         self.stats.matches.inc();
@@ -99,45 +122,56 @@ impl MatchTask {
         let mut clock = tokio::time::interval(period);
         clock.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
         let started = tokio::time::Instant::now();
-        // One wait for the server's shutdown, not a new one (and its lock) every turn.
-        let shutting_down = shutdown.cancelled();
-        tokio::pin!(shutting_down);
+        // The shutdown is looked for once a tick, on a token of the match's own: a wait for
+        // it polled on every turn would take the wait's lock for every message, and the
+        // server-wide token's lock is shared by every shard.
+        let shutdown = shutdown.child_token();
         let mut shut = false;
+        // The messages taken from the queue at once.
+        let mut run = Vec::with_capacity(RUN);
         loop {
             // In a fixed order, which spares drawing a random one every turn. The queue
             // first, so that a clock behind by several ticks (a burst) does not send their
             // frames before the inputs that have already arrived for them; it cannot starve
-            // the clock, as each connection is held to the message rate. The shutdown last:
-            // its wait takes the server-wide token's lock, so it is polled only once a turn
-            // finds nothing else to do.
+            // the clock, as each connection is held to the message rate.
             tokio::select! {
                 biased;
-                msg = queue.recv() => match msg {
-                    Some(msg) => {
-                        self.state.set_now(started.elapsed());
-                        self.handle(msg).await
+                n = queue.recv_many(&mut run, RUN) => {
+                    if n == 0 {
+                        break;
                     }
-                    None => break,
-                },
+                    for msg in run.drain(..) {
+                        // Inputs and hashes, most of what comes, go by the tick's clock;
+                        // the rest (a pong's round trip) reads its own.
+                        if !msg.is_routine() {
+                            self.state.set_now(started.elapsed());
+                        }
+                        self.handle(msg).await;
+                        // What came after the end is for nobody.
+                        if self.state.phase() == crate::Phase::Ended {
+                            break;
+                        }
+                    }
+                    run.clear();
+                }
                 scheduled = clock.tick() => {
-                    let now = tokio::time::Instant::now();
-                    // Behind, the clock is ready every turn: look for the shutdown here too.
-                    if !shut && now - scheduled >= period && shutdown.is_cancelled() {
+                    if !shut && shutdown.is_cancelled() {
                         shut = true;
                         self.shut_down().await;
                     }
-                    self.stats.frame_lateness.observe((now - scheduled).as_secs_f64());
+                    let now = tokio::time::Instant::now();
+                    self.stats.frame_lateness.observe(self.shard, now - scheduled);
                     self.state.set_now(now - started);
                     let out = self.state.tick();
                     if !out.is_empty() {
                         self.stats.frames.inc();
                     }
                     self.carry_out(out).await;
-                    self.stats.tick_time.observe(now.elapsed().as_secs_f64());
-                }
-                _ = &mut shutting_down, if !shut => {
-                    shut = true;
-                    self.shut_down().await;
+                    self.clock_ticks += 1;
+                    if self.upkeep.due(self.clock_ticks) {
+                        self.look_after_connections().await;
+                    }
+                    self.stats.tick_time.observe(self.shard, now.elapsed());
                 }
             }
             if self.state.phase() == crate::Phase::Ended {
@@ -170,13 +204,23 @@ impl MatchTask {
             } => match self.admit(name, rejoin, role, settings, expired) {
                 Ok((player, out)) => {
                     // The welcome and the catch-up that follow are one piece (`carry_out`).
-                    let (tx, rx) = mpsc::channel(self.config.outbox.max(1));
-                    if reply.send(Ok((player, rx))).is_err() {
+                    let (tx, rx) = queue::channel(self.config.outbox);
+                    let allowance = Arc::new(Allowance::new(self.upkeep.burst));
+                    if reply.send(Ok((player, rx, allowance.clone()))).is_err() {
                         self.state.drop_player(player);
                         return;
                     }
+                    // Its hello counts as heard.
+                    let (heard, quiet) = (true, 0);
+                    let outbox = Outbox {
+                        conn,
+                        tx,
+                        allowance,
+                        heard,
+                        quiet,
+                    };
                     // A connection taken over ends as its outbox closes here.
-                    if self.outboxes.insert(player, Outbox { conn, tx }).is_none() {
+                    if self.outboxes.insert(player, outbox).is_none() {
                         self.stats.players.inc();
                     }
                     out
@@ -186,7 +230,7 @@ impl MatchTask {
                     return;
                 }
             },
-            ToMatch::Message { player, conn, msg } if self.is_current(player, conn) => {
+            ToMatch::Message { player, conn, msg } if self.heard_from(player, conn) => {
                 self.state.handle(player, msg)
             }
             ToMatch::Gone { player, conn } if self.is_current(player, conn) => {
@@ -229,6 +273,42 @@ impl MatchTask {
         self.outboxes.get(&player).is_some_and(|o| o.conn == conn)
     }
 
+    /// Whether `conn` is `player`'s current connection, which has then been heard from.
+    fn heard_from(&mut self, player: PlayerId, conn: ConnectionId) -> bool {
+        let outbox = self.outboxes.get_mut(&player).filter(|o| o.conn == conn);
+        outbox.map(|o| o.heard = true).is_some()
+    }
+
+    /// Tops up every connection's allowance, and sends away those that have said nothing
+    /// for the idle timeout (a half-open link, a client hung): each is told why, if it still
+    /// listens, and its slot waits for a rejoin, as for any lost connection.
+    async fn look_after_connections(&mut self) {
+        let upkeep = &self.upkeep;
+        let idle: Vec<PlayerId> = self
+            .outboxes
+            .iter_mut()
+            .filter_map(|(&p, o)| {
+                upkeep
+                    .look(&o.allowance, &mut o.heard, &mut o.quiet)
+                    .then_some(p)
+            })
+            .collect();
+        let seconds = self
+            .config
+            .idle_timeout
+            .as_secs()
+            .try_into()
+            .unwrap_or(u32::MAX);
+        let mut out = Vec::new();
+        for player in idle {
+            debug!(parent: &self.span, player = player.0, "nothing heard: dropped as idle");
+            let reason = CloseReason::Idle { seconds };
+            self.stats.count_closing(&reason);
+            out.extend(self.state.send_away(player, reason));
+        }
+        self.carry_out(out).await;
+    }
+
     fn drop_player(&mut self, player: PlayerId) -> Vec<Out> {
         self.close(player);
         self.state.drop_player(player)
@@ -260,7 +340,7 @@ impl MatchTask {
                         }
                         match outbox.tx.try_send(piece.clone()) {
                             Ok(()) => {}
-                            Err(mpsc::error::TrySendError::Full(_)) => {
+                            Err(TrySendError::Full(_)) => {
                                 warn!(
                                     parent: &self.span,
                                     player = p.0,
@@ -270,7 +350,7 @@ impl MatchTask {
                                 behind.push(p);
                             }
                             // The connection has ended; its goodbye is on the way.
-                            Err(mpsc::error::TrySendError::Closed(_)) => behind.push(p),
+                            Err(TrySendError::Closed(_)) => behind.push(p),
                         }
                     }
                     for p in behind {
@@ -396,7 +476,7 @@ mod tests {
             stats.clone(),
             |_| Some(file),
         );
-        let (tx, rx) = mpsc::channel(16);
+        let (tx, rx) = queue::channel(16);
         let run = tokio::spawn(task.run(rx, CancellationToken::new()));
         let (reply, answer) = oneshot::channel();
         let join = ToMatch::Join {
@@ -409,7 +489,7 @@ mod tests {
             reply,
         };
         tx.send(join).await.unwrap();
-        let (_, mut outbox) = answer.await.unwrap().unwrap();
+        let (_, mut outbox, _) = answer.await.unwrap().unwrap();
         let mut frames = 0;
         let deadline = tokio::time::Instant::now() + Duration::from_secs(5);
         while frames < 30 {
@@ -439,7 +519,7 @@ mod tests {
     }
 
     /// Joins `name` to the match behind `tx`, with connection number `conn`.
-    async fn join(tx: &mpsc::Sender<ToMatch>, name: &str, conn: u64) -> Admission {
+    async fn join(tx: &queue::Sender<ToMatch>, name: &str, conn: u64) -> Admission {
         let (reply, answer) = oneshot::channel();
         let join = ToMatch::Join {
             name: name.into(),
@@ -463,18 +543,18 @@ mod tests {
         config.stats_every = None;
         let stats = Arc::new(Stats::default());
         let task = MatchTask::new("m".into(), Vec::new(), Arc::new(config), stats, |_| None);
-        let (tx, rx) = mpsc::channel(64);
+        let (tx, rx) = queue::channel(64);
         let run = tokio::spawn(task.run(rx, CancellationToken::new()));
         let players = [join(&tx, "a", 1).await, join(&tx, "b", 2).await];
         // Whoever is asked uploads a snapshot of two parts; both vouch for its hash.
         let snapshot = vec![3u8; springlock_net::MAX_PART + 10];
         let (mut outboxes, mut asked) = (Vec::new(), None);
-        for (player, outbox) in players {
+        for (player, outbox, _) in players {
             outboxes.push((player, outbox));
         }
         while asked.is_none() {
             for (player, outbox) in &mut outboxes {
-                while let Ok(piece) = outbox.try_recv() {
+                while let Some(piece) = outbox.try_recv() {
                     for msg in messages(&piece) {
                         if let ServerMsg::CheckpointRequest { tick } = msg {
                             asked = Some((*player, tick));
@@ -510,7 +590,7 @@ mod tests {
         // Two joiners, one after the other: their parts are views of the same bytes.
         let mut pieces = Vec::new();
         for (conn, name) in [(3, "c"), (4, "d")] {
-            let (_, mut outbox) = join(&tx, name, conn).await;
+            let (_, mut outbox, _) = join(&tx, name, conn).await;
             let mut checkpoint = None;
             while checkpoint.is_none() {
                 let piece = outbox.recv().await.expect("the catch-up");

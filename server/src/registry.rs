@@ -5,6 +5,7 @@
 //! empty one under the old id (and overwriting its replay).
 
 use crate::match_task::MatchTask;
+use crate::queue;
 use crate::replay::replay_file_name;
 use crate::replay_thread::ReplayThread;
 use crate::shards::Shards;
@@ -15,7 +16,6 @@ use std::collections::{BTreeMap, VecDeque};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
-use tokio::sync::mpsc;
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
 
@@ -25,7 +25,7 @@ const MATCH_QUEUE: usize = 1024;
 /// A match id's entry.
 enum Entry {
     /// The match's task, numbered so that its end removes no later match of the same id.
-    Running(u64, mpsc::Sender<ToMatch>),
+    Running(u64, queue::Sender<ToMatch>),
     /// The match ended then.
     Ended(Instant),
 }
@@ -86,14 +86,15 @@ impl Registry {
             0 => std::thread::available_parallelism().map_or(1, usize::from),
             n => n,
         };
+        let shards = match config.same_runtime {
+            true => Shards::current(),
+            false => Shards::start(threads)?,
+        };
         Ok(Self {
-            shards: match config.same_runtime {
-                true => Shards::current(),
-                false => Shards::start(threads)?,
-            },
+            stats: Arc::new(Stats::new(shards.handles().len())),
+            shards,
             matches: Arc::default(),
             config: Arc::new(config),
-            stats: Arc::new(Stats::default()),
             tracker,
             shutdown: CancellationToken::new(),
             draining: AtomicBool::new(false),
@@ -134,7 +135,7 @@ impl Registry {
         id: &str,
         settings: &[u8],
         create: bool,
-    ) -> Result<mpsc::Sender<ToMatch>, CloseReason> {
+    ) -> Result<queue::Sender<ToMatch>, CloseReason> {
         let mut matches = self.matches.lock().unwrap_or_else(|e| e.into_inner());
         matches.forget_older(self.config.ended_kept);
         match matches.by_id.get(id) {
@@ -145,7 +146,7 @@ impl Registry {
             None if self.draining() => return Err(CloseReason::Draining),
             None => {}
         }
-        let (tx, rx) = mpsc::channel(MATCH_QUEUE);
+        let (tx, rx) = queue::channel(MATCH_QUEUE);
         let config = self.config.clone();
         let replay = |header| {
             let (replays, dir) = (self.replays.as_ref()?, self.config.replay_dir.as_ref()?);
@@ -153,8 +154,10 @@ impl Registry {
             Some(replays.open(file, dir.join(replay_file_name(id)), header))
         };
         let stats = self.stats.clone();
+        let shard = self.shards.index_of(id);
         let task = MatchTask::new(id.to_owned(), settings.to_vec(), config, stats, replay);
-        let shard = self.shards.of(id);
+        let task = task.on_shard(shard);
+        let shard = &self.shards.handles()[shard];
         matches.created += 1;
         let number = matches.created;
         let (directory, ended) = (self.matches.clone(), id.to_owned());

@@ -52,11 +52,16 @@ impl Shards {
         }
     }
 
-    /// By the match's [`springlock_net::route_key`], as the QUIC sockets route its packets.
-    /// The runtime of the shard that owns match `id` (the same for the same id, always):
+    /// The runtime of the shard that owns match `id`.
     pub(crate) fn of(&self, id: &str) -> &Handle {
-        let key = springlock_net::route_key(id) as usize;
-        &self.handles[key % self.handles.len()]
+        &self.handles[self.index_of(id)]
+    }
+
+    /// The number of the shard that owns match `id`: the same for the same id, always,
+    /// chosen by the match's [`springlock_net::route_key`], as the QUIC sockets route its
+    /// packets.
+    pub(crate) fn index_of(&self, id: &str) -> usize {
+        springlock_net::route_key(id) as usize % self.handles.len()
     }
 
     /// Every shard's runtime, in order (shard `i` owns the matches whose key is `i` modulo

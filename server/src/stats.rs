@@ -2,13 +2,14 @@
 //! OpenMetrics text), what the periodic log line shows, and what tests read.
 //!
 //! Counters and gauges are atomics, shared by every worker thread; the connections add their
-//! bytes in batches so that they rarely touch them.
+//! bytes in batches so that they rarely touch them, and the matches' histograms have a part
+//! per shard.
 
+use crate::DurationHistogram;
 use prometheus_client::encoding::EncodeLabelSet;
 use prometheus_client::metrics::counter::Counter;
 use prometheus_client::metrics::family::Family;
 use prometheus_client::metrics::gauge::Gauge;
-use prometheus_client::metrics::histogram::{Histogram, exponential_buckets};
 use prometheus_client::registry::{Registry, Unit};
 use springlock_net::CloseReason;
 
@@ -67,17 +68,23 @@ pub struct Stats {
     pub frames_resent: Counter,
     /// 1 while Agones reports the server allocated (with `--agones`), else 0.
     pub allocated: Gauge,
-    /// How late a match's tick ran after its scheduled time, in seconds.
-    pub frame_lateness: Histogram,
-    /// Time a match spends on one tick (building and queueing its frame), in seconds.
-    pub tick_time: Histogram,
+    /// How late a match's tick ran after its scheduled time, by shard.
+    pub frame_lateness: DurationHistogram,
+    /// Time a match spends on one tick (building and queueing its frame), by shard.
+    pub tick_time: DurationHistogram,
     registry: Registry,
 }
 
 impl Default for Stats {
+    /// The metrics of a relay on one shard.
     fn default() -> Self {
-        // 10 us to about 1.3 s, doubling.
-        let buckets = || Histogram::new(exponential_buckets(10e-6, 2.0, 18));
+        Self::new(1)
+    }
+}
+
+impl Stats {
+    /// The metrics of a relay on `shards` shards.
+    pub fn new(shards: usize) -> Self {
         let stats = Stats {
             matches: Gauge::default(),
             players: Gauge::default(),
@@ -98,15 +105,13 @@ impl Default for Stats {
             connections_moved: Counter::default(),
             frames_resent: Counter::default(),
             allocated: Gauge::default(),
-            frame_lateness: buckets(),
-            tick_time: buckets(),
+            frame_lateness: DurationHistogram::new(shards),
+            tick_time: DurationHistogram::new(shards),
             registry: Registry::with_prefix("springlock"),
         };
         stats.registered()
     }
-}
 
-impl Stats {
     /// The same metrics, registered for export (the registry holds shared handles).
     fn registered(mut self) -> Self {
         let r = &mut self.registry;

@@ -4,15 +4,20 @@
 use bytes::Bytes;
 use springlock_net::{ClientMsg, CloseReason, PlayerId, Role};
 use std::sync::Arc;
-use tokio::sync::{mpsc, oneshot};
+use tokio::sync::oneshot;
 
 /// A connection's number, unique within a server's run: tells a player's current connection
 /// from one it has replaced by rejoining.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub(crate) struct ConnectionId(pub(crate) u64);
 
-/// A player admitted: its slot, and the queue of what is sent to it, encoded.
-pub(crate) type Admission = (PlayerId, mpsc::Receiver<Piece>);
+/// A player admitted: its slot, the queue of what is sent to it (encoded), and what its
+/// connection may still send (which its match tops up).
+pub(crate) type Admission = (
+    PlayerId,
+    crate::queue::Receiver<Piece>,
+    Arc<crate::upkeep::Allowance>,
+);
 
 /// What a match queues for a connection: messages encoded as on the wire, shared with every
 /// other recipient. A run holding a payload's parts (a catch-up's checkpoint, dumps) is
@@ -74,4 +79,18 @@ pub(crate) enum ToMatch {
         /// Which connection.
         conn: ConnectionId,
     },
+}
+
+impl ToMatch {
+    /// An input or a hash report: what every player sends every tick, which the match
+    /// handles without reading the clock.
+    pub(crate) fn is_routine(&self) -> bool {
+        matches!(
+            self,
+            ToMatch::Message {
+                msg: ClientMsg::Input { .. } | ClientMsg::Hashes { .. },
+                ..
+            }
+        )
+    }
 }
