@@ -60,3 +60,4 @@ pub use replay::{
 pub use server::{run, run_signalled};
 pub use stats::{Reason, Stats};
 pub use tls::{Movable, Tls, TlsConfigError};
+pub use websocket::WS_READ_BUFFER;

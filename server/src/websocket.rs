@@ -24,6 +24,12 @@ use tracing::debug;
 /// The longest length prefix of a message (LEB128, four bytes).
 const MAX_PREFIX: usize = 4;
 
+/// How much a WebSocket reads at once. tungstenite zero-fills its read buffer's free room
+/// before every read (snapview/tungstenite-rs#547); at its default of 128 KiB that was three
+/// quarters of the relay's instructions over WebSocket (callgrind, 20 x 4 at 30 Hz). A
+/// large message is still read whole, 4 KiB at a time.
+pub const WS_READ_BUFFER: usize = 4 << 10;
+
 /// Accepts WebSocket connections on `listener` until shutdown; each upgraded one is
 /// admitted, with the client's address.
 pub(crate) async fn serve(
@@ -110,6 +116,7 @@ async fn upgrade<S: Socket>(
     // The limit is on a message's body; its length prefix comes on top.
     let largest = registry.config.max_message + MAX_PREFIX;
     let limits = WebSocketConfig::default()
+        .read_buffer_size(WS_READ_BUFFER)
         .max_message_size(Some(largest))
         .max_frame_size(Some(largest));
     let upgrade = tokio_tungstenite::accept_async_with_config(Movable::new(stream), Some(limits));

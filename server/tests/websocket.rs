@@ -162,6 +162,50 @@ async fn a_websocket_player_and_a_tcp_player_share_a_match() {
     server.shutdown().await;
 }
 
+/// The relay reads a WebSocket 4 KiB at a time (`WS_READ_BUFFER`): a binary message ten
+/// times that, of several protocol messages each larger than a read, arrives whole and in
+/// order, and the input after them is played.
+#[tokio::test]
+async fn a_websocket_message_larger_than_a_read_arrives_whole() {
+    let (server, ws_addr) = start_ws(config()).await;
+    let (_tcp, _) = join(server.addr, "large", "tcp").await;
+    let (mut web, ww) = WsClient::join(ws_addr, "large", "web").await;
+    let (mut codec, mut bytes) = (ClientCodec::default(), BytesMut::new());
+    // Hashes of ticks far ahead, which the match ignores: 512 of nine bytes per message.
+    for run in 0..12u64 {
+        let hashes = ClientMsg::Hashes {
+            first: Tick(100_000 + 512 * run),
+            hashes: vec![u64::MAX; springlock_net::MAX_HASHES_PER_MESSAGE],
+        };
+        codec.encode(hashes, &mut bytes).unwrap();
+    }
+    let input = ClientMsg::Input {
+        tick: Tick(40),
+        forces: push(3),
+        command: Vec::new(),
+        hash: None,
+    };
+    codec.encode(input, &mut bytes).unwrap();
+    assert!(
+        bytes.len() > 10 * springlock_server::WS_READ_BUFFER,
+        "{}",
+        bytes.len()
+    );
+    web.send_bytes(&bytes).await;
+    let inputs = loop {
+        match web.next().await {
+            Ok(ServerMsg::Frame {
+                tick: Tick(40),
+                inputs,
+            }) => break inputs,
+            Ok(_) => {}
+            Err(closed) => panic!("closed: {closed:?}"),
+        }
+    };
+    assert_eq!(inputs, vec![(ww.player, push(3).into())]);
+    server.shutdown().await;
+}
+
 #[tokio::test]
 async fn a_websocket_client_hears_the_shutdown() {
     let (server, ws_addr) = start_ws(config()).await;

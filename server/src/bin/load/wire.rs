@@ -70,9 +70,12 @@ impl Dial {
             Transport::Ws => {
                 let scheme = if self.tls.is_some() { "wss" } else { "ws" };
                 let url = format!("{scheme}://{}/", self.addr);
-                let (ws, _) = tokio_tungstenite::client_async(url, self.plain().await?)
-                    .await
-                    .map_err(|_| "upgrade failed")?;
+                let config = tokio_tungstenite::tungstenite::protocol::WebSocketConfig::default()
+                    .read_buffer_size(springlock_server::WS_READ_BUFFER);
+                let stream = self.plain().await?;
+                let upgrade =
+                    tokio_tungstenite::client_async_with_config(url, stream, Some(config));
+                let (ws, _) = upgrade.await.map_err(|_| "upgrade failed")?;
                 Ok(Wire::WebSocket {
                     ws: Box::new(ws),
                     codec: ClientCodec::default(),
