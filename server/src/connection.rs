@@ -14,6 +14,7 @@ use crate::admission::Admission;
 use crate::listener::Socket;
 use crate::queue;
 use crate::registry::Registry;
+use crate::shared_socket::SharedSocket;
 use crate::to_match::{ConnectionId, Piece, ToMatch};
 use crate::upkeep::Allowance;
 use crate::{ServerConfig, Stats};
@@ -86,12 +87,24 @@ pub(crate) async fn serve<S: Socket>(
         let Ok(io) = S::attach(socket) else {
             return;
         };
-        let mut parts = FramedParts::new::<ServerMsg>(io, codec);
+        // The match writes to the socket itself from now on, whenever it can.
+        let socket = SharedSocket::new(io);
+        let writer = socket.writer();
+        let mut parts = FramedParts::new::<ServerMsg>(socket.clone(), codec);
         (parts.read_buf, parts.write_buf) = (read_buf, write_buf);
         let mut link = Link::new(Framed::from_parts(parts), &moved, span);
         // From here the match ends the connection, on shutdown too: it says so, then closes.
+        // (A match already over has left its goodbye in the outbox, which the relay writes.)
+        let _ = queue
+            .send(ToMatch::Writer {
+                player,
+                conn,
+                writer,
+            })
+            .await;
         link.relay(player, conn, &queue, outbox, &allowance).await;
         let _ = queue.send(ToMatch::Gone { player, conn }).await;
+        socket.claim();
         link.linger().await;
     };
     if shard.id() != Handle::current().id() {
@@ -225,9 +238,10 @@ impl<'a, T> Link<'a, T> {
     }
 }
 
-impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
+impl<S: Socket> Link<'_, SharedSocket<S>> {
     /// Relays until the connection ends: the client's messages to the match, the match's
-    /// messages to the client. Each message spends one of `allowance`, which the match tops
+    /// messages to the client (most of which the match writes to the socket itself: here
+    /// only what it queued, after which the socket is given back to it). Each message spends one of `allowance`, which the match tops
     /// up; once it is spent the client is refused for its rate. The match also closes the
     /// connection if it falls silent (see [`crate::upkeep`]), so nothing here runs a timer.
     async fn relay(
@@ -250,6 +264,7 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
                         if !self.write_queued(first, &mut outbox).await {
                             return;
                         }
+                        self.wire.get_ref().release(|| outbox.is_empty());
                     }
                     None => return,
                 },
@@ -265,12 +280,14 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
                         Some(Err(e)) => {
                             debug!(parent: &self.span, cause = %e, "unreadable stream");
                             let reason = e.to_string();
+                            self.wire.get_ref().claim();
                             self.refuse(CloseReason::Unreadable { reason }).await;
                             return;
                         }
                         None => return,
                     };
                     if !allowance.spend() {
+                        self.wire.get_ref().claim();
                         self.refuse(CloseReason::MessageRate { max_per_second }).await;
                         return;
                     }
@@ -287,7 +304,9 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
             }
         }
     }
+}
 
+impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
     /// Ends the connection without losing what was written last (a refusal, the match's
     /// end): shuts the sending side, so the client reads everything and then the end, and
     /// reads and discards what the client still sends, for at most [`LINGER`]. Closed with
@@ -347,6 +366,10 @@ impl<T: AsyncRead + AsyncWrite + Unpin> Link<'_, T> {
     /// not take a step within the write timeout: a slow reader taking a large catch-up is
     /// not dropped while it keeps reading, one that stops is.
     async fn write(&mut self, bytes: &[u8]) -> bool {
+        // Nothing but a flush (the match wrote the rest, and the socket still held some).
+        if bytes.is_empty() {
+            return self.write_step(bytes).await;
+        }
         for step in bytes.chunks(MAX_BATCH) {
             if !self.write_step(step).await {
                 return false;

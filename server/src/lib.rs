@@ -36,6 +36,7 @@ mod replay_thread;
 mod rtt;
 mod server;
 mod shards;
+mod shared_socket;
 mod spectators;
 mod stats;
 mod tls;

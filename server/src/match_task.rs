@@ -9,6 +9,7 @@ use crate::payload_budget::PayloadBudget;
 use crate::queue::{self, TrySendError};
 use crate::replay::{Header, Record};
 use crate::replay_thread::ReplayFile;
+use crate::shared_socket::Writer;
 use crate::to_match::{ConnectionId, Piece, ToMatch};
 use crate::upkeep::{Allowance, Upkeep};
 use crate::{Match, Out, ServerConfig, Stats, To};
@@ -39,6 +40,20 @@ struct Outbox {
     /// Whether a message came since the last look, and the quiet looks before it.
     heard: bool,
     quiet: u32,
+    /// The connection's socket, once it is shared: written directly while nothing waits
+    /// in the outbox.
+    writer: Option<Writer>,
+}
+
+impl Outbox {
+    /// Sends `piece`: written to the socket now if it can be, else queued. The bytes
+    /// written now.
+    fn send(&self, piece: Piece) -> Result<u64, TrySendError<Piece>> {
+        match &self.writer {
+            Some(writer) => writer.send(piece, &self.tx),
+            None => self.tx.try_send(piece).map(|()| 0),
+        }
+    }
 }
 
 /// One match's task: the match's state, the outboxes of its connected players, and its
@@ -218,6 +233,7 @@ impl MatchTask {
                         allowance,
                         heard,
                         quiet,
+                        writer: None,
                     };
                     // A connection taken over ends as its outbox closes here.
                     if self.outboxes.insert(player, outbox).is_none() {
@@ -232,6 +248,18 @@ impl MatchTask {
             },
             ToMatch::Message { player, conn, msg } if self.heard_from(player, conn) => {
                 self.state.handle(player, msg)
+            }
+            ToMatch::Writer {
+                player,
+                conn,
+                writer,
+            } => {
+                let outbox = self.outboxes.get_mut(&player).filter(|o| o.conn == conn);
+                if let Some(outbox) = outbox {
+                    writer.hold();
+                    outbox.writer = Some(writer);
+                }
+                return;
             }
             ToMatch::Gone { player, conn } if self.is_current(player, conn) => {
                 self.drop_player(player)
@@ -333,13 +361,13 @@ impl MatchTask {
             match o {
                 Out::Send(to, msg) => {
                     let piece = self.encode_run(&to, msg, &mut queue);
-                    let mut behind = Vec::new();
+                    let (mut behind, mut written) = (Vec::new(), 0);
                     for (&p, outbox) in &self.outboxes {
                         if !to.includes(p) {
                             continue;
                         }
-                        match outbox.tx.try_send(piece.clone()) {
-                            Ok(()) => {}
+                        match outbox.send(piece.clone()) {
+                            Ok(n) => written += n,
                             Err(TrySendError::Full(_)) => {
                                 warn!(
                                     parent: &self.span,
@@ -352,6 +380,9 @@ impl MatchTask {
                             // The connection has ended; its goodbye is on the way.
                             Err(TrySendError::Closed(_)) => behind.push(p),
                         }
+                    }
+                    if written > 0 {
+                        self.stats.bytes_out.inc_by(written);
                     }
                     for p in behind {
                         queue.extend(self.drop_player(p));

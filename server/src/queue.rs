@@ -130,6 +130,11 @@ impl<T> Receiver<T> {
         n
     }
 
+    /// Whether nothing is queued.
+    pub(crate) fn is_empty(&self) -> bool {
+        self.depth.queued.load(Ordering::Acquire) == 0
+    }
+
     /// The next message if one is queued.
     pub(crate) fn try_recv(&mut self) -> Option<T> {
         let msg = self.rx.try_recv().ok()?;

@@ -72,6 +72,16 @@ pub(crate) enum ToMatch {
         /// What it said.
         msg: ClientMsg,
     },
+    /// The connection, now on its match's shard, shares its socket: the match may write
+    /// to it directly.
+    Writer {
+        /// Whose.
+        player: PlayerId,
+        /// Which connection.
+        conn: ConnectionId,
+        /// The match's side of the socket.
+        writer: crate::shared_socket::Writer,
+    },
     /// The connection is gone (closed, unreadable, or too slow).
     Gone {
         /// Whose.
