@@ -107,7 +107,7 @@ pub fn whole_messages(src: &[u8]) -> usize {
 const GROWTH_STEP: usize = 64 << 10;
 
 /// Appends `len` as a LEB128 length prefix.
-fn put_length(dst: &mut BytesMut, mut len: usize) {
+fn put_length(dst: &mut impl BufMut, mut len: usize) {
     loop {
         let byte = (len & 0x7f) as u8;
         len >>= 7;
@@ -165,20 +165,44 @@ impl<In: DeserializeOwned, Out> Codec<In, Out> {
 }
 
 impl<In, Out: Serialize> Codec<In, Out> {
-    /// Appends `msg`, framed, to `dst`.
+    /// Appends `msg`, framed, to `dst` (left as it was if `msg` cannot be).
+    ///
+    /// The body is encoded in place, after room for the longest prefix, and moved up to its
+    /// prefix once its length is known: encoding it into a vector of its own first cost an
+    /// allocation, and a few more as it grew, for every message.
     pub fn encode(&mut self, msg: Out, dst: &mut BytesMut) -> Result<(), Error> {
-        let body = bincode::serde::encode_to_vec(&msg, config())
-            .map_err(|e| Error::Unencodable(e.to_string()))?;
-        if body.len() > self.max_message {
-            return Err(Error::MessageTooLarge {
-                len: body.len(),
-                max: self.max_message,
-            });
+        let start = dst.len();
+        dst.put_bytes(0, LONGEST_PREFIX);
+        let encoded = bincode::serde::encode_into_writer(&msg, Appender(dst), config());
+        let len = dst.len() - start - LONGEST_PREFIX;
+        if let Err(e) = encoded {
+            dst.truncate(start);
+            return Err(Error::Unencodable(e.to_string()));
         }
-        dst.reserve(body.len() + 4);
-        put_length(dst, body.len());
-        dst.extend_from_slice(&body);
-        self.traffic.sent += (prefix_len(body.len()) + body.len()) as u64;
+        if len > self.max_message {
+            dst.truncate(start);
+            let max = self.max_message;
+            return Err(Error::MessageTooLarge { len, max });
+        }
+        let prefix = prefix_len(len);
+        dst.copy_within(start + LONGEST_PREFIX.., start + prefix);
+        dst.truncate(start + prefix + len);
+        let mut at = &mut dst[start..start + prefix];
+        put_length(&mut at, len);
+        self.traffic.sent += (prefix + len) as u64;
+        Ok(())
+    }
+}
+
+/// The longest LEB128 prefix of any length.
+const LONGEST_PREFIX: usize = usize::BITS.div_ceil(7) as usize;
+
+/// Encodes onto the end of a buffer.
+struct Appender<'a>(&'a mut BytesMut);
+
+impl bincode::enc::write::Writer for Appender<'_> {
+    fn write(&mut self, bytes: &[u8]) -> Result<(), bincode::error::EncodeError> {
+        self.0.extend_from_slice(bytes);
         Ok(())
     }
 }

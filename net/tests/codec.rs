@@ -224,6 +224,43 @@ fn a_message_over_the_limit_is_refused_before_it_arrives() {
     );
 }
 
+/// A message is appended after what the buffer holds, its LEB128 prefix as long as its body
+/// needs (one, two, three bytes), the body bincode's own; one over the limit leaves the
+/// buffer as it was.
+#[test]
+fn a_message_is_appended_with_the_shortest_prefix_and_one_too_large_leaves_nothing() {
+    let config = bincode::config::standard();
+    let mut codec = ServerCodec::new(1 << 20);
+    let mut buf = BytesMut::from(&b"before"[..]);
+    let mut expected = b"before".to_vec();
+    for (size, prefix) in [(10, 1), (200, 2), (20_000, 3)] {
+        let msg = ServerMsg::PlayerJoined(PlayerId(3), "x".repeat(size));
+        let body = bincode::serde::encode_to_vec(&msg, config).unwrap();
+        let mut len = body.len();
+        let before = expected.len();
+        loop {
+            let byte = (len & 0x7f) as u8;
+            len >>= 7;
+            expected.push(if len == 0 { byte } else { byte | 0x80 });
+            if len == 0 {
+                break;
+            }
+        }
+        assert_eq!(expected.len() - before, prefix, "a {size}-byte message");
+        expected.extend_from_slice(&body);
+        codec.encode(msg, &mut buf).unwrap();
+        assert_eq!(&buf[..], &expected[..], "a {size}-byte message");
+    }
+    let mut small = ServerCodec::new(100);
+    let too_large = ServerMsg::PlayerJoined(PlayerId(3), "x".repeat(200));
+    assert!(matches!(
+        small.encode(too_large, &mut buf),
+        Err(Error::MessageTooLarge { max: 100, .. })
+    ));
+    assert_eq!(&buf[..], &expected[..], "nothing appended");
+    assert_eq!(small.traffic().sent, 0);
+}
+
 /// The claimed length of a message within the limit is a claim: the buffer grows as its
 /// bytes arrive, not all at once when its prefix does.
 #[test]
