@@ -241,9 +241,10 @@ impl<'a, T> Link<'a, T> {
 impl<S: Socket> Link<'_, SharedSocket<S>> {
     /// Relays until the connection ends: the client's messages to the match, the match's
     /// messages to the client (most of which the match writes to the socket itself: here
-    /// only what it queued, after which the socket is given back to it). Each message spends one of `allowance`, which the match tops
-    /// up; once it is spent the client is refused for its rate. The match also closes the
-    /// connection if it falls silent (see [`crate::upkeep`]), so nothing here runs a timer.
+    /// only what it queued, after which the socket is given back to it). Each message
+    /// spends one of `allowance`, which the match tops up; once it is spent the client is
+    /// refused for its rate. The match also closes the connection if it falls silent (see
+    /// [`crate::upkeep`]), so nothing here runs a timer.
     async fn relay(
         &mut self,
         player: PlayerId,
