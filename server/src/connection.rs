@@ -12,10 +12,11 @@
 
 use crate::admission::Admission;
 use crate::listener::Socket;
+use crate::piece::Piece;
 use crate::queue;
 use crate::registry::Registry;
 use crate::shared_socket::SharedSocket;
-use crate::to_match::{ConnectionId, Piece, ToMatch};
+use crate::to_match::{ConnectionId, ToMatch};
 use crate::upkeep::Allowance;
 use crate::{ServerConfig, Stats};
 use bytes::BytesMut;

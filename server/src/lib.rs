@@ -26,6 +26,7 @@ mod match_state;
 mod match_task;
 mod options;
 mod payload_budget;
+mod piece;
 mod queue;
 mod quic;
 mod quic_route;

@@ -6,11 +6,12 @@
 //! entering it on every poll costs more than relaying a message.
 
 use crate::payload_budget::PayloadBudget;
+use crate::piece::Piece;
 use crate::queue::{self, TrySendError};
 use crate::replay::{Header, Record};
 use crate::replay_thread::ReplayFile;
 use crate::shared_socket::Writer;
-use crate::to_match::{ConnectionId, Piece, ToMatch};
+use crate::to_match::{ConnectionId, ToMatch};
 use crate::upkeep::{Allowance, Upkeep};
 use crate::{Match, Out, ServerConfig, Stats, To};
 use bytes::BytesMut;

@@ -115,7 +115,7 @@ impl<T> Receiver<T> {
     /// The next message; `None` once every sender is gone and the queue is empty.
     pub(crate) async fn recv(&mut self) -> Option<T> {
         let msg = self.rx.recv().await?;
-        self.took();
+        self.took(1);
         Some(msg)
     }
 
@@ -124,8 +124,8 @@ impl<T> Receiver<T> {
     /// gone and the queue is empty.
     pub(crate) async fn recv_many(&mut self, into: &mut Vec<T>, limit: usize) -> usize {
         let n = self.rx.recv_many(into, limit).await;
-        if n > 0 && self.depth.queued.fetch_sub(n, Ordering::AcqRel) >= self.depth.limit {
-            self.depth.room.notify_waiters();
+        if n > 0 {
+            self.took(n);
         }
         n
     }
@@ -138,13 +138,13 @@ impl<T> Receiver<T> {
     /// The next message if one is queued.
     pub(crate) fn try_recv(&mut self) -> Option<T> {
         let msg = self.rx.try_recv().ok()?;
-        self.took();
+        self.took(1);
         Some(msg)
     }
 
-    /// One message fewer: a sender waiting for room may go on.
-    fn took(&self) {
-        if self.depth.queued.fetch_sub(1, Ordering::AcqRel) >= self.depth.limit {
+    /// `n` messages fewer: a sender waiting for room may go on.
+    fn took(&self, n: usize) {
+        if self.depth.queued.fetch_sub(n, Ordering::AcqRel) >= self.depth.limit {
             self.depth.room.notify_waiters();
         }
     }

@@ -10,8 +10,8 @@
 //! for good first. Both sides hold its lock only for a poll: the two run on the same shard,
 //! so it is never contended.
 
+use crate::piece::Piece;
 use crate::queue::{self, TrySendError};
-use crate::to_match::Piece;
 use bytes::Bytes;
 use std::pin::Pin;
 use std::sync::{Arc, Mutex, MutexGuard};

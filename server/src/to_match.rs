@@ -1,7 +1,7 @@
 //! What a connection tells its match's task, and how the task tells one connection from
 //! another: the messages between the two, below both.
 
-use bytes::Bytes;
+use crate::piece::Piece;
 use springlock_net::{ClientMsg, CloseReason, PlayerId, Role};
 use std::sync::Arc;
 use tokio::sync::oneshot;
@@ -18,28 +18,6 @@ pub(crate) type Admission = (
     crate::queue::Receiver<Piece>,
     Arc<crate::upkeep::Allowance>,
 );
-
-/// What a match queues for a connection: messages encoded as on the wire, shared with every
-/// other recipient. A run holding a payload's parts (a catch-up's checkpoint, dumps) is
-/// several chunks, written one after the other: the messages around the parts, and each
-/// part as its head and a view of the payload, so that no recipient's parts copy it.
-#[derive(Clone, Debug)]
-pub(crate) enum Piece {
-    /// Messages in one run of bytes (a frame, most of the time).
-    One(Bytes),
-    /// A run in chunks.
-    Chunks(Arc<[Bytes]>),
-}
-
-impl Piece {
-    /// Its bytes, chunk after chunk.
-    pub(crate) fn chunks(&self) -> &[Bytes] {
-        match self {
-            Piece::One(bytes) => std::slice::from_ref(bytes),
-            Piece::Chunks(chunks) => chunks,
-        }
-    }
-}
 
 /// What a connection tells its match. `conn` says which connection speaks, so that what a
 /// replaced or closed connection still had in flight is ignored.
